@@ -1,0 +1,281 @@
+//! The OpenCV pinhole camera with Brown–Conrady distortion, in f64.
+//!
+//! `X_cam = R · X_world + t` (`camera_from_world`); camera axes x right, y down, z forward;
+//! the centre of the top-left pixel is (0, 0). Distortion `[k1, k2, p1, p2, k3]` acts on
+//! normalised coordinates exactly as OpenCV's `projectPoints`.
+
+use glam::{DMat3, DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+/// Brown–Conrady lens distortion coefficients `[k1, k2, p1, p2, k3]` (OpenCV order).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Distortion(pub [f64; 5]);
+
+impl Distortion {
+    /// True when every coefficient is zero.
+    pub fn is_zero(&self) -> bool {
+        self.0.iter().all(|&c| c == 0.0)
+    }
+
+    /// Distorts normalised coordinates (x, y) = (X/Z, Y/Z) as OpenCV does.
+    pub fn distort(&self, p: DVec2) -> DVec2 {
+        let [k1, k2, p1, p2, k3] = self.0;
+        let (x, y) = (p.x, p.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        DVec2::new(
+            x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+            y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+        )
+    }
+
+    /// Inverts [`Distortion::distort`] by Newton's method on the 2×2 Jacobian (falls back to
+    /// fixed-point steps where the Jacobian is singular). Returns `None` if it fails to converge.
+    pub fn undistort(&self, distorted: DVec2) -> Option<DVec2> {
+        if self.is_zero() {
+            return Some(distorted);
+        }
+        const MAX_ITERATIONS: usize = 50;
+        const TOLERANCE: f64 = 1e-14;
+        let mut p = distorted;
+        for _ in 0..MAX_ITERATIONS {
+            let f = self.distort(p) - distorted;
+            if f.length_squared() < TOLERANCE * TOLERANCE {
+                return Some(p);
+            }
+            let j = self.jacobian(p);
+            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            let step = if det.abs() > 1e-12 {
+                DVec2::new(
+                    (j[1][1] * f.x - j[0][1] * f.y) / det,
+                    (-j[1][0] * f.x + j[0][0] * f.y) / det,
+                )
+            } else {
+                f
+            };
+            p -= step;
+            if !p.is_finite() {
+                return None;
+            }
+        }
+        ((self.distort(p) - distorted).length() < 1e-9).then_some(p)
+    }
+
+    /// Jacobian `d distort / d (x, y)` as rows `[[dx'/dx, dx'/dy], [dy'/dx, dy'/dy]]`.
+    pub fn jacobian(&self, p: DVec2) -> [[f64; 2]; 2] {
+        let [k1, k2, p1, p2, k3] = self.0;
+        let (x, y) = (p.x, p.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let dradial_dr2 = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
+        let dxx = radial + x * dradial_dr2 * 2.0 * x + 2.0 * p1 * y + p2 * 6.0 * x;
+        let dxy = x * dradial_dr2 * 2.0 * y + 2.0 * p1 * x + p2 * 2.0 * y;
+        let dyx = y * dradial_dr2 * 2.0 * x + p1 * 2.0 * x + 2.0 * p2 * y;
+        let dyy = radial + y * dradial_dr2 * 2.0 * y + p1 * 6.0 * y + 2.0 * p2 * x;
+        [[dxx, dxy], [dyx, dyy]]
+    }
+}
+
+/// An OpenCV pinhole camera: intrinsics `K`, distortion, and the `camera_from_world` pose.
+///
+/// Serialises with the interchange schema's keys: `width`, `height`, `K`, `R`, `t`, `dist`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PinholeCamera {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Intrinsic matrix `[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`, rows.
+    #[serde(rename = "K")]
+    pub k: [[f64; 3]; 3],
+    /// Rotation of `camera_from_world`, rows.
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    /// Translation of `camera_from_world`.
+    pub t: [f64; 3],
+    /// Distortion `[k1, k2, p1, p2, k3]`.
+    #[serde(default)]
+    pub dist: Distortion,
+}
+
+impl PinholeCamera {
+    /// A camera at `eye` looking at `target`, world `up` appearing up in the image (−y_cam).
+    pub fn look_at(width: u32, height: u32, fx: f64, eye: DVec3, target: DVec3, up: DVec3) -> Self {
+        let z = (target - eye).normalize();
+        let x = z.cross(up).normalize();
+        let y = z.cross(x);
+        let r = DMat3::from_cols(x, y, z).transpose();
+        let t = -(r * eye);
+        Self {
+            width,
+            height,
+            k: [
+                [fx, 0.0, (width as f64 - 1.0) / 2.0],
+                [0.0, fx, (height as f64 - 1.0) / 2.0],
+                [0.0, 0.0, 1.0],
+            ],
+            r: r.transpose().to_cols_array_2d(),
+            t: t.to_array(),
+            dist: Distortion::default(),
+        }
+    }
+
+    /// Focal lengths (fx, fy) in pixels.
+    pub fn focal(&self) -> DVec2 {
+        DVec2::new(self.k[0][0], self.k[1][1])
+    }
+
+    /// Principal point (cx, cy) in pixels.
+    pub fn principal_point(&self) -> DVec2 {
+        DVec2::new(self.k[0][2], self.k[1][2])
+    }
+
+    /// Skew `K[0][1]`.
+    pub fn skew(&self) -> f64 {
+        self.k[0][1]
+    }
+
+    /// The rotation part of `camera_from_world`.
+    pub fn camera_from_world_rotation(&self) -> DMat3 {
+        DMat3::from_cols_array_2d(&self.r).transpose()
+    }
+
+    /// The translation part of `camera_from_world`.
+    pub fn camera_from_world_translation(&self) -> DVec3 {
+        DVec3::from_array(self.t)
+    }
+
+    /// Camera centre in world coordinates, `−Rᵀ t`.
+    pub fn center_world(&self) -> DVec3 {
+        -(self.camera_from_world_rotation().transpose() * self.camera_from_world_translation())
+    }
+
+    /// A world point in camera coordinates.
+    pub fn camera_from_world(&self, p_world: DVec3) -> DVec3 {
+        self.camera_from_world_rotation() * p_world + self.camera_from_world_translation()
+    }
+
+    /// A camera-frame direction in world coordinates.
+    pub fn world_from_camera_dir(&self, d_cam: DVec3) -> DVec3 {
+        self.camera_from_world_rotation().transpose() * d_cam
+    }
+
+    /// Normalised image coordinates to pixels (no distortion).
+    pub fn pixel_from_normalized(&self, n: DVec2) -> DVec2 {
+        DVec2::new(
+            self.k[0][0] * n.x + self.k[0][1] * n.y + self.k[0][2],
+            self.k[1][1] * n.y + self.k[1][2],
+        )
+    }
+
+    /// Pixels to normalised image coordinates (no distortion).
+    pub fn normalized_from_pixel(&self, px: DVec2) -> DVec2 {
+        let y = (px.y - self.k[1][2]) / self.k[1][1];
+        let x = (px.x - self.k[0][2] - self.k[0][1] * y) / self.k[0][0];
+        DVec2::new(x, y)
+    }
+
+    /// Projects a world point to pixels with distortion, as OpenCV's `projectPoints`.
+    /// `None` for points at or behind the camera plane.
+    pub fn project(&self, p_world: DVec3) -> Option<DVec2> {
+        let pc = self.camera_from_world(p_world);
+        if pc.z <= 0.0 {
+            return None;
+        }
+        let n = DVec2::new(pc.x / pc.z, pc.y / pc.z);
+        Some(self.pixel_from_normalized(self.dist.distort(n)))
+    }
+
+    /// Projects a world point with the ideal pinhole (distortion ignored).
+    pub fn project_pinhole(&self, p_world: DVec3) -> Option<DVec2> {
+        let pc = self.camera_from_world(p_world);
+        (pc.z > 0.0).then(|| self.pixel_from_normalized(DVec2::new(pc.x / pc.z, pc.y / pc.z)))
+    }
+
+    /// World-space ray direction (unit) through continuous pixel coordinates of the ideal
+    /// pinhole image (pixel centres at integers).
+    pub fn ray_direction_world(&self, px: DVec2) -> DVec3 {
+        let n = self.normalized_from_pixel(px);
+        self.world_from_camera_dir(DVec3::new(n.x, n.y, 1.0)).normalize()
+    }
+
+    /// Checks that `R` is a rotation and the intrinsics are finite and positive.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 {
+            return Err(format!("image size {}x{} is empty", self.width, self.height));
+        }
+        let finite = self.k.iter().flatten().chain(self.r.iter().flatten()).chain(self.t.iter());
+        if finite.clone().any(|v| !v.is_finite()) || self.dist.0.iter().any(|v| !v.is_finite()) {
+            return Err("K, R, t and dist must be finite numbers".into());
+        }
+        if self.k[0][0] <= 0.0 || self.k[1][1] <= 0.0 {
+            return Err(format!("focal lengths must be positive (fx {}, fy {})", self.k[0][0], self.k[1][1]));
+        }
+        if self.k[1][0] != 0.0 || self.k[2] != [0.0, 0.0, 1.0] {
+            return Err("K must be upper triangular with last row [0, 0, 1]".into());
+        }
+        let r = self.camera_from_world_rotation();
+        let det = r.determinant();
+        let ortho = (r * r.transpose() - DMat3::IDENTITY).to_cols_array().iter().map(|v| v.abs()).fold(0.0, f64::max);
+        if (det - 1.0).abs() > 1e-4 || ortho > 1e-4 {
+            return Err(format!("R is not a rotation (det {det:.6})"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distortion_matches_hand_computed_opencv_formula() {
+        // x = 0.1, y = -0.2: r2 = 0.05; radial = 1 + 0.05 k1 + 0.0025 k2 + 0.000125 k3.
+        let d = Distortion([-0.3, 0.1, 0.001, -0.002, 0.05]);
+        let p = d.distort(DVec2::new(0.1, -0.2));
+        let radial = 1.0 + 0.05 * -0.3 + 0.0025 * 0.1 + 0.000125 * 0.05;
+        let x = 0.1 * radial + 2.0 * 0.001 * 0.1 * -0.2 + -0.002 * (0.05 + 2.0 * 0.01);
+        let y = -0.2 * radial + 0.001 * (0.05 + 2.0 * 0.04) + 2.0 * -0.002 * 0.1 * -0.2;
+        assert!((p.x - x).abs() < 1e-15 && (p.y - y).abs() < 1e-15);
+    }
+
+    #[test]
+    fn undistort_inverts_distort() {
+        let d = Distortion([-0.28, 0.07, 0.0012, -0.0007, 0.02]);
+        for i in 0..20 {
+            for j in 0..20 {
+                let p = DVec2::new(-0.6 + 0.06 * i as f64, -0.45 + 0.045 * j as f64);
+                let q = d.undistort(d.distort(p)).expect("converges");
+                assert!((p - q).length() < 1e-10, "{p} -> {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let d = Distortion([-0.28, 0.07, 0.0012, -0.0007, 0.02]);
+        let p = DVec2::new(0.3, -0.2);
+        let j = d.jacobian(p);
+        let h = 1e-6;
+        let dx = (d.distort(p + DVec2::X * h) - d.distort(p - DVec2::X * h)) / (2.0 * h);
+        let dy = (d.distort(p + DVec2::Y * h) - d.distort(p - DVec2::Y * h)) / (2.0 * h);
+        assert!((j[0][0] - dx.x).abs() < 1e-8 && (j[1][0] - dx.y).abs() < 1e-8);
+        assert!((j[0][1] - dy.x).abs() < 1e-8 && (j[1][1] - dy.y).abs() < 1e-8);
+    }
+
+    #[test]
+    fn look_at_projects_target_to_principal_point() {
+        let cam = PinholeCamera::look_at(640, 480, 600.0, DVec3::new(0.0, -4.0, 1.6), DVec3::new(0.0, 0.0, 0.5), DVec3::Z);
+        cam.validate().unwrap();
+        let px = cam.project(DVec3::new(0.0, 0.0, 0.5)).unwrap();
+        assert!((px - DVec2::new(319.5, 239.5)).length() < 1e-9);
+        // World up appears up in the image (smaller row).
+        let above = cam.project(DVec3::new(0.0, 0.0, 1.0)).unwrap();
+        assert!(above.y < px.y);
+        // Ray through a pixel hits the projected point.
+        let p = DVec3::new(0.3, 0.2, 0.1);
+        let d = cam.ray_direction_world(cam.project(p).unwrap());
+        let to_p = (p - cam.center_world()).normalize();
+        assert!((d - to_p).length() < 1e-12);
+    }
+}

@@ -1,0 +1,274 @@
+//! Reading and writing images by file extension.
+
+use std::io::Write;
+use std::path::Path;
+
+use inlay_core::color::{linear_to_srgb8, srgb8_to_linear_table};
+use inlay_core::{Image, Rgb};
+
+use crate::error::{IoError, IoErrorKind};
+
+/// The image formats inlay reads and writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// PNG, 8-bit sRGB (16-bit read).
+    Png,
+    /// JPEG, 8-bit sRGB.
+    Jpeg,
+    /// TIFF, 8 or 16 bit.
+    Tiff,
+    /// OpenEXR, linear float.
+    Exr,
+    /// Radiance RGBE, linear.
+    Hdr,
+    /// Portable float map, linear.
+    Pfm,
+}
+
+/// The one name table of [`ImageFormat`]: extensions, lower case.
+const FORMAT_NAMES: &[(&str, ImageFormat)] = &[
+    ("png", ImageFormat::Png),
+    ("jpg", ImageFormat::Jpeg),
+    ("jpeg", ImageFormat::Jpeg),
+    ("tif", ImageFormat::Tiff),
+    ("tiff", ImageFormat::Tiff),
+    ("exr", ImageFormat::Exr),
+    ("hdr", ImageFormat::Hdr),
+    ("pic", ImageFormat::Hdr),
+    ("pfm", ImageFormat::Pfm),
+];
+
+impl ImageFormat {
+    /// The format named by a path's extension.
+    pub fn from_path(path: &Path) -> Result<Self, IoError> {
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        FORMAT_NAMES.iter().find(|(n, _)| *n == ext).map(|(_, f)| *f).ok_or_else(|| {
+            IoError::new(
+                path,
+                IoErrorKind::UnknownFormat {
+                    ext,
+                    valid: FORMAT_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+                },
+            )
+        })
+    }
+
+    /// True for the linear floating-point formats (EXR, HDR, PFM).
+    pub fn is_linear(self) -> bool {
+        matches!(self, ImageFormat::Exr | ImageFormat::Hdr | ImageFormat::Pfm)
+    }
+}
+
+/// A named layer of a multi-layer image (e.g. a render pass).
+#[derive(Clone, Debug)]
+pub struct Layer {
+    /// Layer name (`beauty` is written as the plain R, G, B channels).
+    pub name: String,
+    /// Channel names within the layer, e.g. `["R", "G", "B"]` or `["Z"]`.
+    pub channels: Vec<String>,
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Samples, pixel-interleaved: `data[(y * width + x) * channels.len() + c]`.
+    pub data: Vec<f32>,
+}
+
+fn decode_8bit(path: &Path) -> Result<image::DynamicImage, IoError> {
+    let reader = image::ImageReader::open(path).map_err(|e| IoError::new(path, e))?;
+    let reader = reader.with_guessed_format().map_err(|e| IoError::new(path, e))?;
+    let img = reader.decode().map_err(|e| IoError::decode(path, e))?;
+    if img.width() == 0 || img.height() == 0 {
+        return Err(IoError::decode(path, "image has zero size"));
+    }
+    Ok(img)
+}
+
+/// Reads any supported image as linear RGB: 8/16-bit files are sRGB-decoded, HDR formats are
+/// returned as stored.
+pub fn read_rgb(path: &Path) -> Result<Image<Rgb>, IoError> {
+    let img = match ImageFormat::from_path(path)? {
+        ImageFormat::Exr => crate::exr_io::read_exr_rgb(path)?,
+        ImageFormat::Hdr => crate::hdr::read_hdr(path)?,
+        ImageFormat::Pfm => crate::pfm::read_pfm(path)?,
+        _ => {
+            let img = decode_8bit(path)?;
+            let (w, h) = (img.width() as usize, img.height() as usize);
+            if img.color().bytes_per_pixel() / img.color().channel_count().max(1) > 1 {
+                let rgb = img.to_rgb32f();
+                let data = rgb
+                    .pixels()
+                    .map(|p| Rgb::from_array(p.0.map(inlay_core::color::srgb_to_linear)))
+                    .collect();
+                Image { width: w, height: h, data }
+            } else {
+                let table = srgb8_to_linear_table();
+                let rgb = img.to_rgb8();
+                let data = rgb.pixels().map(|p| Rgb::from_array(p.0.map(|v| table[v as usize]))).collect();
+                Image { width: w, height: h, data }
+            }
+        }
+    };
+    if img.width == 0 || img.height == 0 {
+        return Err(IoError::decode(path, "image has zero size"));
+    }
+    Ok(img)
+}
+
+/// Reads an 8-bit image's raw RGB code values (no transfer function applied).
+pub fn read_rgb8(path: &Path) -> Result<Image<[u8; 3]>, IoError> {
+    let img = decode_8bit(path)?.to_rgb8();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    Ok(Image { width: w, height: h, data: img.pixels().map(|p| p.0).collect() })
+}
+
+/// Reads an image as 8-bit luma code values (for detection on photos).
+pub fn read_luma8(path: &Path) -> Result<Image<u8>, IoError> {
+    let img = decode_8bit(path)?.to_luma8();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    Ok(Image { width: w, height: h, data: img.into_raw() })
+}
+
+/// Writes `bytes` produced by `fill` to `path` through a temporary file and a rename.
+pub fn write_atomic(
+    path: &Path,
+    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<(), IoError>,
+) -> Result<(), IoError> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| IoError::new(path, e))?;
+    let name = path.file_name().ok_or_else(|| IoError::invalid(path, "not a file name"))?;
+    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let result = (|| {
+        let file = std::fs::File::create(&tmp).map_err(|e| IoError::new(path, e))?;
+        let mut w = std::io::BufWriter::new(file);
+        fill(&mut w)?;
+        w.flush().map_err(|e| IoError::new(path, e))?;
+        let file = w.into_inner().map_err(|e| IoError::new(path, e.into_error()))?;
+        file.sync_all().map_err(|e| IoError::new(path, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| IoError::new(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn check_size(path: &Path, w: usize, h: usize, n: usize) -> Result<(), IoError> {
+    if w == 0 || h == 0 {
+        return Err(IoError::invalid(path, format!("image size {w}x{h} is empty")));
+    }
+    if n != w * h {
+        return Err(IoError::invalid(path, format!("{n} pixels for a {w}x{h} image")));
+    }
+    Ok(())
+}
+
+/// Writes a linear RGB image; the format follows the extension. 8-bit formats are
+/// sRGB-encoded and clipped.
+pub fn write_rgb(path: &Path, img: &Image<Rgb>) -> Result<(), IoError> {
+    check_size(path, img.width, img.height, img.data.len())?;
+    match ImageFormat::from_path(path)? {
+        ImageFormat::Exr => crate::exr_io::write_exr_layers(
+            path,
+            &[Layer {
+                name: "beauty".into(),
+                channels: vec!["R".into(), "G".into(), "B".into()],
+                width: img.width,
+                height: img.height,
+                data: img.data.iter().flat_map(|p| p.to_array()).collect(),
+            }],
+        ),
+        ImageFormat::Hdr => crate::hdr::write_hdr(path, img),
+        ImageFormat::Pfm => crate::pfm::write_pfm(path, img),
+        _ => write_rgb8(path, &img.map(|p| p.to_array().map(linear_to_srgb8))),
+    }
+}
+
+/// Writes 8-bit RGB code values as PNG, JPEG or TIFF.
+pub fn write_rgb8(path: &Path, img: &Image<[u8; 3]>) -> Result<(), IoError> {
+    check_size(path, img.width, img.height, img.data.len())?;
+    let format = match ImageFormat::from_path(path)? {
+        ImageFormat::Png => image::ImageFormat::Png,
+        ImageFormat::Jpeg => image::ImageFormat::Jpeg,
+        ImageFormat::Tiff => image::ImageFormat::Tiff,
+        other => return Err(IoError::invalid(path, format!("{other:?} is not an 8-bit format"))),
+    };
+    let raw: Vec<u8> = img.data.iter().flatten().copied().collect();
+    let buf = image::RgbImage::from_raw(img.width as u32, img.height as u32, raw)
+        .ok_or_else(|| IoError::invalid(path, "pixel buffer size"))?;
+    write_atomic(path, |w| {
+        let mut cursor = std::io::Cursor::new(Vec::new());
+        buf.write_to(&mut cursor, format).map_err(|e| IoError::invalid(path, e))?;
+        w.write_all(cursor.get_ref()).map_err(|e| IoError::new(path, e))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmpdir(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("inlay-io-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn test_image() -> Image<Rgb> {
+        let (w, h) = (7, 5);
+        let data = (0..w * h).map(|i| Rgb::new(i as f32 * 0.37, 1.0 / (1.0 + i as f32), 0.01 * i as f32)).collect();
+        Image { width: w, height: h, data }
+    }
+
+    #[test]
+    fn linear_formats_round_trip() {
+        let d = tmpdir("rt");
+        let img = test_image();
+        for (ext, tol) in [("exr", 0.0), ("pfm", 0.0), ("hdr", 0.01)] {
+            let p = d.join(format!("a.{ext}"));
+            write_rgb(&p, &img).unwrap();
+            let back = read_rgb(&p).unwrap();
+            assert_eq!((back.width, back.height), (img.width, img.height), "{ext}");
+            for (a, b) in img.data.iter().zip(&back.data) {
+                let err = (*a - *b).abs().max_element();
+                assert!(err <= tol * a.max_element().max(1e-3) + 1e-7, "{ext}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn png_round_trip_is_srgb() {
+        let d = tmpdir("png");
+        let img = Image::new(3, 2, Rgb::new(0.2159, 0.5, 1.0));
+        let p = d.join("a.png");
+        write_rgb(&p, &img).unwrap();
+        let raw = read_rgb8(&p).unwrap();
+        assert_eq!(raw.data[0], [128, 188, 255]);
+        let back = read_rgb(&p).unwrap();
+        assert!((back.data[0] - img.data[0]).abs().max_element() < 0.004);
+    }
+
+    #[test]
+    fn unknown_extension_lists_valid_ones() {
+        let e = write_rgb(Path::new("/tmp/x.bmp"), &test_image()).unwrap_err().to_string();
+        assert!(e.contains("bmp") && e.contains("exr") && e.contains("png"), "{e}");
+    }
+
+    #[test]
+    fn truncated_and_empty_files_are_errors() {
+        let d = tmpdir("trunc");
+        let img = test_image();
+        for ext in ["exr", "hdr", "pfm", "png"] {
+            let p = d.join(format!("t.{ext}"));
+            write_rgb(&p, &img).unwrap();
+            let bytes = std::fs::read(&p).unwrap();
+            std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+            let err = read_rgb(&p).expect_err(ext);
+            assert!(err.to_string().contains("t."), "{err}");
+            std::fs::write(&p, b"").unwrap();
+            assert!(read_rgb(&p).is_err());
+        }
+        let p = d.join("z.exr");
+        assert!(write_rgb(&p, &Image { width: 0, height: 0, data: vec![] }).is_err());
+        assert!(!p.exists(), "no partial output");
+    }
+}

@@ -1,0 +1,23 @@
+//! File formats for inlay: images (PNG, JPEG, TIFF, OpenEXR, Radiance HDR, PFM), EXIF exposure
+//! data and triangle meshes (OBJ + MTL, PLY, glTF 2.0). The only crate that knows formats.
+//!
+//! Every writer writes to a temporary file beside the target and renames it into place, so a
+//! failed or interrupted write never leaves a half-written output.
+//!
+//! # Conventions
+//! 8-bit images are sRGB-encoded and are decoded to linear on reading (`read_rgb`); HDR formats
+//! are linear. See `shared/docs/CONVENTIONS.md`.
+#![deny(missing_docs)]
+
+mod error;
+pub mod exr_io;
+pub mod hdr;
+pub mod image_io;
+pub mod mesh;
+pub mod pfm;
+
+pub use error::{IoError, IoErrorKind};
+pub use image_io::{
+    read_luma8, read_rgb, read_rgb8, write_atomic, write_rgb, write_rgb8, ImageFormat, Layer,
+};
+pub use mesh::{load_mesh, MeshData, MeshMaterial};
