@@ -10,6 +10,7 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod exif;
 pub mod exr_io;
 pub mod hdr;
 pub mod image_io;
