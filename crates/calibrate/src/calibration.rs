@@ -1,0 +1,346 @@
+//! The calibration pipeline over many views and its serialisable artifact, [`Calibration`].
+//!
+//! Steps: choose the calibration image size (the most common one among views with a board);
+//! Zhang's closed form (falling back to a centred principal point) and poses from the
+//! homographies; Levenberg–Marquardt over everything; views whose RMS error is an outlier
+//! are left out and the fit repeated; the poses of views left out are then refined with the
+//! intrinsics fixed so every found view reports `R`, `t`.
+
+use glam::{DMat3, DVec2, DVec3};
+use inlay_core::{Distortion, PinholeCamera};
+use serde::{Deserialize, Serialize};
+
+use crate::detect::BoardSize;
+use crate::lm::{self, CalibrationFlags, Intrinsics, Pose, ViewObservations};
+use crate::zhang;
+
+/// Fewest usable views for a calibration.
+pub const MIN_VIEWS: usize = 3;
+/// Views whose size differs from the calibration size by at most this many pixels in each
+/// dimension are used as they are (one-pixel-larger re-saves, as in the Udacity set); pixel
+/// coordinates share the top-left origin, so the extra column or row changes nothing.
+pub const SIZE_TOLERANCE_PX: usize = 2;
+/// A view is an outlier when its RMS exceeds this multiple of the median view RMS …
+pub const OUTLIER_FACTOR: f64 = 5.0;
+/// … and also exceeds this absolute RMS (pixels).
+pub const OUTLIER_MIN_RMS_PX: f64 = 2.0;
+
+/// The chessboard: inner-corner counts and square size.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Board {
+    /// Inner corners per row and per column.
+    #[serde(flatten)]
+    pub size: BoardSize,
+    /// Square side (metres).
+    pub square_m: f64,
+}
+
+impl Board {
+    /// World coordinates of the inner corners in detection order (row by row): corner
+    /// (i, j) is at `(i·s, −j·s, 0)`. OpenCV's object points are `(i·s, j·s, 0)` with Z into
+    /// the board (away from the camera, since its corner order turns clockwise in the
+    /// image); a 180° turn about X gives CONVENTIONS.md's frame with Z out of the board
+    /// towards the camera, hence the minus sign on Y.
+    pub fn world_points(&self) -> Vec<DVec3> {
+        let s = self.square_m;
+        (0..self.size.rows)
+            .flat_map(|j| (0..self.size.cols).map(move |i| DVec3::new(i as f64 * s, -(j as f64) * s, 0.0)))
+            .collect()
+    }
+}
+
+/// One input view: its name, size and detection outcome.
+#[derive(Clone, Debug)]
+pub struct ViewInput {
+    /// Image name (path) as reported.
+    pub image: String,
+    /// Image width in pixels.
+    pub width: usize,
+    /// Image height in pixels.
+    pub height: usize,
+    /// Detected corners (row by row) or the reason there are none.
+    pub corners: Result<Vec<DVec2>, String>,
+}
+
+/// Standard deviations of the intrinsics (`null` when held fixed).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct IntrinsicsStd {
+    /// σ(fx), pixels.
+    pub fx: Option<f64>,
+    /// σ(fy), pixels.
+    pub fy: Option<f64>,
+    /// σ(cx), pixels.
+    pub cx: Option<f64>,
+    /// σ(cy), pixels.
+    pub cy: Option<f64>,
+    /// σ(k1).
+    pub k1: Option<f64>,
+    /// σ(k2).
+    pub k2: Option<f64>,
+    /// σ(p1).
+    pub p1: Option<f64>,
+    /// σ(p2).
+    pub p2: Option<f64>,
+    /// σ(k3).
+    pub k3: Option<f64>,
+}
+
+/// What happened to one view.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ViewReport {
+    /// Image name.
+    pub image: String,
+    /// Whether the board was detected.
+    pub found: bool,
+    /// Whether the view took part in the final fit.
+    pub used: bool,
+    /// Why the view was not found or not used (`null` when it was used).
+    pub reason: Option<String>,
+    /// RMS reprojection error of this view with the final camera (pixels).
+    pub rms_px: Option<f64>,
+    /// `camera_from_world` rotation of this view (rows), world = this view's board.
+    #[serde(rename = "R")]
+    pub r: Option<[[f64; 3]; 3]>,
+    /// `camera_from_world` translation (metres).
+    pub t: Option<[f64; 3]>,
+    /// Detected corners (pixels), row by row; omitted from JSON.
+    #[serde(skip)]
+    pub corners: Option<Vec<DVec2>>,
+}
+
+/// The calibration artifact. Its `width`, `height`, `K`, `dist`, `R`, `t` keys make it a
+/// scene `camera` as it is (`R`, `t` are the reference view's `camera_from_world`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// The calibrated camera posed at the reference view.
+    #[serde(flatten)]
+    pub camera: PinholeCamera,
+    /// Overall RMS reprojection error of the used views (pixels).
+    pub rms_px: f64,
+    /// Standard deviations of the intrinsics.
+    pub std: IntrinsicsStd,
+    /// The board.
+    pub board: Board,
+    /// The fixed-parameter flags used.
+    pub flags: CalibrationFlags,
+    /// Index into `views` of the reference view.
+    pub reference: usize,
+    /// Every input view, in input order.
+    pub views: Vec<ViewReport>,
+}
+
+/// Why a calibration failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    /// Fewer than [`MIN_VIEWS`] views are usable.
+    #[error("only {usable} usable view(s), need at least {MIN_VIEWS}{details}")]
+    TooFewViews {
+        /// Usable views.
+        usable: usize,
+        /// A summary of why the others were rejected.
+        details: String,
+    },
+    /// The requested reference view cannot be used.
+    #[error("reference view {image}: {reason}")]
+    Reference {
+        /// Image name.
+        image: String,
+        /// Why.
+        reason: String,
+    },
+    /// The closed-form initialisation failed.
+    #[error("initialisation failed: {0}")]
+    Initialisation(String),
+    /// The board specification is invalid.
+    #[error("invalid board: {0}")]
+    Board(String),
+}
+
+fn to_rows(m: &DMat3) -> [[f64; 3]; 3] {
+    m.transpose().to_cols_array_2d()
+}
+
+/// Calibrates from the views; `reference` is an index into `views` (default: the last view
+/// with a usable board — the last image when it has one).
+pub fn calibrate(
+    views: &[ViewInput],
+    board: Board,
+    flags: CalibrationFlags,
+    reference: Option<usize>,
+) -> Result<Calibration, CalibrationError> {
+    if !(board.square_m > 0.0 && board.square_m.is_finite()) {
+        return Err(CalibrationError::Board(format!("square size {} must be positive", board.square_m)));
+    }
+    let n_corners = board.size.cols * board.size.rows;
+    // Calibration image size: the most common size among views with a board.
+    let mut sizes: Vec<((usize, usize), usize)> = Vec::new();
+    for v in views.iter().filter(|v| v.corners.is_ok()) {
+        match sizes.iter_mut().find(|s| s.0 == (v.width, v.height)) {
+            Some(s) => s.1 += 1,
+            None => sizes.push(((v.width, v.height), 1)),
+        }
+    }
+    let (width, height) = sizes.iter().max_by_key(|s| s.1).map(|s| s.0).unwrap_or((0, 0));
+    let mut reports: Vec<ViewReport> = views
+        .iter()
+        .map(|v| {
+            let (found, reason) = match &v.corners {
+                Ok(c) if c.len() != n_corners => {
+                    (true, Some(format!("{} corners detected, expected {n_corners}", c.len())))
+                }
+                Ok(_) if v.width.abs_diff(width) > SIZE_TOLERANCE_PX || v.height.abs_diff(height) > SIZE_TOLERANCE_PX => (
+                    true,
+                    Some(format!("image size {}x{} differs from the calibration size {width}x{height}", v.width, v.height)),
+                ),
+                Ok(_) => (true, None),
+                Err(e) => (false, Some(e.clone())),
+            };
+            ViewReport {
+                image: v.image.clone(),
+                found,
+                used: reason.is_none(),
+                reason,
+                rms_px: None,
+                r: None,
+                t: None,
+                corners: v.corners.as_ref().ok().cloned(),
+            }
+        })
+        .collect();
+    if let Some(r) = reference {
+        if let Some(reason) = reports.get(r).and_then(|v| v.reason.clone()) {
+            return Err(CalibrationError::Reference { image: reports[r].image.clone(), reason });
+        }
+    }
+    let world = board.world_points();
+    let mut used: Vec<usize> = (0..views.len()).filter(|&i| reports[i].used).collect();
+    let too_few = |used: &[usize], reports: &[ViewReport]| {
+        let mut details = String::new();
+        for r in reports.iter().filter(|r| !r.used) {
+            details.push_str(&format!("; {}: {}", r.image, r.reason.as_deref().unwrap_or("not used")));
+        }
+        CalibrationError::TooFewViews { usable: used.len(), details }
+    };
+    if used.len() < MIN_VIEWS {
+        return Err(too_few(&used, &reports));
+    }
+    let pixels = |i: usize| views[i].corners.as_ref().map(|c| c.as_slice()).unwrap_or(&[]);
+
+    // Closed-form initialisation (Zhang 2000).
+    let board2d: Vec<DVec2> = world.iter().map(|p| DVec2::new(p.x, p.y)).collect();
+    let mut hs = Vec::new();
+    for &i in &used {
+        hs.push(zhang::homography(&board2d, pixels(i)).ok_or_else(|| {
+            CalibrationError::Initialisation(format!("degenerate corner layout in {}", views[i].image))
+        })?);
+    }
+    let (w, h) = (width as f64, height as f64);
+    let centre = DVec2::new((w - 1.0) / 2.0, (h - 1.0) / 2.0);
+    let mut k0 = match zhang::zhang_intrinsics(&hs, w, h) {
+        Some([fx, fy, cx, cy]) if fx < 20.0 * w && fy < 20.0 * w => [fx, fy, cx, cy],
+        _ => {
+            let [fx, fy] = zhang::focal_with_principal_point(&hs, centre, flags.fix_aspect)
+                .ok_or_else(|| CalibrationError::Initialisation("views do not constrain the focal length".into()))?;
+            [fx, fy, centre.x, centre.y]
+        }
+    };
+    if flags.fix_aspect {
+        let f = (k0[0] * k0[1]).sqrt();
+        k0[0] = f;
+        k0[1] = f;
+    }
+    let kmat = |k: &[f64; 4]| DMat3::from_cols(DVec3::new(k[0], 0.0, 0.0), DVec3::new(0.0, k[1], 0.0), DVec3::new(k[2], k[3], 1.0));
+    let intr0: Intrinsics = [k0[0], k0[1], k0[2], k0[3], 0.0, 0.0, 0.0, 0.0, 0.0];
+    let mut poses0 = Vec::new();
+    for (hm, &i) in hs.iter().zip(&used) {
+        let (r, t) = zhang::pose_from_homography(hm, &kmat(&k0))
+            .ok_or_else(|| CalibrationError::Initialisation(format!("no pose for {}", views[i].image)))?;
+        poses0.push(Pose { r, t });
+    }
+
+    // Levenberg–Marquardt, then outlier rejection and a refit.
+    let mut intr = intr0;
+    let mut all_poses: Vec<Option<Pose>> = vec![None; views.len()];
+    for (p, &i) in poses0.iter().zip(&used) {
+        all_poses[i] = Some(*p);
+    }
+    let mut solution;
+    loop {
+        let obs: Vec<ViewObservations> = used.iter().map(|&i| ViewObservations { world: &world, pixels: pixels(i) }).collect();
+        let init: Vec<Pose> = used.iter().map(|&i| all_poses[i].unwrap_or(poses0[0])).collect();
+        solution = lm::refine(&obs, intr, init, flags)
+            .ok_or_else(|| CalibrationError::Initialisation("board behind the camera in the initial poses".into()))?;
+        intr = solution.intrinsics;
+        for (p, &i) in solution.poses.iter().zip(&used) {
+            all_poses[i] = Some(*p);
+        }
+        let mut sorted = solution.view_rms_px.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let limit = (OUTLIER_FACTOR * median).max(OUTLIER_MIN_RMS_PX);
+        let outliers: Vec<usize> =
+            used.iter().zip(&solution.view_rms_px).filter(|(_, &e)| e > limit).map(|(&i, _)| i).collect();
+        if outliers.is_empty() || used.len() - outliers.len() < MIN_VIEWS {
+            break;
+        }
+        for &i in &outliers {
+            reports[i].used = false;
+            let e = solution.view_rms_px[used.iter().position(|&u| u == i).unwrap_or(0)];
+            reports[i].reason = Some(format!("outlier: RMS {e:.3} px > {limit:.3} px ({OUTLIER_FACTOR}× the median view)"));
+        }
+        used.retain(|i| !outliers.contains(i));
+    }
+    if used.len() < MIN_VIEWS {
+        return Err(too_few(&used, &reports));
+    }
+    for (k, &i) in used.iter().enumerate() {
+        reports[i].rms_px = Some(solution.view_rms_px[k]);
+    }
+    // Views with a board that were left out: pose with the intrinsics fixed.
+    let pose_only = CalibrationFlags { fix_intrinsics: true, ..flags };
+    for i in 0..views.len() {
+        if reports[i].used || !reports[i].found || pixels(i).len() != n_corners {
+            continue;
+        }
+        let start = zhang::homography(&board2d, pixels(i)).and_then(|hm| zhang::pose_from_homography(&hm, &kmat(&[intr[0], intr[1], intr[2], intr[3]])));
+        if let Some((r, t)) = start {
+            let obs = [ViewObservations { world: &world, pixels: pixels(i) }];
+            if let Some(s) = lm::refine(&obs, intr, vec![Pose { r, t }], pose_only) {
+                all_poses[i] = Some(s.poses[0]);
+                reports[i].rms_px = Some(s.view_rms_px[0]);
+            }
+        }
+    }
+    for (rep, p) in reports.iter_mut().zip(&all_poses) {
+        if let (Some(p), true) = (p, rep.found && rep.rms_px.is_some()) {
+            rep.r = Some(to_rows(&p.r));
+            rep.t = Some(p.t.to_array());
+        }
+    }
+    let reference = match reference {
+        Some(r) => r,
+        None => (0..views.len()).rev().find(|&i| reports[i].used).unwrap_or(used[used.len() - 1]),
+    };
+    let ref_pose = all_poses.get(reference).copied().flatten().ok_or_else(|| CalibrationError::Reference {
+        image: views.get(reference).map(|v| v.image.clone()).unwrap_or_default(),
+        reason: "no pose could be estimated".into(),
+    })?;
+    let s = solution.std;
+    let camera = PinholeCamera {
+        width: width as u32,
+        height: height as u32,
+        k: [[intr[0], 0.0, intr[2]], [0.0, intr[1], intr[3]], [0.0, 0.0, 1.0]],
+        r: to_rows(&ref_pose.r),
+        t: ref_pose.t.to_array(),
+        dist: Distortion([intr[4], intr[5], intr[6], intr[7], intr[8]]),
+    };
+    Ok(Calibration {
+        camera,
+        rms_px: solution.rms_px,
+        std: IntrinsicsStd { fx: s[0], fy: s[1], cx: s[2], cy: s[3], k1: s[4], k2: s[5], p1: s[6], p2: s[7], k3: s[8] },
+        board,
+        flags,
+        reference,
+        views: reports,
+    })
+}
