@@ -1,1 +1,20 @@
-//! placeholder
+//! inlay's scene: the schema (JSON or TOML, a superset of the benchmark interchange schema),
+//! validation with errors that name the file and the key, and the resolved [`Scene`] artifact
+//! with its loaded assets ([`LoadedScene`]).
+//!
+//! # Conventions
+//! World +Z up, metres; cameras are OpenCV pinholes (`camera_from_world`); object transforms
+//! scale, then rotate (R = Rz·Ry·Rx), then translate; relative paths are relative to the scene
+//! file; `max_depth` has Mitsuba's meaning. See `shared/docs/CONVENTIONS.md`.
+#![deny(missing_docs)]
+
+mod error;
+mod load;
+pub mod schema;
+
+pub use error::SceneError;
+pub use load::{load_scene, load_scene_str, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere};
+pub use schema::{
+    CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, MaterialSpec, ObjectKind, ObjectSpec, RenderSpec,
+    SceneFile,
+};

@@ -1,0 +1,214 @@
+//! The path tracer: next-event estimation towards the environment, distant and area lights,
+//! combined with BSDF sampling by multiple importance sampling (Veach & Guibas 1995, power
+//! heuristic), Russian roulette, and `max_depth` with Mitsuba's meaning (1 = emitters only,
+//! 2 = direct lighting).
+
+use glam::{Vec2, Vec3};
+
+use crate::geometry::{RenderScene, SurfaceHit, GROUND_OBJECT};
+use crate::lights::LightSample;
+use crate::math::{Frame, Ray};
+use crate::sampler::PathSampler;
+use crate::sampling::power_heuristic;
+
+/// Paths this long (in segments) or longer may be ended by Russian roulette.
+const RR_DEPTH: u32 = 5;
+/// The survival probability is capped so that paths always can end.
+const RR_MAX_SURVIVAL: f32 = 0.95;
+
+/// What the camera ray saw first (for the auxiliary passes).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FirstHit {
+    /// Whether it hit any geometry.
+    pub hit: bool,
+    /// Whether it hit a synthetic object (not the ground).
+    pub object: bool,
+    /// Camera-space depth (z) of the hit.
+    pub depth: f32,
+    /// World shading normal, facing the camera.
+    pub normal: Vec3,
+    /// Albedo at the hit.
+    pub albedo: Vec3,
+}
+
+/// The lights NEE chooses among, with equal probability.
+#[derive(Clone, Copy, Debug)]
+enum LightGroup {
+    Env,
+    Area,
+    Distant(usize),
+}
+
+impl RenderScene {
+    fn light_groups(&self) -> usize {
+        self.env.is_some() as usize + (!self.area_lights.is_empty()) as usize + self.distant.len()
+    }
+
+    fn pick_group(&self, u: f32) -> Option<(LightGroup, f32)> {
+        let n = self.light_groups();
+        if n == 0 {
+            return None;
+        }
+        let mut k = ((u * n as f32) as usize).min(n - 1);
+        let p = 1.0 / n as f32;
+        if self.env.is_some() {
+            if k == 0 {
+                return Some((LightGroup::Env, p));
+            }
+            k -= 1;
+        }
+        if !self.area_lights.is_empty() {
+            if k == 0 {
+                return Some((LightGroup::Area, p));
+            }
+            k -= 1;
+        }
+        Some((LightGroup::Distant(k), p))
+    }
+
+    fn sample_light(&self, p: Vec3, u: [f32; 4]) -> Option<LightSample> {
+        let (group, p_sel) = self.pick_group(u[2])?;
+        let uv = Vec2::new(u[0], u[1]);
+        let mut s = match group {
+            LightGroup::Env => {
+                let e = self.env.as_ref()?.sample(uv)?;
+                LightSample { dir: e.dir, dist: f32::INFINITY, radiance: e.radiance, pdf: e.pdf }
+            }
+            LightGroup::Area => self.area_lights.sample(self, p, u[3], uv)?,
+            LightGroup::Distant(i) => self.distant[i].sample(uv),
+        };
+        s.pdf *= p_sel;
+        (s.pdf > 0.0 && s.radiance.max_element() > 0.0).then_some(s)
+    }
+
+    fn selection_probability(&self) -> f32 {
+        1.0 / self.light_groups().max(1) as f32
+    }
+
+    /// Radiance reaching the eye along a ray that left the scene, each light at infinity
+    /// weighted against BSDF sampling (`bsdf_pdf = None` for camera rays and delta bounces).
+    fn escaped(&self, d: Vec3, bsdf_pdf: Option<f32>) -> Vec3 {
+        let p_sel = self.selection_probability();
+        let mut l = Vec3::ZERO;
+        if let Some(env) = &self.env {
+            let le = env.eval(d);
+            l += match bsdf_pdf {
+                Some(pb) => le * power_heuristic(pb, p_sel * env.pdf(d)),
+                None => le,
+            };
+        }
+        for dl in &self.distant {
+            let le = dl.eval(d);
+            if le.max_element() > 0.0 {
+                l += match bsdf_pdf {
+                    Some(pb) => le * power_heuristic(pb, p_sel * dl.pdf(d)),
+                    None => le,
+                };
+            }
+        }
+        l
+    }
+
+    /// Offsets a ray origin off the surface, to the side of `dir`.
+    #[inline]
+    fn spawn(&self, hit: &SurfaceHit, dir: Vec3) -> Ray {
+        let eps = self.epsilon(hit.p);
+        let side = if dir.dot(hit.ng) >= 0.0 { hit.ng } else { -hit.ng };
+        Ray { o: hit.p + side * eps, d: dir }
+    }
+
+    /// Radiance along a camera ray, and what it hit first.
+    pub(crate) fn li(&self, camera_ray: Ray, sampler: &mut PathSampler) -> (Vec3, FirstHit) {
+        let mut ray = camera_ray;
+        let mut l = Vec3::ZERO;
+        let mut beta = Vec3::ONE;
+        let mut first = FirstHit::default();
+        // Density of the BSDF sample that made `ray` (None: camera ray or delta bounce).
+        let mut prev_pdf: Option<f32> = None;
+        let mut prev_p = ray.o;
+        let mut depth = 0u32;
+        loop {
+            let Some((t, prim)) = self.intersect(&ray, f32::INFINITY) else {
+                l += beta * self.escaped(ray.d, prev_pdf);
+                break;
+            };
+            let mut hit = self.surface(&ray, t, prim);
+            let material = self.material(hit.material);
+            let front = ray.d.dot(hit.ng) < 0.0;
+            // Emission (one-sided, front faces).
+            let le = material.emission();
+            if front && le.max_element() > 0.0 {
+                let w = match prev_pdf {
+                    Some(pb) => {
+                        let pl = self.selection_probability() * self.area_lights.pdf(prim, prev_p, hit.p, hit.ng);
+                        power_heuristic(pb, pl)
+                    }
+                    None => 1.0,
+                };
+                l += beta * le * w;
+            }
+            // Two-sided opaque surfaces: look at the side the ray came from.
+            if !front && !material.is_transmissive() {
+                hit.ng = -hit.ng;
+                hit.ns = -hit.ns;
+            }
+            let albedo = self.albedo(&hit);
+            if depth == 0 {
+                first = FirstHit {
+                    hit: true,
+                    object: hit.object != GROUND_OBJECT,
+                    depth: t * ray.d.dot(self.camera_world_from_camera.z_axis),
+                    normal: hit.ns,
+                    albedo,
+                };
+            }
+            if depth + 1 >= self.max_depth {
+                break;
+            }
+            let frame = Frame::from_normal(hit.ns);
+            let wi = frame.to_local(-ray.d);
+            let u_light = sampler.next_4d();
+            let u_bsdf = sampler.next_4d();
+
+            // Next-event estimation.
+            if !material.is_delta() {
+                if let Some(ls) = self.sample_light(hit.p, u_light) {
+                    let wo = frame.to_local(ls.dir);
+                    let f = material.eval(albedo, wi, wo);
+                    if f.max_element() > 0.0 {
+                        let shadow = self.spawn(&hit, ls.dir);
+                        let t_max = if ls.dist.is_finite() { ls.dist * (1.0 - 1e-4) } else { f32::INFINITY };
+                        if !self.occluded(&shadow, t_max) {
+                            let w = power_heuristic(ls.pdf, material.pdf(wi, wo));
+                            l += beta * f * ls.radiance * (w / ls.pdf);
+                        }
+                    }
+                }
+            }
+
+            // BSDF sampling.
+            let Some(bs) = material.sample(albedo, wi, u_bsdf[0], Vec2::new(u_bsdf[1], u_bsdf[2])) else {
+                break;
+            };
+            let dir = frame.to_world(bs.wo);
+            beta *= bs.weight;
+            if !beta.is_finite() || beta.max_element() <= 0.0 {
+                break;
+            }
+            prev_pdf = if bs.delta { None } else { Some(bs.pdf) };
+            prev_p = hit.p;
+            ray = self.spawn(&hit, dir);
+            depth += 1;
+
+            // Russian roulette on the throughput.
+            if depth >= RR_DEPTH {
+                let q = beta.max_element().min(RR_MAX_SURVIVAL);
+                if u_bsdf[3] >= q {
+                    break;
+                }
+                beta /= q;
+            }
+        }
+        (l, first)
+    }
+}

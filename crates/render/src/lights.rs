@@ -1,0 +1,185 @@
+//! Explicit lights besides the environment: emissive triangles and spheres (area lights) and
+//! distant disk lights (a sun extracted from a probe).
+
+use glam::{Vec2, Vec3};
+
+use crate::geometry::{Prim, RenderScene};
+use crate::math::Frame;
+use crate::sampling::{uniform_cone, uniform_sphere, uniform_triangle, Distribution1D};
+
+/// A sampled point on a light.
+#[derive(Clone, Copy, Debug)]
+pub struct LightSample {
+    /// Unit direction from the shading point towards the light.
+    pub dir: Vec3,
+    /// Distance to the light (∞ for distant lights).
+    pub dist: f32,
+    /// Radiance arriving along `dir`.
+    pub radiance: Vec3,
+    /// Density in solid angle at the shading point.
+    pub pdf: f32,
+}
+
+/// One emissive primitive.
+#[derive(Clone, Copy, Debug)]
+pub enum EmitterRef {
+    /// Triangle `tri` of mesh `mesh`.
+    Triangle {
+        /// Mesh index.
+        mesh: u32,
+        /// Triangle index within the mesh.
+        tri: u32,
+    },
+    /// Sphere index.
+    Sphere(u32),
+}
+
+/// All emissive primitives, chosen by power.
+#[derive(Clone, Debug, Default)]
+pub struct AreaLights {
+    emitters: Vec<EmitterRef>,
+    areas: Vec<f32>,
+    dist: Option<Distribution1D>,
+    mesh_offset: Vec<Option<u32>>,
+    sphere_index: Vec<Option<u32>>,
+}
+
+impl AreaLights {
+    pub(crate) fn new(scene: &RenderScene, emitters: Vec<EmitterRef>) -> Self {
+        let mut mesh_offset = vec![None; scene.meshes.len()];
+        let mut sphere_index = vec![None; scene.spheres.len()];
+        let mut areas = Vec::with_capacity(emitters.len());
+        let mut power = Vec::with_capacity(emitters.len());
+        for (i, e) in emitters.iter().enumerate() {
+            let (area, material) = match *e {
+                EmitterRef::Triangle { mesh, tri } => {
+                    let m = &scene.meshes[mesh as usize];
+                    if tri == 0 {
+                        mesh_offset[mesh as usize] = Some(i as u32);
+                    }
+                    let [a, b, c] = m.indices[tri as usize].map(|k| m.positions[k as usize]);
+                    (0.5 * (b - a).cross(c - a).length(), m.material)
+                }
+                EmitterRef::Sphere(s) => {
+                    sphere_index[s as usize] = Some(i as u32);
+                    let sp = &scene.spheres[s as usize];
+                    (4.0 * std::f32::consts::PI * sp.radius * sp.radius, sp.material)
+                }
+            };
+            areas.push(area);
+            power.push(area * inlay_core::color::luminance(scene.material(material).emission()));
+        }
+        let dist = (!emitters.is_empty()).then(|| Distribution1D::new(&power));
+        Self { emitters, areas, dist, mesh_offset, sphere_index }
+    }
+
+    /// True when there is no emitter.
+    pub fn is_empty(&self) -> bool {
+        self.emitters.is_empty()
+    }
+
+    /// Samples a point on an emitter as seen from `p`.
+    pub(crate) fn sample(&self, scene: &RenderScene, p: Vec3, u_pick: f32, u: Vec2) -> Option<LightSample> {
+        let dist = self.dist.as_ref()?;
+        let (i, _, pmf) = dist.sample_discrete(u_pick);
+        let (q, n, material) = match self.emitters[i] {
+            EmitterRef::Triangle { mesh, tri } => {
+                let m = &scene.meshes[mesh as usize];
+                let [a, b, c] = m.indices[tri as usize].map(|k| m.positions[k as usize]);
+                let (b0, b1) = uniform_triangle(u);
+                let q = a * b0 + b * b1 + c * (1.0 - b0 - b1);
+                (q, (b - a).cross(c - a).normalize_or_zero(), m.material)
+            }
+            EmitterRef::Sphere(s) => {
+                let sp = &scene.spheres[s as usize];
+                let n = uniform_sphere(u);
+                (sp.center + n * sp.radius, n, sp.material)
+            }
+        };
+        let to = q - p;
+        let d2 = to.length_squared();
+        let d = d2.sqrt();
+        if d == 0.0 {
+            return None;
+        }
+        let dir = to / d;
+        let cos_l = -dir.dot(n);
+        if cos_l <= 0.0 {
+            return None; // one-sided emitters: the back faces emit nothing
+        }
+        let pdf = pmf / self.areas[i] * d2 / cos_l;
+        let radiance = scene.material(material).emission();
+        Some(LightSample { dir, dist: d, radiance, pdf })
+    }
+
+    /// Density of [`AreaLights::sample`] for a ray from `p` that hit emitter point `q`.
+    pub(crate) fn pdf(&self, prim: Prim, p: Vec3, q: Vec3, n: Vec3) -> f32 {
+        let Some(dist) = &self.dist else { return 0.0 };
+        let i = match prim {
+            Prim::Triangle { mesh, tri, .. } => match self.mesh_offset.get(mesh as usize).copied().flatten() {
+                Some(off) => off + tri,
+                None => return 0.0,
+            },
+            Prim::Sphere(s) => match self.sphere_index.get(s as usize).copied().flatten() {
+                Some(i) => i,
+                None => return 0.0,
+            },
+            Prim::Ground => return 0.0,
+        } as usize;
+        let to = q - p;
+        let d2 = to.length_squared();
+        let cos_l = (-to.normalize_or_zero().dot(n)).abs();
+        if cos_l <= 0.0 {
+            return 0.0;
+        }
+        dist.pmf(i) / self.areas[i] * d2 / cos_l
+    }
+}
+
+/// A distant disk light: radiance `radiance` within a cone of solid angle Ω about `dir`.
+#[derive(Clone, Copy, Debug)]
+pub struct DistantLight {
+    frame: Frame,
+    cos_max: f32,
+    solid_angle: f32,
+    radiance: Vec3,
+}
+
+impl DistantLight {
+    /// A light towards unit `dir` of solid angle `solid_angle` (sr).
+    pub fn new(dir: Vec3, solid_angle: f32, radiance: Vec3) -> Self {
+        Self {
+            frame: Frame::from_normal(dir),
+            cos_max: 1.0 - solid_angle / std::f32::consts::TAU,
+            solid_angle,
+            radiance,
+        }
+    }
+
+    /// Radiance from direction `d`.
+    #[inline]
+    pub fn eval(&self, d: Vec3) -> Vec3 {
+        if d.dot(self.frame.n) >= self.cos_max {
+            self.radiance
+        } else {
+            Vec3::ZERO
+        }
+    }
+
+    /// Density of [`DistantLight::sample`].
+    #[inline]
+    pub fn pdf(&self, d: Vec3) -> f32 {
+        if d.dot(self.frame.n) >= self.cos_max {
+            1.0 / self.solid_angle
+        } else {
+            0.0
+        }
+    }
+
+    /// Uniform direction within the disk.
+    #[inline]
+    pub fn sample(&self, u: Vec2) -> LightSample {
+        let dir = self.frame.to_world(uniform_cone(u, self.cos_max));
+        LightSample { dir, dist: f32::INFINITY, radiance: self.radiance, pdf: 1.0 / self.solid_angle }
+    }
+}

@@ -1,0 +1,175 @@
+//! The tile loop: pixels in 16×16 tiles rendered in parallel; each pixel's samples depend only
+//! on (seed, pixel, sample index, frame), so the image is the same at any thread count and a
+//! region rendered alone equals that region of a full render.
+
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use glam::{DVec2, Vec3};
+use rayon::prelude::*;
+
+use crate::geometry::RenderScene;
+use crate::math::Ray;
+use crate::passes::Passes;
+use crate::sampler::PathSampler;
+
+/// Tile edge in pixels.
+pub const TILE: usize = 16;
+
+/// A pixel rectangle `[x0, x1) × [y0, y1)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Region {
+    /// First column.
+    pub x0: usize,
+    /// First row.
+    pub y0: usize,
+    /// One past the last column.
+    pub x1: usize,
+    /// One past the last row.
+    pub y1: usize,
+}
+
+/// How to render.
+pub struct RenderOptions<'a> {
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Seed of every sample stream.
+    pub seed: u64,
+    /// Frame number (selects the sample streams of a video frame).
+    pub frame: u32,
+    /// Worker threads (None: all cores).
+    pub threads: Option<usize>,
+    /// Render only this part of the image (the rest of the passes stays zero).
+    pub region: Option<Region>,
+    /// Called with the number of tiles finished so far.
+    pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
+    /// Set to stop early; unfinished tiles stay zero and the result says so.
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+impl Default for RenderOptions<'_> {
+    fn default() -> Self {
+        Self { spp: 16, seed: 0, frame: 0, threads: None, region: None, progress: None, cancel: None }
+    }
+}
+
+/// Errors of a render.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// The worker pool could not be created.
+    #[error("cannot start {0} render threads: {1}")]
+    Threads(usize, String),
+    /// The region lies outside the image.
+    #[error("region {0:?} is outside the {1}x{2} image")]
+    Region(Region, usize, usize),
+}
+
+/// Renders the scene's camera view into passes.
+pub fn render(scene: &RenderScene, opts: &RenderOptions) -> Result<Passes, RenderError> {
+    let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
+    let region = opts.region.unwrap_or(Region { x0: 0, y0: 0, x1: w, y1: h });
+    if region.x1 > w || region.y1 > h || region.x0 >= region.x1 || region.y0 >= region.y1 {
+        return Err(RenderError::Region(region, w, h));
+    }
+    let mut tiles = Vec::new();
+    // Tiles are aligned to the full image's grid, so a region's tiles are a full run's tiles.
+    let (tx0, ty0) = (region.x0 / TILE, region.y0 / TILE);
+    let (tx1, ty1) = (region.x1.div_ceil(TILE), region.y1.div_ceil(TILE));
+    for ty in ty0..ty1 {
+        for tx in tx0..tx1 {
+            let x0 = (tx * TILE).max(region.x0);
+            let y0 = (ty * TILE).max(region.y0);
+            let x1 = ((tx + 1) * TILE).min(region.x1);
+            let y1 = ((ty + 1) * TILE).min(region.y1);
+            tiles.push(Region { x0, y0, x1, y1 });
+        }
+    }
+    let done = AtomicUsize::new(0);
+    let total = tiles.len();
+    let work = || -> Vec<Option<(Region, Passes)>> {
+        tiles
+            .par_iter()
+            .map(|t| {
+                if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                    return None;
+                }
+                let p = render_tile(scene, opts, *t);
+                let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+                if let Some(cb) = opts.progress {
+                    cb(n, total);
+                }
+                Some((*t, p))
+            })
+            .collect()
+    };
+    let results = match opts.threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| RenderError::Threads(n, e.to_string()))?
+            .install(work),
+        None => work(),
+    };
+    let mut passes = Passes::new(w, h, opts.spp);
+    let mut complete = true;
+    for r in results {
+        match r {
+            Some((t, p)) => passes.blit(&p, t.x0, t.y0),
+            None => complete = false,
+        }
+    }
+    passes.complete = complete;
+    Ok(passes)
+}
+
+/// The camera ray through continuous pixel coordinates (pixel centres at integers).
+#[inline]
+pub(crate) fn camera_ray(scene: &RenderScene, px: f64, py: f64) -> Ray {
+    let n = scene.camera.normalized_from_pixel(DVec2::new(px, py));
+    let d = scene.camera_world_from_camera * Vec3::new(n.x as f32, n.y as f32, 1.0);
+    Ray { o: scene.camera_center, d: d.normalize() }
+}
+
+fn render_tile(scene: &RenderScene, opts: &RenderOptions, t: Region) -> Passes {
+    let (tw, th) = (t.x1 - t.x0, t.y1 - t.y0);
+    let mut p = Passes::new(tw, th, opts.spp);
+    let inv = 1.0 / opts.spp as f32;
+    for y in t.y0..t.y1 {
+        for x in t.x0..t.x1 {
+            let mut sum = Vec3::ZERO;
+            let mut alpha = 0.0f32;
+            let mut mask = 0.0f32;
+            let mut depth = 0.0f32;
+            let mut normal = Vec3::ZERO;
+            let mut albedo = Vec3::ZERO;
+            for i in 0..opts.spp {
+                let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
+                let u = sampler.next_4d();
+                let ray = camera_ray(scene, x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
+                let (l, first) = scene.li(ray, &mut sampler);
+                if l.is_finite() {
+                    sum += l;
+                }
+                if first.hit {
+                    alpha += 1.0;
+                    depth += first.depth;
+                    normal += first.normal;
+                    albedo += first.albedo;
+                    if first.object {
+                        mask += 1.0;
+                    }
+                }
+            }
+            let i = (y - t.y0) * tw + (x - t.x0);
+            p.beauty[i] = sum * inv;
+            p.alpha[i] = alpha * inv;
+            p.mask[i] = mask * inv;
+            if alpha > 0.0 {
+                p.depth[i] = depth / alpha;
+                p.normal[i] = normal.normalize_or_zero();
+                p.albedo[i] = albedo / alpha;
+            }
+        }
+    }
+    let _ = th;
+    p
+}

@@ -1,0 +1,59 @@
+//! The per-path sample source: Owen-scrambled Sobol points in 4-D blocks (see
+//! `inlay_core::sobol`), selected only by (seed, pixel, sample index, frame): a tile or a frame
+//! rendered alone draws exactly the samples a full run draws there.
+
+use inlay_core::rng::{hash_combine, hash_u32};
+use inlay_core::sobol::owen_sobol_4d;
+
+/// Sample dimensions of one path, consumed in 4-D blocks.
+#[derive(Clone, Debug)]
+pub struct PathSampler {
+    pixel_seed: u32,
+    index: u32,
+    block: u32,
+}
+
+impl PathSampler {
+    /// The sampler of sample `index` of pixel (x, y) in frame `frame` under `seed`.
+    #[inline]
+    pub fn new(seed: u64, x: u32, y: u32, frame: u32, index: u32) -> Self {
+        let h = hash_combine(seed, &[x as u64, y as u64, frame as u64]);
+        Self { pixel_seed: (h ^ (h >> 32)) as u32, index, block: 0 }
+    }
+
+    /// The next four dimensions.
+    #[inline]
+    pub fn next_4d(&mut self) -> [f32; 4] {
+        let seed = hash_u32(self.pixel_seed ^ hash_u32(self.block.wrapping_mul(0x68e3_1da4).wrapping_add(0x1b87_3593)));
+        self.block += 1;
+        owen_sobol_4d(self.index, seed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_depend_only_on_their_indices() {
+        let a: Vec<[f32; 4]> = (0..3).map(|_| PathSampler::new(7, 10, 20, 0, 5).next_4d()).collect();
+        assert!(a.windows(2).all(|w| w[0] == w[1]));
+        let mut s = PathSampler::new(7, 10, 20, 0, 5);
+        let b0 = s.next_4d();
+        let b1 = s.next_4d();
+        assert_ne!(b0, b1);
+        assert_ne!(PathSampler::new(7, 11, 20, 0, 5).next_4d(), b0);
+        assert_ne!(PathSampler::new(8, 10, 20, 0, 5).next_4d(), b0);
+    }
+
+    #[test]
+    fn pixel_dimensions_are_stratified_over_the_pixel_samples() {
+        let n = 64;
+        let mut cells = vec![0; 64];
+        for i in 0..n {
+            let p = PathSampler::new(3, 1, 2, 0, i).next_4d();
+            cells[(p[0] * 8.0) as usize * 8 + (p[1] * 8.0) as usize] += 1;
+        }
+        assert!(cells.iter().all(|&c| c == 1), "{cells:?}");
+    }
+}

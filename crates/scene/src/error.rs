@@ -1,0 +1,45 @@
+use std::path::PathBuf;
+
+/// A problem with a scene: the file, the key (e.g. `objects[1].material.type`) and what is wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The scene text does not parse or does not fit the schema.
+    #[error("{}: {}{message}", file.display(), key_prefix(key))]
+    Schema {
+        /// The scene file.
+        file: PathBuf,
+        /// The key path of the offending value (empty for syntax errors).
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value is present and well-typed but not acceptable.
+    #[error("{}: {key}: {message}", file.display())]
+    Invalid {
+        /// The scene file.
+        file: PathBuf,
+        /// The key path.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A file the scene refers to cannot be read.
+    #[error("{}: {key}: {source}", file.display())]
+    Asset {
+        /// The scene file.
+        file: PathBuf,
+        /// The key that names the asset.
+        key: String,
+        /// The underlying I/O or decoding error (names the asset file).
+        #[source]
+        source: inlay_io::IoError,
+    },
+}
+
+fn key_prefix(key: &str) -> String {
+    if key.is_empty() || key == "." {
+        String::new()
+    } else {
+        format!("{key}: ")
+    }
+}

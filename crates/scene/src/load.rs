@@ -1,0 +1,470 @@
+//! Loading and validating a scene: parse, resolve paths, load the camera, maps and meshes.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use glam::{DMat3, DVec3, Vec2, Vec3};
+use inlay_core::transform::mat4_from_rows;
+use inlay_core::{Image, PinholeCamera, Rgb};
+use inlay_io::{load_mesh, read_rgb};
+
+use crate::error::SceneError;
+use crate::schema::{CameraSpec, EnvironmentSpec, LightSpec, MaterialSpec, ObjectKind, SceneFile};
+
+/// A triangle mesh in world coordinates with its material.
+#[derive(Clone, Debug)]
+pub struct WorldMesh {
+    /// Index of the scene object it belongs to.
+    pub object: usize,
+    /// World positions.
+    pub positions: Vec<Vec3>,
+    /// World shading normals (unit), when the file has them and `face_normals` is off;
+    /// otherwise the renderer computes smooth normals.
+    pub normals: Option<Vec<Vec3>>,
+    /// True when the object asks for flat shading.
+    pub face_normals: bool,
+    /// Texture coordinates.
+    pub uvs: Option<Vec<Vec2>>,
+    /// Triangles.
+    pub indices: Vec<[u32; 3]>,
+    /// The material.
+    pub material: MaterialSpec,
+    /// The albedo texture, if any.
+    pub texture: Option<Arc<Image<Rgb>>>,
+}
+
+/// An analytic sphere with its material.
+#[derive(Clone, Debug)]
+pub struct WorldSphere {
+    /// Index of the scene object.
+    pub object: usize,
+    /// Centre.
+    pub center: Vec3,
+    /// Radius.
+    pub radius: f32,
+    /// Material.
+    pub material: MaterialSpec,
+}
+
+/// The lat-long map or constant radiance of the distant scene.
+#[derive(Clone, Debug)]
+pub enum EnvironmentSource {
+    /// A lat-long radiance map.
+    Map(Arc<Image<Rgb>>),
+    /// The same radiance in every direction.
+    Constant(Rgb),
+}
+
+/// A scene ready to render: the resolved file plus every asset it names, loaded.
+#[derive(Clone, Debug)]
+pub struct LoadedScene {
+    /// The scene file with relative paths resolved against its folder.
+    pub file: SceneFile,
+    /// Where the scene came from (for messages).
+    pub source: PathBuf,
+    /// The camera.
+    pub camera: PinholeCamera,
+    /// The environment's radiance source (before rotation and intensity).
+    pub environment: Option<EnvironmentSource>,
+    /// The ground's albedo texture.
+    pub ground_texture: Option<Arc<Image<Rgb>>>,
+    /// Meshes in world coordinates.
+    pub meshes: Vec<WorldMesh>,
+    /// Spheres.
+    pub spheres: Vec<WorldSphere>,
+}
+
+impl LoadedScene {
+    /// The environment's settings, if any.
+    pub fn environment_spec(&self) -> Option<&EnvironmentSpec> {
+        self.file.environment.as_ref()
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Syntax {
+    Json,
+    Toml,
+}
+
+/// Loads a scene file (`.json` or `.toml`) and every asset it names.
+pub fn load_scene(path: &Path) -> Result<LoadedScene, SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|e| SceneError::Asset {
+        file: path.to_path_buf(),
+        key: String::new(),
+        source: inlay_io::IoError::new(path, e),
+    })?;
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let syntax = match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) {
+        Some(e) if e == "toml" => Syntax::Toml,
+        _ => Syntax::Json,
+    };
+    load_with(&text, syntax, &base, path)
+}
+
+/// Loads a scene from text (`toml = true` for TOML); relative paths resolve against `base_dir`.
+pub fn load_scene_str(text: &str, toml: bool, base_dir: &Path) -> Result<LoadedScene, SceneError> {
+    let syntax = if toml { Syntax::Toml } else { Syntax::Json };
+    load_with(text, syntax, base_dir, &base_dir.join(if toml { "<scene>.toml" } else { "<scene>.json" }))
+}
+
+fn parse(text: &str, syntax: Syntax, file: &Path) -> Result<SceneFile, SceneError> {
+    let schema_err = |key: String, message: String| SceneError::Schema { file: file.to_path_buf(), key, message };
+    match syntax {
+        Syntax::Json => {
+            let mut de = serde_json::Deserializer::from_str(text);
+            serde_path_to_error::deserialize(&mut de).map_err(|e| {
+                let key = e.path().to_string();
+                schema_err(key, e.into_inner().to_string())
+            })
+        }
+        Syntax::Toml => {
+            let de = toml::Deserializer::new(text);
+            serde_path_to_error::deserialize(de).map_err(|e| {
+                let key = e.path().to_string();
+                schema_err(key, e.into_inner().message().to_string())
+            })
+        }
+    }
+}
+
+fn resolve(base: &Path, p: &str) -> PathBuf {
+    let p = Path::new(p);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base.join(p)
+    }
+}
+
+fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<LoadedScene, SceneError> {
+    let mut sf = parse(text, syntax, file)?;
+    let invalid =
+        |key: &str, message: String| SceneError::Invalid { file: file.to_path_buf(), key: key.into(), message };
+    let asset = |key: &str, source: inlay_io::IoError| SceneError::Asset {
+        file: file.to_path_buf(),
+        key: key.into(),
+        source,
+    };
+
+    // Camera: inline or from a file.
+    let camera = match &sf.camera {
+        CameraSpec::Inline(c) => c.clone(),
+        CameraSpec::Path(p) => {
+            let cp = resolve(base, p);
+            let text = std::fs::read_to_string(&cp).map_err(|e| asset("camera", inlay_io::IoError::new(&cp, e)))?;
+            let mut de = serde_json::Deserializer::from_str(&text);
+            let cam: PinholeCamera = serde_path_to_error::deserialize(&mut de).map_err(|e| SceneError::Schema {
+                file: cp.clone(),
+                key: e.path().to_string(),
+                message: e.into_inner().to_string(),
+            })?;
+            sf.camera = CameraSpec::Path(cp.to_string_lossy().into_owned());
+            cam
+        }
+    };
+    camera.validate().map_err(|m| invalid("camera", m))?;
+
+    // Render settings.
+    if sf.render.spp == 0 {
+        return Err(invalid("render.spp", "must be at least 1".into()));
+    }
+    if sf.render.max_depth == 0 {
+        return Err(invalid("render.max_depth", "must be at least 1 (1 = emitters only)".into()));
+    }
+
+    // Environment.
+    let environment = match &mut sf.environment {
+        None => None,
+        Some(env) => {
+            if !env.intensity.is_finite() || env.intensity < 0.0 {
+                return Err(invalid("environment.intensity", format!("must be finite and >= 0, got {}", env.intensity)));
+            }
+            if !env.rotation_deg.is_finite() {
+                return Err(invalid("environment.rotation_deg", "must be finite".into()));
+            }
+            match (&env.path, env.radiance) {
+                (Some(p), None) => {
+                    let pp = resolve(base, p);
+                    let img = read_rgb(&pp).map_err(|e| asset("environment.path", e))?;
+                    if img.data.iter().any(|c| !c.is_finite() || c.min_element() < 0.0) {
+                        return Err(invalid("environment.path", format!("{} has negative or non-finite radiance", pp.display())));
+                    }
+                    env.path = Some(pp.to_string_lossy().into_owned());
+                    Some(EnvironmentSource::Map(Arc::new(img)))
+                }
+                (None, Some(r)) => {
+                    check_colour(&r, false).map_err(|m| invalid("environment.radiance", m))?;
+                    Some(EnvironmentSource::Constant(Rgb::from_array(r)))
+                }
+                _ => return Err(invalid("environment", "give exactly one of `path` and `radiance`".into())),
+            }
+        }
+    };
+
+    // Ground.
+    let mut ground_texture = None;
+    if let Some(g) = &mut sf.ground {
+        if !(g.size.is_finite() && g.size > 0.0) {
+            return Err(invalid("ground.size", format!("must be a positive number, got {}", g.size)));
+        }
+        if !g.z.is_finite() {
+            return Err(invalid("ground.z", "must be finite".into()));
+        }
+        check_colour(&g.albedo, true).map_err(|m| invalid("ground.albedo", m))?;
+        if let Some(t) = &g.texture {
+            let tp = resolve(base, t);
+            ground_texture = Some(Arc::new(read_rgb(&tp).map_err(|e| asset("ground.texture", e))?));
+            g.texture = Some(tp.to_string_lossy().into_owned());
+        }
+    }
+
+    // Lights.
+    for (i, l) in sf.lights.iter().enumerate() {
+        let LightSpec::Distant { direction, solid_angle_sr, radiance } = l;
+        let key = format!("lights[{i}]");
+        if DVec3::from_array(*direction).length() == 0.0 || direction.iter().any(|v| !v.is_finite()) {
+            return Err(invalid(&format!("{key}.direction"), "must be a finite, non-zero vector".into()));
+        }
+        if !(*solid_angle_sr > 0.0 && *solid_angle_sr < std::f64::consts::TAU) {
+            return Err(invalid(&format!("{key}.solid_angle_sr"), format!("must be in (0, 2π), got {solid_angle_sr}")));
+        }
+        check_colour(radiance, false).map_err(|m| invalid(&format!("{key}.radiance"), m))?;
+    }
+
+    // Objects.
+    let mut meshes = Vec::new();
+    let mut spheres = Vec::new();
+    let mut textures: Vec<(PathBuf, Arc<Image<Rgb>>)> = Vec::new();
+    let mut load_texture = |key: &str, p: &str| -> Result<(String, Arc<Image<Rgb>>), SceneError> {
+        let tp = resolve(base, p);
+        if let Some((_, t)) = textures.iter().find(|(q, _)| *q == tp) {
+            return Ok((tp.to_string_lossy().into_owned(), t.clone()));
+        }
+        let img = Arc::new(read_rgb(&tp).map_err(|e| asset(key, e))?);
+        textures.push((tp.clone(), img.clone()));
+        Ok((tp.to_string_lossy().into_owned(), img))
+    };
+    for (i, obj) in sf.objects.iter_mut().enumerate() {
+        let key = format!("objects[{i}]");
+        if let Some(m) = &obj.material {
+            validate_material(m).map_err(|msg| invalid(&format!("{key}.material"), msg))?;
+        }
+        match obj.kind {
+            ObjectKind::Sphere => {
+                let (Some(center), Some(radius)) = (obj.center, obj.radius) else {
+                    return Err(invalid(&key, "a sphere needs `center` and `radius`".into()));
+                };
+                if !(radius.is_finite() && radius > 0.0) || center.iter().any(|v| !v.is_finite()) {
+                    return Err(invalid(&key, "sphere needs a finite center and a positive radius".into()));
+                }
+                spheres.push(WorldSphere {
+                    object: i,
+                    center: DVec3::from_array(center).as_vec3(),
+                    radius: radius as f32,
+                    material: obj.material.clone().unwrap_or_default(),
+                });
+            }
+            ObjectKind::Mesh => {
+                let Some(path) = &obj.path else {
+                    return Err(invalid(&key, "a mesh needs `path`".into()));
+                };
+                let mp = resolve(base, path);
+                let parts = load_mesh(&mp).map_err(|e| asset(&format!("{key}.path"), e))?;
+                obj.path = Some(mp.to_string_lossy().into_owned());
+                let world_from_object = match (&obj.to_world, &obj.transform) {
+                    (Some(rows), _) => mat4_from_rows(rows),
+                    (None, Some(t)) => t.world_from_object(),
+                    (None, None) => glam::DMat4::IDENTITY,
+                };
+                if !world_from_object.is_finite() || world_from_object.determinant().abs() < 1e-18 {
+                    return Err(invalid(&format!("{key}.transform"), "transform is singular or not finite".into()));
+                }
+                let normal_matrix = DMat3::from_mat4(world_from_object).inverse().transpose();
+                let mut scene_texture = None;
+                if let Some(
+                    MaterialSpec::Diffuse { texture: Some(t), .. } | MaterialSpec::Roughplastic { texture: Some(t), .. },
+                ) = &mut obj.material
+                {
+                    let (resolved, img) = load_texture(&format!("{key}.material.texture"), t)?;
+                    *t = resolved;
+                    scene_texture = Some(img);
+                }
+                for part in parts {
+                    let positions: Vec<Vec3> = part
+                        .positions
+                        .iter()
+                        .map(|p| world_from_object.transform_point3(DVec3::from_array(p.map(f64::from))).as_vec3())
+                        .collect();
+                    if positions.iter().any(|p| !p.is_finite()) {
+                        return Err(invalid(
+                            &format!("{key}.path"),
+                            format!("{}: vertex positions are not finite", mp.display()),
+                        ));
+                    }
+                    let normals = if obj.face_normals {
+                        None
+                    } else {
+                        part.normals.map(|ns| {
+                            ns.iter()
+                                .map(|n| (normal_matrix * DVec3::from_array(n.map(f64::from))).normalize_or_zero().as_vec3())
+                                .collect::<Vec<_>>()
+                        })
+                    };
+                    let (mat, texture) = match &obj.material {
+                        Some(m) => (m.clone(), scene_texture.clone()),
+                        None => {
+                            let fm = part.material.clone().unwrap_or_default();
+                            let albedo = fm.base_color.map(|c| c.to_array()).unwrap_or([0.8; 3]);
+                            (MaterialSpec::Diffuse { albedo, texture: None }, fm.base_color_texture.map(Arc::new))
+                        }
+                    };
+                    meshes.push(WorldMesh {
+                        object: i,
+                        positions,
+                        normals,
+                        face_normals: obj.face_normals,
+                        uvs: part.uvs.map(|uv| uv.into_iter().map(Vec2::from_array).collect()),
+                        indices: part.indices,
+                        material: mat,
+                        texture,
+                    });
+                }
+            }
+        }
+    }
+
+    if let Some(p) = &sf.plate {
+        sf.plate = Some(resolve(base, p).to_string_lossy().into_owned());
+    }
+
+    Ok(LoadedScene { file: sf, source: file.to_path_buf(), camera, environment, ground_texture, meshes, spheres })
+}
+
+fn check_colour(c: &[f32; 3], reflectance: bool) -> Result<(), String> {
+    if c.iter().any(|v| !v.is_finite() || *v < 0.0) {
+        return Err(format!("{c:?} must be finite and non-negative"));
+    }
+    if reflectance && c.iter().any(|v| *v > 1.0) {
+        return Err(format!("{c:?}: a reflectance above 1 creates energy"));
+    }
+    Ok(())
+}
+
+fn validate_material(m: &MaterialSpec) -> Result<(), String> {
+    match m {
+        MaterialSpec::Diffuse { albedo, .. } => check_colour(albedo, true),
+        MaterialSpec::Roughplastic { albedo, alpha, ior, .. } => {
+            check_colour(albedo, true)?;
+            if !(alpha.is_finite() && *alpha > 0.0) {
+                return Err(format!("alpha must be positive, got {alpha}"));
+            }
+            if !(ior.is_finite() && *ior > 0.0) || *ior == 1.0 {
+                return Err(format!("ior must be positive and differ from 1, got {ior}"));
+            }
+            Ok(())
+        }
+        MaterialSpec::Mirror { albedo } => check_colour(albedo, true),
+        MaterialSpec::Conductor { albedo, alpha } => {
+            check_colour(albedo, true)?;
+            if !(alpha.is_finite() && *alpha >= 0.0) {
+                return Err(format!("alpha must be >= 0, got {alpha}"));
+            }
+            Ok(())
+        }
+        MaterialSpec::Dielectric { ior, tint } => {
+            check_colour(tint, true)?;
+            if !(ior.is_finite() && *ior > 0.0) || *ior == 1.0 {
+                return Err(format!("ior must be positive and differ from 1, got {ior}"));
+            }
+            Ok(())
+        }
+        MaterialSpec::Emitter { radiance } => check_colour(radiance, false),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir() -> PathBuf {
+        let d = std::env::temp_dir().join(format!("inlay-scene-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    const CAMERA: &str = r#""camera": {"width": 64, "height": 48, "K": [[60,0,31.5],[0,60,23.5],[0,0,1]],
+        "R": [[1,0,0],[0,0,-1],[0,1,0]], "t": [0, 0.5, 4]}"#;
+
+    #[test]
+    fn minimal_scene_has_default_ground_and_render() {
+        let s = load_scene_str(&format!("{{{CAMERA}}}"), false, &dir()).unwrap();
+        assert!(s.file.ground.is_some());
+        assert_eq!(s.file.render.spp, 64);
+        assert_eq!(s.file.render.max_depth, 8);
+    }
+
+    #[test]
+    fn null_ground_means_none() {
+        let s = load_scene_str(&format!("{{{CAMERA}, \"ground\": null}}"), false, &dir()).unwrap();
+        assert!(s.file.ground.is_none());
+    }
+
+    #[test]
+    fn unknown_material_lists_valid_names_and_key() {
+        let text = format!(
+            "{{{CAMERA}, \"objects\": [{{\"type\": \"sphere\", \"center\": [0,0,1], \"radius\": 1, \"material\": {{\"type\": \"plastik\"}}}}]}}"
+        );
+        let e = load_scene_str(&text, false, &dir()).unwrap_err().to_string();
+        assert!(e.contains("objects[0].material"), "{e}");
+        assert!(e.contains("plastik") && e.contains("roughplastic") && e.contains("dielectric"), "{e}");
+    }
+
+    #[test]
+    fn malformed_json_names_the_file() {
+        let e = load_scene_str("{\"camera\": ", false, &dir()).unwrap_err().to_string();
+        assert!(e.contains("<scene>.json"), "{e}");
+    }
+
+    #[test]
+    fn missing_mesh_names_key_and_file() {
+        let text = format!("{{{CAMERA}, \"objects\": [{{\"type\": \"mesh\", \"path\": \"nope.obj\"}}]}}");
+        let e = load_scene_str(&text, false, &dir()).unwrap_err().to_string();
+        assert!(e.contains("objects[0].path") && e.contains("nope.obj"), "{e}");
+    }
+
+    #[test]
+    fn toml_scene_loads() {
+        let text = r#"
+            [camera]
+            width = 32
+            height = 24
+            K = [[30.0, 0.0, 15.5], [0.0, 30.0, 11.5], [0.0, 0.0, 1.0]]
+            R = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+            t = [0.0, 0.5, 4.0]
+            [environment]
+            radiance = [1.0, 1.0, 1.0]
+            [[objects]]
+            type = "sphere"
+            center = [0.0, 0.0, 0.5]
+            radius = 0.5
+            [render]
+            spp = 4
+        "#;
+        let s = load_scene_str(text, true, &dir()).unwrap();
+        assert_eq!(s.spheres.len(), 1);
+        assert_eq!(s.file.render.spp, 4);
+        assert!(matches!(s.environment, Some(EnvironmentSource::Constant(_))));
+    }
+
+    #[test]
+    fn bad_values_are_rejected_with_keys() {
+        let text = format!("{{{CAMERA}, \"render\": {{\"spp\": 0}}}}");
+        assert!(load_scene_str(&text, false, &dir()).unwrap_err().to_string().contains("render.spp"));
+        let text = format!("{{{CAMERA}, \"ground\": {{\"albedo\": [0.5, 1.5, 0.5]}}}}");
+        assert!(load_scene_str(&text, false, &dir()).unwrap_err().to_string().contains("ground.albedo"));
+        let text = format!("{{{CAMERA}, \"render\": {{\"filter\": \"gaussian\"}}}}");
+        let e = load_scene_str(&text, false, &dir()).unwrap_err().to_string();
+        assert!(e.contains("render.filter") && e.contains("box"), "{e}");
+    }
+}

@@ -1,0 +1,285 @@
+//! The scene file schema. Every benchmark scene of the interchange schema loads unchanged;
+//! inlay adds keys (textures, more materials, explicit lights, constant environments).
+
+use inlay_core::{ObjectTransform, PinholeCamera};
+use serde::{Deserialize, Serialize};
+
+/// A whole scene file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SceneFile {
+    /// Schema version (1).
+    #[serde(default = "one")]
+    pub version: u32,
+    /// The camera, inline or as the path of a JSON file holding one (e.g. `inlay calibrate`'s).
+    pub camera: CameraSpec,
+    /// The distant light (lat-long map or constant radiance); absent means black.
+    #[serde(default)]
+    pub environment: Option<EnvironmentSpec>,
+    /// The ground plane; absent means the default 100 m plane of albedo 0.5, `null` means none.
+    #[serde(default = "default_ground")]
+    pub ground: Option<GroundSpec>,
+    /// Synthetic objects.
+    #[serde(default)]
+    pub objects: Vec<ObjectSpec>,
+    /// Explicit lights (e.g. extracted from a probe).
+    #[serde(default)]
+    pub lights: Vec<LightSpec>,
+    /// Render settings.
+    #[serde(default)]
+    pub render: RenderSpec,
+    /// The background plate of an insertion scene.
+    #[serde(default)]
+    pub plate: Option<String>,
+}
+
+fn one() -> u32 {
+    1
+}
+
+fn default_ground() -> Option<GroundSpec> {
+    Some(GroundSpec::default())
+}
+
+/// A camera: inline, or the path of a camera JSON file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum CameraSpec {
+    /// Path of a JSON file with the camera's keys.
+    Path(String),
+    /// The camera itself.
+    Inline(PinholeCamera),
+}
+
+/// The distant scene: a lat-long radiance map, or a constant radiance.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EnvironmentSpec {
+    /// Lat-long map (`.hdr`, `.exr`, `.pfm`); exclusive with `radiance`.
+    #[serde(default)]
+    pub path: Option<String>,
+    /// Constant radiance in every direction; exclusive with `path`.
+    #[serde(default)]
+    pub radiance: Option<[f32; 3]>,
+    /// Turn about +Z in degrees, counter-clockwise seen from above.
+    #[serde(default)]
+    pub rotation_deg: f64,
+    /// Radiance multiplier.
+    #[serde(default = "unit")]
+    pub intensity: f64,
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+/// A square Lambertian ground plane centred on the origin.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct GroundSpec {
+    /// Height of the plane.
+    #[serde(default)]
+    pub z: f64,
+    /// Edge length in metres.
+    #[serde(default = "hundred")]
+    pub size: f64,
+    /// Diffuse albedo.
+    #[serde(default = "half")]
+    pub albedo: [f32; 3],
+    /// Marks the plane as the local scene that receives shadows when compositing.
+    #[serde(default = "yes")]
+    pub shadow_catcher: bool,
+    /// Optional albedo texture over the square (u along +X, v along +Y).
+    #[serde(default)]
+    pub texture: Option<String>,
+}
+
+impl Default for GroundSpec {
+    fn default() -> Self {
+        Self { z: 0.0, size: 100.0, albedo: [0.5; 3], shadow_catcher: true, texture: None }
+    }
+}
+
+fn hundred() -> f64 {
+    100.0
+}
+fn half() -> [f32; 3] {
+    [0.5; 3]
+}
+fn yes() -> bool {
+    true
+}
+
+/// The kinds of object (the one name table of `objects[].type`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectKind {
+    /// An analytic sphere (`center`, `radius`).
+    Sphere,
+    /// A triangle mesh file (`path`, `transform` or `to_world`).
+    Mesh,
+}
+
+/// A synthetic object: a sphere or a mesh file, with its material.
+///
+/// One flat record (rather than a tagged enum) so that errors inside it keep their key path.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ObjectSpec {
+    /// `sphere` or `mesh`.
+    #[serde(rename = "type")]
+    pub kind: ObjectKind,
+    /// Sphere centre in world coordinates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center: Option<[f64; 3]>,
+    /// Sphere radius in metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    /// Mesh file (OBJ, PLY, glTF).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<String>,
+    /// Scale, rotate, translate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transform: Option<ObjectTransform>,
+    /// Row-major 4×4 `world_from_object`; wins over `transform`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to_world: Option<[[f64; 4]; 4]>,
+    /// Material; absent means diffuse 0.8 for spheres and the file's own (MTL / glTF base
+    /// colour) as diffuse for meshes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub material: Option<MaterialSpec>,
+    /// Flat shading even when the file has normals.
+    #[serde(default)]
+    pub face_normals: bool,
+    /// Optional name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+}
+
+/// A surface material. The `type` names are the one table of valid materials.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum MaterialSpec {
+    /// Lambertian reflector.
+    Diffuse {
+        /// Reflectance.
+        #[serde(default = "grey")]
+        albedo: [f32; 3],
+        /// Albedo texture (sampled with the mesh's UVs), overrides `albedo`.
+        #[serde(default)]
+        texture: Option<String>,
+    },
+    /// Mitsuba's `roughplastic`: a diffuse base under a GGX dielectric coating.
+    Roughplastic {
+        /// Diffuse reflectance of the base.
+        #[serde(default = "grey")]
+        albedo: [f32; 3],
+        /// GGX roughness α.
+        #[serde(default = "default_alpha")]
+        alpha: f32,
+        /// Interior index of refraction (exterior 1).
+        #[serde(default = "default_ior")]
+        ior: f32,
+        /// Albedo texture, overrides `albedo`.
+        #[serde(default)]
+        texture: Option<String>,
+    },
+    /// Ideal specular reflection tinted by `albedo`.
+    Mirror {
+        /// Specular tint.
+        #[serde(default = "white")]
+        albedo: [f32; 3],
+    },
+    /// Rough conductor: GGX with Schlick Fresnel of normal-incidence reflectance `albedo`.
+    Conductor {
+        /// Reflectance at normal incidence.
+        #[serde(default = "white")]
+        albedo: [f32; 3],
+        /// GGX roughness α (0 = mirror).
+        #[serde(default = "default_alpha")]
+        alpha: f32,
+    },
+    /// Smooth glass: Fresnel reflection and refraction.
+    Dielectric {
+        /// Interior index of refraction (exterior 1).
+        #[serde(default = "default_ior")]
+        ior: f32,
+        /// Transmission tint.
+        #[serde(default = "white")]
+        tint: [f32; 3],
+    },
+    /// A diffuse area light (one-sided, front faces) that reflects nothing.
+    Emitter {
+        /// Emitted radiance.
+        radiance: [f32; 3],
+    },
+}
+
+impl Default for MaterialSpec {
+    fn default() -> Self {
+        MaterialSpec::Diffuse { albedo: grey(), texture: None }
+    }
+}
+
+fn grey() -> [f32; 3] {
+    [0.8; 3]
+}
+fn white() -> [f32; 3] {
+    [1.0; 3]
+}
+fn default_alpha() -> f32 {
+    0.1
+}
+fn default_ior() -> f32 {
+    1.5
+}
+
+/// An explicit light.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum LightSpec {
+    /// A distant disk source (a sun): uniform radiance within a cone about `direction`.
+    Distant {
+        /// Direction from the scene towards the light (need not be unit).
+        direction: [f64; 3],
+        /// Solid angle of the disk in steradians.
+        solid_angle_sr: f64,
+        /// Radiance inside the disk.
+        radiance: [f32; 3],
+    },
+}
+
+/// The pixel reconstruction filter (the one name table).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Filter {
+    /// A 1-pixel box: a sample counts only for the pixel it lands in.
+    #[default]
+    Box,
+}
+
+/// Render settings.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RenderSpec {
+    /// Samples per pixel.
+    #[serde(default = "default_spp")]
+    pub spp: u32,
+    /// Longest path in segments (Mitsuba's meaning: 1 = emitters only, 2 = direct light).
+    #[serde(default = "default_depth")]
+    pub max_depth: u32,
+    /// Seed of every sample stream.
+    #[serde(default)]
+    pub seed: u64,
+    /// Pixel filter.
+    #[serde(default)]
+    pub filter: Filter,
+}
+
+impl Default for RenderSpec {
+    fn default() -> Self {
+        Self { spp: default_spp(), max_depth: default_depth(), seed: 0, filter: Filter::Box }
+    }
+}
+
+fn default_spp() -> u32 {
+    64
+}
+fn default_depth() -> u32 {
+    8
+}
