@@ -5,5 +5,6 @@
 //! Fixtures follow `shared/docs/CONVENTIONS.md` (frames, camera model, lat-long mapping).
 #![deny(missing_docs)]
 
+pub mod chessboard;
 pub mod chi2;
 pub mod compare;

@@ -1,0 +1,105 @@
+//! Known-answer tests on synthetic chessboard views rendered by `inlay_testkit::chessboard`.
+
+use glam::DVec2;
+use inlay_calibrate::{calibrate, detect_chessboard, Board, BoardSize, CalibrationFlags, ViewInput};
+use inlay_core::Distortion;
+use inlay_testkit::chessboard::{random_cameras, render_view, BoardSpec, PoseRange, RenderOptions, SyntheticView};
+
+const BOARD: BoardSpec = BoardSpec { cols: 9, rows: 6, square: 0.03 };
+
+fn views(size: [u32; 2], k: [f64; 4], dist: Distortion, n: usize, opts: RenderOptions, seed: u64) -> Vec<SyntheticView> {
+    let range = PoseRange { distance: [0.45, 0.7], max_tilt_deg: 40.0, max_roll_deg: 25.0, margin_px: 25.0 };
+    let cams = random_cameras(n, size, k, dist, &BOARD, &range, seed);
+    assert_eq!(cams.len(), n, "pose generator found too few poses");
+    cams.iter().enumerate().map(|(i, c)| render_view(c, &BOARD, &RenderOptions { seed: seed + i as u64, ..opts })).collect()
+}
+
+fn board_size() -> BoardSize {
+    BoardSize { cols: BOARD.cols, rows: BOARD.rows }
+}
+
+/// Corner RMS error (px) against ground truth, over all views; panics if a view is missed.
+fn corner_rms(vs: &[SyntheticView]) -> f64 {
+    let mut sq = 0.0;
+    let mut n = 0.0;
+    for (i, v) in vs.iter().enumerate() {
+        let found = detect_chessboard(&v.image, board_size()).unwrap_or_else(|e| panic!("view {i}: {e}"));
+        for (a, b) in found.iter().zip(&v.corners) {
+            sq += (*a - *b).length_squared();
+            n += 1.0;
+        }
+    }
+    (sq / n).sqrt()
+}
+
+#[test]
+fn noise_free_views_recover_intrinsics_within_a_tenth_of_a_percent() {
+    let k = [820.0, 812.0, 405.0, 292.0];
+    let dist = Distortion([-0.22, 0.06, 0.0008, -0.0005, 0.0]);
+    let vs = views([800, 600], k, dist, 10, RenderOptions::default(), 11);
+    let inputs: Vec<ViewInput> = vs
+        .iter()
+        .enumerate()
+        .map(|(i, v)| ViewInput {
+            image: format!("view{i}"),
+            width: 800,
+            height: 600,
+            corners: detect_chessboard(&v.image, board_size()).map_err(|e| e.to_string()),
+        })
+        .collect();
+    let cal = calibrate(&inputs, Board { size: board_size(), square_m: BOARD.square }, CalibrationFlags::default(), None)
+        .expect("calibration");
+    let got = [cal.camera.k[0][0], cal.camera.k[1][1], cal.camera.k[0][2], cal.camera.k[1][2]];
+    println!("K {got:?} dist {:?} rms {:.4}", cal.camera.dist.0, cal.rms_px);
+    for (g, t) in got.iter().zip(&k) {
+        assert!((g - t).abs() / t < 1e-3, "got {got:?}, true {k:?}");
+    }
+    assert!(cal.rms_px < 0.05, "rms {}", cal.rms_px);
+    assert!(cal.views.iter().all(|v| v.used));
+    // The reference (last) view's pose matches the true camera_from_world.
+    let truth = &vs[vs.len() - 1].camera;
+    let t_err = glam::DVec3::from_array(cal.camera.t).distance(truth.camera_from_world_translation());
+    assert!(t_err < 1e-3, "translation error {t_err} m");
+    let r_err = (glam::DMat3::from_cols_array_2d(&cal.camera.r) - glam::DMat3::from_cols_array_2d(&truth.r))
+        .to_cols_array()
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(r_err < 2e-3, "rotation error {r_err}");
+}
+
+#[test]
+fn blurred_noisy_corners_are_at_least_as_accurate_as_opencv_cornersubpix() {
+    // 1280×960, Gaussian blur σ = 1 px, noise σ = 0.02 (≈ 5/255), lighting falls 30 % across.
+    let opts = RenderOptions { blur_sigma: 1.0, noise_sigma: 0.02, illumination_gradient: 0.3, ..Default::default() };
+    let dist = Distortion([-0.25, 0.08, 0.0, 0.0, 0.0]);
+    let vs = views([1280, 960], [1100.0, 1100.0, 640.0, 480.0], dist, 4, opts, 21);
+    let rms = corner_rms(&vs);
+    println!("corner RMS error {rms:.4} px");
+    // OpenCV's cornerSubPix reaches 0.075 px RMS on such views.
+    assert!(rms <= 0.075, "corner RMS {rms}");
+}
+
+#[test]
+fn corner_order_follows_the_convention() {
+    let vs = views([640, 480], [600.0, 600.0, 320.0, 240.0], Distortion::default(), 3, RenderOptions::default(), 5);
+    for v in &vs {
+        let found = detect_chessboard(&v.image, board_size()).expect("found");
+        // Same order as the world corners (i, −j): every detected corner is at its true one.
+        let max = found.iter().zip(&v.corners).map(|(a, b)| (*a - *b).length()).fold(0.0, f64::max);
+        assert!(max < 0.2, "max corner error {max} px (order mismatch?)");
+    }
+}
+
+#[test]
+fn rotated_board_is_reordered_by_colour() {
+    // Turn the image by 180°: the detected order must still start at the same physical corner.
+    let vs = views([640, 480], [600.0, 600.0, 320.0, 240.0], Distortion::default(), 1, RenderOptions::default(), 8);
+    let v = &vs[0];
+    let mut turned = v.image.clone();
+    turned.data.reverse();
+    let found = detect_chessboard(&turned, board_size()).expect("found");
+    let (w, h) = (v.image.width as f64 - 1.0, v.image.height as f64 - 1.0);
+    let expect: Vec<DVec2> = v.corners.iter().map(|p| DVec2::new(w - p.x, h - p.y)).collect();
+    let max = found.iter().zip(&expect).map(|(a, b)| (*a - *b).length()).fold(0.0, f64::max);
+    assert!(max < 0.2, "max corner error {max} px");
+}
