@@ -49,18 +49,54 @@ const SOBOL_DIRECTIONS: [[u32; 32]; 4] = [
     directions(3, 1, [1, 3, 1]),
 ];
 
+/// Byte tables: `BYTE_TABLES[dim][k][b]` is the XOR of the direction numbers selected by byte
+/// `b` at byte position `k` of the index, so a coordinate costs four lookups.
+const BYTE_TABLES: [[[u32; 256]; 4]; 4] = byte_tables();
+
+const fn byte_tables() -> [[[u32; 256]; 4]; 4] {
+    let mut t = [[[0u32; 256]; 4]; 4];
+    let mut d = 0;
+    while d < 4 {
+        let mut k = 0;
+        while k < 4 {
+            let mut b = 0;
+            while b < 256 {
+                let mut x = 0u32;
+                let mut bit = 0;
+                while bit < 8 {
+                    if (b >> bit) & 1 == 1 {
+                        x ^= SOBOL_DIRECTIONS[d][k * 8 + bit];
+                    }
+                    bit += 1;
+                }
+                t[d][k][b] = x;
+                b += 1;
+            }
+            k += 1;
+        }
+        d += 1;
+    }
+    t
+}
+
 /// The unscrambled Sobol coordinate of point `index` in dimension `dim` (< 4), as 32 bits.
 #[inline]
-pub fn sobol_u32(mut index: u32, dim: usize) -> u32 {
+pub fn sobol_u32(index: u32, dim: usize) -> u32 {
+    let t = &BYTE_TABLES[dim];
+    t[0][(index & 0xff) as usize]
+        ^ t[1][((index >> 8) & 0xff) as usize]
+        ^ t[2][((index >> 16) & 0xff) as usize]
+        ^ t[3][(index >> 24) as usize]
+}
+
+/// Reference implementation of [`sobol_u32`]: XOR of the direction numbers of the set bits.
+pub fn sobol_u32_bitwise(mut index: u32, dim: usize) -> u32 {
     let v = &SOBOL_DIRECTIONS[dim];
     let mut x = 0u32;
-    let mut bit = 0;
     while index != 0 {
-        if index & 1 == 1 {
-            x ^= v[bit];
-        }
-        index >>= 1;
-        bit += 1;
+        let bit = index.trailing_zeros() as usize;
+        x ^= v[bit];
+        index &= index - 1;
     }
     x
 }
@@ -90,7 +126,15 @@ pub const ONE_MINUS_EPSILON: f32 = 1.0 - f32::EPSILON / 2.0;
 /// Point `index` of the shuffled, Owen-scrambled 4-D Sobol sequence selected by `seed`.
 #[inline]
 pub fn owen_sobol_4d(index: u32, seed: u32) -> [f32; 4] {
-    let shuffled = nested_uniform_scramble(index, crate::rng::hash_u32(seed));
+    // Shuffle the index by a nested uniform scramble of its low 16 bits (all of them for
+    // larger indices): the shuffled points of an aligned block of 2^k indices are again an
+    // aligned block, so each 4-D block stays a (t, m, 4)-net whatever its shuffle.
+    let index_seed = crate::rng::hash_u32(seed);
+    let shuffled = if index < 1 << 16 {
+        nested_uniform_scramble(index << 16, index_seed) >> 16
+    } else {
+        nested_uniform_scramble(index, index_seed)
+    };
     let mut out = [0.0; 4];
     for (dim, o) in out.iter_mut().enumerate() {
         let dim_seed = crate::rng::hash_u32(seed ^ (0x9e37_79b9u32.wrapping_mul(dim as u32 + 1)));
@@ -136,6 +180,17 @@ mod tests {
                 }
             }
             assert!(cells.iter().all(|c| c.iter().all(|&k| k == 1)), "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn byte_tables_match_the_bitwise_definition() {
+        let mut r = crate::rng::Pcg32::new(9, 9);
+        for _ in 0..10_000 {
+            let i = r.next_u32();
+            for d in 0..4 {
+                assert_eq!(sobol_u32(i, d), sobol_u32_bitwise(i, d));
+            }
         }
     }
 

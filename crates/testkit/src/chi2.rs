@@ -12,7 +12,7 @@ pub const THETA_CELLS: usize = 40;
 /// Cells in φ.
 pub const PHI_CELLS: usize = 80;
 /// Quadrature points per cell edge when integrating the density.
-const QUAD: usize = 6;
+const QUAD: usize = 10;
 /// Cells expecting fewer samples than this are pooled.
 const MIN_EXPECTED: f64 = 5.0;
 

@@ -1,0 +1,144 @@
+//! Chi-square tests of every sampler (each BSDF at several incident angles, the environment
+//! map) through the one harness in testkit, plus `eval / pdf == weight` consistency.
+
+use std::sync::Arc;
+
+use glam::{Vec2, Vec3};
+use inlay_render::bsdf::Material;
+use inlay_render::envlight::{EnvLight, MapLight};
+use inlay_scene::MaterialSpec;
+use inlay_testkit::chi2::{chi2_test, sidak};
+
+/// Every non-delta material, as the scene schema names them. A new material goes here.
+fn materials() -> Vec<(&'static str, Material)> {
+    let spec = |json: &str| -> MaterialSpec { serde_json::from_str(json).unwrap() };
+    vec![
+        ("diffuse", Material::from_spec(&spec(r#"{"type": "diffuse", "albedo": [0.7, 0.5, 0.3]}"#), None)),
+        (
+            "roughplastic a=0.15",
+            Material::from_spec(&spec(r#"{"type": "roughplastic", "albedo": [0.75, 0.62, 0.45], "alpha": 0.15, "ior": 1.5}"#), None),
+        ),
+        (
+            "roughplastic a=0.5",
+            Material::from_spec(&spec(r#"{"type": "roughplastic", "albedo": [0.2, 0.2, 0.9], "alpha": 0.5, "ior": 1.33}"#), None),
+        ),
+        ("conductor a=0.3", Material::from_spec(&spec(r#"{"type": "conductor", "albedo": [0.9, 0.6, 0.3], "alpha": 0.3}"#), None)),
+        ("conductor a=0.05", Material::from_spec(&spec(r#"{"type": "conductor", "albedo": [0.9, 0.9, 0.9], "alpha": 0.05}"#), None)),
+    ]
+}
+
+fn incident(theta_deg: f32) -> Vec3 {
+    let t = theta_deg.to_radians();
+    Vec3::new(t.sin() * 0.8, t.sin() * 0.6, t.cos())
+}
+
+const ANGLES: [f32; 3] = [10.0, 45.0, 80.0];
+const SAMPLES: usize = 400_000;
+
+#[test]
+fn every_bsdf_sampler_passes_chi_square() {
+    let mats = materials();
+    let tests = mats.len() * ANGLES.len() + 2;
+    let alpha = sidak(0.01, tests);
+    for (name, m) in &mats {
+        let albedo = m.albedo();
+        for &theta in &ANGLES {
+            let wi = incident(theta);
+            let r = chi2_test(
+                SAMPLES,
+                theta as u64,
+                &|u| m.sample(albedo, wi, u[0], Vec2::new(u[1], u[2])).map(|s| s.wo),
+                &|wo| m.pdf(wi, wo) as f64,
+            );
+            assert!(r.p_value > alpha, "{name} at {theta}°: {r:?}");
+            assert!((r.pdf_integral - r.accepted).abs() < 0.01, "{name} at {theta}°: pdf integrates to {} but {} accepted", r.pdf_integral, r.accepted);
+        }
+    }
+}
+
+#[test]
+fn sample_weight_equals_eval_over_pdf() {
+    let mut rng = inlay_core::rng::Pcg32::new(3, 3);
+    for (name, m) in &materials() {
+        let albedo = m.albedo();
+        for &theta in &ANGLES {
+            let wi = incident(theta);
+            for _ in 0..2000 {
+                let u = [rng.next_f32(), rng.next_f32(), rng.next_f32()];
+                let Some(s) = m.sample(albedo, wi, u[0], Vec2::new(u[1], u[2])) else { continue };
+                let pdf = m.pdf(wi, s.wo);
+                let expected = m.eval(albedo, wi, s.wo) / pdf;
+                assert!((s.pdf - pdf).abs() <= 1e-3 * pdf.max(1.0), "{name}: sample pdf {} vs pdf() {pdf}", s.pdf);
+                let err = ((s.weight - expected).abs() / expected.max(Vec3::splat(1e-6))).max_element();
+                assert!(err < 1e-3, "{name}: weight {} vs eval/pdf {expected}", s.weight);
+            }
+        }
+    }
+}
+
+#[test]
+fn delta_lobes_go_where_optics_says() {
+    let wi = incident(30.0);
+    let mirror = Material::Mirror { albedo: Vec3::splat(0.9) };
+    let s = mirror.sample(Vec3::splat(0.9), wi, 0.5, Vec2::splat(0.5)).unwrap();
+    assert!((s.wo - Vec3::new(-wi.x, -wi.y, wi.z)).length() < 1e-6 && s.delta);
+    assert!((s.weight - Vec3::splat(0.9)).length() < 1e-6);
+    // Glass: reflection with probability F, refraction obeying Snell's law otherwise.
+    let glass = Material::Dielectric { ior: 1.5, tint: Vec3::ONE };
+    let refl = glass.sample(Vec3::ONE, wi, 0.0, Vec2::ZERO).unwrap();
+    assert!(refl.wo.z > 0.0);
+    let refr = glass.sample(Vec3::ONE, wi, 0.999, Vec2::ZERO).unwrap();
+    let sin_i = (1.0 - wi.z * wi.z).sqrt();
+    let sin_t = (1.0 - refr.wo.z * refr.wo.z).sqrt();
+    assert!(refr.wo.z < 0.0 && (sin_i - 1.5 * sin_t).abs() < 1e-5);
+    assert!((refr.weight.x - 1.0 / 2.25).abs() < 1e-5, "radiance scales by 1/eta^2");
+}
+
+/// A small synthetic map: a gradient sky, a dark ground and a bright sun a few texels wide.
+fn test_map() -> Arc<inlay_core::Image<inlay_core::Rgb>> {
+    let (w, h) = (64, 32);
+    let mut img = inlay_core::Image::new(w, h, inlay_core::Rgb::ZERO);
+    for y in 0..h {
+        for x in 0..w {
+            let d = inlay_core::latlong::direction_from_st((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+            let sky = if d.z > 0.0 { 0.5 + d.z } else { 0.05 };
+            let sun = if (x as i32 - 20).abs() <= 1 && (y as i32 - 9).abs() <= 1 { 200.0 } else { 0.0 };
+            *img.get_mut(x, y) = inlay_core::Rgb::new(sky + sun, 0.8 * sky + sun, 0.6 * sky + 0.9 * sun);
+        }
+    }
+    Arc::new(img)
+}
+
+#[test]
+fn environment_sampling_passes_chi_square() {
+    for rot in [0.0, 150.0] {
+        let env = EnvLight::Map(MapLight::new(test_map(), rot, 0.7));
+        let r = chi2_test(
+            SAMPLES,
+            7,
+            &|u| env.sample(Vec2::new(u[1], u[2])).map(|s| s.dir),
+            &|d| env.pdf(d) as f64,
+        );
+        assert!(r.p_value > sidak(0.01, 2), "rotation {rot}: {r:?}");
+        assert!((r.pdf_integral - 1.0).abs() < 0.01, "pdf integrates to {}", r.pdf_integral);
+    }
+}
+
+#[test]
+fn environment_samples_carry_the_map_radiance() {
+    let env = EnvLight::Map(MapLight::new(test_map(), 30.0, 0.7));
+    let mut rng = inlay_core::rng::Pcg32::new(1, 2);
+    for _ in 0..5000 {
+        let s = env.sample(Vec2::new(rng.next_f32(), rng.next_f32())).unwrap();
+        assert!((s.radiance - env.eval(s.dir)).abs().max_element() <= 1e-3 * s.radiance.max_element().max(1.0));
+        assert!((s.pdf - env.pdf(s.dir)).abs() <= 2e-3 * s.pdf, "{} vs {}", s.pdf, env.pdf(s.dir));
+    }
+    // Radiance / pdf is nearly constant over the sun: the bilinear interpolant is sampled.
+    let ratio: Vec<f32> = (0..2000)
+        .filter_map(|_| env.sample(Vec2::new(rng.next_f32(), rng.next_f32())))
+        .filter(|s| s.radiance.x > 50.0)
+        .map(|s| inlay_core::color::luminance(s.radiance) / s.pdf)
+        .collect();
+    let (lo, hi) = ratio.iter().fold((f32::MAX, 0.0f32), |(a, b), &r| (a.min(r), b.max(r)));
+    assert!(!ratio.is_empty() && hi / lo < 1.5, "sun radiance/pdf spans {lo}..{hi}");
+}
