@@ -105,8 +105,18 @@ pub enum DetectError {
     /// No X-junctions were found at all.
     #[error("no chessboard corners found")]
     NoCorners,
+    /// The board's grid was found with gaps (partly hidden, glare, or out of frame).
+    #[error("board incomplete: found {found} of the {expected} board's {total} corners (partly hidden or out of frame?)")]
+    Incomplete {
+        /// Expected board size.
+        expected: BoardSize,
+        /// Corners found.
+        found: usize,
+        /// Corners of a complete board.
+        total: usize,
+    },
     /// A grid was found but not of the expected size.
-    #[error("found a grid of {found_cols}x{found_rows} corners ({found} corners), expected {expected}")]
+    #[error("found a {found_cols}x{found_rows} grid of corners ({found} corners), expected {expected} (check --board)")]
     WrongSize {
         /// Expected board size.
         expected: BoardSize,
@@ -118,7 +128,7 @@ pub enum DetectError {
         found: usize,
     },
     /// Sub-pixel refinement failed on some corner.
-    #[error("sub-pixel refinement failed at corner {0}")]
+    #[error("corner {0} could not be refined (at the image border or not a clean corner)")]
     Refinement(usize),
 }
 
@@ -355,6 +365,9 @@ fn assemble_grid(cands: &[Candidate], size: BoardSize) -> Result<HashMap<Cell, u
         Some((w, h, n)) => {
             // Report the grid in the user's orientation when it is transposed.
             let (fc, fr) = if (w < h) == (size.cols < size.rows) { (w, h) } else { (h, w) };
+            if (fc, fr) == (size.cols, size.rows) {
+                return Err(DetectError::Incomplete { expected: size, found: n, total: size.cols * size.rows });
+            }
             Err(DetectError::WrongSize { expected: size, found_cols: fc, found_rows: fr, found: n })
         }
         None => Err(DetectError::NoCorners),

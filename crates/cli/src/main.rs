@@ -1,1 +1,50 @@
-fn main() {}
+//! `inlay`: put synthetic 3D objects into real photographs.
+//!
+//! One subcommand per pipeline stage; each lives in `cmd/<name>.rs` with its arguments, docs
+//! and `run` function. Errors print as one line `error: …` and exit with status 2.
+
+mod cmd;
+mod util;
+
+use clap::{Parser, Subcommand};
+
+/// Put synthetic 3D objects into real photographs and video, lit by the scene's own light.
+///
+/// Typical flow: calibrate the camera from chessboard photos, merge bracketed exposures into an
+/// HDR radiance map, unwrap a mirror-ball probe into a lat-long environment, describe the scene,
+/// then render and composite. `inlay demo` runs on built-in inputs and needs no files.
+#[derive(Parser)]
+#[command(name = "inlay", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene file (JSON or TOML) with the path tracer.
+    Render(cmd::render::Args),
+    /// Render the benchmark scenes against their Mitsuba references and report time and error.
+    Bench(cmd::bench::Args),
+    /// Render a built-in scene (procedural sun and sky, ground, objects); needs no input files.
+    Demo(cmd::demo::Args),
+    /// Calibrate the camera (intrinsics, distortion, reference pose) from chessboard photos.
+    Calibrate(cmd::calibrate::Args),
+    /// Undistort a photo with a calibrated camera, or write the lens's ST maps.
+    Undistort(cmd::undistort::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(a) => cmd::render::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
+        Command::Calibrate(a) => cmd::calibrate::run(a),
+        Command::Undistort(a) => cmd::undistort::run(a),
+    };
+    if let Err(e) = result {
+        util::report_error(&e);
+        std::process::exit(2);
+    }
+}

@@ -1,0 +1,6 @@
+//! Subcommands, one module each.
+pub mod bench;
+pub mod calibrate;
+pub mod demo;
+pub mod render;
+pub mod undistort;

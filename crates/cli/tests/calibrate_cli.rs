@@ -1,0 +1,206 @@
+//! `inlay calibrate` / `inlay undistort` on bad and good input, through the built binary.
+//! Views are rendered by `inlay_testkit::chessboard`, so no shared data is needed.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use inlay_core::{Distortion, Image};
+use inlay_testkit::chessboard::{random_cameras, render_view, BoardSpec, PoseRange, RenderOptions};
+
+const BOARD: BoardSpec = BoardSpec { cols: 9, rows: 6, square: 0.025 };
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("inlay_calibrate_cli_{}_{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn write_gray(path: &Path, img: &Image<u8>) {
+    inlay_io::write_rgb8(path, &img.map(|&v| [v, v, v])).expect("write png");
+}
+
+/// Renders `n` board views of `size` into `dir`, returning their paths.
+fn board_views(dir: &Path, n: usize, size: [u32; 2], seed: u64) -> Vec<PathBuf> {
+    let range = PoseRange { distance: [0.35, 0.5], max_tilt_deg: 35.0, max_roll_deg: 20.0, margin_px: 15.0 };
+    let f = 0.85 * size[0] as f64;
+    let k = [f, f, size[0] as f64 / 2.0, size[1] as f64 / 2.0];
+    let cams = random_cameras(n, size, k, Distortion([-0.1, 0.02, 0.0, 0.0, 0.0]), &BOARD, &range, seed);
+    assert_eq!(cams.len(), n);
+    cams.iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let opts = RenderOptions { noise_sigma: 0.01, seed: seed + i as u64, ..Default::default() };
+            let v = render_view(c, &BOARD, &opts);
+            let p = dir.join(format!("view{seed}_{i}.png"));
+            write_gray(&p, &v.image);
+            p
+        })
+        .collect()
+}
+
+fn inlay(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_inlay")).args(args).output().expect("run inlay")
+}
+
+fn calibrate(images: &[PathBuf], board: &str, out: &Path, extra: &[&str]) -> Output {
+    let mut args: Vec<String> = vec!["calibrate".into()];
+    args.extend(images.iter().map(|p| p.display().to_string()));
+    args.extend(["--board", board, "--square", "0.025", "--out"].map(String::from));
+    args.push(out.display().to_string());
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let refs: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    inlay(&refs)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+fn views_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("camera.json")).expect("json")
+}
+
+#[test]
+fn image_without_board_is_listed_and_skipped() {
+    let dir = temp_dir("noboard");
+    let mut images = board_views(&dir, 4, [640, 480], 1);
+    let blank = dir.join("blank.png");
+    write_gray(&blank, &Image::new(640, 480, 128u8));
+    images.insert(1, blank);
+    let out = dir.join("camera.json");
+    let o = calibrate(&images, "9x6", &out, &["--overlay", &dir.join("overlay").display().to_string()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = views_json(&out);
+    let v = &j["views"][1];
+    assert_eq!(v["found"], false);
+    assert!(v["reason"].as_str().unwrap_or("").contains("no chessboard"), "{v}");
+    assert_eq!(j["views"].as_array().map(|a| a.len()), Some(5));
+    for key in ["width", "height", "K", "dist", "R", "t", "rms_px", "std"] {
+        assert!(!j[key].is_null(), "missing {key}");
+    }
+    assert!(j["rms_px"].as_f64().unwrap_or(9.0) < 0.1, "{}", j["rms_px"]);
+    // One overlay per readable image.
+    assert!(dir.join("overlay/view1_3.png").is_file() && dir.join("overlay/blank.png").is_file());
+    // The output is a scene camera as it is.
+    let cam: inlay_core::PinholeCamera = serde_json::from_value(j).expect("camera");
+    cam.validate().expect("valid");
+}
+
+#[test]
+fn fewer_than_three_views_is_an_error() {
+    let dir = temp_dir("few");
+    let images = board_views(&dir, 2, [640, 480], 2);
+    let o = calibrate(&images, "9x6", &dir.join("camera.json"), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.starts_with("error:") && e.contains("only 2 usable view(s), need at least 3"), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+}
+
+#[test]
+fn wrong_board_size_is_reported() {
+    let dir = temp_dir("wrongsize");
+    let images = board_views(&dir, 3, [640, 480], 3);
+    let o = calibrate(&images, "8x6", &dir.join("camera.json"), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("9x6 grid") && e.contains("expected 8x6"), "{e}");
+    let o = calibrate(&images, "9", &dir.join("camera.json"), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("COLSxROWS"));
+}
+
+#[test]
+fn image_of_another_size_is_left_out() {
+    let dir = temp_dir("othersize");
+    let mut images = board_views(&dir, 4, [640, 480], 4);
+    images.insert(0, board_views(&dir, 1, [320, 240], 5).remove(0));
+    let out = dir.join("camera.json");
+    let o = calibrate(&images, "9x6", &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = views_json(&out);
+    assert_eq!((j["width"].as_u64(), j["height"].as_u64()), (Some(640), Some(480)));
+    let v = &j["views"][0];
+    assert_eq!((v["found"].as_bool(), v["used"].as_bool()), (Some(true), Some(false)));
+    assert!(v["reason"].as_str().unwrap_or("").contains("320x240 differs from the calibration size 640x480"), "{v}");
+}
+
+#[test]
+fn truncated_jpeg_names_itself() {
+    let dir = temp_dir("truncated");
+    let images = board_views(&dir, 4, [640, 480], 6);
+    // A real JPEG cut to a third of its length.
+    let mut rgb = Image::new(640, 480, [0u8; 3]);
+    for (i, p) in rgb.data.iter_mut().enumerate() {
+        *p = [(i % 251) as u8, (i % 13) as u8 * 19, 90];
+    }
+    let full = dir.join("full.jpg");
+    inlay_io::write_rgb8(&full, &rgb).expect("jpeg");
+    let bytes = std::fs::read(&full).expect("jpeg bytes");
+    // Cut to a third: the decoder returns the top part only, so the view has no board.
+    let third = dir.join("third.jpg");
+    std::fs::write(&third, &bytes[..bytes.len() / 3]).expect("write");
+    // Cut inside the header: undecodable.
+    let bad = dir.join("truncated.jpg");
+    std::fs::write(&bad, &bytes[..200]).expect("write");
+    // As one of several views: a warning naming the file, and the view listed with the reason.
+    let mut with_bad = images.clone();
+    with_bad.insert(0, bad.clone());
+    with_bad.insert(1, third);
+    let out = dir.join("camera.json");
+    let o = calibrate(&with_bad, "9x6", &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("truncated.jpg"), "{}", stderr(&o));
+    let j = views_json(&out);
+    let reason = j["views"][0]["reason"].as_str().unwrap_or("").to_string();
+    assert!(reason.contains("unreadable") && reason.contains("truncated.jpg"), "{reason}");
+    assert_eq!(j["views"][1]["found"], false);
+    // As the reference view: exit 2, naming the file.
+    let mut bad_last = images;
+    bad_last.push(bad);
+    let o = calibrate(&bad_last, "9x6", &dir.join("camera2.json"), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("truncated.jpg"), "{}", stderr(&o));
+}
+
+#[test]
+fn undistort_writes_image_camera_and_stmaps() {
+    let dir = temp_dir("undistort");
+    let images = board_views(&dir, 4, [640, 480], 7);
+    let cam = dir.join("camera.json");
+    let o = calibrate(&images, "9x6", &cam, &["--fix-k3", "--zero-tangent"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = views_json(&cam);
+    assert_eq!(j["std"]["k3"], serde_json::Value::Null);
+    assert_eq!(j["dist"][2].as_f64(), Some(0.0));
+    let out = dir.join("undistorted.png");
+    let st = dir.join("lens.exr");
+    let o = inlay(&[
+        "undistort",
+        &images[0].display().to_string(),
+        "--camera",
+        &cam.display().to_string(),
+        "--out",
+        &out.display().to_string(),
+        "--keep-all",
+        "--stmap",
+        &st.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.is_file() && st.is_file() && dir.join("undistorted.camera.json").is_file());
+    let img = inlay_io::read_rgb8(&out).expect("png");
+    assert_eq!((img.width, img.height), (640, 480));
+    // A photo of another size than the camera's is refused.
+    let small = board_views(&dir, 1, [320, 240], 8).remove(0);
+    let o = inlay(&[
+        "undistort",
+        &small.display().to_string(),
+        "--camera",
+        &cam.display().to_string(),
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("calibrated at 640x480"), "{}", stderr(&o));
+}
