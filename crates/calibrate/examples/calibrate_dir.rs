@@ -27,7 +27,8 @@ fn main() {
             let Some(oc) = m.get(&v.image) else { continue };
             let oc: Vec<glam::DVec2> = oc.iter().map(|p| glam::DVec2::new(p[0], p[1])).collect();
             if let Ok(mine) = &v.corners {
-                let e: f64 = mine.iter().zip(&oc).map(|(a, b)| (*a - *b).length_squared()).sum::<f64>() / oc.len() as f64;
+                let e: f64 = mine.iter().zip(&oc).map(|(a, b)| (*a - *b).length_squared()).sum::<f64>()
+                    / oc.len() as f64;
                 let mx = mine.iter().zip(&oc).map(|(a, b)| (*a - *b).length()).fold(0.0, f64::max);
                 println!("{}: diff rms {:.3} max {:.3}", v.image, e.sqrt(), mx);
                 for (a, b) in mine.iter().zip(&oc) {
@@ -48,6 +49,13 @@ fn main() {
     println!("detect {:.3} s, total {:.3} s", t1, t2);
     println!("K {:?}\ndist {:?}\nrms {:.4} std {:?}", cal.camera.k, cal.camera.dist.0, cal.rms_px, cal.std);
     for v in &cal.views {
-        println!("{} found {} used {} rms {:?} {:?}", v.image, v.found, v.used, v.rms_px.map(|x| (x * 1000.0).round() / 1000.0), v.reason);
+        println!(
+            "{} found {} used {} rms {:?} {:?}",
+            v.image,
+            v.found,
+            v.used,
+            v.rms_px.map(|x| (x * 1000.0).round() / 1000.0),
+            v.reason
+        );
     }
 }

@@ -4,8 +4,12 @@ use inlay_calibrate::{detect_chessboard, BoardSize};
 fn main() {
     let dir = std::path::PathBuf::from(std::env::args().nth(1).expect("DIR"));
     let gt: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("ground_truth.json")).expect("gt")).expect("json");
-    let size = BoardSize { cols: gt["cols"].as_u64().unwrap_or(9) as usize, rows: gt["rows"].as_u64().unwrap_or(6) as usize };
+        serde_json::from_str(&std::fs::read_to_string(dir.join("ground_truth.json")).expect("gt"))
+            .expect("json");
+    let size = BoardSize {
+        cols: gt["cols"].as_u64().unwrap_or(9) as usize,
+        rows: gt["rows"].as_u64().unwrap_or(6) as usize,
+    };
     let (mut sum, mut sq, mut max, mut n) = (0.0, 0.0, 0.0f64, 0.0);
     let t = std::time::Instant::now();
     for v in gt["views"].as_array().expect("views") {

@@ -188,10 +188,18 @@ pub fn calibrate(
                 Ok(c) if c.len() != n_corners => {
                     (true, Some(format!("{} corners detected, expected {n_corners}", c.len())))
                 }
-                Ok(_) if v.width.abs_diff(width) > SIZE_TOLERANCE_PX || v.height.abs_diff(height) > SIZE_TOLERANCE_PX => (
-                    true,
-                    Some(format!("image size {}x{} differs from the calibration size {width}x{height}", v.width, v.height)),
-                ),
+                Ok(_)
+                    if v.width.abs_diff(width) > SIZE_TOLERANCE_PX
+                        || v.height.abs_diff(height) > SIZE_TOLERANCE_PX =>
+                {
+                    (
+                        true,
+                        Some(format!(
+                            "image size {}x{} differs from the calibration size {width}x{height}",
+                            v.width, v.height
+                        )),
+                    )
+                }
                 Ok(_) => (true, None),
                 Err(e) => (false, Some(e.clone())),
             };
@@ -239,8 +247,10 @@ pub fn calibrate(
     let mut k0 = match zhang::zhang_intrinsics(&hs, w, h) {
         Some([fx, fy, cx, cy]) if fx < 20.0 * w && fy < 20.0 * w => [fx, fy, cx, cy],
         _ => {
-            let [fx, fy] = zhang::focal_with_principal_point(&hs, centre, flags.fix_aspect)
-                .ok_or_else(|| CalibrationError::Initialisation("views do not constrain the focal length".into()))?;
+            let [fx, fy] =
+                zhang::focal_with_principal_point(&hs, centre, flags.fix_aspect).ok_or_else(|| {
+                    CalibrationError::Initialisation("views do not constrain the focal length".into())
+                })?;
             [fx, fy, centre.x, centre.y]
         }
     };
@@ -249,7 +259,9 @@ pub fn calibrate(
         k0[0] = f;
         k0[1] = f;
     }
-    let kmat = |k: &[f64; 4]| DMat3::from_cols(DVec3::new(k[0], 0.0, 0.0), DVec3::new(0.0, k[1], 0.0), DVec3::new(k[2], k[3], 1.0));
+    let kmat = |k: &[f64; 4]| {
+        DMat3::from_cols(DVec3::new(k[0], 0.0, 0.0), DVec3::new(0.0, k[1], 0.0), DVec3::new(k[2], k[3], 1.0))
+    };
     let intr0: Intrinsics = [k0[0], k0[1], k0[2], k0[3], 0.0, 0.0, 0.0, 0.0, 0.0];
     let mut poses0 = Vec::new();
     for (hm, &i) in hs.iter().zip(&used) {
@@ -266,10 +278,12 @@ pub fn calibrate(
     }
     let mut solution;
     loop {
-        let obs: Vec<ViewObservations> = used.iter().map(|&i| ViewObservations { world: &world, pixels: pixels(i) }).collect();
+        let obs: Vec<ViewObservations> =
+            used.iter().map(|&i| ViewObservations { world: &world, pixels: pixels(i) }).collect();
         let init: Vec<Pose> = used.iter().map(|&i| all_poses[i].unwrap_or(poses0[0])).collect();
-        solution = lm::refine(&obs, intr, init, flags)
-            .ok_or_else(|| CalibrationError::Initialisation("board behind the camera in the initial poses".into()))?;
+        solution = lm::refine(&obs, intr, init, flags).ok_or_else(|| {
+            CalibrationError::Initialisation("board behind the camera in the initial poses".into())
+        })?;
         intr = solution.intrinsics;
         for (p, &i) in solution.poses.iter().zip(&used) {
             all_poses[i] = Some(*p);
@@ -286,7 +300,8 @@ pub fn calibrate(
         for &i in &outliers {
             reports[i].used = false;
             let e = solution.view_rms_px[used.iter().position(|&u| u == i).unwrap_or(0)];
-            reports[i].reason = Some(format!("outlier: RMS {e:.3} px > {limit:.3} px ({OUTLIER_FACTOR}× the median view)"));
+            reports[i].reason =
+                Some(format!("outlier: RMS {e:.3} px > {limit:.3} px ({OUTLIER_FACTOR}× the median view)"));
         }
         used.retain(|i| !outliers.contains(i));
     }
@@ -302,7 +317,8 @@ pub fn calibrate(
         if reports[i].used || !reports[i].found || pixels(i).len() != n_corners {
             continue;
         }
-        let start = zhang::homography(&board2d, pixels(i)).and_then(|hm| zhang::pose_from_homography(&hm, &kmat(&[intr[0], intr[1], intr[2], intr[3]])));
+        let start = zhang::homography(&board2d, pixels(i))
+            .and_then(|hm| zhang::pose_from_homography(&hm, &kmat(&[intr[0], intr[1], intr[2], intr[3]])));
         if let Some((r, t)) = start {
             let obs = [ViewObservations { world: &world, pixels: pixels(i) }];
             if let Some(s) = lm::refine(&obs, intr, vec![Pose { r, t }], pose_only) {
@@ -321,10 +337,11 @@ pub fn calibrate(
         Some(r) => r,
         None => (0..views.len()).rev().find(|&i| reports[i].used).unwrap_or(used[used.len() - 1]),
     };
-    let ref_pose = all_poses.get(reference).copied().flatten().ok_or_else(|| CalibrationError::Reference {
-        image: views.get(reference).map(|v| v.image.clone()).unwrap_or_default(),
-        reason: "no pose could be estimated".into(),
-    })?;
+    let ref_pose =
+        all_poses.get(reference).copied().flatten().ok_or_else(|| CalibrationError::Reference {
+            image: views.get(reference).map(|v| v.image.clone()).unwrap_or_default(),
+            reason: "no pose could be estimated".into(),
+        })?;
     let s = solution.std;
     let camera = PinholeCamera {
         width: width as u32,
@@ -337,7 +354,17 @@ pub fn calibrate(
     Ok(Calibration {
         camera,
         rms_px: solution.rms_px,
-        std: IntrinsicsStd { fx: s[0], fy: s[1], cx: s[2], cy: s[3], k1: s[4], k2: s[5], p1: s[6], p2: s[7], k3: s[8] },
+        std: IntrinsicsStd {
+            fx: s[0],
+            fy: s[1],
+            cx: s[2],
+            cy: s[3],
+            k1: s[4],
+            k2: s[5],
+            p1: s[6],
+            p2: s[7],
+            k3: s[8],
+        },
         board,
         flags,
         reference,

@@ -183,8 +183,10 @@ fn refine_all(corners: &mut [DVec2], size: BoardSize, gx: &Gray, gy: &Gray) -> R
                     spacing = spacing.min((original[n] - original[k]).length());
                 }
             }
-            let half = ((spacing * SUBPIX_WINDOW_FRACTION).round() as usize).clamp(SUBPIX_HALF_MIN, SUBPIX_HALF_MAX);
-            corners[k] = subpix::refine_corner(gx, gy, original[k], half).ok_or(DetectError::Refinement(k))?;
+            let half =
+                ((spacing * SUBPIX_WINDOW_FRACTION).round() as usize).clamp(SUBPIX_HALF_MIN, SUBPIX_HALF_MAX);
+            corners[k] =
+                subpix::refine_corner(gx, gy, original[k], half).ok_or(DetectError::Refinement(k))?;
         }
     }
     Ok(())
@@ -301,7 +303,9 @@ fn ring_test(l: &Gray, p: DVec2, radius: f32) -> Option<[f64; 2]> {
             return None;
         }
     }
-    if (trans[2] - trans[0] - pi).abs() > RING_OPPOSITE_TOL || (trans[3] - trans[1] - pi).abs() > RING_OPPOSITE_TOL {
+    if (trans[2] - trans[0] - pi).abs() > RING_OPPOSITE_TOL
+        || (trans[3] - trans[1] - pi).abs() > RING_OPPOSITE_TOL
+    {
         return None;
     }
     // Sector means must alternate with enough contrast.
@@ -315,8 +319,14 @@ fn ring_test(l: &Gray, p: DVec2, radius: f32) -> Option<[f64; 2]> {
     }
     let mean = |i: usize| if cnt[i] > 0 { sums[i] / cnt[i] as f32 } else { m };
     let (a, b, c, d) = (mean(0), mean(1), mean(2), mean(3));
-    let alt = ((a - b) > RING_MIN_CONTRAST * 0.5 && (c - b) > RING_MIN_CONTRAST * 0.5 && (a - d) > RING_MIN_CONTRAST * 0.5 && (c - d) > RING_MIN_CONTRAST * 0.5)
-        || ((b - a) > RING_MIN_CONTRAST * 0.5 && (b - c) > RING_MIN_CONTRAST * 0.5 && (d - a) > RING_MIN_CONTRAST * 0.5 && (d - c) > RING_MIN_CONTRAST * 0.5);
+    let alt = ((a - b) > RING_MIN_CONTRAST * 0.5
+        && (c - b) > RING_MIN_CONTRAST * 0.5
+        && (a - d) > RING_MIN_CONTRAST * 0.5
+        && (c - d) > RING_MIN_CONTRAST * 0.5)
+        || ((b - a) > RING_MIN_CONTRAST * 0.5
+            && (b - c) > RING_MIN_CONTRAST * 0.5
+            && (d - a) > RING_MIN_CONTRAST * 0.5
+            && (d - c) > RING_MIN_CONTRAST * 0.5);
     if !alt {
         return None;
     }
@@ -366,7 +376,11 @@ fn assemble_grid(cands: &[Candidate], size: BoardSize) -> Result<HashMap<Cell, u
             // Report the grid in the user's orientation when it is transposed.
             let (fc, fr) = if (w < h) == (size.cols < size.rows) { (w, h) } else { (h, w) };
             if (fc, fr) == (size.cols, size.rows) {
-                return Err(DetectError::Incomplete { expected: size, found: n, total: size.cols * size.rows });
+                return Err(DetectError::Incomplete {
+                    expected: size,
+                    found: n,
+                    total: size.cols * size.rows,
+                });
             }
             Err(DetectError::WrongSize { expected: size, found_cols: fc, found_rows: fr, found: n })
         }
@@ -548,7 +562,9 @@ fn order_grid(grid: &HashMap<Cell, usize>, cands: &[Candidate], size: BoardSize,
     let i0 = grid.keys().map(|c| c.0).min().unwrap_or(0);
     let j0 = grid.keys().map(|c| c.1).min().unwrap_or(0);
     let (w, h) = bbox(grid);
-    let at = |i: usize, j: usize| grid.get(&(i0 + i as i64, j0 + j as i64)).map(|&k| cands[k].p).unwrap_or(DVec2::ZERO);
+    let at = |i: usize, j: usize| {
+        grid.get(&(i0 + i as i64, j0 + j as i64)).map(|&k| cands[k].p).unwrap_or(DVec2::ZERO)
+    };
     // The eight symmetries of the index rectangle; keep those giving cols × rows.
     let mut options: Vec<Vec<DVec2>> = Vec::new();
     for transpose in [false, true] {
@@ -586,8 +602,5 @@ fn order_grid(grid: &HashMap<Cell, usize>, cands: &[Candidate], size: BoardSize,
     if options.iter().any(|v| dark_first(v)) {
         options.retain(|v| dark_first(v));
     }
-    options
-        .into_iter()
-        .min_by(|a, b| (a[0].x + a[0].y).total_cmp(&(b[0].x + b[0].y)))
-        .unwrap_or_default()
+    options.into_iter().min_by(|a, b| (a[0].x + a[0].y).total_cmp(&(b[0].x + b[0].y))).unwrap_or_default()
 }

@@ -35,6 +35,8 @@ pub mod subpix;
 pub mod undistort;
 pub mod zhang;
 
-pub use calibration::{calibrate, Board, SIZE_TOLERANCE_PX, Calibration, CalibrationError, IntrinsicsStd, ViewInput, ViewReport};
+pub use calibration::{
+    calibrate, Board, Calibration, CalibrationError, IntrinsicsStd, ViewInput, ViewReport, SIZE_TOLERANCE_PX,
+};
 pub use detect::{detect_chessboard, BoardSize, DetectError};
 pub use lm::CalibrationFlags;

@@ -100,13 +100,16 @@ fn free_intrinsics(flags: CalibrationFlags) -> Vec<usize> {
     v
 }
 
+/// Output slots for the derivatives of a projection: 2×9 intrinsics, 2×6 pose.
+type JacobianSlots<'a> = (&'a mut [[f64; 9]; 2], &'a mut [[f64; 6]; 2]);
+
 /// Projects one point; returns the pixel and, if asked, the 2×9 derivative with respect to
 /// the intrinsics and the 2×6 derivative with respect to the pose (ω, t).
 fn project(
     k: &Intrinsics,
     pose: &Pose,
     x_world: DVec3,
-    jac: Option<(&mut [[f64; 9]; 2], &mut [[f64; 6]; 2])>,
+    jac: Option<JacobianSlots>,
 ) -> Option<DVec2> {
     let a = pose.r * x_world;
     let pc = a + pose.t;
@@ -123,8 +126,28 @@ fn project(
         let r2 = x * x + y * y;
         let (r4, r6) = (r2 * r2, r2 * r2 * r2);
         let (fx, fy) = (k[0], k[1]);
-        ji[0] = [d.x, 0.0, 1.0, 0.0, fx * x * r2, fx * x * r4, fx * 2.0 * x * y, fx * (r2 + 2.0 * x * x), fx * x * r6];
-        ji[1] = [0.0, d.y, 0.0, 1.0, fy * y * r2, fy * y * r4, fy * (r2 + 2.0 * y * y), fy * 2.0 * x * y, fy * y * r6];
+        ji[0] = [
+            d.x,
+            0.0,
+            1.0,
+            0.0,
+            fx * x * r2,
+            fx * x * r4,
+            fx * 2.0 * x * y,
+            fx * (r2 + 2.0 * x * x),
+            fx * x * r6,
+        ];
+        ji[1] = [
+            0.0,
+            d.y,
+            0.0,
+            1.0,
+            fy * y * r2,
+            fy * y * r4,
+            fy * (r2 + 2.0 * y * y),
+            fy * 2.0 * x * y,
+            fy * y * r6,
+        ];
         let jd = dist.jacobian(n);
         // d(u, v)/d n = diag(fx, fy) · Jd.
         let dn = [[fx * jd[0][0], fx * jd[0][1]], [fy * jd[1][0], fy * jd[1][1]]];
@@ -223,7 +246,13 @@ fn normal_equations(
     Some((a, g))
 }
 
-fn apply_step(k: &Intrinsics, poses: &[Pose], free: &[usize], aspect: f64, delta: &DVector<f64>) -> (Intrinsics, Vec<Pose>) {
+fn apply_step(
+    k: &Intrinsics,
+    poses: &[Pose],
+    free: &[usize],
+    aspect: f64,
+    delta: &DVector<f64>,
+) -> (Intrinsics, Vec<Pose>) {
     let mut k2 = *k;
     for (q, &f) in free.iter().enumerate() {
         if f == usize::MAX {
@@ -250,7 +279,12 @@ fn apply_step(k: &Intrinsics, poses: &[Pose], free: &[usize], aspect: f64, delta
 /// Refines `k` and `poses` over `views`; fixed parameters keep their input values (so pass
 /// zeros for distortion terms that `flags` fixes). `None` if a point falls behind a camera
 /// at the start.
-pub fn refine(views: &[ViewObservations], k: Intrinsics, poses: Vec<Pose>, flags: CalibrationFlags) -> Option<Solution> {
+pub fn refine(
+    views: &[ViewObservations],
+    k: Intrinsics,
+    poses: Vec<Pose>,
+    flags: CalibrationFlags,
+) -> Option<Solution> {
     let free = free_intrinsics(flags);
     let aspect = if k[1] != 0.0 { k[0] / k[1] } else { 1.0 };
     let mut k = k;
@@ -296,7 +330,8 @@ pub fn refine(views: &[ViewObservations], k: Intrinsics, poses: Vec<Pose>, flags
     let per_view = costs(views, &k, &poses)?;
     let points: usize = views.iter().map(|v| v.world.len()).sum();
     let total: f64 = per_view.iter().sum();
-    let view_rms_px = per_view.iter().zip(views).map(|(c, v)| (c / v.world.len().max(1) as f64).sqrt()).collect();
+    let view_rms_px =
+        per_view.iter().zip(views).map(|(c, v)| (c / v.world.len().max(1) as f64).sqrt()).collect();
     let mut std = [None; 9];
     if let Some((a, _)) = normal_equations(views, &k, &poses, &free, aspect) {
         let m = 2 * points;
@@ -343,7 +378,8 @@ mod tests {
             let (mut kp, mut km) = (k, k);
             kp[i] += h;
             km[i] -= h;
-            let d = (project_point(&kp, &pose, xw).unwrap() - project_point(&km, &pose, xw).unwrap()) / (2.0 * h);
+            let d =
+                (project_point(&kp, &pose, xw).unwrap() - project_point(&km, &pose, xw).unwrap()) / (2.0 * h);
             assert!((d.x - ji[0][i]).abs() < 1e-4 * (1.0 + d.x.abs()), "intrinsic {i}");
             assert!((d.y - ji[1][i]).abs() < 1e-4 * (1.0 + d.y.abs()), "intrinsic {i}");
         }
@@ -355,7 +391,9 @@ mod tests {
                 let t = DVec3::new(e[3], e[4], e[5]) * s;
                 Pose { r: exp_so3(w) * pose.r, t: pose.t + t }
             };
-            let d = (project_point(&k, &step(1.0), xw).unwrap() - project_point(&k, &step(-1.0), xw).unwrap()) / (2.0 * h);
+            let d = (project_point(&k, &step(1.0), xw).unwrap()
+                - project_point(&k, &step(-1.0), xw).unwrap())
+                / (2.0 * h);
             assert!((d.x - jp[0][i]).abs() < 1e-3 * (1.0 + d.x.abs()), "pose {i}: {} vs {}", d.x, jp[0][i]);
             assert!((d.y - jp[1][i]).abs() < 1e-3 * (1.0 + d.y.abs()), "pose {i}");
         }

@@ -83,8 +83,9 @@ pub fn draw_overlay(img: &mut Image<[u8; 3]>, cal: &Calibration, index: usize) {
             let len = AXIS_SQUARES * cal.board.square_m;
             let thick = (2.0 * scale).round() as i64;
             for (axis, colour) in [DVec3::X, DVec3::Y, DVec3::Z].iter().zip(AXIS_COLOURS) {
-                let pts: Vec<Option<DVec2>> =
-                    (0..=AXIS_STEPS).map(|k| cam.project(*axis * (len * k as f64 / AXIS_STEPS as f64))).collect();
+                let pts: Vec<Option<DVec2>> = (0..=AXIS_STEPS)
+                    .map(|k| cam.project(*axis * (len * k as f64 / AXIS_STEPS as f64)))
+                    .collect();
                 for w in pts.windows(2) {
                     if let (Some(a), Some(b)) = (w[0], w[1]) {
                         draw_line(img, a, b, colour, thick);

@@ -60,7 +60,7 @@ pub fn refine_corner(gx: &Gray, gy: &Gray, start: DVec2, half: usize) -> Option<
         }
         let det = a11 * a22 - a12 * a12;
         let tr = a11 + a22;
-        if !(det > 0.0) || tr <= 0.0 {
+        if det.is_nan() || det <= 0.0 || tr <= 0.0 {
             return None;
         }
         // Eigenvalue ratio of the structure tensor: both directions must carry edges.

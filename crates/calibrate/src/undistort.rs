@@ -29,7 +29,8 @@ fn inv_k(k: &Kmat, p: DVec2) -> DVec2 {
 /// `None` if the distortion cannot be inverted along the border.
 pub fn keep_all_k(cam: &PinholeCamera) -> Option<Kmat> {
     let (w, h) = (cam.width as f64, cam.height as f64);
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) =
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for k in 0..=BORDER_SAMPLES {
         let f = k as f64 / BORDER_SAMPLES as f64;
         let pts = [
@@ -117,7 +118,8 @@ mod tests {
     use inlay_core::Distortion;
 
     fn camera() -> PinholeCamera {
-        let mut c = PinholeCamera::look_at(160, 120, 150.0, DVec3::new(0.0, -1.0, 0.0), DVec3::ZERO, DVec3::Z);
+        let mut c =
+            PinholeCamera::look_at(160, 120, 150.0, DVec3::new(0.0, -1.0, 0.0), DVec3::ZERO, DVec3::Z);
         c.dist = Distortion([-0.3, 0.08, 0.001, -0.001, 0.0]);
         c
     }
@@ -161,7 +163,8 @@ mod tests {
         let mut plate = Image::new(160, 120, Rgb::ZERO);
         for y in 0..120 {
             for x in 0..160 {
-                let q = undistorted_from_distorted(&cam, &k, DVec2::new(x as f64, y as f64)).expect("inverts");
+                let q =
+                    undistorted_from_distorted(&cam, &k, DVec2::new(x as f64, y as f64)).expect("inverts");
                 *plate.get_mut(x, y) = pinhole(q);
             }
         }

@@ -21,7 +21,11 @@ pub fn homography(board: &[DVec2], image: &[DVec2]) -> Option<DMat3> {
         let spread = pts.iter().map(|p| (*p - mean).length()).sum::<f64>() / n as f64;
         let s = if spread > 0.0 { std::f64::consts::SQRT_2 / spread } else { 1.0 };
         // T maps p to s (p − mean).
-        DMat3::from_cols(DVec3::new(s, 0.0, 0.0), DVec3::new(0.0, s, 0.0), DVec3::new(-s * mean.x, -s * mean.y, 1.0))
+        DMat3::from_cols(
+            DVec3::new(s, 0.0, 0.0),
+            DVec3::new(0.0, s, 0.0),
+            DVec3::new(-s * mean.x, -s * mean.y, 1.0),
+        )
     };
     let tb = norm(board);
     let ti = norm(image);

@@ -3,15 +3,27 @@
 use glam::DVec2;
 use inlay_calibrate::{calibrate, detect_chessboard, Board, BoardSize, CalibrationFlags, ViewInput};
 use inlay_core::Distortion;
-use inlay_testkit::chessboard::{random_cameras, render_view, BoardSpec, PoseRange, RenderOptions, SyntheticView};
+use inlay_testkit::chessboard::{
+    random_cameras, render_view, BoardSpec, PoseRange, RenderOptions, SyntheticView,
+};
 
 const BOARD: BoardSpec = BoardSpec { cols: 9, rows: 6, square: 0.03 };
 
-fn views(size: [u32; 2], k: [f64; 4], dist: Distortion, n: usize, opts: RenderOptions, seed: u64) -> Vec<SyntheticView> {
+fn views(
+    size: [u32; 2],
+    k: [f64; 4],
+    dist: Distortion,
+    n: usize,
+    opts: RenderOptions,
+    seed: u64,
+) -> Vec<SyntheticView> {
     let range = PoseRange { distance: [0.45, 0.7], max_tilt_deg: 40.0, max_roll_deg: 25.0, margin_px: 25.0 };
     let cams = random_cameras(n, size, k, dist, &BOARD, &range, seed);
     assert_eq!(cams.len(), n, "pose generator found too few poses");
-    cams.iter().enumerate().map(|(i, c)| render_view(c, &BOARD, &RenderOptions { seed: seed + i as u64, ..opts })).collect()
+    cams.iter()
+        .enumerate()
+        .map(|(i, c)| render_view(c, &BOARD, &RenderOptions { seed: seed + i as u64, ..opts }))
+        .collect()
 }
 
 fn board_size() -> BoardSize {
@@ -47,8 +59,13 @@ fn noise_free_views_recover_intrinsics_within_a_tenth_of_a_percent() {
             corners: detect_chessboard(&v.image, board_size()).map_err(|e| e.to_string()),
         })
         .collect();
-    let cal = calibrate(&inputs, Board { size: board_size(), square_m: BOARD.square }, CalibrationFlags::default(), None)
-        .expect("calibration");
+    let cal = calibrate(
+        &inputs,
+        Board { size: board_size(), square_m: BOARD.square },
+        CalibrationFlags::default(),
+        None,
+    )
+    .expect("calibration");
     let got = [cal.camera.k[0][0], cal.camera.k[1][1], cal.camera.k[0][2], cal.camera.k[1][2]];
     println!("K {got:?} dist {:?} rms {:.4}", cal.camera.dist.0, cal.rms_px);
     for (g, t) in got.iter().zip(&k) {
@@ -70,7 +87,12 @@ fn noise_free_views_recover_intrinsics_within_a_tenth_of_a_percent() {
 #[test]
 fn blurred_noisy_corners_are_at_least_as_accurate_as_opencv_cornersubpix() {
     // 1280×960, Gaussian blur σ = 1 px, noise σ = 0.02 (≈ 5/255), lighting falls 30 % across.
-    let opts = RenderOptions { blur_sigma: 1.0, noise_sigma: 0.02, illumination_gradient: 0.3, ..Default::default() };
+    let opts = RenderOptions {
+        blur_sigma: 1.0,
+        noise_sigma: 0.02,
+        illumination_gradient: 0.3,
+        ..Default::default()
+    };
     let dist = Distortion([-0.25, 0.08, 0.0, 0.0, 0.0]);
     let vs = views([1280, 960], [1100.0, 1100.0, 640.0, 480.0], dist, 4, opts, 21);
     let rms = corner_rms(&vs);
@@ -81,7 +103,14 @@ fn blurred_noisy_corners_are_at_least_as_accurate_as_opencv_cornersubpix() {
 
 #[test]
 fn corner_order_follows_the_convention() {
-    let vs = views([640, 480], [600.0, 600.0, 320.0, 240.0], Distortion::default(), 3, RenderOptions::default(), 5);
+    let vs = views(
+        [640, 480],
+        [600.0, 600.0, 320.0, 240.0],
+        Distortion::default(),
+        3,
+        RenderOptions::default(),
+        5,
+    );
     for v in &vs {
         let found = detect_chessboard(&v.image, board_size()).expect("found");
         // Same order as the world corners (i, −j): every detected corner is at its true one.
@@ -93,7 +122,14 @@ fn corner_order_follows_the_convention() {
 #[test]
 fn rotated_board_is_reordered_by_colour() {
     // Turn the image by 180°: the detected order must still start at the same physical corner.
-    let vs = views([640, 480], [600.0, 600.0, 320.0, 240.0], Distortion::default(), 1, RenderOptions::default(), 8);
+    let vs = views(
+        [640, 480],
+        [600.0, 600.0, 320.0, 240.0],
+        Distortion::default(),
+        1,
+        RenderOptions::default(),
+        8,
+    );
     let v = &vs[0];
     let mut turned = v.image.clone();
     turned.data.reverse();

@@ -123,7 +123,10 @@ fn image_of_another_size_is_left_out() {
     assert_eq!((j["width"].as_u64(), j["height"].as_u64()), (Some(640), Some(480)));
     let v = &j["views"][0];
     assert_eq!((v["found"].as_bool(), v["used"].as_bool()), (Some(true), Some(false)));
-    assert!(v["reason"].as_str().unwrap_or("").contains("320x240 differs from the calibration size 640x480"), "{v}");
+    assert!(
+        v["reason"].as_str().unwrap_or("").contains("320x240 differs from the calibration size 640x480"),
+        "{v}"
+    );
 }
 
 #[test]

@@ -31,12 +31,18 @@ impl BoardSpec {
     /// World positions of the inner corners, row by row.
     pub fn world_corners(&self) -> Vec<DVec3> {
         let s = self.square;
-        (0..self.rows).flat_map(|j| (0..self.cols).map(move |i| DVec3::new(i as f64 * s, -(j as f64) * s, 0.0))).collect()
+        (0..self.rows)
+            .flat_map(|j| (0..self.cols).map(move |i| DVec3::new(i as f64 * s, -(j as f64) * s, 0.0)))
+            .collect()
     }
 
     /// The board's centre (world).
     pub fn centre(&self) -> DVec3 {
-        DVec3::new((self.cols - 1) as f64 * self.square / 2.0, -((self.rows - 1) as f64) * self.square / 2.0, 0.0)
+        DVec3::new(
+            (self.cols - 1) as f64 * self.square / 2.0,
+            -((self.rows - 1) as f64) * self.square / 2.0,
+            0.0,
+        )
     }
 }
 
@@ -255,7 +261,8 @@ pub fn random_cameras(
             DVec3::new(board.cols as f64 * s, -(board.rows as f64) * s, 0.0),
         ];
         let outer_ok = outer.iter().all(|p| {
-            cam.project(*p).is_some_and(|q| q.x >= 0.0 && q.y >= 0.0 && q.x < size[0] as f64 && q.y < size[1] as f64)
+            cam.project(*p)
+                .is_some_and(|q| q.x >= 0.0 && q.y >= 0.0 && q.x < size[0] as f64 && q.y < size[1] as f64)
         });
         if inside && outer_ok {
             out.push(cam);
@@ -271,8 +278,17 @@ mod tests {
     #[test]
     fn corners_project_where_the_checker_changes() {
         let board = BoardSpec { cols: 5, rows: 4, square: 0.03 };
-        let range = PoseRange { distance: [0.35, 0.4], max_tilt_deg: 20.0, max_roll_deg: 10.0, margin_px: 20.0 };
-        let cams = random_cameras(1, [320, 240], [300.0, 300.0, 160.0, 120.0], Distortion::default(), &board, &range, 3);
+        let range =
+            PoseRange { distance: [0.35, 0.4], max_tilt_deg: 20.0, max_roll_deg: 10.0, margin_px: 20.0 };
+        let cams = random_cameras(
+            1,
+            [320, 240],
+            [300.0, 300.0, 160.0, 120.0],
+            Distortion::default(),
+            &board,
+            &range,
+            3,
+        );
         assert_eq!(cams.len(), 1);
         let v = render_view(&cams[0], &board, &RenderOptions::default());
         // Square (0.5, 0.5) is dark, its neighbour (1.5, 0.5) light.

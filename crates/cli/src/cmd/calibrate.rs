@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use inlay_calibrate::{calibrate, detect_chessboard, Board, BoardSize, Calibration, CalibrationFlags, ViewInput};
+use inlay_calibrate::{
+    calibrate, detect_chessboard, Board, BoardSize, Calibration, CalibrationFlags, ViewInput,
+};
 use rayon::prelude::*;
 
 /// Calibrate the camera from photos of a printed chessboard.
@@ -96,7 +98,12 @@ pub fn run(args: Args) -> Result<()> {
                 height: img.height,
                 corners: detect_chessboard(&img, size).map_err(|e| e.to_string()),
             },
-            Err(e) => ViewInput { image: display_name(p), width: 0, height: 0, corners: Err(format!("unreadable: {e}")) },
+            Err(e) => ViewInput {
+                image: display_name(p),
+                width: 0,
+                height: 0,
+                corners: Err(format!("unreadable: {e}")),
+            },
         })
         .collect();
     for v in &views {
@@ -125,7 +132,9 @@ pub fn run(args: Args) -> Result<()> {
     let json = serde_json::to_string_pretty(&cal)?;
     inlay_io::write_atomic(&args.out, |w| {
         use std::io::Write;
-        w.write_all(json.as_bytes()).and_then(|_| w.write_all(b"\n")).map_err(|e| inlay_io::IoError::new(&args.out, e))
+        w.write_all(json.as_bytes())
+            .and_then(|_| w.write_all(b"\n"))
+            .map_err(|e| inlay_io::IoError::new(&args.out, e))
     })?;
     if let Some(dir) = &args.overlay {
         write_overlays(&cal, &args.images, dir)?;
@@ -139,11 +148,13 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn write_overlays(cal: &Calibration, images: &[PathBuf], dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create the overlay folder", dir.display()))?;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{}: cannot create the overlay folder", dir.display()))?;
     images.par_iter().enumerate().try_for_each(|(i, p)| -> Result<()> {
         let Ok(mut img) = inlay_io::read_rgb8(p) else { return Ok(()) };
         inlay_calibrate::overlay::draw_overlay(&mut img, cal, i);
-        let stem = p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| format!("view{i}"));
+        let stem =
+            p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| format!("view{i}"));
         inlay_io::write_rgb8(&dir.join(format!("{stem}.png")), &img)?;
         Ok(())
     })

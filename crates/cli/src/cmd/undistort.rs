@@ -39,7 +39,9 @@ pub fn read_camera(path: &Path) -> Result<PinholeCamera> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
     let cam: PinholeCamera =
         serde_json::from_str(&text).with_context(|| format!("{}: not a camera JSON", path.display()))?;
-    cam.validate().map_err(anyhow::Error::msg).with_context(|| format!("{}: invalid camera", path.display()))?;
+    cam.validate()
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("{}: invalid camera", path.display()))?;
     Ok(cam)
 }
 
@@ -73,8 +75,17 @@ pub fn run(args: Args) -> Result<()> {
             out.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default()
         ));
         let json = serde_json::to_string_pretty(&pinhole)?;
-        std::fs::write(&cam_path, json + "\n").with_context(|| format!("{}: cannot write", cam_path.display()))?;
-        println!("{} (K fx {:.3} fy {:.3} cx {:.3} cy {:.3}; camera {})", out.display(), new_k[0][0], new_k[1][1], new_k[0][2], new_k[1][2], cam_path.display());
+        std::fs::write(&cam_path, json + "\n")
+            .with_context(|| format!("{}: cannot write", cam_path.display()))?;
+        println!(
+            "{} (K fx {:.3} fy {:.3} cx {:.3} cy {:.3}; camera {})",
+            out.display(),
+            new_k[0][0],
+            new_k[1][1],
+            new_k[0][2],
+            new_k[1][2],
+            cam_path.display()
+        );
     }
     if let Some(path) = &args.stmap {
         let (und, dis) = st_maps(&cam, &new_k);
