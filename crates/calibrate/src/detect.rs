@@ -62,6 +62,8 @@ const SEED_ANGLE_TOL: f64 = 0.35;
 const MIN_CORNER_SPACING_PX: f64 = 4.0;
 /// A predicted corner is accepted within this fraction of the local grid spacing.
 const GROW_TOLERANCE: f64 = 0.3;
+/// Missing corners a grid of the board's extent may have and still be completed.
+const MAX_FILLED_CORNERS: usize = 2;
 /// Seeds tried before giving up.
 const MAX_SEEDS: usize = 40;
 /// Sub-pixel window half-width as a fraction of the smallest distance to a grid neighbour.
@@ -158,13 +160,21 @@ pub fn detect_chessboard(img: &Image<u8>, size: BoardSize) -> Result<Vec<DVec2>,
     if cands.is_empty() {
         return Err(DetectError::NoCorners);
     }
-    let grid = assemble_grid(&cands, size)?;
+    let fine = gray::gaussian_blur(&g, SUBPIX_SIGMA);
+    let (gx, gy) = gray::gradients(&fine);
+    // A corner filled into a hole must refine to a point that passes the ring test.
+    let verify = |p: DVec2, spacing: f64| {
+        let half =
+            ((spacing * SUBPIX_WINDOW_FRACTION).round() as usize).clamp(SUBPIX_HALF_MIN, SUBPIX_HALF_MAX);
+        let q = subpix::refine_corner(&gx, &gy, p, half)?;
+        RING_RADII.iter().find_map(|&r| ring_test(&smooth, q, r)).map(|_| q)
+    };
+    let mut cands = cands;
+    let grid = assemble_grid(&mut cands, size, &verify)?;
     let mut corners = order_grid(&grid, &cands, size, &smooth);
     if corners.len() != size.cols * size.rows {
         return Err(DetectError::NoCorners);
     }
-    let fine = gray::gaussian_blur(&g, SUBPIX_SIGMA);
-    let (gx, gy) = gray::gradients(&fine);
     refine_all(&mut corners, size, &gx, &gy)?;
     Ok(corners)
 }
@@ -185,8 +195,11 @@ fn refine_all(corners: &mut [DVec2], size: BoardSize, gx: &Gray, gy: &Gray) -> R
             }
             let half =
                 ((spacing * SUBPIX_WINDOW_FRACTION).round() as usize).clamp(SUBPIX_HALF_MIN, SUBPIX_HALF_MAX);
-            corners[k] =
-                subpix::refine_corner(gx, gy, original[k], half).ok_or(DetectError::Refinement(k))?;
+            // Narrower windows are tried when a wide one fails (blur, a nearby edge of the board).
+            corners[k] = (SUBPIX_HALF_MIN..=half)
+                .rev()
+                .find_map(|hw| subpix::refine_corner(gx, gy, original[k], hw))
+                .ok_or(DetectError::Refinement(k))?;
         }
     }
     Ok(())
@@ -219,6 +232,11 @@ fn find_candidates(l: &Gray) -> Vec<Candidate> {
             for x in margin..w - margin {
                 let r = resp[y * w + x];
                 if r < thresh {
+                    continue;
+                }
+                // Cheap 3×3 test first; most pixels above the threshold fail it.
+                let i = y * w + x;
+                if resp[i - 1] > r || resp[i + 1] > r || resp[i - w] > r || resp[i + w] > r {
                     continue;
                 }
                 let mut is_max = true;
@@ -266,10 +284,19 @@ fn find_candidates(l: &Gray) -> Vec<Candidate> {
 fn ring_test(l: &Gray, p: DVec2, radius: f32) -> Option<[f64; 2]> {
     let n = RING_SAMPLES;
     let dtheta = std::f32::consts::TAU / n as f32;
+    static UNIT_CIRCLE: std::sync::OnceLock<[(f32, f32); RING_SAMPLES]> = std::sync::OnceLock::new();
+    let circle = UNIT_CIRCLE.get_or_init(|| {
+        let mut c = [(0.0, 0.0); RING_SAMPLES];
+        for (k, v) in c.iter_mut().enumerate() {
+            let th = k as f32 * std::f32::consts::TAU / RING_SAMPLES as f32;
+            *v = (th.cos(), th.sin());
+        }
+        c
+    });
     let mut s = [0.0f32; RING_SAMPLES];
-    for (k, v) in s.iter_mut().enumerate() {
-        let th = k as f32 * dtheta;
-        *v = gray::sample(l, p.x as f32 + radius * th.cos(), p.y as f32 + radius * th.sin());
+    let (px, py) = (p.x as f32, p.y as f32);
+    for (v, &(c, sn)) in s.iter_mut().zip(circle) {
+        *v = gray::sample_fast(l, px + radius * c, py + radius * sn);
     }
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     for &v in &s {
@@ -345,7 +372,14 @@ fn line_angle(v: DVec2, dir: f64) -> f64 {
 type Cell = (i64, i64);
 
 /// Step 4: grows grids from seeds and returns the first with the board's size.
-fn assemble_grid(cands: &[Candidate], size: BoardSize) -> Result<HashMap<Cell, usize>, DetectError> {
+/// Checks a predicted corner: its refined position, or `None` if there is no corner there.
+type Verify<'a> = &'a dyn Fn(DVec2, f64) -> Option<DVec2>;
+
+fn assemble_grid(
+    cands: &mut Vec<Candidate>,
+    size: BoardSize,
+    verify: Verify,
+) -> Result<HashMap<Cell, usize>, DetectError> {
     let mut order: Vec<usize> = (0..cands.len()).collect();
     order.sort_by(|&a, &b| cands[b].response.total_cmp(&cands[a].response));
     let mut visited = vec![false; cands.len()];
@@ -367,6 +401,9 @@ fn assemble_grid(cands: &[Candidate], size: BoardSize) -> Result<HashMap<Cell, u
         if let Some(board) = full_window(&grid, size) {
             return Ok(board);
         }
+        if let Some(board) = fill_holes(&grid, cands, size, verify) {
+            return Ok(board);
+        }
         if best.is_none_or(|b| grid.len() > b.2) {
             best = Some((w, h, grid.len()));
         }
@@ -386,6 +423,46 @@ fn assemble_grid(cands: &[Candidate], size: BoardSize) -> Result<HashMap<Cell, u
         }
         None => Err(DetectError::NoCorners),
     }
+}
+
+/// Completes a grid with the board's extent and at most [`MAX_FILLED_CORNERS`] missing
+/// corners (a speck of dirt or glare on one corner that failed the ring test at the
+/// candidate's position) by predicting each from its neighbours, refining it and requiring
+/// the ring test to pass there.
+fn fill_holes(
+    grid: &HashMap<Cell, usize>,
+    cands: &mut Vec<Candidate>,
+    size: BoardSize,
+    verify: Verify,
+) -> Option<HashMap<Cell, usize>> {
+    let (w, h) = bbox(grid);
+    if (w, h) != (size.cols, size.rows) && (w, h) != (size.rows, size.cols) {
+        return None;
+    }
+    let missing = w * h - grid.len();
+    if missing == 0 || missing > MAX_FILLED_CORNERS {
+        return None;
+    }
+    let i0 = grid.keys().map(|c| c.0).min()?;
+    let j0 = grid.keys().map(|c| c.1).min()?;
+    let mut g = grid.clone();
+    let holes: Vec<Cell> = (0..h as i64)
+        .flat_map(|j| (0..w as i64).map(move |i| (i0 + i, j0 + j)))
+        .filter(|c| !grid.contains_key(c))
+        .collect();
+    for _ in 0..missing {
+        for &c in &holes {
+            if g.contains_key(&c) {
+                continue;
+            }
+            if let Some((pred, spacing)) = predict(&g, cands, c) {
+                let p = verify(pred, spacing).filter(|q| (*q - pred).length() < GROW_TOLERANCE * spacing)?;
+                cands.push(Candidate { p, dirs: [0.0, 0.0], response: 0.0 });
+                g.insert(c, cands.len() - 1);
+            }
+        }
+    }
+    (g.len() == w * h).then_some(g)
 }
 
 /// The unique completely filled `cols × rows` (or transposed) window of a grown grid, with

@@ -33,13 +33,20 @@ pub fn gaussian_blur(img: &Gray, sigma: f32) -> Gray {
     for y in 0..h {
         let row = &img.data[y * w..(y + 1) * w];
         let out = &mut tmp[y * w..(y + 1) * w];
+        let ru = r as usize;
         for (x, o) in out.iter_mut().enumerate() {
-            let mut s = 0.0;
-            for (i, &kv) in k.iter().enumerate() {
-                let xx = (x as isize + i as isize - r).clamp(0, w as isize - 1) as usize;
-                s += kv * row[xx];
+            if x >= ru && x + ru < w {
+                // Interior: no clamping.
+                let src = &row[x - ru..=x + ru];
+                *o = src.iter().zip(&k).map(|(a, b)| a * b).sum();
+            } else {
+                let mut s = 0.0;
+                for (i, &kv) in k.iter().enumerate() {
+                    let xx = (x as isize + i as isize - r).clamp(0, w as isize - 1) as usize;
+                    s += kv * row[xx];
+                }
+                *o = s;
             }
-            *o = s;
         }
     }
     let mut out = vec![0.0f32; w * h];
@@ -96,6 +103,23 @@ pub fn sample(img: &Gray, x: f32, y: f32) -> f32 {
     a * (1.0 - fy) + b * fy
 }
 
+/// [`sample`] with a fast path for points strictly inside the image.
+#[inline]
+pub fn sample_fast(img: &Gray, x: f32, y: f32) -> f32 {
+    if x >= 0.0 && y >= 0.0 && x < (img.width - 1) as f32 && y < (img.height - 1) as f32 {
+        let (x0, y0) = (x as usize, y as usize);
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let w = img.width;
+        let i = y0 * w + x0;
+        let d = &img.data;
+        let a = d[i] + (d[i + 1] - d[i]) * fx;
+        let b = d[i + w] + (d[i + w + 1] - d[i + w]) * fx;
+        a + (b - a) * fy
+    } else {
+        sample(img, x, y)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,5 +143,7 @@ mod tests {
         assert!(gx.data.iter().all(|v| (v - 0.25).abs() < 1e-6));
         assert!(gy.data.iter().all(|v| v.abs() < 1e-6));
         assert!((sample(&img, 2.5, 1.0) - 0.625).abs() < 1e-6);
+        assert!((sample_fast(&img, 2.5, 1.5) - 0.625).abs() < 1e-6);
+        assert!((sample_fast(&img, 7.5, 4.0) - sample(&img, 7.5, 4.0)).abs() < 1e-6);
     }
 }

@@ -105,12 +105,7 @@ type JacobianSlots<'a> = (&'a mut [[f64; 9]; 2], &'a mut [[f64; 6]; 2]);
 
 /// Projects one point; returns the pixel and, if asked, the 2×9 derivative with respect to
 /// the intrinsics and the 2×6 derivative with respect to the pose (ω, t).
-fn project(
-    k: &Intrinsics,
-    pose: &Pose,
-    x_world: DVec3,
-    jac: Option<JacobianSlots>,
-) -> Option<DVec2> {
+fn project(k: &Intrinsics, pose: &Pose, x_world: DVec3, jac: Option<JacobianSlots>) -> Option<DVec2> {
     let a = pose.r * x_world;
     let pc = a + pose.t;
     if pc.z <= 0.0 {

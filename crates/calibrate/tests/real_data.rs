@@ -123,6 +123,8 @@ fn udacity_views_found_and_calibrated() {
     for v in &cal.views {
         println!("  {} found {} used {} rms {:?} {:?}", v.image, v.found, v.used, v.rms_px, v.reason);
     }
+    // OpenCV finds 17 (not calibration1, 4, 5); calibration4's board is whole but its top row
+    // of squares is cut by the frame, which OpenCV's quad-based detector needs.
     let used = cal.views.iter().filter(|v| v.used).count();
     assert!(used >= 17, "{used} views used");
     // The two 1281×721 images are used: their pixel grid shares the 1280×720 origin.
@@ -139,6 +141,29 @@ fn udacity_views_found_and_calibrated() {
         let v = cal.views.iter().find(|v| v.image == name).expect("listed");
         assert!(!v.used && v.reason.is_some(), "{name}");
     }
+}
+
+#[test]
+fn bouguet_example_all_twenty_views_with_its_13x12_board() {
+    // Bouguet's toolbox example: 13×12 inner corners, 30 mm squares, TIFF. OpenCV's classic
+    // detector finds a 12×12 sub-grid in 13 of the 20 images; the whole board is in all 20.
+    let Some(dir) = data_dir("bouguet_calib_example") else { return };
+    let paths: Vec<PathBuf> = (1..=20).map(|i| dir.join(format!("Image{i}.tif"))).collect();
+    let size = BoardSize { cols: 13, rows: 12 };
+    let views = detect_all(&paths, size);
+    let cal = calibrate(&views, Board { size, square_m: 0.03 }, CalibrationFlags::default(), None).expect("cal");
+    println!("{}", summary(&cal));
+    for v in &cal.views {
+        assert!(v.found && v.used, "{}: {:?}", v.image, v.reason);
+    }
+    assert!(cal.rms_px < 0.25, "rms {}", cal.rms_px);
+    // The toolbox tutorial's own result: fc ≈ [657.5, 657.9], cc ≈ [303.1, 242.6].
+    assert!((cal.camera.k[0][0] - 657.5).abs() < 2.0 && (cal.camera.k[1][1] - 657.9).abs() < 2.0);
+    assert!((cal.camera.k[0][2] - 303.1).abs() < 2.0 && (cal.camera.k[1][2] - 242.6).abs() < 2.0);
+    // Asking for the 12×12 sub-grid is refused: the board is larger than that.
+    let img = inlay_io::read_luma8(&paths[2]).expect("image");
+    let e = detect_chessboard(&img, BoardSize { cols: 12, rows: 12 }).expect_err("wrong size");
+    assert!(e.to_string().contains("13x12"), "{e}");
 }
 
 #[test]
