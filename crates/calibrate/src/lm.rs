@@ -361,6 +361,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn projection_matches_hand_computed_opencv_formula() {
+        // Identity pose, point (0.1, −0.2, 1): x = 0.1, y = −0.2, r² = 0.05.
+        let k: Intrinsics = [800.0, 780.0, 320.0, 240.0, -0.3, 0.1, 0.001, -0.002, 0.05];
+        let pose = Pose { r: DMat3::IDENTITY, t: DVec3::ZERO };
+        let p = project_point(&k, &pose, DVec3::new(0.1, -0.2, 1.0)).unwrap();
+        // radial = 1 − 0.3·0.05 + 0.1·0.0025 + 0.05·0.000125 = 0.98525625
+        // x' = 0.1·radial + 2·0.001·0.1·(−0.2) − 0.002·(0.05 + 0.02) = 0.098345625
+        // y' = −0.2·radial + 0.001·(0.05 + 0.08) + 2·(−0.002)·0.1·(−0.2) = −0.19684125
+        let u = 800.0 * 0.098345625 + 320.0;
+        let v = 780.0 * -0.19684125 + 240.0;
+        assert!((p.x - u).abs() < 1e-9 && (p.y - v).abs() < 1e-9, "{p} vs ({u}, {v})");
+        // Behind the camera: no projection.
+        assert!(project_point(&k, &pose, DVec3::new(0.0, 0.0, -1.0)).is_none());
+    }
+
+    #[test]
     fn analytic_jacobian_matches_finite_differences() {
         let k: Intrinsics = [800.0, 790.0, 320.0, 240.0, -0.3, 0.1, 0.001, -0.002, 0.05];
         let pose = Pose { r: exp_so3(DVec3::new(0.2, -0.3, 0.1)), t: DVec3::new(0.1, -0.05, 0.8) };

@@ -151,7 +151,8 @@ fn bouguet_example_all_twenty_views_with_its_13x12_board() {
     let paths: Vec<PathBuf> = (1..=20).map(|i| dir.join(format!("Image{i}.tif"))).collect();
     let size = BoardSize { cols: 13, rows: 12 };
     let views = detect_all(&paths, size);
-    let cal = calibrate(&views, Board { size, square_m: 0.03 }, CalibrationFlags::default(), None).expect("cal");
+    let cal =
+        calibrate(&views, Board { size, square_m: 0.03 }, CalibrationFlags::default(), None).expect("cal");
     println!("{}", summary(&cal));
     for v in &cal.views {
         assert!(v.found && v.used, "{}: {:?}", v.image, v.reason);

@@ -139,3 +139,60 @@ fn rotated_board_is_reordered_by_colour() {
     let max = found.iter().zip(&expect).map(|(a, b)| (*a - *b).length()).fold(0.0, f64::max);
     assert!(max < 0.2, "max corner error {max} px");
 }
+
+fn inputs(vs: &[SyntheticView]) -> Vec<ViewInput> {
+    vs.iter()
+        .enumerate()
+        .map(|(i, v)| ViewInput {
+            image: format!("view{i}"),
+            width: v.image.width,
+            height: v.image.height,
+            corners: detect_chessboard(&v.image, board_size()).map_err(|e| e.to_string()),
+        })
+        .collect()
+}
+
+#[test]
+fn a_view_with_bad_corners_is_reported_as_an_outlier_and_left_out() {
+    let k = [700.0, 700.0, 322.0, 236.0];
+    let vs = views([640, 480], k, Distortion([-0.15, 0.03, 0.0, 0.0, 0.0]), 6, RenderOptions::default(), 31);
+    let mut inp = inputs(&vs);
+    // Jitter view 2's corners by ±4 px (a mis-detection a calibration must not absorb).
+    let mut rng = inlay_core::rng::Pcg32::new(99, 1);
+    if let Ok(c) = &mut inp[2].corners {
+        for p in c.iter_mut() {
+            *p += DVec2::new(rng.next_gaussian(), rng.next_gaussian()) * 4.0;
+        }
+    }
+    let board = Board { size: board_size(), square_m: BOARD.square };
+    let cal = calibrate(&inp, board, CalibrationFlags::default(), None).expect("calibration");
+    let v = &cal.views[2];
+    assert!(v.found && !v.used, "{v:?}");
+    assert!(v.reason.as_deref().unwrap_or("").starts_with("outlier"), "{:?}", v.reason);
+    // Its pose is still reported (intrinsics fixed), and the fit is clean without it.
+    assert!(v.r.is_some() && v.rms_px.is_some_and(|e| e > 2.0));
+    assert!(cal.rms_px < 0.05, "rms {}", cal.rms_px);
+    assert!((cal.camera.k[0][0] - k[0]).abs() / k[0] < 1e-3);
+}
+
+#[test]
+fn flags_hold_their_parameters_fixed() {
+    let vs = views(
+        [640, 480],
+        [650.0, 640.0, 318.0, 243.0],
+        Distortion([-0.12, 0.02, 0.0, 0.0, 0.0]),
+        5,
+        RenderOptions::default(),
+        41,
+    );
+    let board = Board { size: board_size(), square_m: BOARD.square };
+    let flags = CalibrationFlags { fix_aspect: true, fix_k3: true, zero_tangent: true, ..Default::default() };
+    let cal = calibrate(&inputs(&vs), board, flags, None).expect("calibration");
+    assert_eq!(cal.camera.k[0][0], cal.camera.k[1][1]);
+    let d = cal.camera.dist.0;
+    assert_eq!((d[2], d[3], d[4]), (0.0, 0.0, 0.0));
+    assert!(cal.std.k3.is_none() && cal.std.p1.is_none() && cal.std.fx.is_some());
+    // The true aspect is 650 / 640: holding fx = fy must show up as a worse fit.
+    let free = calibrate(&inputs(&vs), board, CalibrationFlags::default(), None).expect("calibration");
+    assert!(cal.rms_px > 2.0 * free.rms_px, "fixed {} free {}", cal.rms_px, free.rms_px);
+}
