@@ -18,12 +18,9 @@ fn close3(a: [f32; 3], b: [f32; 3], tol: f32) -> bool {
 
 fn shared_dir() -> Option<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    for cand in [root.join("../shared"), PathBuf::from("/work/shared")] {
-        if cand.join("data").is_dir() {
-            return Some(cand);
-        }
-    }
-    None
+    [root.join("../shared"), PathBuf::from("/work/shared")]
+        .into_iter()
+        .find(|cand| cand.join("data").is_dir())
 }
 
 // ------------------------------------------------------------------------------------- OBJ

@@ -1,0 +1,86 @@
+//! Debevec's Memorial Church bracket (16 exposures, `../shared/data/hdr/memorial_church/`)
+//! against the reference radiance map distributed with it. Skipped when the data are absent.
+
+use std::path::{Path, PathBuf};
+
+use inlay_core::color::luminance;
+use inlay_hdr::exposure::parse_times;
+use inlay_hdr::{merge, recover_response, Bracket, Exposure, MergeOptions, ResponseMethod, ResponseOptions};
+
+fn memorial_dir() -> Option<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    for cand in [root.join("../shared"), PathBuf::from("/work/shared")] {
+        let d = cand.join("data/hdr/memorial_church");
+        if d.join("shutter_times.txt").is_file() {
+            return Some(d);
+        }
+    }
+    None
+}
+
+fn load(dir: &Path) -> Bracket {
+    let text = std::fs::read_to_string(dir.join("shutter_times.txt")).unwrap();
+    let names: Vec<String> = (61..=76).map(|i| format!("memorial{i:04}.png")).collect();
+    let times = parse_times(&text).unwrap().for_images(&names).unwrap();
+    let exposures = names
+        .iter()
+        .zip(&times)
+        .map(|(n, &t)| Exposure {
+            name: n.clone(),
+            image: inlay_io::read_rgb8(&dir.join(n)).unwrap(),
+            exposure: t,
+        })
+        .collect();
+    Bracket::new(exposures).unwrap()
+}
+
+/// Pearson correlation of log luminance over pixels where both maps are positive and finite.
+fn log_lum_correlation(
+    a: &inlay_core::Image<inlay_core::Rgb>,
+    b: &inlay_core::Image<inlay_core::Rgb>,
+) -> f64 {
+    let pairs: Vec<(f64, f64)> = a
+        .data
+        .iter()
+        .zip(&b.data)
+        .map(|(p, q)| (luminance(*p) as f64, luminance(*q) as f64))
+        .filter(|(x, y)| x.is_finite() && y.is_finite() && *x > 0.0 && *y > 0.0)
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
+    let n = pairs.len() as f64;
+    let (mx, my) = pairs.iter().fold((0.0, 0.0), |(sx, sy), (x, y)| (sx + x / n, sy + y / n));
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (x, y) in &pairs {
+        sxy += (x - mx) * (y - my);
+        sxx += (x - mx) * (x - mx);
+        syy += (y - my) * (y - my);
+    }
+    sxy / (sxx * syy).sqrt()
+}
+
+#[test]
+fn memorial_matches_reference() {
+    let Some(dir) = memorial_dir() else {
+        println!("skipped: ../shared/data/hdr/memorial_church is absent");
+        return;
+    };
+    let reference = inlay_io::read_rgb(&dir.join("reference_radiance_map/memorial.hdr")).unwrap();
+    let b = load(&dir);
+    assert_eq!((b.width, b.height), (reference.width, reference.height));
+    for method in [ResponseMethod::Debevec, ResponseMethod::Robertson] {
+        let t0 = std::time::Instant::now();
+        let resp = recover_response(&b, &ResponseOptions { method, ..Default::default() }).unwrap();
+        let t1 = t0.elapsed();
+        let map = merge(&b, &resp, &MergeOptions::default()).unwrap();
+        let t2 = t0.elapsed();
+        let r = log_lum_correlation(&map.radiance, &reference);
+        println!(
+            "{}: log-luminance correlation {r:.4}; recover {:.1} ms, merge {:.1} ms; {:?}",
+            method.name(),
+            t1.as_secs_f64() * 1e3,
+            (t2 - t1).as_secs_f64() * 1e3,
+            map.stats
+        );
+        assert!(r >= 0.99, "{}: correlation {r}", method.name());
+    }
+}
