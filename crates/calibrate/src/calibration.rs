@@ -171,6 +171,9 @@ pub fn calibrate(
     if !(board.square_m > 0.0 && board.square_m.is_finite()) {
         return Err(CalibrationError::Board(format!("square size {} must be positive", board.square_m)));
     }
+    if board.size.cols < 3 || board.size.rows < 3 {
+        return Err(CalibrationError::Board(format!("{} needs at least 3x3 inner corners", board.size)));
+    }
     let n_corners = board.size.cols * board.size.rows;
     // Calibration image size: the most common size among views with a board.
     let mut sizes: Vec<((usize, usize), usize)> = Vec::new();

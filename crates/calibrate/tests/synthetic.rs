@@ -73,6 +73,20 @@ fn noise_free_views_recover_intrinsics_within_a_tenth_of_a_percent() {
     }
     assert!(cal.rms_px < 0.05, "rms {}", cal.rms_px);
     assert!(cal.views.iter().all(|v| v.used));
+    // camera.json round trip, and it reads as a plain scene camera.
+    let json = serde_json::to_string(&cal).expect("serialise");
+    let back: inlay_calibrate::Calibration = serde_json::from_str(&json).expect("parse");
+    let numbers = |c: &inlay_core::PinholeCamera| -> Vec<f64> {
+        c.k.iter().flatten().chain(c.r.iter().flatten()).chain(&c.t).chain(&c.dist.0).copied().collect()
+    };
+    let close = |a: &inlay_core::PinholeCamera, b: &inlay_core::PinholeCamera| {
+        (a.width, a.height) == (b.width, b.height)
+            && numbers(a).iter().zip(numbers(b)).all(|(x, y)| (x - y).abs() <= 1e-12 * (1.0 + x.abs()))
+    };
+    assert!(close(&back.camera, &cal.camera));
+    assert_eq!(back.views.len(), cal.views.len());
+    let cam: inlay_core::PinholeCamera = serde_json::from_str(&json).expect("scene camera");
+    assert!(close(&cam, &cal.camera));
     // The reference (last) view's pose matches the true camera_from_world.
     let truth = &vs[vs.len() - 1].camera;
     let t_err = glam::DVec3::from_array(cal.camera.t).distance(truth.camera_from_world_translation());
