@@ -5,7 +5,8 @@ use inlay_testkit::chessboard::{random_cameras, render_view, BoardSpec, PoseRang
 fn main() {
     let board = BoardSpec { cols: 9, rows: 6, square: 0.03 };
     let size = BoardSize { cols: 9, rows: 6 };
-    let cases: Vec<(&str, [u32; 2], f64, f64, f64, f64, f64, [f64; 2])> = vec![
+    type Case = (&'static str, [u32; 2], f64, f64, f64, f64, f64, [f64; 2]);
+    let cases: Vec<Case> = vec![
         // name, size, blur, noise, gradient, k1, tilt, distance
         ("baseline", [1280, 960], 1.0, 0.02, 0.3, -0.25, 40.0, [0.45, 0.7]),
         ("blur2.5", [1280, 960], 2.5, 0.02, 0.3, -0.25, 40.0, [0.45, 0.7]),
