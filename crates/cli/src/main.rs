@@ -32,6 +32,8 @@ enum Command {
     Calibrate(cmd::calibrate::Args),
     /// Undistort a photo with a calibrated camera, or write the lens's ST maps.
     Undistort(cmd::undistort::Args),
+    /// Merge bracketed exposures into a linear HDR radiance map (response recovery, alignment).
+    Hdr(cmd::hdr::Args),
 }
 
 fn main() {
@@ -42,6 +44,7 @@ fn main() {
         Command::Demo(a) => cmd::demo::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::Undistort(a) => cmd::undistort::run(a),
+        Command::Hdr(a) => cmd::hdr::run(a),
     };
     if let Err(e) = result {
         util::report_error(&e);

@@ -4,6 +4,7 @@
 
 use inlay_core::Image;
 
+use crate::merge::{MERGE_MAX_CODE, MERGE_MIN_CODE};
 use crate::response::{Response, LEVELS};
 
 /// Margin around the plot area, pixels.
@@ -36,8 +37,10 @@ fn line(img: &mut Image<[u8; 3]>, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c:
 pub fn plot_response(response: &Response, width: usize, height: usize) -> Image<[u8; 3]> {
     let (width, height) = (width.max(64), height.max(64));
     let mut img = Image::new(width, height, BACKGROUND);
-    // Horizontal range: g over the code values 1..=254 of all channels.
-    let vals = response.log_exposure.iter().flat_map(|g| g[1..LEVELS - 1].iter().copied());
+    // Horizontal range: g over the code values the merge uses, so that a steep extrapolated
+    // tail (codes never observed) does not squash the curve.
+    let (zlo, zhi) = (MERGE_MIN_CODE as usize, MERGE_MAX_CODE as usize);
+    let vals = response.log_exposure.iter().flat_map(|g| g[zlo..=zhi].iter().copied());
     let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     let (lo, hi) = if lo.is_finite() && hi > lo { (lo.floor(), hi.ceil()) } else { (-1.0, 1.0) };
     let (pw, ph) = ((width - 2 * MARGIN) as f64, (height - 2 * MARGIN) as f64);
@@ -60,8 +63,11 @@ pub fn plot_response(response: &Response, width: usize, height: usize) -> Image<
     }
     for (c, curve) in response.log_exposure.iter().enumerate() {
         for z in 1..LEVELS - 2 {
-            let a = (px(curve[z].clamp(lo, hi)), py(z as f64));
-            let b = (px(curve[z + 1].clamp(lo, hi)), py((z + 1) as f64));
+            if curve[z] < lo || curve[z + 1] > hi {
+                continue; // outside the plotted range
+            }
+            let a = (px(curve[z]), py(z as f64));
+            let b = (px(curve[z + 1]), py((z + 1) as f64));
             line(&mut img, a, b, CURVE_COLOURS[c]);
         }
     }

@@ -2,5 +2,6 @@
 pub mod bench;
 pub mod calibrate;
 pub mod demo;
+pub mod hdr;
 pub mod render;
 pub mod undistort;
