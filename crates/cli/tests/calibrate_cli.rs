@@ -207,3 +207,40 @@ fn undistort_writes_image_camera_and_stmaps() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("calibrated at 640x480"), "{}", stderr(&o));
 }
+
+#[test]
+fn opencv_left_views_through_the_cli() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/calib/opencv_stereo_9x6");
+    if !data.is_dir() {
+        println!("skipped: {} is absent", data.display());
+        return;
+    }
+    let mut images: Vec<PathBuf> = std::fs::read_dir(&data)
+        .expect("dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("left") && n.ends_with(".jpg"))
+        })
+        .collect();
+    images.sort();
+    assert_eq!(images.len(), 13);
+    let dir = temp_dir("opencv_left");
+    let out = dir.join("camera.json");
+    let overlay = dir.join("overlay");
+    let o = calibrate(
+        &images,
+        "9x6",
+        &out,
+        &["--json", "--overlay", &overlay.display().to_string(), "--reference", "left01.jpg"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json prints the calibration");
+    assert_eq!(j["reference"].as_u64(), Some(0));
+    assert!(j["rms_px"].as_f64().is_some_and(|e| e <= 0.41));
+    assert_eq!(j["views"].as_array().map(|v| v.iter().filter(|v| v["used"] == true).count()), Some(13));
+    // R, t are the reference view's: the same as its entry in `views`.
+    assert_eq!(j["R"], j["views"][0]["R"]);
+    assert_eq!(std::fs::read_dir(&overlay).expect("overlays").count(), 13);
+}
