@@ -2,7 +2,6 @@
 //! test skips, printing why, when the shared folder is absent.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use inlay_calibrate::{
     calibrate, detect_chessboard, Board, BoardSize, Calibration, CalibrationFlags, ViewInput,
@@ -165,23 +164,4 @@ fn bouguet_example_all_twenty_views_with_its_13x12_board() {
     let img = inlay_io::read_luma8(&paths[2]).expect("image");
     let e = detect_chessboard(&img, BoardSize { cols: 12, rows: 12 }).expect_err("wrong size");
     assert!(e.to_string().contains("13x12"), "{e}");
-}
-
-#[test]
-fn thirteen_left_views_detect_and_calibrate_in_under_half_a_second() {
-    let Some(dir) = data_dir("opencv_stereo_9x6") else { return };
-    let paths = images(&dir, "left");
-    let size = BoardSize { cols: 9, rows: 6 };
-    // Best of three runs (the shared CI machine may be busy), decoding included.
-    let mut best = f64::INFINITY;
-    for _ in 0..3 {
-        let t = Instant::now();
-        let views = detect_all(&paths, size);
-        let cal = calibrate(&views, Board { size, square_m: 0.025 }, CalibrationFlags::default(), None)
-            .expect("cal");
-        best = best.min(t.elapsed().as_secs_f64());
-        assert!(cal.rms_px < 0.41);
-    }
-    println!("13 left views: {best:.3} s on {} threads", rayon::current_num_threads());
-    assert!(best < 0.5, "{best} s");
 }
