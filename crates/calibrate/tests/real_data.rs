@@ -97,6 +97,11 @@ fn opencv_left_views_all_found_with_low_rms() {
     assert_eq!(cal.reference, 12);
     assert!(cal.camera.t[2] > 0.2 && cal.camera.t[2] < 1.0, "t {:?}", cal.camera.t);
     cal.camera.validate().expect("valid camera");
+    // World Z points out of the board towards the camera: every camera is above the board.
+    for (i, v) in cal.views.iter().enumerate() {
+        let cam = inlay_calibrate::overlay::view_camera(&cal, i).expect("posed");
+        assert!(cam.center_world().z > 0.1, "{}: camera centre {}", v.image, cam.center_world());
+    }
     for s in [cal.std.fx, cal.std.cx, cal.std.cy, cal.std.k1] {
         assert!(s.is_some_and(|s| s > 0.0 && s < 2.0), "std {:?}", cal.std);
     }
