@@ -46,10 +46,7 @@ impl Distortion {
             let j = self.jacobian(p);
             let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
             let step = if det.abs() > 1e-12 {
-                DVec2::new(
-                    (j[1][1] * f.x - j[0][1] * f.y) / det,
-                    (-j[1][0] * f.x + j[0][0] * f.y) / det,
-                )
+                DVec2::new((j[1][1] * f.x - j[0][1] * f.y) / det, (-j[1][0] * f.x + j[0][0] * f.y) / det)
             } else {
                 f
             };
@@ -162,10 +159,7 @@ impl PinholeCamera {
 
     /// Normalised image coordinates to pixels (no distortion).
     pub fn pixel_from_normalized(&self, n: DVec2) -> DVec2 {
-        DVec2::new(
-            self.k[0][0] * n.x + self.k[0][1] * n.y + self.k[0][2],
-            self.k[1][1] * n.y + self.k[1][2],
-        )
+        DVec2::new(self.k[0][0] * n.x + self.k[0][1] * n.y + self.k[0][2], self.k[1][1] * n.y + self.k[1][2])
     }
 
     /// Pixels to normalised image coordinates (no distortion).
@@ -216,7 +210,8 @@ impl PinholeCamera {
         }
         let r = self.camera_from_world_rotation();
         let det = r.determinant();
-        let ortho = (r * r.transpose() - DMat3::IDENTITY).to_cols_array().iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let ortho =
+            (r * r.transpose() - DMat3::IDENTITY).to_cols_array().iter().map(|v| v.abs()).fold(0.0, f64::max);
         if (det - 1.0).abs() > 1e-4 || ortho > 1e-4 {
             return Err(format!("R is not a rotation (det {det:.6})"));
         }
@@ -265,7 +260,14 @@ mod tests {
 
     #[test]
     fn look_at_projects_target_to_principal_point() {
-        let cam = PinholeCamera::look_at(640, 480, 600.0, DVec3::new(0.0, -4.0, 1.6), DVec3::new(0.0, 0.0, 0.5), DVec3::Z);
+        let cam = PinholeCamera::look_at(
+            640,
+            480,
+            600.0,
+            DVec3::new(0.0, -4.0, 1.6),
+            DVec3::new(0.0, 0.0, 0.5),
+            DVec3::Z,
+        );
         cam.validate().unwrap();
         let px = cam.project(DVec3::new(0.0, 0.0, 0.5)).unwrap();
         assert!((px - DVec2::new(319.5, 239.5)).length() < 1e-9);

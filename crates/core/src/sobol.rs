@@ -42,12 +42,8 @@ const fn van_der_corput() -> [u32; 32] {
 }
 
 /// Direction numbers of Sobol dimensions 0–3.
-const SOBOL_DIRECTIONS: [[u32; 32]; 4] = [
-    van_der_corput(),
-    directions(1, 0, [1, 0, 0]),
-    directions(2, 1, [1, 3, 0]),
-    directions(3, 1, [1, 3, 1]),
-];
+const SOBOL_DIRECTIONS: [[u32; 32]; 4] =
+    [van_der_corput(), directions(1, 0, [1, 0, 0]), directions(2, 1, [1, 3, 0]), directions(3, 1, [1, 3, 1])];
 
 /// Byte tables: `BYTE_TABLES[dim][k][b]` is the XOR of the direction numbers selected by byte
 /// `b` at byte position `k` of the index, so a coordinate costs four lookups.

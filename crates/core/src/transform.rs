@@ -71,7 +71,11 @@ mod tests {
 
     #[test]
     fn order_is_scale_rotate_translate() {
-        let t = ObjectTransform { translate: [1.0, 2.0, 3.0], rotate_deg: [90.0, 0.0, 90.0], scale: Scale::Uniform(2.0) };
+        let t = ObjectTransform {
+            translate: [1.0, 2.0, 3.0],
+            rotate_deg: [90.0, 0.0, 90.0],
+            scale: Scale::Uniform(2.0),
+        };
         let m = t.world_from_object();
         // +Y of the object: scaled to 2Y, Rx(90) -> 2Z, Rz(90) keeps Z; then translate.
         let p = m.transform_point3(DVec3::Y);

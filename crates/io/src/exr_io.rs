@@ -8,9 +8,12 @@ use inlay_core::{Image as CoreImage, Rgb};
 use crate::error::IoError;
 use crate::image_io::Layer as InlayLayer;
 
+/// Width, height and named float32 channels of an EXR file.
+pub type ExrChannels = (usize, usize, Vec<(String, Vec<f32>)>);
+
 /// All channels of every layer (part) of an EXR file, as float32, named `layer.channel` (or
 /// `channel` for unnamed layers).
-pub fn read_exr_channels(path: &Path) -> std::result::Result<(usize, usize, Vec<(String, Vec<f32>)>), IoError> {
+pub fn read_exr_channels(path: &Path) -> std::result::Result<ExrChannels, IoError> {
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -19,7 +22,9 @@ pub fn read_exr_channels(path: &Path) -> std::result::Result<(usize, usize, Vec<
         .all_attributes()
         .from_file(path)
         .map_err(|e| match e {
-            exr::error::Error::Io(io) if io.kind() != std::io::ErrorKind::UnexpectedEof => IoError::new(path, io),
+            exr::error::Error::Io(io) if io.kind() != std::io::ErrorKind::UnexpectedEof => {
+                IoError::new(path, io)
+            }
             other => IoError::decode(path, other),
         })?;
     let first = image.layer_data.first().ok_or_else(|| IoError::decode(path, "no layers"))?;
@@ -60,7 +65,10 @@ pub fn read_exr_rgb(path: &Path) -> std::result::Result<CoreImage<Rgb>, IoError>
         (_, _, _, Some(y)) => y.iter().map(|&v| Rgb::splat(v)).collect(),
         _ => {
             let names: Vec<&str> = channels.iter().map(|(n, _)| n.as_str()).collect();
-            return Err(IoError::decode(path, format!("no R, G, B or Y channels (found {})", names.join(", "))));
+            return Err(IoError::decode(
+                path,
+                format!("no R, G, B or Y channels (found {})", names.join(", ")),
+            ));
         }
     };
     Ok(CoreImage { width: w, height: h, data })

@@ -37,13 +37,18 @@ pub fn read_hdr(path: &Path) -> Result<Image<Rgb>, IoError> {
     let mut exposure = 1.0f32;
     // Header: lines until an empty one; the magic may follow other lines.
     loop {
-        let end = bytes[pos..].iter().position(|&b| b == b'\n').map(|i| pos + i).ok_or_else(|| IoError::decode(path, "truncated header"))?;
+        let end = bytes[pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|i| pos + i)
+            .ok_or_else(|| IoError::decode(path, "truncated header"))?;
         let line = String::from_utf8_lossy(&bytes[pos..end]).trim_end_matches('\r').to_string();
         pos = end + 1;
         if line.starts_with("#?") {
             saw_magic = true;
         } else if let Some(v) = line.strip_prefix("EXPOSURE=") {
-            exposure *= v.trim().parse::<f32>().map_err(|_| IoError::decode(path, format!("bad {line:?}")))?;
+            exposure *=
+                v.trim().parse::<f32>().map_err(|_| IoError::decode(path, format!("bad {line:?}")))?;
         } else if let Some(v) = line.strip_prefix("FORMAT=") {
             if v.trim() != "32-bit_rle_rgbe" {
                 return Err(IoError::decode(path, format!("unsupported {line:?} (only 32-bit_rle_rgbe)")));
@@ -58,14 +63,20 @@ pub fn read_hdr(path: &Path) -> Result<Image<Rgb>, IoError> {
     if !(exposure > 0.0) {
         exposure = 1.0;
     }
-    let end = bytes[pos..].iter().position(|&b| b == b'\n').map(|i| pos + i).ok_or_else(|| IoError::decode(path, "missing resolution line"))?;
+    let end = bytes[pos..]
+        .iter()
+        .position(|&b| b == b'\n')
+        .map(|i| pos + i)
+        .ok_or_else(|| IoError::decode(path, "missing resolution line"))?;
     let res = String::from_utf8_lossy(&bytes[pos..end]).to_string();
     pos = end + 1;
     let parts: Vec<&str> = res.split_whitespace().collect();
     let (w, h, flip_y, flip_x) = match parts.as_slice() {
         [ya, hs, xa, ws] if ya.ends_with('Y') && xa.ends_with('X') => {
-            let h: usize = hs.parse().map_err(|_| IoError::decode(path, format!("bad resolution {res:?}")))?;
-            let w: usize = ws.parse().map_err(|_| IoError::decode(path, format!("bad resolution {res:?}")))?;
+            let h: usize =
+                hs.parse().map_err(|_| IoError::decode(path, format!("bad resolution {res:?}")))?;
+            let w: usize =
+                ws.parse().map_err(|_| IoError::decode(path, format!("bad resolution {res:?}")))?;
             (w, h, ya.starts_with('+'), xa.starts_with('-'))
         }
         _ => return Err(IoError::decode(path, format!("unsupported resolution line {res:?}"))),
@@ -150,7 +161,8 @@ pub fn read_hdr(path: &Path) -> Result<Image<Rgb>, IoError> {
 /// Writes a Radiance `.hdr` file (flat RGBE scanlines, `-Y H +X W`).
 pub fn write_hdr(path: &Path, img: &Image<Rgb>) -> Result<(), IoError> {
     crate::image_io::write_atomic(path, |w| {
-        let mut buf = format!("#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y {} +X {}\n", img.height, img.width).into_bytes();
+        let mut buf = format!("#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y {} +X {}\n", img.height, img.width)
+            .into_bytes();
         for p in &img.data {
             buf.extend_from_slice(&rgb_to_rgbe(*p));
         }
@@ -176,7 +188,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("inlay-hdr-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("view.hdr");
-        let mut bytes = b"VIEW= -vta -vp 0 0 0\n#?RADIANCE\nFORMAT=32-bit_rle_rgbe\nEXPOSURE=2\n\n-Y 1 +X 2\n".to_vec();
+        let mut bytes =
+            b"VIEW= -vta -vp 0 0 0\n#?RADIANCE\nFORMAT=32-bit_rle_rgbe\nEXPOSURE=2\n\n-Y 1 +X 2\n".to_vec();
         bytes.extend_from_slice(&rgb_to_rgbe(Rgb::splat(1.0)));
         bytes.extend_from_slice(&rgb_to_rgbe(Rgb::splat(4.0)));
         std::fs::write(&p, bytes).unwrap();

@@ -215,7 +215,8 @@ mod tests {
 
     fn test_image() -> Image<Rgb> {
         let (w, h) = (7, 5);
-        let data = (0..w * h).map(|i| Rgb::new(i as f32 * 0.37, 1.0 / (1.0 + i as f32), 0.01 * i as f32)).collect();
+        let data =
+            (0..w * h).map(|i| Rgb::new(i as f32 * 0.37, 1.0 / (1.0 + i as f32), 0.01 * i as f32)).collect();
         Image { width: w, height: h, data }
     }
 

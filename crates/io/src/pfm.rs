@@ -29,7 +29,8 @@ pub fn read_pfm(path: &Path) -> Result<Image<Rgb>, IoError> {
         "Pf" => 1,
         other => return Err(IoError::decode(path, format!("not a PFM file (magic {other:?})"))),
     };
-    let parse = |s: String| s.parse::<f64>().map_err(|_| IoError::decode(path, format!("bad header value {s:?}")));
+    let parse =
+        |s: String| s.parse::<f64>().map_err(|_| IoError::decode(path, format!("bad header value {s:?}")));
     let w = parse(token()?)? as usize;
     let h = parse(token()?)? as usize;
     let scale = parse(token()?)?;
@@ -53,7 +54,8 @@ pub fn read_pfm(path: &Path) -> Result<Image<Rgb>, IoError> {
         let y = h - 1 - row;
         for x in 0..w {
             let i = (row * w + x) * channels;
-            data[y * w + x] = if channels == 3 { Rgb::new(val(i), val(i + 1), val(i + 2)) } else { Rgb::splat(val(i)) };
+            data[y * w + x] =
+                if channels == 3 { Rgb::new(val(i), val(i + 1), val(i + 2)) } else { Rgb::splat(val(i)) };
         }
     }
     Ok(Image { width: w, height: h, data })

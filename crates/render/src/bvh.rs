@@ -399,7 +399,8 @@ mod tests {
         let mut rng = Pcg32::new(5, 1);
         let tris = random_soup(3000, &mut rng);
         let bvh = Bvh::build(&tris);
-        let accel: Vec<TriAccel> = tris.iter().map(|t| TriAccel { p0: t[0], e1: t[1] - t[0], e2: t[2] - t[0] }).collect();
+        let accel: Vec<TriAccel> =
+            tris.iter().map(|t| TriAccel { p0: t[0], e1: t[1] - t[0], e2: t[2] - t[0] }).collect();
         for _ in 0..2000 {
             let o = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 6.0 - 3.0;
             let d = crate::sampling::uniform_sphere(glam::Vec2::new(rng.next_f32(), rng.next_f32()));

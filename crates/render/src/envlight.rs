@@ -173,6 +173,16 @@ impl MapLight {
         self.marginal.pmf(j) * self.rows[j].pmf(i) * bil / (mean * area)
     }
 
+    /// Radiance and density of [`MapLight::sample`] for one direction, sharing the mapping.
+    #[inline]
+    pub fn eval_pdf(&self, dir: Vec3) -> (Vec3, f32) {
+        let d = map_from_world(dir, self.cos_rot, self.sin_rot);
+        let st = st_from_direction(d);
+        let sin_theta = (1.0 - (d.z / d.length()).powi(2)).max(0.0).sqrt();
+        let pdf = if sin_theta > 0.0 { self.pdf_st(st) / (2.0 * PI * PI * sin_theta) } else { 0.0 };
+        (self.lookup(st), pdf)
+    }
+
     /// Density of [`MapLight::sample`] in solid angle.
     #[inline]
     pub fn pdf(&self, dir: Vec3) -> f32 {
@@ -232,6 +242,23 @@ impl EnvLight {
         }
     }
 
+    /// True when diffuse reflection of this light is best estimated by light sampling alone
+    /// (a map, sampled by its radiance); a constant environment is better served by MIS with
+    /// the cosine lobe.
+    #[inline]
+    pub fn light_sampling_only_for_diffuse(&self) -> bool {
+        matches!(self, EnvLight::Map(_))
+    }
+
+    /// Radiance and density together.
+    #[inline]
+    pub fn eval_pdf(&self, dir: Vec3) -> (Vec3, f32) {
+        match self {
+            EnvLight::Map(m) => m.eval_pdf(dir),
+            EnvLight::Constant(c) => (*c, UNIFORM_SPHERE_PDF),
+        }
+    }
+
     /// Density of [`EnvLight::sample`].
     #[inline]
     pub fn pdf(&self, dir: Vec3) -> f32 {
@@ -246,7 +273,9 @@ impl EnvLight {
     pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
         match self {
             EnvLight::Map(m) => m.sample(u),
-            EnvLight::Constant(c) => Some(EnvSample { dir: uniform_sphere(u), radiance: *c, pdf: UNIFORM_SPHERE_PDF }),
+            EnvLight::Constant(c) => {
+                Some(EnvSample { dir: uniform_sphere(u), radiance: *c, pdf: UNIFORM_SPHERE_PDF })
+            }
         }
     }
 }

@@ -140,7 +140,9 @@ impl RenderScene {
                 let normals = if m.face_normals {
                     None
                 } else {
-                    Some(m.normals.clone().unwrap_or_else(|| angle_weighted_normals(&m.positions, &m.indices)))
+                    Some(
+                        m.normals.clone().unwrap_or_else(|| angle_weighted_normals(&m.positions, &m.indices)),
+                    )
                 };
                 meshes.push(MeshGeom {
                     positions: m.positions.clone(),
@@ -163,7 +165,8 @@ impl RenderScene {
             }
         }
         let ground = scene.file.ground.as_ref().map(|g| {
-            materials.push(Material::from_spec(&MaterialSpec::Diffuse { albedo: g.albedo, texture: None }, None));
+            materials
+                .push(Material::from_spec(&MaterialSpec::Diffuse { albedo: g.albedo, texture: None }, None));
             GroundGeom {
                 z: g.z as f32,
                 half: (g.size / 2.0) as f32,
@@ -222,7 +225,8 @@ impl RenderScene {
         let cam = &scene.camera;
         let camera_center = cam.center_world().as_vec3();
         bounds.grow(camera_center);
-        let scale = if bounds.min.is_finite() { (bounds.max - bounds.min).max_element().max(1.0) } else { 1.0 };
+        let scale =
+            if bounds.min.is_finite() { (bounds.max - bounds.min).max_element().max(1.0) } else { 1.0 };
         let mut rs = RenderScene {
             camera: cam.clone(),
             camera_world_from_camera: cam.camera_from_world_rotation().transpose().as_mat3(),
@@ -305,12 +309,11 @@ impl RenderScene {
                 let ns = match &m.normals {
                     Some(n) => {
                         let v = n[idx[0] as usize] * b0 + n[idx[1] as usize] * b1 + n[idx[2] as usize] * b2;
+                        // Where the file's normals oppose the winding, the normals win and the
+                        // geometric normal is flipped to their side below.
                         let v = v.normalize_or_zero();
                         if v == Vec3::ZERO {
                             ng
-                        } else if v.dot(ng) < 0.0 {
-                            // Shading normals opposite the winding: follow the file's normals.
-                            v
                         } else {
                             v
                         }
@@ -320,7 +323,9 @@ impl RenderScene {
                 // Keep the geometric normal on the shading normal's side.
                 let ng = if ns.dot(ng) < 0.0 { -ng } else { ng };
                 let uv = match &m.uvs {
-                    Some(uv) => uv[idx[0] as usize] * b0 + uv[idx[1] as usize] * b1 + uv[idx[2] as usize] * b2,
+                    Some(uv) => {
+                        uv[idx[0] as usize] * b0 + uv[idx[1] as usize] * b1 + uv[idx[2] as usize] * b2
+                    }
                     None => Vec2::new(b1, b2),
                 };
                 SurfaceHit { t, p, ng, ns, uv, material: m.material, object: m.object, prim }
@@ -408,7 +413,11 @@ pub(crate) fn intersect_sphere(c: Vec3, r: f32, ray: &Ray, t_max: f32) -> Option
     let (t0, t1) = {
         let x = q / a;
         let y = if q != 0.0 { (oc.length_squared() - r * r) / q } else { x };
-        if x < y { (x, y) } else { (y, x) }
+        if x < y {
+            (x, y)
+        } else {
+            (y, x)
+        }
     };
     let eps = 1e-5 * r.max(1e-3);
     if t0 > eps && t0 < t_max {

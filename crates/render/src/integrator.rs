@@ -2,6 +2,15 @@
 //! combined with BSDF sampling by multiple importance sampling (Veach & Guibas 1995, power
 //! heuristic), Russian roulette, and `max_depth` with Mitsuba's meaning (1 = emitters only,
 //! 2 = direct lighting).
+//!
+//! MIS is applied per lobe for the lights that are sampled by their own radiance (lat-long
+//! maps and distant disks): light those reflect off a diffuse lobe is estimated by light
+//! sampling alone (weight 1; BSDF-sampled rays that reach them carry only the glossy part of
+//! the BSDF), because a cosine lobe can only add variance there — on a diffuse ground under
+//! an HDR probe the power heuristic is about 8× noisier in RMSE than light sampling alone.
+//! Glossy lobes, constant environments and area lights (whose 1/r² sampling a cosine lobe
+//! complements) keep full MIS. The weights of the two strategies sum to one for every
+//! direction and lobe, so the estimator stays unbiased.
 
 use glam::{Vec2, Vec3};
 
@@ -66,7 +75,7 @@ impl RenderScene {
         Some((LightGroup::Distant(k), p))
     }
 
-    fn sample_light(&self, p: Vec3, u: [f32; 4]) -> Option<LightSample> {
+    fn sample_light(&self, p: Vec3, u: [f32; 4]) -> Option<(LightSample, bool)> {
         let (group, p_sel) = self.pick_group(u[2])?;
         let uv = Vec2::new(u[0], u[1]);
         let mut s = match group {
@@ -78,7 +87,7 @@ impl RenderScene {
             LightGroup::Distant(i) => self.distant[i].sample(uv),
         };
         s.pdf *= p_sel;
-        (s.pdf > 0.0 && s.radiance.max_element() > 0.0).then_some(s)
+        (s.pdf > 0.0 && s.radiance.max_element() > 0.0).then_some((s, self.diffuse_by_light_sampling(group)))
     }
 
     fn selection_probability(&self) -> f32 {
@@ -87,26 +96,39 @@ impl RenderScene {
 
     /// Radiance reaching the eye along a ray that left the scene, each light at infinity
     /// weighted against BSDF sampling (`bsdf_pdf = None` for camera rays and delta bounces).
-    fn escaped(&self, d: Vec3, bsdf_pdf: Option<f32>) -> Vec3 {
+    /// The caller scales the result by the glossy share of the last BSDF sample.
+    fn escaped(&self, d: Vec3, bsdf_pdf: Option<f32>, glossy_share: Vec3) -> Vec3 {
         let p_sel = self.selection_probability();
         let mut l = Vec3::ZERO;
         if let Some(env) = &self.env {
-            let le = env.eval(d);
             l += match bsdf_pdf {
-                Some(pb) => le * power_heuristic(pb, p_sel * env.pdf(d)),
-                None => le,
+                Some(pb) => {
+                    let (le, pl) = env.eval_pdf(d);
+                    let share = if env.light_sampling_only_for_diffuse() { glossy_share } else { Vec3::ONE };
+                    le * share * power_heuristic(pb, p_sel * pl)
+                }
+                None => env.eval(d),
             };
         }
         for dl in &self.distant {
             let le = dl.eval(d);
             if le.max_element() > 0.0 {
                 l += match bsdf_pdf {
-                    Some(pb) => le * power_heuristic(pb, p_sel * dl.pdf(d)),
+                    Some(pb) => le * glossy_share * power_heuristic(pb, p_sel * dl.pdf(d)),
                     None => le,
                 };
             }
         }
         l
+    }
+
+    /// Whether a light group estimates diffuse reflection by light sampling alone.
+    fn diffuse_by_light_sampling(&self, group: LightGroup) -> bool {
+        match group {
+            LightGroup::Env => self.env.as_ref().is_some_and(|e| e.light_sampling_only_for_diffuse()),
+            LightGroup::Area => false,
+            LightGroup::Distant(_) => true,
+        }
     }
 
     /// Offsets a ray origin off the surface, to the side of `dir`.
@@ -123,13 +145,15 @@ impl RenderScene {
         let mut l = Vec3::ZERO;
         let mut beta = Vec3::ONE;
         let mut first = FirstHit::default();
-        // Density of the BSDF sample that made `ray` (None: camera ray or delta bounce).
+        // Density of the BSDF sample that made `ray` (None: camera ray or delta bounce), and
+        // the glossy share of that sample's f (what BSDF-sampled light hits may carry).
         let mut prev_pdf: Option<f32> = None;
+        let mut prev_glossy = Vec3::ONE;
         let mut prev_p = ray.o;
         let mut depth = 0u32;
         loop {
             let Some((t, prim)) = self.intersect(&ray, f32::INFINITY) else {
-                l += beta * self.escaped(ray.d, prev_pdf);
+                l += beta * self.escaped(ray.d, prev_pdf, prev_glossy);
                 break;
             };
             let mut hit = self.surface(&ray, t, prim);
@@ -140,7 +164,8 @@ impl RenderScene {
             if front && le.max_element() > 0.0 {
                 let w = match prev_pdf {
                     Some(pb) => {
-                        let pl = self.selection_probability() * self.area_lights.pdf(prim, prev_p, hit.p, hit.ng);
+                        let pl =
+                            self.selection_probability() * self.area_lights.pdf(prim, prev_p, hit.p, hit.ng);
                         power_heuristic(pb, pl)
                     }
                     None => 1.0,
@@ -167,27 +192,30 @@ impl RenderScene {
             }
             let frame = Frame::from_normal(hit.ns);
             let wi = frame.to_local(-ray.d);
+            // Each 4-D block puts its 2-D direction sample on the block's first two
+            // dimensions, whose projection is a (0, 2)-net; discrete choices use the rest.
             let u_light = sampler.next_4d();
             let u_bsdf = sampler.next_4d();
 
             // Next-event estimation.
             if !material.is_delta() {
-                if let Some(ls) = self.sample_light(hit.p, u_light) {
+                if let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, u_light) {
                     let wo = frame.to_local(ls.dir);
-                    let f = material.eval(albedo, wi, wo);
-                    if f.max_element() > 0.0 {
+                    let (f_diffuse, f_glossy) = material.eval_split(albedo, wi, wo);
+                    if (f_diffuse + f_glossy).max_element() > 0.0 {
                         let shadow = self.spawn(&hit, ls.dir);
                         let t_max = if ls.dist.is_finite() { ls.dist * (1.0 - 1e-4) } else { f32::INFINITY };
                         if !self.occluded(&shadow, t_max) {
                             let w = power_heuristic(ls.pdf, material.pdf(wi, wo));
-                            l += beta * f * ls.radiance * (w / ls.pdf);
+                            let w_diffuse = if diffuse_by_light { 1.0 } else { w };
+                            l += beta * (f_diffuse * w_diffuse + f_glossy * w) * ls.radiance / ls.pdf;
                         }
                     }
                 }
             }
 
             // BSDF sampling.
-            let Some(bs) = material.sample(albedo, wi, u_bsdf[0], Vec2::new(u_bsdf[1], u_bsdf[2])) else {
+            let Some(bs) = material.sample(albedo, wi, u_bsdf[2], Vec2::new(u_bsdf[0], u_bsdf[1])) else {
                 break;
             };
             let dir = frame.to_world(bs.wo);
@@ -196,6 +224,13 @@ impl RenderScene {
                 break;
             }
             prev_pdf = if bs.delta { None } else { Some(bs.pdf) };
+            prev_glossy = if bs.delta {
+                Vec3::ONE
+            } else {
+                let (d, g) = material.eval_split(albedo, wi, bs.wo);
+                let f = d + g;
+                Vec3::select(f.cmpgt(Vec3::ZERO), g / f, Vec3::ZERO)
+            };
             prev_p = hit.p;
             ray = self.spawn(&hit, dir);
             depth += 1;

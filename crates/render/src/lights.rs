@@ -116,10 +116,12 @@ impl AreaLights {
     pub(crate) fn pdf(&self, prim: Prim, p: Vec3, q: Vec3, n: Vec3) -> f32 {
         let Some(dist) = &self.dist else { return 0.0 };
         let i = match prim {
-            Prim::Triangle { mesh, tri, .. } => match self.mesh_offset.get(mesh as usize).copied().flatten() {
-                Some(off) => off + tri,
-                None => return 0.0,
-            },
+            Prim::Triangle { mesh, tri, .. } => {
+                match self.mesh_offset.get(mesh as usize).copied().flatten() {
+                    Some(off) => off + tri,
+                    None => return 0.0,
+                }
+            }
             Prim::Sphere(s) => match self.sphere_index.get(s as usize).copied().flatten() {
                 Some(i) => i,
                 None => return 0.0,

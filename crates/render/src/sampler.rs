@@ -24,7 +24,9 @@ impl PathSampler {
     /// The next four dimensions.
     #[inline]
     pub fn next_4d(&mut self) -> [f32; 4] {
-        let seed = hash_u32(self.pixel_seed ^ hash_u32(self.block.wrapping_mul(0x68e3_1da4).wrapping_add(0x1b87_3593)));
+        let seed = hash_u32(
+            self.pixel_seed ^ hash_u32(self.block.wrapping_mul(0x68e3_1da4).wrapping_add(0x1b87_3593)),
+        );
         self.block += 1;
         owen_sobol_4d(self.index, seed)
     }

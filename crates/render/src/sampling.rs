@@ -93,7 +93,8 @@ impl Distribution1D {
     /// From non-negative cell weights; an all-zero weight vector becomes uniform.
     pub fn new(weights: &[f32]) -> Self {
         let n = weights.len().max(1);
-        let mut func: Vec<f32> = weights.iter().map(|w| if w.is_finite() { w.max(0.0) } else { 0.0 }).collect();
+        let mut func: Vec<f32> =
+            weights.iter().map(|w| if w.is_finite() { w.max(0.0) } else { 0.0 }).collect();
         if func.is_empty() {
             func.push(1.0);
         }
@@ -150,7 +151,8 @@ impl Distribution1D {
             }
         }
         let width = self.cdf[lo + 1] - self.cdf[lo];
-        let off = if width > 0.0 { ((u - self.cdf[lo]) / width).clamp(0.0, crate::ONE_MINUS_EPSILON) } else { 0.5 };
+        let off =
+            if width > 0.0 { ((u - self.cdf[lo]) / width).clamp(0.0, crate::ONE_MINUS_EPSILON) } else { 0.5 };
         (lo, off, width)
     }
 

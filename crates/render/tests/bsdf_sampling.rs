@@ -16,14 +16,32 @@ fn materials() -> Vec<(&'static str, Material)> {
         ("diffuse", Material::from_spec(&spec(r#"{"type": "diffuse", "albedo": [0.7, 0.5, 0.3]}"#), None)),
         (
             "roughplastic a=0.15",
-            Material::from_spec(&spec(r#"{"type": "roughplastic", "albedo": [0.75, 0.62, 0.45], "alpha": 0.15, "ior": 1.5}"#), None),
+            Material::from_spec(
+                &spec(r#"{"type": "roughplastic", "albedo": [0.75, 0.62, 0.45], "alpha": 0.15, "ior": 1.5}"#),
+                None,
+            ),
         ),
         (
             "roughplastic a=0.5",
-            Material::from_spec(&spec(r#"{"type": "roughplastic", "albedo": [0.2, 0.2, 0.9], "alpha": 0.5, "ior": 1.33}"#), None),
+            Material::from_spec(
+                &spec(r#"{"type": "roughplastic", "albedo": [0.2, 0.2, 0.9], "alpha": 0.5, "ior": 1.33}"#),
+                None,
+            ),
         ),
-        ("conductor a=0.3", Material::from_spec(&spec(r#"{"type": "conductor", "albedo": [0.9, 0.6, 0.3], "alpha": 0.3}"#), None)),
-        ("conductor a=0.05", Material::from_spec(&spec(r#"{"type": "conductor", "albedo": [0.9, 0.9, 0.9], "alpha": 0.05}"#), None)),
+        (
+            "conductor a=0.3",
+            Material::from_spec(
+                &spec(r#"{"type": "conductor", "albedo": [0.9, 0.6, 0.3], "alpha": 0.3}"#),
+                None,
+            ),
+        ),
+        (
+            "conductor a=0.05",
+            Material::from_spec(
+                &spec(r#"{"type": "conductor", "albedo": [0.9, 0.9, 0.9], "alpha": 0.05}"#),
+                None,
+            ),
+        ),
     ]
 }
 
@@ -51,7 +69,12 @@ fn every_bsdf_sampler_passes_chi_square() {
                 &|wo| m.pdf(wi, wo) as f64,
             );
             assert!(r.p_value > alpha, "{name} at {theta}°: {r:?}");
-            assert!((r.pdf_integral - r.accepted).abs() < 0.01, "{name} at {theta}°: pdf integrates to {} but {} accepted", r.pdf_integral, r.accepted);
+            assert!(
+                (r.pdf_integral - r.accepted).abs() < 0.01,
+                "{name} at {theta}°: pdf integrates to {} but {} accepted",
+                r.pdf_integral,
+                r.accepted
+            );
         }
     }
 }
@@ -68,7 +91,11 @@ fn sample_weight_equals_eval_over_pdf() {
                 let Some(s) = m.sample(albedo, wi, u[0], Vec2::new(u[1], u[2])) else { continue };
                 let pdf = m.pdf(wi, s.wo);
                 let expected = m.eval(albedo, wi, s.wo) / pdf;
-                assert!((s.pdf - pdf).abs() <= 1e-3 * pdf.max(1.0), "{name}: sample pdf {} vs pdf() {pdf}", s.pdf);
+                assert!(
+                    (s.pdf - pdf).abs() <= 1e-3 * pdf.max(1.0),
+                    "{name}: sample pdf {} vs pdf() {pdf}",
+                    s.pdf
+                );
                 let err = ((s.weight - expected).abs() / expected.max(Vec3::splat(1e-6))).max_element();
                 assert!(err < 1e-3, "{name}: weight {} vs eval/pdf {expected}", s.weight);
             }
@@ -100,7 +127,10 @@ fn test_map() -> Arc<inlay_core::Image<inlay_core::Rgb>> {
     let mut img = inlay_core::Image::new(w, h, inlay_core::Rgb::ZERO);
     for y in 0..h {
         for x in 0..w {
-            let d = inlay_core::latlong::direction_from_st((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+            let d = inlay_core::latlong::direction_from_st(
+                (x as f32 + 0.5) / w as f32,
+                (y as f32 + 0.5) / h as f32,
+            );
             let sky = if d.z > 0.0 { 0.5 + d.z } else { 0.05 };
             let sun = if (x as i32 - 20).abs() <= 1 && (y as i32 - 9).abs() <= 1 { 200.0 } else { 0.0 };
             *img.get_mut(x, y) = inlay_core::Rgb::new(sky + sun, 0.8 * sky + sun, 0.6 * sky + 0.9 * sun);
@@ -113,12 +143,9 @@ fn test_map() -> Arc<inlay_core::Image<inlay_core::Rgb>> {
 fn environment_sampling_passes_chi_square() {
     for rot in [0.0, 150.0] {
         let env = EnvLight::Map(MapLight::new(test_map(), rot, 0.7));
-        let r = chi2_test(
-            SAMPLES,
-            7,
-            &|u| env.sample(Vec2::new(u[1], u[2])).map(|s| s.dir),
-            &|d| env.pdf(d) as f64,
-        );
+        let r = chi2_test(SAMPLES, 7, &|u| env.sample(Vec2::new(u[1], u[2])).map(|s| s.dir), &|d| {
+            env.pdf(d) as f64
+        });
         assert!(r.p_value > sidak(0.01, 2), "rotation {rot}: {r:?}");
         assert!((r.pdf_integral - 1.0).abs() < 0.01, "pdf integrates to {}", r.pdf_integral);
     }
@@ -130,7 +157,9 @@ fn environment_samples_carry_the_map_radiance() {
     let mut rng = inlay_core::rng::Pcg32::new(1, 2);
     for _ in 0..5000 {
         let s = env.sample(Vec2::new(rng.next_f32(), rng.next_f32())).unwrap();
-        assert!((s.radiance - env.eval(s.dir)).abs().max_element() <= 1e-3 * s.radiance.max_element().max(1.0));
+        assert!(
+            (s.radiance - env.eval(s.dir)).abs().max_element() <= 1e-3 * s.radiance.max_element().max(1.0)
+        );
         assert!((s.pdf - env.pdf(s.dir)).abs() <= 2e-3 * s.pdf, "{} vs {}", s.pdf, env.pdf(s.dir));
     }
     // Radiance / pdf is nearly constant over the sun: the bilinear interpolant is sampled.

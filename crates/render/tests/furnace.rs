@@ -6,7 +6,10 @@ use inlay_render::{render, RenderOptions, RenderScene, Visibility};
 
 fn mean_and_max_dev(values: &[glam::Vec3], target: f32) -> (f32, f32) {
     let mean = values.iter().map(|v| v.x + v.y + v.z).sum::<f32>() / (3.0 * values.len() as f32);
-    let dev = values.iter().map(|v| (v.max_element() - target).abs().max((v.min_element() - target).abs())).fold(0.0, f32::max);
+    let dev = values
+        .iter()
+        .map(|v| (v.max_element() - target).abs().max((v.min_element() - target).abs()))
+        .fold(0.0, f32::max);
     (mean, dev)
 }
 
@@ -22,13 +25,15 @@ fn white_furnace_diffuse_sphere_is_one() {
             "render": {{"spp": 64, "max_depth": 64}}}}"#
     ));
     let rs = RenderScene::build(&s, Visibility::All);
-    let p = render(&rs, &RenderOptions { spp: 64, ..Default::default() }).unwrap();
-    let (mean, _) = mean_and_max_dev(&p.beauty, 1.0);
-    assert!((mean - 1.0).abs() < 0.005, "image mean {mean}");
-    // Every pixel: the sphere's pixels average many paths of weight 1 (RR adds noise only).
-    for (i, v) in p.beauty.iter().enumerate() {
-        assert!((v.element_sum() / 3.0 - 1.0).abs() < 0.05, "pixel {i}: {v}");
-    }
+    let p = render(&rs, &RenderOptions { spp: 2048, ..Default::default() }).unwrap();
+    let (mean, dev) = mean_and_max_dev(&p.beauty, 1.0);
+    assert!((mean - 1.0).abs() < 0.001, "image mean {mean}");
+    // Silhouette pixels mix env and grazing sphere hits and have the heaviest noise tail.
+    let mut devs: Vec<f32> = p.beauty.iter().map(|v| (v.element_sum() / 3.0 - 1.0).abs()).collect();
+    devs.sort_by(f32::total_cmp);
+    let p99 = devs[devs.len() * 99 / 100];
+    assert!(p99 < 0.005, "99th-percentile pixel deviation {p99}");
+    assert!(dev < 0.01, "largest pixel deviation {dev}");
 }
 
 /// Furnace for each non-absorbing material: mirror, glass and a white rough conductor with
@@ -96,7 +101,14 @@ fn ground_under_polar_cap_map_matches_analytic_irradiance() {
     let dir = common::out_dir("furnace");
     let map = dir.join("cap.exr");
     inlay_io::write_rgb(&map, &img).unwrap();
-    let cam = inlay_core::PinholeCamera::look_at(32, 24, 50.0, glam::DVec3::new(0.0, -1.0, 3.0), glam::DVec3::ZERO, glam::DVec3::Z);
+    let cam = inlay_core::PinholeCamera::look_at(
+        32,
+        24,
+        50.0,
+        glam::DVec3::new(0.0, -1.0, 3.0),
+        glam::DVec3::ZERO,
+        glam::DVec3::Z,
+    );
     let cam = serde_json::to_string(&cam).unwrap();
     let s = common::scene(&format!(
         r#"{{"camera": {cam}, "environment": {{"path": "{}"}}, "ground": {{"size": 1000, "albedo": [0.5, 0.5, 0.5]}},

@@ -15,6 +15,6 @@ pub mod schema;
 pub use error::SceneError;
 pub use load::{load_scene, load_scene_str, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere};
 pub use schema::{
-    CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, MaterialSpec, ObjectKind, ObjectSpec, RenderSpec,
-    SceneFile,
+    CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, MaterialSpec, ObjectKind, ObjectSpec,
+    RenderSpec, SceneFile,
 };

@@ -109,7 +109,8 @@ pub fn load_scene_str(text: &str, toml: bool, base_dir: &Path) -> Result<LoadedS
 }
 
 fn parse(text: &str, syntax: Syntax, file: &Path) -> Result<SceneFile, SceneError> {
-    let schema_err = |key: String, message: String| SceneError::Schema { file: file.to_path_buf(), key, message };
+    let schema_err =
+        |key: String, message: String| SceneError::Schema { file: file.to_path_buf(), key, message };
     match syntax {
         Syntax::Json => {
             let mut de = serde_json::Deserializer::from_str(text);
@@ -139,8 +140,11 @@ fn resolve(base: &Path, p: &str) -> PathBuf {
 
 fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<LoadedScene, SceneError> {
     let mut sf = parse(text, syntax, file)?;
-    let invalid =
-        |key: &str, message: String| SceneError::Invalid { file: file.to_path_buf(), key: key.into(), message };
+    let invalid = |key: &str, message: String| SceneError::Invalid {
+        file: file.to_path_buf(),
+        key: key.into(),
+        message,
+    };
     let asset = |key: &str, source: inlay_io::IoError| SceneError::Asset {
         file: file.to_path_buf(),
         key: key.into(),
@@ -152,13 +156,15 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
         CameraSpec::Inline(c) => c.clone(),
         CameraSpec::Path(p) => {
             let cp = resolve(base, p);
-            let text = std::fs::read_to_string(&cp).map_err(|e| asset("camera", inlay_io::IoError::new(&cp, e)))?;
+            let text =
+                std::fs::read_to_string(&cp).map_err(|e| asset("camera", inlay_io::IoError::new(&cp, e)))?;
             let mut de = serde_json::Deserializer::from_str(&text);
-            let cam: PinholeCamera = serde_path_to_error::deserialize(&mut de).map_err(|e| SceneError::Schema {
-                file: cp.clone(),
-                key: e.path().to_string(),
-                message: e.into_inner().to_string(),
-            })?;
+            let cam: PinholeCamera =
+                serde_path_to_error::deserialize(&mut de).map_err(|e| SceneError::Schema {
+                    file: cp.clone(),
+                    key: e.path().to_string(),
+                    message: e.into_inner().to_string(),
+                })?;
             sf.camera = CameraSpec::Path(cp.to_string_lossy().into_owned());
             cam
         }
@@ -178,7 +184,10 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
         None => None,
         Some(env) => {
             if !env.intensity.is_finite() || env.intensity < 0.0 {
-                return Err(invalid("environment.intensity", format!("must be finite and >= 0, got {}", env.intensity)));
+                return Err(invalid(
+                    "environment.intensity",
+                    format!("must be finite and >= 0, got {}", env.intensity),
+                ));
             }
             if !env.rotation_deg.is_finite() {
                 return Err(invalid("environment.rotation_deg", "must be finite".into()));
@@ -188,7 +197,10 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                     let pp = resolve(base, p);
                     let img = read_rgb(&pp).map_err(|e| asset("environment.path", e))?;
                     if img.data.iter().any(|c| !c.is_finite() || c.min_element() < 0.0) {
-                        return Err(invalid("environment.path", format!("{} has negative or non-finite radiance", pp.display())));
+                        return Err(invalid(
+                            "environment.path",
+                            format!("{} has negative or non-finite radiance", pp.display()),
+                        ));
                     }
                     env.path = Some(pp.to_string_lossy().into_owned());
                     Some(EnvironmentSource::Map(Arc::new(img)))
@@ -227,7 +239,10 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
             return Err(invalid(&format!("{key}.direction"), "must be a finite, non-zero vector".into()));
         }
         if !(*solid_angle_sr > 0.0 && *solid_angle_sr < std::f64::consts::TAU) {
-            return Err(invalid(&format!("{key}.solid_angle_sr"), format!("must be in (0, 2π), got {solid_angle_sr}")));
+            return Err(invalid(
+                &format!("{key}.solid_angle_sr"),
+                format!("must be in (0, 2π), got {solid_angle_sr}"),
+            ));
         }
         check_colour(radiance, false).map_err(|m| invalid(&format!("{key}.radiance"), m))?;
     }
@@ -278,12 +293,16 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                     (None, None) => glam::DMat4::IDENTITY,
                 };
                 if !world_from_object.is_finite() || world_from_object.determinant().abs() < 1e-18 {
-                    return Err(invalid(&format!("{key}.transform"), "transform is singular or not finite".into()));
+                    return Err(invalid(
+                        &format!("{key}.transform"),
+                        "transform is singular or not finite".into(),
+                    ));
                 }
                 let normal_matrix = DMat3::from_mat4(world_from_object).inverse().transpose();
                 let mut scene_texture = None;
                 if let Some(
-                    MaterialSpec::Diffuse { texture: Some(t), .. } | MaterialSpec::Roughplastic { texture: Some(t), .. },
+                    MaterialSpec::Diffuse { texture: Some(t), .. }
+                    | MaterialSpec::Roughplastic { texture: Some(t), .. },
                 ) = &mut obj.material
                 {
                     let (resolved, img) = load_texture(&format!("{key}.material.texture"), t)?;
@@ -294,7 +313,9 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                     let positions: Vec<Vec3> = part
                         .positions
                         .iter()
-                        .map(|p| world_from_object.transform_point3(DVec3::from_array(p.map(f64::from))).as_vec3())
+                        .map(|p| {
+                            world_from_object.transform_point3(DVec3::from_array(p.map(f64::from))).as_vec3()
+                        })
                         .collect();
                     if positions.iter().any(|p| !p.is_finite()) {
                         return Err(invalid(
@@ -307,7 +328,11 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                     } else {
                         part.normals.map(|ns| {
                             ns.iter()
-                                .map(|n| (normal_matrix * DVec3::from_array(n.map(f64::from))).normalize_or_zero().as_vec3())
+                                .map(|n| {
+                                    (normal_matrix * DVec3::from_array(n.map(f64::from)))
+                                        .normalize_or_zero()
+                                        .as_vec3()
+                                })
                                 .collect::<Vec<_>>()
                         })
                     };
@@ -316,7 +341,10 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                         None => {
                             let fm = part.material.clone().unwrap_or_default();
                             let albedo = fm.base_color.map(|c| c.to_array()).unwrap_or([0.8; 3]);
-                            (MaterialSpec::Diffuse { albedo, texture: None }, fm.base_color_texture.map(Arc::new))
+                            (
+                                MaterialSpec::Diffuse { albedo, texture: None },
+                                fm.base_color_texture.map(Arc::new),
+                            )
                         }
                     };
                     meshes.push(WorldMesh {
@@ -338,7 +366,15 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
         sf.plate = Some(resolve(base, p).to_string_lossy().into_owned());
     }
 
-    Ok(LoadedScene { file: sf, source: file.to_path_buf(), camera, environment, ground_texture, meshes, spheres })
+    Ok(LoadedScene {
+        file: sf,
+        source: file.to_path_buf(),
+        camera,
+        environment,
+        ground_texture,
+        meshes,
+        spheres,
+    })
 }
 
 fn check_colour(c: &[f32; 3], reflectance: bool) -> Result<(), String> {

@@ -25,7 +25,12 @@ pub struct Comparison {
 
 /// Compares `img` (variance `var` per pixel-channel mean, may be empty) with `reference`
 /// (variance image `var_ref`, may be empty).
-pub fn compare(img: &Image<Rgb>, reference: &Image<Rgb>, var: f64, var_ref: Option<&Image<Rgb>>) -> Comparison {
+pub fn compare(
+    img: &Image<Rgb>,
+    reference: &Image<Rgb>,
+    var: f64,
+    var_ref: Option<&Image<Rgb>>,
+) -> Comparison {
     assert_eq!((img.width, img.height), (reference.width, reference.height), "image sizes differ");
     let n = img.data.len() as f64;
     let mut se = 0.0;

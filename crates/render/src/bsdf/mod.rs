@@ -89,7 +89,10 @@ impl Material {
                     Some(t) => t.mean().dot(Vec3::splat(1.0 / 3.0)),
                     None => albedo(a).dot(Vec3::splat(1.0 / 3.0)),
                 };
-                Material::RoughPlastic { albedo: albedo(a), model: Box::new(RoughPlastic::new(*alpha, *ior, mean)) }
+                Material::RoughPlastic {
+                    albedo: albedo(a),
+                    model: Box::new(RoughPlastic::new(*alpha, *ior, mean)),
+                }
             }
             MaterialSpec::Mirror { albedo: a } => Material::Mirror { albedo: albedo(a) },
             MaterialSpec::Conductor { albedo: a, alpha } => {
@@ -107,7 +110,9 @@ impl Material {
     /// The constant albedo (textures replace it per hit).
     pub fn albedo(&self) -> Vec3 {
         match self {
-            Material::Diffuse { albedo } | Material::RoughPlastic { albedo, .. } | Material::Mirror { albedo } => *albedo,
+            Material::Diffuse { albedo }
+            | Material::RoughPlastic { albedo, .. }
+            | Material::Mirror { albedo } => *albedo,
             Material::Conductor { f0, .. } => *f0,
             Material::Dielectric { tint, .. } => *tint,
             Material::Emitter { .. } => Vec3::ZERO,
@@ -140,6 +145,21 @@ impl Material {
             Material::RoughPlastic { model, .. } => model.eval(albedo, wi, wo),
             Material::Conductor { ggx, .. } => conductor::eval_rough(*ggx, albedo, wi, wo),
             Material::Mirror { .. } | Material::Dielectric { .. } | Material::Emitter { .. } => Vec3::ZERO,
+        }
+    }
+
+    /// f·cos θo split into its diffuse and glossy parts. Light from the diffuse part is
+    /// estimated by light sampling alone (which importance-samples the emitters better than
+    /// a cosine lobe can), the glossy part by MIS of light and BSDF sampling.
+    #[inline]
+    pub fn eval_split(&self, albedo: Vec3, wi: Vec3, wo: Vec3) -> (Vec3, Vec3) {
+        match self {
+            Material::Diffuse { .. } => (diffuse::eval(albedo, wi, wo), Vec3::ZERO),
+            Material::RoughPlastic { model, .. } => model.eval_split(albedo, wi, wo),
+            Material::Conductor { ggx, .. } => (Vec3::ZERO, conductor::eval_rough(*ggx, albedo, wi, wo)),
+            Material::Mirror { .. } | Material::Dielectric { .. } | Material::Emitter { .. } => {
+                (Vec3::ZERO, Vec3::ZERO)
+            }
         }
     }
 

@@ -97,14 +97,22 @@ impl RoughPlastic {
     /// f·cos θo.
     #[inline]
     pub fn eval(&self, albedo: Vec3, wi: Vec3, wo: Vec3) -> Vec3 {
+        let (d, s) = self.eval_split(albedo, wi, wo);
+        d + s
+    }
+
+    /// f·cos θo as (diffuse base, specular coating).
+    #[inline]
+    pub fn eval_split(&self, albedo: Vec3, wi: Vec3, wo: Vec3) -> (Vec3, Vec3) {
         if wi.z <= 0.0 || wo.z <= 0.0 {
-            return Vec3::ZERO;
+            return (Vec3::ZERO, Vec3::ZERO);
         }
         let h = (wi + wo).normalize();
-        let spec = fresnel_dielectric(wi.dot(h), self.eta).0 * self.ggx.d(h) * self.ggx.g(wi, wo, h) / (4.0 * wi.z);
+        let spec =
+            fresnel_dielectric(wi.dot(h), self.eta).0 * self.ggx.d(h) * self.ggx.g(wi, wo, h) / (4.0 * wi.z);
         let diff = albedo / (1.0 - self.internal_reflectance)
             * (FRAC_1_PI * self.inv_eta2 * wo.z * self.transmittance(wi.z) * self.transmittance(wo.z));
-        Vec3::splat(spec) + diff
+        (diff, Vec3::splat(spec))
     }
 
     /// Density of [`RoughPlastic::sample`].
