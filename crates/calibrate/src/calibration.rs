@@ -96,6 +96,9 @@ pub struct ViewReport {
     pub used: bool,
     /// Why the view was not found or not used (`null` when it was used).
     pub reason: Option<String>,
+    /// Anything worth knowing about a used view (e.g. a slightly different image size).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
     /// RMS reprojection error of this view with the final camera (pixels).
     pub rms_px: Option<f64>,
     /// `camera_from_world` rotation of this view (rows), world = this view's board.
@@ -206,11 +209,19 @@ pub fn calibrate(
                 Ok(_) => (true, None),
                 Err(e) => (false, Some(e.clone())),
             };
+            let note = (reason.is_none() && (v.width, v.height) != (width, height)).then(|| {
+                format!(
+                    "image size {}x{} differs from {width}x{height} by at most {SIZE_TOLERANCE_PX} px: used as is, same \
+                     top-left pixel origin",
+                    v.width, v.height
+                )
+            });
             ViewReport {
                 image: v.image.clone(),
                 found,
                 used: reason.is_none(),
                 reason,
+                note,
                 rms_px: None,
                 r: None,
                 t: None,

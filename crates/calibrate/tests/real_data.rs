@@ -135,6 +135,7 @@ fn udacity_views_found_and_calibrated() {
     for name in ["calibration7.jpg", "calibration15.jpg"] {
         let v = cal.views.iter().find(|v| v.image == name).expect("listed");
         assert!(v.used, "{name}: {:?}", v.reason);
+        assert!(v.note.as_deref().unwrap_or("").contains("1281x721 differs from 1280x720"), "{:?}", v.note);
     }
     assert_eq!((cal.camera.width, cal.camera.height), (1280, 720));
     let fx = cal.camera.k[0][0];

@@ -167,7 +167,11 @@ fn print_summary(cal: &Calibration, elapsed: f64, out: &Path) {
     println!("views:");
     for (i, v) in cal.views.iter().enumerate() {
         let state = match (v.found, v.used) {
-            (_, true) => format!("used      rms {:.3} px", v.rms_px.unwrap_or(f64::NAN)),
+            (_, true) => format!(
+                "used      rms {:.3} px{}",
+                v.rms_px.unwrap_or(f64::NAN),
+                v.note.as_deref().map(|n| format!("  ({n})")).unwrap_or_default()
+            ),
             (true, false) => format!("left out  {}", v.reason.as_deref().unwrap_or("")),
             (false, _) => format!("no board  {}", v.reason.as_deref().unwrap_or("")),
         };
