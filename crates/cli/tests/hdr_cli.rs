@@ -151,3 +151,31 @@ fn bad_input_is_a_clear_error() {
     // A missing image.
     assert_fails(&run(&["--times", "1", "2"], &[all[0], "/nonexistent/x.png"]), &["/nonexistent/x.png"]);
 }
+
+#[test]
+fn exposures_from_exif_of_real_jpegs() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
+    let root = if root.is_dir() { root } else { PathBuf::from("/work/shared") };
+    let s = root.join("data/scenes/pietka_livingroom_mirrorball");
+    if !s.join("raw1.jpg").is_file() {
+        println!("skipped: {} is absent", s.display());
+        return;
+    }
+    let d = temp_dir("exif");
+    let out = d.join("rad.hdr").to_string_lossy().to_string();
+    let imgs: Vec<String> = ["raw1.jpg", "raw2.jpg", "raw3.jpg"]
+        .iter()
+        .map(|n| s.join(n).to_string_lossy().to_string())
+        .collect();
+    let o = inlay(&["hdr", &imgs[0], &imgs[1], &imgs[2], "--out", &out, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json summary");
+    assert_eq!(summary["exposure_source"], "exif");
+    // f/5.6, ISO 1600: H = t · 16 / 31.36; sorted shortest first (raw3 = 1/160 s).
+    let h: Vec<f64> =
+        summary["frames"].as_array().unwrap().iter().map(|f| f["exposure"].as_f64().unwrap()).collect();
+    let want = [0.00625, 0.025, 0.1].map(|t| t * 16.0 / 31.36);
+    for (a, b) in h.iter().zip(want) {
+        assert!((a / b - 1.0).abs() < 1e-9, "{h:?}");
+    }
+}
