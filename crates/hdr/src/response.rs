@@ -27,7 +27,7 @@ pub const SLOPE_WINDOW: usize = 4;
 /// mid-grey (`gsolve.m`'s and OpenCV's `l` correspond to `λ = l²`). It is high because with
 /// evenly spaced exposures the data cannot see a ripple of `g` periodic in `ln X` with the
 /// exposure step (Grossberg & Nayar 2003): only the smoothness term removes it.
-pub const DEFAULT_LAMBDA: f64 = 8000.0;
+pub const DEFAULT_LAMBDA: f64 = 9000.0;
 /// Default number of sample pixels for Debevec's solve (the paper asks for `N(P−1) > 255`;
 /// more samples average the noise, and the solve stays a 256×256 system).
 pub const DEFAULT_SAMPLES: usize = 1500;
