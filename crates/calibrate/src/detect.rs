@@ -26,6 +26,9 @@
 //!    image's top-left.
 //! 6. **Sub-pixel refinement** of every corner by gradient orthogonality
 //!    ([`crate::subpix`]) with a window scaled to the local square size.
+//!
+//! Steps 1–5 run on a half-resolution pyramid level first for images larger than
+//! 2000 px (`PYRAMID_MAX_DIM`; falling back to full resolution); step 6 always runs at full resolution.
 
 use std::collections::{HashMap, VecDeque};
 
@@ -36,6 +39,8 @@ use serde::{Deserialize, Serialize};
 use crate::gray::{self, Gray};
 use crate::subpix;
 
+/// Images whose longer side exceeds this (pixels) are first searched at half resolution.
+const PYRAMID_MAX_DIM: usize = 2000;
 /// Gaussian σ (pixels) of the smoothing before the saddle response and the ring test.
 pub const DETECT_SIGMA: f32 = 1.5;
 /// Absolute minimum saddle response (≈ a 0.03 contrast X-junction at σ = 1.5).
@@ -155,32 +160,85 @@ pub fn detect_chessboard(img: &Image<u8>, size: BoardSize) -> Result<Vec<DVec2>,
         return Err(DetectError::ImageTooSmall { width: img.width, height: img.height });
     }
     let g = gray::to_f32(img);
-    let smooth = gray::gaussian_blur(&g, DETECT_SIGMA);
+    // Large photos are searched on a half-resolution pyramid level first (faster, and fewer
+    // texture candidates); the full resolution is searched when that fails.
+    let mut levels = vec![];
+    let mut coarse = g.clone();
+    while coarse.width.max(coarse.height) > PYRAMID_MAX_DIM {
+        coarse = gray::downsample2(&coarse);
+        levels.push(coarse.clone());
+    }
+    let mut found = None;
+    for (k, level) in levels.iter().enumerate().rev() {
+        if let Ok(c) = find_grid(level, size) {
+            // Pixel centre (x, y) of level k is (s·x + (s − 1)/2, …) at full resolution, s = 2^(k+1).
+            let s = (1u64 << (k + 1)) as f64;
+            found = Some(c.iter().map(|p| *p * s + DVec2::splat((s - 1.0) / 2.0)).collect::<Vec<_>>());
+            break;
+        }
+    }
+    let mut corners = match found {
+        Some(c) => c,
+        None => find_grid(&g, size)?,
+    };
+    refine_all(&mut corners, size, &g)?;
+    Ok(corners)
+}
+
+/// Sub-pixel refinement of `p` in `g` on a local patch: smoothing (σ = [`SUBPIX_SIGMA`]) and
+/// gradients are computed only around the corner. The patch reaches 3σ + 3 px beyond anywhere
+/// the window may move (the refinement stops if it drifts more than `half`), so the result is
+/// the same as with whole-image gradients.
+fn refine_local(g: &Gray, p: DVec2, half: usize) -> Option<DVec2> {
+    if !p.is_finite() {
+        return None;
+    }
+    let r = (2 * half) as i64 + (3.0 * SUBPIX_SIGMA).ceil() as i64 + 3;
+    let (cx, cy) = (p.x.round() as i64, p.y.round() as i64);
+    let x0 = (cx - r).clamp(0, g.width as i64 - 1) as usize;
+    let x1 = (cx + r).clamp(0, g.width as i64 - 1) as usize;
+    let y0 = (cy - r).clamp(0, g.height as i64 - 1) as usize;
+    let y1 = (cy + r).clamp(0, g.height as i64 - 1) as usize;
+    if x1 <= x0 + 2 || y1 <= y0 + 2 {
+        return None;
+    }
+    let (pw, ph) = (x1 - x0 + 1, y1 - y0 + 1);
+    let mut data = Vec::with_capacity(pw * ph);
+    for y in y0..=y1 {
+        data.extend_from_slice(&g.data[y * g.width + x0..=y * g.width + x1]);
+    }
+    let patch = Image { width: pw, height: ph, data };
+    let (gx, gy) = gray::gradients(&gray::gaussian_blur(&patch, SUBPIX_SIGMA));
+    let origin = DVec2::new(x0 as f64, y0 as f64);
+    // A window that would leave a patch cut by the image border leaves the image too.
+    subpix::refine_corner(&gx, &gy, p - origin, half).map(|q| q + origin)
+}
+
+/// Steps 1–5 on one image (pyramid level): the ordered, not yet refined, corners.
+fn find_grid(g: &Gray, size: BoardSize) -> Result<Vec<DVec2>, DetectError> {
+    let smooth = gray::gaussian_blur(g, DETECT_SIGMA);
     let cands = find_candidates(&smooth);
     if cands.is_empty() {
         return Err(DetectError::NoCorners);
     }
-    let fine = gray::gaussian_blur(&g, SUBPIX_SIGMA);
-    let (gx, gy) = gray::gradients(&fine);
     // A corner filled into a hole must refine to a point that passes the ring test.
     let verify = |p: DVec2, spacing: f64| {
         let half =
             ((spacing * SUBPIX_WINDOW_FRACTION).round() as usize).clamp(SUBPIX_HALF_MIN, SUBPIX_HALF_MAX);
-        let q = subpix::refine_corner(&gx, &gy, p, half)?;
+        let q = refine_local(g, p, half)?;
         RING_RADII.iter().find_map(|&r| ring_test(&smooth, q, r)).map(|_| q)
     };
     let mut cands = cands;
     let grid = assemble_grid(&mut cands, size, &verify)?;
-    let mut corners = order_grid(&grid, &cands, size, &smooth);
+    let corners = order_grid(&grid, &cands, size, &smooth);
     if corners.len() != size.cols * size.rows {
         return Err(DetectError::NoCorners);
     }
-    refine_all(&mut corners, size, &gx, &gy)?;
     Ok(corners)
 }
 
 /// Refines every corner with a window scaled to its distance to the nearest grid neighbour.
-fn refine_all(corners: &mut [DVec2], size: BoardSize, gx: &Gray, gy: &Gray) -> Result<(), DetectError> {
+fn refine_all(corners: &mut [DVec2], size: BoardSize, g: &Gray) -> Result<(), DetectError> {
     let original = corners.to_vec();
     for j in 0..size.rows {
         for i in 0..size.cols {
@@ -198,7 +256,7 @@ fn refine_all(corners: &mut [DVec2], size: BoardSize, gx: &Gray, gy: &Gray) -> R
             // Narrower windows are tried when a wide one fails (blur, a nearby edge of the board).
             corners[k] = (SUBPIX_HALF_MIN..=half)
                 .rev()
-                .find_map(|hw| subpix::refine_corner(gx, gy, original[k], hw))
+                .find_map(|hw| refine_local(g, original[k], hw))
                 .ok_or(DetectError::Refinement(k))?;
         }
     }

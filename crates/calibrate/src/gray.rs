@@ -63,6 +63,22 @@ pub fn gaussian_blur(img: &Gray, sigma: f32) -> Gray {
     Image { width: w, height: h, data: out }
 }
 
+/// Halves the resolution by averaging 2×2 blocks (an odd last row or column is dropped).
+/// Pixel (x, y) of the result is centred on (2x + ½, 2y + ½) of the input.
+pub fn downsample2(img: &Gray) -> Gray {
+    let (w, h) = (img.width / 2, img.height / 2);
+    let mut data = Vec::with_capacity(w * h);
+    let sw = img.width;
+    for y in 0..h {
+        let r0 = &img.data[2 * y * sw..];
+        let r1 = &img.data[(2 * y + 1) * sw..];
+        for x in 0..w {
+            data.push(0.25 * (r0[2 * x] + r0[2 * x + 1] + r1[2 * x] + r1[2 * x + 1]));
+        }
+    }
+    Image { width: w, height: h, data }
+}
+
 /// Central-difference gradients `(∂I/∂x, ∂I/∂y)`; one-sided at the borders.
 pub fn gradients(img: &Gray) -> (Gray, Gray) {
     let (w, h) = (img.width, img.height);
@@ -144,6 +160,10 @@ mod tests {
         assert!(gy.data.iter().all(|v| v.abs() < 1e-6));
         assert!((sample(&img, 2.5, 1.0) - 0.625).abs() < 1e-6);
         assert!((sample_fast(&img, 2.5, 1.5) - 0.625).abs() < 1e-6);
+        // Block average: pixel (1, 0) of the half image is centred on (2.5, 0.5).
+        let half = downsample2(&img);
+        assert_eq!((half.width, half.height), (4, 2));
+        assert!((half.get(1, 0) - 0.625).abs() < 1e-6);
         assert!((sample_fast(&img, 7.5, 4.0) - sample(&img, 7.5, 4.0)).abs() < 1e-6);
     }
 }
