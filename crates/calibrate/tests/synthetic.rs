@@ -210,3 +210,20 @@ fn flags_hold_their_parameters_fixed() {
     let free = calibrate(&inputs(&vs), board, CalibrationFlags::default(), None).expect("calibration");
     assert!(cal.rms_px > 2.0 * free.rms_px, "fixed {} free {}", cal.rms_px, free.rms_px);
 }
+
+#[test]
+fn nearly_fronto_parallel_views_still_calibrate() {
+    // Zhang's closed form is degenerate without tilt; the centred-principal-point fallback and
+    // LM must still give a usable camera (focal within 2 %).
+    let range = PoseRange { distance: [0.5, 0.6], max_tilt_deg: 4.0, max_roll_deg: 20.0, margin_px: 25.0 };
+    let k = [700.0, 700.0, 320.0, 240.0];
+    let cams = random_cameras(3, [640, 480], k, Distortion::default(), &BOARD, &range, 51);
+    let vs: Vec<SyntheticView> =
+        cams.iter().map(|c| render_view(c, &BOARD, &RenderOptions::default())).collect();
+    let flags = CalibrationFlags { fix_k3: true, zero_tangent: true, fix_aspect: true, ..Default::default() };
+    let board = Board { size: board_size(), square_m: BOARD.square };
+    let cal = calibrate(&inputs(&vs), board, flags, None).expect("calibration");
+    println!("fronto-parallel: K {:?} rms {:.4}", cal.camera.k, cal.rms_px);
+    assert!((cal.camera.k[0][0] - 700.0).abs() / 700.0 < 0.02, "fx {}", cal.camera.k[0][0]);
+    assert!(cal.std.fx.is_some_and(|s| s > 0.0));
+}
