@@ -1,0 +1,123 @@
+//! Light extraction: a synthetic sun of known direction and energy, energy conservation, and
+//! the sun of a real Poly Haven sunset when `../shared` is present.
+
+use std::path::{Path, PathBuf};
+
+use glam::{DVec3, Vec3};
+use inlay_core::color::luminance;
+use inlay_core::{Image, Rgb};
+use inlay_probe::{extract_lights, LightOptions, Mapping};
+
+fn total_energy(img: &Image<Rgb>) -> DVec3 {
+    let mut e = DVec3::ZERO;
+    for row in 0..img.height {
+        let dw = Mapping::LatLong.pixel_solid_angle(0, row, img.width, img.height) as f64;
+        for col in 0..img.width {
+            e += img.get(col, row).as_dvec3() * dw;
+        }
+    }
+    e
+}
+
+fn angle_deg(a: DVec3, b: DVec3) -> f64 {
+    a.normalize().cross(b.normalize()).length().asin().to_degrees()
+}
+
+#[test]
+fn synthetic_sun_direction_energy_and_conservation() {
+    let (w, h) = (1024, 512);
+    let sun = DVec3::new(0.5, 0.3, 0.6).normalize();
+    let cos_r = 1.5f64.to_radians().cos();
+    let sun_radiance = Rgb::new(3.0e4, 2.5e4, 2.0e4);
+    let mut env = Image::new(w, h, Rgb::ZERO);
+    let mut disc_energy = DVec3::ZERO;
+    for row in 0..h {
+        let dw = Mapping::LatLong.pixel_solid_angle(0, row, w, h) as f64;
+        for col in 0..w {
+            let d = Mapping::LatLong.direction(col as f32 + 0.5, row as f32 + 0.5, w, h).unwrap().as_dvec3();
+            // Sky: a gentle gradient, brighter at the horizon.
+            let mut v = Rgb::new(0.4, 0.5, 0.8) * (1.0 + 0.5 * (1.0 - d.z.abs() as f32));
+            if d.dot(sun) > cos_r {
+                v = sun_radiance;
+                disc_energy += sun_radiance.as_dvec3() * dw;
+            }
+            *env.get_mut(col, row) = v;
+        }
+    }
+    let before = total_energy(&env);
+    let (lights, rest) = extract_lights(&env, &LightOptions::default()).unwrap();
+    assert_eq!(lights.len(), 1, "{lights:?}");
+    let l = &lights[0];
+    let dir = DVec3::from_array(l.direction);
+    let err = angle_deg(dir, sun);
+    println!("sun: direction error {err:.4}°, solid angle {:.3e} sr, {} px", l.solid_angle_sr, l.pixels);
+    assert!(err < 0.05, "{err}°");
+    // Energy: the light carries the disc's energy above the threshold; map + light = original.
+    let after = total_energy(&rest) + DVec3::from_array(l.energy());
+    let rel = ((after - before).abs() / before).max_element();
+    assert!(rel < 1e-6, "energy not conserved: {rel}");
+    let light_e = DVec3::from_array(l.energy());
+    let frac = light_e.y / disc_energy.y;
+    // The disc is the peak, so the threshold is peak_fraction of it and the light holds the rest.
+    let want = 1.0 - LightOptions::default().peak_fraction as f64;
+    println!("light holds {frac:.4} of the disc's energy (expected {want:.4})");
+    assert!((frac - want).abs() < 1e-3, "{frac}");
+    // The removed map has no pixel above the threshold.
+    let peak = rest.data.iter().map(|p| luminance(*p)).fold(0.0f32, f32::max);
+    assert!(peak < 0.06 * luminance(sun_radiance), "{peak}");
+    // JSON has the scene's light shape.
+    let json = serde_json::to_value(l).unwrap();
+    assert_eq!(json["type"], "distant");
+    assert!(json["solid_angle_sr"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn uniform_map_has_no_lights_and_bad_maps_are_errors() {
+    let env = Image::new(64, 32, Rgb::splat(2.0));
+    let (lights, rest) = extract_lights(&env, &LightOptions::default()).unwrap();
+    assert!(lights.is_empty());
+    assert_eq!(rest, env);
+    let mut bad = env.clone();
+    bad.data[70] = Rgb::new(f32::NAN, 0.0, 0.0);
+    let e = extract_lights(&bad, &LightOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("(6, 1)"), "{e}");
+}
+
+fn shared() -> Option<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    [root.join("../shared"), PathBuf::from("/work/shared")].into_iter().find(|c| c.join("data").is_dir())
+}
+
+#[test]
+fn venice_sunset_sun() {
+    let Some(s) = shared() else {
+        println!("skipped: ../shared is absent");
+        return;
+    };
+    let p = s.join("data/probes/polyhaven_1k/venice_sunset_1k.hdr");
+    if !p.is_file() {
+        println!("skipped: {} is absent", p.display());
+        return;
+    }
+    let env = inlay_io::read_rgb(&p).unwrap();
+    let (w, h) = (env.width, env.height);
+    let (imax, _) = env
+        .data
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (i, luminance(*p)))
+        .fold((0, f32::MIN), |a, b| if b.1 > a.1 { b } else { a });
+    let brightest: Vec3 =
+        Mapping::LatLong.direction((imax % w) as f32 + 0.5, (imax / w) as f32 + 0.5, w, h).unwrap();
+    let (lights, _) = extract_lights(&env, &LightOptions::default()).unwrap();
+    assert!(!lights.is_empty());
+    let err = angle_deg(DVec3::from_array(lights[0].direction), brightest.as_dvec3());
+    println!(
+        "venice sun: {err:.3}° from the brightest pixel; {} px, {:.2e} sr, radiance {:?}; {} lights",
+        lights[0].pixels,
+        lights[0].solid_angle_sr,
+        lights[0].radiance,
+        lights.len()
+    );
+    assert!(err < 0.5, "{err}°");
+}
