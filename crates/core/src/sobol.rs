@@ -119,23 +119,67 @@ const TO_UNIT: f32 = 1.0 / 4_294_967_296.0;
 /// The largest f32 below 1.
 pub const ONE_MINUS_EPSILON: f32 = 1.0 - f32::EPSILON / 2.0;
 
+/// Byte tables for the fast path of [`owen_sobol_4d`]: indexed by the bytes of the
+/// *bit-reversed* 16-bit index `r` (so no reversal is needed after shuffling) and returning
+/// the *bit-reversed* Sobol coordinate (the form the Laine–Karras permutation works on):
+/// `REVERSED[dim][k][b] = XOR over bits t of b of reverse(v[15 − (8k + t)])`.
+const REVERSED: [[[u32; 256]; 2]; 4] = reversed_tables();
+
+const fn reversed_tables() -> [[[u32; 256]; 2]; 4] {
+    let mut t = [[[0u32; 256]; 2]; 4];
+    let mut d = 0;
+    while d < 4 {
+        let mut k = 0;
+        while k < 2 {
+            let mut b = 0;
+            while b < 256 {
+                let mut x = 0u32;
+                let mut bit = 0;
+                while bit < 8 {
+                    if (b >> bit) & 1 == 1 {
+                        x ^= SOBOL_DIRECTIONS[d][15 - (k * 8 + bit)].reverse_bits();
+                    }
+                    bit += 1;
+                }
+                t[d][k][b] = x;
+                b += 1;
+            }
+            k += 1;
+        }
+        d += 1;
+    }
+    t
+}
+
 /// Point `index` of the shuffled, Owen-scrambled 4-D Sobol sequence selected by `seed`.
+///
+/// The index is shuffled by a nested uniform scramble of its low 16 bits (all 32 bits for
+/// larger indices): the shuffled points of an aligned block of 2^k indices are again an
+/// aligned block, so each 4-D block stays a (t, m, 4)-net whatever its shuffle.
 #[inline]
 pub fn owen_sobol_4d(index: u32, seed: u32) -> [f32; 4] {
-    // Shuffle the index by a nested uniform scramble of its low 16 bits (all of them for
-    // larger indices): the shuffled points of an aligned block of 2^k indices are again an
-    // aligned block, so each 4-D block stays a (t, m, 4)-net whatever its shuffle.
     let index_seed = crate::rng::hash_u32(seed);
-    let shuffled = if index < 1 << 16 {
-        nested_uniform_scramble(index << 16, index_seed) >> 16
-    } else {
-        nested_uniform_scramble(index, index_seed)
-    };
     let mut out = [0.0; 4];
-    for (dim, o) in out.iter_mut().enumerate() {
-        let dim_seed = crate::rng::hash_u32(seed ^ (0x9e37_79b9u32.wrapping_mul(dim as u32 + 1)));
-        let x = nested_uniform_scramble(sobol_u32(shuffled, dim), dim_seed);
-        *o = (x as f32 * TO_UNIT).min(ONE_MINUS_EPSILON);
+    if index < 1 << 16 {
+        // Fast path: r = LK(reverse16(index)) holds the shuffled index bit-reversed in its
+        // low 16 bits; the tables turn it straight into reversed Sobol coordinates.
+        let r = laine_karras_permutation(index.reverse_bits() >> 16, index_seed) & 0xffff;
+        let (lo, hi) = ((r & 0xff) as usize, (r >> 8) as usize);
+        let mut dim_seed = seed;
+        for (dim, o) in out.iter_mut().enumerate() {
+            dim_seed = crate::rng::hash_u32(dim_seed ^ 0x9e37_79b9);
+            let x_rev = REVERSED[dim][0][lo] ^ REVERSED[dim][1][hi];
+            let x = laine_karras_permutation(x_rev, dim_seed).reverse_bits();
+            *o = (x as f32 * TO_UNIT).min(ONE_MINUS_EPSILON);
+        }
+    } else {
+        let shuffled = nested_uniform_scramble(index, index_seed);
+        let mut dim_seed = seed;
+        for (dim, o) in out.iter_mut().enumerate() {
+            dim_seed = crate::rng::hash_u32(dim_seed ^ 0x9e37_79b9);
+            let x = nested_uniform_scramble(sobol_u32(shuffled, dim), dim_seed);
+            *o = (x as f32 * TO_UNIT).min(ONE_MINUS_EPSILON);
+        }
     }
     out
 }
@@ -176,6 +220,24 @@ mod tests {
                 }
             }
             assert!(cells.iter().all(|c| c.iter().all(|&k| k == 1)), "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn fast_path_equals_the_definition() {
+        // The fast path must equal shuffle → Sobol → Owen scramble written out plainly.
+        for seed in [1u32, 99, 0xdead_beef] {
+            let index_seed = crate::rng::hash_u32(seed);
+            for index in [0u32, 1, 2, 63, 64, 1000, 65_535] {
+                let shuffled = nested_uniform_scramble(index << 16, index_seed) >> 16;
+                let mut dim_seed = seed;
+                let got = owen_sobol_4d(index, seed);
+                for (dim, g) in got.iter().enumerate() {
+                    dim_seed = crate::rng::hash_u32(dim_seed ^ 0x9e37_79b9);
+                    let x = nested_uniform_scramble(sobol_u32(shuffled, dim), dim_seed);
+                    assert_eq!(*g, (x as f32 * TO_UNIT).min(ONE_MINUS_EPSILON), "index {index} dim {dim}");
+                }
+            }
         }
     }
 

@@ -101,14 +101,16 @@ impl RenderScene {
         let p_sel = self.selection_probability();
         let mut l = Vec3::ZERO;
         if let Some(env) = &self.env {
-            l += match bsdf_pdf {
+            match bsdf_pdf {
                 Some(pb) => {
-                    let (le, pl) = env.eval_pdf(d);
                     let share = if env.light_sampling_only_for_diffuse() { glossy_share } else { Vec3::ONE };
-                    le * share * power_heuristic(pb, p_sel * pl)
+                    if share.max_element() > 0.0 {
+                        let (le, pl) = env.eval_pdf(d);
+                        l += le * share * power_heuristic(pb, p_sel * pl);
+                    }
                 }
-                None => env.eval(d),
-            };
+                None => l += env.eval(d),
+            }
         }
         for dl in &self.distant {
             let le = dl.eval(d);
@@ -206,7 +208,11 @@ impl RenderScene {
                         let shadow = self.spawn(&hit, ls.dir);
                         let t_max = if ls.dist.is_finite() { ls.dist * (1.0 - 1e-4) } else { f32::INFINITY };
                         if !self.occluded(&shadow, t_max) {
-                            let w = power_heuristic(ls.pdf, material.pdf(wi, wo));
+                            let w = if diffuse_by_light && !material.has_glossy() {
+                                1.0
+                            } else {
+                                power_heuristic(ls.pdf, material.pdf(wi, wo))
+                            };
                             let w_diffuse = if diffuse_by_light { 1.0 } else { w };
                             l += beta * (f_diffuse * w_diffuse + f_glossy * w) * ls.radiance / ls.pdf;
                         }
@@ -226,6 +232,8 @@ impl RenderScene {
             prev_pdf = if bs.delta { None } else { Some(bs.pdf) };
             prev_glossy = if bs.delta {
                 Vec3::ONE
+            } else if !material.has_glossy() {
+                Vec3::ZERO
             } else {
                 let (d, g) = material.eval_split(albedo, wi, bs.wo);
                 let f = d + g;

@@ -2,8 +2,12 @@
 //! `inlay_core::sobol`), selected only by (seed, pixel, sample index, frame): a tile or a frame
 //! rendered alone draws exactly the samples a full run draws there.
 
-use inlay_core::rng::{hash_combine, hash_u32};
+use inlay_core::rng::{hash_u32, hash_u64};
 use inlay_core::sobol::owen_sobol_4d;
+
+/// Blocks drawn from the Owen-scrambled Sobol sequence: the camera sample and three bounces
+/// (two blocks each: light sample, BSDF sample).
+pub const STRATIFIED_BLOCKS: u32 = 7;
 
 /// Sample dimensions of one path, consumed in 4-D blocks.
 #[derive(Clone, Debug)]
@@ -14,21 +18,33 @@ pub struct PathSampler {
 }
 
 impl PathSampler {
-    /// The sampler of sample `index` of pixel (x, y) in frame `frame` under `seed`.
+    /// The sampler of sample `index` of pixel (x, y) in frame `frame` under `seed`
+    /// (distinct streams for x, y < 2²¹ and frames < 2²²).
     #[inline]
     pub fn new(seed: u64, x: u32, y: u32, frame: u32, index: u32) -> Self {
-        let h = hash_combine(seed, &[x as u64, y as u64, frame as u64]);
+        let key = (x as u64) ^ ((y as u64) << 21) ^ ((frame as u64) << 42);
+        let h = hash_u64(hash_u64(seed) ^ key);
         Self { pixel_seed: (h ^ (h >> 32)) as u32, index, block: 0 }
     }
 
-    /// The next four dimensions.
+    /// The next four dimensions: Owen-scrambled Sobol for the first [`STRATIFIED_BLOCKS`]
+    /// blocks (the camera sample and the first bounces, where stratification pays), hashed
+    /// independent numbers after that.
     #[inline]
     pub fn next_4d(&mut self) -> [f32; 4] {
-        let seed = hash_u32(
-            self.pixel_seed ^ hash_u32(self.block.wrapping_mul(0x68e3_1da4).wrapping_add(0x1b87_3593)),
-        );
+        let seed = hash_u32(self.pixel_seed ^ self.block.wrapping_mul(0x68e3_1da5).wrapping_add(0x1b87_3593));
         self.block += 1;
-        owen_sobol_4d(self.index, seed)
+        if self.block <= STRATIFIED_BLOCKS {
+            owen_sobol_4d(self.index, seed)
+        } else {
+            let mut h = hash_u32(seed ^ self.index.wrapping_mul(0x9e37_79b9));
+            let mut out = [0.0; 4];
+            for o in &mut out {
+                h = hash_u32(h.wrapping_add(0x6a09_e667));
+                *o = (h >> 8) as f32 * (1.0 / 16_777_216.0);
+            }
+            out
+        }
     }
 }
 

@@ -124,6 +124,11 @@ impl Material {
         matches!(self, Material::Mirror { .. } | Material::Dielectric { .. })
     }
 
+    /// True when the material has a glossy (non-delta, non-diffuse) lobe.
+    pub fn has_glossy(&self) -> bool {
+        matches!(self, Material::RoughPlastic { .. } | Material::Conductor { .. })
+    }
+
     /// True when the surface scatters light from both sides (transmits).
     pub fn is_transmissive(&self) -> bool {
         matches!(self, Material::Dielectric { .. })

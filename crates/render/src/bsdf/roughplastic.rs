@@ -4,7 +4,8 @@
 //! f·cos θo = F(wi·h) D(h) G(wi, wo) / (4 cos θi)
 //!          + ρ / (1 − R̄ᵢ) · (1/π) · η⁻² · cos θo · T(θi) T(θo)
 //!
-//! where T(μ) = 1 − R(μ) is the coating's directional transmittance from outside and
+//! where T(μ) is the rough coating's directional transmittance from outside (the integral of
+//! its microfacet BTDF, which loses the energy single scattering masks, so T < 1 − R) and
 //! R̄ᵢ = 2∫R⁻(μ) μ dμ its hemispherical reflectance from inside (Weidlich & Wilkie 2007 style
 //! layering as in Mitsuba's plugin). The tables are precomputed here by quadrature over
 //! visible normals at Mitsuba's 64 cosines, so the two renderers agree.
@@ -55,6 +56,32 @@ fn rough_reflectance(ggx: Ggx, eta: f32, mu: f32) -> f32 {
     (sum / (QUADRATURE * QUADRATURE) as f64) as f32
 }
 
+/// Directional transmittance T(μ) of the rough dielectric interface from outside, by midpoint
+/// quadrature over visible normals: T = E_m[(1 − F(wi·m)) G1(wt, m)], wt the refraction of wi
+/// about m (Walter et al. 2007).
+fn rough_transmittance(ggx: Ggx, eta: f32, mu: f32) -> f32 {
+    let wi = Vec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
+    let mut sum = 0.0f64;
+    for i in 0..QUADRATURE {
+        for j in 0..QUADRATURE {
+            let u = Vec2::new((i as f32 + 0.5) / QUADRATURE as f32, (j as f32 + 0.5) / QUADRATURE as f32);
+            let m = ggx.sample_visible(wi, u);
+            let cos_i = wi.dot(m);
+            if cos_i <= 0.0 {
+                continue;
+            }
+            let (f, cos_t, eta_it) = fresnel_dielectric(cos_i, eta);
+            if f >= 1.0 {
+                continue;
+            }
+            // Refraction about m: cos_t is the (negative) cosine with m of the transmitted ray.
+            let wt = -wi / eta_it + (cos_i / eta_it + cos_t) * m;
+            sum += ((1.0 - f) * ggx.g1(wt, m)) as f64;
+        }
+    }
+    (sum / (QUADRATURE * QUADRATURE) as f64) as f32
+}
+
 impl RoughPlastic {
     /// Tabulates the coating for roughness `alpha`, interior IOR `ior` and the mean of the
     /// diffuse reflectance (which steers the choice of lobe when sampling).
@@ -64,7 +91,7 @@ impl RoughPlastic {
         let mut internal = 0.0f64;
         for (i, t) in external_transmittance.iter_mut().enumerate() {
             let mu = (i as f32 / (TABLE_SIZE - 1) as f32).max(1e-6);
-            *t = 1.0 - rough_reflectance(ggx, ior, mu);
+            *t = rough_transmittance(ggx, ior, mu);
             internal += (rough_reflectance(ggx, 1.0 / ior, mu) * mu) as f64;
         }
         let internal_reflectance = (2.0 * internal / TABLE_SIZE as f64) as f32;
