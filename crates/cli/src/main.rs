@@ -34,6 +34,8 @@ enum Command {
     Undistort(cmd::undistort::Args),
     /// Merge bracketed exposures into a linear HDR radiance map (response recovery, alignment).
     Hdr(cmd::hdr::Args),
+    /// Unwrap a mirror-ball probe or convert an environment map; extract lights.
+    Probe(cmd::probe::Args),
 }
 
 fn main() {
@@ -45,6 +47,7 @@ fn main() {
         Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::Undistort(a) => cmd::undistort::run(a),
         Command::Hdr(a) => cmd::hdr::run(a),
+        Command::Probe(a) => cmd::probe::run(a),
     };
     if let Err(e) = result {
         util::report_error(&e);

@@ -13,11 +13,13 @@
 //! in continuous coordinates, row 0 at the top. Values are linear radiance.
 #![deny(missing_docs)]
 
+pub mod ball;
 mod error;
 pub mod lights;
 pub mod mapping;
 pub mod resample;
 
+pub use ball::{unwrap_ball, BallCircle};
 pub use error::ProbeError;
 pub use lights::{extract_lights, ExtractedLight, LightOptions};
 pub use mapping::Mapping;

@@ -171,3 +171,47 @@ fn bad_sizes_and_names() {
     assert!(e.contains("latlong, angular, mirrorball, cube"), "{e}");
     assert!(convert(&img, Mapping::Angular, Mapping::LatLong, 64, 32, 0).is_err());
 }
+
+#[test]
+fn mirror_ball_photo_unwraps_to_the_environment() {
+    use inlay_probe::ball::{render_ball_photo, unwrap_ball, BallCircle};
+    let (w, h) = (256, 128);
+    let env = render(Mapping::LatLong, w, h);
+    // A 300×240 photo with the ball at (150.3, 118.7), radius 100.
+    let circle = BallCircle { cx: 150.3, cy: 118.7, radius: 100.0 };
+    let photo = render_ball_photo(&env, circle, 300, 240, 4);
+    for rotate in [0.0f64, 30.0] {
+        let back = unwrap_ball(&photo, circle, Mapping::LatLong, w, h, rotate, 3).unwrap();
+        let (s, c) = (rotate.to_radians().sin() as f32, rotate.to_radians().cos() as f32);
+        let mut errs = Vec::new();
+        for row in 0..h {
+            for col in 0..w {
+                let d = Mapping::LatLong.direction(col as f32 + 0.5, row as f32 + 0.5, w, h).unwrap();
+                let d_map = inlay_core::latlong::map_from_world(d, c, s);
+                // Away from the blind spot (60° cone behind the ball).
+                if d_map.x < -0.5 {
+                    continue;
+                }
+                errs.push(((*back.get(col, row) - env_fn(d_map)).abs() / env_fn(d_map)).max_element());
+            }
+        }
+        errs.sort_by(f32::total_cmp);
+        let (med, p99) = (errs[errs.len() / 2], errs[errs.len() * 99 / 100]);
+        println!("ball unwrap (rotate {rotate}°): median {med:.4}, p99 {p99:.4}");
+        assert!(p99 < 0.02, "p99 {p99}");
+    }
+    let e = unwrap_ball(
+        &photo,
+        BallCircle { cx: 250.0, cy: 118.0, radius: 100.0 },
+        Mapping::LatLong,
+        w,
+        h,
+        0.0,
+        1,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("does not fit"), "{e}");
+    assert!("1,2".parse::<BallCircle>().is_err());
+    assert_eq!("1, 2,3.5".parse::<BallCircle>().unwrap(), BallCircle { cx: 1.0, cy: 2.0, radius: 3.5 });
+}

@@ -3,5 +3,6 @@ pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod hdr;
+pub mod probe;
 pub mod render;
 pub mod undistort;

@@ -1,0 +1,140 @@
+//! `inlay probe`: unwrap a mirror-ball photo or convert an environment map; extract lights.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
+use inlay_probe::{convert, extract_lights, unwrap_ball, BallCircle, LightOptions, Mapping};
+
+/// Turn a light probe into an environment map in the world frame.
+///
+/// With `--circle CX,CY,R` the input is a photo of a mirrored ball (an HDR radiance map from
+/// `inlay hdr`, or any image) and the ball inside that circle is unwrapped (orthographic
+/// mirror-sphere model; pixel centres at integers, top-left pixel (0, 0)). Without it the input
+/// is an environment map in mapping `--from` and is converted. `--rotate DEG` turns the map
+/// about +Z (counter-clockwise seen from above). `--lights FILE` extracts bright sources as
+/// distant lights (the scene's `lights` JSON shape) and removes their energy from the map unless
+/// `--keep-lights`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Mirror-ball photo (with --circle) or environment map (mapping --from).
+    pub input: PathBuf,
+    /// Output environment map (.exr, .hdr, .pfm).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The ball's circle in the photo: CX,CY,R in pixels.
+    #[arg(long)]
+    pub circle: Option<String>,
+    /// Mapping of the input when it is an environment map: latlong, angular, mirrorball, cube.
+    #[arg(long, default_value = "latlong")]
+    pub from: String,
+    /// Mapping of the output: latlong, angular, mirrorball, cube.
+    #[arg(long, default_value = "latlong")]
+    pub format: String,
+    /// Output width in pixels (default: 1024 for lat-long, 512 for disc maps, 6·256 for cube);
+    /// the height follows from the mapping.
+    #[arg(long)]
+    pub width: Option<usize>,
+    /// Rotation about +Z, degrees.
+    #[arg(long, default_value_t = 0.0)]
+    pub rotate: f64,
+    /// Sub-pixel samples per axis.
+    #[arg(long, default_value_t = DEFAULT_SUPERSAMPLE)]
+    pub supersample: usize,
+    /// Write the extracted lights to this JSON file.
+    #[arg(long)]
+    pub lights: Option<PathBuf>,
+    /// Keep the lights' energy in the map (by default it is moved into the lights).
+    #[arg(long)]
+    pub keep_lights: bool,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn out_size(m: Mapping, width: Option<usize>) -> (usize, usize) {
+    match m {
+        Mapping::LatLong => {
+            let w = width.unwrap_or(1024);
+            (w, (w / 2).max(1))
+        }
+        Mapping::Angular | Mapping::MirrorBall => {
+            let w = width.unwrap_or(512);
+            (w, w)
+        }
+        Mapping::Cube => {
+            let w = width.unwrap_or(6 * 256);
+            (w, (w / 6).max(1))
+        }
+    }
+}
+
+/// Runs the subcommand.
+pub fn run(args: Args) -> Result<()> {
+    let fmt = inlay_io::ImageFormat::from_path(&args.out)?;
+    if !fmt.is_linear() {
+        bail!("{}: the environment map must be .exr, .hdr or .pfm (linear)", args.out.display());
+    }
+    let to: Mapping = args.format.parse()?;
+    let from: Mapping = args.from.parse()?;
+    let circle: Option<BallCircle> = args.circle.as_deref().map(str::parse).transpose()?;
+    let (w, h) = out_size(to, args.width);
+    to.check_size(w, h).context("--width")?;
+    let input = inlay_io::read_rgb(&args.input)?;
+
+    // Always build the lat-long first when lights are wanted (extraction works on lat-long).
+    let work_map = if args.lights.is_some() { Mapping::LatLong } else { to };
+    let (ww, wh) = if work_map == to { (w, h) } else { out_size(Mapping::LatLong, None) };
+    let mut env = match circle {
+        Some(c) => unwrap_ball(&input, c, work_map, ww, wh, args.rotate, args.supersample)
+            .with_context(|| args.input.display().to_string())?,
+        None => {
+            if args.rotate != 0.0 {
+                bail!(
+                    "--rotate applies to --circle (ball) input; rotate a map with the scene's rotation_deg"
+                );
+            }
+            convert(&input, from, work_map, ww, wh, args.supersample)
+                .with_context(|| args.input.display().to_string())?
+        }
+    };
+    let mut lights_json = None;
+    if let Some(path) = &args.lights {
+        let opts = LightOptions { remove: !args.keep_lights, ..Default::default() };
+        let (lights, rest) = extract_lights(&env, &opts)?;
+        env = rest;
+        let json = serde_json::to_string_pretty(&lights)?;
+        std::fs::write(path, json + "\n").with_context(|| format!("{}: cannot write", path.display()))?;
+        lights_json = Some(serde_json::to_value(&lights)?);
+        if to != Mapping::LatLong {
+            env = convert(&env, Mapping::LatLong, to, w, h, args.supersample)?;
+        }
+    }
+    inlay_io::write_rgb(&args.out, &env)?;
+    if args.json {
+        let summary = serde_json::json!({
+            "out": args.out,
+            "format": to.name(),
+            "width": env.width,
+            "height": env.height,
+            "source": if circle.is_some() { "mirrorball photo" } else { from.name() },
+            "circle": circle,
+            "rotate_deg": args.rotate,
+            "lights": lights_json,
+        });
+        println!("{summary}");
+    } else {
+        println!(
+            "{}: {} {}x{}{}",
+            args.out.display(),
+            to.name(),
+            env.width,
+            env.height,
+            lights_json
+                .as_ref()
+                .and_then(|l| l.as_array())
+                .map_or(String::new(), |l| format!(", {} lights", l.len()))
+        );
+    }
+    Ok(())
+}

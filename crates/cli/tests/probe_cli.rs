@@ -1,0 +1,98 @@
+//! `inlay probe` through the built binary: conversions, ball unwrap, light extraction and bad
+//! input (exit status 2 with a one-line error).
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use inlay_core::{Image, Rgb};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("inlay_probe_cli_{}_{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn inlay(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_inlay")).args(args).output().expect("run inlay")
+}
+
+fn fails_with(o: &Output, needle: &str) {
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.starts_with("error:") && e.contains(needle), "{needle:?} not in {e:?}");
+}
+
+#[test]
+fn converts_unwraps_and_extracts_lights() {
+    let d = temp_dir("ok");
+    // A lat-long sky with a small bright sun at the image centre (+X, horizon).
+    let (w, h) = (128, 64);
+    let mut env = Image::new(w, h, Rgb::new(0.3, 0.4, 0.6));
+    for y in 31..33 {
+        for x in 63..65 {
+            *env.get_mut(x, y) = Rgb::splat(5000.0);
+        }
+    }
+    let src = d.join("sky.exr");
+    inlay_io::write_rgb(&src, &env).unwrap();
+    let s = |p: &PathBuf| p.to_string_lossy().to_string();
+    let ang = d.join("ang.exr");
+    let lights = d.join("lights.json");
+    let o = inlay(&[
+        "probe",
+        &s(&src),
+        "--out",
+        &s(&ang),
+        "--format",
+        "angular",
+        "--width",
+        "128",
+        "--lights",
+        &s(&lights),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(summary["format"], "angular");
+    let l: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&lights).unwrap()).unwrap();
+    let dir = &l[0]["direction"];
+    assert!(dir[0].as_f64().unwrap() > 0.999, "sun should be at +X: {dir}");
+    // Treat the angular map's centre region as a "ball photo" circle and unwrap it back.
+    let ball = d.join("ball.exr");
+    let o = inlay(&["probe", &s(&src), "--out", &s(&ball), "--format", "mirrorball", "--width", "96"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = inlay(&[
+        "probe",
+        &s(&ball),
+        "--circle",
+        "47.5,47.5,47.5",
+        "--out",
+        &s(&d.join("un.hdr")),
+        "--width",
+        "128",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let un = inlay_io::read_rgb(&d.join("un.hdr")).unwrap();
+    assert_eq!((un.width, un.height), (128, 64));
+    let sky = un.get(100, 10).y;
+    assert!((sky - 0.4).abs() < 0.05, "{sky}");
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let d = temp_dir("bad");
+    let img = d.join("a.exr");
+    inlay_io::write_rgb(&img, &Image::new(40, 30, Rgb::ONE)).unwrap();
+    let a = img.to_string_lossy().to_string();
+    let out = d.join("o.exr").to_string_lossy().to_string();
+    fails_with(&inlay(&["probe", &a, "--out", "x.png"]), ".exr, .hdr or .pfm");
+    fails_with(
+        &inlay(&["probe", &a, "--out", &out, "--format", "sphere"]),
+        "latlong, angular, mirrorball, cube",
+    );
+    fails_with(&inlay(&["probe", &a, "--out", &out, "--from", "angular"]), "square");
+    fails_with(&inlay(&["probe", &a, "--out", &out, "--circle", "20,15,40"]), "does not fit");
+    fails_with(&inlay(&["probe", &a, "--out", &out, "--circle", "20,15"]), "CX,CY,R");
+    fails_with(&inlay(&["probe", "/nonexistent/b.exr", "--out", &out]), "/nonexistent/b.exr");
+}
