@@ -96,3 +96,54 @@ fn bad_input_is_a_clear_error() {
     fails_with(&inlay(&["probe", &a, "--out", &out, "--circle", "20,15"]), "CX,CY,R");
     fails_with(&inlay(&["probe", "/nonexistent/b.exr", "--out", &out]), "/nonexistent/b.exr");
 }
+
+#[test]
+fn two_views_merge_through_the_cli() {
+    use inlay_probe::ball::{render_ball_photo, BallCircle};
+    use inlay_probe::Mapping;
+    let d = temp_dir("two");
+    let truth = |v: glam::Vec3| Rgb::new(1.0 + 0.5 * v.x, 1.0 + 0.3 * v.y, 1.0 + 0.4 * v.z);
+    let env_for = |angle: f32| {
+        let (s, c) = (angle.to_radians().sin(), angle.to_radians().cos());
+        let mut img = Image::new(256, 128, Rgb::ZERO);
+        for row in 0..128 {
+            for col in 0..256 {
+                let v = Mapping::LatLong.direction(col as f32 + 0.5, row as f32 + 0.5, 256, 128).unwrap();
+                *img.get_mut(col, row) = truth(inlay_core::latlong::world_from_map(v, c, s));
+            }
+        }
+        img
+    };
+    let circle = BallCircle { cx: 63.5, cy: 63.5, radius: 60.0 };
+    let (p1, p2) = (d.join("b1.exr"), d.join("b2.exr"));
+    inlay_io::write_rgb(&p1, &render_ball_photo(&env_for(0.0), circle, 128, 128, 2)).unwrap();
+    inlay_io::write_rgb(&p2, &render_ball_photo(&env_for(90.0), circle, 128, 128, 2)).unwrap();
+    let s = |p: &PathBuf| p.to_string_lossy().to_string();
+    let out = d.join("env.exr");
+    let o = inlay(&[
+        "probe",
+        &s(&p1),
+        "--circle",
+        "63.5,63.5,60",
+        "--second",
+        &s(&p2),
+        "--out",
+        &s(&out),
+        "--width",
+        "256",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let residual = summary["two_view_registration"]["residual_deg"].as_f64().unwrap();
+    assert!(residual.abs() <= 360.0 / 256.0 + 1e-9, "{residual}");
+    // View 1's blind spot (−X) is filled from view 2.
+    let env = inlay_io::read_rgb(&out).unwrap();
+    let v = *env.get(0, 64);
+    let want = truth(-glam::Vec3::X);
+    assert!(((v - want).abs() / want).max_element() < 0.03, "{v} vs {want}");
+    fails_with(
+        &inlay(&["probe", &s(&p1), "--second", &s(&p2), "--out", &s(&out)]),
+        "--second needs --circle",
+    );
+}

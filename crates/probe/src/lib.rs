@@ -18,9 +18,11 @@ mod error;
 pub mod lights;
 pub mod mapping;
 pub mod resample;
+pub mod twoview;
 
 pub use ball::{unwrap_ball, BallCircle};
 pub use error::ProbeError;
 pub use lights::{extract_lights, ExtractedLight, LightOptions};
 pub use mapping::Mapping;
 pub use resample::{convert, sample};
+pub use twoview::{merge_two_views, TwoViewMerge};

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
-use inlay_probe::{convert, extract_lights, unwrap_ball, BallCircle, LightOptions, Mapping};
+use inlay_probe::{convert, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping};
 
 /// Turn a light probe into an environment map in the world frame.
 ///
@@ -25,6 +25,17 @@ pub struct Args {
     /// The ball's circle in the photo: CX,CY,R in pixels.
     #[arg(long)]
     pub circle: Option<String>,
+    /// A second mirror-ball photo taken from about `--second-angle` degrees further round
+    /// (counter-clockwise seen from above); it replaces the first view's photographer and blind
+    /// spot. Needs --circle (and --second-circle when its ball is elsewhere).
+    #[arg(long)]
+    pub second: Option<PathBuf>,
+    /// Nominal angle of the second view, degrees (refined by registration).
+    #[arg(long, default_value_t = 90.0)]
+    pub second_angle: f64,
+    /// The ball's circle in the second photo (default: the first's).
+    #[arg(long)]
+    pub second_circle: Option<String>,
     /// Mapping of the input when it is an environment map: latlong, angular, mirrorball, cube.
     #[arg(long, default_value = "latlong")]
     pub from: String,
@@ -78,12 +89,17 @@ pub fn run(args: Args) -> Result<()> {
     let to: Mapping = args.format.parse()?;
     let from: Mapping = args.from.parse()?;
     let circle: Option<BallCircle> = args.circle.as_deref().map(str::parse).transpose()?;
+    let second_circle: Option<BallCircle> = args.second_circle.as_deref().map(str::parse).transpose()?;
+    if args.second.is_some() && circle.is_none() {
+        bail!("--second needs --circle (the ball's circle in the first photo)");
+    }
     let (w, h) = out_size(to, args.width);
     to.check_size(w, h).context("--width")?;
     let input = inlay_io::read_rgb(&args.input)?;
 
-    // Always build the lat-long first when lights are wanted (extraction works on lat-long).
-    let work_map = if args.lights.is_some() { Mapping::LatLong } else { to };
+    // Build the lat-long first when lights are wanted (extraction works on lat-long) or two
+    // views are merged.
+    let work_map = if args.lights.is_some() || args.second.is_some() { Mapping::LatLong } else { to };
     let (ww, wh) = if work_map == to { (w, h) } else { out_size(Mapping::LatLong, None) };
     let mut env = match circle {
         Some(c) => unwrap_ball(&input, c, work_map, ww, wh, args.rotate, args.supersample)
@@ -98,6 +114,28 @@ pub fn run(args: Args) -> Result<()> {
                 .with_context(|| args.input.display().to_string())?
         }
     };
+    let mut registration = None;
+    if let (Some(second), Some(c1)) = (&args.second, circle) {
+        let photo2 = inlay_io::read_rgb(second)?;
+        let c2 = second_circle.unwrap_or(c1);
+        let v2 = unwrap_ball(
+            &photo2,
+            c2,
+            Mapping::LatLong,
+            ww,
+            wh,
+            args.rotate + args.second_angle,
+            args.supersample,
+        )
+        .with_context(|| second.display().to_string())?;
+        let m = merge_two_views(&env, &v2, args.second_angle)?;
+        env = m.env;
+        registration =
+            Some(serde_json::json!({"second_angle_deg": m.second_angle_deg, "residual_deg": m.residual_deg}));
+        if args.lights.is_none() && to != Mapping::LatLong {
+            env = convert(&env, Mapping::LatLong, to, w, h, args.supersample)?;
+        }
+    }
     let mut lights_json = None;
     if let Some(path) = &args.lights {
         let opts = LightOptions { remove: !args.keep_lights, ..Default::default() };
@@ -121,6 +159,7 @@ pub fn run(args: Args) -> Result<()> {
             "circle": circle,
             "rotate_deg": args.rotate,
             "lights": lights_json,
+            "two_view_registration": registration,
         });
         println!("{summary}");
     } else {
