@@ -1,0 +1,34 @@
+//! Compositing renders into a photograph: differential rendering (Debevec 1998, "Rendering
+//! synthetic objects into real scenes"), the attenuation (ratio) variant used by Karsch et al.
+//! 2011 ("Rendering synthetic objects into legacy photographs"), lens distortion of the CG
+//! layers to the plate, exposure scaling, and a contact sheet of the intermediate images.
+//!
+//! The flow, as `inlay insert` drives it:
+//! 1. render `objects` (local scene + synthetic objects), `local` (local scene alone, the same
+//!    sample streams) and the objects' sub-pixel coverage `mask`: [`CgLayers`];
+//! 2. reduce them to what changes the plate, [`Changes::from_layers`]: the objects' radiance,
+//!    the mask, and the local scene's change (`objects − local`, or `objects / local`);
+//! 3. optionally scale to the plate's exposure ([`Changes::scale_exposure`]) and distort to
+//!    the plate's lens ([`DistortionWarp`], [`Changes::distort`]): the plate itself is never
+//!    resampled, so plate pixels the objects do not change stay bit-identical;
+//! 4. [`composite`] the changes over the plate;
+//! 5. [`contact_sheet`] for a person to look at.
+//!
+//! # Conventions
+//! All images are linear Rec. 709 radiance, f32, row-major with row 0 at the top; the camera
+//! model is OpenCV's (pixel centres at integers, distortion on normalised coordinates). See
+//! `shared/docs/CONVENTIONS.md`.
+#![deny(missing_docs)]
+
+mod differential;
+mod distort;
+mod error;
+mod font;
+mod mode;
+mod sheet;
+
+pub use differential::{attenuation, composite, differential, CgLayers, Changes, LOCAL_EPSILON};
+pub use distort::DistortionWarp;
+pub use error::CompositeError;
+pub use mode::{CompositeMode, MODE_NAMES};
+pub use sheet::{contact_sheet, difference_preview, SheetTile, SHEET_ORDER};
