@@ -58,6 +58,28 @@ pub struct ExtractedLight {
 }
 
 impl ExtractedLight {
+    /// Illuminance (luminance-weighted irradiance) the light gives a surface facing it:
+    /// `Y(radiance) · solid_angle` (small-source approximation, cos ≈ 1 over the disc).
+    pub fn illuminance(&self) -> f64 {
+        luminance(Vec3::from_array(self.radiance)) as f64 * self.solid_angle_sr
+    }
+
+    /// Scales the radiance so that [`ExtractedLight::illuminance`] equals `target`, e.g. for a
+    /// sun that clipped in every exposure and is known (measured) to give `target`. Errors on
+    /// a non-positive target or a black light.
+    pub fn rescale_to_illuminance(&mut self, target: f64) -> Result<f64, ProbeError> {
+        let now = self.illuminance();
+        if !(target.is_finite() && target > 0.0) {
+            return Err(ProbeError::Invalid(format!("illuminance {target} must be positive")));
+        }
+        if !(now > 0.0) {
+            return Err(ProbeError::Invalid("the light is black; cannot rescale it".into()));
+        }
+        let k = target / now;
+        self.radiance = self.radiance.map(|r| (r as f64 * k) as f32);
+        Ok(k)
+    }
+
     /// Radiant intensity integrated over the disc: `radiance · solid_angle`, per channel.
     pub fn energy(&self) -> [f64; 3] {
         self.radiance.map(|r| r as f64 * self.solid_angle_sr)

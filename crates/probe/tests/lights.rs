@@ -121,3 +121,58 @@ fn venice_sunset_sun() {
     );
     assert!(err < 0.5, "{err}°");
 }
+
+/// Irradiance of a map on a surface with normal `n`: Σ L max(0, n·ω) dΩ (luminance).
+fn irradiance(env: &Image<Rgb>, n: DVec3) -> f64 {
+    let (w, h) = (env.width, env.height);
+    let mut e = 0.0;
+    for row in 0..h {
+        let dw = Mapping::LatLong.pixel_solid_angle(0, row, w, h) as f64;
+        for col in 0..w {
+            let d = Mapping::LatLong.direction(col as f32 + 0.5, row as f32 + 0.5, w, h).unwrap().as_dvec3();
+            e += luminance(*env.get(col, row)) as f64 * n.dot(d).max(0.0) * dw;
+        }
+    }
+    e
+}
+
+#[test]
+fn lights_plus_rest_give_the_same_irradiance_as_the_full_map() {
+    let Some(s) = shared() else {
+        println!("skipped: ../shared is absent");
+        return;
+    };
+    let p = s.join("data/probes/polyhaven_1k/venice_sunset_1k.hdr");
+    if !p.is_file() {
+        println!("skipped: {} is absent", p.display());
+        return;
+    }
+    let env = inlay_io::read_rgb(&p).unwrap();
+    let (lights, rest) = extract_lights(&env, &LightOptions::default()).unwrap();
+    // A diffuse surface's shading is its irradiance: compare for normals around the sphere.
+    for n in [
+        DVec3::Z,
+        DVec3::X,
+        DVec3::new(0.8, -0.6, 0.1),
+        DVec3::new(-0.3, 0.5, 0.8),
+        DVec3::new(0.6, -0.4, -0.2),
+    ] {
+        let n = n.normalize();
+        let full = irradiance(&env, n);
+        let split = irradiance(&rest, n)
+            + lights
+                .iter()
+                .map(|l| l.illuminance() * n.dot(DVec3::from_array(l.direction)).max(0.0))
+                .sum::<f64>();
+        let rel = (split - full).abs() / full;
+        println!(
+            "n {n:?}: full {full:.4}, lights + rest {split:.4} ({:+.3} %)",
+            100.0 * (split - full) / full
+        );
+        assert!(rel < 0.01, "{rel}");
+    }
+    let mut sun = lights[0].clone();
+    let k = sun.rescale_to_illuminance(2.0 * lights[0].illuminance()).unwrap();
+    assert!((k - 2.0).abs() < 1e-9 && (sun.illuminance() / lights[0].illuminance() - 2.0).abs() < 1e-6);
+    assert!(sun.rescale_to_illuminance(-1.0).is_err());
+}

@@ -55,6 +55,10 @@ pub struct Args {
     /// Write the extracted lights to this JSON file.
     #[arg(long)]
     pub lights: Option<PathBuf>,
+    /// Rescale the brightest light (a sun clipped in every exposure) to give this illuminance
+    /// on a surface facing it (map units × sr); needs --lights.
+    #[arg(long)]
+    pub sun_illuminance: Option<f64>,
     /// Keep the lights' energy in the map (by default it is moved into the lights).
     #[arg(long)]
     pub keep_lights: bool,
@@ -82,6 +86,9 @@ fn out_size(m: Mapping, width: Option<usize>) -> (usize, usize) {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
+    if args.sun_illuminance.is_some() && args.lights.is_none() {
+        bail!("--sun-illuminance needs --lights FILE");
+    }
     let fmt = inlay_io::ImageFormat::from_path(&args.out)?;
     if !fmt.is_linear() {
         bail!("{}: the environment map must be .exr, .hdr or .pfm (linear)", args.out.display());
@@ -139,7 +146,11 @@ pub fn run(args: Args) -> Result<()> {
     let mut lights_json = None;
     if let Some(path) = &args.lights {
         let opts = LightOptions { remove: !args.keep_lights, ..Default::default() };
-        let (lights, rest) = extract_lights(&env, &opts)?;
+        let (mut lights, rest) = extract_lights(&env, &opts)?;
+        if let Some(e) = args.sun_illuminance {
+            let sun = lights.first_mut().context("--sun-illuminance: no light was extracted")?;
+            sun.rescale_to_illuminance(e)?;
+        }
         env = rest;
         let json = serde_json::to_string_pretty(&lights)?;
         std::fs::write(path, json + "\n").with_context(|| format!("{}: cannot write", path.display()))?;
