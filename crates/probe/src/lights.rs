@@ -72,7 +72,7 @@ impl ExtractedLight {
         if !(target.is_finite() && target > 0.0) {
             return Err(ProbeError::Invalid(format!("illuminance {target} must be positive")));
         }
-        if !(now > 0.0) {
+        if now.is_nan() || now <= 0.0 {
             return Err(ProbeError::Invalid("the light is black; cannot rescale it".into()));
         }
         let k = target / now;
