@@ -36,6 +36,8 @@ enum Command {
     Hdr(cmd::hdr::Args),
     /// Unwrap a mirror-ball probe or convert an environment map; extract lights.
     Probe(cmd::probe::Args),
+    /// Insert synthetic objects into a photo by differential rendering (local + objects renders).
+    Insert(cmd::insert::Args),
 }
 
 fn main() {
@@ -48,6 +50,7 @@ fn main() {
         Command::Undistort(a) => cmd::undistort::run(a),
         Command::Hdr(a) => cmd::hdr::run(a),
         Command::Probe(a) => cmd::probe::run(a),
+        Command::Insert(a) => cmd::insert::run(a),
     };
     if let Err(e) = result {
         util::report_error(&e);

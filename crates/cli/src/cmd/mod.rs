@@ -3,6 +3,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod hdr;
+pub mod insert;
 pub mod probe;
 pub mod render;
 pub mod undistort;

@@ -1,0 +1,255 @@
+//! `inlay insert`: put a scene's synthetic objects into its background photo by differential
+//! rendering (Debevec 1998) or its attenuation variant (Karsch et al. 2011).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use inlay_composite::{composite, contact_sheet, CgLayers, Changes, CompositeMode, DistortionWarp};
+use inlay_core::{Image, Rgb};
+use inlay_render::{Passes, RenderOptions, RenderScene, Visibility};
+
+use super::render::render_with_progress;
+
+/// Insert the scene's synthetic objects into a photograph of the real scene (the plate).
+///
+/// Renders the local scene alone (`local`: the ground, no objects) and with the objects
+/// (`objects`) using the same sample streams, so their difference is the objects' effect and not
+/// noise, plus the objects' sub-pixel coverage (`mask`), then composites in linear radiance:
+/// `differential`: `mask·objects + (1 − mask)·max(0, plate + objects − local)`;
+/// `attenuation`: `mask·objects + (1 − mask)·plate·objects/local`. With a lens distortion in the
+/// camera the CG layers (never the plate) are distorted to the plate, so plate pixels the objects
+/// do not change stay as they were.
+///
+/// The plate is `--background` or the scene's `plate` key (relative to the scene file); 8-bit
+/// plates are sRGB-decoded. It must have the camera's size. FINAL's extension picks the format;
+/// an EXR final also gets an sRGB PNG beside it.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Scene file with the local scene (ground), the objects and the camera.
+    pub scene: PathBuf,
+    /// Background plate (default: the scene's `plate`).
+    #[arg(long)]
+    pub background: Option<PathBuf>,
+    /// The composite (.exr linear, also written as .png beside it; or .png/.jpg/.tif/.hdr/.pfm).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Samples per pixel (default: the scene's `render.spp`).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Seed of every sample stream, shared by both renders (default: the scene's `render.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also write local.exr, objects.exr, mask.exr, difference.exr and contact_sheet.png here.
+    #[arg(long, value_name = "DIR")]
+    pub passes: Option<PathBuf>,
+    /// Compositing: differential or attenuation.
+    #[arg(long, default_value = "differential")]
+    pub mode: String,
+    /// Multiplies the rendered radiance to match the plate's exposure.
+    #[arg(long, default_value_t = 1.0)]
+    pub exposure: f32,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Where the plate comes from, for messages.
+fn plate_path(a: &Args, scene: &inlay_scene::LoadedScene) -> Result<PathBuf> {
+    if let Some(p) = &a.background {
+        return Ok(p.clone());
+    }
+    match &scene.file.plate {
+        Some(p) => Ok(PathBuf::from(p)),
+        None => {
+            bail!("{}: no plate: give --background PLATE or set the scene's `plate` key", a.scene.display())
+        }
+    }
+}
+
+fn rgb_layer(name: &str, img: &Image<Rgb>) -> inlay_io::Layer {
+    inlay_io::Layer {
+        name: name.to_string(),
+        channels: vec!["R".into(), "G".into(), "B".into()],
+        width: img.width,
+        height: img.height,
+        data: img.data.iter().flat_map(|p| p.to_array()).collect(),
+    }
+}
+
+fn mask_layer(name: &str, img: &Image<f32>) -> inlay_io::Layer {
+    inlay_io::Layer {
+        name: name.to_string(),
+        channels: vec!["Y".into()],
+        width: img.width,
+        height: img.height,
+        data: img.data.clone(),
+    }
+}
+
+/// Renders one visibility of the scene; bails if the user interrupted it.
+fn render_one(
+    scene: &inlay_scene::LoadedScene,
+    visibility: Visibility,
+    threads: Option<usize>,
+    what: &str,
+) -> Result<(Passes, f64)> {
+    let rs = RenderScene::build(scene, visibility);
+    let opts = RenderOptions {
+        spp: scene.file.render.spp,
+        seed: scene.file.render.seed,
+        threads,
+        ..Default::default()
+    };
+    let (passes, secs) = render_with_progress(&rs, opts, what)?;
+    if !passes.complete {
+        eprintln!("interrupted while rendering {what}: nothing written");
+        std::process::exit(130);
+    }
+    Ok((passes, secs))
+}
+
+/// Writes the intermediate layers and the contact sheet into `dir`; returns the files.
+fn write_pass_dir(
+    dir: &Path,
+    layers: &CgLayers,
+    plate: &Image<Rgb>,
+    fin: &Image<Rgb>,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let diff = Image {
+        width: layers.objects.width,
+        height: layers.objects.height,
+        data: layers.objects.data.iter().zip(&layers.local.data).map(|(f, l)| *f - *l).collect(),
+    };
+    let mut written = Vec::new();
+    for (name, layer) in [
+        ("local", rgb_layer("beauty", &layers.local)),
+        ("objects", rgb_layer("beauty", &layers.objects)),
+        ("mask", mask_layer("mask", &layers.mask)),
+        ("difference", rgb_layer("beauty", &diff)),
+    ] {
+        let p = dir.join(format!("{name}.exr"));
+        inlay_io::exr_io::write_exr_layers(&p, &[layer])?;
+        written.push(p);
+    }
+    let sheet = contact_sheet(layers, plate, fin)?;
+    let p = dir.join("contact_sheet.png");
+    inlay_io::write_rgb8(&p, &sheet)?;
+    written.push(p);
+    Ok(written)
+}
+
+/// Runs `inlay insert`.
+pub fn run(a: Args) -> Result<()> {
+    let t_start = Instant::now();
+    let mode = CompositeMode::parse(&a.mode)?;
+    let out_format = inlay_io::ImageFormat::from_path(&a.out)?;
+    if a.threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    if !(a.exposure.is_finite() && a.exposure > 0.0) {
+        bail!("--exposure must be a finite number > 0, got {}", a.exposure);
+    }
+    let mut scene = inlay_scene::load_scene(&a.scene)?;
+    if let Some(spp) = a.spp {
+        if spp == 0 {
+            bail!("--spp must be at least 1");
+        }
+        scene.file.render.spp = spp;
+    }
+    if let Some(seed) = a.seed {
+        scene.file.render.seed = seed;
+    }
+
+    // The plate: linear radiance at the camera's size.
+    let plate_file = plate_path(&a, &scene)?;
+    let plate = inlay_io::read_rgb(&plate_file)
+        .with_context(|| format!("reading the plate {}", plate_file.display()))?;
+    let (cw, ch) = (scene.camera.width as usize, scene.camera.height as usize);
+    if (plate.width, plate.height) != (cw, ch) {
+        bail!(
+            "the plate {} is {}x{} but the camera of {} is {}x{}: they must match",
+            plate_file.display(),
+            plate.width,
+            plate.height,
+            a.scene.display(),
+            cw,
+            ch
+        );
+    }
+    if plate.data.iter().any(|c| !c.is_finite()) {
+        bail!("the plate {} has non-finite pixels", plate_file.display());
+    }
+
+    // Both renders with the same seed: identical sample streams per pixel and sample index.
+    let (spp, seed) = (scene.file.render.spp, scene.file.render.seed);
+    let (full, objects_s) = render_one(&scene, Visibility::All, a.threads, "objects")?;
+    let (local, local_s) = render_one(&scene, Visibility::LocalOnly, a.threads, "local")?;
+
+    let t_comp = Instant::now();
+    let layers = CgLayers {
+        objects: full.beauty_image(),
+        local: local.beauty_image(),
+        mask: Image { width: full.width, height: full.height, data: full.mask.clone() },
+    };
+    let mut changes = Changes::from_layers(&layers, mode)?;
+    if a.exposure != 1.0 {
+        changes.scale_exposure(a.exposure)?;
+    }
+    let mut outside = 0;
+    if !scene.camera.dist.is_zero() {
+        let warp = DistortionWarp::new(&scene.camera)?;
+        outside = warp.outside_pixels();
+        changes = changes.distort(&warp)?;
+    }
+    let fin = composite(&plate, &changes)?;
+    let composite_s = t_comp.elapsed().as_secs_f64();
+
+    // Outputs.
+    let mut written = Vec::new();
+    inlay_io::write_rgb(&a.out, &fin).with_context(|| format!("writing {}", a.out.display()))?;
+    written.push(a.out.clone());
+    if out_format == inlay_io::ImageFormat::Exr {
+        let png = a.out.with_extension("png");
+        inlay_io::write_rgb(&png, &fin).with_context(|| format!("writing {}", png.display()))?;
+        written.push(png);
+    }
+    if let Some(dir) = &a.passes {
+        written.extend(write_pass_dir(dir, &layers, &plate, &fin)?);
+    }
+    let total_s = t_start.elapsed().as_secs_f64();
+    let pipeline_s = objects_s + local_s + composite_s;
+    if a.json {
+        let j = serde_json::json!({
+            "scene": a.scene, "plate": plate_file, "mode": mode.name(), "out": written,
+            "width": cw, "height": ch, "spp": spp, "seed": seed,
+            "objects_render_s": objects_s, "local_render_s": local_s, "composite_s": composite_s,
+            "render_and_composite_s": pipeline_s, "total_s": total_s,
+            "distortion_outside_px": outside,
+        });
+        println!("{j}");
+    }
+    let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+    eprintln!(
+        "inserted ({} mode, {}x{}, {} spp): objects {:.2} s + local {:.2} s + composite {:.2} s = {:.2} s \
+         ({:.2} s with loading); wrote {}",
+        mode.name(),
+        cw,
+        ch,
+        spp,
+        objects_s,
+        local_s,
+        composite_s,
+        pipeline_s,
+        total_s,
+        names.join(", ")
+    );
+    if outside > 0 {
+        eprintln!("note: {outside} plate pixels see beyond the rendered frame through the lens; they keep the plate");
+    }
+    Ok(())
+}
