@@ -14,6 +14,7 @@
 #![deny(missing_docs)]
 
 pub mod ball;
+pub mod detect;
 mod error;
 pub mod lights;
 pub mod mapping;
@@ -21,6 +22,7 @@ pub mod resample;
 pub mod twoview;
 
 pub use ball::{unwrap_ball, BallCircle};
+pub use detect::detect_ball;
 pub use error::ProbeError;
 pub use lights::{extract_lights, ExtractedLight, LightOptions};
 pub use mapping::Mapping;

@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
-use inlay_probe::{convert, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping};
+use inlay_probe::{
+    convert, detect_ball, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping,
+};
 
 /// Turn a light probe into an environment map in the world frame.
 ///
@@ -22,7 +24,7 @@ pub struct Args {
     /// Output environment map (.exr, .hdr, .pfm).
     #[arg(long)]
     pub out: PathBuf,
-    /// The ball's circle in the photo: CX,CY,R in pixels.
+    /// The ball's circle in the photo: CX,CY,R in pixels, or `auto` to find it.
     #[arg(long)]
     pub circle: Option<String>,
     /// A second mirror-ball photo taken from about `--second-angle` degrees further round
@@ -33,7 +35,7 @@ pub struct Args {
     /// Nominal angle of the second view, degrees (refined by registration).
     #[arg(long, default_value_t = 90.0)]
     pub second_angle: f64,
-    /// The ball's circle in the second photo (default: the first's).
+    /// The ball's circle in the second photo, or `auto` (default: the first's).
     #[arg(long)]
     pub second_circle: Option<String>,
     /// Mapping of the input when it is an environment map: latlong, angular, mirrorball, cube.
@@ -95,8 +97,21 @@ pub fn run(args: Args) -> Result<()> {
     }
     let to: Mapping = args.format.parse()?;
     let from: Mapping = args.from.parse()?;
-    let circle: Option<BallCircle> = args.circle.as_deref().map(str::parse).transpose()?;
-    let second_circle: Option<BallCircle> = args.second_circle.as_deref().map(str::parse).transpose()?;
+    let parse_circle = |s: &Option<String>, photo: &std::path::Path| -> Result<Option<BallCircle>> {
+        match s.as_deref() {
+            None => Ok(None),
+            Some("auto") => {
+                let img = inlay_io::read_rgb(photo)?;
+                Ok(Some(detect_ball(&img).with_context(|| format!("{}: finding the ball", photo.display()))?))
+            }
+            Some(t) => Ok(Some(t.parse()?)),
+        }
+    };
+    let circle = parse_circle(&args.circle, &args.input)?;
+    let second_circle = match &args.second {
+        Some(p) => parse_circle(&args.second_circle, p)?,
+        None => None,
+    };
     if args.second.is_some() && circle.is_none() {
         bail!("--second needs --circle (the ball's circle in the first photo)");
     }
