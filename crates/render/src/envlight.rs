@@ -11,7 +11,7 @@ use inlay_core::color::luminance;
 use inlay_core::latlong::{direction_from_st, map_from_world, st_from_direction, world_from_map};
 use inlay_core::{Image, Rgb};
 
-use crate::sampling::{uniform_sphere, Distribution1D, UNIFORM_SPHERE_PDF};
+use crate::sampling::{uniform_sphere, UNIFORM_SPHERE_PDF};
 
 /// A sampled direction towards the environment.
 #[derive(Clone, Copy, Debug)]
@@ -43,14 +43,28 @@ pub enum EnvLight {
 #[derive(Clone, Debug)]
 pub struct MapLight {
     image: Arc<Image<Rgb>>,
+    /// Luminance on the sampling grid (the map's own, or box-downsampled for wide maps).
     lum: Vec<f32>,
+    /// Size of the sampling grid.
+    grid_w: usize,
+    grid_h: usize,
     scale: f32,
     cos_rot: f32,
     sin_rot: f32,
-    /// Patch rows: H + 1 (half-height rows at the poles).
-    rows: Vec<Distribution1D>,
-    marginal: Distribution1D,
-    total: f64,
+    /// Conditional CDFs of the H + 1 patch rows (half-height rows at the poles), W + 1 values
+    /// each, in one flat array.
+    row_cdf: Vec<f32>,
+    /// Every [`COARSE`]-th value of each row's CDF (a compact index that stays in cache), so a
+    /// search touches a few cache lines of the full row instead of a dozen.
+    row_coarse: Vec<f32>,
+    /// Values per row of `row_coarse`.
+    coarse_len: usize,
+    /// CDF over patch rows (H + 2 values).
+    marginal_cdf: Vec<f32>,
+    /// sin θ at the centre of each patch row.
+    row_sin: Vec<f32>,
+    /// Sum of all patch weights: the density in (s, q) is bilinear luminance × sin θc / total.
+    inv_total: f32,
 }
 
 /// Samples x in [0, 1) with density ∝ lerp(x, a, b).
@@ -63,14 +77,85 @@ fn sample_linear(u: f32, a: f32, b: f32) -> f32 {
     x.min(crate::ONE_MINUS_EPSILON)
 }
 
+/// Branch-free search of a CDF (`cdf[0] = 0`, `cdf[n] = 1`): the cell `i` with
+/// `cdf[i] <= u < cdf[i + 1]` (the last such for empty cells), the offset of u in it and its
+/// probability.
+#[inline]
+fn search_cdf(cdf: &[f32], u: f32) -> (usize, f32, f32) {
+    let n = cdf.len() - 1;
+    let mut lo = 0usize;
+    let mut size = n;
+    while size > 1 {
+        let half = size / 2;
+        let mid = lo + half;
+        lo = if cdf[mid] <= u { mid } else { lo };
+        size -= half;
+    }
+    let width = cdf[lo + 1] - cdf[lo];
+    let off = if width > 0.0 { ((u - cdf[lo]) / width).clamp(0.0, crate::ONE_MINUS_EPSILON) } else { 0.5 };
+    (lo, off, width)
+}
+
+/// Maps wider than this are importance-sampled on a box-downsampled luminance grid (the
+/// density stays exact for what is sampled; only radiance / density varies a little more
+/// inside a grid cell). Keeps the sampling tables in cache for 4K maps.
+const MAX_SAMPLING_WIDTH: usize = 1024;
+
+/// Stride of the coarse CDF index.
+const COARSE: usize = 64;
+
+/// [`search_cdf`] on a row with a coarse index: find the coarse segment first, then search the
+/// `COARSE + 1` values of the full CDF that bound it.
+#[inline]
+fn search_cdf_indexed(cdf: &[f32], coarse: &[f32], u: f32) -> (usize, f32, f32) {
+    let (k, _, _) = search_cdf(coarse, u);
+    let start = k * COARSE;
+    let end = (start + COARSE).min(cdf.len() - 1);
+    let (i, off, width) = search_cdf(&cdf[start..=end], u);
+    (start + i, off, width)
+}
+
+/// A normalised CDF of non-negative weights (uniform when they sum to zero).
+fn build_cdf(weights: &[f32], out: &mut Vec<f32>) -> f64 {
+    let total: f64 = weights.iter().map(|&w| w as f64).sum();
+    let start = out.len();
+    out.push(0.0);
+    let mut acc = 0.0f64;
+    for (i, &w) in weights.iter().enumerate() {
+        acc += w as f64;
+        out.push(if total > 0.0 { (acc / total) as f32 } else { (i + 1) as f32 / weights.len() as f32 });
+    }
+    if let Some(last) = out.last_mut() {
+        *last = 1.0;
+    }
+    debug_assert_eq!(out.len() - start, weights.len() + 1);
+    total
+}
+
 impl MapLight {
     /// Prepares a map turned by `rotation_deg` about +Z and scaled by `intensity`.
     pub fn new(image: Arc<Image<Rgb>>, rotation_deg: f64, intensity: f64) -> Self {
-        let (w, h) = (image.width, image.height);
-        let lum: Vec<f32> = image.data.iter().map(|c| luminance(*c).max(0.0)).collect();
-        let mut rows = Vec::with_capacity(h + 1);
+        let (fw, fh) = (image.width, image.height);
+        let factor = fw.div_ceil(MAX_SAMPLING_WIDTH).max(1);
+        let (w, h) = (fw.div_ceil(factor), fh.div_ceil(factor));
+        let mut lum = vec![0.0f32; w * h];
+        for (y, row) in lum.chunks_mut(w).enumerate() {
+            for (x, v) in row.iter_mut().enumerate() {
+                let (mut acc, mut n) = (0.0f64, 0usize);
+                for fy in y * factor..((y + 1) * factor).min(fh) {
+                    for fx in x * factor..((x + 1) * factor).min(fw) {
+                        acc += luminance(image.data[fy * fw + fx]).max(0.0) as f64;
+                        n += 1;
+                    }
+                }
+                *v = (acc / n.max(1) as f64) as f32;
+            }
+        }
+        let coarse_len = w.div_ceil(COARSE) + 1;
+        let mut row_coarse = Vec::with_capacity((h + 1) * coarse_len);
+        let mut row_cdf = Vec::with_capacity((h + 1) * (w + 1));
         let mut row_weights = Vec::with_capacity(h + 1);
-        let mut total = 0.0f64;
+        let mut row_sin = Vec::with_capacity(h + 1);
         let mut weights = vec![0.0f32; w];
         for j in 0..=h {
             let (q0, q1) = Self::patch_rows(j, h);
@@ -78,25 +163,34 @@ impl MapLight {
             let dq = q1 - q0;
             let sin_c = (PI * 0.5 * (q0 + q1)).sin();
             for (i, wt) in weights.iter_mut().enumerate() {
-                let i1 = (i + 1) % w;
+                let i1 = if i + 1 == w { 0 } else { i + 1 };
                 let m = 0.25 * (lum[r0 * w + i] + lum[r0 * w + i1] + lum[r1 * w + i] + lum[r1 * w + i1]);
                 *wt = m * dq * sin_c / w as f32;
             }
-            let row_sum: f64 = weights.iter().map(|&v| v as f64).sum();
-            total += row_sum;
-            row_weights.push(row_sum as f32);
-            rows.push(Distribution1D::new(&weights));
+            row_weights.push(build_cdf(&weights, &mut row_cdf) as f32);
+            let row = &row_cdf[j * (w + 1)..];
+            for k in 0..coarse_len {
+                row_coarse.push(row[(k * COARSE).min(w)]);
+            }
+            row_sin.push(sin_c);
         }
+        let mut marginal_cdf = Vec::with_capacity(h + 2);
+        let total = build_cdf(&row_weights, &mut marginal_cdf);
         let (s, c) = (rotation_deg.to_radians() as f32).sin_cos();
         Self {
-            marginal: Distribution1D::new(&row_weights),
-            rows,
-            lum,
             image,
+            lum,
+            grid_w: w,
+            grid_h: h,
+            row_coarse,
+            coarse_len,
             scale: intensity as f32,
             cos_rot: c,
             sin_rot: s,
-            total,
+            row_cdf,
+            marginal_cdf,
+            row_sin,
+            inv_total: if total > 0.0 { (1.0 / total) as f32 } else { 0.0 },
         }
     }
 
@@ -112,10 +206,10 @@ impl MapLight {
     /// Patch (column, row) containing lat-long point `st` and the local coordinates in it.
     #[inline]
     fn locate(&self, st: Vec2) -> (usize, usize, f32, f32) {
-        let (w, h) = (self.image.width, self.image.height);
+        let (w, h) = (self.grid_w, self.grid_h);
         let x = st.x * w as f32 - 0.5;
         let xf = x.floor();
-        let i = (xf as isize).rem_euclid(w as isize) as usize;
+        let i = if xf < 0.0 { w - 1 } else { (xf as usize).min(w - 1) };
         let fu = x - xf;
         let y = st.y * h as f32 + 0.5;
         let j = (y.floor().max(0.0) as usize).min(h);
@@ -124,16 +218,27 @@ impl MapLight {
         (i, j, fu, fv)
     }
 
+    /// The four texel indices of patch (i, j): top-left, top-right, bottom-left, bottom-right.
     #[inline]
-    fn corners(&self, i: usize, j: usize) -> [f32; 4] {
-        let (w, h) = (self.image.width, self.image.height);
-        let i1 = (i + 1) % w;
+    fn patch_texels(&self, i: usize, j: usize) -> [usize; 4] {
+        let (w, h) = (self.grid_w, self.grid_h);
+        let i1 = if i + 1 == w { 0 } else { i + 1 };
         let (r0, r1) = (j.saturating_sub(1), j.min(h - 1));
-        [self.lum[r0 * w + i], self.lum[r0 * w + i1], self.lum[r1 * w + i], self.lum[r1 * w + i1]]
+        [r0 * w + i, r0 * w + i1, r1 * w + i, r1 * w + i1]
     }
 
-    /// Bilinear lookup at lat-long coordinates (texel centres at (i + 0.5)/W, wrapping in s,
-    /// clamped in q).
+    /// Bilinear luminance of the sampling grid inside patch (i, j) at local (fu, fv).
+    #[inline]
+    fn patch_lum(&self, i: usize, j: usize, fu: f32, fv: f32) -> f32 {
+        let t = self.patch_texels(i, j);
+        let l = &self.lum;
+        let top = l[t[0]] * (1.0 - fu) + l[t[1]] * fu;
+        let bottom = l[t[2]] * (1.0 - fu) + l[t[3]] * fu;
+        top * (1.0 - fv) + bottom * fv
+    }
+
+    /// Bilinear lookup of the map at lat-long coordinates (texel centres at (i + 0.5)/W,
+    /// wrapping in s, clamped in q), scaled.
     #[inline]
     fn lookup(&self, st: Vec2) -> Vec3 {
         let (w, h) = (self.image.width, self.image.height);
@@ -141,9 +246,9 @@ impl MapLight {
         let y = (st.y * h as f32 - 0.5).clamp(0.0, (h - 1) as f32);
         let x0f = x.floor();
         let fx = x - x0f;
-        let x0 = (x0f as isize).rem_euclid(w as isize) as usize;
-        let x1 = (x0 + 1) % w;
-        let y0 = y.floor() as usize;
+        let x0 = if x0f < 0.0 { w - 1 } else { (x0f as usize).min(w - 1) };
+        let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+        let y0 = y as usize;
         let y1 = (y0 + 1).min(h - 1);
         let fy = y - y0 as f32;
         let d = &self.image.data;
@@ -152,83 +257,72 @@ impl MapLight {
         (a * (1.0 - fy) + b * fy) * self.scale
     }
 
-    /// Radiance arriving along world direction `-dir` from direction `dir`.
+    /// Radiance from world direction `dir`.
     #[inline]
     pub fn eval(&self, dir: Vec3) -> Vec3 {
         self.lookup(st_from_direction(map_from_world(dir, self.cos_rot, self.sin_rot)))
     }
 
-    /// Density in (s, q) of the patch sampling at `st`.
-    #[inline]
-    fn pdf_st(&self, st: Vec2) -> f32 {
-        let (i, j, fu, fv) = self.locate(st);
-        let c = self.corners(i, j);
-        let mean = 0.25 * (c[0] + c[1] + c[2] + c[3]);
-        if mean <= 0.0 {
-            return 0.0;
-        }
-        let bil = (c[0] * (1.0 - fu) + c[1] * fu) * (1.0 - fv) + (c[2] * (1.0 - fu) + c[3] * fu) * fv;
-        let (q0, q1) = Self::patch_rows(j, self.image.height);
-        let area = (q1 - q0) / self.image.width as f32;
-        self.marginal.pmf(j) * self.rows[j].pmf(i) * bil / (mean * area)
-    }
-
-    /// Radiance and density of [`MapLight::sample`] for one direction, sharing the mapping.
+    /// Radiance and density of [`MapLight::sample`] for one direction, sharing the lookup.
     #[inline]
     pub fn eval_pdf(&self, dir: Vec3) -> (Vec3, f32) {
         let d = map_from_world(dir, self.cos_rot, self.sin_rot);
         let st = st_from_direction(d);
+        let (i, j, fu, fv) = self.locate(st);
+        let (c, lum) = (self.lookup(st), self.patch_lum(i, j, fu, fv));
         let sin_theta = (1.0 - (d.z / d.length()).powi(2)).max(0.0).sqrt();
-        let pdf = if sin_theta > 0.0 { self.pdf_st(st) / (2.0 * PI * PI * sin_theta) } else { 0.0 };
-        (self.lookup(st), pdf)
+        if sin_theta <= 0.0 {
+            return (c, 0.0);
+        }
+        // Density in (s, q): P(patch) × bilinear / (mean × area) = bilinear lum × sin θc / total.
+        (c, lum * self.row_sin[j] * self.inv_total / (2.0 * PI * PI * sin_theta))
     }
 
     /// Density of [`MapLight::sample`] in solid angle.
     #[inline]
     pub fn pdf(&self, dir: Vec3) -> f32 {
-        let d = map_from_world(dir, self.cos_rot, self.sin_rot);
-        let sin_theta = (1.0 - (d.z / d.length()).powi(2)).max(0.0).sqrt();
-        if sin_theta <= 0.0 {
-            return 0.0;
-        }
-        self.pdf_st(st_from_direction(d)) / (2.0 * PI * PI * sin_theta)
+        self.eval_pdf(dir).1
     }
 
     /// Samples a direction with density ∝ the bilinear map's luminance.
     #[inline]
     pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
-        let (j, uy, pj) = self.marginal.sample_discrete(u.y);
-        let (i, ux, pi) = self.rows[j].sample_discrete(u.x);
-        let c = self.corners(i, j);
-        let mean = 0.25 * (c[0] + c[1] + c[2] + c[3]);
-        if pj <= 0.0 || pi <= 0.0 || mean <= 0.0 {
+        let (w, h) = (self.grid_w, self.grid_h);
+        let (j, uy, pj) = search_cdf(&self.marginal_cdf, u.y);
+        let row = &self.row_cdf[j * (w + 1)..(j + 1) * (w + 1)];
+        let coarse = &self.row_coarse[j * self.coarse_len..(j + 1) * self.coarse_len];
+        let (i, ux, pi) = search_cdf_indexed(row, coarse, u.x);
+        if pj <= 0.0 || pi <= 0.0 {
             return None;
         }
+        let t = self.patch_texels(i, j);
+        let c = t.map(|k| self.lum[k]);
         // Marginal in v, then conditional in u, both linear.
         let fv = sample_linear(uy, c[0] + c[1], c[2] + c[3]);
         let fu = sample_linear(ux, c[0] * (1.0 - fv) + c[2] * fv, c[1] * (1.0 - fv) + c[3] * fv);
-        let (w, h) = (self.image.width, self.image.height);
         let (q0, q1) = Self::patch_rows(j, h);
         let mut s = (i as f32 + 0.5 + fu) / w as f32;
         if s >= 1.0 {
             s -= 1.0;
         }
         let q = q0 + fv * (q1 - q0);
-        let st = Vec2::new(s, q);
         let sin_theta = (PI * q).sin();
-        let bil = (c[0] * (1.0 - fu) + c[1] * fu) * (1.0 - fv) + (c[2] * (1.0 - fu) + c[3] * fu) * fv;
-        let area = (q1 - q0) / w as f32;
-        let pdf_st = pj * pi * bil / (mean * area);
+        let (radiance, lum) = (self.lookup(Vec2::new(s, q)), self.patch_lum(i, j, fu, fv));
+        let pdf_st = lum * self.row_sin[j] * self.inv_total;
         if !(pdf_st > 0.0) || sin_theta <= 0.0 {
             return None;
         }
         let dir = world_from_map(direction_from_st(s, q), self.cos_rot, self.sin_rot);
-        Some(EnvSample { dir, radiance: self.lookup(st), pdf: pdf_st / (2.0 * PI * PI * sin_theta) })
+        Some(EnvSample { dir, radiance, pdf: pdf_st / (2.0 * PI * PI * sin_theta) })
     }
 
-    /// Mean radiance (luminance) over the sphere, approximately (for light selection).
+    /// Mean luminance over the sphere, approximately (for light selection).
     pub fn mean_radiance(&self) -> f32 {
-        (self.total * std::f64::consts::PI / 2.0) as f32 * self.scale
+        if self.inv_total > 0.0 {
+            std::f32::consts::FRAC_PI_2 / self.inv_total * self.scale
+        } else {
+            0.0
+        }
     }
 }
 

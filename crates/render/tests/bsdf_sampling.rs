@@ -123,7 +123,11 @@ fn delta_lobes_go_where_optics_says() {
 
 /// A small synthetic map: a gradient sky, a dark ground and a bright sun a few texels wide.
 fn test_map() -> Arc<inlay_core::Image<inlay_core::Rgb>> {
-    let (w, h) = (64, 32);
+    test_map_sized(64, 32)
+}
+
+/// The same kind of map at any size (wide ones exercise the coarse CDF index of each row).
+fn test_map_sized(w: usize, h: usize) -> Arc<inlay_core::Image<inlay_core::Rgb>> {
     let mut img = inlay_core::Image::new(w, h, inlay_core::Rgb::ZERO);
     for y in 0..h {
         for x in 0..w {
@@ -132,7 +136,9 @@ fn test_map() -> Arc<inlay_core::Image<inlay_core::Rgb>> {
                 (y as f32 + 0.5) / h as f32,
             );
             let sky = if d.z > 0.0 { 0.5 + d.z } else { 0.05 };
-            let sun = if (x as i32 - 20).abs() <= 1 && (y as i32 - 9).abs() <= 1 { 200.0 } else { 0.0 };
+            let (sx, sy) = (w as i32 * 20 / 64, h as i32 * 9 / 32);
+            let r = (w as i32 / 64).max(1);
+            let sun = if (x as i32 - sx).abs() <= r && (y as i32 - sy).abs() <= r { 200.0 } else { 0.0 };
             *img.get_mut(x, y) = inlay_core::Rgb::new(sky + sun, 0.8 * sky + sun, 0.6 * sky + 0.9 * sun);
         }
     }
@@ -141,12 +147,12 @@ fn test_map() -> Arc<inlay_core::Image<inlay_core::Rgb>> {
 
 #[test]
 fn environment_sampling_passes_chi_square() {
-    for rot in [0.0, 150.0] {
-        let env = EnvLight::Map(MapLight::new(test_map(), rot, 0.7));
+    for (rot, w, h) in [(0.0, 64, 32), (150.0, 64, 32), (-60.0, 300, 150), (30.0, 2100, 1050)] {
+        let env = EnvLight::Map(MapLight::new(test_map_sized(w, h), rot, 0.7));
         let r = chi2_test(SAMPLES, 7, &|u| env.sample(Vec2::new(u[1], u[2])).map(|s| s.dir), &|d| {
             env.pdf(d) as f64
         });
-        assert!(r.p_value > sidak(0.01, 2), "rotation {rot}: {r:?}");
+        assert!(r.p_value > sidak(0.01, 4), "{w}x{h} rotation {rot}: {r:?}");
         assert!((r.pdf_integral - 1.0).abs() < 0.01, "pdf integrates to {}", r.pdf_integral);
     }
 }
