@@ -10,10 +10,12 @@
 
 mod error;
 mod load;
+pub mod local;
 pub mod schema;
 
 pub use error::SceneError;
 pub use load::{load_scene, load_scene_str, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere};
+pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{
     CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, MaterialSpec, ObjectKind, ObjectSpec,
     RenderSpec, SceneFile,

@@ -30,6 +30,10 @@ pub struct SceneFile {
     /// The background plate of an insertion scene.
     #[serde(default)]
     pub plate: Option<String>,
+    /// The local scene of an insertion: a ground polygon clicked on the plate (or world
+    /// points) and where its albedo comes from ([`crate::local`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub local: Option<crate::local::LocalSpec>,
 }
 
 fn one() -> u32 {
