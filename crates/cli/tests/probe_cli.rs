@@ -96,6 +96,10 @@ fn bad_input_is_a_clear_error() {
     fails_with(&inlay(&["probe", &a, "--out", &out, "--circle", "20,15"]), "CX,CY,R");
     fails_with(&inlay(&["probe", "/nonexistent/b.exr", "--out", &out]), "/nonexistent/b.exr");
     fails_with(&inlay(&["probe", &a, "--out", &out, "--sun-illuminance", "5"]), "needs --lights");
+    fails_with(
+        &inlay(&["probe", &a, "--out", &out, "--circle", "20,15,10", "--focal-px=-5"]),
+        "focal lengths",
+    );
 }
 
 #[test]

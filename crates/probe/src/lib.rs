@@ -18,6 +18,7 @@ pub mod detect;
 mod error;
 pub mod lights;
 pub mod mapping;
+pub mod perspective;
 pub mod resample;
 pub mod twoview;
 

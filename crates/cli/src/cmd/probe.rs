@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
+use inlay_probe::perspective::{unwrap_ball_perspective, Intrinsics, PerspectiveBall};
 use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
 use inlay_probe::{
     convert, detect_ball, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping,
@@ -38,6 +39,15 @@ pub struct Args {
     /// The ball's circle in the second photo, or `auto` (default: the first's).
     #[arg(long)]
     pub second_circle: Option<String>,
+    /// Camera JSON of the ball photo (`inlay calibrate` output; its K is used, lens distortion
+    /// must already be removed): selects the exact perspective reflection model.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// Focal length of the ball photo in pixels (principal point at the image centre): selects
+    /// the exact perspective reflection model. Without --camera or --focal-px the ball is
+    /// treated as seen orthographically (a long lens).
+    #[arg(long)]
+    pub focal_px: Option<f64>,
     /// Mapping of the input when it is an environment map: latlong, angular, mirrorball, cube.
     #[arg(long, default_value = "latlong")]
     pub from: String,
@@ -123,9 +133,45 @@ pub fn run(args: Args) -> Result<()> {
     // views are merged.
     let work_map = if args.lights.is_some() || args.second.is_some() { Mapping::LatLong } else { to };
     let (ww, wh) = if work_map == to { (w, h) } else { out_size(Mapping::LatLong, None) };
+    let intrinsics = |img: &inlay_core::Image<inlay_core::Rgb>| -> Result<Option<Intrinsics>> {
+        if let Some(p) = &args.camera {
+            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
+            let cam: inlay_core::PinholeCamera =
+                serde_json::from_str(&text).with_context(|| format!("{}: not a camera JSON", p.display()))?;
+            if (cam.width as usize, cam.height as usize) != (img.width, img.height) {
+                bail!(
+                    "{}: camera is {}x{} but the photo is {}x{}",
+                    p.display(),
+                    cam.width,
+                    cam.height,
+                    img.width,
+                    img.height
+                );
+            }
+            let (f, c) = (cam.focal(), cam.principal_point());
+            return Ok(Some(Intrinsics { fx: f.x, fy: f.y, cx: c.x, cy: c.y }));
+        }
+        Ok(args.focal_px.map(|f| Intrinsics {
+            fx: f,
+            fy: f,
+            cx: (img.width as f64 - 1.0) / 2.0,
+            cy: (img.height as f64 - 1.0) / 2.0,
+        }))
+    };
+    let unwrap = |img: &inlay_core::Image<inlay_core::Rgb>,
+                  c: BallCircle,
+                  rotate: f64|
+     -> Result<inlay_core::Image<inlay_core::Rgb>> {
+        Ok(match intrinsics(img)? {
+            Some(k) => {
+                let ball = PerspectiveBall::new(k, c)?;
+                unwrap_ball_perspective(img, &ball, work_map, ww, wh, rotate, args.supersample)?
+            }
+            None => unwrap_ball(img, c, work_map, ww, wh, rotate, args.supersample)?,
+        })
+    };
     let mut env = match circle {
-        Some(c) => unwrap_ball(&input, c, work_map, ww, wh, args.rotate, args.supersample)
-            .with_context(|| args.input.display().to_string())?,
+        Some(c) => unwrap(&input, c, args.rotate).with_context(|| args.input.display().to_string())?,
         None => {
             if args.rotate != 0.0 {
                 bail!(

@@ -1,0 +1,182 @@
+//! The exact reflection mapping of a mirrored sphere seen by a pinhole camera (the photo's
+//! intrinsics `fx, fy, cx, cy`, OpenCV convention; lens distortion already removed).
+//!
+//! Geometry in camera coordinates (x right, y down, z forward), ball radius 1: the circle's
+//! centre pixel gives the direction `c` to the ball centre and the circle's angular radius α
+//! its distance `D = 1 / sin α`, so the centre is `S = D·c`. A pixel's ray `v` meets the
+//! sphere at `p = t v` (nearest root of `|t v − S| = 1`), normal `n = p − S`, and reflects to
+//! `r = v − 2 (v·n) n`. The inverse (direction → pixel) has no closed form; the normal is the
+//! fixed point of `n = normalize(r − v(n))` (from `v − r = 2 (v·n) n` with `v·n < 0`) with `v(n) = normalize(S + n)`, started from the
+//! orthographic solution, which converges in a few steps because `v` barely changes over the
+//! ball.
+//!
+//! Probe frame (as the orthographic model's): +X from the ball towards the camera, +Z the
+//! image's up (−y) made orthogonal to +X, +Y = Z × X (image right).
+
+use glam::{DVec3, Vec3};
+use inlay_core::{Image, Rgb};
+use rayon::prelude::*;
+
+use crate::ball::BallCircle;
+use crate::error::ProbeError;
+use crate::mapping::Mapping;
+use crate::resample::MAX_SUPERSAMPLE;
+
+/// Fixed-point iterations of the inverse mapping.
+const INVERSE_ITERATIONS: usize = 12;
+/// Directions closer than this (cosine distance) to straight behind the ball have no pixel.
+const BLIND_SPOT_COS: f64 = 1e-9;
+
+/// Pinhole intrinsics of the ball photo, pixels.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Intrinsics {
+    /// Focal length along x.
+    pub fx: f64,
+    /// Focal length along y.
+    pub fy: f64,
+    /// Principal point x.
+    pub cx: f64,
+    /// Principal point y.
+    pub cy: f64,
+}
+
+/// A ball seen in perspective: its centre and the probe frame, in camera coordinates.
+#[derive(Clone, Copy, Debug)]
+pub struct PerspectiveBall {
+    k: Intrinsics,
+    centre: DVec3,
+    /// Probe axes X (towards the camera), Y (image right), Z (image up) in camera coordinates.
+    axes: [DVec3; 3],
+}
+
+impl PerspectiveBall {
+    /// The ball whose outline is `circle` in a photo with intrinsics `k`.
+    pub fn new(k: Intrinsics, circle: BallCircle) -> Result<Self, ProbeError> {
+        if !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite()) {
+            return Err(ProbeError::Invalid(format!("focal lengths ({}, {}) must be positive", k.fx, k.fy)));
+        }
+        let ray = |u: f64, v: f64| DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0).normalize();
+        let c = ray(circle.cx, circle.cy);
+        // Angular radius from the four extreme points of the circle (their mean angle).
+        let alpha = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+            .iter()
+            .map(|(a, b)| {
+                c.dot(ray(circle.cx + a * circle.radius, circle.cy + b * circle.radius))
+                    .clamp(-1.0, 1.0)
+                    .acos()
+            })
+            .sum::<f64>()
+            / 4.0;
+        if !(alpha > 0.0 && alpha < std::f64::consts::FRAC_PI_2) {
+            return Err(ProbeError::Invalid(format!(
+                "ball circle radius {} gives no valid sphere",
+                circle.radius
+            )));
+        }
+        let centre = c / alpha.sin();
+        let x = -c;
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        let z = (up - x * up.dot(x)).normalize();
+        let y = z.cross(x);
+        Ok(Self { k, centre, axes: [x, y, z] })
+    }
+
+    fn cam_from_probe(&self, d: DVec3) -> DVec3 {
+        self.axes[0] * d.x + self.axes[1] * d.y + self.axes[2] * d.z
+    }
+
+    fn probe_from_cam(&self, c: DVec3) -> DVec3 {
+        DVec3::new(c.dot(self.axes[0]), c.dot(self.axes[1]), c.dot(self.axes[2]))
+    }
+
+    /// The probe-frame direction reflected at photo pixel (u, v) (pixel centres at integers);
+    /// `None` off the ball.
+    pub fn direction(&self, u: f64, v: f64) -> Option<DVec3> {
+        let ray = DVec3::new((u - self.k.cx) / self.k.fx, (v - self.k.cy) / self.k.fy, 1.0).normalize();
+        let b = ray.dot(self.centre);
+        let disc = b * b - self.centre.length_squared() + 1.0;
+        if disc < 0.0 {
+            return None;
+        }
+        let p = ray * (b - disc.sqrt());
+        let n = p - self.centre;
+        let r = ray - 2.0 * ray.dot(n) * n;
+        Some(self.probe_from_cam(r).normalize())
+    }
+
+    /// The photo pixel (pixel centres at integers) whose reflection is probe-frame direction
+    /// `d`; `None` in the blind spot.
+    pub fn pixel(&self, d: DVec3) -> Option<(f64, f64)> {
+        let r = self.cam_from_probe(d.normalize());
+        let c = self.centre.normalize();
+        let mut n = (r - c).try_normalize()?;
+        for _ in 0..INVERSE_ITERATIONS {
+            let v = (self.centre + n).normalize();
+            let next = r - v;
+            if next.length_squared() < BLIND_SPOT_COS {
+                return None;
+            }
+            n = next.normalize();
+        }
+        let p = self.centre + n;
+        Some((self.k.cx + self.k.fx * p.x / p.z, self.k.cy + self.k.fy * p.y / p.z))
+    }
+}
+
+fn photo_bilinear(img: &Image<Rgb>, x: f64, y: f64) -> Rgb {
+    let xf = x.clamp(0.0, (img.width - 1) as f64);
+    let yf = y.clamp(0.0, (img.height - 1) as f64);
+    let (x0, y0) = (xf.floor() as usize, yf.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
+    let (tx, ty) = ((xf - x0 as f64) as f32, (yf - y0 as f64) as f32);
+    let a = *img.get(x0, y0) * (1.0 - tx) + *img.get(x1, y0) * tx;
+    let b = *img.get(x0, y1) * (1.0 - tx) + *img.get(x1, y1) * tx;
+    a * (1.0 - ty) + b * ty
+}
+
+/// [`crate::ball::unwrap_ball`] with the exact perspective model.
+pub fn unwrap_ball_perspective(
+    photo: &Image<Rgb>,
+    ball: &PerspectiveBall,
+    to: Mapping,
+    w: usize,
+    h: usize,
+    rotate_deg: f64,
+    supersample: usize,
+) -> Result<Image<Rgb>, ProbeError> {
+    to.check_size(w, h)?;
+    if photo.width == 0 || photo.height == 0 {
+        return Err(ProbeError::Invalid("empty photo".into()));
+    }
+    if supersample == 0 || supersample > MAX_SUPERSAMPLE {
+        return Err(ProbeError::Invalid(format!(
+            "supersample {supersample} must be in 1..={MAX_SUPERSAMPLE}"
+        )));
+    }
+    let (sr, cr) = rotate_deg.to_radians().sin_cos();
+    let (sr, cr) = (sr as f32, cr as f32);
+    let n = supersample;
+    let mut out = vec![Rgb::ZERO; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(row, line)| {
+        for (col, px) in line.iter_mut().enumerate() {
+            let mut sum = Rgb::ZERO;
+            let mut count = 0u32;
+            for sy in 0..n {
+                for sx in 0..n {
+                    let x = col as f32 + (sx as f32 + 0.5) / n as f32;
+                    let y = row as f32 + (sy as f32 + 0.5) / n as f32;
+                    let Some(d_world) = to.direction(x, y, w, h) else { continue };
+                    let d_map: Vec3 = inlay_core::latlong::map_from_world(d_world, cr, sr);
+                    if let Some((u, v)) = ball.pixel(d_map.as_dvec3()) {
+                        sum += photo_bilinear(photo, u, v);
+                        count += 1;
+                    }
+                }
+            }
+            if count > 0 {
+                *px = sum / count as f32;
+            }
+        }
+    });
+    Ok(Image { width: w, height: h, data: out })
+}
