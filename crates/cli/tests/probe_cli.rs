@@ -152,3 +152,48 @@ fn two_views_merge_through_the_cli() {
         "--second needs --circle",
     );
 }
+
+#[test]
+fn camera_json_selects_the_perspective_model() {
+    use inlay_core::PinholeCamera;
+    use inlay_probe::ball::{render_ball_photo, BallCircle};
+    let d = temp_dir("cam");
+    let env = Image::new(64, 32, Rgb::new(0.5, 0.6, 0.7));
+    let photo = render_ball_photo(&env, BallCircle { cx: 79.5, cy: 59.5, radius: 40.0 }, 160, 120, 2);
+    let p = d.join("ball.exr");
+    inlay_io::write_rgb(&p, &photo).unwrap();
+    let cam = PinholeCamera::look_at(
+        160,
+        120,
+        400.0,
+        glam::DVec3::new(1.0, 0.0, 0.2),
+        glam::DVec3::ZERO,
+        glam::DVec3::Z,
+    );
+    let cam_path = d.join("cam.json");
+    std::fs::write(&cam_path, serde_json::to_string(&cam).unwrap()).unwrap();
+    let s = |p: &PathBuf| p.to_string_lossy().to_string();
+    let out = d.join("env.exr");
+    let o = inlay(&[
+        "probe",
+        &s(&p),
+        "--circle",
+        "auto",
+        "--camera",
+        &s(&cam_path),
+        "--out",
+        &s(&out),
+        "--width",
+        "128",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let env = inlay_io::read_rgb(&out).unwrap();
+    assert!((env.get(64, 20).y - 0.6).abs() < 0.02, "{}", env.get(64, 20));
+    // A camera of another size is refused.
+    let small = PinholeCamera::look_at(80, 60, 200.0, glam::DVec3::X, glam::DVec3::ZERO, glam::DVec3::Z);
+    std::fs::write(&cam_path, serde_json::to_string(&small).unwrap()).unwrap();
+    fails_with(
+        &inlay(&["probe", &s(&p), "--circle", "auto", "--camera", &s(&cam_path), "--out", &s(&out)]),
+        "80x60",
+    );
+}

@@ -13,7 +13,7 @@
 //! Probe frame (as the orthographic model's): +X from the ball towards the camera, +Z the
 //! image's up (−y) made orthogonal to +X, +Y = Z × X (image right).
 
-use glam::{DVec3, Vec3};
+use glam::{DMat3, DVec3, Mat3};
 use inlay_core::{Image, Rgb};
 use rayon::prelude::*;
 
@@ -89,6 +89,18 @@ impl PerspectiveBall {
         DVec3::new(c.dot(self.axes[0]), c.dot(self.axes[1]), c.dot(self.axes[2]))
     }
 
+    /// The rotation taking probe-frame directions to camera directions.
+    pub fn cam_from_probe_matrix(&self) -> DMat3 {
+        DMat3::from_cols(self.axes[0], self.axes[1], self.axes[2])
+    }
+
+    /// The rotation taking probe-frame directions to world directions, for a calibrated photo
+    /// whose `camera_from_world` rotation is `camera_from_world` (CONVENTIONS.md): the probe's
+    /// orientation in the world, tilt included, with no angle to measure by hand.
+    pub fn world_from_probe(&self, camera_from_world: DMat3) -> DMat3 {
+        camera_from_world.transpose() * self.cam_from_probe_matrix()
+    }
+
     /// The probe-frame direction reflected at photo pixel (u, v) (pixel centres at integers);
     /// `None` off the ball.
     pub fn direction(&self, u: f64, v: f64) -> Option<DVec3> {
@@ -134,7 +146,8 @@ fn photo_bilinear(img: &Image<Rgb>, x: f64, y: f64) -> Rgb {
     a * (1.0 - ty) + b * ty
 }
 
-/// [`crate::ball::unwrap_ball`] with the exact perspective model.
+/// [`crate::ball::unwrap_ball`] with the exact perspective model; the map is turned about +Z
+/// by `rotate_deg`.
 pub fn unwrap_ball_perspective(
     photo: &Image<Rgb>,
     ball: &PerspectiveBall,
@@ -142,6 +155,22 @@ pub fn unwrap_ball_perspective(
     w: usize,
     h: usize,
     rotate_deg: f64,
+    supersample: usize,
+) -> Result<Image<Rgb>, ProbeError> {
+    // Turning the map by θ about +Z: probe direction = R_z(−θ) · world direction.
+    let world_from_probe = DMat3::from_rotation_z(rotate_deg.to_radians());
+    unwrap_ball_oriented(photo, ball, world_from_probe, to, w, h, supersample)
+}
+
+/// Unwraps the ball into a map in the world frame given the probe's orientation
+/// `world_from_probe` (e.g. [`PerspectiveBall::world_from_probe`] of a calibrated photo).
+pub fn unwrap_ball_oriented(
+    photo: &Image<Rgb>,
+    ball: &PerspectiveBall,
+    world_from_probe: DMat3,
+    to: Mapping,
+    w: usize,
+    h: usize,
     supersample: usize,
 ) -> Result<Image<Rgb>, ProbeError> {
     to.check_size(w, h)?;
@@ -153,8 +182,7 @@ pub fn unwrap_ball_perspective(
             "supersample {supersample} must be in 1..={MAX_SUPERSAMPLE}"
         )));
     }
-    let (sr, cr) = rotate_deg.to_radians().sin_cos();
-    let (sr, cr) = (sr as f32, cr as f32);
+    let probe_from_world: Mat3 = world_from_probe.transpose().as_mat3();
     let n = supersample;
     let mut out = vec![Rgb::ZERO; w * h];
     out.par_chunks_mut(w).enumerate().for_each(|(row, line)| {
@@ -166,8 +194,8 @@ pub fn unwrap_ball_perspective(
                     let x = col as f32 + (sx as f32 + 0.5) / n as f32;
                     let y = row as f32 + (sy as f32 + 0.5) / n as f32;
                     let Some(d_world) = to.direction(x, y, w, h) else { continue };
-                    let d_map: Vec3 = inlay_core::latlong::map_from_world(d_world, cr, sr);
-                    if let Some((u, v)) = ball.pixel(d_map.as_dvec3()) {
+                    let d_probe = probe_from_world * d_world;
+                    if let Some((u, v)) = ball.pixel(d_probe.as_dvec3()) {
                         sum += photo_bilinear(photo, u, v);
                         count += 1;
                     }

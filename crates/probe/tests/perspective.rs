@@ -74,3 +74,64 @@ fn perspective_round_trip_and_unwrap() {
     assert!(op > 2.0 * ep, "the orthographic model should be visibly worse here");
     assert!(PerspectiveBall::new(Intrinsics { fx: -1.0, ..k }, circle).is_err());
 }
+
+#[test]
+fn calibrated_camera_orients_the_probe_in_the_world() {
+    use glam::DVec3;
+    use inlay_core::PinholeCamera;
+    use inlay_probe::perspective::unwrap_ball_oriented;
+    let ball_c = DVec3::new(0.0, 0.0, 0.1);
+    let rho = 0.15;
+    let eye = DVec3::new(1.0, -0.7, 0.45);
+    let cam = PinholeCamera::look_at(400, 300, 700.0, eye, ball_c, DVec3::Z);
+    let (f, pp) = (cam.focal(), cam.principal_point());
+    // Ray-trace the photo in world coordinates.
+    let mut photo = Image::new(400, 300, Rgb::ZERO);
+    for y in 0..300 {
+        for x in 0..400 {
+            let mut s = Rgb::ZERO;
+            for (dx, dy) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)] {
+                let dc =
+                    DVec3::new((x as f64 + dx - pp.x) / f.x, (y as f64 + dy - pp.y) / f.y, 1.0).normalize();
+                let v = cam.world_from_camera_dir(dc);
+                let oc = eye - ball_c;
+                let b = v.dot(oc);
+                let disc = b * b - oc.length_squared() + rho * rho;
+                if disc < 0.0 {
+                    continue;
+                }
+                let p = eye + v * (-b - disc.sqrt());
+                let n = (p - ball_c) / rho;
+                let r = v - 2.0 * v.dot(n) * n;
+                s += env_fn(r.as_vec3()) * 0.25;
+            }
+            *photo.get_mut(x, y) = s;
+        }
+    }
+    // The ball's outline: centred (the camera looks at it), angular radius asin(ρ / distance).
+    let alpha = (rho / (eye - ball_c).length()).asin();
+    let circle = BallCircle { cx: pp.x, cy: pp.y, radius: f.x * alpha.tan() };
+    let k = Intrinsics { fx: f.x, fy: f.y, cx: pp.x, cy: pp.y };
+    let ball = PerspectiveBall::new(k, circle).unwrap();
+    let world_from_probe = ball.world_from_probe(cam.camera_from_world_rotation());
+    // The probe's +X points from the ball to the camera, in the world.
+    let x_world = world_from_probe * DVec3::X;
+    assert!(x_world.dot((eye - ball_c).normalize()) > 0.9999, "{x_world}");
+    let (w, h) = (256, 128);
+    let env = unwrap_ball_oriented(&photo, &ball, world_from_probe, Mapping::LatLong, w, h, 2).unwrap();
+    let to_cam = (eye - ball_c).normalize().as_vec3();
+    let mut e = Vec::new();
+    for row in 0..h {
+        for col in 0..w {
+            let d = Mapping::LatLong.direction(col as f32 + 0.5, row as f32 + 0.5, w, h).unwrap();
+            if d.dot(to_cam) < -0.5 {
+                continue; // the blind spot behind the ball
+            }
+            e.push(((*env.get(col, row) - env_fn(d)).abs() / env_fn(d)).max_element());
+        }
+    }
+    e.sort_by(f32::total_cmp);
+    let (med, p95) = (e[e.len() / 2], e[e.len() * 95 / 100]);
+    println!("oriented unwrap in world frame: median {med:.4}, p95 {p95:.4}");
+    assert!(med < 0.01 && p95 < 0.05, "median {med}, p95 {p95}");
+}

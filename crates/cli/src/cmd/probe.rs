@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use inlay_probe::perspective::{unwrap_ball_perspective, Intrinsics, PerspectiveBall};
+use glam::DMat3;
+use inlay_probe::perspective::{unwrap_ball_oriented, Intrinsics, PerspectiveBall};
 use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
 use inlay_probe::{
     convert, detect_ball, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping,
@@ -39,8 +40,10 @@ pub struct Args {
     /// The ball's circle in the second photo, or `auto` (default: the first's).
     #[arg(long)]
     pub second_circle: Option<String>,
-    /// Camera JSON of the ball photo (`inlay calibrate` output; its K is used, lens distortion
-    /// must already be removed): selects the exact perspective reflection model.
+    /// Camera JSON of the ball photo (`inlay calibrate` output; lens distortion must already be
+    /// removed): selects the exact perspective reflection model, and its pose (`R`) orients the
+    /// probe in the world frame (the calibration board's), tilt included; `--rotate` then adds a
+    /// turn about world +Z.
     #[arg(long)]
     pub camera: Option<PathBuf>,
     /// Focal length of the ball photo in pixels (principal point at the image centre): selects
@@ -133,39 +136,53 @@ pub fn run(args: Args) -> Result<()> {
     // views are merged.
     let work_map = if args.lights.is_some() || args.second.is_some() { Mapping::LatLong } else { to };
     let (ww, wh) = if work_map == to { (w, h) } else { out_size(Mapping::LatLong, None) };
-    let intrinsics = |img: &inlay_core::Image<inlay_core::Rgb>| -> Result<Option<Intrinsics>> {
-        if let Some(p) = &args.camera {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
-            let cam: inlay_core::PinholeCamera =
-                serde_json::from_str(&text).with_context(|| format!("{}: not a camera JSON", p.display()))?;
-            if (cam.width as usize, cam.height as usize) != (img.width, img.height) {
-                bail!(
-                    "{}: camera is {}x{} but the photo is {}x{}",
-                    p.display(),
-                    cam.width,
-                    cam.height,
-                    img.width,
-                    img.height
-                );
+    // The photo's intrinsics and, from a camera JSON, its camera_from_world rotation.
+    let intrinsics =
+        |img: &inlay_core::Image<inlay_core::Rgb>| -> Result<Option<(Intrinsics, Option<DMat3>)>> {
+            if let Some(p) = &args.camera {
+                let text =
+                    std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
+                let cam: inlay_core::PinholeCamera = serde_json::from_str(&text)
+                    .with_context(|| format!("{}: not a camera JSON", p.display()))?;
+                if (cam.width as usize, cam.height as usize) != (img.width, img.height) {
+                    bail!(
+                        "{}: camera is {}x{} but the photo is {}x{}",
+                        p.display(),
+                        cam.width,
+                        cam.height,
+                        img.width,
+                        img.height
+                    );
+                }
+                let (f, c) = (cam.focal(), cam.principal_point());
+                let k = Intrinsics { fx: f.x, fy: f.y, cx: c.x, cy: c.y };
+                return Ok(Some((k, Some(cam.camera_from_world_rotation()))));
             }
-            let (f, c) = (cam.focal(), cam.principal_point());
-            return Ok(Some(Intrinsics { fx: f.x, fy: f.y, cx: c.x, cy: c.y }));
-        }
-        Ok(args.focal_px.map(|f| Intrinsics {
-            fx: f,
-            fy: f,
-            cx: (img.width as f64 - 1.0) / 2.0,
-            cy: (img.height as f64 - 1.0) / 2.0,
-        }))
-    };
+            Ok(args.focal_px.map(|f| {
+                let k = Intrinsics {
+                    fx: f,
+                    fy: f,
+                    cx: (img.width as f64 - 1.0) / 2.0,
+                    cy: (img.height as f64 - 1.0) / 2.0,
+                };
+                (k, None)
+            }))
+        };
+    // With a calibrated camera the probe is oriented by the camera's pose (then turned by
+    // `rotate` about world +Z); otherwise `rotate` alone orients it.
     let unwrap = |img: &inlay_core::Image<inlay_core::Rgb>,
                   c: BallCircle,
                   rotate: f64|
      -> Result<inlay_core::Image<inlay_core::Rgb>> {
         Ok(match intrinsics(img)? {
-            Some(k) => {
+            Some((k, pose)) => {
                 let ball = PerspectiveBall::new(k, c)?;
-                unwrap_ball_perspective(img, &ball, work_map, ww, wh, rotate, args.supersample)?
+                let turn = DMat3::from_rotation_z(rotate.to_radians());
+                let world_from_probe = match pose {
+                    Some(r) => turn * ball.world_from_probe(r),
+                    None => turn,
+                };
+                unwrap_ball_oriented(img, &ball, world_from_probe, work_map, ww, wh, args.supersample)?
             }
             None => unwrap_ball(img, c, work_map, ww, wh, rotate, args.supersample)?,
         })
