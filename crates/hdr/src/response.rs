@@ -425,7 +425,12 @@ fn debevec_solve(
 fn robertson(bracket: &Bracket, max_iterations: usize, start: &Response) -> Result<Response, HdrError> {
     let (w, h) = (bracket.width, bracket.height);
     let margin = bracket.max_offset();
-    let (iw, ih) = (w.saturating_sub(2 * margin), h.saturating_sub(2 * margin));
+    if w <= 2 * margin || h <= 2 * margin {
+        return Err(HdrError::Response(format!(
+            "the frames ({w}x{h}) are too small for their alignment offsets (±{margin} px)"
+        )));
+    }
+    let (iw, ih) = (w - 2 * margin, h - 2 * margin);
     let step = (((iw * ih) as f64 / ROBERTSON_PIXELS as f64).sqrt().floor() as usize).max(1);
     let pixels: Vec<(usize, usize)> = (margin..h - margin)
         .step_by(step)
