@@ -106,6 +106,21 @@ impl Changes {
         Ok(())
     }
 
+    /// Restricts the local scene's change to where the local scene is modelled: `weight` is 1
+    /// on pixels that see the local ground, 0 elsewhere (fractions at its edge); the change
+    /// becomes `identity + (change − identity)·weight`. The objects and their mask are kept.
+    pub fn limit_change(&mut self, weight: &Image<f32>) -> Result<(), CompositeError> {
+        check_same_size("local-scene weight", weight, "change layer", &self.change)?;
+        let id = Rgb::splat(self.mode.identity());
+        for (c, w) in self.change.data.iter_mut().zip(&weight.data) {
+            let w = if w.is_finite() { w.clamp(0.0, 1.0) } else { 0.0 };
+            if w < 1.0 {
+                *c = id + (*c - id) * w;
+            }
+        }
+        Ok(())
+    }
+
     /// Step 3: resamples the layers from the ideal pinhole render to the plate's distorted
     /// lens. Pixels whose ray leaves the render's frame get "no change" (mask 0, identity change).
     pub fn distort(&self, warp: &DistortionWarp) -> Result<Self, CompositeError> {
@@ -279,6 +294,31 @@ mod tests {
             (*composite(&plate, &a).unwrap().get(3, 3) - *plate.get(3, 3) * 0.5).abs().max_element() < 1e-6
         );
         assert!(c.scale_exposure(0.0).is_err() && c.scale_exposure(f32::NAN).is_err());
+    }
+
+    #[test]
+    fn limiting_the_change_keeps_the_plate_outside_the_local_scene() {
+        let (plate, mut layers) = unchanged();
+        for p in &mut layers.objects.data {
+            *p *= 0.5;
+        }
+        let mut weight = Image::new(8, 6, 1.0f32);
+        *weight.get_mut(0, 0) = 0.0;
+        *weight.get_mut(1, 0) = 0.5;
+        for mode in [CompositeMode::Differential, CompositeMode::Attenuation] {
+            let mut c = Changes::from_layers(&layers, mode).unwrap();
+            let full = composite(&plate, &c).unwrap();
+            c.limit_change(&weight).unwrap();
+            let out = composite(&plate, &c).unwrap();
+            assert_eq!(*out.get(0, 0), *plate.get(0, 0), "{mode:?}");
+            assert_eq!(*out.get(3, 3), *full.get(3, 3), "{mode:?}");
+            let (p, f, l) = (*plate.get(1, 0), *layers.objects.get(1, 0), *layers.local.get(1, 0));
+            let half = match mode {
+                CompositeMode::Differential => (p + (f - l) * 0.5).max(Rgb::ZERO),
+                CompositeMode::Attenuation => p * (Rgb::ONE + (f / l - Rgb::ONE) * 0.5),
+            };
+            assert!((*out.get(1, 0) - half).abs().max_element() < 1e-6, "{mode:?}");
+        }
     }
 
     #[test]

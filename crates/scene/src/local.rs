@@ -267,6 +267,40 @@ fn segments_cross(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
     (o1 * o2 < 0.0) && (o3 * o4 < 0.0)
 }
 
+/// Sub-pixel samples per axis of [`GroundPolygon::pixel_coverage`].
+const COVERAGE_SAMPLES: usize = 4;
+
+impl GroundPolygon {
+    /// The fraction of each pixel of the ideal pinhole image whose ray meets the plane inside
+    /// the polygon (4×4 stratified sub-pixel rays); the render's size and geometry.
+    pub fn pixel_coverage(&self, camera: &PinholeCamera) -> Image<f32> {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let c = camera.center_world();
+        let n = COVERAGE_SAMPLES;
+        let mut out = Image::new(w, h, 0.0f32);
+        for y in 0..h {
+            for x in 0..w {
+                let mut hits = 0;
+                for sy in 0..n {
+                    for sx in 0..n {
+                        let px = DVec2::new(
+                            x as f64 - 0.5 + (sx as f64 + 0.5) / n as f64,
+                            y as f64 - 0.5 + (sy as f64 + 0.5) / n as f64,
+                        );
+                        let d = camera.ray_direction_world(px);
+                        let t = (self.z - c.z) / d.z;
+                        if d.z < 0.0 && t > 0.0 && self.contains((c + d * t).truncate()) {
+                            hits += 1;
+                        }
+                    }
+                }
+                *out.get_mut(x, y) = hits as f32 / (n * n) as f32;
+            }
+        }
+        out
+    }
+}
+
 /// Checks that the camera is above the plane Z = z and that some pixel sees it.
 pub fn check_camera_sees_plane(camera: &PinholeCamera, z: f64) -> Result<(), PolygonError> {
     let c = camera.center_world();
@@ -533,6 +567,18 @@ mod tests {
             ground_from_points(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.5], [0.0, 1.0, 0.0]], 0.0),
             Err(PolygonError::OffPlane { index: 1, .. })
         ));
+    }
+
+    #[test]
+    fn coverage_is_one_inside_zero_outside() {
+        let cam = camera();
+        let sq = [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]];
+        let poly = ground_from_points(&sq, 0.0).unwrap();
+        let cov = poly.pixel_coverage(&cam);
+        let centre = cam.project(DVec3::ZERO).unwrap();
+        assert_eq!(*cov.get(centre.x as usize, centre.y as usize), 1.0);
+        assert_eq!(*cov.get(5, 5), 0.0);
+        assert!(cov.data.iter().any(|v| *v > 0.0 && *v < 1.0), "partial pixels at the edge");
     }
 
     #[test]

@@ -8,6 +8,7 @@ use anyhow::{bail, Context, Result};
 use inlay_composite::{composite, contact_sheet, CgLayers, Changes, CompositeMode, DistortionWarp};
 use inlay_core::{Image, Rgb};
 use inlay_render::{Passes, RenderOptions, RenderScene, Visibility};
+use inlay_scene::AlbedoSource;
 
 use super::render::render_with_progress;
 
@@ -143,6 +144,92 @@ fn write_pass_dir(
     Ok(written)
 }
 
+/// Ground texels per side: at most this many (memory: 12 bytes a texel).
+const MAX_TEXTURE_RES: usize = 2048;
+/// Ground texels per side: at least this many.
+const MIN_TEXTURE_RES: usize = 256;
+
+/// The texture resolution that gives the ground's nearest visible point (the bottom row of the
+/// image) about one texel per pixel footprint, within [MIN_TEXTURE_RES, MAX_TEXTURE_RES].
+fn texture_resolution(camera: &inlay_core::PinholeCamera, z: f64, half: f64) -> (usize, f64) {
+    let c = camera.center_world();
+    let fx = camera.focal().x;
+    let row = camera.height as f64 - 1.0;
+    let footprint = (0..=8)
+        .map(|i| {
+            let d = camera.ray_direction_world(inlay_core::glam::DVec2::new(
+                i as f64 / 8.0 * (camera.width as f64 - 1.0),
+                row,
+            ));
+            let t = (z - c.z) / d.z;
+            if d.z < 0.0 && t > 0.0 {
+                t / fx
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(f64::INFINITY, f64::min);
+    let want = (2.0 * half / footprint).ceil();
+    let res = if want.is_finite() {
+        (want as usize).clamp(MIN_TEXTURE_RES, MAX_TEXTURE_RES)
+    } else {
+        MIN_TEXTURE_RES
+    };
+    (res, footprint)
+}
+
+/// Debevec 1998 §5: measures the ground's albedo from the plate (plate / render of a
+/// unit-albedo ground, which is irradiance / π) and puts it on the ground as a texture, so that
+/// rendering the local scene reproduces the plate. Returns the render time and the per-pixel
+/// albedo (plate geometry).
+fn albedo_from_plate(
+    scene: &mut inlay_scene::LoadedScene,
+    plate: &Image<Rgb>,
+    a: &Args,
+) -> Result<(f64, Image<Rgb>)> {
+    let Some(g) = scene.file.ground.clone() else {
+        bail!("{}: local.albedo = \"plate\" needs the scene's ground (`ground` is null)", a.scene.display());
+    };
+    let mut unit = scene.clone();
+    if let Some(ug) = unit.file.ground.as_mut() {
+        ug.albedo = [1.0; 3];
+        ug.texture = None;
+    }
+    unit.ground_texture = None;
+    let (u, unit_s) = render_one(&unit, Visibility::LocalOnly, a.threads, "unit-albedo local")?;
+    let mut u_img = u.beauty_image();
+    let mut coverage = Image { width: u.width, height: u.height, data: u.alpha.clone() };
+    if !scene.camera.dist.is_zero() {
+        // The plate is the distorted image: bring the render to it before dividing.
+        let warp = DistortionWarp::new(&scene.camera)?;
+        u_img = warp.warp_rgb(&u_img, Rgb::ZERO)?;
+        coverage = warp.warp_scalar(&coverage, 0.0)?;
+    }
+    let fallback = Rgb::from_array(g.albedo);
+    let (rho, clamped) = inlay_scene::local::albedo_from_plate(plate, &u_img, &coverage, fallback, &a.scene)?;
+    if clamped > 0 {
+        eprintln!(
+            "note: {clamped} pixels measured an albedo above {} (clamped): is the plate brighter than the light \
+             predicts (exposure, --exposure)?",
+            inlay_scene::local::MAX_ALBEDO
+        );
+    }
+    let half = g.size / 2.0;
+    let (res, footprint) = texture_resolution(&scene.camera, g.z, half);
+    let texel = 2.0 * half / res as f64;
+    if texel > 2.0 * footprint {
+        eprintln!(
+            "note: ground texels are {:.1} mm, coarser than the nearest pixel's {:.1} mm footprint: give a ground \
+             polygon (local.ground_pixels) or a smaller ground.size",
+            texel * 1e3,
+            footprint * 1e3
+        );
+    }
+    let tex = inlay_scene::local::ground_texture_from_pixels(&scene.camera, &rho, g.z, half, res, fallback);
+    scene.ground_texture = Some(std::sync::Arc::new(tex));
+    Ok((unit_s, rho))
+}
+
 /// Runs `inlay insert`.
 pub fn run(a: Args) -> Result<()> {
     let t_start = Instant::now();
@@ -185,6 +272,29 @@ pub fn run(a: Args) -> Result<()> {
         bail!("the plate {} has non-finite pixels", plate_file.display());
     }
 
+    // The local scene (Debevec 1998 §3): its outline, validated here so that a bad polygon
+    // fails before any rendering. Until the renderer's ground can be a polygon, the ground
+    // square shrinks to the polygon's origin-centred bounding square and the change layer is
+    // clipped to the polygon's pixels.
+    let polygon = inlay_scene::resolve_local_ground(&scene)?;
+    if let Some(poly) = &polygon {
+        let Some(g) = scene.file.ground.as_mut() else {
+            bail!(
+                "{}: local: a ground polygon needs the scene's ground (`ground` is null)",
+                a.scene.display()
+            );
+        };
+        g.size = 2.0 * poly.centred_half_extent();
+    }
+    let albedo_source = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default();
+    let mut unit_s = 0.0;
+    let mut albedo_img = None;
+    if albedo_source == AlbedoSource::Plate {
+        let (s, rho) = albedo_from_plate(&mut scene, &plate, &a)?;
+        unit_s = s;
+        albedo_img = Some(rho);
+    }
+
     // Both renders with the same seed: identical sample streams per pixel and sample index.
     let (spp, seed) = (scene.file.render.spp, scene.file.render.seed);
     let (full, objects_s) = render_one(&scene, Visibility::All, a.threads, "objects")?;
@@ -197,6 +307,9 @@ pub fn run(a: Args) -> Result<()> {
         mask: Image { width: full.width, height: full.height, data: full.mask.clone() },
     };
     let mut changes = Changes::from_layers(&layers, mode)?;
+    if let Some(poly) = &polygon {
+        changes.limit_change(&poly.pixel_coverage(&scene.camera))?;
+    }
     if a.exposure != 1.0 {
         changes.scale_exposure(a.exposure)?;
     }
@@ -220,14 +333,21 @@ pub fn run(a: Args) -> Result<()> {
     }
     if let Some(dir) = &a.passes {
         written.extend(write_pass_dir(dir, &layers, &plate, &fin)?);
+        if let Some(rho) = &albedo_img {
+            let p = dir.join("albedo.exr");
+            inlay_io::write_rgb(&p, rho)?;
+            written.push(p);
+        }
     }
     let total_s = t_start.elapsed().as_secs_f64();
-    let pipeline_s = objects_s + local_s + composite_s;
+    let pipeline_s = unit_s + objects_s + local_s + composite_s;
     if a.json {
         let j = serde_json::json!({
             "scene": a.scene, "plate": plate_file, "mode": mode.name(), "out": written,
             "width": cw, "height": ch, "spp": spp, "seed": seed,
             "objects_render_s": objects_s, "local_render_s": local_s, "composite_s": composite_s,
+            "unit_albedo_render_s": unit_s, "albedo": if albedo_img.is_some() { "plate" } else { "uniform" },
+            "ground_polygon": polygon.as_ref().map(|p| p.world_points().iter().map(|v| v.to_array()).collect::<Vec<_>>()),
             "render_and_composite_s": pipeline_s, "total_s": total_s,
             "distortion_outside_px": outside,
         });
@@ -235,12 +355,13 @@ pub fn run(a: Args) -> Result<()> {
     }
     let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
     eprintln!(
-        "inserted ({} mode, {}x{}, {} spp): objects {:.2} s + local {:.2} s + composite {:.2} s = {:.2} s \
+        "inserted ({} mode, {}x{}, {} spp): {}objects {:.2} s + local {:.2} s + composite {:.2} s = {:.2} s \
          ({:.2} s with loading); wrote {}",
         mode.name(),
         cw,
         ch,
         spp,
+        if albedo_img.is_some() { format!("unit-albedo local {unit_s:.2} s + ") } else { String::new() },
         objects_s,
         local_s,
         composite_s,
