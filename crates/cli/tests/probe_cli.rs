@@ -197,3 +197,98 @@ fn camera_json_selects_the_perspective_model() {
         "80x60",
     );
 }
+
+/// The round trip through inlay's own renderer: a mirror sphere rendered under a known
+/// environment by `inlay render`, then unwrapped by `inlay probe --circle auto --camera`.
+#[test]
+fn renderer_mirror_ball_unwraps_to_its_environment() {
+    use glam::{DVec3, Vec3};
+    use inlay_core::PinholeCamera;
+    use inlay_probe::Mapping;
+    let d = temp_dir("render");
+    let env_fn = |v: Vec3| {
+        let stripes = 1.0 + 0.3 * (6.0 * v.z).sin() * (4.0 * v.y.atan2(v.x)).cos();
+        Rgb::new(1.0 + 0.5 * v.x, 1.0 + 0.4 * v.y * v.z, 0.6 + 0.4 * v.z * v.z) * stripes
+    };
+    let (w, h) = (512, 256);
+    let mut env = Image::new(w, h, Rgb::ZERO);
+    for row in 0..h {
+        for col in 0..w {
+            *env.get_mut(col, row) =
+                env_fn(Mapping::LatLong.direction(col as f32 + 0.5, row as f32 + 0.5, w, h).unwrap());
+        }
+    }
+    inlay_io::write_rgb(&d.join("env.exr"), &env).unwrap();
+    let (eye, centre) = (DVec3::new(1.0, -0.7, 0.45), DVec3::new(0.0, 0.0, 0.1));
+    let cam = PinholeCamera::look_at(400, 300, 700.0, eye, centre, DVec3::Z);
+    std::fs::write(d.join("cam.json"), serde_json::to_string(&cam).unwrap()).unwrap();
+    let scene = serde_json::json!({
+        "version": 1,
+        "camera": cam,
+        "environment": {"path": "env.exr"},
+        "ground": null,
+        "objects": [{"type": "sphere", "center": [0.0, 0.0, 0.1], "radius": 0.15, "material": {"type": "mirror"}}],
+        "render": {"spp": 16, "max_depth": 4, "seed": 1}
+    });
+    std::fs::write(d.join("scene.json"), scene.to_string()).unwrap();
+    let s = |n: &str| d.join(n).to_string_lossy().to_string();
+    let o = inlay(&["render", &s("scene.json"), "--out", &s("ball.exr")]);
+    if !o.status.success() {
+        panic!("inlay render failed: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    // The ball's outline: it is centred (the camera looks at it), angular radius asin(ρ/dist).
+    let radius = 700.0 * (0.15 / (eye - centre).length()).asin().tan();
+    let circle = format!("199.5,149.5,{radius}");
+    let o = inlay(&[
+        "probe",
+        &s("ball.exr"),
+        "--circle",
+        &circle,
+        "--camera",
+        &s("cam.json"),
+        "--out",
+        &s("back.exr"),
+        "--width",
+        "512",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Automatic detection lands within a pixel (at grazing angles a mirror ball reflects the
+    // very background it stands against, so its outline has little contrast here).
+    let o = inlay(&[
+        "probe",
+        &s("ball.exr"),
+        "--circle",
+        "auto",
+        "--out",
+        &s("auto.exr"),
+        "--width",
+        "64",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let found: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let c = &found["circle"];
+    let (fx, fy, fr) = (c["cx"].as_f64().unwrap(), c["cy"].as_f64().unwrap(), c["radius"].as_f64().unwrap());
+    assert!(
+        (fx - 199.5).abs() < 1.0 && (fy - 149.5).abs() < 1.0 && (fr - radius).abs() < 1.0,
+        "({fx}, {fy}, {fr}) vs r {radius}"
+    );
+    let back = inlay_io::read_rgb(&d.join("back.exr")).unwrap();
+    let to_cam = (eye - centre).normalize().as_vec3();
+    let mut e = Vec::new();
+    for row in 0..h {
+        for col in 0..w {
+            let v = Mapping::LatLong.direction(col as f32 + 0.5, row as f32 + 0.5, w, h).unwrap();
+            if v.dot(to_cam) < -0.5 {
+                continue; // the blind spot behind the ball
+            }
+            e.push(((*back.get(col, row) - env_fn(v)).abs() / env_fn(v)).max_element());
+        }
+    }
+    e.sort_by(f32::total_cmp);
+    let (med, p95) = (e[e.len() / 2], e[e.len() * 95 / 100]);
+    println!(
+        "rendered mirror ball unwrapped: median {med:.4}, p95 {p95:.4} (outside a 120° blind-spot cone)"
+    );
+    assert!(med < 0.005 && p95 < 0.03, "median {med}, p95 {p95}");
+}
