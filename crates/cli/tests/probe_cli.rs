@@ -292,3 +292,72 @@ fn renderer_mirror_ball_unwraps_to_its_environment() {
     );
     assert!(med < 0.005 && p95 < 0.03, "median {med}, p95 {p95}");
 }
+
+/// The sun test: a render lit by the extracted sun + the remaining map matches a render
+/// lit by the full Poly Haven sunset map in mean within 1 %.
+#[test]
+fn extracted_sun_renders_like_the_full_map() {
+    use glam::DVec3;
+    use inlay_core::PinholeCamera;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
+    let root = if root.is_dir() { root } else { PathBuf::from("/work/shared") };
+    let venice = root.join("data/probes/polyhaven_1k/venice_sunset_1k.hdr");
+    if !venice.is_file() {
+        println!("skipped: {} is absent", venice.display());
+        return;
+    }
+    let d = temp_dir("sun");
+    let s = |n: &str| d.join(n).to_string_lossy().to_string();
+    let o = inlay(&[
+        "probe",
+        &venice.to_string_lossy(),
+        "--out",
+        &s("rest.exr"),
+        "--width",
+        "1024",
+        "--lights",
+        &s("lights.json"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lights: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("lights.json")).unwrap()).unwrap();
+    assert_eq!(lights.as_array().map(|l| l.len()), Some(1));
+    let cam = PinholeCamera::look_at(
+        200,
+        150,
+        200.0,
+        DVec3::new(2.0, -2.0, 1.0),
+        DVec3::new(0.0, 0.0, 0.3),
+        DVec3::Z,
+    );
+    let scene = |env: &str, lights: &serde_json::Value| {
+        serde_json::json!({
+            "version": 1,
+            "camera": cam,
+            "environment": {"path": env},
+            "ground": {"size": 10.0, "albedo": [0.5, 0.5, 0.5]},
+            "objects": [{"type": "sphere", "center": [0.0, 0.0, 0.3], "radius": 0.3,
+                         "material": {"type": "diffuse", "albedo": [0.7, 0.7, 0.7]}}],
+            "lights": lights,
+            "render": {"spp": 64, "max_depth": 3, "seed": 3}
+        })
+    };
+    std::fs::write(d.join("full.json"), scene(&venice.to_string_lossy(), &serde_json::json!([])).to_string())
+        .unwrap();
+    std::fs::write(d.join("split.json"), scene(&s("rest.exr"), &lights).to_string()).unwrap();
+    std::fs::write(d.join("nosun.json"), scene(&s("rest.exr"), &serde_json::json!([])).to_string()).unwrap();
+    let mut means = Vec::new();
+    for name in ["full", "split", "nosun"] {
+        let o = inlay(&["render", &s(&format!("{name}.json")), "--out", &s(&format!("{name}.exr"))]);
+        assert!(o.status.success(), "inlay render: {}", String::from_utf8_lossy(&o.stderr));
+        let img = inlay_io::read_rgb(&d.join(format!("{name}.exr"))).unwrap();
+        means.push(img.mean());
+    }
+    let rel = ((means[1] - means[0]) / means[0]).abs().max_element();
+    println!("mean full {} vs sun + rest {}: {:.4} %", means[0], means[1], 100.0 * rel);
+    assert!(rel < 0.01, "{rel}");
+    // The sun matters: without it the render is darker, by far more than the mismatch.
+    let drop = ((means[0] - means[2]) / means[0]).max_element();
+    println!("without the extracted sun the mean drops by {:.1} %", 100.0 * drop);
+    assert!(drop > 0.01 && rel < 0.1 * drop, "drop {drop}, mismatch {rel}");
+}
