@@ -13,8 +13,20 @@ use clap::{Parser, Subcommand};
 /// Typical flow: calibrate the camera from chessboard photos, merge bracketed exposures into an
 /// HDR radiance map, unwrap a mirror-ball probe into a lat-long environment, describe the scene,
 /// then render and composite. `inlay demo` runs on built-in inputs and needs no files.
+/// The pipeline, as a worked example (shown after `inlay --help`).
+const HELP_FLOW: &str = "\
+The pipeline, one stage per command (each writes an artifact the next one reads):
+  inlay calibrate board/*.jpg --board 9x6 --square 0.025 --reference ref.jpg --out camera.json
+  inlay hdr ball_*.jpg --out ball.exr              # exposure times from EXIF or --times
+  inlay probe ball.exr --out env.exr --lights lights.json
+  inlay render scene.json --out render.exr --passes beauty,alpha,depth,normal,albedo
+  inlay insert scene.json --background plate.jpg --out final.exr
+Try it without any files:   inlay demo            (writes demo/)
+Measure against Mitsuba 3:  inlay bench           (needs ../shared/bench)
+Scene files are JSON or TOML; see README.md for the schema.";
+
 #[derive(Parser)]
-#[command(name = "inlay", version, about, long_about = None, propagate_version = true)]
+#[command(name = "inlay", version, about, long_about = None, propagate_version = true, after_help = HELP_FLOW)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
