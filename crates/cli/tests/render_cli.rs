@@ -148,7 +148,8 @@ fn zero_size_images_are_refused() {
     let (code, err) = run(&[p.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_clean_failure(code, &err, &["camera", "0x0"]);
     let scene = write_scene(&d, "", "");
-    let (code, err) = run(&[scene.to_str().unwrap(), "--out", out.to_str().unwrap(), "--width", "0", "--height", "0"]);
+    let (code, err) =
+        run(&[scene.to_str().unwrap(), "--out", out.to_str().unwrap(), "--width", "0", "--height", "0"]);
     assert_clean_failure(code, &err, &["width"]);
     assert!(!out.exists());
 }
@@ -157,7 +158,13 @@ fn zero_size_images_are_refused() {
 fn unknown_pass_and_output_format_list_the_valid_ones() {
     let d = tmp("names");
     let scene = write_scene(&d, "", "");
-    let (code, err) = run(&[scene.to_str().unwrap(), "--out", d.join("o.exr").to_str().unwrap(), "--passes", "beauty,shadow"]);
+    let (code, err) = run(&[
+        scene.to_str().unwrap(),
+        "--out",
+        d.join("o.exr").to_str().unwrap(),
+        "--passes",
+        "beauty,shadow",
+    ]);
     assert_clean_failure(code, &err, &["shadow", "alpha", "depth"]);
     let (code, err) = run(&[scene.to_str().unwrap(), "--out", d.join("o.bmp").to_str().unwrap()]);
     assert_clean_failure(code, &err, &["bmp", "exr", "png"]);

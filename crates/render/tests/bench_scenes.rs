@@ -36,21 +36,46 @@ const ALPHA: f64 = 0.01;
 
 /// Standard normal quantile (Acklam's rational approximation, |error| < 1.2e-9 relative).
 fn normal_quantile(p: f64) -> f64 {
-    const A: [f64; 6] = [-3.969683028665376e1, 2.209460984245205e2, -2.759285104469687e2, 1.383577518672690e2, -3.066479806614716e1, 2.506628277459239];
-    const B: [f64; 5] = [-5.447609879822406e1, 1.615858368580409e2, -1.556989798598866e2, 6.680131188771972e1, -1.328068155288572e1];
-    const C: [f64; 6] = [-7.784894002430293e-3, -3.223964580411365e-1, -2.400758277161838, -2.549732539343734, 4.374664141464968, 2.938163982698783];
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383577518672690e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
     const D: [f64; 4] = [7.784695709041462e-3, 3.224671290700398e-1, 2.445134137142996, 3.754408661907416];
     let q = if p < 0.5 { p } else { 1.0 - p };
     let x = if q < 0.02425 {
         let r = (-2.0 * q.ln()).sqrt();
-        (((((C[0] * r + C[1]) * r + C[2]) * r + C[3]) * r + C[4]) * r + C[5]) / ((((D[0] * r + D[1]) * r + D[2]) * r + D[3]) * r + 1.0)
+        (((((C[0] * r + C[1]) * r + C[2]) * r + C[3]) * r + C[4]) * r + C[5])
+            / ((((D[0] * r + D[1]) * r + D[2]) * r + D[3]) * r + 1.0)
     } else {
         let r = q - 0.5;
         let t = r * r;
         (((((A[0] * t + A[1]) * t + A[2]) * t + A[3]) * t + A[4]) * t + A[5]) * r
             / (((((B[0] * t + B[1]) * t + B[2]) * t + B[3]) * t + B[4]) * t + 1.0)
     };
-    if p < 0.5 { x } else { -x }
+    if p < 0.5 {
+        x
+    } else {
+        -x
+    }
 }
 
 /// Blocks whose mean differs from the reference beyond noise and the reference's bias:
@@ -113,8 +138,10 @@ fn bench_scenes_match_mitsuba_references() {
         let reference = inlay_io::read_rgb(&ref_path).unwrap();
         let var_ref = inlay_io::read_rgb(&var_path).ok();
         let rs = RenderScene::build(&scene, Visibility::All);
-        let a = render(&rs, &RenderOptions { spp: SPP, seed: 0, ..Default::default() }).unwrap().beauty_image();
-        let b = render(&rs, &RenderOptions { spp: SPP, seed: 1, ..Default::default() }).unwrap().beauty_image();
+        let a =
+            render(&rs, &RenderOptions { spp: SPP, seed: 0, ..Default::default() }).unwrap().beauty_image();
+        let b =
+            render(&rs, &RenderOptions { spp: SPP, seed: 1, ..Default::default() }).unwrap().beauty_image();
         let v = variance_from_pair(&a, &b);
         // The mean of the two renders has half the variance of one.
         let mean_img = inlay_core::Image {
@@ -124,9 +151,14 @@ fn bench_scenes_match_mitsuba_references() {
         };
         let c = compare(&mean_img, &reference, v / 2.0, var_ref.as_ref());
         // Per-pixel variance of the two-render mean: (a − b)² / 4 (channel mean).
-        let var_pixel: Vec<f64> =
-            a.data.iter().zip(&b.data).map(|(x, y)| (*x - *y).as_dvec3().length_squared() / 3.0 / 4.0).collect();
-        let (failing, blocks, worst) = failing_blocks(&mean_img, &var_pixel, &reference, var_ref.as_ref(), bias_rel);
+        let var_pixel: Vec<f64> = a
+            .data
+            .iter()
+            .zip(&b.data)
+            .map(|(x, y)| (*x - *y).as_dvec3().length_squared() / 3.0 / 4.0)
+            .collect();
+        let (failing, blocks, worst) =
+            failing_blocks(&mean_img, &var_pixel, &reference, var_ref.as_ref(), bias_rel);
         let expected = c.var + c.var_ref + bias * bias;
         println!(
             "{name}: RMSE {:.5} (expected ≤ {:.5}), mean {:+.3} %, noise RMS of one render {:.5}",
@@ -146,7 +178,12 @@ fn bench_scenes_match_mitsuba_references() {
             let _ = inlay_io::write_rgb(&d.join(format!("{name}.png")), &mean_img);
         }
         assert!(ok_mean, "{name}: image mean differs by {:+.3} %", c.mean_rel_diff * 100.0);
-        assert!(ok_rmse, "{name}: RMSE {} exceeds the noise bound {}", c.rmse, (RMSE2_SLACK * expected).sqrt());
+        assert!(
+            ok_rmse,
+            "{name}: RMSE {} exceeds the noise bound {}",
+            c.rmse,
+            (RMSE2_SLACK * expected).sqrt()
+        );
         assert!(ok_blocks, "{name}: {failing} blocks differ beyond noise (worst {worst:.2} sigma)");
     }
 }

@@ -43,7 +43,8 @@ fn a_region_alone_equals_the_same_region_of_a_full_render() {
     let rs = scene();
     let full = render(&rs, &RenderOptions { spp: 8, seed: 1, ..Default::default() }).unwrap();
     let region = Region { x0: 13, y0: 7, x1: 50, y1: 33 };
-    let part = render(&rs, &RenderOptions { spp: 8, seed: 1, region: Some(region), ..Default::default() }).unwrap();
+    let part =
+        render(&rs, &RenderOptions { spp: 8, seed: 1, region: Some(region), ..Default::default() }).unwrap();
     for y in 0..full.height {
         for x in 0..full.width {
             let i = y * full.width + x;

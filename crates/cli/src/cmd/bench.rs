@@ -134,7 +134,14 @@ pub fn run(a: Args) -> Result<()> {
             }
             let img = passes.beauty_image();
             if (img.width, img.height) != (reference.width, reference.height) {
-                bail!("{}: reference is {}x{}, render {}x{}", ref_path.display(), reference.width, reference.height, img.width, img.height);
+                bail!(
+                    "{}: reference is {}x{}, render {}x{}",
+                    ref_path.display(),
+                    reference.width,
+                    reference.height,
+                    img.width,
+                    img.height
+                );
             }
             times.push(secs);
             errs.push(rmse(&img, &reference));
@@ -171,7 +178,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     let mem = peak_rss_mb();
     if a.json {
-        println!("{}", serde_json::json!({ "results": results, "peak_rss_mb": mem, "threads": rayon::current_num_threads() }));
+        println!(
+            "{}",
+            serde_json::json!({ "results": results, "peak_rss_mb": mem, "threads": rayon::current_num_threads() })
+        );
         return Ok(());
     }
     println!(
@@ -189,7 +199,9 @@ pub fn run(a: Args) -> Result<()> {
             r.mean_rel_diff * 100.0,
             r.p999_abs_err,
             r.time_for_rmse_0_01_s,
-            r.mitsuba_multijitter_time_for_rmse_0_01_s.map(|v| format!("{v:.3}")).unwrap_or_else(|| "-".into()),
+            r.mitsuba_multijitter_time_for_rmse_0_01_s
+                .map(|v| format!("{v:.3}"))
+                .unwrap_or_else(|| "-".into()),
             r.speedup_vs_mitsuba_multijitter.map(|v| format!("{v:.2}x")).unwrap_or_else(|| "-".into()),
         );
     }

@@ -36,7 +36,10 @@ pub fn procedural_sky() -> Image<Rgb> {
     let mut img = Image::new(w, h, Rgb::ZERO);
     for y in 0..h {
         for x in 0..w {
-            let d = inlay_core::latlong::direction_from_st((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+            let d = inlay_core::latlong::direction_from_st(
+                (x as f32 + 0.5) / w as f32,
+                (y as f32 + 0.5) / h as f32,
+            );
             let c = if d.z >= 0.0 {
                 let t = d.z.sqrt();
                 Rgb::new(0.85, 0.9, 1.0) * (1.0 - t) + Rgb::new(0.25, 0.45, 0.9) * t
@@ -122,7 +125,14 @@ pub fn run(a: Args) -> Result<()> {
         anyhow::bail!("interrupted: nothing written besides the inputs in {}", a.out.display());
     }
     let exr = a.out.join("render.exr");
-    let kinds = [PassKind::Beauty, PassKind::Alpha, PassKind::Mask, PassKind::Depth, PassKind::Normal, PassKind::Albedo];
+    let kinds = [
+        PassKind::Beauty,
+        PassKind::Alpha,
+        PassKind::Mask,
+        PassKind::Depth,
+        PassKind::Normal,
+        PassKind::Albedo,
+    ];
     super::render::write_passes(&exr, &passes, &kinds)?;
     let png = a.out.join("render.png");
     inlay_io::write_rgb(&png, &passes.beauty_image())?;

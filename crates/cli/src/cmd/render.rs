@@ -166,7 +166,8 @@ pub fn run(a: Args) -> Result<()> {
         let ext = a.out.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_else(|| "exr".into());
         sibling(&a.out, "partial", &ext)
     };
-    let written = write_passes(&out, &passes, &kinds).with_context(|| format!("writing {}", out.display()))?;
+    let written =
+        write_passes(&out, &passes, &kinds).with_context(|| format!("writing {}", out.display()))?;
     let samples = (passes.width * passes.height) as f64 * passes.spp as f64;
     if a.json {
         let j = serde_json::json!({
