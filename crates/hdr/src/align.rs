@@ -10,8 +10,9 @@
 //!
 //! Robustness to very dark and very bright frames: each frame is aligned to its *neighbour*
 //! in exposure (already aligned, starting from the reference), and each pair uses one common
-//! percentile, moved away from 50 % when the median of either frame is too close to black or
-//! white (Ward §4 suggests other percentiles for such frames). Because the response is
+//! percentile, moved away from 50 % when either frame has too few pixels clearly on one side of
+//! its threshold — a dark frame whose pixels crowd at the black level would otherwise be
+//! excluded almost entirely (Ward §4 suggests other percentiles for such frames). Because the response is
 //! monotonic, a common percentile thresholds both frames at the same scene radiance.
 
 use rayon::prelude::*;
@@ -24,10 +25,13 @@ pub const MTB_NOISE: u8 = 4;
 pub const MTB_MAX_LEVELS: usize = 6;
 /// Pyramid levels stop when either side would drop below this many pixels.
 pub const MTB_MIN_LEVEL_SIZE: usize = 16;
-/// A threshold is usable when it lies in [MTB_MIN_THRESHOLD, 255 − MTB_MIN_THRESHOLD].
-pub const MTB_MIN_THRESHOLD: u8 = 2 * MTB_NOISE + 2;
+/// A threshold is usable when at least this fraction of the frame's pixels lies clearly above
+/// it and the same fraction clearly below (outside the ±[`MTB_NOISE`] exclusion band).
+pub const MTB_MIN_SIDE_FRACTION: f64 = 0.1;
+/// The exclusion band is at most (10–90 % grey spread) / this, and at least 1 level.
+pub const MTB_SPREAD_PER_NOISE: u8 = 8;
 /// Percentiles tried for a pair, in order of preference.
-const PERCENTILES: [f64; 9] = [0.5, 0.4, 0.6, 0.3, 0.7, 0.2, 0.8, 0.1, 0.9];
+const PERCENTILES: [f64; 13] = [0.5, 0.4, 0.6, 0.3, 0.7, 0.2, 0.8, 0.15, 0.85, 0.1, 0.9, 0.05, 0.95];
 
 /// A grey image.
 #[derive(Clone)]
@@ -52,22 +56,6 @@ impl Grey {
         }
         Grey { w, h, v }
     }
-
-    fn percentile(&self, p: f64) -> u8 {
-        let mut hist = [0usize; 256];
-        for &g in &self.v {
-            hist[g as usize] += 1;
-        }
-        let target = (p * self.v.len() as f64) as usize;
-        let mut acc = 0;
-        for (g, &n) in hist.iter().enumerate() {
-            acc += n;
-            if acc > target {
-                return g as u8;
-            }
-        }
-        255
-    }
 }
 
 fn pyramid(g: Grey, levels: usize) -> Vec<Grey> {
@@ -83,10 +71,11 @@ fn pyramid(g: Grey, levels: usize) -> Vec<Grey> {
     out
 }
 
-/// Threshold and exclusion bitmaps (one byte per pixel: bit 0 threshold, bit 1 kept).
-fn bitmaps(g: &Grey, t: u8) -> Vec<u8> {
+/// Threshold and exclusion bitmaps (one byte per pixel: bit 0 threshold, bit 1 kept) with an
+/// exclusion band of ±`noise` grey levels.
+fn bitmaps(g: &Grey, t: u8, noise: u8) -> Vec<u8> {
     g.v.iter()
-        .map(|&v| ((v > t) as u8) | (((v as i32 - t as i32).unsigned_abs() > MTB_NOISE as u32) as u8) << 1)
+        .map(|&v| ((v > t) as u8) | (((v as i32 - t as i32).unsigned_abs() > noise as u32) as u8) << 1)
         .collect()
 }
 
@@ -114,18 +103,50 @@ fn error(a: &[u8], b: &[u8], w: usize, h: usize, s: (i32, i32)) -> u64 {
 
 /// The shift s with `b(p + s) ≈ a(p)`.
 fn pair_shift(a: &[Grey], b: &[Grey]) -> (i32, i32) {
-    // One percentile for both frames, as close to the median as both allow.
-    let ok = |t: u8| (MTB_MIN_THRESHOLD..=255 - MTB_MIN_THRESHOLD).contains(&t);
+    // Grey-level histograms of the full-resolution frames: percentiles and side counts.
+    let hist = |g: &Grey| {
+        let mut h = [0usize; 256];
+        g.v.iter().for_each(|&v| h[v as usize] += 1);
+        h
+    };
+    let (ha, hb) = (hist(&a[0]), hist(&b[0]));
+    let pct = |h: &[usize; 256], p: f64| {
+        let n: usize = h.iter().sum();
+        let target = (p * n as f64) as usize;
+        let mut acc = 0;
+        for (g, &c) in h.iter().enumerate() {
+            acc += c;
+            if acc > target {
+                return g as u8;
+            }
+        }
+        255
+    };
+    // The exclusion band: Ward's ±MTB_NOISE, narrowed for frames whose grey levels span only a
+    // few codes (a very dark frame crowding at the black level), so that they keep pixels.
+    let spread = |h: &[usize; 256]| pct(h, 0.9).saturating_sub(pct(h, 0.1));
+    let noise = (spread(&ha).min(spread(&hb)) / MTB_SPREAD_PER_NOISE).clamp(1, MTB_NOISE);
+    // One percentile for both frames, as close to the median as both allow: each frame must
+    // keep at least MTB_MIN_SIDE_FRACTION of its pixels clearly on each side of the threshold
+    // (outside the exclusion band), or its bitmap carries no structure.
+    let usable = |h: &[usize; 256], t: u8| {
+        let (t, n) = (t as usize, noise as usize);
+        let total: usize = h.iter().sum();
+        let above: usize = h[(t + n + 1).min(256)..].iter().sum();
+        let below: usize = h[..t.saturating_sub(n)].iter().sum();
+        let min = (MTB_MIN_SIDE_FRACTION * total as f64) as usize;
+        above >= min && below >= min
+    };
     let (ta, tb) = PERCENTILES
         .iter()
-        .map(|&p| (a[0].percentile(p), b[0].percentile(p)))
-        .find(|&(ta, tb)| ok(ta) && ok(tb))
-        .unwrap_or_else(|| (a[0].percentile(0.5), b[0].percentile(0.5)));
+        .map(|&p| (pct(&ha, p), pct(&hb, p)))
+        .find(|&(ta, tb)| usable(&ha, ta) && usable(&hb, tb))
+        .unwrap_or_else(|| (pct(&ha, 0.5), pct(&hb, 0.5)));
     let levels = a.len().min(b.len());
     let mut shift = (0i32, 0i32);
     for l in (0..levels).rev() {
         let (ga, gb) = (&a[l], &b[l]);
-        let (ba, bb) = (bitmaps(ga, ta), bitmaps(gb, tb));
+        let (ba, bb) = (bitmaps(ga, ta, noise), bitmaps(gb, tb, noise));
         let base = if l + 1 == levels { (0, 0) } else { (shift.0 * 2, shift.1 * 2) };
         let mut best = (u64::MAX, base);
         for dy in -1..=1 {

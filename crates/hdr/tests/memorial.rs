@@ -84,3 +84,41 @@ fn memorial_matches_reference() {
         assert!(r >= 0.99, "{}: correlation {r}", method.name());
     }
 }
+
+/// Translates an image so that content at (x, y) moves to (x + dx, y + dy) (edges repeated).
+fn shifted(img: &inlay_core::Image<[u8; 3]>, dx: i32, dy: i32) -> inlay_core::Image<[u8; 3]> {
+    let (w, h) = (img.width as i32, img.height as i32);
+    let mut out = img.clone();
+    for y in 0..h {
+        for x in 0..w {
+            let (sx, sy) = ((x - dx).clamp(0, w - 1), (y - dy).clamp(0, h - 1));
+            *out.get_mut(x as usize, y as usize) = *img.get(sx as usize, sy as usize);
+        }
+    }
+    out
+}
+
+#[test]
+fn mtb_recovers_shifts_of_the_darkest_and_brightest_frames() {
+    let Some(dir) = memorial_dir() else {
+        println!("skipped: ../shared/data/hdr/memorial_church is absent");
+        return;
+    };
+    let mut b = load(&dir);
+    // Sorted order: frame 0 is 1/1024 s (nearly black), frame 15 is 32 s (mostly white).
+    let shifts = [(0usize, (-4i32, 1i32)), (3, (2, -3)), (12, (5, 2)), (15, (3, -2))];
+    for &(j, (dx, dy)) in &shifts {
+        let img = shifted(&b.frames[j].exposure.image, dx, dy);
+        b.frames[j].exposure.image = img;
+    }
+    let t0 = std::time::Instant::now();
+    let offsets = b.align();
+    println!("MTB on 16 frames: {:.1} ms; offsets {offsets:?}", t0.elapsed().as_secs_f64() * 1e3);
+    for (j, o) in offsets.iter().enumerate() {
+        // Content moved by (dx, dy) is found at reference pixel + (dx, dy). The 1/1024 s frame
+        // has 90 % of its pixels within a few codes of the black level: ±1 px there.
+        let want = shifts.iter().find(|s| s.0 == j).map_or((0, 0), |s| s.1);
+        let tol = if j == 0 { 1 } else { 0 };
+        assert!((o.0 - want.0).abs() <= tol && (o.1 - want.1).abs() <= tol, "frame {j}: {o:?} vs {want:?}");
+    }
+}
