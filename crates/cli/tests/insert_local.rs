@@ -257,6 +257,29 @@ fn clicked_polygon_limits_the_change_and_bad_polygons_name_the_key() {
     }
     assert!(outside > 1000 && changed_inside > 100, "{outside} outside, {changed_inside} changed inside");
 
+    // The plate twice as bright as the light predicts: `--exposure auto` measures the scale
+    // over the polygon's ground.
+    let bright = d.join("bright.exr");
+    inlay_io::write_rgb(&bright, &plate_img.map(|c| *c * 2.0)).unwrap();
+    let o = inlay(&[
+        "insert",
+        &s(&scene),
+        "--background",
+        &s(&bright),
+        "--out",
+        &s(&out),
+        "--exposure",
+        "auto",
+        "--json",
+    ]);
+    ok(&o);
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let scale = summary["exposure_scale"].as_f64().unwrap();
+    eprintln!("exposure auto on a plate 2x too bright: {scale:.4}");
+    assert!((scale - 2.0).abs() < 0.04, "estimated exposure {scale}");
+    let o = inlay(&["insert", &s(&scene), "--out", &s(&out), "--exposure=-1"]);
+    assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("`auto`"));
+
     // Bad polygons fail before rendering, naming the key.
     let bad = |local: serde_json::Value, needles: &[&str]| {
         let p = d.join("bad.json");

@@ -8,7 +8,8 @@
 //!    sample streams) and the objects' sub-pixel coverage `mask`: [`CgLayers`];
 //! 2. reduce them to what changes the plate, [`Changes::from_layers`]: the objects' radiance,
 //!    the mask, and the local scene's change (`objects − local`, or `objects / local`);
-//! 3. optionally scale to the plate's exposure ([`Changes::scale_exposure`]) and distort to
+//! 3. optionally scale to the plate's exposure ([`Changes::scale_exposure`], given or
+//!    [`estimate_exposure`]d from the local scene) and distort to
 //!    the plate's lens ([`DistortionWarp`], [`Changes::distort`]): the plate itself is never
 //!    resampled, so plate pixels the objects do not change stay bit-identical;
 //! 4. [`composite`] the changes over the plate;
@@ -23,6 +24,7 @@
 mod differential;
 mod distort;
 mod error;
+mod exposure;
 mod font;
 mod mode;
 mod sheet;
@@ -30,5 +32,6 @@ mod sheet;
 pub use differential::{attenuation, composite, differential, CgLayers, Changes, LOCAL_EPSILON};
 pub use distort::DistortionWarp;
 pub use error::CompositeError;
+pub use exposure::{estimate_exposure, ExposureEstimate};
 pub use mode::{CompositeMode, MODE_NAMES};
 pub use sheet::{contact_sheet, difference_preview, SheetTile, SHEET_ORDER};

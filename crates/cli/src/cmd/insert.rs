@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use inlay_composite::{composite, contact_sheet, CgLayers, Changes, CompositeMode, DistortionWarp};
+use inlay_composite::{
+    composite, contact_sheet, estimate_exposure, CgLayers, Changes, CompositeMode, DistortionWarp,
+};
 use inlay_core::{Image, Rgb};
 use inlay_render::{Passes, RenderOptions, RenderScene, Visibility};
 use inlay_scene::AlbedoSource;
@@ -50,12 +52,32 @@ pub struct Args {
     /// Compositing: differential or attenuation.
     #[arg(long, default_value = "differential")]
     pub mode: String,
-    /// Multiplies the rendered radiance to match the plate's exposure.
-    #[arg(long, default_value_t = 1.0)]
-    pub exposure: f32,
+    /// Multiplies the rendered radiance to match the plate's exposure: a number, or `auto` to
+    /// estimate it from the plate and the local render over the ground (known albedo).
+    #[arg(long, default_value = "1")]
+    pub exposure: String,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The `--exposure` setting.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Exposure {
+    /// A given scale.
+    Given(f32),
+    /// Estimated from the plate and the local render.
+    Auto,
+}
+
+fn parse_exposure(text: &str) -> Result<Exposure> {
+    if text.trim().eq_ignore_ascii_case("auto") {
+        return Ok(Exposure::Auto);
+    }
+    match text.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(Exposure::Given(v)),
+        _ => bail!("--exposure must be a finite number > 0 or `auto`, got {text:?}"),
+    }
 }
 
 /// Where the plate comes from, for messages.
@@ -238,9 +260,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.threads == Some(0) {
         bail!("--threads must be at least 1");
     }
-    if !(a.exposure.is_finite() && a.exposure > 0.0) {
-        bail!("--exposure must be a finite number > 0, got {}", a.exposure);
-    }
+    let exposure = parse_exposure(&a.exposure)?;
     let mut scene = inlay_scene::load_scene(&a.scene)?;
     if let Some(spp) = a.spp {
         if spp == 0 {
@@ -254,6 +274,7 @@ pub fn run(a: Args) -> Result<()> {
 
     // The plate: linear radiance at the camera's size.
     let plate_file = plate_path(&a, &scene)?;
+    let plate_format = inlay_io::ImageFormat::from_path(&plate_file)?;
     let plate = inlay_io::read_rgb(&plate_file)
         .with_context(|| format!("reading the plate {}", plate_file.display()))?;
     let (cw, ch) = (scene.camera.width as usize, scene.camera.height as usize);
@@ -310,8 +331,34 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(poly) = &polygon {
         changes.limit_change(&poly.pixel_coverage(&scene.camera))?;
     }
-    if a.exposure != 1.0 {
-        changes.scale_exposure(a.exposure)?;
+    let scale = match exposure {
+        Exposure::Given(s) => s,
+        Exposure::Auto => {
+            if albedo_img.is_some() {
+                bail!("--exposure auto needs a known ground albedo: with local.albedo = \"plate\" the albedo absorbs the scale");
+            }
+            let weight = match &polygon {
+                Some(poly) => poly.pixel_coverage(&scene.camera),
+                None => Image { width: local.width, height: local.height, data: local.alpha.clone() },
+            };
+            let (mut l, mut w) = (layers.local.clone(), weight);
+            if !scene.camera.dist.is_zero() {
+                let warp = DistortionWarp::new(&scene.camera)?;
+                l = warp.warp_rgb(&l, Rgb::ZERO)?;
+                w = warp.warp_scalar(&w, 0.0)?;
+            }
+            // An 8-bit plate clips at its white (linear 1); a linear plate does not clip.
+            let clip = if plate_format.is_linear() { f32::INFINITY } else { 1.0 };
+            let e = estimate_exposure(&plate, &l, &w, clip)?;
+            eprintln!(
+                "exposure: estimated scale {:.4} from {} ground pixels (plate / local render)",
+                e.scale, e.pixels
+            );
+            e.scale
+        }
+    };
+    if scale != 1.0 {
+        changes.scale_exposure(scale)?;
     }
     let mut outside = 0;
     if !scene.camera.dist.is_zero() {
@@ -346,7 +393,7 @@ pub fn run(a: Args) -> Result<()> {
             "scene": a.scene, "plate": plate_file, "mode": mode.name(), "out": written,
             "width": cw, "height": ch, "spp": spp, "seed": seed,
             "objects_render_s": objects_s, "local_render_s": local_s, "composite_s": composite_s,
-            "unit_albedo_render_s": unit_s, "albedo": if albedo_img.is_some() { "plate" } else { "uniform" },
+            "unit_albedo_render_s": unit_s, "exposure_scale": scale, "albedo": if albedo_img.is_some() { "plate" } else { "uniform" },
             "ground_polygon": polygon.as_ref().map(|p| p.world_points().iter().map(|v| v.to_array()).collect::<Vec<_>>()),
             "render_and_composite_s": pipeline_s, "total_s": total_s,
             "distortion_outside_px": outside,
