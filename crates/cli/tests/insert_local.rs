@@ -322,3 +322,51 @@ fn clicked_polygon_limits_the_change_and_bad_polygons_name_the_key() {
     );
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn lens_distortion_puts_the_object_where_the_lens_sees_it() {
+    // A small glowing sphere (floating, so that the ground it lights stays dim) near the image corner, seen through a barrel lens: in the composite
+    // it must appear at OpenCV's distorted projection, not at the pinhole one, and plate pixels
+    // away from it keep their value.
+    let d = temp_dir("lens");
+    let mut cam = camera();
+    cam.dist = inlay_core::Distortion([-0.3, 0.05, 0.0, 0.0, 0.0]);
+    let c = cam.center_world();
+    let dir = cam.ray_direction_world(DVec2::new(270.0, 200.0));
+    let centre = c + dir * ((0.3 - c.z) / dir.z);
+    let scene = d.join("lens.json");
+    write_scene(
+        &scene,
+        serde_json::json!({
+            "camera": serde_json::to_value(&cam).unwrap(),
+            "objects": [{"type": "sphere", "center": centre.to_array(), "radius": 0.05,
+                         "material": {"type": "emitter", "radiance": [50.0, 50.0, 50.0]}}],
+            "lights": [], "render": {"spp": 8, "max_depth": 3}
+        }),
+    );
+    let plate = d.join("plate.exr");
+    let plate_img = Image::new(320, 240, Rgb::new(0.3, 0.35, 0.4));
+    inlay_io::write_rgb(&plate, &plate_img).unwrap();
+    let out = d.join("lens.exr");
+    ok(&inlay(&["insert", &s(&scene), "--background", &s(&plate), "--out", &s(&out)]));
+    let fin = inlay_io::read_rgb(&out).unwrap();
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+    for y in 0..240 {
+        for x in 0..320 {
+            if fin.get(x, y).x > 20.0 {
+                sx += x as f64;
+                sy += y as f64;
+                n += 1.0;
+            }
+        }
+    }
+    assert!(n > 10.0, "{n} object pixels");
+    let seen = DVec2::new(sx / n, sy / n);
+    let lens = cam.project(centre).unwrap();
+    let pinhole = cam.project_pinhole(centre).unwrap();
+    eprintln!("object centroid {seen}, lens projection {lens}, pinhole {pinhole}");
+    assert!((lens - pinhole).length() > 5.0, "the test needs visible distortion");
+    assert!((seen - lens).length() < 1.0, "centroid {seen} vs lens {lens}");
+    assert_eq!(fin.get(20, 20), plate_img.get(20, 20), "a far corner keeps the plate");
+    let _ = std::fs::remove_dir_all(&d);
+}
