@@ -325,9 +325,9 @@ fn clicked_polygon_limits_the_change_and_bad_polygons_name_the_key() {
 
 #[test]
 fn lens_distortion_puts_the_object_where_the_lens_sees_it() {
-    // A small glowing sphere (floating, so that the ground it lights stays dim) near the image corner, seen through a barrel lens: in the composite
-    // it must appear at OpenCV's distorted projection, not at the pinhole one, and plate pixels
-    // away from it keep their value.
+    // A small glowing sphere near the image corner (floating, so that the ground it lights stays
+    // dim), seen through a barrel lens: in the composite it must appear at OpenCV's distorted
+    // projection, not at the pinhole one, and plate pixels away from it keep their value.
     let d = temp_dir("lens");
     let mut cam = camera();
     cam.dist = inlay_core::Distortion([-0.3, 0.05, 0.0, 0.0, 0.0]);
