@@ -101,6 +101,30 @@ fn merges_a_bracket_with_times_and_writes_mask_response_plot() {
     args.extend(["--times", &times_s, "--response", &resp_s, "--out", &out2]);
     let o = inlay(&args);
     assert!(o.status.success(), "{}", stderr(&o));
+
+    // Robertson, hat weights, ghost removal against image 1: a static bracket has no ghosts.
+    let out3 = d.join("rad3.exr").to_string_lossy().to_string();
+    let mut args: Vec<&str> = vec!["hdr"];
+    args.extend(imgs.iter().map(|s| s.as_str()));
+    args.extend([
+        "--times",
+        &times_s,
+        "--method",
+        "robertson",
+        "--weighting",
+        "hat",
+        "--deghost",
+        "--reference",
+        "1",
+    ]);
+    args.extend(["--out", &out3, "--json"]);
+    let o = inlay(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json summary");
+    assert_eq!(summary["response"]["method"], "robertson");
+    assert_eq!(summary["stats"]["reference"], 1);
+    let ghosts = summary["stats"]["ghost_pixels"].as_u64().unwrap();
+    assert!(ghosts < 64 * 48 / 50, "{ghosts} ghost pixels in a static bracket");
 }
 
 #[test]
