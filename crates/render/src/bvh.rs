@@ -2,7 +2,7 @@
 //! Construction of SAH-based Bounding Volume Hierarchies"), depth-first flattened nodes,
 //! ordered stack traversal, Möller–Trumbore intersection (1997).
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 use crate::math::Ray;
 
@@ -53,11 +53,11 @@ impl Aabb {
 #[derive(Clone, Copy, Debug)]
 #[repr(C)]
 struct Node {
-    min: [f32; 3],
-    /// Interior: index of the left child (the right one follows the left subtree).
-    /// Leaf: first triangle.
+    /// Box corners as SIMD vectors (the slab test is a handful of SSE instructions).
+    min: Vec3A,
+    max: Vec3A,
+    /// Interior: index of the left child. Leaf: first triangle.
     first: u32,
-    max: [f32; 3],
     /// Leaf: number of triangles; interior: 0, with the right child's index in `right`.
     count: u32,
     right: u32,
@@ -136,7 +136,7 @@ impl Bvh {
     /// Bounds of everything.
     pub fn bounds(&self) -> Aabb {
         match self.nodes.first() {
-            Some(n) => Aabb { min: Vec3::from_array(n.min), max: Vec3::from_array(n.max) },
+            Some(n) => Aabb { min: n.min.into(), max: n.max.into() },
             None => Aabb::EMPTY,
         }
     }
@@ -150,9 +150,9 @@ impl Bvh {
             cbounds.grow(p.centroid);
         }
         self.nodes.push(Node {
-            min: bounds.min.to_array(),
+            min: bounds.min.into(),
+            max: bounds.max.into(),
             first: offset as u32,
-            max: bounds.max.to_array(),
             count: prims.len() as u32,
             right: 0,
             axis: 0,
@@ -235,10 +235,10 @@ impl Bvh {
         index
     }
 
-    #[inline]
-    fn intersect_box(node: &Node, o: Vec3, inv_d: Vec3, t_max: f32) -> f32 {
-        let t0 = (Vec3::from_array(node.min) - o) * inv_d;
-        let t1 = (Vec3::from_array(node.max) - o) * inv_d;
+    #[inline(always)]
+    fn intersect_box(node: &Node, o: Vec3A, inv_d: Vec3A, t_max: f32) -> f32 {
+        let t0 = (node.min - o) * inv_d;
+        let t1 = (node.max - o) * inv_d;
         let tmin = t0.min(t1).max_element().max(0.0);
         let tmax = t0.max(t1).min_element().min(t_max);
         if tmin <= tmax {
@@ -275,13 +275,14 @@ impl Bvh {
         if self.nodes.is_empty() {
             return None;
         }
-        let inv_d = ray.d.recip();
+        let inv_d = Vec3A::from(ray.d.recip());
+        let o = Vec3A::from(ray.o);
         let neg = [inv_d.x < 0.0, inv_d.y < 0.0, inv_d.z < 0.0];
         let mut stack = [0u32; STACK_SIZE];
         let mut sp = 0;
         let mut node_idx = 0u32;
         let mut best: Option<TriHit> = None;
-        if Self::intersect_box(&self.nodes[0], ray.o, inv_d, t_max).is_infinite() {
+        if Self::intersect_box(&self.nodes[0], o, inv_d, t_max).is_infinite() {
             return None;
         }
         loop {
@@ -299,8 +300,8 @@ impl Bvh {
                 if neg[node.axis as usize] {
                     std::mem::swap(&mut a, &mut b);
                 }
-                let ta = Self::intersect_box(&self.nodes[a as usize], ray.o, inv_d, t_max);
-                let tb = Self::intersect_box(&self.nodes[b as usize], ray.o, inv_d, t_max);
+                let ta = Self::intersect_box(&self.nodes[a as usize], o, inv_d, t_max);
+                let tb = Self::intersect_box(&self.nodes[b as usize], o, inv_d, t_max);
                 match (ta.is_finite(), tb.is_finite()) {
                     (true, true) => {
                         let (near, far) = if ta <= tb { (a, b) } else { (b, a) };
@@ -336,11 +337,12 @@ impl Bvh {
         if self.nodes.is_empty() {
             return false;
         }
-        let inv_d = ray.d.recip();
+        let inv_d = Vec3A::from(ray.d.recip());
+        let o = Vec3A::from(ray.o);
         let mut stack = [0u32; STACK_SIZE];
         let mut sp = 0;
         let mut node_idx = 0u32;
-        if Self::intersect_box(&self.nodes[0], ray.o, inv_d, t_max).is_infinite() {
+        if Self::intersect_box(&self.nodes[0], o, inv_d, t_max).is_infinite() {
             return false;
         }
         loop {
@@ -354,8 +356,8 @@ impl Bvh {
                 }
             } else {
                 let (a, b) = (node.first, node.right);
-                let ta = Self::intersect_box(&self.nodes[a as usize], ray.o, inv_d, t_max);
-                let tb = Self::intersect_box(&self.nodes[b as usize], ray.o, inv_d, t_max);
+                let ta = Self::intersect_box(&self.nodes[a as usize], o, inv_d, t_max);
+                let tb = Self::intersect_box(&self.nodes[b as usize], o, inv_d, t_max);
                 if ta.is_finite() {
                     if tb.is_finite() && sp < STACK_SIZE {
                         stack[sp] = b;

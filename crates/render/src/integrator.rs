@@ -206,7 +206,12 @@ impl RenderScene {
                     let (f_diffuse, f_glossy) = material.eval_split(albedo, wi, wo);
                     if (f_diffuse + f_glossy).max_element() > 0.0 {
                         let shadow = self.spawn(&hit, ls.dir);
-                        let t_max = if ls.dist.is_finite() { ls.dist * (1.0 - 1e-4) } else { f32::INFINITY };
+                        // Stop short of the light point, measured from the offset origin.
+                        let t_max = if ls.dist.is_finite() {
+                            (ls.dist - (shadow.o - hit.p).dot(ls.dir)) * (1.0 - 1e-4)
+                        } else {
+                            f32::INFINITY
+                        };
                         if !self.occluded(&shadow, t_max) {
                             let w = if diffuse_by_light && !material.has_glossy() {
                                 1.0
@@ -230,15 +235,7 @@ impl RenderScene {
                 break;
             }
             prev_pdf = if bs.delta { None } else { Some(bs.pdf) };
-            prev_glossy = if bs.delta {
-                Vec3::ONE
-            } else if !material.has_glossy() {
-                Vec3::ZERO
-            } else {
-                let (d, g) = material.eval_split(albedo, wi, bs.wo);
-                let f = d + g;
-                Vec3::select(f.cmpgt(Vec3::ZERO), g / f, Vec3::ZERO)
-            };
+            prev_glossy = bs.glossy;
             prev_p = hit.p;
             ray = self.spawn(&hit, dir);
             depth += 1;

@@ -42,6 +42,8 @@ pub struct AreaLights {
     dist: Option<Distribution1D>,
     mesh_offset: Vec<Option<u32>>,
     sphere_index: Vec<Option<u32>>,
+    /// Centre and radius of every scene sphere (for cone sampling).
+    spheres: Vec<(Vec3, f32)>,
 }
 
 impl AreaLights {
@@ -70,7 +72,8 @@ impl AreaLights {
             power.push(area * inlay_core::color::luminance(scene.material(material).emission()));
         }
         let dist = (!emitters.is_empty()).then(|| Distribution1D::new(&power));
-        Self { emitters, areas, dist, mesh_offset, sphere_index }
+        let spheres = scene.spheres.iter().map(|s| (s.center, s.radius)).collect();
+        Self { emitters, areas, dist, mesh_offset, sphere_index, spheres }
     }
 
     /// True when there is no emitter.
@@ -92,6 +95,11 @@ impl AreaLights {
             }
             EmitterRef::Sphere(s) => {
                 let sp = &scene.spheres[s as usize];
+                if let Some(ls) = sample_sphere_cone(sp.center, sp.radius, p, u) {
+                    let radiance = scene.material(sp.material).emission();
+                    return Some(LightSample { radiance, pdf: ls.pdf * pmf, ..ls });
+                }
+                // Inside the sphere: sample its area.
                 let n = uniform_sphere(u);
                 (sp.center + n * sp.radius, n, sp.material)
             }
@@ -123,7 +131,15 @@ impl AreaLights {
                 }
             }
             Prim::Sphere(s) => match self.sphere_index.get(s as usize).copied().flatten() {
-                Some(i) => i,
+                Some(i) => {
+                    if let EmitterRef::Sphere(si) = self.emitters[i as usize] {
+                        let sp = &scene_sphere(self, si);
+                        if let Some(pdf) = sphere_cone_pdf(sp.0, sp.1, p) {
+                            return dist.pmf(i as usize) * pdf;
+                        }
+                    }
+                    i
+                }
                 None => return 0.0,
             },
             Prim::Ground => return 0.0,
@@ -136,6 +152,45 @@ impl AreaLights {
         }
         dist.pmf(i) / self.areas[i] * d2 / cos_l
     }
+}
+
+/// Samples the cone of directions from `p` that sees the sphere (PBR 4th ed. §6.2.4): the
+/// point returned is the nearest intersection, so a shadow ray towards it cannot clip the
+/// sphere itself. `None` when `p` is inside or on the sphere.
+fn sample_sphere_cone(c: Vec3, r: f32, p: Vec3, u: Vec2) -> Option<LightSample> {
+    let to_c = c - p;
+    let dc2 = to_c.length_squared();
+    if dc2 <= r * r * (1.0 + 1e-4) {
+        return None;
+    }
+    let dc = dc2.sqrt();
+    let sin2_max = r * r / dc2;
+    let cos_max = (1.0 - sin2_max).max(0.0).sqrt();
+    let frame = Frame::from_normal(to_c / dc);
+    let local = uniform_cone(u, cos_max);
+    let dir = frame.to_world(local);
+    // Nearest root of |p + t dir − c| = r; at the grazing edge the discriminant may round
+    // below zero: use the tangent point then.
+    let b = dir.dot(to_c);
+    let disc = (r * r - (dc2 - b * b)).max(0.0);
+    let t = b - disc.sqrt();
+    let pdf = 1.0 / (std::f32::consts::TAU * (1.0 - cos_max));
+    (t > 0.0 && pdf.is_finite()).then_some(LightSample { dir, dist: t, radiance: Vec3::ZERO, pdf })
+}
+
+/// Solid-angle density of [`sample_sphere_cone`] (uniform over the cone), if `p` is outside.
+fn sphere_cone_pdf(c: Vec3, r: f32, p: Vec3) -> Option<f32> {
+    let dc2 = (c - p).length_squared();
+    if dc2 <= r * r * (1.0 + 1e-4) {
+        return None;
+    }
+    let cos_max = (1.0 - r * r / dc2).max(0.0).sqrt();
+    let pdf = 1.0 / (std::f32::consts::TAU * (1.0 - cos_max));
+    pdf.is_finite().then_some(pdf)
+}
+
+fn scene_sphere(lights: &AreaLights, s: u32) -> (Vec3, f32) {
+    lights.spheres[s as usize]
 }
 
 /// A distant disk light: radiance `radiance` within a cone of solid angle Ω about `dir`.

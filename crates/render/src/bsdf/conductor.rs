@@ -10,7 +10,13 @@ use crate::math::{reflect, reflect_z};
 /// Ideal mirror: a delta lobe with weight `albedo`.
 #[inline]
 pub fn sample_mirror(albedo: Vec3, wi: Vec3) -> Option<BsdfSample> {
-    (wi.z > 0.0).then(|| BsdfSample { wo: reflect_z(wi), weight: albedo, pdf: 1.0, delta: true })
+    (wi.z > 0.0).then(|| BsdfSample {
+        wo: reflect_z(wi),
+        weight: albedo,
+        pdf: 1.0,
+        delta: true,
+        glossy: Vec3::ONE,
+    })
 }
 
 /// Rough conductor f·cos θo = F(wi·h) D G / (4 cos θi).
@@ -48,5 +54,5 @@ pub fn sample_rough(ggx: Ggx, f0: Vec3, wi: Vec3, u: Vec2) -> Option<BsdfSample>
     if !(pdf > 0.0) {
         return None;
     }
-    Some(BsdfSample { wo, weight: eval_rough(ggx, f0, wi, wo) / pdf, pdf, delta: false })
+    Some(BsdfSample { wo, weight: eval_rough(ggx, f0, wi, wo) / pdf, pdf, delta: false, glossy: Vec3::ONE })
 }

@@ -15,9 +15,15 @@ pub fn sample(ior: f32, tint: Vec3, wi: Vec3, u: f32) -> Option<BsdfSample> {
     }
     let (f, cos_t, eta_it) = fresnel_dielectric(wi.z, ior);
     if u < f {
-        Some(BsdfSample { wo: reflect_z(wi), weight: Vec3::ONE, pdf: f, delta: true })
+        Some(BsdfSample { wo: reflect_z(wi), weight: Vec3::ONE, pdf: f, delta: true, glossy: Vec3::ONE })
     } else {
         let wo = refract_z(wi, cos_t, eta_it).normalize();
-        Some(BsdfSample { wo, weight: tint / (eta_it * eta_it), pdf: 1.0 - f, delta: true })
+        Some(BsdfSample {
+            wo,
+            weight: tint / (eta_it * eta_it),
+            pdf: 1.0 - f,
+            delta: true,
+            glossy: Vec3::ONE,
+        })
     }
 }

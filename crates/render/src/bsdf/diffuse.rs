@@ -33,5 +33,5 @@ pub fn sample(albedo: Vec3, wi: Vec3, u: Vec2) -> Option<BsdfSample> {
     }
     let wo = cosine_hemisphere(u);
     let pdf = cosine_hemisphere_pdf(wo.z);
-    (pdf > 0.0).then_some(BsdfSample { wo, weight: albedo, pdf, delta: false })
+    (pdf > 0.0).then_some(BsdfSample { wo, weight: albedo, pdf, delta: false, glossy: Vec3::ZERO })
 }

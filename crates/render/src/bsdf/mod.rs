@@ -31,6 +31,9 @@ pub struct BsdfSample {
     pub pdf: f32,
     /// True for a delta (specular) lobe: no MIS with light sampling.
     pub delta: bool,
+    /// Per channel, the share of f at `wo` that is glossy or specular (the rest is diffuse);
+    /// the integrator weights light hits of diffuse lobes by light sampling alone.
+    pub glossy: Vec3,
 }
 
 /// A material with everything it precomputes.

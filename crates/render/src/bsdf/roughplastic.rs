@@ -169,6 +169,9 @@ impl RoughPlastic {
         if !(pdf > 0.0) {
             return None;
         }
-        Some(BsdfSample { wo, weight: self.eval(albedo, wi, wo) / pdf, pdf, delta: false })
+        let (d, g) = self.eval_split(albedo, wi, wo);
+        let f = d + g;
+        let glossy = Vec3::select(f.cmpgt(Vec3::ZERO), g / f, Vec3::ZERO);
+        Some(BsdfSample { wo, weight: f / pdf, pdf, delta: false, glossy })
     }
 }
