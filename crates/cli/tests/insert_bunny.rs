@@ -145,6 +145,22 @@ fn insert_bunny_beats_the_peers() {
         run.wall_s,
         BLENDER_TIME_S / 10.0
     );
+    // For the record: the same renders composited without the change layer's smoothing.
+    let exr_plate = inlay_io::read_rgb(&shared.join("bench/scenes/insert_bunny/plate.exr")).expect("plate");
+    let layer = |name: &str| inlay_io::read_rgb(&passes.join(name)).expect("pass");
+    let raw_layers = inlay_composite::CgLayers {
+        objects: layer("objects.exr"),
+        local: layer("local.exr"),
+        mask: layer("mask.exr").map(|c| c.x),
+    };
+    let raw = inlay_composite::differential(&exr_plate, &raw_layers).expect("raw composite");
+    eprintln!(
+        "insert_bunny without smoothing (--smooth 0): RMSE all {:.5}, non-object {:.5}, shadow {:.5}, object {:.5}",
+        rmse(&raw, &truth, |_| true),
+        rmse(&raw, &truth, |i| object.data[i] == 0),
+        rmse(&raw, &truth, |i| shadow.data[i] == 255),
+        rmse(&raw, &truth, |i| object.data[i] != 0),
+    );
     assert!(all <= MITSUBA_ALL, "RMSE all {all} > Mitsuba's {MITSUBA_ALL}");
     assert!(non_object <= MITSUBA_NON_OBJECT.min(BLENDER_NON_OBJECT), "non-object {non_object}");
     assert!(shadow_r <= MITSUBA_SHADOW.min(BLENDER_SHADOW), "shadow {shadow_r}");
@@ -234,8 +250,9 @@ fn bad_plates_are_refused_with_clear_errors() {
 
 #[test]
 fn tiny_scene_composites_in_both_modes() {
-    // The plate is the local scene's own render (with another seed): outside the sphere and
-    // its shadow the composite equals the plate exactly in both modes, the shadow darkens it.
+    // The plate is the local scene's own render (with another seed): where the composited
+    // change layer is "no change" the composite equals the plate exactly in both modes, and the
+    // sphere's shadow darkens it.
     let d = temp_dir("tiny");
     let scene = tiny_scene(&d);
     let plate = d.join("plate.exr");
@@ -265,10 +282,11 @@ fn tiny_scene_composites_in_both_modes() {
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let fin = inlay_io::read_rgb(&out).unwrap();
-        let diff = inlay_io::read_rgb(&passes.join("difference.exr")).unwrap();
+        let change = inlay_io::read_rgb(&passes.join("change.exr")).unwrap();
+        let identity = if mode == "attenuation" { Rgb::ONE } else { Rgb::ZERO };
         let (mut same, mut darker) = (0, 0);
         for i in 0..fin.data.len() {
-            if diff.data[i] == Rgb::ZERO {
+            if change.data[i] == identity {
                 assert_eq!(fin.data[i], plate_img.data[i], "{mode}: untouched pixel {i} changed");
                 same += 1;
             } else if fin.data[i].element_sum() < plate_img.data[i].element_sum() {

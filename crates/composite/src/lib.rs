@@ -8,7 +8,8 @@
 //!    sample streams) and the objects' sub-pixel coverage `mask`: [`CgLayers`];
 //! 2. reduce them to what changes the plate, [`Changes::from_layers`]: the objects' radiance,
 //!    the mask, and the local scene's change (`objects − local`, or `objects / local`);
-//! 3. optionally scale to the plate's exposure ([`Changes::scale_exposure`], given or
+//! 3. smooth the change's Monte Carlo noise over the object-free pixels
+//!    ([`Changes::smooth_change`]); optionally scale to the plate's exposure ([`Changes::scale_exposure`], given or
 //!    [`estimate_exposure`]d from the local scene) and distort to
 //!    the plate's lens ([`DistortionWarp`], [`Changes::distort`]): the plate itself is never
 //!    resampled, so plate pixels the objects do not change stay bit-identical;
@@ -28,6 +29,7 @@ mod exposure;
 mod font;
 mod mode;
 mod sheet;
+mod smooth;
 
 pub use differential::{attenuation, composite, differential, CgLayers, Changes, LOCAL_EPSILON};
 pub use distort::DistortionWarp;
@@ -35,3 +37,4 @@ pub use error::CompositeError;
 pub use exposure::{estimate_exposure, ExposureEstimate};
 pub use mode::{CompositeMode, MODE_NAMES};
 pub use sheet::{contact_sheet, difference_preview, SheetTile, SHEET_ORDER};
+pub use smooth::{DEFAULT_CHANGE_SIGMA_PX, MAX_CHANGE_SIGMA_PX};

@@ -7,6 +7,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use inlay_composite::{
     composite, contact_sheet, estimate_exposure, CgLayers, Changes, CompositeMode, DistortionWarp,
+    DEFAULT_CHANGE_SIGMA_PX,
 };
 use inlay_core::{Image, Rgb};
 use inlay_render::{Passes, RenderOptions, RenderScene, Visibility};
@@ -46,7 +47,9 @@ pub struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Also write local.exr, objects.exr, mask.exr, difference.exr and contact_sheet.png here.
+    /// Also write local.exr, objects.exr, mask.exr, difference.exr (objects − local), change.exr
+    /// (the change layer as composited: smoothed, limited, scaled, distorted) and
+    /// contact_sheet.png here.
     #[arg(long, value_name = "DIR")]
     pub passes: Option<PathBuf>,
     /// Compositing: differential or attenuation.
@@ -56,6 +59,10 @@ pub struct Args {
     /// estimate it from the plate and the local render over the ground (known albedo).
     #[arg(long, default_value = "1")]
     pub exposure: String,
+    /// σ in pixels of the Gaussian that smooths the change layer's noise over the pixels the
+    /// objects do not cover (0 = off).
+    #[arg(long, default_value_t = DEFAULT_CHANGE_SIGMA_PX)]
+    pub smooth: f32,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
@@ -139,6 +146,7 @@ fn render_one(
 fn write_pass_dir(
     dir: &Path,
     layers: &CgLayers,
+    changes: &Changes,
     plate: &Image<Rgb>,
     fin: &Image<Rgb>,
 ) -> Result<Vec<PathBuf>> {
@@ -154,6 +162,7 @@ fn write_pass_dir(
         ("objects", rgb_layer("beauty", &layers.objects)),
         ("mask", mask_layer("mask", &layers.mask)),
         ("difference", rgb_layer("beauty", &diff)),
+        ("change", rgb_layer("beauty", &changes.change)),
     ] {
         let p = dir.join(format!("{name}.exr"));
         inlay_io::exr_io::write_exr_layers(&p, &[layer])?;
@@ -328,6 +337,8 @@ pub fn run(a: Args) -> Result<()> {
         mask: Image { width: full.width, height: full.height, data: full.mask.clone() },
     };
     let mut changes = Changes::from_layers(&layers, mode)?;
+    // Smooth first, then clip to the local scene, so that nothing spreads out of it.
+    changes.smooth_change(a.smooth)?;
     if let Some(poly) = &polygon {
         changes.limit_change(&poly.pixel_coverage(&scene.camera))?;
     }
@@ -379,7 +390,7 @@ pub fn run(a: Args) -> Result<()> {
         written.push(png);
     }
     if let Some(dir) = &a.passes {
-        written.extend(write_pass_dir(dir, &layers, &plate, &fin)?);
+        written.extend(write_pass_dir(dir, &layers, &changes, &plate, &fin)?);
         if let Some(rho) = &albedo_img {
             let p = dir.join("albedo.exr");
             inlay_io::write_rgb(&p, rho)?;
@@ -393,7 +404,7 @@ pub fn run(a: Args) -> Result<()> {
             "scene": a.scene, "plate": plate_file, "mode": mode.name(), "out": written,
             "width": cw, "height": ch, "spp": spp, "seed": seed,
             "objects_render_s": objects_s, "local_render_s": local_s, "composite_s": composite_s,
-            "unit_albedo_render_s": unit_s, "exposure_scale": scale, "albedo": if albedo_img.is_some() { "plate" } else { "uniform" },
+            "unit_albedo_render_s": unit_s, "exposure_scale": scale, "smooth_sigma_px": a.smooth, "albedo": if albedo_img.is_some() { "plate" } else { "uniform" },
             "ground_polygon": polygon.as_ref().map(|p| p.world_points().iter().map(|v| v.to_array()).collect::<Vec<_>>()),
             "render_and_composite_s": pipeline_s, "total_s": total_s,
             "distortion_outside_px": outside,
