@@ -194,6 +194,7 @@ impl RenderScene {
         let distant = scene
             .file
             .lights
+            .list()
             .iter()
             .map(|l| match l {
                 LightSpec::Distant { direction, solid_angle_sr, radiance } => DistantLight::new(

@@ -17,6 +17,6 @@ pub use error::SceneError;
 pub use load::{load_scene, load_scene_str, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere};
 pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{
-    CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, MaterialSpec, ObjectKind, ObjectSpec,
-    RenderSpec, SceneFile,
+    CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField, MaterialSpec, ObjectKind,
+    ObjectSpec, RenderSpec, SceneFile,
 };

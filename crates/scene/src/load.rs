@@ -9,7 +9,9 @@ use inlay_core::{Image, PinholeCamera, Rgb};
 use inlay_io::{load_mesh, read_rgb};
 
 use crate::error::SceneError;
-use crate::schema::{CameraSpec, EnvironmentSpec, LightSpec, MaterialSpec, ObjectKind, SceneFile};
+use crate::schema::{
+    CameraSpec, EnvironmentSpec, LightSpec, LightsField, MaterialSpec, ObjectKind, SceneFile,
+};
 
 /// A triangle mesh in world coordinates with its material.
 #[derive(Clone, Debug)]
@@ -231,8 +233,21 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
         }
     }
 
-    // Lights.
-    for (i, l) in sf.lights.iter().enumerate() {
+    // Lights: inline, or from the file `inlay probe --lights` writes.
+    if let LightsField::Path(lp) = &sf.lights {
+        let path = resolve(base, lp);
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| asset("lights", inlay_io::IoError::new(&path, e)))?;
+        let mut de = serde_json::Deserializer::from_str(&text);
+        let list: Vec<LightSpec> =
+            serde_path_to_error::deserialize(&mut de).map_err(|e| SceneError::Schema {
+                file: path.clone(),
+                key: e.path().to_string(),
+                message: e.into_inner().to_string(),
+            })?;
+        sf.lights = LightsField::List(list);
+    }
+    for (i, l) in sf.lights.list().iter().enumerate() {
         let LightSpec::Distant { direction, solid_angle_sr, radiance } = l;
         let key = format!("lights[{i}]");
         if DVec3::from_array(*direction).length() == 0.0 || direction.iter().any(|v| !v.is_finite()) {
@@ -467,6 +482,20 @@ mod tests {
         let text = format!("{{{CAMERA}, \"objects\": [{{\"type\": \"mesh\", \"path\": \"nope.obj\"}}]}}");
         let e = load_scene_str(&text, false, &dir()).unwrap_err().to_string();
         assert!(e.contains("objects[0].path") && e.contains("nope.obj"), "{e}");
+    }
+
+    #[test]
+    fn lights_load_from_a_file() {
+        let d = dir();
+        std::fs::write(
+            d.join("lights.json"),
+            r#"[{"type": "distant", "direction": [0, 0, 1], "solid_angle_sr": 0.001, "radiance": [5, 5, 5]}]"#,
+        )
+        .unwrap();
+        let s = load_scene_str(&format!("{{{CAMERA}, \"lights\": \"lights.json\"}}"), false, &d).unwrap();
+        assert_eq!(s.file.lights.list().len(), 1);
+        let e = load_scene_str(&format!("{{{CAMERA}, \"lights\": \"none.json\"}}"), false, &d).unwrap_err();
+        assert!(e.to_string().contains("none.json"), "{e}");
     }
 
     #[test]

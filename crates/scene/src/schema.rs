@@ -21,9 +21,10 @@ pub struct SceneFile {
     /// Synthetic objects.
     #[serde(default)]
     pub objects: Vec<ObjectSpec>,
-    /// Explicit lights (e.g. extracted from a probe).
+    /// Explicit lights (e.g. extracted from a probe): a list, or the path of a JSON file
+    /// holding one (what `inlay probe --lights` writes).
     #[serde(default)]
-    pub lights: Vec<LightSpec>,
+    pub lights: LightsField,
     /// Render settings.
     #[serde(default)]
     pub render: RenderSpec,
@@ -232,6 +233,32 @@ fn default_alpha() -> f32 {
 }
 fn default_ior() -> f32 {
     1.5
+}
+
+/// The `lights` key: inline, or a file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum LightsField {
+    /// A JSON file with a list of lights.
+    Path(String),
+    /// The lights themselves.
+    List(Vec<LightSpec>),
+}
+
+impl Default for LightsField {
+    fn default() -> Self {
+        LightsField::List(Vec::new())
+    }
+}
+
+impl LightsField {
+    /// The lights (empty for an unresolved path).
+    pub fn list(&self) -> &[LightSpec] {
+        match self {
+            LightsField::List(l) => l,
+            LightsField::Path(_) => &[],
+        }
+    }
 }
 
 /// An explicit light.

@@ -231,7 +231,10 @@ pub fn run(args: Args) -> Result<()> {
         }
         env = rest;
         let json = serde_json::to_string_pretty(&lights)?;
-        std::fs::write(path, json + "\n").with_context(|| format!("{}: cannot write", path.display()))?;
+        inlay_io::write_atomic(path, |w| {
+            std::io::Write::write_all(w, (json + "\n").as_bytes())
+                .map_err(|e| inlay_io::IoError::new(path, e))
+        })?;
         lights_json = Some(serde_json::to_value(&lights)?);
         if to != Mapping::LatLong {
             env = convert(&env, Mapping::LatLong, to, w, h, args.supersample)?;
