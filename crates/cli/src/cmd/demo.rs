@@ -24,8 +24,10 @@ pub struct Args {
 
 /// Sun direction of the demo sky (towards the sun).
 const SUN_DIR: [f32; 3] = [0.45, -0.55, 0.70];
-/// Angular radius of the sun disk.
-const SUN_RADIUS_DEG: f32 = 2.5;
+/// Angular radius of the sun disk (larger than the real 0.27°: fewer caustic fireflies).
+const SUN_RADIUS_DEG: f32 = 4.0;
+/// Radiance of the sun disk.
+const SUN_RADIANCE: f32 = 150.0;
 
 /// A procedural lat-long sky: a zenith-to-horizon gradient, a darker ground hemisphere and a
 /// sun disk, 512×256.
@@ -47,7 +49,7 @@ pub fn procedural_sky() -> Image<Rgb> {
                 Rgb::new(0.3, 0.27, 0.25)
             };
             let glow = (d.dot(sun).max(0.0)).powf(64.0) * 2.0;
-            let disk = if d.dot(sun) >= cos_sun { 400.0 } else { 0.0 };
+            let disk = if d.dot(sun) >= cos_sun { SUN_RADIANCE } else { 0.0 };
             *img.get_mut(x, y) = c + Rgb::new(1.0, 0.9, 0.75) * (glow + disk);
         }
     }
@@ -93,7 +95,7 @@ pub fn demo_scene_json(spp: u32) -> serde_json::Value {
              "material": {"type": "mirror", "albedo": [0.95, 0.95, 0.95]}},
             {"type": "sphere", "center": [0.85, -0.1, 0.3], "radius": 0.3,
              "material": {"type": "dielectric", "ior": 1.5}},
-            {"type": "mesh", "path": "cube.obj",
+            {"type": "mesh", "path": "cube.obj", "face_normals": true,
              "transform": {"translate": [0.2, -0.75, 0.2], "rotate_deg": [0.0, 0.0, 30.0], "scale": 0.4},
              "material": {"type": "diffuse", "albedo": [0.2, 0.5, 0.8]}},
             {"type": "sphere", "center": [-0.3, -0.8, 0.12], "radius": 0.12,
