@@ -15,6 +15,7 @@ pub mod exr_io;
 pub mod hdr;
 pub mod image_io;
 pub mod mesh;
+pub mod mesh_write;
 pub mod pfm;
 
 pub use error::{IoError, IoErrorKind};
