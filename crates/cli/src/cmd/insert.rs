@@ -25,6 +25,12 @@ use super::render::render_with_progress;
 /// camera the CG layers (never the plate) are distorted to the plate, so plate pixels the objects
 /// do not change stay as they were.
 ///
+/// The change layer's Monte Carlo noise is smoothed away from the objects (`--smooth`, σ in
+/// pixels). The scene's `local` key may give the ground as a polygon clicked on the plate
+/// (`ground_pixels`, back-projected to the ground plane; the change is limited to it) and
+/// `"albedo": "plate"` for a per-pixel ground albedo measured from the plate (one more render, of
+/// a unit-albedo ground), so that shadows darken a textured ground in proportion.
+///
 /// The plate is `--background` or the scene's `plate` key (relative to the scene file); 8-bit
 /// plates are sRGB-decoded. It must have the camera's size. FINAL's extension picks the format;
 /// an EXR final also gets an sRGB PNG beside it.
