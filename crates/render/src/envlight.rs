@@ -54,11 +54,10 @@ pub struct MapLight {
     /// Conditional CDFs of the H + 1 patch rows (half-height rows at the poles), W + 1 values
     /// each, in one flat array.
     row_cdf: Vec<f32>,
-    /// Every [`COARSE`]-th value of each row's CDF (a compact index that stays in cache), so a
-    /// search touches a few cache lines of the full row instead of a dozen.
-    row_coarse: Vec<f32>,
-    /// Values per row of `row_coarse`.
-    coarse_len: usize,
+    /// Guide tables (Chen & Asau 1974), W buckets per row: `guide[b]` is the cell where
+    /// u = b / W falls, so finding a cell is a lookup plus a short forward scan — monotone in
+    /// u (stratification survives) and without the dozen dependent loads of a binary search.
+    guide: Vec<u32>,
     /// CDF over patch rows (H + 2 values).
     marginal_cdf: Vec<f32>,
     /// sin θ at the centre of each patch row.
@@ -101,18 +100,32 @@ fn search_cdf(cdf: &[f32], u: f32) -> (usize, f32, f32) {
 /// inside a grid cell). Keeps the sampling tables in cache for 4K maps.
 const MAX_SAMPLING_WIDTH: usize = 1024;
 
-/// Stride of the coarse CDF index.
-const COARSE: usize = 64;
-
-/// [`search_cdf`] on a row with a coarse index: find the coarse segment first, then search the
-/// `COARSE + 1` values of the full CDF that bound it.
+/// The cell of a CDF containing `u` found through its guide table (see [`MapLight`]), with
+/// the offset of u in the cell and its probability.
 #[inline]
-fn search_cdf_indexed(cdf: &[f32], coarse: &[f32], u: f32) -> (usize, f32, f32) {
-    let (k, _, _) = search_cdf(coarse, u);
-    let start = k * COARSE;
-    let end = (start + COARSE).min(cdf.len() - 1);
-    let (i, off, width) = search_cdf(&cdf[start..=end], u);
-    (start + i, off, width)
+fn search_guided(cdf: &[f32], guide: &[u32], u: f32) -> (usize, f32, f32) {
+    let n = cdf.len() - 1;
+    let b = ((u * guide.len() as f32) as usize).min(guide.len() - 1);
+    let mut i = guide[b] as usize;
+    while i + 1 < n && cdf[i + 1] <= u {
+        i += 1;
+    }
+    let width = cdf[i + 1] - cdf[i];
+    let off = if width > 0.0 { ((u - cdf[i]) / width).clamp(0.0, crate::ONE_MINUS_EPSILON) } else { 0.5 };
+    (i, off, width)
+}
+
+/// Appends the guide table of `cdf` with `buckets` buckets.
+fn build_guide(cdf: &[f32], buckets: usize, out: &mut Vec<u32>) {
+    let n = cdf.len() - 1;
+    let mut i = 0usize;
+    for b in 0..buckets {
+        let u = b as f32 / buckets as f32;
+        while i + 1 < n && cdf[i + 1] <= u {
+            i += 1;
+        }
+        out.push(i as u32);
+    }
 }
 
 /// A normalised CDF of non-negative weights (uniform when they sum to zero).
@@ -151,8 +164,7 @@ impl MapLight {
                 *v = (acc / n.max(1) as f64) as f32;
             }
         }
-        let coarse_len = w.div_ceil(COARSE) + 1;
-        let mut row_coarse = Vec::with_capacity((h + 1) * coarse_len);
+        let mut guide = Vec::with_capacity((h + 1) * w);
         let mut row_cdf = Vec::with_capacity((h + 1) * (w + 1));
         let mut row_weights = Vec::with_capacity(h + 1);
         let mut row_sin = Vec::with_capacity(h + 1);
@@ -168,10 +180,7 @@ impl MapLight {
                 *wt = m * dq * sin_c / w as f32;
             }
             row_weights.push(build_cdf(&weights, &mut row_cdf) as f32);
-            let row = &row_cdf[j * (w + 1)..];
-            for k in 0..coarse_len {
-                row_coarse.push(row[(k * COARSE).min(w)]);
-            }
+            build_guide(&row_cdf[j * (w + 1)..(j + 1) * (w + 1)], w, &mut guide);
             row_sin.push(sin_c);
         }
         let mut marginal_cdf = Vec::with_capacity(h + 2);
@@ -182,8 +191,7 @@ impl MapLight {
             lum,
             grid_w: w,
             grid_h: h,
-            row_coarse,
-            coarse_len,
+            guide,
             scale: intensity as f32,
             cos_rot: c,
             sin_rot: s,
@@ -290,8 +298,7 @@ impl MapLight {
         let (w, h) = (self.grid_w, self.grid_h);
         let (j, uy, pj) = search_cdf(&self.marginal_cdf, u.y);
         let row = &self.row_cdf[j * (w + 1)..(j + 1) * (w + 1)];
-        let coarse = &self.row_coarse[j * self.coarse_len..(j + 1) * self.coarse_len];
-        let (i, ux, pi) = search_cdf_indexed(row, coarse, u.x);
+        let (i, ux, pi) = search_guided(row, &self.guide[j * w..(j + 1) * w], u.x);
         if pj <= 0.0 || pi <= 0.0 {
             return None;
         }
