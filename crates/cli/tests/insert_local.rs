@@ -280,6 +280,53 @@ fn clicked_polygon_limits_the_change_and_bad_polygons_name_the_key() {
     let o = inlay(&["insert", &s(&scene), "--out", &s(&out), "--exposure=-1"]);
     assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("`auto`"));
 
+    // An 8-bit plate through a camera response (gamma 2.2, g(128) = 0, as `inlay hdr` writes
+    // it): decoded through it, its scale measured by `--exposure auto`, the PNG encoded through it.
+    let g: Vec<f64> = (0..256).map(|z| 2.2 * ((z as f64 + 0.5) / 128.5).ln()).collect();
+    let resp = d.join("response.json");
+    std::fs::write(&resp, serde_json::json!({"method": "debevec", "log_exposure": [g, g, g]}).to_string())
+        .unwrap();
+    let code = |v: f32| -> u8 {
+        let lv = (v.max(1e-9) as f64).ln();
+        (0..256).min_by(|a, b| (g[*a] - lv).abs().total_cmp(&(g[*b] - lv).abs())).unwrap() as u8
+    };
+    let plate8 = d.join("plate_resp.png");
+    inlay_io::write_rgb8(&plate8, &plate_img.map(|c| [code(c.x), code(c.y), code(c.z)])).unwrap();
+    let out8 = d.join("resp.exr");
+    let o = inlay(&[
+        "insert",
+        &s(&scene),
+        "--background",
+        &s(&plate8),
+        "--response",
+        &s(&resp),
+        "--exposure",
+        "auto",
+        "--out",
+        &s(&out8),
+        "--json",
+    ]);
+    ok(&o);
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let scale = summary["exposure_scale"].as_f64().unwrap();
+    eprintln!("exposure auto through a gamma-2.2 response: {scale:.4}");
+    assert!((scale - 1.0).abs() < 0.03, "{scale}");
+    let lin = inlay_io::read_rgb(&out8).unwrap();
+    let codes = inlay_io::read_rgb8(&out8.with_extension("png")).unwrap();
+    let (mut worst, mut n) = (0.0f64, 0);
+    for (c, z) in lin.data.iter().zip(&codes.data) {
+        if c.x > 0.05 && c.x < 5.0 {
+            // Decoding the PNG's code gives back the linear value within half a code step.
+            let z = z[0] as usize;
+            let half_step = 0.5 * (g[(z + 1).min(255)] - g[z]).max(g[z] - g[z.saturating_sub(1)]);
+            worst = worst.max((g[z] - (c.x as f64).ln()).abs() / half_step);
+            n += 1;
+        }
+    }
+    assert!(n > 1000 && worst < 1.01, "{n} pixels, worst log error {worst} half code steps");
+    let o = inlay(&["insert", &s(&scene), "--response", &s(&resp), "--out", &s(&out8)]);
+    assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("already linear"));
+
     // Bad polygons fail before rendering, naming the key.
     let bad = |local: serde_json::Value, needles: &[&str]| {
         let p = d.join("bad.json");

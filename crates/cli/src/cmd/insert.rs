@@ -32,8 +32,9 @@ use super::render::render_with_progress;
 /// a unit-albedo ground), so that shadows darken a textured ground in proportion.
 ///
 /// The plate is `--background` or the scene's `plate` key (relative to the scene file); 8-bit
-/// plates are sRGB-decoded. It must have the camera's size. FINAL's extension picks the format;
-/// an EXR final also gets an sRGB PNG beside it.
+/// plates are sRGB-decoded (or through `--response`). It must have the camera's size. FINAL's
+/// extension picks the format; an EXR final also gets a PNG beside it (sRGB, or through the
+/// plate's response).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Scene file with the local scene (ground), the objects and the camera.
@@ -69,9 +70,87 @@ pub struct Args {
     /// objects do not cover (0 = off).
     #[arg(long, default_value_t = DEFAULT_CHANGE_SIGMA_PX)]
     pub smooth: f32,
+    /// The camera response of an 8-bit plate (the `response.json` of `inlay hdr`): the plate is
+    /// decoded through it instead of sRGB (relative radiance, so pair it with `--exposure auto`
+    /// or a measured scale), and the 8-bit outputs are encoded through it.
+    #[arg(long)]
+    pub response: Option<PathBuf>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// An 8-bit camera response: decode `X = exp(g(z))` per channel, encode by the nearest code of
+/// the monotone hull of `g`.
+struct PlateResponse {
+    /// `g_c(z)` made non-decreasing (a running maximum), so that encoding can search it.
+    log_exposure: [Vec<f64>; 3],
+}
+
+impl PlateResponse {
+    fn load(path: &Path) -> Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+        let r: inlay_hdr::Response = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a response JSON", path.display()))?;
+        r.validate().with_context(|| path.display().to_string())?;
+        let log_exposure = r.log_exposure.map(|g| {
+            let mut m = f64::NEG_INFINITY;
+            g.iter()
+                .map(|v| {
+                    m = m.max(*v);
+                    m
+                })
+                .collect()
+        });
+        Ok(Self { log_exposure })
+    }
+
+    /// The smallest decoded value of code 255 over the channels (where the plate clips).
+    fn white(&self) -> f32 {
+        self.log_exposure.iter().map(|g| g[255].exp() as f32).fold(f32::INFINITY, f32::min)
+    }
+
+    fn decode(&self, codes: &Image<[u8; 3]>) -> Image<Rgb> {
+        codes.map(|z| {
+            Rgb::new(
+                self.log_exposure[0][z[0] as usize].exp() as f32,
+                self.log_exposure[1][z[1] as usize].exp() as f32,
+                self.log_exposure[2][z[2] as usize].exp() as f32,
+            )
+        })
+    }
+
+    fn encode(&self, img: &Image<Rgb>) -> Image<[u8; 3]> {
+        let code = |g: &[f64], v: f32| -> u8 {
+            if !(v > 0.0) {
+                return 0;
+            }
+            let lv = (v as f64).ln();
+            // First code whose g reaches ln v, or the nearer of it and its predecessor.
+            let hi = g.partition_point(|x| *x < lv).min(g.len() - 1);
+            let lo = hi.saturating_sub(1);
+            let best = if (lv - g[lo]).abs() <= (g[hi] - lv).abs() { lo } else { hi };
+            best as u8
+        };
+        img.map(|c| {
+            [
+                code(&self.log_exposure[0], c.x),
+                code(&self.log_exposure[1], c.y),
+                code(&self.log_exposure[2], c.z),
+            ]
+        })
+    }
+}
+
+/// Writes an image by extension; 8-bit formats go through the plate's response when given.
+fn write_output(path: &Path, img: &Image<Rgb>, response: Option<&PlateResponse>) -> Result<()> {
+    let format = inlay_io::ImageFormat::from_path(path)?;
+    match response {
+        Some(r) if !format.is_linear() => inlay_io::write_rgb8(path, &r.encode(img)),
+        _ => inlay_io::write_rgb(path, img),
+    }
+    .with_context(|| format!("writing {}", path.display()))
 }
 
 /// The `--exposure` setting.
@@ -290,8 +369,15 @@ pub fn run(a: Args) -> Result<()> {
     // The plate: linear radiance at the camera's size.
     let plate_file = plate_path(&a, &scene)?;
     let plate_format = inlay_io::ImageFormat::from_path(&plate_file)?;
-    let plate = inlay_io::read_rgb(&plate_file)
-        .with_context(|| format!("reading the plate {}", plate_file.display()))?;
+    let response = a.response.as_deref().map(PlateResponse::load).transpose()?;
+    let plate = match &response {
+        None => inlay_io::read_rgb(&plate_file),
+        Some(_) if plate_format.is_linear() => {
+            bail!("--response decodes 8-bit plates, but {} is already linear radiance", plate_file.display())
+        }
+        Some(r) => inlay_io::read_rgb8(&plate_file).map(|codes| r.decode(&codes)),
+    }
+    .with_context(|| format!("reading the plate {}", plate_file.display()))?;
     let (cw, ch) = (scene.camera.width as usize, scene.camera.height as usize);
     if (plate.width, plate.height) != (cw, ch) {
         bail!(
@@ -364,8 +450,13 @@ pub fn run(a: Args) -> Result<()> {
                 l = warp.warp_rgb(&l, Rgb::ZERO)?;
                 w = warp.warp_scalar(&w, 0.0)?;
             }
-            // An 8-bit plate clips at its white (linear 1); a linear plate does not clip.
-            let clip = if plate_format.is_linear() { f32::INFINITY } else { 1.0 };
+            // An 8-bit plate clips at its white (linear 1, or the response's value at code 255);
+            // a linear plate does not clip.
+            let clip = match &response {
+                _ if plate_format.is_linear() => f32::INFINITY,
+                Some(r) => r.white(),
+                None => 1.0,
+            };
             let e = estimate_exposure(&plate, &l, &w, clip)?;
             eprintln!(
                 "exposure: estimated scale {:.4} from {} ground pixels (plate / local render)",
@@ -388,11 +479,11 @@ pub fn run(a: Args) -> Result<()> {
 
     // Outputs.
     let mut written = Vec::new();
-    inlay_io::write_rgb(&a.out, &fin).with_context(|| format!("writing {}", a.out.display()))?;
+    write_output(&a.out, &fin, response.as_ref())?;
     written.push(a.out.clone());
     if out_format == inlay_io::ImageFormat::Exr {
         let png = a.out.with_extension("png");
-        inlay_io::write_rgb(&png, &fin).with_context(|| format!("writing {}", png.display()))?;
+        write_output(&png, &fin, response.as_ref())?;
         written.push(png);
     }
     if let Some(dir) = &a.passes {
