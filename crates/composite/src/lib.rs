@@ -1,17 +1,18 @@
 //! Compositing renders into a photograph: differential rendering (Debevec 1998, "Rendering
 //! synthetic objects into real scenes"), the attenuation (ratio) variant used by Karsch et al.
 //! 2011 ("Rendering synthetic objects into legacy photographs"), lens distortion of the CG
-//! layers to the plate, exposure scaling, and a contact sheet of the intermediate images.
+//! layers to the plate, exposure scaling, smoothing of the change layer, and a contact sheet of
+//! the intermediate images.
 //!
 //! The flow, as `inlay insert` drives it:
 //! 1. render `objects` (local scene + synthetic objects), `local` (local scene alone, the same
 //!    sample streams) and the objects' sub-pixel coverage `mask`: [`CgLayers`];
 //! 2. reduce them to what changes the plate, [`Changes::from_layers`]: the objects' radiance,
 //!    the mask, and the local scene's change (`objects − local`, or `objects / local`);
-//! 3. smooth the change's Monte Carlo noise over the object-free pixels
-//!    ([`Changes::smooth_change`]); optionally scale to the plate's exposure ([`Changes::scale_exposure`], given or
-//!    [`estimate_exposure`]d from the local scene) and distort to
-//!    the plate's lens ([`DistortionWarp`], [`Changes::distort`]): the plate itself is never
+//! 3. smooth the change's Monte Carlo noise away from the objects ([`Changes::smooth_change`]),
+//!    limit it to the modelled local scene ([`Changes::limit_change`]), scale to the plate's
+//!    exposure ([`Changes::scale_exposure`], given or from [`estimate_exposure`]) and distort
+//!    to the plate's lens ([`DistortionWarp`], [`Changes::distort`]): the plate itself is never
 //!    resampled, so plate pixels the objects do not change stay bit-identical;
 //! 4. [`composite`] the changes over the plate;
 //! 5. [`contact_sheet`] for a person to look at.
@@ -37,4 +38,4 @@ pub use error::CompositeError;
 pub use exposure::{estimate_exposure, ExposureEstimate};
 pub use mode::{CompositeMode, MODE_NAMES};
 pub use sheet::{contact_sheet, difference_preview, SheetTile, SHEET_ORDER};
-pub use smooth::{DEFAULT_CHANGE_SIGMA_PX, MAX_CHANGE_SIGMA_PX};
+pub use smooth::{DEFAULT_CHANGE_SIGMA_PX, MAX_CHANGE_SIGMA_PX, OBJECT_MARGIN_PX};
