@@ -280,3 +280,57 @@ fn pinned_corners_stay_put_and_the_cloth_hangs() {
     // The free edge swung down below the pins.
     assert!(last.positions[0][2] < 0.8 - 0.5);
 }
+
+/// A vertical cloth standing on its lower edge collapses onto the ground and piles up in
+/// folds. Returns the closest approach of non-neighbouring particles over 2 s and the final
+/// pile height.
+fn fold(self_collision: bool) -> (f64, f64) {
+    let spec = ClothSpec {
+        size: [0.5, 0.5],
+        resolution: [16, 16],
+        mass: 0.05,
+        thickness: 0.01,
+        air_damping: 0.5,
+        self_collision,
+        initial_transform: ObjectTransform {
+            translate: [0.0, 0.0, 0.27],
+            rotate_deg: [80.0, 0.0, 0.0],
+            ..Default::default()
+        },
+        ..drape_spec()
+    };
+    let colliders = [Collider::plane(DVec3::ZERO, DVec3::Z)];
+    let mut cloth = Cloth::new(&spec).expect("spec");
+    let mut worst = f64::INFINITY;
+    for f in 0..48 {
+        run_from(&mut cloth, &colliders, f, 1, 40);
+        worst = worst.min(min_non_neighbour_distance(cloth.positions(), 16));
+    }
+    let top = cloth.positions().iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+    (worst, top)
+}
+
+#[test]
+fn a_cloth_folding_onto_itself_does_not_pass_through_itself() {
+    let thickness = 0.01;
+    let (worst, top) = fold(true);
+    let (worst_off, _) = fold(false);
+    println!(
+        "fold: closest non-neighbouring particles over 2 s {worst:.5} m with self-collision, {worst_off:.5} m \
+         without (thickness {thickness}); pile height {top:.3} m"
+    );
+    assert!(top < 0.1, "did not collapse: top at {top}");
+    assert!(worst > 0.5 * thickness, "layers interpenetrate: {worst}");
+    // The case needs the repulsion: without it the layers meet.
+    assert!(worst_off < 0.5 * thickness);
+}
+
+/// Steps `frames` frames starting at frame `first`.
+fn run_from(cloth: &mut Cloth, colliders: &[Collider], first: usize, frames: usize, substeps: u32) {
+    let dt = 1.0 / (24.0 * substeps as f64);
+    for f in first..first + frames {
+        for s in 0..substeps {
+            cloth.step(colliders, f as f64 + s as f64 / substeps as f64, dt).expect("step");
+        }
+    }
+}
