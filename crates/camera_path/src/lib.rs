@@ -20,6 +20,6 @@ pub mod path;
 pub mod pnp;
 pub mod report;
 
-pub use path::{CameraPath, CameraPathError, Intrinsics, KeyFrame};
+pub use path::{CameraPath, CameraPathError, Interpolation, Intrinsics, KeyFrame};
 pub use pnp::{solve_pnp, PnpError, PnpInit, PnpSolution};
 pub use report::{path_report, FramePose, FrameReport, PathReport};

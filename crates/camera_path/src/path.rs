@@ -1,6 +1,7 @@
 //! Key-frame camera paths and the camera-path file.
 //!
-//! Between key frames the camera **centre** `c = −Rᵀ t` moves linearly and the rotation is
+//! Between key frames the camera **centre** `c = −Rᵀ t` moves linearly (or, on request, along
+//! a Catmull–Rom spline: [`Interpolation`]) and the rotation is
 //! slerped (Shoemake, "Animating rotation with quaternion curves", SIGGRAPH 1985), then
 //! `t = −R c`. Interpolating `t` itself would mix the rotation into the path (`t` is the world
 //! origin seen from the camera), so a camera turning in place would wander.
@@ -12,6 +13,7 @@
 //!                   "dist": [0, 0, 0, 0, 0] },
 //!   "keyframes": [ { "frame": 1, "R": [[1, 0, 0], [0, -1, 0], [0, 0, -1]], "t": [0, 0, 3] } ] }
 //! ```
+//! An optional `"interpolation": "linear" | "catmull_rom"` selects the centre curve.
 //! `R` (rows) and `t` are `camera_from_world`; frames are integers, strictly increasing after
 //! sorting (duplicates are an error).
 
@@ -135,6 +137,19 @@ pub enum CameraPathError {
     Write(#[from] inlay_io::IoError),
 }
 
+/// How camera centres move between key frames (rotations are always slerped).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Interpolation {
+    /// Straight lines between key-frame centres (the default).
+    #[default]
+    Linear,
+    /// A C¹ cubic Hermite spline through the centres with Catmull–Rom tangents
+    /// `m_i = (c_{i+1} − c_{i−1}) / (f_{i+1} − f_{i−1})` (one-sided at the ends), for
+    /// non-uniformly spaced key frames too (Catmull and Rom 1974).
+    CatmullRom,
+}
+
 /// A camera path: shared intrinsics and key frames sorted by frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -143,6 +158,9 @@ pub struct CameraPath {
     pub intrinsics: Intrinsics,
     /// Key frames, sorted by frame number.
     pub keyframes: Vec<KeyFrame>,
+    /// How the centres are interpolated.
+    #[serde(default)]
+    pub interpolation: Interpolation,
 }
 
 /// Checks that `r` is a rotation within [`ROTATION_TOLERANCE`].
@@ -179,16 +197,46 @@ impl CameraPath {
                 return Err(CameraPathError::BadPose { frame: k.frame, reason: "t is not finite".into() });
             }
         }
-        Ok(Self { intrinsics, keyframes })
+        Ok(Self { intrinsics, keyframes, interpolation: Interpolation::Linear })
+    }
+
+    /// The same path with another centre interpolation.
+    pub fn with_interpolation(mut self, interpolation: Interpolation) -> Self {
+        self.interpolation = interpolation;
+        self
+    }
+
+    /// A path with a key frame at every solved frame (e.g. from [`crate::solve_pnp`]).
+    pub fn from_solutions(
+        intrinsics: Intrinsics,
+        solutions: &[(i64, crate::PnpSolution)],
+    ) -> Result<Self, CameraPathError> {
+        Self::new(intrinsics, solutions.iter().map(|(f, s)| KeyFrame::new(*f, s.r, s.t)).collect())
+    }
+
+    /// The Catmull–Rom tangent (m/frame) of the centres at key frame `i`.
+    fn tangent(&self, i: usize) -> DVec3 {
+        let keys = &self.keyframes;
+        let lo = i.saturating_sub(1);
+        let hi = (i + 1).min(keys.len() - 1);
+        let span = (keys[hi].frame - keys[lo].frame) as f64;
+        if span > 0.0 {
+            (keys[hi].center_world() - keys[lo].center_world()) / span
+        } else {
+            DVec3::ZERO
+        }
     }
 
     /// Parses and validates a path from JSON text; `path` names the source in errors.
     pub fn from_json(text: &str, path: &Path) -> Result<Self, CameraPathError> {
         let raw: CameraPath = serde_json::from_str(text)
             .map_err(|e| CameraPathError::File { path: path.to_path_buf(), reason: e.to_string() })?;
-        Self::new(raw.intrinsics, raw.keyframes).map_err(|e| match e {
-            CameraPathError::File { .. } | CameraPathError::Write(_) => e,
-            other => CameraPathError::File { path: path.to_path_buf(), reason: other.to_string() },
+        let interpolation = raw.interpolation;
+        Self::new(raw.intrinsics, raw.keyframes).map(|p| p.with_interpolation(interpolation)).map_err(|e| {
+            match e {
+                CameraPathError::File { .. } | CameraPathError::Write(_) => e,
+                other => CameraPathError::File { path: path.to_path_buf(), reason: other.to_string() },
+            }
         })
     }
 
@@ -244,7 +292,18 @@ impl CameraPath {
             qb = -qb;
         }
         let r = DMat3::from_quat(slerp(qa, qb, s));
-        let c = a.center_world().lerp(b.center_world(), s);
+        let c = match self.interpolation {
+            Interpolation::Linear => a.center_world().lerp(b.center_world(), s),
+            Interpolation::CatmullRom => {
+                // Cubic Hermite basis on [0, 1], tangents scaled to the interval's length.
+                let (ma, mb) = (self.tangent(i) * span, self.tangent(i + 1) * span);
+                let (s2, s3) = (s * s, s * s * s);
+                a.center_world() * (2.0 * s3 - 3.0 * s2 + 1.0)
+                    + ma * (s3 - 2.0 * s2 + s)
+                    + b.center_world() * (-2.0 * s3 + 3.0 * s2)
+                    + mb * (s3 - s2)
+            }
+        };
         (r, -(r * c))
     }
 

@@ -26,6 +26,13 @@ pub struct FramePose {
     pub reprojection_px: Option<(f64, f64)>,
 }
 
+impl FramePose {
+    /// A frame's pose and reprojection errors from a PnP solution.
+    pub fn from_solution(frame: i64, s: &crate::PnpSolution) -> Self {
+        Self { frame, r: s.r, t: s.t, reprojection_px: Some((s.rms_px, s.max_px)) }
+    }
+}
+
 /// The report of one frame.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameReport {

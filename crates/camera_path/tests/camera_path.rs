@@ -4,7 +4,8 @@ use std::path::Path;
 
 use inlay_calibrate::{Board, BoardSize};
 use inlay_camera_path::{
-    path_report, solve_pnp, CameraPath, CameraPathError, FramePose, Intrinsics, KeyFrame, PnpError, PnpInit,
+    path_report, solve_pnp, CameraPath, CameraPathError, FramePose, Interpolation, Intrinsics, KeyFrame,
+    PnpError, PnpInit,
 };
 use inlay_core::glam::{DMat3, DQuat, DVec2, DVec3};
 use inlay_core::rng::Pcg32;
@@ -72,6 +73,23 @@ fn interpolated_cameras_reproduce_a_circular_path() {
         );
         assert!(worst_pos <= sagitta + 1e-9, "centre error {worst_pos} > sagitta {sagitta}");
         assert!(worst_rot < 1e-5, "rotation error {worst_rot}°");
+        // The Catmull–Rom centre curve follows the circle more closely inside the key range
+        // (its error is O(Δθ³) against the sagitta's O(Δθ²)).
+        let spline = path.clone().with_interpolation(Interpolation::CatmullRom);
+        let error_at = |f: f64| {
+            (spline.camera_at(f).center_world() - circle_camera(angle(f), radius, height).center_world())
+                .length()
+        };
+        let worst_spline = (0..=96 * 4).map(|i| error_at(i as f64 / 4.0)).fold(0.0f64, f64::max);
+        // The first and last intervals use one-sided tangents and are left out.
+        let interior =
+            (4 * key_step..=4 * (96 - key_step)).map(|i| error_at(i as f64 / 4.0)).fold(0.0f64, f64::max);
+        println!(
+            "  Catmull–Rom: max centre error {:.3} mm (interior {:.4} mm)",
+            worst_spline * 1e3,
+            interior * 1e3
+        );
+        assert!(interior < 0.1 * sagitta, "Catmull–Rom interior error {interior}");
     }
     // At key frames the path is exact, and beyond the ends it holds.
     let keys = vec![
