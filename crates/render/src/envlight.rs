@@ -295,6 +295,19 @@ impl MapLight {
     /// Samples a direction with density ∝ the bilinear map's luminance.
     #[inline]
     pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
+        let (dir, pdf, st) = self.sample_direction(u)?;
+        Some(EnvSample { dir, radiance: self.radiance_at(st), pdf })
+    }
+
+    /// Radiance at lat-long coordinates of the map (from [`MapLight::sample_direction`]).
+    #[inline]
+    pub fn radiance_at(&self, st: Vec2) -> Vec3 {
+        self.lookup(st)
+    }
+
+    /// [`MapLight::sample`] without the radiance lookup: (direction, density, map coordinates).
+    #[inline]
+    pub fn sample_direction(&self, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
         let (w, h) = (self.grid_w, self.grid_h);
         let (j, uy, pj) = search_cdf(&self.marginal_cdf, u.y);
         let row = &self.row_cdf[j * (w + 1)..(j + 1) * (w + 1)];
@@ -314,13 +327,13 @@ impl MapLight {
         }
         let q = q0 + fv * (q1 - q0);
         let sin_theta = (PI * q).sin();
-        let (radiance, lum) = (self.lookup(Vec2::new(s, q)), self.patch_lum(i, j, fu, fv));
+        let lum = self.patch_lum(i, j, fu, fv);
         let pdf_st = lum * self.row_sin[j] * self.inv_total;
         if !(pdf_st > 0.0) || sin_theta <= 0.0 {
             return None;
         }
         let dir = world_from_map(direction_from_st(s, q), self.cos_rot, self.sin_rot);
-        Some(EnvSample { dir, radiance, pdf: pdf_st / (2.0 * PI * PI * sin_theta) })
+        Some((dir, pdf_st / (2.0 * PI * PI * sin_theta), Vec2::new(s, q)))
     }
 
     /// Mean luminance over the sphere, approximately (for light selection).

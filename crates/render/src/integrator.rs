@@ -14,6 +14,7 @@
 
 use glam::{Vec2, Vec3};
 
+use crate::envlight::EnvLight;
 use crate::geometry::{RenderScene, SurfaceHit, GROUND_OBJECT};
 use crate::lights::LightSample;
 use crate::math::{Frame, Ray};
@@ -79,15 +80,28 @@ impl RenderScene {
         let (group, p_sel) = self.pick_group(u[2])?;
         let uv = Vec2::new(u[0], u[1]);
         let mut s = match group {
-            LightGroup::Env => {
-                let e = self.env.as_ref()?.sample(uv)?;
-                LightSample { dir: e.dir, dist: f32::INFINITY, radiance: e.radiance, pdf: e.pdf }
-            }
+            LightGroup::Env => match self.env.as_ref()? {
+                EnvLight::Map(m) => {
+                    let (dir, pdf, st) = m.sample_direction(uv)?;
+                    LightSample { dir, dist: f32::INFINITY, radiance: Vec3::ZERO, pdf, env_st: Some(st) }
+                }
+                env => {
+                    let e = env.sample(uv)?;
+                    LightSample {
+                        dir: e.dir,
+                        dist: f32::INFINITY,
+                        radiance: e.radiance,
+                        pdf: e.pdf,
+                        env_st: None,
+                    }
+                }
+            },
             LightGroup::Area => self.area_lights.sample(self, p, u[3], uv)?,
             LightGroup::Distant(i) => self.distant[i].sample(uv),
         };
         s.pdf *= p_sel;
-        (s.pdf > 0.0 && s.radiance.max_element() > 0.0).then_some((s, self.diffuse_by_light_sampling(group)))
+        (s.pdf > 0.0 && (s.env_st.is_some() || s.radiance.max_element() > 0.0))
+            .then_some((s, self.diffuse_by_light_sampling(group)))
     }
 
     fn selection_probability(&self) -> f32 {
@@ -213,13 +227,17 @@ impl RenderScene {
                             f32::INFINITY
                         };
                         if !self.occluded(&shadow, t_max) {
+                            let radiance = match (ls.env_st, &self.env) {
+                                (Some(st), Some(EnvLight::Map(m))) => m.radiance_at(st),
+                                _ => ls.radiance,
+                            };
                             let w = if diffuse_by_light && !material.has_glossy() {
                                 1.0
                             } else {
                                 power_heuristic(ls.pdf, material.pdf(wi, wo))
                             };
                             let w_diffuse = if diffuse_by_light { 1.0 } else { w };
-                            l += beta * (f_diffuse * w_diffuse + f_glossy * w) * ls.radiance / ls.pdf;
+                            l += beta * (f_diffuse * w_diffuse + f_glossy * w) * radiance / ls.pdf;
                         }
                     }
                 }

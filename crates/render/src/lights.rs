@@ -18,6 +18,10 @@ pub struct LightSample {
     pub radiance: Vec3,
     /// Density in solid angle at the shading point.
     pub pdf: f32,
+    /// For environment samples: the map coordinates whose radiance is looked up only once
+    /// the sample is known to matter (unoccluded, f > 0), saving the cache misses of a 4K
+    /// map's texels for the rest; `radiance` is zero until then.
+    pub env_st: Option<Vec2>,
 }
 
 /// One emissive primitive.
@@ -97,7 +101,7 @@ impl AreaLights {
                 let sp = &scene.spheres[s as usize];
                 if let Some(ls) = sample_sphere_cone(sp.center, sp.radius, p, u) {
                     let radiance = scene.material(sp.material).emission();
-                    return Some(LightSample { radiance, pdf: ls.pdf * pmf, ..ls });
+                    return Some(LightSample { radiance, pdf: ls.pdf * pmf, env_st: None, ..ls });
                 }
                 // Inside the sphere: sample its area.
                 let n = uniform_sphere(u);
@@ -117,7 +121,7 @@ impl AreaLights {
         }
         let pdf = pmf / self.areas[i] * d2 / cos_l;
         let radiance = scene.material(material).emission();
-        Some(LightSample { dir, dist: d, radiance, pdf })
+        Some(LightSample { dir, dist: d, radiance, pdf, env_st: None })
     }
 
     /// Density of [`AreaLights::sample`] for a ray from `p` that hit emitter point `q`.
@@ -175,7 +179,13 @@ fn sample_sphere_cone(c: Vec3, r: f32, p: Vec3, u: Vec2) -> Option<LightSample> 
     let disc = (r * r - (dc2 - b * b)).max(0.0);
     let t = b - disc.sqrt();
     let pdf = 1.0 / (std::f32::consts::TAU * (1.0 - cos_max));
-    (t > 0.0 && pdf.is_finite()).then_some(LightSample { dir, dist: t, radiance: Vec3::ZERO, pdf })
+    (t > 0.0 && pdf.is_finite()).then_some(LightSample {
+        dir,
+        dist: t,
+        radiance: Vec3::ZERO,
+        pdf,
+        env_st: None,
+    })
 }
 
 /// Solid-angle density of [`sample_sphere_cone`] (uniform over the cone), if `p` is outside.
@@ -237,6 +247,12 @@ impl DistantLight {
     #[inline]
     pub fn sample(&self, u: Vec2) -> LightSample {
         let dir = self.frame.to_world(uniform_cone(u, self.cos_max));
-        LightSample { dir, dist: f32::INFINITY, radiance: self.radiance, pdf: 1.0 / self.solid_angle }
+        LightSample {
+            dir,
+            dist: f32::INFINITY,
+            radiance: self.radiance,
+            pdf: 1.0 / self.solid_angle,
+            env_st: None,
+        }
     }
 }
