@@ -10,6 +10,9 @@ use inlay_core::glam::DVec3;
 use inlay_core::ObjectTransform;
 use inlay_sim::{simulate, ClothSpec, Collider, TriangleMesh};
 
+/// Issue 6's must-reach time for this case on 2 cores.
+const BUDGET_SECONDS: f64 = 5.0;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let spec = ClothSpec {
         size: [1.0, 1.0],
@@ -47,6 +50,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let last = out.last().ok_or("no frames")?;
     let min_z = last.positions.iter().map(|p| p[2]).fold(f32::INFINITY, f32::min);
     println!("last frame: min z {min_z:.4} m");
+    // Like OpenCV's perf tests, the benchmark also checks its result and its budget.
+    if min_z < 0.5 * spec.thickness as f32 {
+        return Err(format!("cloth went through the ground (min z {min_z})").into());
+    }
+    if seconds > BUDGET_SECONDS {
+        return Err(format!("{seconds:.2} s is over the {BUDGET_SECONDS} s budget of issue 6").into());
+    }
     if let Some(path) = std::env::args().nth(1) {
         inlay_io::mesh_write::write_obj(std::path::Path::new(&path), &last.to_mesh_data())?;
         println!("wrote {path}");
