@@ -9,6 +9,17 @@
 //! [`ClothFrame::to_mesh_data`] turns into an [`inlay_io::MeshData`] for the renderer or for
 //! `inlay_io::mesh_write::write_obj`.
 //!
+//! # Limits
+//! * Explicit integration: the step must stay below the springs' stability bound
+//!   ([`Cloth::stable_step`]; [`simulate`] checks it and names the fewest substeps).
+//! * Collisions are discrete (tested at the predicted end of each step): a particle that
+//!   travels more than the thickness plus the query margin into a thin object in one step can
+//!   tunnel; mesh colliders only see triangles within that range, so a particle that starts
+//!   deep inside a mesh is not pushed out.
+//! * Self-collision is particle–particle repulsion (not edge–edge or point–triangle), which
+//!   holds layers apart when the thickness is a fair fraction of the particle spacing (the
+//!   demo cases use thickness ≈ spacing / 3).
+//!
 //! # Conventions
 //! Everything follows `shared/docs/CONVENTIONS.md`: right-handed world, **+Z up**, metres,
 //! kilograms, seconds; gravity defaults to `(0, 0, −9.81)` m/s². Time is measured in frames
