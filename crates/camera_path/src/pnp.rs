@@ -45,7 +45,7 @@ pub enum PnpInit {
 }
 
 /// A solved pose.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PnpSolution {
     /// Rotation of `camera_from_world`.
     pub r: DMat3,

@@ -230,6 +230,27 @@ fn pnp_recovers_chessboard_poses_within_a_tenth_of_a_degree_and_a_millimetre() {
 }
 
 #[test]
+fn pnp_handles_a_planar_target_in_any_plane() {
+    // The board moved off Z = 0 by a rigid transform: the plane is found from the points.
+    let board = Board { size: BoardSize { cols: 9, rows: 6 }, square_m: 0.04 };
+    let placement = DMat3::from_euler(inlay_core::glam::EulerRot::ZYX, 0.7, -0.4, 0.9);
+    let offset = DVec3::new(0.3, -0.2, 0.5);
+    let world: Vec<DVec3> = board.world_points().iter().map(|p| placement * *p + offset).collect();
+    let centre = world.iter().copied().sum::<DVec3>() / world.len() as f64;
+    let intr = intrinsics();
+    let mut rng = Pcg32::new(31, 2);
+    // A camera 0.55 m from the moved board, off its normal by ~25°.
+    let normal = placement * DVec3::Z;
+    let eye = centre + (normal + placement * DVec3::X * 0.45).normalize() * 0.55;
+    let cam = PinholeCamera::look_at(640, 480, 800.0, eye, centre, placement * DVec3::Y);
+    let (r, t) = (cam.camera_from_world_rotation(), cam.camera_from_world_translation());
+    let pixels = noisy_projection(&intr, r, t, &world, 0.0, &mut rng);
+    let sol = solve_pnp(&world, &pixels, &intr).expect("pnp");
+    assert_eq!(sol.init, PnpInit::Homography);
+    assert!(rotation_angle_deg(sol.r, r) < 1e-6 && (sol.t - t).length() < 1e-9, "{sol:?}");
+}
+
+#[test]
 fn pnp_handles_non_planar_points_through_the_dlt() {
     let intr = intrinsics();
     let mut rng = Pcg32::new(77, 1);
