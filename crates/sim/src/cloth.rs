@@ -41,6 +41,9 @@ use crate::spec::{ClothSpec, Friction, SimError};
 const REPULSION_FRACTION: f64 = 0.5;
 /// Collider queries look this many thicknesses beyond the shell (plus the step's travel).
 const QUERY_MARGIN: f64 = 2.0;
+/// Repulsion partners handled per particle and step (closest-first is not needed: in the
+/// demo cases a particle has at most a handful within the thickness).
+const MAX_REPULSION_PAIRS: usize = 16;
 /// Strain-limit passes stop early once no spring exceeds the limit by more than this
 /// (relative strain).
 const STRAIN_TOLERANCE: f64 = 1e-4;
@@ -411,7 +414,7 @@ impl Cloth {
         for i in 0..self.x.len() {
             let xi = self.x[i];
             let (ii, ij) = ((i % nx) as i64, (i / nx) as i64);
-            let mut impulses: [(u32, DVec3); 16] = [(0, DVec3::ZERO); 16];
+            let mut impulses = [(0u32, DVec3::ZERO); MAX_REPULSION_PAIRS];
             let mut count = 0;
             let x = &self.x;
             let v = &self.v;
