@@ -50,6 +50,8 @@ enum Command {
     Probe(cmd::probe::Args),
     /// Insert synthetic objects into a photo by differential rendering (local + objects renders).
     Insert(cmd::insert::Args),
+    /// Run the whole pipeline on a project folder (project.toml), skipping unchanged stages.
+    Run(cmd::run::Args),
 }
 
 fn main() {
@@ -63,6 +65,7 @@ fn main() {
         Command::Hdr(a) => cmd::hdr::run(a),
         Command::Probe(a) => cmd::probe::run(a),
         Command::Insert(a) => cmd::insert::run(a),
+        Command::Run(a) => cmd::run::run(a),
     };
     if let Err(e) = result {
         util::report_error(&e);

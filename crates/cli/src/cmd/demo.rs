@@ -1,56 +1,205 @@
-//! `inlay demo`: a built-in scene rendered with no input files.
+//! `inlay demo`: a synthetic photo shoot made with inlay's own renderer, then the whole
+//! pipeline (`inlay run`) on it, checked against a ground-truth render.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-use anyhow::{Context, Result};
-use inlay_core::{Image, Rgb};
-use inlay_render::{PassKind, RenderOptions, RenderScene, Visibility};
+use anyhow::{bail, Context, Result};
+use glam::{DVec2, DVec3, Vec3};
+use inlay_core::{Distortion, Image, PinholeCamera, Rgb};
+use inlay_render::{RenderOptions, RenderScene, Visibility};
+use inlay_scene::LoadedScene;
 
-/// Render a built-in scene — a procedural sun and sky, a ground, a few objects of different
-/// materials — into DIR as EXR (with passes) and PNG. Needs no input files: it writes its own
-/// sky map and mesh first.
+use super::run::{write_text, PROJECT_FILE};
+
+/// Run the whole pipeline on a synthetic photo shoot and compare it with the truth.
+///
+/// Needs no input files. Under a known procedural environment, inlay's renderer makes the
+/// captures a user would take: chessboard photos from 6 viewpoints plus the reference view
+/// (the background's viewpoint) through a distorting lens (Brown–Conrady, by resampling the
+/// pinhole render), the plate (the reference view without board or object), and bracketed
+/// 8-bit photos of a mirror ball from two directions 90° apart through a known S-shaped
+/// response with a times file. It writes them as a project (`DIR/project.toml`, `DIR/capture/`)
+/// and runs `inlay run DIR` on it (calibrate → hdr → probe → scene → insert, artifacts in
+/// `DIR/out/`), renders the truth (the object really there, true light and lens) into
+/// `DIR/truth/`, and reports the calibration, probe and final errors in `DIR/report.json`,
+/// with `DIR/compare.png` (plate | final | truth | 4×|final − truth|).
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Output folder.
+    /// Output folder (the project folder).
     #[arg(long, default_value = "demo")]
     pub out: PathBuf,
-    /// Samples per pixel.
-    #[arg(long, default_value_t = 64)]
+    /// Samples per pixel of the insertion renders.
+    #[arg(long, default_value_t = 32)]
     pub spp: u32,
+    /// Width of the photos in pixels (height 3/4 of it).
+    #[arg(long, default_value_t = 400)]
+    pub width: u32,
+    /// Seed of every render of the shoot and the pipeline.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
 }
 
-/// Sun direction of the demo sky (towards the sun).
-const SUN_DIR: [f32; 3] = [0.45, -0.55, 0.70];
-/// Angular radius of the sun disk (larger than the real 0.27°: fewer caustic fireflies).
-const SUN_RADIUS_DEG: f32 = 4.0;
-/// Radiance of the sun disk.
-const SUN_RADIANCE: f32 = 150.0;
+// --- The known world of the shoot -------------------------------------------------------
 
-/// A procedural lat-long sky: a zenith-to-horizon gradient, a darker ground hemisphere and a
-/// sun disk, 512×256.
-pub fn procedural_sky() -> Image<Rgb> {
-    let (w, h) = (512, 256);
-    let sun = glam::Vec3::from_array(SUN_DIR).normalize();
-    let cos_sun = SUN_RADIUS_DEG.to_radians().cos();
+/// Inner corners of the printed board (cols × rows; 10 × 7 squares, not symmetric under a
+/// half turn, so its corner 0 is found the same way from every side).
+const BOARD: (usize, usize) = (9, 6);
+/// Side of one square, metres.
+const SQUARE_M: f64 = 0.04;
+/// White margin around the squares, in squares.
+const MARGIN_SQUARES: f64 = 0.75;
+/// Albedo of the board's light and dark squares.
+const BOARD_LIGHT: f32 = 0.85;
+const BOARD_DARK: f32 = 0.04;
+/// The table's (plain) albedo.
+const TABLE_ALBEDO: [f32; 3] = [0.5, 0.42, 0.34];
+/// Edge of the square table, metres (centred on the world origin).
+const GROUND_SIZE_M: f64 = 2.4;
+/// Texels along each side of the table's texture (1.5 mm a texel).
+const TEXTURE_TEXELS: usize = 1600;
+/// Exposure of the chessboard photos (keeps the white squares below clipping).
+const BOARD_EXPOSURE: f32 = 0.6;
+/// Samples per pixel of the chessboard photos, the ball photos, and the plate and truth.
+const BOARD_SPP: u32 = 8;
+const BALL_SPP: u32 = 8;
+const PLATE_SPP: u32 = 64;
+/// Longest path of the plate, truth and insertion renders.
+const MAX_DEPTH: u32 = 4;
+
+/// The true lens: focal length as a fraction of the width, principal-point offset from the
+/// image centre (fractions of width and height), distortion [k1 k2 p1 p2 k3].
+const FOCAL_PER_WIDTH: f64 = 0.9;
+const PRINCIPAL_OFFSET: (f64, f64) = (0.015, -0.01);
+const LENS: [f64; 5] = [-0.10, 0.02, 0.0005, -0.0004, 0.0];
+/// Extra pinhole border rendered on each side (fraction of the width) so the distorted photo
+/// never samples outside the pinhole render.
+const PAD_PER_WIDTH: f64 = 0.12;
+
+/// Where the cameras look (the board's middle) and the views as (azimuth°, elevation°,
+/// distance m, roll°): the reference view first.
+const TARGET: [f64; 3] = [0.16, -0.11, 0.0];
+const REFERENCE_VIEW: (f64, f64, f64, f64) = (-60.0, 38.0, 0.78, 0.0);
+const BOARD_VIEWS: [(f64, f64, f64, f64); 6] = [
+    (-95.0, 52.0, 0.72, 8.0),
+    (-25.0, 45.0, 0.80, -10.0),
+    (-125.0, 35.0, 0.86, 5.0),
+    (5.0, 60.0, 0.70, 14.0),
+    (-70.0, 72.0, 0.62, -6.0),
+    (-45.0, 30.0, 0.92, 3.0),
+];
+
+/// Sun: direction (azimuth°, elevation°), angular radius, radiance.
+const SUN_AZ_EL: (f32, f32) = (150.0, 45.0);
+const SUN_RADIUS_DEG: f32 = 8.0;
+const SUN_RADIANCE: f32 = 25.0;
+/// Size of the true environment map.
+const SKY_SIZE: (usize, usize) = (512, 256);
+
+/// The mirror ball: radius, distance of its cameras, photo size, azimuth of the first camera
+/// (seen from the ball, degrees; the second is 90° further round), exposures and response.
+const BALL_RADIUS_M: f64 = 0.5;
+const BALL_DISTANCE_M: f64 = 50.0;
+const BALL_PHOTO_PX: u32 = 160;
+const BALL_RADIUS_PX: f64 = 72.0;
+const BALL_AZIMUTH_DEG: f64 = 200.0;
+const BALL_TIMES: [f64; 5] = [1.0 / 64.0, 1.0 / 16.0, 0.25, 1.0, 4.0];
+/// The ball camera's response: code = 255·X^a / (X^a + k^a) (S-shaped in log exposure).
+const RESPONSE_A: f64 = 1.6;
+const RESPONSE_K: f64 = 0.35;
+
+/// The synthetic objects (paths relative to the project).
+fn objects() -> serde_json::Value {
+    serde_json::json!([
+        {"type": "sphere", "center": [0.10, -0.07, 0.05], "radius": 0.05,
+         "material": {"type": "roughplastic", "albedo": [0.75, 0.18, 0.12], "alpha": 0.1, "ior": 1.5}},
+        {"type": "mesh", "path": "objects/cube.obj", "face_normals": true,
+         "transform": {"translate": [0.24, -0.15, 0.035], "rotate_deg": [0.0, 0.0, 25.0], "scale": 0.07},
+         "material": {"type": "diffuse", "albedo": [0.2, 0.45, 0.8]}}
+    ])
+}
+
+/// The true distant light: a sky gradient, a soft sun, a bright window and a red wall (so the
+/// two probe views have features to register), a dim floor below the horizon.
+pub fn sky_radiance(d: Vec3) -> Rgb {
+    let az = d.y.atan2(d.x).to_degrees().rem_euclid(360.0);
+    let el = d.z.clamp(-1.0, 1.0).asin().to_degrees();
+    let mut c = if el >= 0.0 {
+        let t = d.z.sqrt();
+        Rgb::new(0.85, 0.9, 1.0) * (1.0 - t) + Rgb::new(0.25, 0.42, 0.85) * t
+    } else {
+        Rgb::new(0.3, 0.26, 0.22)
+    };
+    if (255.0..320.0).contains(&az) && (0.0..22.0).contains(&el) {
+        c = Rgb::new(0.7, 0.25, 0.15);
+    }
+    if (20.0..50.0).contains(&az) && (8.0..32.0).contains(&el) {
+        c = Rgb::new(3.0, 2.9, 2.6);
+    }
+    let (sa, se) = (SUN_AZ_EL.0.to_radians(), SUN_AZ_EL.1.to_radians());
+    let sun = Vec3::new(se.cos() * sa.cos(), se.cos() * sa.sin(), se.sin());
+    let angle = d.dot(sun).clamp(-1.0, 1.0).acos().to_degrees();
+    // A disk with a one-degree soft edge.
+    let w = ((SUN_RADIUS_DEG + 0.5 - angle) / 1.0).clamp(0.0, 1.0);
+    c + Rgb::new(1.0, 0.95, 0.85) * (SUN_RADIANCE * w)
+}
+
+/// The true environment as a lat-long map (`w × h`, 3×3 samples a pixel).
+pub fn sky_map(w: usize, h: usize) -> Image<Rgb> {
     let mut img = Image::new(w, h, Rgb::ZERO);
     for y in 0..h {
         for x in 0..w {
-            let d = inlay_core::latlong::direction_from_st(
-                (x as f32 + 0.5) / w as f32,
-                (y as f32 + 0.5) / h as f32,
-            );
-            let c = if d.z >= 0.0 {
-                let t = d.z.sqrt();
-                Rgb::new(0.85, 0.9, 1.0) * (1.0 - t) + Rgb::new(0.25, 0.45, 0.9) * t
-            } else {
-                Rgb::new(0.3, 0.27, 0.25)
-            };
-            let glow = (d.dot(sun).max(0.0)).powf(64.0) * 2.0;
-            let disk = if d.dot(sun) >= cos_sun { SUN_RADIANCE } else { 0.0 };
-            *img.get_mut(x, y) = c + Rgb::new(1.0, 0.9, 0.75) * (glow + disk);
+            let mut s = Rgb::ZERO;
+            for j in 0..3 {
+                for i in 0..3 {
+                    let d = inlay_core::latlong::direction_from_st(
+                        (x as f32 + (i as f32 + 0.5) / 3.0) / w as f32,
+                        (y as f32 + (j as f32 + 0.5) / 3.0) / h as f32,
+                    );
+                    s += sky_radiance(d);
+                }
+            }
+            *img.get_mut(x, y) = s / 9.0;
+        }
+    }
+    img
+}
+
+/// Albedo of the table with the printed board at world point (x, y): corner (i, j) of the
+/// board is at `(i·s, −j·s)` and the square bounded by corners 0, 1, cols, cols + 1 is dark,
+/// the corner order `inlay_calibrate` documents, so the board's frame is the world frame.
+fn board_albedo(x: f64, y: f64) -> Rgb {
+    let (cols, rows) = (BOARD.0 as f64, BOARD.1 as f64);
+    let (u, v) = (x / SQUARE_M, -y / SQUARE_M);
+    let inside = |m: f64| u >= -1.0 - m && u < cols + m && v >= -1.0 - m && v < rows + m;
+    if !inside(MARGIN_SQUARES) {
+        return Rgb::from_array(TABLE_ALBEDO);
+    }
+    if !inside(0.0) {
+        return Rgb::splat(BOARD_LIGHT);
+    }
+    let (i, j) = (u.floor() as i64, v.floor() as i64);
+    Rgb::splat(if (i + j).rem_euclid(2) == 0 { BOARD_DARK } else { BOARD_LIGHT })
+}
+
+/// The table's texture with the board (row 0 at +Y, as the ground texture is laid out), 2×2
+/// samples a texel.
+fn board_texture() -> Image<Rgb> {
+    let n = TEXTURE_TEXELS;
+    let size = GROUND_SIZE_M;
+    let mut img = Image::new(n, n, Rgb::ZERO);
+    for row in 0..n {
+        for col in 0..n {
+            let mut s = Rgb::ZERO;
+            for (a, b) in [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)] {
+                let x = (col as f64 + a) / n as f64 * size - size / 2.0;
+                let y = size / 2.0 - (row as f64 + b) / n as f64 * size;
+                s += board_albedo(x, y);
+            }
+            *img.get_mut(col, row) = s / 4.0;
         }
     }
     img
@@ -73,82 +222,348 @@ pub fn cube_obj() -> String {
     s
 }
 
-/// The demo scene file (JSON), referring to `sky.exr` and `cube.obj` beside it.
-pub fn demo_scene_json(spp: u32) -> serde_json::Value {
-    let cam = inlay_core::PinholeCamera::look_at(
-        640,
-        480,
-        700.0,
-        glam::DVec3::new(0.2, -3.2, 1.3),
-        glam::DVec3::new(0.0, 0.0, 0.35),
-        glam::DVec3::Z,
-    );
-    serde_json::json!({
+/// The true camera of a view (azimuth°, elevation°, distance, roll°) with the true lens.
+fn view_camera(w: u32, h: u32, view: (f64, f64, f64, f64)) -> PinholeCamera {
+    let (az, el, dist, roll) = (view.0.to_radians(), view.1.to_radians(), view.2, view.3.to_radians());
+    let target = DVec3::from_array(TARGET);
+    let eye = target + dist * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+    let fwd = (target - eye).normalize();
+    let right = fwd.cross(DVec3::Z).normalize();
+    let up0 = right.cross(fwd);
+    let up = up0 * roll.cos() + right * roll.sin();
+    let fx = FOCAL_PER_WIDTH * w as f64;
+    let mut cam = PinholeCamera::look_at(w, h, fx, eye, target, up);
+    cam.k[0][2] = (w as f64 - 1.0) / 2.0 + PRINCIPAL_OFFSET.0 * w as f64;
+    cam.k[1][2] = (h as f64 - 1.0) / 2.0 + PRINCIPAL_OFFSET.1 * h as f64;
+    cam.dist = Distortion(LENS);
+    cam
+}
+
+/// Renders `scene` through `cam` with its lens: a pinhole render with a border, resampled at
+/// each photo pixel's undistorted position (bilinear).
+fn photo(
+    scene: &mut LoadedScene,
+    cam: &PinholeCamera,
+    spp: u32,
+    seed: u64,
+    threads: Option<usize>,
+) -> Result<Image<Rgb>> {
+    let pad = if cam.dist.is_zero() { 0 } else { (PAD_PER_WIDTH * cam.width as f64).ceil() as u32 };
+    let mut pin = cam.clone();
+    pin.dist = Distortion::default();
+    pin.width += 2 * pad;
+    pin.height += 2 * pad;
+    pin.k[0][2] += pad as f64;
+    pin.k[1][2] += pad as f64;
+    scene.camera = pin;
+    let rs = RenderScene::build(scene, Visibility::All);
+    let opts = RenderOptions { spp, seed, threads, ..Default::default() };
+    let img = inlay_render::render(&rs, &opts)?.beauty_image();
+    if pad == 0 {
+        return Ok(img);
+    }
+    let (f, c) = (cam.focal(), cam.principal_point());
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let mut out = Image::new(w, h, Rgb::ZERO);
+    for y in 0..h {
+        for x in 0..w {
+            let nd = DVec2::new((x as f64 - c.x) / f.x, (y as f64 - c.y) / f.y);
+            let n = cam.dist.undistort(nd).unwrap_or(nd);
+            let (u, v) = (f.x * n.x + c.x + pad as f64, f.y * n.y + c.y + pad as f64);
+            *out.get_mut(x, y) = img.sample_bilinear(u as f32, v as f32);
+        }
+    }
+    Ok(out)
+}
+
+/// A shoot scene: the true sky (`truth/sky.exr`), an optional ground, objects; paths relative
+/// to `base`.
+fn shoot_scene(ground: serde_json::Value, objects: serde_json::Value, base: &Path) -> Result<LoadedScene> {
+    let cam = PinholeCamera::look_at(4, 4, 4.0, DVec3::new(0.0, -1.0, 1.0), DVec3::ZERO, DVec3::Z);
+    let json = serde_json::json!({
         "version": 1,
         "camera": cam,
-        "environment": {"path": "sky.exr", "rotation_deg": 0.0, "intensity": 1.0},
-        "ground": {"z": 0.0, "size": 40.0, "albedo": [0.6, 0.55, 0.5], "shadow_catcher": true},
-        "objects": [
-            {"type": "sphere", "center": [-0.9, 0.1, 0.35], "radius": 0.35,
-             "material": {"type": "roughplastic", "albedo": [0.8, 0.2, 0.15], "alpha": 0.08, "ior": 1.5}},
-            {"type": "sphere", "center": [0.0, 0.3, 0.4], "radius": 0.4,
-             "material": {"type": "mirror", "albedo": [0.95, 0.95, 0.95]}},
-            {"type": "sphere", "center": [0.85, -0.1, 0.3], "radius": 0.3,
-             "material": {"type": "dielectric", "ior": 1.5}},
-            {"type": "mesh", "path": "cube.obj", "face_normals": true,
-             "transform": {"translate": [0.2, -0.75, 0.2], "rotate_deg": [0.0, 0.0, 30.0], "scale": 0.4},
-             "material": {"type": "diffuse", "albedo": [0.2, 0.5, 0.8]}},
-            {"type": "sphere", "center": [-0.3, -0.8, 0.12], "radius": 0.12,
-             "material": {"type": "conductor", "albedo": [0.95, 0.7, 0.3], "alpha": 0.2}}
-        ],
-        "render": {"spp": spp, "max_depth": 8, "seed": 0, "filter": "box"}
-    })
+        "environment": {"path": "truth/sky.exr", "rotation_deg": 0.0, "intensity": 1.0},
+        "ground": ground,
+        "objects": objects,
+        "render": {"spp": 1, "max_depth": MAX_DEPTH, "seed": 0, "filter": "box"}
+    });
+    Ok(inlay_scene::load_scene_str(&serde_json::to_string(&json)?, false, base)?)
+}
+
+fn scaled(img: &Image<Rgb>, k: f32) -> Image<Rgb> {
+    img.map(|p| *p * k)
+}
+
+/// The ball camera's response to exposure X (code value).
+fn ball_code(x: f32) -> u8 {
+    let x = x.max(0.0) as f64;
+    let xa = x.powf(RESPONSE_A);
+    let f = xa / (xa + RESPONSE_K.powf(RESPONSE_A));
+    (255.0 * f).round().clamp(0.0, 255.0) as u8
+}
+
+/// What the shoot knows that the pipeline must find.
+struct Truth {
+    camera: PinholeCamera,
+}
+
+fn rel_str(p: &Path) -> String {
+    p.to_string_lossy().replace('\\', "/")
+}
+
+/// Renders the captures into `dir` and writes `project.toml`.
+fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
+    let (w, h) = (a.width, a.width * 3 / 4);
+    for sub in ["capture/board", "capture/ball_a", "capture/ball_b", "truth", "objects"] {
+        std::fs::create_dir_all(dir.join(sub))
+            .with_context(|| format!("{}: cannot create", dir.join(sub).display()))?;
+    }
+    inlay_io::write_rgb(&dir.join("truth/sky.exr"), &sky_map(SKY_SIZE.0, SKY_SIZE.1))?;
+    write_text(&dir.join("objects/cube.obj"), &cube_obj())?;
+    let table =
+        serde_json::json!({"z": 0.0, "size": GROUND_SIZE_M, "albedo": TABLE_ALBEDO, "shadow_catcher": true});
+
+    // Chessboard photos: the reference view last.
+    let mut board_scene = shoot_scene(table.clone(), serde_json::json!([]), dir)?;
+    board_scene.ground_texture = Some(std::sync::Arc::new(board_texture()));
+    let mut board_images = Vec::new();
+    for (i, v) in BOARD_VIEWS.iter().chain(std::iter::once(&REFERENCE_VIEW)).enumerate() {
+        let cam = view_camera(w, h, *v);
+        let img = photo(&mut board_scene, &cam, BOARD_SPP, a.seed + i as u64, a.threads)?;
+        let name = if i == BOARD_VIEWS.len() {
+            "capture/board/reference.png".to_string()
+        } else {
+            format!("capture/board/view_{i:02}.png")
+        };
+        inlay_io::write_rgb(&dir.join(&name), &scaled(&img, BOARD_EXPOSURE))?;
+        board_images.push(name);
+    }
+    let camera = view_camera(w, h, REFERENCE_VIEW);
+
+    // The plate: the reference view, plain table, no object.
+    let mut plate_scene = shoot_scene(table, serde_json::json!([]), dir)?;
+    let plate = photo(&mut plate_scene, &camera, PLATE_SPP, a.seed, a.threads)?;
+    inlay_io::write_rgb(&dir.join("capture/plate.png"), &plate)?;
+
+    // The mirror ball, far from everything (no table), from two directions 90° apart.
+    let ball = serde_json::json!([{"type": "sphere", "center": [0.0, 0.0, 0.0], "radius": BALL_RADIUS_M,
+                                   "material": {"type": "mirror", "albedo": [1.0, 1.0, 1.0]}}]);
+    let mut ball_scene = shoot_scene(serde_json::Value::Null, ball, dir)?;
+    let fx = BALL_RADIUS_PX / (BALL_RADIUS_M / BALL_DISTANCE_M).asin().tan();
+    let mut balls = Vec::new();
+    for (k, name) in ["ball_a", "ball_b"].iter().enumerate() {
+        let az = (BALL_AZIMUTH_DEG + 90.0 * k as f64).to_radians();
+        let eye = BALL_DISTANCE_M * DVec3::new(az.cos(), az.sin(), 0.0);
+        let cam = PinholeCamera::look_at(BALL_PHOTO_PX, BALL_PHOTO_PX, fx, eye, DVec3::ZERO, DVec3::Z);
+        let radiance = photo(&mut ball_scene, &cam, BALL_SPP, a.seed + 100 + k as u64, a.threads)?;
+        let mut times = String::from("# exposure times, seconds\n");
+        let mut images = Vec::new();
+        for (e, t) in BALL_TIMES.iter().enumerate() {
+            let file = format!("exp_{e}.png");
+            let codes = radiance.map(|p| {
+                [ball_code(p.x * *t as f32), ball_code(p.y * *t as f32), ball_code(p.z * *t as f32)]
+            });
+            inlay_io::write_rgb8(&dir.join(format!("capture/{name}/{file}")), &codes)?;
+            times.push_str(&format!("{file} {t}\n"));
+            images.push(format!("capture/{name}/{file}"));
+        }
+        write_text(&dir.join(format!("capture/{name}/times.txt")), &times)?;
+        balls.push((images, format!("capture/{name}/times.txt")));
+    }
+    let c = (BALL_PHOTO_PX as f64 - 1.0) / 2.0;
+
+    // The project file.
+    let mut project = toml::Table::new();
+    project.insert("out".into(), "out".into());
+    project.insert("plate".into(), "capture/plate.png".into());
+    let mut cal = toml::Table::new();
+    cal.insert("images".into(), toml::Value::try_from(&board_images)?);
+    cal.insert("reference".into(), board_images.last().cloned().unwrap_or_default().into());
+    cal.insert("board".into(), format!("{}x{}", BOARD.0, BOARD.1).into());
+    cal.insert("square".into(), SQUARE_M.into());
+    cal.insert("fix_k3".into(), true.into());
+    project.insert("calibrate".into(), cal.into());
+    let mut ball_list = Vec::new();
+    for (images, times) in &balls {
+        let mut b = toml::Table::new();
+        b.insert("images".into(), toml::Value::try_from(images)?);
+        b.insert("times".into(), times.clone().into());
+        ball_list.push(toml::Value::Table(b));
+    }
+    project.insert("ball".into(), toml::Value::Array(ball_list));
+    let mut probe = toml::Table::new();
+    probe.insert("circle".into(), format!("{c},{c},{BALL_RADIUS_PX}").into());
+    probe.insert("rotate".into(), BALL_AZIMUTH_DEG.into());
+    probe.insert("second_angle".into(), 90.0.into());
+    probe.insert("width".into(), 256.into());
+    project.insert("probe".into(), probe.into());
+    let mut scene = toml::Table::new();
+    scene.insert("ground_size".into(), GROUND_SIZE_M.into());
+    scene.insert("ground_albedo".into(), toml::Value::try_from(TABLE_ALBEDO.map(f64::from))?);
+    scene.insert("objects".into(), toml::Value::try_from(objects())?);
+    scene.insert("spp".into(), (a.spp as i64).into());
+    scene.insert("seed".into(), (a.seed as i64).into());
+    scene.insert("max_depth".into(), (MAX_DEPTH as i64).into());
+    scene.insert("exposure".into(), "auto".into());
+    project.insert("scene".into(), scene.into());
+    let text = format!(
+        "# inlay project written by `inlay demo` (a synthetic shoot); run it with `inlay run {}`\n{}",
+        rel_str(dir),
+        toml::to_string(&project)?
+    );
+    write_text(&dir.join(PROJECT_FILE), &text)?;
+    Ok(Truth { camera })
+}
+
+/// Root-mean-square difference over all pixels and channels.
+fn rmse(a: &Image<Rgb>, b: &Image<Rgb>) -> f64 {
+    let s: f64 = a.data.iter().zip(&b.data).map(|(p, q)| (*p - *q).as_dvec3().length_squared()).sum();
+    (s / (3.0 * a.data.len().max(1) as f64)).sqrt()
+}
+
+/// Probe error: the estimated map against the truth at its pixel centres after the best
+/// scale (the probe's radiance scale is arbitrary); solid-angle weighted relative RMS.
+fn probe_error(est: &Image<Rgb>) -> (f64, f64) {
+    let truth = sky_map(est.width, est.height);
+    let (mut te, mut ee, mut tt) = (0.0, 0.0, 0.0);
+    let weight = |y: usize| ((y as f64 + 0.5) / est.height as f64 * std::f64::consts::PI).sin();
+    for y in 0..est.height {
+        for x in 0..est.width {
+            let (t, e, w) = (truth.get(x, y).as_dvec3(), est.get(x, y).as_dvec3(), weight(y));
+            te += w * t.dot(e);
+            ee += w * e.dot(e);
+            tt += w * t.dot(t);
+        }
+    }
+    let s = if ee > 0.0 { te / ee } else { 0.0 };
+    let mut err = 0.0;
+    for y in 0..est.height {
+        for x in 0..est.width {
+            let d = est.get(x, y).as_dvec3() * s - truth.get(x, y).as_dvec3();
+            err += weight(y) * d.length_squared();
+        }
+    }
+    ((err / tt.max(1e-30)).sqrt(), s)
+}
+
+/// Side-by-side strip: plate | final | truth | 4×|final − truth|.
+fn compare_strip(plate: &Image<Rgb>, fin: &Image<Rgb>, truth: &Image<Rgb>) -> Image<Rgb> {
+    let (w, h) = (plate.width, plate.height);
+    let mut out = Image::new(4 * w, h, Rgb::ZERO);
+    for y in 0..h {
+        for x in 0..w {
+            let diff = (*fin.get(x, y) - *truth.get(x, y)).abs() * 4.0;
+            for (k, v) in [*plate.get(x, y), *fin.get(x, y), *truth.get(x, y), diff].into_iter().enumerate() {
+                *out.get_mut(k * w + x, y) = v;
+            }
+        }
+    }
+    out
 }
 
 /// Runs `inlay demo`.
 pub fn run(a: Args) -> Result<()> {
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let sky = a.out.join("sky.exr");
-    inlay_io::write_rgb(&sky, &procedural_sky())?;
-    let cube = a.out.join("cube.obj");
-    inlay_io::write_atomic(&cube, |w| {
-        std::io::Write::write_all(w, cube_obj().as_bytes()).map_err(|e| inlay_io::IoError::new(&cube, e))
-    })?;
-    let scene_path = a.out.join("scene.json");
-    let text = serde_json::to_string_pretty(&demo_scene_json(a.spp))?;
-    inlay_io::write_atomic(&scene_path, |w| {
-        std::io::Write::write_all(w, text.as_bytes()).map_err(|e| inlay_io::IoError::new(&scene_path, e))
-    })?;
-    let scene = inlay_scene::load_scene(&scene_path)?;
-    let rs = RenderScene::build(&scene, Visibility::All);
-    let opts = RenderOptions { spp: a.spp, seed: 0, threads: a.threads, ..Default::default() };
-    let (passes, secs) = super::render::render_with_progress(&rs, opts, "demo")?;
-    if !passes.complete {
-        anyhow::bail!("interrupted: nothing written besides the inputs in {}", a.out.display());
+    if a.width < 160 || a.width > 4096 || a.width % 4 != 0 {
+        bail!("--width {}: must be a multiple of 4 in 160..=4096", a.width);
     }
-    let exr = a.out.join("render.exr");
-    let kinds = [
-        PassKind::Beauty,
-        PassKind::Alpha,
-        PassKind::Mask,
-        PassKind::Depth,
-        PassKind::Normal,
-        PassKind::Albedo,
-    ];
-    super::render::write_passes(&exr, &passes, &kinds)?;
-    let png = a.out.join("render.png");
-    inlay_io::write_rgb(&png, &passes.beauty_image())?;
-    eprintln!(
-        "demo: rendered {}x{} at {} spp in {:.2} s; wrote {}, {} (inputs: {}, {}, {})",
-        passes.width,
-        passes.height,
-        passes.spp,
-        secs,
-        exr.display(),
-        png.display(),
-        scene_path.display(),
-        sky.display(),
-        cube.display()
+    if a.spp == 0 {
+        bail!("--spp must be at least 1");
+    }
+    let t_all = Instant::now();
+    let dir = a.out.clone();
+    std::fs::create_dir_all(&dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    let t0 = Instant::now();
+    let truth = shoot(&dir, &a)?;
+    let shoot_s = t0.elapsed().as_secs_f64();
+    println!("demo: synthetic shoot written to {} in {shoot_s:.2} s", dir.join("capture").display());
+
+    let run_args = super::run::Args { project: dir.clone(), force: false, spp: None, threads: a.threads };
+    let stages = super::run::run_project(&run_args)?;
+
+    // Ground truth: the objects really there, true light, true lens.
+    let t0 = Instant::now();
+    let table =
+        serde_json::json!({"z": 0.0, "size": GROUND_SIZE_M, "albedo": TABLE_ALBEDO, "shadow_catcher": true});
+    let mut truth_scene = shoot_scene(table, objects(), &dir)?;
+    let truth_img = photo(&mut truth_scene, &truth.camera, PLATE_SPP, a.seed, a.threads)?;
+    inlay_io::write_rgb(&dir.join("truth/truth.exr"), &truth_img)?;
+    inlay_io::write_rgb(&dir.join("truth/truth.png"), &truth_img)?;
+    write_text(&dir.join("truth/camera.json"), &(serde_json::to_string_pretty(&truth.camera)? + "\n"))?;
+    let truth_s = t0.elapsed().as_secs_f64();
+
+    // Errors.
+    let out = dir.join("out");
+    let cal_text = std::fs::read_to_string(out.join("camera.json")).context("out/camera.json")?;
+    let cal_json: serde_json::Value = serde_json::from_str(&cal_text)?;
+    let cal: PinholeCamera =
+        serde_json::from_value(cal_json.clone()).context("out/camera.json: not a camera")?;
+    let (f_est, f_true) = (cal.focal(), truth.camera.focal());
+    let (c_est, c_true) = (cal.principal_point(), truth.camera.principal_point());
+    let centre_err_mm = (cal.center_world() - truth.camera.center_world()).length() * 1e3;
+    let env = inlay_io::read_rgb(&out.join("env.exr"))?;
+    let (probe_rel, probe_scale) = probe_error(&env);
+    let fin = inlay_io::read_rgb(&out.join("final.exr"))?;
+    let plate = inlay_io::read_rgb(&dir.join("capture/plate.png"))?;
+    if fin.width != truth_img.width || fin.height != truth_img.height {
+        bail!(
+            "out/final.exr is {}x{}, the truth {}x{}",
+            fin.width,
+            fin.height,
+            truth_img.width,
+            truth_img.height
+        );
+    }
+    let final_rmse = rmse(&fin, &truth_img);
+    let plate_rmse = rmse(&plate, &truth_img);
+    inlay_io::write_rgb(&dir.join("compare.png"), &compare_strip(&plate, &fin, &truth_img))?;
+    let total_s = t_all.elapsed().as_secs_f64();
+    let report = serde_json::json!({
+        "size": [truth_img.width, truth_img.height],
+        "spp": a.spp,
+        "seed": a.seed,
+        "calibration": {
+            "rms_px": cal_json["rms_px"],
+            "fx": f_est.x, "fy": f_est.y, "cx": c_est.x, "cy": c_est.y,
+            "fx_true": f_true.x, "fy_true": f_true.y, "cx_true": c_true.x, "cy_true": c_true.y,
+            "focal_rel_error": ((f_est.x - f_true.x).abs() / f_true.x).max((f_est.y - f_true.y).abs() / f_true.y),
+            "principal_error_px": (c_est - c_true).length(),
+            "dist": cal.dist.0, "dist_true": LENS,
+            "camera_centre_error_mm": centre_err_mm,
+        },
+        "probe": {"relative_rmse": probe_rel, "scale_to_truth": probe_scale},
+        "final": {"rmse": final_rmse, "plate_rmse": plate_rmse, "ratio": final_rmse / plate_rmse.max(1e-30)},
+        "stages": stages,
+        "timings_s": {"shoot": shoot_s, "truth": truth_s, "total": total_s},
+        "outputs": {
+            "final": "out/final.png", "truth": "truth/truth.png", "compare": "compare.png",
+            "contact_sheet": "out/passes/contact_sheet.png"
+        }
+    });
+    write_text(&dir.join("report.json"), &(serde_json::to_string_pretty(&report)? + "\n"))?;
+    println!(
+        "demo: calibration rms {:.3} px, fx {:.2} (true {:.2}, {:.2} %), principal point off by {:.2} px, camera centre off by {:.1} mm",
+        cal_json["rms_px"].as_f64().unwrap_or(f64::NAN),
+        f_est.x,
+        f_true.x,
+        100.0 * (f_est.x - f_true.x).abs() / f_true.x,
+        (c_est - c_true).length(),
+        centre_err_mm
+    );
+    println!(
+        "demo: probe relative RMSE {:.2} % against the true sky (scale {probe_scale:.4})",
+        100.0 * probe_rel
+    );
+    println!(
+        "demo: final vs truth RMSE {final_rmse:.5} (plate alone {plate_rmse:.5}, ratio {:.3}); {} s total",
+        final_rmse / plate_rmse.max(1e-30),
+        format_args!("{total_s:.1}")
+    );
+    println!(
+        "demo: wrote {} (plate | final | truth | 4×|final − truth|), {}, {}",
+        dir.join("compare.png").display(),
+        out.join("final.png").display(),
+        dir.join("report.json").display()
     );
     Ok(())
 }

@@ -6,4 +6,5 @@ pub mod hdr;
 pub mod insert;
 pub mod probe;
 pub mod render;
+pub mod run;
 pub mod undistort;
