@@ -60,11 +60,11 @@ const TABLE_ALBEDO: [f32; 3] = [0.5, 0.42, 0.34];
 /// Edge of the square table, metres (centred on the world origin).
 const GROUND_SIZE_M: f64 = 2.4;
 /// Texels along each side of the table's texture (1.5 mm a texel).
-const TEXTURE_TEXELS: usize = 1600;
+const TEXTURE_TEXELS: usize = 3200;
 /// Exposure of the chessboard photos (keeps the white squares below clipping).
 const BOARD_EXPOSURE: f32 = 0.6;
 /// Samples per pixel of the chessboard photos, the ball photos, and the plate and truth.
-const BOARD_SPP: u32 = 8;
+const BOARD_SPP: u32 = 16;
 const BALL_SPP: u32 = 8;
 const PLATE_SPP: u32 = 64;
 /// Longest path of the plate, truth and insertion renders.
@@ -84,12 +84,12 @@ const PAD_PER_WIDTH: f64 = 0.12;
 const TARGET: [f64; 3] = [0.16, -0.11, 0.0];
 const REFERENCE_VIEW: (f64, f64, f64, f64) = (-60.0, 38.0, 0.78, 0.0);
 const BOARD_VIEWS: [(f64, f64, f64, f64); 6] = [
-    (-95.0, 52.0, 0.72, 8.0),
-    (-25.0, 45.0, 0.80, -10.0),
-    (-125.0, 35.0, 0.86, 5.0),
-    (5.0, 60.0, 0.70, 14.0),
-    (-70.0, 72.0, 0.62, -6.0),
-    (-45.0, 30.0, 0.92, 3.0),
+    (-100.0, 45.0, 0.58, 10.0),
+    (-20.0, 42.0, 0.60, -12.0),
+    (-150.0, 40.0, 0.62, 5.0),
+    (30.0, 50.0, 0.58, 15.0),
+    (-60.0, 75.0, 0.50, -8.0),
+    (-70.0, 32.0, 0.66, 20.0),
 ];
 
 /// Sun: direction (azimuth°, elevation°), angular radius, radiance.
@@ -424,13 +424,24 @@ fn rmse(a: &Image<Rgb>, b: &Image<Rgb>) -> f64 {
 
 /// Probe error: the estimated map against the truth at its pixel centres after the best
 /// scale (the probe's radiance scale is arbitrary); solid-angle weighted relative RMS.
-fn probe_error(est: &Image<Rgb>) -> (f64, f64) {
+/// With `skip_sun`, directions within 3° of the sun's rim are left out.
+fn probe_error(est: &Image<Rgb>, skip_sun: bool) -> (f64, f64) {
     let truth = sky_map(est.width, est.height);
     let (mut te, mut ee, mut tt) = (0.0, 0.0, 0.0);
-    let weight = |y: usize| ((y as f64 + 0.5) / est.height as f64 * std::f64::consts::PI).sin();
+    let (sa, se) = (SUN_AZ_EL.0.to_radians(), SUN_AZ_EL.1.to_radians());
+    let sun = Vec3::new(se.cos() * sa.cos(), se.cos() * sa.sin(), se.sin());
+    let cos_skip = (SUN_RADIUS_DEG + 3.0).to_radians().cos();
+    let (w, h) = (est.width as f32, est.height as f32);
+    let weight = |x: usize, y: usize| {
+        let d = inlay_core::latlong::direction_from_st((x as f32 + 0.5) / w, (y as f32 + 0.5) / h);
+        if skip_sun && d.dot(sun) > cos_skip {
+            return 0.0;
+        }
+        ((y as f64 + 0.5) / est.height as f64 * std::f64::consts::PI).sin()
+    };
     for y in 0..est.height {
         for x in 0..est.width {
-            let (t, e, w) = (truth.get(x, y).as_dvec3(), est.get(x, y).as_dvec3(), weight(y));
+            let (t, e, w) = (truth.get(x, y).as_dvec3(), est.get(x, y).as_dvec3(), weight(x, y));
             te += w * t.dot(e);
             ee += w * e.dot(e);
             tt += w * t.dot(t);
@@ -441,10 +452,24 @@ fn probe_error(est: &Image<Rgb>) -> (f64, f64) {
     for y in 0..est.height {
         for x in 0..est.width {
             let d = est.get(x, y).as_dvec3() * s - truth.get(x, y).as_dvec3();
-            err += weight(y) * d.length_squared();
+            err += weight(x, y) * d.length_squared();
         }
     }
     ((err / tt.max(1e-30)).sqrt(), s)
+}
+
+/// The true sky above the scaled estimate (display scale ½, sRGB).
+fn probe_strip(est: &Image<Rgb>, scale: f64) -> Image<Rgb> {
+    let truth = sky_map(est.width, est.height);
+    let (w, h) = (est.width, est.height);
+    let mut out = Image::new(w, 2 * h, Rgb::ZERO);
+    for y in 0..h {
+        for x in 0..w {
+            *out.get_mut(x, y) = *truth.get(x, y) * 0.5;
+            *out.get_mut(x, y + h) = *est.get(x, y) * (0.5 * scale as f32);
+        }
+    }
+    out
 }
 
 /// Side-by-side strip: plate | final | truth | 4×|final − truth|.
@@ -502,7 +527,9 @@ pub fn run(a: Args) -> Result<()> {
     let (c_est, c_true) = (cal.principal_point(), truth.camera.principal_point());
     let centre_err_mm = (cal.center_world() - truth.camera.center_world()).length() * 1e3;
     let env = inlay_io::read_rgb(&out.join("env.exr"))?;
-    let (probe_rel, probe_scale) = probe_error(&env);
+    let (probe_rel, probe_scale) = probe_error(&env, false);
+    let (probe_rel_no_sun, _) = probe_error(&env, true);
+    inlay_io::write_rgb(&dir.join("probe_compare.png"), &probe_strip(&env, probe_scale))?;
     let fin = inlay_io::read_rgb(&out.join("final.exr"))?;
     let plate = inlay_io::read_rgb(&dir.join("capture/plate.png"))?;
     if fin.width != truth_img.width || fin.height != truth_img.height {
@@ -531,7 +558,7 @@ pub fn run(a: Args) -> Result<()> {
             "dist": cal.dist.0, "dist_true": LENS,
             "camera_centre_error_mm": centre_err_mm,
         },
-        "probe": {"relative_rmse": probe_rel, "scale_to_truth": probe_scale},
+        "probe": {"relative_rmse": probe_rel, "relative_rmse_without_sun": probe_rel_no_sun, "scale_to_truth": probe_scale},
         "final": {"rmse": final_rmse, "plate_rmse": plate_rmse, "ratio": final_rmse / plate_rmse.max(1e-30)},
         "stages": stages,
         "timings_s": {"shoot": shoot_s, "truth": truth_s, "total": total_s},
@@ -551,8 +578,9 @@ pub fn run(a: Args) -> Result<()> {
         centre_err_mm
     );
     println!(
-        "demo: probe relative RMSE {:.2} % against the true sky (scale {probe_scale:.4})",
-        100.0 * probe_rel
+        "demo: probe relative RMSE {:.2} % against the true sky ({:.2} % away from the sun's rim; scale {probe_scale:.4})",
+        100.0 * probe_rel,
+        100.0 * probe_rel_no_sun
     );
     println!(
         "demo: final vs truth RMSE {final_rmse:.5} (plate alone {plate_rmse:.5}, ratio {:.3}); {} s total",
