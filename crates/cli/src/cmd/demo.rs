@@ -489,7 +489,7 @@ fn compare_strip(plate: &Image<Rgb>, fin: &Image<Rgb>, truth: &Image<Rgb>) -> Im
 
 /// Runs `inlay demo`.
 pub fn run(a: Args) -> Result<()> {
-    if a.width < 160 || a.width > 4096 || a.width % 4 != 0 {
+    if a.width < 160 || a.width > 4096 || !a.width.is_multiple_of(4) {
         bail!("--width {}: must be a multiple of 4 in 160..=4096", a.width);
     }
     if a.spp == 0 {

@@ -417,7 +417,7 @@ pub fn run_project(a: &Args) -> Result<Vec<StageReport>> {
         name: "insert".into(),
         inputs: {
             let mut v = vec![scene.clone(), camera.clone(), env.clone(), rel(&p.plate)];
-            v.extend(s.objects.iter().filter_map(|o| o.get("path")?.as_str().map(|x| rel(x))));
+            v.extend(s.objects.iter().filter_map(|o| o.get("path")?.as_str().map(&rel)));
             v
         },
         options: format!("spp {spp} seed {} exposure {}", s.seed, s.exposure),
