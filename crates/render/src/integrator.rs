@@ -22,7 +22,7 @@ use crate::sampler::PathSampler;
 use crate::sampling::power_heuristic;
 
 /// Paths this long (in segments) or longer may be ended by Russian roulette.
-const RR_DEPTH: u32 = 3;
+const RR_DEPTH: u32 = 4;
 /// The survival probability is capped so that paths always can end.
 const RR_MAX_SURVIVAL: f32 = 0.95;
 
