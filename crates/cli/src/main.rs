@@ -38,7 +38,7 @@ enum Command {
     Render(cmd::render::Args),
     /// Render the benchmark scenes against their Mitsuba references and report time and error.
     Bench(cmd::bench::Args),
-    /// Render a built-in scene (procedural sun and sky, ground, objects); needs no input files.
+    /// Synthetic photo shoot run through the whole pipeline and checked against the truth; no files.
     Demo(cmd::demo::Args),
     /// Calibrate the camera (intrinsics, distortion, reference pose) from chessboard photos.
     Calibrate(cmd::calibrate::Args),

@@ -30,10 +30,10 @@ pub struct Args {
     #[arg(long, default_value = "demo")]
     pub out: PathBuf,
     /// Samples per pixel of the insertion renders.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 64)]
     pub spp: u32,
     /// Width of the photos in pixels (height 3/4 of it).
-    #[arg(long, default_value_t = 400)]
+    #[arg(long, default_value_t = 640)]
     pub width: u32,
     /// Seed of every render of the shoot and the pipeline.
     #[arg(long, default_value_t = 0)]
