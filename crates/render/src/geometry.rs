@@ -13,7 +13,8 @@ use crate::envlight::{EnvLight, MapLight};
 use crate::lights::{AreaLights, DistantLight, EmitterRef};
 use crate::math::Ray;
 
-/// Object index reported for the ground plane.
+/// Object index reported for the ground plane and for proxies of real objects: the local
+/// scene, which the object mask does not count.
 pub const GROUND_OBJECT: i32 = -1;
 
 #[derive(Clone, Debug)]
@@ -77,7 +78,7 @@ pub struct SurfaceHit {
 pub enum Visibility {
     /// Everything.
     All,
-    /// The ground only (the local scene), no objects.
+    /// The local scene only: the ground and the proxies of real objects, no synthetic objects.
     LocalOnly,
 }
 
@@ -134,8 +135,8 @@ impl RenderScene {
         let mut meshes = Vec::new();
         let mut spheres = Vec::new();
         let with_objects = visibility == Visibility::All;
-        if with_objects {
-            for m in &scene.meshes {
+        {
+            for m in scene.meshes.iter().filter(|m| with_objects || m.proxy) {
                 materials.push(Material::from_spec(&m.material, m.texture.as_ref()));
                 let normals = if m.face_normals {
                     None
@@ -150,17 +151,17 @@ impl RenderScene {
                     uvs: m.uvs.clone(),
                     indices: m.indices.clone(),
                     material: (materials.len() - 1) as u32,
-                    object: m.object as i32,
+                    object: if m.proxy { GROUND_OBJECT } else { m.object as i32 },
                     texture: m.texture.clone(),
                 });
             }
-            for s in &scene.spheres {
+            for s in scene.spheres.iter().filter(|s| with_objects || s.proxy) {
                 materials.push(Material::from_spec(&s.material, None));
                 spheres.push(SphereGeom {
                     center: s.center,
                     radius: s.radius,
                     material: (materials.len() - 1) as u32,
-                    object: s.object as i32,
+                    object: if s.proxy { GROUND_OBJECT } else { s.object as i32 },
                 });
             }
         }

@@ -25,6 +25,8 @@ pub struct WorldMesh {
     pub normals: Option<Vec<Vec3>>,
     /// True when the object asks for flat shading.
     pub face_normals: bool,
+    /// True for a proxy of a real object (part of the local scene).
+    pub proxy: bool,
     /// Texture coordinates.
     pub uvs: Option<Vec<Vec2>>,
     /// Triangles.
@@ -46,6 +48,8 @@ pub struct WorldSphere {
     pub radius: f32,
     /// Material.
     pub material: MaterialSpec,
+    /// True for a proxy of a real object (part of the local scene).
+    pub proxy: bool,
 }
 
 /// The lat-long map or constant radiance of the distant scene.
@@ -293,6 +297,7 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                     center: DVec3::from_array(center).as_vec3(),
                     radius: radius as f32,
                     material: obj.material.clone().unwrap_or_default(),
+                    proxy: obj.proxy,
                 });
             }
             ObjectKind::Mesh => {
@@ -367,6 +372,7 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                         positions,
                         normals,
                         face_normals: obj.face_normals,
+                        proxy: obj.proxy,
                         uvs: part.uvs.map(|uv| uv.into_iter().map(Vec2::from_array).collect()),
                         indices: part.indices,
                         material: mat,

@@ -152,6 +152,10 @@ pub struct ObjectSpec {
     /// Flat shading even when the file has normals.
     #[serde(default)]
     pub face_normals: bool,
+    /// A proxy of a real object: part of the local scene (rendered in the local pass, hides
+    /// synthetic objects behind it, receives and casts shadows), not of the object mask.
+    #[serde(default)]
+    pub proxy: bool,
     /// Optional name.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,

@@ -1,0 +1,98 @@
+//! Proxies of real objects belong to the local scene: they hide synthetic objects behind them
+//! (the object mask excludes exactly the pixels they cover) and receive their shadows.
+
+mod common;
+
+use inlay_render::{render, RenderOptions, RenderScene, Visibility};
+
+fn scene(with_proxy: bool) -> inlay_scene::LoadedScene {
+    let dir = common::out_dir("proxies");
+    let cube = dir.join("box.obj");
+    std::fs::write(
+        &cube,
+        "v -0.5 -0.5 -0.5\nv 0.5 -0.5 -0.5\nv -0.5 0.5 -0.5\nv 0.5 0.5 -0.5\nv -0.5 -0.5 0.5\nv 0.5 -0.5 0.5\nv -0.5 0.5 0.5\nv 0.5 0.5 0.5\n\
+         f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n",
+    )
+    .unwrap();
+    let cam = inlay_core::PinholeCamera::look_at(
+        96,
+        72,
+        110.0,
+        glam::DVec3::new(0.0, -4.0, 1.6),
+        glam::DVec3::new(0.0, 0.0, 0.6),
+        glam::DVec3::Z,
+    );
+    let cam = serde_json::to_string(&cam).unwrap();
+    let proxy = if with_proxy {
+        format!(
+            r#", {{"type": "mesh", "path": "{}", "proxy": true, "face_normals": true,
+                 "transform": {{"translate": [0, -0.6, 0.5], "scale": 1.0}},
+                 "material": {{"type": "diffuse", "albedo": [0.6, 0.6, 0.6]}}}}"#,
+            cube.display()
+        )
+    } else {
+        String::new()
+    };
+    common::scene(&format!(
+        r#"{{"camera": {cam}, "environment": {{"radiance": [0.2, 0.2, 0.2]}},
+            "lights": [{{"type": "distant", "direction": [0, 0.9, 0.3], "solid_angle_sr": 0.0005, "radiance": [4000, 4000, 4000]}}],
+            "objects": [{{"type": "sphere", "center": [0, 0.6, 0.9], "radius": 0.5,
+                          "material": {{"type": "diffuse", "albedo": [0.8, 0.3, 0.2]}}}}{proxy}],
+            "render": {{"max_depth": 4}}}}"#
+    ))
+}
+
+#[test]
+fn proxy_hides_exactly_the_object_pixels_it_covers_and_catches_its_shadow() {
+    let opts = RenderOptions { spp: 16, seed: 2, ..Default::default() };
+    let with = scene(true);
+    let without = scene(false);
+    let p_with = render(&RenderScene::build(&with, Visibility::All), &opts).unwrap();
+    let p_without = render(&RenderScene::build(&without, Visibility::All), &opts).unwrap();
+    // The proxy alone, as the local scene sees it (ground + proxy): its coverage is where the
+    // local render's first hit is nearer than the ground would be. Use the depth pass of the
+    // local renders with and without the proxy.
+    let local_with = render(&RenderScene::build(&with, Visibility::LocalOnly), &opts).unwrap();
+    let local_without = render(&RenderScene::build(&without, Visibility::LocalOnly), &opts).unwrap();
+    let mut hidden = 0;
+    let mut checked = 0;
+    for i in 0..p_with.mask.len() {
+        let proxy_cover = (local_without.depth[i] - local_with.depth[i]).abs() > 1e-4
+            || (local_without.alpha[i] < local_with.alpha[i]);
+        let fully_covered = proxy_cover && local_with.alpha[i] == 1.0 && p_with.alpha[i] == 1.0;
+        if p_without.mask[i] > 0.0 && fully_covered && p_with.mask[i] == 0.0 {
+            hidden += 1;
+        }
+        if !proxy_cover {
+            // Away from the proxy the object's coverage is unchanged, sample for sample.
+            assert_eq!(p_with.mask[i], p_without.mask[i], "pixel {i}: mask changed away from the proxy");
+            checked += 1;
+        }
+    }
+    let cover = (0..p_with.mask.len())
+        .filter(|&i| (local_without.depth[i] - local_with.depth[i]).abs() > 1e-4)
+        .count();
+    println!(
+        "object px without proxy {}, with {}, proxy cover {cover}, hidden {hidden}",
+        p_without.mask.iter().filter(|&&m| m > 0.0).count(),
+        p_with.mask.iter().filter(|&&m| m > 0.0).count()
+    );
+    inlay_io::write_rgb(&common::out_dir("proxies").join("with.png"), &p_with.beauty_image()).unwrap();
+    assert!(hidden > 50, "the proxy should hide part of the sphere ({hidden} pixels hidden)");
+    assert!(checked > 1000);
+    // Nowhere does the mask count the proxy itself.
+    assert!(
+        p_with.mask.iter().zip(&p_without.mask).all(|(a, b)| a <= b),
+        "the proxy must not enter the mask"
+    );
+    // The sphere's shadow falls on the proxy's top: pixels of the proxy that are darker in
+    // the full render than in the local render.
+    let mut shadowed = 0;
+    for i in 0..p_with.mask.len() {
+        let on_proxy = (local_without.depth[i] - local_with.depth[i]).abs() > 1e-3 && p_with.mask[i] == 0.0;
+        if on_proxy && p_with.beauty[i].x < 0.5 * local_with.beauty[i].x {
+            shadowed += 1;
+        }
+    }
+    assert!(shadowed > 20, "the sphere's shadow should darken the proxy ({shadowed} pixels)");
+}
