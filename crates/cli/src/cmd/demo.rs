@@ -240,14 +240,15 @@ fn view_camera(w: u32, h: u32, view: (f64, f64, f64, f64)) -> PinholeCamera {
 }
 
 /// Renders `scene` through `cam` with its lens: a pinhole render with a border, resampled at
-/// each photo pixel's undistorted position (bilinear).
+/// each photo pixel's undistorted position (bilinear). Returns the photo and the objects'
+/// coverage (the mask pass, resampled the same way, in every channel).
 fn photo(
     scene: &mut LoadedScene,
     cam: &PinholeCamera,
     spp: u32,
     seed: u64,
     threads: Option<usize>,
-) -> Result<Image<Rgb>> {
+) -> Result<(Image<Rgb>, Image<Rgb>)> {
     let pad = if cam.dist.is_zero() { 0 } else { (PAD_PER_WIDTH * cam.width as f64).ceil() as u32 };
     let mut pin = cam.clone();
     pin.dist = Distortion::default();
@@ -258,22 +259,27 @@ fn photo(
     scene.camera = pin;
     let rs = RenderScene::build(scene, Visibility::All);
     let opts = RenderOptions { spp, seed, threads, ..Default::default() };
-    let img = inlay_render::render(&rs, &opts)?.beauty_image();
+    let passes = inlay_render::render(&rs, &opts)?;
+    let img = passes.beauty_image();
+    let mask = Image::from_vec(img.width, img.height, passes.mask.iter().map(|m| Rgb::splat(*m)).collect())
+        .context("mask pass size")?;
     if pad == 0 {
-        return Ok(img);
+        return Ok((img, mask));
     }
     let (f, c) = (cam.focal(), cam.principal_point());
     let (w, h) = (cam.width as usize, cam.height as usize);
     let mut out = Image::new(w, h, Rgb::ZERO);
+    let mut out_mask = Image::new(w, h, Rgb::ZERO);
     for y in 0..h {
         for x in 0..w {
             let nd = DVec2::new((x as f64 - c.x) / f.x, (y as f64 - c.y) / f.y);
             let n = cam.dist.undistort(nd).unwrap_or(nd);
-            let (u, v) = (f.x * n.x + c.x + pad as f64, f.y * n.y + c.y + pad as f64);
-            *out.get_mut(x, y) = img.sample_bilinear(u as f32, v as f32);
+            let (u, v) = ((f.x * n.x + c.x) as f32 + pad as f32, (f.y * n.y + c.y) as f32 + pad as f32);
+            *out.get_mut(x, y) = img.sample_bilinear(u, v);
+            *out_mask.get_mut(x, y) = mask.sample_bilinear(u, v);
         }
     }
-    Ok(out)
+    Ok((out, out_mask))
 }
 
 /// A shoot scene: the true sky (`truth/sky.exr`), an optional ground, objects; paths relative
@@ -330,7 +336,7 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
     let mut board_images = Vec::new();
     for (i, v) in BOARD_VIEWS.iter().chain(std::iter::once(&REFERENCE_VIEW)).enumerate() {
         let cam = view_camera(w, h, *v);
-        let img = photo(&mut board_scene, &cam, BOARD_SPP, a.seed + i as u64, a.threads)?;
+        let (img, _) = photo(&mut board_scene, &cam, BOARD_SPP, a.seed + i as u64, a.threads)?;
         let name = if i == BOARD_VIEWS.len() {
             "capture/board/reference.png".to_string()
         } else {
@@ -343,7 +349,7 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
 
     // The plate: the reference view, plain table, no object.
     let mut plate_scene = shoot_scene(table, serde_json::json!([]), dir)?;
-    let plate = photo(&mut plate_scene, &camera, PLATE_SPP, a.seed, a.threads)?;
+    let (plate, _) = photo(&mut plate_scene, &camera, PLATE_SPP, a.seed, a.threads)?;
     inlay_io::write_rgb(&dir.join("capture/plate.png"), &plate)?;
 
     // The mirror ball, far from everything (no table), from two directions 90° apart.
@@ -356,7 +362,7 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
         let az = (BALL_AZIMUTH_DEG + 90.0 * k as f64).to_radians();
         let eye = BALL_DISTANCE_M * DVec3::new(az.cos(), az.sin(), 0.0);
         let cam = PinholeCamera::look_at(BALL_PHOTO_PX, BALL_PHOTO_PX, fx, eye, DVec3::ZERO, DVec3::Z);
-        let radiance = photo(&mut ball_scene, &cam, BALL_SPP, a.seed + 100 + k as u64, a.threads)?;
+        let (radiance, _) = photo(&mut ball_scene, &cam, BALL_SPP, a.seed + 100 + k as u64, a.threads)?;
         let mut times = String::from("# exposure times, seconds\n");
         let mut images = Vec::new();
         for (e, t) in BALL_TIMES.iter().enumerate() {
@@ -416,10 +422,21 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
     Ok(Truth { camera })
 }
 
+/// Root-mean-square difference over all channels of the pixels `keep` selects.
+fn rmse_where(a: &Image<Rgb>, b: &Image<Rgb>, keep: impl Fn(usize) -> bool) -> f64 {
+    let (mut s, mut n) = (0.0, 0usize);
+    for (i, (p, q)) in a.data.iter().zip(&b.data).enumerate() {
+        if keep(i) {
+            s += (*p - *q).as_dvec3().length_squared();
+            n += 1;
+        }
+    }
+    (s / (3 * n.max(1)) as f64).sqrt()
+}
+
 /// Root-mean-square difference over all pixels and channels.
 fn rmse(a: &Image<Rgb>, b: &Image<Rgb>) -> f64 {
-    let s: f64 = a.data.iter().zip(&b.data).map(|(p, q)| (*p - *q).as_dvec3().length_squared()).sum();
-    (s / (3.0 * a.data.len().max(1) as f64)).sqrt()
+    rmse_where(a, b, |_| true)
 }
 
 /// Probe error: the estimated map against the truth at its pixel centres after the best
@@ -511,7 +528,7 @@ pub fn run(a: Args) -> Result<()> {
     let table =
         serde_json::json!({"z": 0.0, "size": GROUND_SIZE_M, "albedo": TABLE_ALBEDO, "shadow_catcher": true});
     let mut truth_scene = shoot_scene(table, objects(), &dir)?;
-    let truth_img = photo(&mut truth_scene, &truth.camera, PLATE_SPP, a.seed, a.threads)?;
+    let (truth_img, truth_mask) = photo(&mut truth_scene, &truth.camera, PLATE_SPP, a.seed, a.threads)?;
     inlay_io::write_rgb(&dir.join("truth/truth.exr"), &truth_img)?;
     inlay_io::write_rgb(&dir.join("truth/truth.png"), &truth_img)?;
     write_text(&dir.join("truth/camera.json"), &(serde_json::to_string_pretty(&truth.camera)? + "\n"))?;
@@ -543,6 +560,12 @@ pub fn run(a: Args) -> Result<()> {
     }
     let final_rmse = rmse(&fin, &truth_img);
     let plate_rmse = rmse(&plate, &truth_img);
+    // Pixels the objects cover (mask > ½) and pixels they do not touch at all.
+    let covered = |i: usize| truth_mask.data[i].x > 0.5;
+    let uncovered = |i: usize| truth_mask.data[i].x <= 0.0;
+    let final_objects = rmse_where(&fin, &truth_img, covered);
+    let final_rest = rmse_where(&fin, &truth_img, uncovered);
+    let plate_rest = rmse_where(&plate, &truth_img, uncovered);
     inlay_io::write_rgb(&dir.join("compare.png"), &compare_strip(&plate, &fin, &truth_img))?;
     let total_s = t_all.elapsed().as_secs_f64();
     let report = serde_json::json!({
@@ -559,7 +582,11 @@ pub fn run(a: Args) -> Result<()> {
             "camera_centre_error_mm": centre_err_mm,
         },
         "probe": {"relative_rmse": probe_rel, "relative_rmse_without_sun": probe_rel_no_sun, "scale_to_truth": probe_scale},
-        "final": {"rmse": final_rmse, "plate_rmse": plate_rmse, "ratio": final_rmse / plate_rmse.max(1e-30)},
+        "final": {
+            "rmse": final_rmse, "plate_rmse": plate_rmse, "ratio": final_rmse / plate_rmse.max(1e-30),
+            "rmse_object_pixels": final_objects, "rmse_non_object_pixels": final_rest,
+            "plate_rmse_non_object_pixels": plate_rest,
+        },
         "stages": stages,
         "timings_s": {"shoot": shoot_s, "truth": truth_s, "total": total_s},
         "outputs": {
@@ -583,9 +610,8 @@ pub fn run(a: Args) -> Result<()> {
         100.0 * probe_rel_no_sun
     );
     println!(
-        "demo: final vs truth RMSE {final_rmse:.5} (plate alone {plate_rmse:.5}, ratio {:.3}); {} s total",
+        "demo: final vs truth RMSE {final_rmse:.5} (plate alone {plate_rmse:.5}, ratio {:.3}); object pixels {final_objects:.5}, elsewhere {final_rest:.5} (plate alone {plate_rest:.5}); {total_s:.1} s total",
         final_rmse / plate_rmse.max(1e-30),
-        format_args!("{total_s:.1}")
     );
     println!(
         "demo: wrote {} (plate | final | truth | 4×|final − truth|), {}, {}",
