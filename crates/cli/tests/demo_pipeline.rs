@@ -10,10 +10,13 @@ const SPP: &str = "8";
 const SEED: &str = "1";
 
 /// Bounds, from the figures measured at this size, spp and seed (2026-12-12: final-vs-truth
-/// RMSE 0.0186, plate-only 0.0506; focal error 0.81 %, 0.12 px rms; probe 10 % away from
-/// the sun's rim), with margin. The final must be far closer to the truth than the plate is.
+/// RMSE 0.0185, plate-only 0.0506; over the pixels the objects do not touch 0.0089 against
+/// the plate's 0.0245 (the shadows); focal error 0.81 %, 0.12 px rms; probe 9.9 % away from
+/// the sun's rim), with margin. The final must be far closer to the truth than the plate is,
+/// over the whole image and where only the shadows and reflections change it.
 const FINAL_RMSE_MAX: f64 = 0.028;
 const FINAL_OVER_PLATE_MAX: f64 = 0.55;
+const NON_OBJECT_OVER_PLATE_MAX: f64 = 0.6;
 const FOCAL_REL_ERROR_MAX: f64 = 0.02;
 const CALIBRATION_RMS_MAX_PX: f64 = 0.3;
 const PROBE_REL_RMSE_NO_SUN_MAX: f64 = 0.2;
@@ -69,6 +72,11 @@ fn demo_matches_truth_and_rerun_skips_every_stage() {
     );
     assert!(fin < FINAL_RMSE_MAX, "final-vs-truth RMSE {fin} ≥ {FINAL_RMSE_MAX}");
     assert!(fin < FINAL_OVER_PLATE_MAX * plate, "final {fin} is not far below the plate-only error {plate}");
+    let (rest, plate_rest) = (f("/final/rmse_non_object_pixels"), f("/final/plate_rmse_non_object_pixels"));
+    assert!(
+        rest < NON_OBJECT_OVER_PLATE_MAX * plate_rest,
+        "outside the objects the final ({rest}) is not far below the plate-only error ({plate_rest})"
+    );
     assert!(f("/calibration/focal_rel_error") < FOCAL_REL_ERROR_MAX);
     assert!(f("/calibration/rms_px") < CALIBRATION_RMS_MAX_PX);
     assert!(f("/probe/relative_rmse_without_sun") < PROBE_REL_RMSE_NO_SUN_MAX);

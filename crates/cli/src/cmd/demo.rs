@@ -65,7 +65,7 @@ const TEXTURE_TEXELS: usize = 3200;
 const BOARD_EXPOSURE: f32 = 0.6;
 /// Samples per pixel of the chessboard photos, the ball photos, and the plate and truth.
 const BOARD_SPP: u32 = 16;
-const BALL_SPP: u32 = 8;
+const BALL_SPP: u32 = 32;
 const PLATE_SPP: u32 = 64;
 /// Longest path of the plate, truth and insertion renders.
 const MAX_DEPTH: u32 = 4;
