@@ -96,3 +96,36 @@ fn proxy_hides_exactly_the_object_pixels_it_covers_and_catches_its_shadow() {
     }
     assert!(shadowed > 20, "the sphere's shadow should darken the proxy ({shadowed} pixels)");
 }
+
+/// A mirror proxy shows the synthetic object in the full render and not in the local one: the
+/// difference (objects − local) that the composite adds to the plate carries the reflection.
+#[test]
+fn reflective_proxy_shows_the_object() {
+    let cam = inlay_core::PinholeCamera::look_at(
+        64,
+        48,
+        70.0,
+        glam::DVec3::new(0.0, -4.0, 1.0),
+        glam::DVec3::new(0.0, 0.0, 0.5),
+        glam::DVec3::Z,
+    );
+    let cam = serde_json::to_string(&cam).unwrap();
+    // A mirror sphere proxy at the centre; the synthetic red sphere stands behind the camera's
+    // line of sight to the left, so it is seen only in the mirror.
+    let s = common::scene(&format!(
+        r#"{{"camera": {cam}, "environment": {{"radiance": [0.5, 0.5, 0.5]}},
+            "objects": [
+              {{"type": "sphere", "center": [0, 0, 0.5], "radius": 0.5, "proxy": true,
+                "material": {{"type": "mirror", "albedo": [0.9, 0.9, 0.9]}}}},
+              {{"type": "sphere", "center": [-1.6, -2.5, 0.5], "radius": 0.4,
+                "material": {{"type": "emitter", "radiance": [5, 0.5, 0.5]}}}}]}}"#
+    ));
+    let opts = RenderOptions { spp: 8, ..Default::default() };
+    let full = render(&RenderScene::build(&s, Visibility::All), &opts).unwrap();
+    let local = render(&RenderScene::build(&s, Visibility::LocalOnly), &opts).unwrap();
+    let reflected = (0..full.mask.len())
+        .filter(|&i| full.mask[i] == 0.0 && (full.beauty[i].x - local.beauty[i].x) > 0.5)
+        .count();
+    assert!(reflected > 5, "the object should appear in the mirror proxy ({reflected} pixels)");
+    assert!(full.mask.iter().all(|&m| m == 0.0), "the object itself is out of view");
+}
