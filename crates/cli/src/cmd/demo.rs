@@ -379,45 +379,52 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
     }
     let c = (BALL_PHOTO_PX as f64 - 1.0) / 2.0;
 
-    // The project file.
-    let mut project = toml::Table::new();
-    project.insert("out".into(), "out".into());
-    project.insert("plate".into(), "capture/plate.png".into());
-    let mut cal = toml::Table::new();
-    cal.insert("images".into(), toml::Value::try_from(&board_images)?);
-    cal.insert("reference".into(), board_images.last().cloned().unwrap_or_default().into());
-    cal.insert("board".into(), format!("{}x{}", BOARD.0, BOARD.1).into());
-    cal.insert("square".into(), SQUARE_M.into());
-    cal.insert("fix_k3".into(), true.into());
-    project.insert("calibrate".into(), cal.into());
-    let mut ball_list = Vec::new();
-    for (images, times) in &balls {
-        let mut b = toml::Table::new();
-        b.insert("images".into(), toml::Value::try_from(images)?);
-        b.insert("times".into(), times.clone().into());
-        ball_list.push(toml::Value::Table(b));
+    // The project file, commented, in the order of the stages.
+    let q = |v: &str| toml::Value::String(v.to_string()).to_string();
+    let list = |v: &[String]| -> Result<String> { Ok(toml::Value::try_from(v)?.to_string()) };
+    let mut text = format!(
+        "# inlay project written by `inlay demo` (a synthetic shoot); run it with `inlay run {}`.\n\
+         # Paths are relative to this folder; every artifact goes to `out`.\n\
+         out = \"out\"\n\
+         # The background photo: the reference view without the board.\n\
+         plate = \"capture/plate.png\"\n\n\
+         # Chessboard photos; the reference view (board on the table, seen from the plate's\n\
+         # viewpoint) defines the world frame.\n\
+         [calibrate]\nimages = {}\nreference = {}\nboard = \"{}x{}\"\nsquare = {SQUARE_M}\nfix_k3 = true\n",
+        rel_str(dir),
+        list(&board_images)?,
+        q(board_images.last().map(String::as_str).unwrap_or_default()),
+        BOARD.0,
+        BOARD.1,
+    );
+    for (k, (images, times)) in balls.iter().enumerate() {
+        let what =
+            if k == 0 { "first" } else { "second, 90° further round (counter-clockwise seen from above)" };
+        text.push_str(&format!(
+            "\n# Bracketed photos of the mirror ball, {what}.\n[[ball]]\nimages = {}\ntimes = {}\n",
+            list(images)?,
+            q(times)
+        ));
     }
-    project.insert("ball".into(), toml::Value::Array(ball_list));
-    let mut probe = toml::Table::new();
-    probe.insert("circle".into(), format!("{c},{c},{BALL_RADIUS_PX}").into());
-    probe.insert("rotate".into(), BALL_AZIMUTH_DEG.into());
-    probe.insert("second_angle".into(), 90.0.into());
-    probe.insert("width".into(), 256.into());
-    project.insert("probe".into(), probe.into());
+    text.push_str(&format!(
+        "\n# The ball's circle in its photos (CX,CY,R pixels) and the azimuth of the first ball\n\
+         # camera seen from the ball (degrees from world +X, counter-clockwise seen from above).\n\
+         [probe]\ncircle = \"{c},{c},{BALL_RADIUS_PX}\"\nrotate = {BALL_AZIMUTH_DEG:?}\nsecond_angle = 90.0\nwidth = 256\n\n\
+         # The table (ground plane Z = 0) and the synthetic objects (the scene schema's `objects`;\n\
+         # mesh paths relative to this folder), and the insertion's render settings.\n"
+    ));
     let mut scene = toml::Table::new();
     scene.insert("ground_size".into(), GROUND_SIZE_M.into());
-    scene.insert("ground_albedo".into(), toml::Value::try_from(TABLE_ALBEDO.map(f64::from))?);
-    scene.insert("objects".into(), toml::Value::try_from(objects())?);
+    let albedo = TABLE_ALBEDO.map(|v| (v as f64 * 1e6).round() / 1e6);
+    scene.insert("ground_albedo".into(), toml::Value::try_from(albedo)?);
     scene.insert("spp".into(), (a.spp as i64).into());
     scene.insert("seed".into(), (a.seed as i64).into());
     scene.insert("max_depth".into(), (MAX_DEPTH as i64).into());
     scene.insert("exposure".into(), "auto".into());
-    project.insert("scene".into(), scene.into());
-    let text = format!(
-        "# inlay project written by `inlay demo` (a synthetic shoot); run it with `inlay run {}`\n{}",
-        rel_str(dir),
-        toml::to_string(&project)?
-    );
+    scene.insert("objects".into(), toml::Value::try_from(objects())?);
+    let mut wrapper = toml::Table::new();
+    wrapper.insert("scene".into(), scene.into());
+    text.push_str(&toml::to_string(&wrapper)?);
     write_text(&dir.join(PROJECT_FILE), &text)?;
     Ok(Truth { camera })
 }

@@ -222,6 +222,8 @@ struct Stage {
 impl Stage {
     fn hash(&self) -> Result<String> {
         let mut h = Fnv::new();
+        // The program's version too: a new release may change what a stage makes.
+        h.bytes(env!("CARGO_PKG_VERSION").as_bytes());
         h.bytes(self.name.as_bytes());
         h.bytes(self.options.as_bytes());
         for p in &self.inputs {
