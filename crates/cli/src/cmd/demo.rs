@@ -9,6 +9,7 @@ use glam::{DVec2, DVec3, Vec3};
 use inlay_core::{Distortion, Image, PinholeCamera, Rgb};
 use inlay_render::{RenderOptions, RenderScene, Visibility};
 use inlay_scene::LoadedScene;
+use rayon::prelude::*;
 
 use super::run::{write_text, PROJECT_FILE};
 
@@ -150,8 +151,8 @@ pub fn sky_radiance(d: Vec3) -> Rgb {
 /// The true environment as a lat-long map (`w × h`, 3×3 samples a pixel).
 pub fn sky_map(w: usize, h: usize) -> Image<Rgb> {
     let mut img = Image::new(w, h, Rgb::ZERO);
-    for y in 0..h {
-        for x in 0..w {
+    img.data.par_chunks_mut(w).enumerate().for_each(|(y, line)| {
+        for (x, px) in line.iter_mut().enumerate() {
             let mut s = Rgb::ZERO;
             for j in 0..3 {
                 for i in 0..3 {
@@ -162,9 +163,9 @@ pub fn sky_map(w: usize, h: usize) -> Image<Rgb> {
                     s += sky_radiance(d);
                 }
             }
-            *img.get_mut(x, y) = s / 9.0;
+            *px = s / 9.0;
         }
-    }
+    });
     img
 }
 
@@ -191,17 +192,17 @@ fn board_texture() -> Image<Rgb> {
     let n = TEXTURE_TEXELS;
     let size = GROUND_SIZE_M;
     let mut img = Image::new(n, n, Rgb::ZERO);
-    for row in 0..n {
-        for col in 0..n {
+    img.data.par_chunks_mut(n).enumerate().for_each(|(row, line)| {
+        for (col, px) in line.iter_mut().enumerate() {
             let mut s = Rgb::ZERO;
             for (a, b) in [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)] {
                 let x = (col as f64 + a) / n as f64 * size - size / 2.0;
                 let y = size / 2.0 - (row as f64 + b) / n as f64 * size;
                 s += board_albedo(x, y);
             }
-            *img.get_mut(col, row) = s / 4.0;
+            *px = s / 4.0;
         }
-    }
+    });
     img
 }
 
