@@ -20,6 +20,10 @@ const NON_OBJECT_OVER_PLATE_MAX: f64 = 0.6;
 const FOCAL_REL_ERROR_MAX: f64 = 0.02;
 const CALIBRATION_RMS_MAX_PX: f64 = 0.3;
 const PROBE_REL_RMSE_NO_SUN_MAX: f64 = 0.2;
+/// The calibrated reference pose against the true one (measured 6.8 mm, 0.52°): the world
+/// frame the calibration finds is the board's, as the shoot laid it out.
+const POSE_CENTRE_MAX_MM: f64 = 25.0;
+const POSE_ROTATION_MAX_DEG: f64 = 2.0;
 
 /// The stages of `inlay run`, in order.
 const STAGES: [&str; 6] = ["calibrate", "hdr_0", "hdr_1", "probe", "scene", "insert"];
@@ -79,6 +83,8 @@ fn demo_matches_truth_and_rerun_skips_every_stage() {
     );
     assert!(f("/calibration/focal_rel_error") < FOCAL_REL_ERROR_MAX);
     assert!(f("/calibration/rms_px") < CALIBRATION_RMS_MAX_PX);
+    assert!(f("/calibration/camera_centre_error_mm") < POSE_CENTRE_MAX_MM);
+    assert!(f("/calibration/camera_rotation_error_deg") < POSE_ROTATION_MAX_DEG);
     assert!(f("/probe/relative_rmse_without_sun") < PROBE_REL_RMSE_NO_SUN_MAX);
     for p in
         ["out/camera.json", "out/env.exr", "out/scene.json", "out/final.exr", "out/final.png", "compare.png"]

@@ -551,6 +551,12 @@ pub fn run(a: Args) -> Result<()> {
     let (f_est, f_true) = (cal.focal(), truth.camera.focal());
     let (c_est, c_true) = (cal.principal_point(), truth.camera.principal_point());
     let centre_err_mm = (cal.center_world() - truth.camera.center_world()).length() * 1e3;
+    // Angle of the rotation between the calibrated and the true camera_from_world.
+    let r_delta = cal.camera_from_world_rotation() * truth.camera.camera_from_world_rotation().transpose();
+    let rotation_err_deg = ((r_delta.x_axis.x + r_delta.y_axis.y + r_delta.z_axis.z - 1.0) / 2.0)
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
     let env = inlay_io::read_rgb(&out.join("env.exr"))?;
     let (probe_rel, probe_scale) = probe_error(&env, false);
     let (probe_rel_no_sun, _) = probe_error(&env, true);
@@ -588,6 +594,7 @@ pub fn run(a: Args) -> Result<()> {
             "principal_error_px": (c_est - c_true).length(),
             "dist": cal.dist.0, "dist_true": LENS,
             "camera_centre_error_mm": centre_err_mm,
+            "camera_rotation_error_deg": rotation_err_deg,
         },
         "probe": {"relative_rmse": probe_rel, "relative_rmse_without_sun": probe_rel_no_sun, "scale_to_truth": probe_scale},
         "final": {
@@ -604,13 +611,14 @@ pub fn run(a: Args) -> Result<()> {
     });
     write_text(&dir.join("report.json"), &(serde_json::to_string_pretty(&report)? + "\n"))?;
     println!(
-        "demo: calibration rms {:.3} px, fx {:.2} (true {:.2}, {:.2} %), principal point off by {:.2} px, camera centre off by {:.1} mm",
+        "demo: calibration rms {:.3} px, fx {:.2} (true {:.2}, {:.2} %), principal point off by {:.2} px, reference pose off by {:.1} mm and {:.3}°",
         cal_json["rms_px"].as_f64().unwrap_or(f64::NAN),
         f_est.x,
         f_true.x,
         100.0 * (f_est.x - f_true.x).abs() / f_true.x,
         (c_est - c_true).length(),
-        centre_err_mm
+        centre_err_mm,
+        rotation_err_deg
     );
     println!(
         "demo: probe relative RMSE {:.2} % against the true sky ({:.2} % away from the sun's rim; scale {probe_scale:.4})",
