@@ -74,8 +74,20 @@ pub struct Layer {
     pub data: Vec<f32>,
 }
 
+/// How far from its end a JPEG's end-of-image marker may sit (some cameras append data).
+const JPEG_TRAILER_WINDOW: usize = 64 * 1024;
+
 fn decode_8bit(path: &Path) -> Result<image::DynamicImage, IoError> {
-    let reader = image::ImageReader::open(path).map_err(|e| IoError::new(path, e))?;
+    let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
+    // The JPEG decoder returns the rows it has for a file cut short; a missing end-of-image
+    // marker (FF D9) near the end is how a truncated JPEG shows.
+    if bytes.starts_with(&[0xFF, 0xD8]) {
+        let tail = &bytes[bytes.len().saturating_sub(JPEG_TRAILER_WINDOW)..];
+        if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
+            return Err(IoError::decode(path, "truncated JPEG (no end-of-image marker)"));
+        }
+    }
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes));
     let reader = reader.with_guessed_format().map_err(|e| IoError::new(path, e))?;
     let img = reader.decode().map_err(|e| IoError::decode(path, e))?;
     if img.width() == 0 || img.height() == 0 {
@@ -246,6 +258,19 @@ mod tests {
         assert_eq!(raw.data[0], [128, 188, 255]);
         let back = read_rgb(&p).unwrap();
         assert!((back.data[0] - img.data[0]).abs().max_element() < 0.004);
+    }
+
+    #[test]
+    fn truncated_jpeg_is_an_error() {
+        let d = tmpdir("jpg");
+        let p = d.join("a.jpg");
+        let img = Image::new(64, 48, Rgb::new(0.3, 0.5, 0.7));
+        write_rgb(&p, &img).unwrap();
+        assert!(read_rgb(&p).is_ok());
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let e = read_rgb(&p).unwrap_err().to_string();
+        assert!(e.contains("a.jpg") && e.contains("truncated"), "{e}");
     }
 
     #[test]
