@@ -118,6 +118,18 @@ fn demo_matches_truth_and_rerun_skips_every_stage() {
     for st in ["calibrate", "hdr_0", "probe", "scene", "insert"] {
         assert_eq!(status_of(&after, st), "skipped", "stage {st}:\n{out}");
     }
+
+    // A deleted artifact is made again; `--force` runs everything.
+    std::fs::remove_file(dir.join("out/env.exr")).unwrap();
+    let out = ok(&inlay(&["run", &s(&dir)]));
+    let after = statuses(&dir);
+    assert_eq!(status_of(&after, "probe"), "ran", "{out}");
+    assert_eq!(status_of(&after, "insert"), "skipped", "{out}");
+    assert!(dir.join("out/env.exr").is_file());
+    let out = ok(&inlay(&["run", &s(&dir), "--force"]));
+    for st in STAGES {
+        assert_eq!(status_of(&statuses(&dir), st), "ran", "stage {st} with --force:\n{out}");
+    }
 }
 
 #[test]
