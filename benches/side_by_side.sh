@@ -16,7 +16,7 @@ mkdir -p "$OUT"
 cargo build --release -p inlay >/dev/null 2>&1
 for scene in sphere_sun bunny_sky teapot_mirror; do
   for seed in $(seq 0 $((RUNS - 1))); do
-    "$INLAY" bench --bench-dir "$BENCH" --scene "$scene" --spp "$SPP" --json \
+    "$INLAY" bench --bench-dir "$BENCH" --scene "$scene" --spp "$SPP" --seed "$seed" --json \
       | "$PY" -c "import json,sys; r=json.load(sys.stdin)['results'][0]; print('inlay   %-14s seed %d  %6.2f s  RMSE %.5f  t@0.01 %.2f s' % (r['scene'], $seed, r['render_s_median'], r['rmse'], r['time_for_rmse_0_01_s']))"
     t=$("$PY" ../shared/peers/render_mitsuba.py --scene "$BENCH/scenes/$scene.json" --spp "$SPP" --seed "$seed" \
       --sampler multijitter --out "$OUT/mitsuba_${scene}_$seed.exr" 2>/dev/null \

@@ -20,9 +20,12 @@ pub struct Args {
     /// Samples per pixel.
     #[arg(long, default_value_t = 64)]
     pub spp: u32,
-    /// Runs per scene (seeds 0, 1, …); the median time and mean RMSE are reported.
+    /// Runs per scene (seeds S, S + 1, …); the median time and mean RMSE are reported.
     #[arg(long, default_value_t = 1)]
     pub runs: u32,
+    /// First seed S.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     /// Only scenes whose name contains this.
     #[arg(long)]
     pub scene: Option<String>,
@@ -126,7 +129,7 @@ pub fn run(a: Args) -> Result<()> {
         let mut times = Vec::new();
         let mut errs = Vec::new();
         let mut last = None;
-        for seed in 0..a.runs as u64 {
+        for seed in a.seed..a.seed + a.runs as u64 {
             let opts = RenderOptions { spp: a.spp, seed, threads: a.threads, ..Default::default() };
             let (passes, secs) = super::render::render_with_progress(&rs, opts, &name)?;
             if !passes.complete {
