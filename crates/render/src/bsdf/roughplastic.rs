@@ -35,51 +35,48 @@ pub struct RoughPlastic {
     specular_sampling_weight: f32,
 }
 
-/// Directional reflectance R(μ) of the rough dielectric interface (reflection lobe only) for
-/// incident cosine μ, by midpoint quadrature over visible normals:
-/// R = E_m[F(wi·m) G1(wo, m)], wo = reflect(wi, m).
-fn rough_reflectance(ggx: Ggx, eta: f32, mu: f32) -> f32 {
+/// Midpoint quadrature of `E_m[g(wi, m)]` over the visible normals of `ggx` for the incident
+/// direction of cosine μ.
+fn visible_normal_mean(ggx: Ggx, mu: f32, g: impl Fn(Vec3, Vec3) -> f32) -> f32 {
     let wi = Vec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
     let mut sum = 0.0f64;
     for i in 0..QUADRATURE {
         for j in 0..QUADRATURE {
             let u = Vec2::new((i as f32 + 0.5) / QUADRATURE as f32, (j as f32 + 0.5) / QUADRATURE as f32);
-            let m = ggx.sample_visible(wi, u);
-            let wo = reflect(wi, m);
-            if wo.z <= 0.0 {
-                continue;
-            }
-            let f = fresnel_dielectric(wi.dot(m), eta).0;
-            sum += (f * ggx.g1(wo, m)) as f64;
+            sum += g(wi, ggx.sample_visible(wi, u)) as f64;
         }
     }
     (sum / (QUADRATURE * QUADRATURE) as f64) as f32
 }
 
-/// Directional transmittance T(μ) of the rough dielectric interface from outside, by midpoint
-/// quadrature over visible normals: T = E_m[(1 − F(wi·m)) G1(wt, m)], wt the refraction of wi
-/// about m (Walter et al. 2007).
-fn rough_transmittance(ggx: Ggx, eta: f32, mu: f32) -> f32 {
-    let wi = Vec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
-    let mut sum = 0.0f64;
-    for i in 0..QUADRATURE {
-        for j in 0..QUADRATURE {
-            let u = Vec2::new((i as f32 + 0.5) / QUADRATURE as f32, (j as f32 + 0.5) / QUADRATURE as f32);
-            let m = ggx.sample_visible(wi, u);
-            let cos_i = wi.dot(m);
-            if cos_i <= 0.0 {
-                continue;
-            }
-            let (f, cos_t, eta_it) = fresnel_dielectric(cos_i, eta);
-            if f >= 1.0 {
-                continue;
-            }
-            // Refraction about m: cos_t is the (negative) cosine with m of the transmitted ray.
-            let wt = -wi / eta_it + (cos_i / eta_it + cos_t) * m;
-            sum += ((1.0 - f) * ggx.g1(wt, m)) as f64;
+/// Directional reflectance R(μ) of the rough dielectric interface (reflection lobe only):
+/// R = E_m[F(wi·m) G1(wo, m)], wo = reflect(wi, m).
+fn rough_reflectance(ggx: Ggx, eta: f32, mu: f32) -> f32 {
+    visible_normal_mean(ggx, mu, |wi, m| {
+        let wo = reflect(wi, m);
+        if wo.z <= 0.0 {
+            return 0.0;
         }
-    }
-    (sum / (QUADRATURE * QUADRATURE) as f64) as f32
+        fresnel_dielectric(wi.dot(m), eta).0 * ggx.g1(wo, m)
+    })
+}
+
+/// Directional transmittance T(μ) of the rough dielectric interface from outside:
+/// T = E_m[(1 − F(wi·m)) G1(wt, m)], wt the refraction of wi about m (Walter et al. 2007).
+fn rough_transmittance(ggx: Ggx, eta: f32, mu: f32) -> f32 {
+    visible_normal_mean(ggx, mu, |wi, m| {
+        let cos_i = wi.dot(m);
+        if cos_i <= 0.0 {
+            return 0.0;
+        }
+        let (f, cos_t, eta_it) = fresnel_dielectric(cos_i, eta);
+        if f >= 1.0 {
+            return 0.0;
+        }
+        // Refraction about m: cos_t is the (negative) cosine with m of the transmitted ray.
+        let wt = -wi / eta_it + (cos_i / eta_it + cos_t) * m;
+        (1.0 - f) * ggx.g1(wt, m)
+    })
 }
 
 impl RoughPlastic {
