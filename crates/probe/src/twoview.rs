@@ -113,8 +113,24 @@ pub fn merge_two_views(
         }
     };
     let costs: Vec<(i64, f64)> = (-max_k..=max_k).into_par_iter().map(|k| (k, cost(k))).collect();
-    let (best_k, _) = costs.iter().copied().fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
-    let residual = best_k as f64 * deg_per_col;
+    let (best_k, best_c) =
+        costs.iter().copied().fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+    // Sub-column refinement: the vertex of the parabola through the best cost and its two
+    // neighbours, so a true turn between two columns is not rounded to the wrong one.
+    let at = |k: i64| costs.iter().find(|(kk, _)| *kk == k).map(|(_, c)| *c);
+    let frac = match (at(best_k - 1), at(best_k + 1)) {
+        (Some(cm), Some(cp)) if cm.is_finite() && cp.is_finite() => {
+            let curv = cm - 2.0 * best_c + cp;
+            if curv > 0.0 {
+                (0.5 * (cm - cp) / curv).clamp(-0.5, 0.5)
+            } else {
+                0.0
+            }
+        }
+        _ => 0.0,
+    };
+    let shift = best_k as f64 + frac;
+    let residual = shift * deg_per_col;
     let angle = second_angle_deg + residual;
     let cam2 = camera_dir(angle);
     // (3) Blend; where neither view is trusted (cannot happen for views ≥ 60° apart) take
@@ -123,8 +139,13 @@ pub fn merge_two_views(
     out.par_iter_mut().enumerate().for_each(|(i, px)| {
         let d = dirs[i];
         let (x, y) = (i % w, i / w);
-        let xs = (x as i64 + best_k).rem_euclid(w as i64) as usize;
-        let (a, b) = (view1.data[i], view2.data[y * w + xs]);
+        // View 2 shifted by the fractional column offset (linear interpolation, wrapping).
+        let xf = x as f64 + shift;
+        let x0 = xf.floor();
+        let t = (xf - x0) as f32;
+        let xs0 = (x0 as i64).rem_euclid(w as i64) as usize;
+        let xs1 = (xs0 + 1) % w;
+        let (a, b) = (view1.data[i], view2.data[y * w + xs0] * (1.0 - t) + view2.data[y * w + xs1] * t);
         let (w1, w2) = (view_weight(d, cam1), view_weight(d, cam2));
         *px = if w1 + w2 > 0.0 {
             (a * w1 + b * w2) / (w1 + w2)
