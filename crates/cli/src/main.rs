@@ -36,6 +36,8 @@ struct Cli {
 enum Command {
     /// Render a scene file (JSON or TOML) with the path tracer.
     Render(cmd::render::Args),
+    /// Sum tile renders (`inlay render --tile I/N`) into the whole frame.
+    Merge(cmd::merge::Args),
     /// Render the benchmark scenes against their Mitsuba references and report time and error.
     Bench(cmd::bench::Args),
     /// Synthetic photo shoot run through the whole pipeline and checked against the truth; no files.
@@ -58,6 +60,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(a) => cmd::render::run(a),
+        Command::Merge(a) => cmd::merge::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),

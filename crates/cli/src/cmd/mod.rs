@@ -4,6 +4,7 @@ pub mod calibrate;
 pub mod demo;
 pub mod hdr;
 pub mod insert;
+pub mod merge;
 pub mod probe;
 pub mod render;
 pub mod run;

@@ -1,7 +1,6 @@
 //! `inlay render`: render a scene file to an image.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -38,9 +37,41 @@ pub struct Args {
     /// Comma-separated passes: beauty, alpha, mask, depth, normal, albedo.
     #[arg(long, default_value = "beauty")]
     pub passes: String,
+    /// Frame number (video): selects the sample streams, so a frame rendered alone equals the
+    /// same frame of a whole sequence.
+    #[arg(long, default_value_t = 0)]
+    pub frame: u32,
+    /// Render only tile I of N (1-based; N horizontal bands aligned to the 16-pixel tile
+    /// grid) into a full-size image that is zero elsewhere; `inlay merge` sums the tiles into
+    /// the frame, identical to rendering it whole.
+    #[arg(long, value_name = "I/N")]
+    pub tile: Option<String>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The band of tile `i` of `n` (1-based) of a `height`-pixel image: rows aligned to the
+/// renderer's tile grid.
+pub fn tile_region(spec: &str, width: usize, height: usize) -> Result<inlay_render::Region> {
+    let (i, n) = spec
+        .split_once('/')
+        .and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)))
+        .ok_or_else(|| anyhow::anyhow!("--tile {spec:?}: expected I/N, e.g. 2/8"))?;
+    let rows = height.div_ceil(inlay_render::TILE);
+    if n == 0 || i == 0 || i > n {
+        bail!("--tile {spec:?}: I must be in 1..=N and N at least 1");
+    }
+    if n > rows {
+        bail!("--tile {spec:?}: the image has only {rows} tile rows");
+    }
+    let (r0, r1) = ((i - 1) * rows / n, i * rows / n);
+    Ok(inlay_render::Region {
+        x0: 0,
+        y0: r0 * inlay_render::TILE,
+        x1: width,
+        y1: (r1 * inlay_render::TILE).min(height),
+    })
 }
 
 /// Parses a `--passes` list (beauty is always included first).
@@ -124,9 +155,6 @@ pub fn render_with_progress(scene: &RenderScene, opts: RenderOptions, what: &str
     let passes = inlay_render::render(scene, &opts)?;
     let secs = t0.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    if cancel.load(Ordering::SeqCst) {
-        // Leave the flag set so callers can stop too.
-    }
     Ok((passes, secs))
 }
 
@@ -153,10 +181,16 @@ pub fn run(a: Args) -> Result<()> {
     let t_build = Instant::now();
     let rs = RenderScene::build(&scene, Visibility::All);
     let build_s = t_build.elapsed().as_secs_f64();
+    let region = match &a.tile {
+        Some(t) => Some(tile_region(t, scene.camera.width as usize, scene.camera.height as usize)?),
+        None => None,
+    };
     let opts = RenderOptions {
         spp: scene.file.render.spp,
         seed: scene.file.render.seed,
         threads: a.threads,
+        frame: a.frame,
+        region,
         ..Default::default()
     };
     let (passes, secs) = render_with_progress(&rs, opts, "render")?;

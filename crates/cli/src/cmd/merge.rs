@@ -1,0 +1,87 @@
+//! `inlay merge`: assemble tiles rendered with `inlay render --tile I/N` into the frame.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+
+/// Sum tile renders (`inlay render --tile I/N`, full-size EXRs that are zero outside their
+/// band) into the whole frame: every pixel is rendered by exactly one tile, so the sum is
+/// identical to rendering the frame at once. All passes (layers) are merged.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The tile EXRs.
+    #[arg(required = true)]
+    pub tiles: Vec<PathBuf>,
+    /// The merged EXR.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Runs `inlay merge`.
+pub fn run(a: Args) -> Result<()> {
+    if inlay_io::ImageFormat::from_path(&a.out)? != inlay_io::ImageFormat::Exr {
+        bail!("{}: merge writes EXR (the tiles' format)", a.out.display());
+    }
+    let (w, h, mut sum) = inlay_io::exr_io::read_exr_channels(&a.tiles[0])?;
+    for t in &a.tiles[1..] {
+        let (tw, th, channels) = inlay_io::exr_io::read_exr_channels(t)?;
+        if (tw, th) != (w, h) {
+            bail!("{}: {tw}x{th} tile, but {} is {w}x{h}", t.display(), a.tiles[0].display());
+        }
+        let names: Vec<&String> = channels.iter().map(|(n, _)| n).collect();
+        let expected: Vec<&String> = sum.iter().map(|(n, _)| n).collect();
+        if names != expected {
+            bail!("{}: channels {names:?} differ from the first tile's {expected:?}", t.display());
+        }
+        for ((_, acc), (_, v)) in sum.iter_mut().zip(&channels) {
+            for (x, y) in acc.iter_mut().zip(v) {
+                *x += *y;
+            }
+        }
+    }
+    // Regroup `layer.channel` names into layers (unprefixed channels are the beauty).
+    let mut layers: Vec<inlay_io::Layer> = Vec::new();
+    for (name, values) in sum {
+        let (layer, channel) = match name.rsplit_once('.') {
+            Some((l, c)) => (l.to_string(), c.to_string()),
+            None => ("beauty".to_string(), name.clone()),
+        };
+        match layers.iter_mut().find(|l| l.name == layer) {
+            Some(l) => {
+                let n = l.channels.len();
+                let mut data = Vec::with_capacity(values.len() * (n + 1));
+                for (i, v) in values.iter().enumerate() {
+                    data.extend_from_slice(&l.data[i * n..(i + 1) * n]);
+                    data.push(*v);
+                }
+                l.channels.push(channel);
+                l.data = data;
+            }
+            None => layers.push(inlay_io::Layer {
+                name: layer,
+                channels: vec![channel],
+                width: w,
+                height: h,
+                data: values,
+            }),
+        }
+    }
+    // The beauty first, its channels as R, G, B.
+    layers.sort_by_key(|l| l.name != "beauty");
+    for l in &mut layers {
+        let order = ["R", "G", "B", "A", "X", "Y", "Z"];
+        let rank = |c: &String| order.iter().position(|o| o == c).unwrap_or(order.len());
+        let mut idx: Vec<usize> = (0..l.channels.len()).collect();
+        idx.sort_by_key(|&i| rank(&l.channels[i]));
+        let n = l.channels.len();
+        let data: Vec<f32> = (0..w * h)
+            .flat_map(|p| idx.iter().map(move |&c| (p, c)))
+            .map(|(p, c)| l.data[p * n + c])
+            .collect();
+        l.channels = idx.iter().map(|&i| l.channels[i].clone()).collect();
+        l.data = data;
+    }
+    inlay_io::exr_io::write_exr_layers(&a.out, &layers)?;
+    eprintln!("merged {} tiles into {}", a.tiles.len(), a.out.display());
+    Ok(())
+}
