@@ -38,6 +38,8 @@ enum Command {
     Render(cmd::render::Args),
     /// Sum tile renders (`inlay render --tile I/N`) into the whole frame.
     Merge(cmd::merge::Args),
+    /// Simulate a cloth against spheres, planes and meshes; write a mesh per frame.
+    Cloth(cmd::cloth::Args),
     /// Render the benchmark scenes against their Mitsuba references and report time and error.
     Bench(cmd::bench::Args),
     /// Synthetic photo shoot run through the whole pipeline and checked against the truth; no files.
@@ -61,6 +63,7 @@ fn main() {
     let result = match cli.command {
         Command::Render(a) => cmd::render::run(a),
         Command::Merge(a) => cmd::merge::run(a),
+        Command::Cloth(a) => cmd::cloth::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),

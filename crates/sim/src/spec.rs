@@ -53,7 +53,7 @@ impl Friction {
 /// also the sheet's 2D stretch modulus (tension per unit width per unit strain), so the
 /// material behaves the same at any resolution; shear and bend springs add to it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct ClothSpec {
     /// Side lengths along local x and y, metres.
     pub size: [f64; 2],

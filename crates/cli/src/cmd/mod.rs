@@ -1,6 +1,7 @@
 //! Subcommands, one module each.
 pub mod bench;
 pub mod calibrate;
+pub mod cloth;
 pub mod demo;
 pub mod hdr;
 pub mod insert;
