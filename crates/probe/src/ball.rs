@@ -89,32 +89,13 @@ pub fn unwrap_ball(
     }
     let (sr, cr) = rotate_deg.to_radians().sin_cos();
     let (sr, cr) = (sr as f32, cr as f32);
-    let n = supersample;
-    let mut out = vec![Rgb::ZERO; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(row, line)| {
-        for (col, px) in line.iter_mut().enumerate() {
-            let mut sum = Rgb::ZERO;
-            let mut count = 0u32;
-            for sy in 0..n {
-                for sx in 0..n {
-                    let x = col as f32 + (sx as f32 + 0.5) / n as f32;
-                    let y = row as f32 + (sy as f32 + 0.5) / n as f32;
-                    let Some(d_world) = to.direction(x, y, w, h) else { continue };
-                    let d_map = inlay_core::latlong::map_from_world(d_world, cr, sr);
-                    // Disc coordinates on a 2×2 "image": (a, b) = (p.x − 1, 1 − p.y).
-                    let p = Mapping::MirrorBall.pixel(d_map, 2, 2).unwrap_or(glam::Vec2::new(1.0, 2.0));
-                    let (a, b) = ((p.x - 1.0) as f64, (1.0 - p.y) as f64);
-                    sum +=
-                        photo_bilinear(photo, circle.cx + a * circle.radius, circle.cy - b * circle.radius);
-                    count += 1;
-                }
-            }
-            if count > 0 {
-                *px = sum / count as f32;
-            }
-        }
-    });
-    Ok(Image { width: w, height: h, data: out })
+    Ok(crate::resample::supersampled(to, w, h, supersample, |d_world| {
+        let d_map = inlay_core::latlong::map_from_world(d_world, cr, sr);
+        // Disc coordinates on a 2×2 "image": (a, b) = (p.x − 1, 1 − p.y).
+        let p = Mapping::MirrorBall.pixel(d_map, 2, 2).unwrap_or(glam::Vec2::new(1.0, 2.0));
+        let (a, b) = ((p.x - 1.0) as f64, (1.0 - p.y) as f64);
+        Some(photo_bilinear(photo, circle.cx + a * circle.radius, circle.cy - b * circle.radius))
+    }))
 }
 
 /// Renders the photo an orthographic camera on +X would take of a mirrored ball in

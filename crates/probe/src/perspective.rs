@@ -15,7 +15,6 @@
 
 use glam::{DMat3, DVec3, Mat3};
 use inlay_core::{Image, Rgb};
-use rayon::prelude::*;
 
 use crate::ball::BallCircle;
 use crate::error::ProbeError;
@@ -183,28 +182,8 @@ pub fn unwrap_ball_oriented(
         )));
     }
     let probe_from_world: Mat3 = world_from_probe.transpose().as_mat3();
-    let n = supersample;
-    let mut out = vec![Rgb::ZERO; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(row, line)| {
-        for (col, px) in line.iter_mut().enumerate() {
-            let mut sum = Rgb::ZERO;
-            let mut count = 0u32;
-            for sy in 0..n {
-                for sx in 0..n {
-                    let x = col as f32 + (sx as f32 + 0.5) / n as f32;
-                    let y = row as f32 + (sy as f32 + 0.5) / n as f32;
-                    let Some(d_world) = to.direction(x, y, w, h) else { continue };
-                    let d_probe = probe_from_world * d_world;
-                    if let Some((u, v)) = ball.pixel(d_probe.as_dvec3()) {
-                        sum += photo_bilinear(photo, u, v);
-                        count += 1;
-                    }
-                }
-            }
-            if count > 0 {
-                *px = sum / count as f32;
-            }
-        }
-    });
-    Ok(Image { width: w, height: h, data: out })
+    Ok(crate::resample::supersampled(to, w, h, supersample, |d_world| {
+        let d_probe = probe_from_world * d_world;
+        ball.pixel(d_probe.as_dvec3()).map(|(u, v)| photo_bilinear(photo, u, v))
+    }))
 }

@@ -55,6 +55,39 @@ pub fn sample(img: &Image<Rgb>, mapping: Mapping, d: Vec3) -> Option<Rgb> {
     })
 }
 
+/// A `w × h` image in mapping `to` whose pixels are the mean of `n × n` stratified samples of
+/// `value` at their directions; samples outside the mapping's domain (or where `value` gives
+/// `None`) are left out, so pixels on the rim of a disc keep the mean of their inside samples.
+pub fn supersampled(
+    to: Mapping,
+    w: usize,
+    h: usize,
+    n: usize,
+    value: impl Fn(glam::Vec3) -> Option<Rgb> + Sync,
+) -> Image<Rgb> {
+    let mut out = vec![Rgb::ZERO; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(row, line)| {
+        for (col, px) in line.iter_mut().enumerate() {
+            let mut sum = Rgb::ZERO;
+            let mut count = 0u32;
+            for sy in 0..n {
+                for sx in 0..n {
+                    let x = col as f32 + (sx as f32 + 0.5) / n as f32;
+                    let y = row as f32 + (sy as f32 + 0.5) / n as f32;
+                    if let Some(v) = to.direction(x, y, w, h).and_then(&value) {
+                        sum += v;
+                        count += 1;
+                    }
+                }
+            }
+            if count > 0 {
+                *px = sum / count as f32;
+            }
+        }
+    });
+    Image { width: w, height: h, data: out }
+}
+
 /// Resamples `src` (in mapping `from`) into a `w × h` image in mapping `to`, averaging
 /// `supersample²` sub-pixel directions per pixel. Pixels outside the destination's disc are 0.
 pub fn convert(
@@ -72,27 +105,5 @@ pub fn convert(
             "supersample {supersample} must be in 1..={MAX_SUPERSAMPLE}"
         )));
     }
-    let n = supersample;
-    let mut out = vec![Rgb::ZERO; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(row, line)| {
-        for (col, px) in line.iter_mut().enumerate() {
-            let mut sum = Rgb::ZERO;
-            let mut count = 0u32;
-            for sy in 0..n {
-                for sx in 0..n {
-                    let x = col as f32 + (sx as f32 + 0.5) / n as f32;
-                    let y = row as f32 + (sy as f32 + 0.5) / n as f32;
-                    if let Some(v) = to.direction(x, y, w, h).and_then(|d| sample(src, from, d)) {
-                        sum += v;
-                        count += 1;
-                    }
-                }
-            }
-            // Pixels on the rim of a disc keep the mean of their inside samples.
-            if count > 0 {
-                *px = sum / count as f32;
-            }
-        }
-    });
-    Ok(Image { width: w, height: h, data: out })
+    Ok(supersampled(to, w, h, supersample, |d| sample(src, from, d)))
 }
