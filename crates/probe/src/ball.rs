@@ -40,18 +40,6 @@ impl std::str::FromStr for BallCircle {
     }
 }
 
-/// Bilinear lookup of a photo at pixel-centre coordinates (centres at integers), clamped.
-fn photo_bilinear(img: &Image<Rgb>, x: f64, y: f64) -> Rgb {
-    let xf = x.clamp(0.0, (img.width - 1) as f64);
-    let yf = y.clamp(0.0, (img.height - 1) as f64);
-    let (x0, y0) = (xf.floor() as usize, yf.floor() as usize);
-    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
-    let (tx, ty) = ((xf - x0 as f64) as f32, (yf - y0 as f64) as f32);
-    let a = *img.get(x0, y0) * (1.0 - tx) + *img.get(x1, y0) * tx;
-    let b = *img.get(x0, y1) * (1.0 - tx) + *img.get(x1, y1) * tx;
-    a * (1.0 - ty) + b * ty
-}
-
 /// Unwraps the ball of `photo` into a `w × h` image in mapping `to`, averaging
 /// `supersample²` directions per pixel. Directions within the blind spot (straight behind the
 /// ball) take the nearest rim value.
@@ -94,7 +82,12 @@ pub fn unwrap_ball(
         // Disc coordinates on a 2×2 "image": (a, b) = (p.x − 1, 1 − p.y).
         let p = Mapping::MirrorBall.pixel(d_map, 2, 2).unwrap_or(glam::Vec2::new(1.0, 2.0));
         let (a, b) = ((p.x - 1.0) as f64, (1.0 - p.y) as f64);
-        Some(photo_bilinear(photo, circle.cx + a * circle.radius, circle.cy - b * circle.radius))
+        Some(
+            photo.sample_bilinear(
+                (circle.cx + a * circle.radius) as f32,
+                (circle.cy - b * circle.radius) as f32,
+            ),
+        )
     }))
 }
 

@@ -134,17 +134,6 @@ impl PerspectiveBall {
     }
 }
 
-fn photo_bilinear(img: &Image<Rgb>, x: f64, y: f64) -> Rgb {
-    let xf = x.clamp(0.0, (img.width - 1) as f64);
-    let yf = y.clamp(0.0, (img.height - 1) as f64);
-    let (x0, y0) = (xf.floor() as usize, yf.floor() as usize);
-    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
-    let (tx, ty) = ((xf - x0 as f64) as f32, (yf - y0 as f64) as f32);
-    let a = *img.get(x0, y0) * (1.0 - tx) + *img.get(x1, y0) * tx;
-    let b = *img.get(x0, y1) * (1.0 - tx) + *img.get(x1, y1) * tx;
-    a * (1.0 - ty) + b * ty
-}
-
 /// [`crate::ball::unwrap_ball`] with the exact perspective model; the map is turned about +Z
 /// by `rotate_deg`.
 pub fn unwrap_ball_perspective(
@@ -184,6 +173,6 @@ pub fn unwrap_ball_oriented(
     let probe_from_world: Mat3 = world_from_probe.transpose().as_mat3();
     Ok(crate::resample::supersampled(to, w, h, supersample, |d_world| {
         let d_probe = probe_from_world * d_world;
-        ball.pixel(d_probe.as_dvec3()).map(|(u, v)| photo_bilinear(photo, u, v))
+        ball.pixel(d_probe.as_dvec3()).map(|(u, v)| photo.sample_bilinear(u as f32, v as f32))
     }))
 }
