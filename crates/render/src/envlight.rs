@@ -335,15 +335,6 @@ impl MapLight {
         let dir = world_from_map(direction_from_st(s, q), self.cos_rot, self.sin_rot);
         Some((dir, pdf_st / (2.0 * PI * PI * sin_theta), Vec2::new(s, q)))
     }
-
-    /// Mean luminance over the sphere, approximately (for light selection).
-    pub fn mean_radiance(&self) -> f32 {
-        if self.inv_total > 0.0 {
-            std::f32::consts::FRAC_PI_2 / self.inv_total * self.scale
-        } else {
-            0.0
-        }
-    }
 }
 
 impl EnvLight {

@@ -170,6 +170,5 @@ fn render_tile(scene: &RenderScene, opts: &RenderOptions, t: Region) -> Passes {
             }
         }
     }
-    let _ = th;
     p
 }

@@ -169,49 +169,6 @@ impl Distribution1D {
     }
 }
 
-/// A piecewise-constant 2-D distribution on [0, 1)²: a marginal over rows and one conditional
-/// per row (Pharr, Jakob, Humphreys, PBR 4th ed., §A.5).
-#[derive(Clone, Debug)]
-pub struct Distribution2D {
-    rows: Vec<Distribution1D>,
-    marginal: Distribution1D,
-    width: usize,
-    height: usize,
-}
-
-impl Distribution2D {
-    /// From row-major weights `w[y * width + x]`.
-    pub fn new(weights: &[f32], width: usize, height: usize) -> Self {
-        let rows: Vec<Distribution1D> =
-            (0..height).map(|y| Distribution1D::new(&weights[y * width..(y + 1) * width])).collect();
-        let marginal = Distribution1D::new(&rows.iter().map(|r| r.integral()).collect::<Vec<_>>());
-        Self { rows, marginal, width, height }
-    }
-
-    /// Samples a point of [0,1)²; returns it with its density.
-    #[inline]
-    pub fn sample(&self, u: Vec2) -> (Vec2, f32) {
-        let (y, oy, _) = self.marginal.sample_discrete(u.y);
-        let row = &self.rows[y];
-        let (x, ox, _) = row.sample_discrete(u.x);
-        let p = Vec2::new((x as f32 + ox) / self.width as f32, (y as f32 + oy) / self.height as f32);
-        (p, self.marginal.pdf_cell(y) * row.pdf_cell(x))
-    }
-
-    /// Density at a point of [0,1)².
-    #[inline]
-    pub fn pdf(&self, p: Vec2) -> f32 {
-        let x = ((p.x * self.width as f32) as usize).min(self.width - 1);
-        let y = ((p.y * self.height as f32) as usize).min(self.height - 1);
-        self.marginal.pdf_cell(y) * self.rows[y].pdf_cell(x)
-    }
-
-    /// Integral of the weights over [0,1)² (mean weight).
-    pub fn integral(&self) -> f32 {
-        self.marginal.integral()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
