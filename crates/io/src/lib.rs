@@ -12,6 +12,7 @@
 mod error;
 pub mod exif;
 pub mod exr_io;
+pub mod gltf_anim;
 pub mod hdr;
 pub mod image_io;
 pub mod mesh;

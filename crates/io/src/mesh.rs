@@ -486,3 +486,95 @@ fn gltf_image_to_linear(path: &Path, idx: usize, data: &gltf::image::Data) -> Re
         .collect();
     Image::from_vec(w, h, px).ok_or_else(|| IoError::decode(path, format!("image {idx}: size mismatch")))
 }
+
+/// A glTF triangle primitive placed relative to the one animated node above it, if any
+/// ([`load_gltf_anchored`]).
+#[derive(Clone, Debug)]
+pub struct GltfPart {
+    /// The primitive. With an `anchor`, in the anchor node's coordinates (the transforms of
+    /// the nodes below the anchor down to the mesh's node applied); without, in the scene's
+    /// coordinates like [`load_mesh`].
+    pub mesh: MeshData,
+    /// The animated node the primitive hangs under (the mesh's own node or an ancestor).
+    pub anchor: Option<usize>,
+    /// The product of the local transforms of the anchor's ancestors (`scene_from_parent`);
+    /// identity without an anchor.
+    pub scene_from_anchor_parent: Mat4,
+}
+
+/// Loads a glTF file's triangle primitives like [`load_mesh`] (default scene, same validation),
+/// except that a primitive under one of the `animated` nodes is left in that node's
+/// coordinates, so that the animated node's transform can be applied per time. A primitive
+/// under two or more animated nodes (an animated node inside another) is an error naming
+/// both: only one animated node per primitive is supported.
+pub fn load_gltf_anchored(path: &Path, animated: &[usize]) -> Result<Vec<GltfPart>, IoError> {
+    if MeshFormat::from_path(path)? != MeshFormat::Gltf {
+        return Err(IoError::invalid(path, "not a glTF file (.gltf, .glb)"));
+    }
+    let (doc, buffers, images) = gltf::import(path).map_err(|e| IoError::decode(path, e))?;
+    let scene = match doc.default_scene() {
+        Some(s) => s,
+        None => doc.scenes().next().ok_or_else(|| IoError::invalid(path, "the glTF file has no scene"))?,
+    };
+    let mut textures: Vec<Option<Image<Rgb>>> = vec![None; images.len()];
+    let mut out = Vec::new();
+    // (node, scene_from_parent, anchor, anchor_from_parent, nested animated nodes), where
+    // anchor = (animated node, scene_from_anchor_parent).
+    type Anchor = Option<(usize, Mat4)>;
+    type Walk<'a> = (gltf::Node<'a>, Mat4, Anchor, Mat4, Option<(usize, usize)>);
+    let mut stack: Vec<Walk> =
+        scene.nodes().map(|n| (n, Mat4::IDENTITY, None, Mat4::IDENTITY, None)).collect();
+    stack.reverse();
+    let mut visited = 0usize;
+    while let Some((node, parent, anchor, anchor_from_parent, mut nested)) = stack.pop() {
+        visited += 1;
+        if visited > doc.nodes().len() * 64 + 64 {
+            return Err(IoError::invalid(path, "the node hierarchy is cyclic"));
+        }
+        let local = Mat4::from_cols_array_2d(&node.transform().matrix());
+        let scene_from_node = parent * local;
+        let (anchor, anchor_from_node) = if animated.contains(&node.index()) {
+            if let Some((outer, _)) = anchor {
+                nested = nested.or(Some((outer, node.index())));
+            }
+            (Some((node.index(), parent)), Mat4::IDENTITY)
+        } else {
+            (anchor, anchor_from_parent * local)
+        };
+        if let Some(mesh) = node.mesh() {
+            if let Some((outer, inner)) = nested {
+                return Err(IoError::invalid(
+                    path,
+                    format!(
+                        "mesh {} hangs under animated node {inner} inside animated node {outer}: only \
+                         one animated node above a mesh is supported",
+                        mesh.index()
+                    ),
+                ));
+            }
+            let bake = if anchor.is_some() { anchor_from_node } else { scene_from_node };
+            for prim in mesh.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    continue;
+                }
+                let mut m = gltf_primitive(path, &prim, &buffers, bake)?;
+                m.name = mesh.name().or(node.name()).map(str::to_string);
+                m.material = Some(gltf_material(path, &prim.material(), &images, &mut textures)?);
+                validate(path, &m)?;
+                out.push(GltfPart {
+                    mesh: m,
+                    anchor: anchor.map(|(a, _)| a),
+                    scene_from_anchor_parent: anchor.map_or(Mat4::IDENTITY, |(_, p)| p),
+                });
+            }
+        }
+        let children: Vec<_> = node.children().collect();
+        for child in children.into_iter().rev() {
+            stack.push((child, scene_from_node, anchor, anchor_from_node, nested));
+        }
+    }
+    if out.is_empty() {
+        return Err(IoError::invalid(path, "the file contains no triangle mesh"));
+    }
+    Ok(out)
+}
