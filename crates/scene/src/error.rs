@@ -23,6 +23,17 @@ pub enum SceneError {
         /// What is wrong.
         message: String,
     },
+    /// An object's keyframes cannot become a motion.
+    #[error("{}: {key}: {source}", file.display())]
+    Animation {
+        /// The scene file.
+        file: PathBuf,
+        /// The key path (e.g. `objects[1].animation.keys[2].frame`).
+        key: String,
+        /// What is wrong.
+        #[source]
+        source: crate::animation::AnimationError,
+    },
     /// A file the scene refers to cannot be read.
     #[error("{}: {key}: {source}", file.display())]
     Asset {

@@ -8,13 +8,17 @@
 //! file; `max_depth` has Mitsuba's meaning. See `shared/docs/CONVENTIONS.md`.
 #![deny(missing_docs)]
 
+pub mod animation;
 mod error;
 mod load;
 pub mod local;
 pub mod schema;
 
+pub use animation::{AnimationError, AnimationKey, AnimationSpec, Interpolation, KeyedAnimation, Motion};
 pub use error::SceneError;
-pub use load::{load_scene, load_scene_str, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere};
+pub use load::{
+    load_scene, load_scene_frame, load_scene_str, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere,
+};
 pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{
     CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField, MaterialSpec, ObjectKind,

@@ -3,25 +3,30 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use glam::{DMat3, DVec3, Vec2, Vec3};
+use glam::{DMat3, DMat4, DVec3, Vec2, Vec3};
 use inlay_core::transform::mat4_from_rows;
 use inlay_core::{Image, PinholeCamera, Rgb};
-use inlay_io::{load_mesh, read_rgb};
+use inlay_io::gltf_anim::read_gltf_animations;
+use inlay_io::mesh::{load_gltf_anchored, MeshFormat};
+use inlay_io::{load_mesh, read_rgb, MeshData};
 
+use crate::animation::{AnimationError, AnimationSpec, Motion};
 use crate::error::SceneError;
 use crate::schema::{
     CameraSpec, EnvironmentSpec, LightSpec, LightsField, MaterialSpec, ObjectKind, SceneFile,
 };
 
-/// A triangle mesh in world coordinates with its material.
+/// A triangle mesh with its material: in world coordinates, or, when `motion` is set, in
+/// object coordinates with world = `motion.world_from_object(t)` · p.
 #[derive(Clone, Debug)]
 pub struct WorldMesh {
     /// Index of the scene object it belongs to.
     pub object: usize,
-    /// World positions.
+    /// World positions (object positions when `motion` is set).
     pub positions: Vec<Vec3>,
     /// World shading normals (unit), when the file has them and `face_normals` is off;
-    /// otherwise the renderer computes smooth normals.
+    /// otherwise the renderer computes smooth normals. Object-space normals when `motion` is
+    /// set (transform them with the inverse transpose of `world_from_object(t)`).
     pub normals: Option<Vec<Vec3>>,
     /// True when the object asks for flat shading.
     pub face_normals: bool,
@@ -35,6 +40,11 @@ pub struct WorldMesh {
     pub material: MaterialSpec,
     /// The albedo texture, if any.
     pub texture: Option<Arc<Image<Rgb>>>,
+    /// The object's motion: `None` for a static mesh (positions and normals in world
+    /// coordinates); otherwise positions and normals are in object coordinates (glTF node
+    /// transforms that are not animated are baked into them) and
+    /// world = `motion.world_from_object(t)` · p at time `t` in frame units.
+    pub motion: Option<Arc<Motion>>,
 }
 
 /// An analytic sphere with its material.
@@ -42,14 +52,18 @@ pub struct WorldMesh {
 pub struct WorldSphere {
     /// Index of the scene object.
     pub object: usize,
-    /// Centre.
+    /// Centre (world, or object coordinates when `motion` is set).
     pub center: Vec3,
-    /// Radius.
+    /// Radius (world, or object units when `motion` is set).
     pub radius: f32,
     /// Material.
     pub material: MaterialSpec,
     /// True for a proxy of a real object (part of the local scene).
     pub proxy: bool,
+    /// The sphere's motion (uniform scale only): `None` for a static sphere; otherwise the
+    /// world centre at time `t` is `motion.world_from_object(t)` · `center` and the radius is
+    /// `radius` times that matrix's scale ([`Motion::sphere_at`]).
+    pub motion: Option<Arc<Motion>>,
 }
 
 /// The lat-long map or constant radiance of the distant scene.
@@ -78,6 +92,10 @@ pub struct LoadedScene {
     pub meshes: Vec<WorldMesh>,
     /// Spheres.
     pub spheres: Vec<WorldSphere>,
+    /// Camera keyframes `(frame, camera)` for a moving camera, in increasing frame order;
+    /// empty (the default) means the static `camera`. The renderer interpolates between keys
+    /// at ray times; the loader never fills it (the sequence code does, per video frame).
+    pub camera_keys: Vec<(f64, PinholeCamera)>,
 }
 
 impl LoadedScene {
@@ -93,8 +111,21 @@ enum Syntax {
     Toml,
 }
 
-/// Loads a scene file (`.json` or `.toml`) and every asset it names.
+/// Loads a scene file (`.json` or `.toml`) and every asset it names. A mesh `path` holding
+/// the frame pattern `%04d` is an error here: load a frame with [`load_scene_frame`].
 pub fn load_scene(path: &Path) -> Result<LoadedScene, SceneError> {
+    load_file(path, None)
+}
+
+/// Loads a scene like [`load_scene`] for video frame `frame`: `%04d` in every object's mesh
+/// `path` becomes the frame number zero-padded to four digits (CONVENTIONS.md; `-7` gives
+/// `-007` like C's printf), so a per-frame mesh sequence (`cloth/frame_%04d.obj`) can be an
+/// object.
+pub fn load_scene_frame(path: &Path, frame: i64) -> Result<LoadedScene, SceneError> {
+    load_file(path, Some(frame))
+}
+
+fn load_file(path: &Path, frame: Option<i64>) -> Result<LoadedScene, SceneError> {
     let text = std::fs::read_to_string(path).map_err(|e| SceneError::Asset {
         file: path.to_path_buf(),
         key: String::new(),
@@ -105,13 +136,19 @@ pub fn load_scene(path: &Path) -> Result<LoadedScene, SceneError> {
         Some(e) if e == "toml" => Syntax::Toml,
         _ => Syntax::Json,
     };
-    load_with(&text, syntax, &base, path)
+    load_with(&text, syntax, &base, path, frame)
 }
 
 /// Loads a scene from text (`toml = true` for TOML); relative paths resolve against `base_dir`.
 pub fn load_scene_str(text: &str, toml: bool, base_dir: &Path) -> Result<LoadedScene, SceneError> {
     let syntax = if toml { Syntax::Toml } else { Syntax::Json };
-    load_with(text, syntax, base_dir, &base_dir.join(if toml { "<scene>.toml" } else { "<scene>.json" }))
+    load_with(
+        text,
+        syntax,
+        base_dir,
+        &base_dir.join(if toml { "<scene>.toml" } else { "<scene>.json" }),
+        None,
+    )
 }
 
 fn parse(text: &str, syntax: Syntax, file: &Path) -> Result<SceneFile, SceneError> {
@@ -144,7 +181,19 @@ fn resolve(base: &Path, p: &str) -> PathBuf {
     }
 }
 
-fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<LoadedScene, SceneError> {
+/// A mesh file's part with its motion and the matrix baked into its vertices.
+type Placed = (MeshData, Option<Arc<Motion>>, DMat4);
+
+/// The frame-number pattern of mesh sequences.
+const FRAME_PATTERN: &str = "%04d";
+
+fn load_with(
+    text: &str,
+    syntax: Syntax,
+    base: &Path,
+    file: &Path,
+    frame: Option<i64>,
+) -> Result<LoadedScene, SceneError> {
     let mut sf = parse(text, syntax, file)?;
     let invalid = |key: &str, message: String| SceneError::Invalid {
         file: file.to_path_buf(),
@@ -184,6 +233,17 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
     if sf.render.max_depth == 0 {
         return Err(invalid("render.max_depth", "must be at least 1 (1 = emitters only)".into()));
     }
+    let shutter = sf.render.shutter;
+    if !(shutter.is_finite() && (0.0..=1.0).contains(&shutter)) {
+        return Err(invalid(
+            "render.shutter",
+            format!("must be in [0, 1] frames (0 = no motion blur), got {shutter}"),
+        ));
+    }
+    if !(sf.render.fps.is_finite() && sf.render.fps > 0.0) {
+        return Err(invalid("render.fps", format!("must be a positive number, got {}", sf.render.fps)));
+    }
+    let fps = sf.render.fps;
 
     // Environment.
     let environment = match &mut sf.environment {
@@ -279,11 +339,38 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
         textures.push((tp.clone(), img.clone()));
         Ok((tp.to_string_lossy().into_owned(), img))
     };
+    let anim_err = |key: &str, e: AnimationError| {
+        let rel = e.key();
+        SceneError::Animation {
+            file: file.to_path_buf(),
+            key: if rel.is_empty() { format!("{key}.animation") } else { format!("{key}.animation.{rel}") },
+            source: e,
+        }
+    };
     for (i, obj) in sf.objects.iter_mut().enumerate() {
         let key = format!("objects[{i}]");
         if let Some(m) = &obj.material {
             validate_material(m).map_err(|msg| invalid(&format!("{key}.material"), msg))?;
         }
+        // Scene-file keys are the whole transform: a static one besides them is ambiguous.
+        let keyed_motion = match &obj.animation {
+            Some(AnimationSpec::Keys(k)) => {
+                for (name, present) in
+                    [("transform", obj.transform.is_some()), ("to_world", obj.to_world.is_some())]
+                {
+                    if present {
+                        return Err(invalid(
+                            &format!("{key}.{name}"),
+                            "an object with animation keys takes its transform from the keys: remove \
+                             `transform`/`to_world` (or fold it into every key)"
+                                .into(),
+                        ));
+                    }
+                }
+                Some(Arc::new(Motion::from_keys(k).map_err(|e| anim_err(&key, e))?))
+            }
+            _ => None,
+        };
         match obj.kind {
             ObjectKind::Sphere => {
                 let (Some(center), Some(radius)) = (obj.center, obj.radius) else {
@@ -292,25 +379,56 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                 if !(radius.is_finite() && radius > 0.0) || center.iter().any(|v| !v.is_finite()) {
                     return Err(invalid(&key, "sphere needs a finite center and a positive radius".into()));
                 }
+                match &obj.animation {
+                    Some(AnimationSpec::Gltf) => {
+                        return Err(invalid(
+                            &format!("{key}.animation"),
+                            "\"gltf\" takes the animation of a mesh's glTF file; animate a sphere with keys"
+                                .into(),
+                        ))
+                    }
+                    Some(AnimationSpec::Keys(k)) => {
+                        let non_uniform = |s: DVec3| s.x != s.y || s.y != s.z;
+                        if let Some(j) = k.keys.iter().position(|kk| non_uniform(kk.scale.as_vec())) {
+                            return Err(invalid(
+                                &format!("{key}.animation.keys[{j}].scale"),
+                                "a sphere's animated scale must be uniform (one number)".into(),
+                            ));
+                        }
+                    }
+                    None => {}
+                }
                 spheres.push(WorldSphere {
                     object: i,
                     center: DVec3::from_array(center).as_vec3(),
                     radius: radius as f32,
                     material: obj.material.clone().unwrap_or_default(),
                     proxy: obj.proxy,
+                    motion: keyed_motion,
                 });
             }
             ObjectKind::Mesh => {
                 let Some(path) = &obj.path else {
                     return Err(invalid(&key, "a mesh needs `path`".into()));
                 };
-                let mp = resolve(base, path);
-                let parts = load_mesh(&mp).map_err(|e| asset(&format!("{key}.path"), e))?;
-                obj.path = Some(mp.to_string_lossy().into_owned());
+                let path = match frame {
+                    Some(f) => path.replace(FRAME_PATTERN, &format!("{f:04}")),
+                    None if path.contains(FRAME_PATTERN) => {
+                        return Err(invalid(
+                            &format!("{key}.path"),
+                            format!(
+                                "{path:?} holds the frame pattern {FRAME_PATTERN}: load a frame of the \
+                                 sequence (load_scene_frame) to substitute the frame number"
+                            ),
+                        ))
+                    }
+                    None => path.clone(),
+                };
+                let mp = resolve(base, &path);
                 let world_from_object = match (&obj.to_world, &obj.transform) {
                     (Some(rows), _) => mat4_from_rows(rows),
                     (None, Some(t)) => t.world_from_object(),
-                    (None, None) => glam::DMat4::IDENTITY,
+                    (None, None) => DMat4::IDENTITY,
                 };
                 if !world_from_object.is_finite() || world_from_object.determinant().abs() < 1e-18 {
                     return Err(invalid(
@@ -318,7 +436,21 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                         "transform is singular or not finite".into(),
                     ));
                 }
-                let normal_matrix = DMat3::from_mat4(world_from_object).inverse().transpose();
+                // Each part with its motion and the matrix baked into its vertices.
+                let placed: Vec<Placed> = match &obj.animation {
+                    Some(AnimationSpec::Gltf) => {
+                        gltf_motion_parts(file, &mp, fps, world_from_object, &key, &asset, &anim_err)?
+                    }
+                    _ => load_mesh(&mp)
+                        .map_err(|e| asset(&format!("{key}.path"), e))?
+                        .into_iter()
+                        .map(|m| match &keyed_motion {
+                            Some(mo) => (m, Some(mo.clone()), DMat4::IDENTITY),
+                            None => (m, None, world_from_object),
+                        })
+                        .collect(),
+                };
+                obj.path = Some(mp.to_string_lossy().into_owned());
                 let mut scene_texture = None;
                 if let Some(
                     MaterialSpec::Diffuse { texture: Some(t), .. }
@@ -329,13 +461,12 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                     *t = resolved;
                     scene_texture = Some(img);
                 }
-                for part in parts {
+                for (part, motion, bake) in placed {
+                    let normal_matrix = DMat3::from_mat4(bake).inverse().transpose();
                     let positions: Vec<Vec3> = part
                         .positions
                         .iter()
-                        .map(|p| {
-                            world_from_object.transform_point3(DVec3::from_array(p.map(f64::from))).as_vec3()
-                        })
+                        .map(|p| bake.transform_point3(DVec3::from_array(p.map(f64::from))).as_vec3())
                         .collect();
                     if positions.iter().any(|p| !p.is_finite()) {
                         return Err(invalid(
@@ -377,6 +508,7 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
                         indices: part.indices,
                         material: mat,
                         texture,
+                        motion,
                     });
                 }
             }
@@ -395,7 +527,63 @@ fn load_with(text: &str, syntax: Syntax, base: &Path, file: &Path) -> Result<Loa
         ground_texture,
         meshes,
         spheres,
+        camera_keys: Vec::new(),
     })
+}
+
+/// The parts of a glTF file animated by its first animation: parts under an animated node in
+/// that node's coordinates with the node's motion placed by `world_from_object` and the node's
+/// ancestors; the other parts baked to world like a static mesh.
+fn gltf_motion_parts(
+    file: &Path,
+    mp: &Path,
+    fps: f64,
+    world_from_object: DMat4,
+    key: &str,
+    asset: &dyn Fn(&str, inlay_io::IoError) -> SceneError,
+    anim_err: &dyn Fn(&str, AnimationError) -> SceneError,
+) -> Result<Vec<Placed>, SceneError> {
+    let akey = format!("{key}.animation");
+    let invalid =
+        |message: String| SceneError::Invalid { file: file.to_path_buf(), key: akey.clone(), message };
+    if MeshFormat::from_path(mp).ok() != Some(MeshFormat::Gltf) {
+        return Err(invalid(format!("\"gltf\" needs a .gltf or .glb mesh, got {}", mp.display())));
+    }
+    let animations = read_gltf_animations(mp).map_err(|e| asset(&format!("{key}.path"), e))?;
+    let Some(first) = animations.into_iter().next() else {
+        return Err(invalid(format!("{} has no animation", mp.display())));
+    };
+    let animated: Vec<usize> = first.nodes.iter().map(|n| n.node).collect();
+    let parts = load_gltf_anchored(mp, &animated).map_err(|e| asset(&format!("{key}.path"), e))?;
+    if parts.iter().all(|p| p.anchor.is_none()) {
+        return Err(invalid(format!("the first animation of {} moves none of its meshes", mp.display())));
+    }
+    let mut motions: Vec<(usize, Arc<Motion>)> = Vec::new();
+    let mut placed = Vec::with_capacity(parts.len());
+    for part in parts {
+        let Some(anchor) = part.anchor else {
+            placed.push((part.mesh, None, world_from_object));
+            continue;
+        };
+        let motion = match motions.iter().find(|(n, _)| *n == anchor) {
+            Some((_, m)) => m.clone(),
+            None => {
+                let node = first
+                    .nodes
+                    .iter()
+                    .find(|n| n.node == anchor)
+                    .ok_or_else(|| invalid(format!("glTF node {anchor} is not animated")))?;
+                let m = Motion::from_gltf(node, fps)
+                    .map_err(|e| anim_err(key, e))?
+                    .with_parent(world_from_object * part.scene_from_anchor_parent.as_dmat4());
+                let m = Arc::new(m);
+                motions.push((anchor, m.clone()));
+                m
+            }
+        };
+        placed.push((part.mesh, Some(motion), DMat4::IDENTITY));
+    }
+    Ok(placed)
 }
 
 fn check_colour(c: &[f32; 3], reflectance: bool) -> Result<(), String> {

@@ -159,6 +159,11 @@ pub struct ObjectSpec {
     /// Optional name.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
+    /// Keyframed motion ([`crate::animation`]): `"gltf"` (the mesh file's first animation) or
+    /// `{interpolation, keys}`. Scene-file keys exclude `transform` / `to_world` (the keys are
+    /// the transform); a glTF animation composes with them (they place the file in the world).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub animation: Option<crate::animation::AnimationSpec>,
 }
 
 /// A surface material. The `type` names are the one table of valid materials.
@@ -304,12 +309,30 @@ pub struct RenderSpec {
     /// Pixel filter.
     #[serde(default)]
     pub filter: Filter,
+    /// Shutter interval in frame units: frame f is exposed over [f, f + shutter)
+    /// (CONVENTIONS.md "Time (video)"); 0 = no motion blur. 0 ≤ shutter ≤ 1.
+    #[serde(default)]
+    pub shutter: f64,
+    /// Frames per second of the sequence (converts glTF animation seconds to frames).
+    #[serde(default = "default_fps")]
+    pub fps: f64,
 }
 
 impl Default for RenderSpec {
     fn default() -> Self {
-        Self { spp: default_spp(), max_depth: default_depth(), seed: 0, filter: Filter::Box }
+        Self {
+            spp: default_spp(),
+            max_depth: default_depth(),
+            seed: 0,
+            filter: Filter::Box,
+            shutter: 0.0,
+            fps: default_fps(),
+        }
     }
+}
+
+fn default_fps() -> f64 {
+    24.0
 }
 
 fn default_spp() -> u32 {
