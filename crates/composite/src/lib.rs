@@ -11,7 +11,8 @@
 //!    the mask, and the local scene's change (`objects − local`, or `objects / local`);
 //! 3. smooth the change's Monte Carlo noise away from the objects ([`Changes::smooth_change`]),
 //!    limit it to the modelled local scene ([`Changes::limit_change`]), scale to the plate's
-//!    exposure ([`Changes::scale_exposure`], given or from [`estimate_exposure`]) and distort
+//!    exposure ([`Changes::scale_exposure`], given, from [`estimate_exposure`] or from the
+//!    chessboard of the reference view, [`estimate_board_exposure`]) and distort
 //!    to the plate's lens ([`DistortionWarp`], [`Changes::distort`]): the plate itself is never
 //!    resampled, so plate pixels the objects do not change stay bit-identical;
 //! 4. [`composite`] the changes over the plate;
@@ -35,7 +36,11 @@ mod smooth;
 pub use differential::{attenuation, composite, differential, CgLayers, Changes, LOCAL_EPSILON};
 pub use distort::DistortionWarp;
 pub use error::CompositeError;
-pub use exposure::{estimate_exposure, ExposureEstimate};
+pub use exposure::{
+    estimate_board_exposure, estimate_exposure, BoardExposure, BoardExposureError, BoardExposureOptions,
+    BoardLayout, ExposureEstimate, SquareMeasure, SquareRejections, DEFAULT_SQUARE_INTERIOR,
+    DEFAULT_WHITE_REFLECTANCE, MIN_BOARD_CONTRAST, MIN_BOARD_SQUARES,
+};
 pub use mode::{CompositeMode, MODE_NAMES};
 pub use sheet::{contact_sheet, difference_preview, SheetTile, SHEET_ORDER};
 pub use smooth::{DEFAULT_CHANGE_SIGMA_PX, MAX_CHANGE_SIGMA_PX, OBJECT_MARGIN_PX};

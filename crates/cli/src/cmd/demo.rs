@@ -62,8 +62,10 @@ const TABLE_ALBEDO: [f32; 3] = [0.5, 0.42, 0.34];
 const GROUND_SIZE_M: f64 = 2.4;
 /// Texels along each side of the table's texture (1.5 mm a texel).
 const TEXTURE_TEXELS: usize = 3200;
-/// Exposure of the chessboard photos (keeps the white squares below clipping).
-const BOARD_EXPOSURE: f32 = 0.6;
+/// Exposure of every photo of the table — the chessboard photos, the reference view and the
+/// plate, as one camera setting would give (keeps the white squares below clipping) — and so
+/// of the truth. `exposure = "board"` measures it on the reference view's white squares.
+const PHOTO_EXPOSURE: f32 = 0.6;
 /// Samples per pixel of the chessboard photos, the ball photos, and the plate and truth.
 const BOARD_SPP: u32 = 16;
 const BALL_SPP: u32 = 32;
@@ -343,7 +345,7 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
         } else {
             format!("capture/board/view_{i:02}.png")
         };
-        inlay_io::write_rgb(&dir.join(&name), &scaled(&img, BOARD_EXPOSURE))?;
+        inlay_io::write_rgb(&dir.join(&name), &scaled(&img, PHOTO_EXPOSURE))?;
         board_images.push(name);
     }
     let camera = view_camera(w, h, REFERENCE_VIEW);
@@ -351,7 +353,7 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
     // The plate: the reference view, plain table, no object.
     let mut plate_scene = shoot_scene(table, serde_json::json!([]), dir)?;
     let (plate, _) = photo(&mut plate_scene, &camera, PLATE_SPP, a.seed, a.threads)?;
-    inlay_io::write_rgb(&dir.join("capture/plate.png"), &plate)?;
+    inlay_io::write_rgb(&dir.join("capture/plate.png"), &scaled(&plate, PHOTO_EXPOSURE))?;
 
     // The mirror ball, far from everything (no table), from two directions 90° apart.
     let ball = serde_json::json!([{"type": "sphere", "center": [0.0, 0.0, 0.0], "radius": BALL_RADIUS_M,
@@ -421,7 +423,8 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
     scene.insert("spp".into(), (a.spp as i64).into());
     scene.insert("seed".into(), (a.seed as i64).into());
     scene.insert("max_depth".into(), (MAX_DEPTH as i64).into());
-    scene.insert("exposure".into(), "auto".into());
+    scene.insert("exposure".into(), "board".into());
+    scene.insert("board_reflectance".into(), (BOARD_LIGHT as f64).into());
     scene.insert("objects".into(), toml::Value::try_from(objects())?);
     let mut wrapper = toml::Table::new();
     wrapper.insert("scene".into(), scene.into());
@@ -483,6 +486,26 @@ fn probe_error(est: &Image<Rgb>, skip_sun: bool) -> (f64, f64) {
     ((err / tt.max(1e-30)).sqrt(), s)
 }
 
+/// Irradiance (luminance) of a surface facing +Z under a lat-long map: Σ L·cos θ·dΩ over the
+/// upper hemisphere, at the pixel centres.
+fn horizontal_irradiance(map: &Image<Rgb>) -> f64 {
+    let (w, h) = (map.width as f64, map.height as f64);
+    let d_omega = |y: usize| {
+        let theta = (y as f64 + 0.5) / h * std::f64::consts::PI;
+        (2.0 * std::f64::consts::PI / w) * (std::f64::consts::PI / h) * theta.sin()
+    };
+    let mut e = 0.0;
+    for y in 0..map.height {
+        let theta = (y as f64 + 0.5) / h * std::f64::consts::PI;
+        if theta >= std::f64::consts::FRAC_PI_2 {
+            break;
+        }
+        let row: f64 = (0..map.width).map(|x| inlay_core::color::luminance(*map.get(x, y)) as f64).sum();
+        e += row * theta.cos() * d_omega(y);
+    }
+    e
+}
+
 /// The true sky above the scaled estimate (display scale ½, sRGB).
 fn probe_strip(est: &Image<Rgb>, scale: f64) -> Image<Rgb> {
     let truth = sky_map(est.width, est.height);
@@ -537,6 +560,7 @@ pub fn run(a: Args) -> Result<()> {
         serde_json::json!({"z": 0.0, "size": GROUND_SIZE_M, "albedo": TABLE_ALBEDO, "shadow_catcher": true});
     let mut truth_scene = shoot_scene(table, objects(), &dir)?;
     let (truth_img, truth_mask) = photo(&mut truth_scene, &truth.camera, PLATE_SPP, a.seed, a.threads)?;
+    let truth_img = scaled(&truth_img, PHOTO_EXPOSURE);
     inlay_io::write_rgb(&dir.join("truth/truth.exr"), &truth_img)?;
     inlay_io::write_rgb(&dir.join("truth/truth.png"), &truth_img)?;
     write_text(&dir.join("truth/camera.json"), &(serde_json::to_string_pretty(&truth.camera)? + "\n"))?;
@@ -560,6 +584,17 @@ pub fn run(a: Args) -> Result<()> {
     let env = inlay_io::read_rgb(&out.join("env.exr"))?;
     let (probe_rel, probe_scale) = probe_error(&env, false);
     let (probe_rel_no_sun, _) = probe_error(&env, true);
+    // The exposure the insertion needs: the photos' exposure times the true sky's irradiance
+    // on the table over the recovered map's (what makes the recovered light give the true
+    // radiance there), against the one measured on the board.
+    let true_exposure = PHOTO_EXPOSURE as f64 * horizontal_irradiance(&sky_map(env.width, env.height))
+        / horizontal_irradiance(&env);
+    let exposure_path = out.join("final.exposure.json");
+    let exposure_text = std::fs::read_to_string(&exposure_path)
+        .with_context(|| format!("{}: cannot read", exposure_path.display()))?;
+    let exposure_json: serde_json::Value = serde_json::from_str(&exposure_text)
+        .with_context(|| format!("{}: not JSON", exposure_path.display()))?;
+    let est_exposure = exposure_json["scale"].as_f64().unwrap_or(f64::NAN);
     inlay_io::write_rgb(&dir.join("probe_compare.png"), &probe_strip(&env, probe_scale))?;
     let fin = inlay_io::read_rgb(&out.join("final.exr"))?;
     let plate = inlay_io::read_rgb(&dir.join("capture/plate.png"))?;
@@ -597,6 +632,13 @@ pub fn run(a: Args) -> Result<()> {
             "camera_rotation_error_deg": rotation_err_deg,
         },
         "probe": {"relative_rmse": probe_rel, "relative_rmse_without_sun": probe_rel_no_sun, "scale_to_truth": probe_scale},
+        "exposure": {
+            "method": "board", "estimated": est_exposure, "true": true_exposure,
+            "relative_error": (est_exposure - true_exposure) / true_exposure,
+            "white_squares": exposure_json["white_squares"], "spread_relative": exposure_json["spread_relative"],
+            "photo_exposure": PHOTO_EXPOSURE, "board_reflectance": BOARD_LIGHT,
+            "true_definition": "photo exposure × irradiance of a horizontal surface under the true sky / under the recovered env.exr"
+        },
         "final": {
             "rmse": final_rmse, "plate_rmse": plate_rmse, "ratio": final_rmse / plate_rmse.max(1e-30),
             "rmse_object_pixels": final_objects, "rmse_non_object_pixels": final_rest,
@@ -624,6 +666,11 @@ pub fn run(a: Args) -> Result<()> {
         "demo: probe relative RMSE {:.2} % against the true sky ({:.2} % away from the sun's rim; scale {probe_scale:.4})",
         100.0 * probe_rel,
         100.0 * probe_rel_no_sun
+    );
+    println!(
+        "demo: exposure from the board's white squares {est_exposure:.4} (true {true_exposure:.4}, {:+.2} %; {} squares)",
+        100.0 * (est_exposure - true_exposure) / true_exposure,
+        exposure_json["white_squares"]
     );
     println!(
         "demo: final vs truth RMSE {final_rmse:.5} (plate alone {plate_rmse:.5}, ratio {:.3}); object pixels {final_objects:.5}, elsewhere {final_rest:.5} (plate alone {plate_rest:.5}); {total_s:.1} s total",

@@ -62,10 +62,15 @@ pub struct Args {
     /// Compositing: differential or attenuation.
     #[arg(long, default_value = "differential")]
     pub mode: String,
-    /// Multiplies the rendered radiance to match the plate's exposure: a number, or `auto` to
-    /// estimate it from the plate and the local render over the ground (known albedo).
+    /// Multiplies the rendered radiance to match the plate's exposure: a number, `auto` to
+    /// estimate it from the plate and the local render over the ground (known albedo), or
+    /// `board` to measure it on the chessboard's white squares in the reference view
+    /// (`--reference`, `--board`, `--square`, `--reflectance`; recorded in FINAL.exposure.json).
     #[arg(long, default_value = "1")]
     pub exposure: String,
+    /// The flags of `--exposure board`.
+    #[command(flatten)]
+    pub board_exposure: super::board_exposure::BoardExposureArgs,
     /// σ in pixels of the Gaussian that smooths the change layer's noise over the pixels the
     /// objects do not cover (0 = off).
     #[arg(long, default_value_t = DEFAULT_CHANGE_SIGMA_PX)]
@@ -154,21 +159,26 @@ fn write_output(path: &Path, img: &Image<Rgb>, response: Option<&PlateResponse>)
 }
 
 /// The `--exposure` setting.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 enum Exposure {
     /// A given scale.
     Given(f32),
     /// Estimated from the plate and the local render.
     Auto,
+    /// Measured on the chessboard of the reference view.
+    Board(super::board_exposure::BoardSpec),
 }
 
-fn parse_exposure(text: &str) -> Result<Exposure> {
+fn parse_exposure(text: &str, board: &super::board_exposure::BoardExposureArgs) -> Result<Exposure> {
     if text.trim().eq_ignore_ascii_case("auto") {
         return Ok(Exposure::Auto);
     }
+    if text.trim().eq_ignore_ascii_case("board") {
+        return Ok(Exposure::Board(board.spec()?));
+    }
     match text.trim().parse::<f32>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(Exposure::Given(v)),
-        _ => bail!("--exposure must be a finite number > 0 or `auto`, got {text:?}"),
+        _ => bail!("--exposure must be a finite number > 0, `auto` or `board`, got {text:?}"),
     }
 }
 
@@ -354,7 +364,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.threads == Some(0) {
         bail!("--threads must be at least 1");
     }
-    let exposure = parse_exposure(&a.exposure)?;
+    let exposure = parse_exposure(&a.exposure, &a.board_exposure)?;
     let mut scene = inlay_scene::load_scene(&a.scene)?;
     if let Some(spp) = a.spp {
         if spp == 0 {
@@ -434,8 +444,27 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(poly) = &polygon {
         changes.limit_change(&poly.pixel_coverage(&scene.camera))?;
     }
-    let scale = match exposure {
-        Exposure::Given(s) => s,
+    let scale = match &exposure {
+        Exposure::Given(s) => *s,
+        Exposure::Board(spec) => {
+            let ref_format = inlay_io::ImageFormat::from_path(&spec.reference)?;
+            let (reference, clip) = match &response {
+                _ if ref_format.is_linear() => (inlay_io::read_rgb(&spec.reference), f32::INFINITY),
+                None => (inlay_io::read_rgb(&spec.reference), 1.0),
+                Some(r) => (inlay_io::read_rgb8(&spec.reference).map(|c| r.decode(&c)), r.white()),
+            };
+            let reference = reference
+                .with_context(|| format!("reading the reference view {}", spec.reference.display()))?;
+            let est = super::board_exposure::estimate(&scene, spec, &reference, clip, a.threads)?;
+            let e = &est.exposure;
+            eprintln!(
+                "exposure: board scale {:.4} from {} white squares (spread {:.2} %, contrast {:.1}); recorded in {}",
+                e.scale, e.squares, 100.0 * e.spread, e.contrast, super::board_exposure::record_path(&a.out).display()
+            );
+            let record = serde_json::to_string_pretty(&est.record(spec))? + "\n";
+            super::run::write_text(&super::board_exposure::record_path(&a.out), &record)?;
+            e.scale
+        }
         Exposure::Auto => {
             if albedo_img.is_some() {
                 bail!("--exposure auto needs a known ground albedo: with local.albedo = \"plate\" the albedo absorbs the scale");

@@ -1,5 +1,6 @@
 //! Subcommands, one module each.
 pub mod bench;
+pub mod board_exposure;
 pub mod calibrate;
 pub mod cloth;
 pub mod demo;

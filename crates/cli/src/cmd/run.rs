@@ -19,7 +19,8 @@ pub const PROJECT_FILE: &str = "project.toml";
 /// `rotate` (azimuth of the first ball photo's camera, degrees), `second_angle`, `width`;
 /// `[scene]` with the ground (`ground_size`, `ground_albedo`), the synthetic `objects` (the
 /// scene schema's, mesh paths relative to the project) and the render settings (`spp`, `seed`,
-/// `max_depth`, `exposure`). Every artifact goes to `out` (default `out/`): camera.json,
+/// `max_depth`, `exposure`: a number, `auto`, or `board` to measure it on the reference view's
+/// white squares of reflectance `board_reflectance`). Every artifact goes to `out` (default `out/`): camera.json,
 /// ball_N.exr, env.exr, scene.json, final.exr/.png and passes/. Each stage stores a hash of
 /// its input files and options beside its artifacts (`<stage>.stage.json`) and is skipped when
 /// that hash and the artifacts are unchanged.
@@ -139,9 +140,14 @@ pub struct SceneCfg {
     /// Longest path.
     #[serde(default = "default_max_depth")]
     pub max_depth: u32,
-    /// `auto` or a number: radiance scale from the probe to the plate.
+    /// Radiance scale from the probe to the plate: a number, `auto` (plate / local render over
+    /// the ground of known albedo) or `board` (measured on the white squares of the chessboard
+    /// in `calibrate.reference`, shot with the plate's exposure).
     #[serde(default = "default_exposure")]
     pub exposure: String,
+    /// Reflectance of the board's white squares, for `exposure = "board"`.
+    #[serde(default = "default_board_reflectance")]
+    pub board_reflectance: f32,
 }
 
 fn default_ground_size() -> f64 {
@@ -155,6 +161,9 @@ fn default_max_depth() -> u32 {
 }
 fn default_exposure() -> String {
     "auto".into()
+}
+fn default_board_reflectance() -> f32 {
+    inlay_composite::DEFAULT_WHITE_REFLECTANCE
 }
 
 /// Whether a stage ran or was skipped.
@@ -415,31 +424,53 @@ pub fn run_project(a: &Args) -> Result<Vec<StageReport>> {
     // 5. insert: render local + objects, composite over the plate -> final.exr/.png.
     let fin = out.join("final.exr");
     let passes = out.join("passes");
+    let board = s.exposure.trim().eq_ignore_ascii_case("board");
+    let mut argv: Vec<std::ffi::OsString> =
+        vec!["insert".into(), scene.clone().into(), "--out".into(), fin.clone().into()];
+    let mut flag = |k: &str, v: std::ffi::OsString| {
+        argv.push(format!("--{k}").into());
+        argv.push(v);
+    };
+    flag("spp", spp.to_string().into());
+    flag("seed", s.seed.to_string().into());
+    if let Some(t) = a.threads {
+        flag("threads", t.to_string().into());
+    }
+    flag("passes", passes.clone().into());
+    flag("mode", "differential".into());
+    flag("exposure", s.exposure.clone().into());
+    flag("smooth", inlay_composite::DEFAULT_CHANGE_SIGMA_PX.to_string().into());
+    let mut artifacts = vec![fin.clone(), fin.with_extension("png")];
+    if board {
+        flag("reference", rel(&c.reference).into());
+        flag("board", c.board.clone().into());
+        flag("square", c.square.to_string().into());
+        flag("reflectance", s.board_reflectance.to_string().into());
+        artifacts.push(super::board_exposure::record_path(&fin));
+    }
     let stage = Stage {
         name: "insert".into(),
         inputs: {
             let mut v = vec![scene.clone(), camera.clone(), env.clone(), rel(&p.plate)];
             v.extend(s.objects.iter().filter_map(|o| o.get("path")?.as_str().map(&rel)));
+            if board {
+                v.push(rel(&c.reference));
+            }
             v
         },
-        options: format!("spp {spp} seed {} exposure {}", s.seed, s.exposure),
-        artifacts: vec![fin.clone(), fin.with_extension("png")],
+        options: format!(
+            "spp {spp} seed {} exposure {} reflectance {}",
+            s.seed, s.exposure, s.board_reflectance
+        ),
+        artifacts,
     };
     reports.push(run_stage(&out, stage, a.force, || {
-        super::insert::run(super::insert::Args {
-            scene: scene.clone(),
-            background: None,
-            out: fin.clone(),
-            spp: Some(spp),
-            seed: Some(s.seed),
-            threads: a.threads,
-            passes: Some(passes.clone()),
-            mode: "differential".into(),
-            exposure: s.exposure.clone(),
-            smooth: inlay_composite::DEFAULT_CHANGE_SIGMA_PX,
-            response: None,
-            json: false,
-        })
+        // Through insert's own flag parser, so the stage passes exactly what a user would type.
+        let cmd = <super::insert::Args as clap::Args>::augment_args(clap::Command::new("insert"));
+        let m = cmd.try_get_matches_from(&argv).context("insert stage: building its arguments")?;
+        let args = <super::insert::Args as clap::FromArgMatches>::from_arg_matches(&m)
+            .context("insert stage: building its arguments")?;
+        super::insert::run(args)
     })?);
 
     let summary = serde_json::to_string_pretty(&reports)?;
