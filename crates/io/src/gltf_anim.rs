@@ -191,3 +191,133 @@ fn split_track<const N: usize>(
     };
     Ok(GltfTrack { interpolation, times, values, in_tangents, out_tangents })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    /// A glTF file with one node (translation (0, 0, 5), a triangle) animated by `sampler`
+    /// (a JSON sampler over accessors 1 = input times and 2 = outputs) on `path`. The buffer
+    /// holds the triangle, then `times`, then `outputs` as raw bytes.
+    fn gltf(
+        dir: &str,
+        times: &[f32],
+        outputs: &[u8],
+        out_accessor: &str,
+        sampler: &str,
+        path: &str,
+    ) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("inlay-gltf-anim-{}-{dir}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let tri: [f32; 9] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        let mut buf: Vec<u8> = tri.iter().chain(times).flat_map(|x| x.to_le_bytes()).collect();
+        buf.extend_from_slice(outputs);
+        std::fs::write(d.join("a.bin"), &buf).unwrap();
+        let (t0, tl, ol) = (36, times.len() * 4, outputs.len());
+        let json = format!(
+            r#"{{"asset": {{"version": "2.0"}}, "scenes": [{{"nodes": [0]}}],
+            "nodes": [{{"name": "n", "mesh": 0, "translation": [0, 0, 5]}}],
+            "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}}}]}}],
+            "buffers": [{{"uri": "a.bin", "byteLength": {}}}],
+            "bufferViews": [{{"buffer": 0, "byteLength": 36}},
+                            {{"buffer": 0, "byteOffset": {t0}, "byteLength": {tl}}},
+                            {{"buffer": 0, "byteOffset": {}, "byteLength": {ol}}}],
+            "accessors": [{{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                            "min": [0, 0, 0], "max": [1, 1, 0]}},
+                          {{"bufferView": 1, "componentType": 5126, "count": {}, "type": "SCALAR"}},
+                          {{"bufferView": 2, {out_accessor}}}],
+            "animations": [{{"samplers": [{sampler}],
+                             "channels": [{{"sampler": 0, "target": {{"node": 0, "path": "{path}"}}}}]}}]}}"#,
+            buf.len(),
+            t0 + tl,
+            times.len()
+        );
+        let p = d.join("a.gltf");
+        std::fs::write(&p, json).unwrap();
+        p
+    }
+
+    fn f32_bytes(v: &[f32]) -> Vec<u8> {
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    #[test]
+    fn cubic_spline_tangents_and_values_are_split() {
+        // Two keys, each in-tangent, value, out-tangent.
+        let out = f32_bytes(&[
+            0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, -1.0, -2.0, -3.0, 0.5, 0.5, 0.5,
+        ]);
+        let p = gltf(
+            "cubic",
+            &[0.5, 2.0],
+            &out,
+            r#""componentType": 5126, "count": 6, "type": "VEC3""#,
+            r#"{"input": 1, "output": 2, "interpolation": "CUBICSPLINE"}"#,
+            "translation",
+        );
+        let anims = read_gltf_animations(&p).unwrap();
+        let [a] = &anims[..] else { panic!("{anims:?}") };
+        let [n] = &a.nodes[..] else { panic!() };
+        assert_eq!((n.node, n.name.as_deref(), n.rest_translation), (0, Some("n"), [0.0, 0.0, 5.0]));
+        assert_eq!((n.rest_rotation, n.rest_scale), ([0.0, 0.0, 0.0, 1.0], [1.0; 3]));
+        let t = n.translation.as_ref().unwrap();
+        assert_eq!(t.interpolation, GltfInterpolation::CubicSpline);
+        assert_eq!(t.times, vec![0.5, 2.0]);
+        assert_eq!(t.values, vec![[1.0, 2.0, 3.0], [-1.0, -2.0, -3.0]]);
+        assert_eq!(t.in_tangents, vec![[0.0; 3], [7.0, 8.0, 9.0]]);
+        assert_eq!(t.out_tangents, vec![[4.0, 5.0, 6.0], [0.5; 3]]);
+        assert!(n.rotation.is_none() && n.scale.is_none());
+    }
+
+    #[test]
+    fn normalised_short_rotations_decode_and_anchoring_keeps_node_space() {
+        // Rotation keys as normalised i16: identity, then 180° about Z.
+        let out: Vec<u8> = [0i16, 0, 0, 32767, 0, 0, 32767, 0].iter().flat_map(|x| x.to_le_bytes()).collect();
+        let p = gltf(
+            "short",
+            &[0.0, 1.0],
+            &out,
+            r#""componentType": 5122, "normalized": true, "count": 2, "type": "VEC4""#,
+            r#"{"input": 1, "output": 2, "interpolation": "STEP"}"#,
+            "rotation",
+        );
+        let anims = read_gltf_animations(&p).unwrap();
+        let r = anims[0].nodes[0].rotation.as_ref().unwrap();
+        assert_eq!(r.interpolation, GltfInterpolation::Step);
+        assert_eq!(r.values, vec![[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, 0.0]]);
+        // Anchored at the animated node: positions stay in its coordinates; unanchored they
+        // are baked like load_mesh.
+        let anchored = crate::mesh::load_gltf_anchored(&p, &[0]).unwrap();
+        assert_eq!(anchored[0].anchor, Some(0));
+        assert_eq!(anchored[0].mesh.positions[1], [1.0, 0.0, 0.0]);
+        assert_eq!(anchored[0].scene_from_anchor_parent, glam::Mat4::IDENTITY);
+        let plain = crate::mesh::load_gltf_anchored(&p, &[]).unwrap();
+        assert_eq!(plain[0].anchor, None);
+        assert_eq!(plain[0].mesh.positions, crate::load_mesh(&p).unwrap()[0].positions);
+        assert_eq!(plain[0].mesh.positions[1], [1.0, 0.0, 5.0]);
+    }
+
+    #[test]
+    fn bad_samplers_name_animation_and_channel() {
+        let lin = r#"{"input": 1, "output": 2, "interpolation": "LINEAR"}"#;
+        let vec3 = |n: usize| format!(r#""componentType": 5126, "count": {n}, "type": "VEC3""#);
+        let p = gltf("order", &[0.0, 1.0, 1.0], &f32_bytes(&[0.0; 9]), &vec3(3), lin, "scale");
+        let e = read_gltf_animations(&p).unwrap_err().to_string();
+        assert!(e.contains("animation 0 channel 0") && e.contains("increase strictly"), "{e}");
+        let cub = r#"{"input": 1, "output": 2, "interpolation": "CUBICSPLINE"}"#;
+        let p = gltf("count", &[0.0, 1.0], &f32_bytes(&[0.0; 6]), &vec3(2), cub, "scale");
+        let e = read_gltf_animations(&p).unwrap_err().to_string();
+        assert!(e.contains("2 output values for 2 keys") && e.contains("3 per key"), "{e}");
+        let p = gltf(
+            "nan",
+            &[0.0, 1.0],
+            &f32_bytes(&[0.0, 0.0, f32::NAN, 1.0, 1.0, 1.0]),
+            &vec3(2),
+            lin,
+            "scale",
+        );
+        let e = read_gltf_animations(&p).unwrap_err().to_string();
+        assert!(e.contains("not finite"), "{e}");
+    }
+}
