@@ -456,3 +456,34 @@ fn gltf_animation_errors_are_clear() {
     let e = load_scene_str(&with("nested.gltf"), false, &d).unwrap_err().to_string();
     assert!(e.contains("objects[0].path") && e.contains("only one animated node"), "{e}");
 }
+
+#[test]
+fn toml_keys_and_serde_round_trip() {
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<Motion>();
+    let text = r#"
+        [camera]
+        width = 32
+        height = 24
+        K = [[30.0, 0.0, 15.5], [0.0, 30.0, 11.5], [0.0, 0.0, 1.0]]
+        R = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+        t = [0.0, 0.5, 4.0]
+        [[objects]]
+        type = "sphere"
+        center = [0.0, 0.0, 0.5]
+        radius = 0.5
+        [objects.animation]
+        interpolation = "bezier"
+        keys = [{ frame = 0.0 }, { frame = 4.0, translate = [0.0, 0.0, 2.0] }]
+    "#;
+    let s = load_scene_str(text, true, &dir("toml")).unwrap();
+    let m = s.spheres[0].motion.as_ref().unwrap();
+    assert!((m.world_from_object(2.0).w_axis.z - 1.0).abs() < 1e-12);
+    let spec = s.file.objects[0].animation.clone().unwrap();
+    let json = serde_json::to_string(&spec).unwrap();
+    assert!(json.contains("\"bezier\""), "{json}");
+    let back: inlay_scene::AnimationSpec = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, spec);
+    let gltf: inlay_scene::AnimationSpec = serde_json::from_str("\"gltf\"").unwrap();
+    assert_eq!(serde_json::to_string(&gltf).unwrap(), "\"gltf\"");
+}
