@@ -54,6 +54,8 @@ enum Command {
     Probe(cmd::probe::Args),
     /// Insert synthetic objects into a photo by differential rendering (local + objects renders).
     Insert(cmd::insert::Args),
+    /// Track the camera through plates that show a chessboard: per-frame PnP → a camera path.
+    Track(cmd::track::Args),
     /// Run the whole pipeline on a project folder (project.toml), skipping unchanged stages.
     Run(cmd::run::Args),
 }
@@ -71,6 +73,7 @@ fn main() {
         Command::Hdr(a) => cmd::hdr::run(a),
         Command::Probe(a) => cmd::probe::run(a),
         Command::Insert(a) => cmd::insert::run(a),
+        Command::Track(a) => cmd::track::run(a),
         Command::Run(a) => cmd::run::run(a),
     };
     if let Err(e) = result {

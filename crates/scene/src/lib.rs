@@ -13,6 +13,7 @@ mod error;
 mod load;
 pub mod local;
 pub mod schema;
+pub mod sequence;
 
 pub use animation::{AnimationError, AnimationKey, AnimationSpec, Interpolation, KeyedAnimation, Motion};
 pub use error::SceneError;
@@ -24,3 +25,4 @@ pub use schema::{
     CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField, MaterialSpec, ObjectKind,
     ObjectSpec, RenderSpec, SceneFile,
 };
+pub use sequence::{FrameRange, Sequence, SequenceSpec};

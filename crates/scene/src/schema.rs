@@ -35,6 +35,9 @@ pub struct SceneFile {
     /// points) and where its albedo comes from ([`crate::local`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub local: Option<crate::local::LocalSpec>,
+    /// A video insert's frames, plates and per-frame cameras ([`crate::sequence`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sequence: Option<crate::sequence::SequenceSpec>,
 }
 
 fn one() -> u32 {

@@ -13,6 +13,8 @@ use inlay_core::{Image, Rgb};
 use inlay_render::{Passes, RenderOptions, RenderScene, Visibility};
 use inlay_scene::AlbedoSource;
 
+use super::track::TrackedFrame;
+
 use super::render::render_with_progress;
 
 /// Insert the scene's synthetic objects into a photograph of the real scene (the plate).
@@ -35,6 +37,17 @@ use super::render::render_with_progress;
 /// plates are sRGB-decoded (or through `--response`). It must have the camera's size. FINAL's
 /// extension picks the format; an EXR final also gets a PNG beside it (sRGB, or through the
 /// plate's response).
+///
+/// Sequences: `--frames A-B[:STEP]` runs the same insertion for every frame of the range, each
+/// with its own plate, camera and sample streams (the frame number selects them), so a frame
+/// rendered alone (`--frames 7-7`) is identical to frame 7 of a whole run. The plates, cameras
+/// and frame range come from the scene's `sequence` key (README: plates as `frame_%04d.png` or a
+/// video through `ffmpeg`; cameras from a camera-path file, e.g. `inlay track`'s, or from the
+/// chessboard in each plate), or `--background` with `%04d`. OUT is then a directory: finals are
+/// `OUT/frame_0001.exr` and `.png` (or OUT is a pattern such as `out/shot_%04d.png`), with
+/// `final.mp4` (H.264, yuv420p) when the run has several frames and `ffmpeg` is installed, and
+/// the per-frame camera report `cameras_A-B.json` (reprojection RMS of board-tracked frames,
+/// jitter). Finished frames stay written when Ctrl-C stops the run.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Scene file with the local scene (ground), the objects and the camera.
@@ -83,6 +96,24 @@ pub struct Args {
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Sequence flags (`--frames`, `--fps`, `--no-video`).
+    #[command(flatten)]
+    pub sequence: SequenceArgs,
+}
+
+/// The flags of `inlay insert --frames`.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct SequenceArgs {
+    /// Render the frames A to B (every STEP-th; e.g. 1-24, 5-5, 1-24:2) of a sequence; OUT is a
+    /// directory (or a `%04d` pattern).
+    #[arg(long, value_name = "A-B[:STEP]")]
+    pub frames: Option<String>,
+    /// Frames per second of `final.mp4` (default 24).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Do not encode `final.mp4` even when ffmpeg is installed.
+    #[arg(long)]
+    pub no_video: bool,
 }
 
 /// An 8-bit camera response: decode `X = exp(g(z))` per channel, encode by the nearest code of
@@ -215,11 +246,27 @@ fn mask_layer(name: &str, img: &Image<f32>) -> inlay_io::Layer {
     }
 }
 
-/// Renders one visibility of the scene; bails if the user interrupted it.
+/// A render stopped by Ctrl-C (`run` prints it and exits with status 130).
+#[derive(Debug)]
+struct Interrupted(String);
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Interrupted {}
+
+/// Renders one visibility of frame `frame` of the scene; an [`Interrupted`] error if the user
+/// stopped it. With `bar` (a sequence's bar over frames) the progress goes to its message;
+/// otherwise to a bar of its own.
 fn render_one(
     scene: &inlay_scene::LoadedScene,
     visibility: Visibility,
     threads: Option<usize>,
+    frame: u32,
+    bar: Option<&indicatif::ProgressBar>,
     what: &str,
 ) -> Result<(Passes, f64)> {
     let rs = RenderScene::build(scene, visibility);
@@ -227,14 +274,71 @@ fn render_one(
         spp: scene.file.render.spp,
         seed: scene.file.render.seed,
         threads,
+        frame,
         ..Default::default()
     };
-    let (passes, secs) = render_with_progress(&rs, opts, what)?;
+    let (passes, secs) = match bar {
+        None => render_with_progress(&rs, opts, what)?,
+        Some(pb) => {
+            let cancel = crate::util::interrupt_flag();
+            let progress = |done: usize, total: usize| {
+                pb.set_message(format!("frame {frame}: {what} {}%", 100 * done / total.max(1)));
+            };
+            let opts = RenderOptions { progress: Some(&progress), cancel: Some(&cancel), ..opts };
+            let t0 = Instant::now();
+            let passes = inlay_render::render(&rs, &opts)?;
+            (passes, t0.elapsed().as_secs_f64())
+        }
+    };
     if !passes.complete {
-        eprintln!("interrupted while rendering {what}: nothing written");
-        std::process::exit(130);
+        return Err(Interrupted(format!("interrupted while rendering {what}")).into());
     }
     Ok((passes, secs))
+}
+
+/// The two layers of an insertion, with the same seed and frame (identical sample streams per
+/// pixel and sample index): the whole scene (objects and local scene) and the local scene
+/// alone, in one fused pass (`inlay_render::render_differential`: a path is traced again
+/// without the objects only when it met one). Returns (objects, local, seconds, 0): the
+/// second time is part of the first.
+fn render_layers(
+    scene: &inlay_scene::LoadedScene,
+    threads: Option<usize>,
+    frame: u32,
+    bar: Option<&indicatif::ProgressBar>,
+) -> Result<(Passes, Passes, f64, f64)> {
+    let ds = inlay_render::DifferentialScene::build_frame(scene, frame as i64);
+    let cancel = crate::util::interrupt_flag();
+    let own_bar = bar.is_none().then(|| crate::util::progress_bar(0, "objects + local"));
+    let progress = |done: usize, total: usize| match (bar, &own_bar) {
+        (Some(pb), _) => {
+            pb.set_message(format!("frame {frame}: objects + local {}%", 100 * done / total.max(1)))
+        }
+        (None, Some(pb)) => {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        }
+        (None, None) => {}
+    };
+    let opts = RenderOptions {
+        spp: scene.file.render.spp,
+        seed: scene.file.render.seed,
+        threads,
+        frame,
+        progress: Some(&progress),
+        cancel: Some(&cancel),
+        ..Default::default()
+    };
+    let t0 = Instant::now();
+    let (full, local) = inlay_render::render_differential(&ds, &opts)?;
+    let secs = t0.elapsed().as_secs_f64();
+    if let Some(pb) = &own_bar {
+        pb.finish_and_clear();
+    }
+    if !full.complete {
+        return Err(Interrupted("interrupted while rendering objects + local".into()).into());
+    }
+    Ok((full, local, secs, 0.0))
 }
 
 /// Writes the intermediate layers and the contact sheet into `dir`; returns the files.
@@ -304,6 +408,19 @@ fn texture_resolution(camera: &inlay_core::PinholeCamera, z: f64, half: f64) -> 
     (res, footprint)
 }
 
+/// What every frame of a run shares: the compositing settings and the plate decoding.
+struct Settings {
+    /// The scene file, for messages.
+    scene_path: PathBuf,
+    mode: CompositeMode,
+    exposure: Exposure,
+    smooth: f32,
+    threads: Option<usize>,
+    response: Option<PlateResponse>,
+    /// The output whose `<stem>.exposure.json` records a board exposure measurement.
+    record_out: PathBuf,
+}
+
 /// Debevec 1998 §5: measures the ground's albedo from the plate (plate / render of a
 /// unit-albedo ground, which is irradiance / π) and puts it on the ground as a texture, so that
 /// rendering the local scene reproduces the plate. Returns the render time and the per-pixel
@@ -311,10 +428,15 @@ fn texture_resolution(camera: &inlay_core::PinholeCamera, z: f64, half: f64) -> 
 fn albedo_from_plate(
     scene: &mut inlay_scene::LoadedScene,
     plate: &Image<Rgb>,
-    a: &Args,
+    set: &Settings,
+    frame: u32,
+    bar: Option<&indicatif::ProgressBar>,
 ) -> Result<(f64, Image<Rgb>)> {
     let Some(g) = scene.file.ground.clone() else {
-        bail!("{}: local.albedo = \"plate\" needs the scene's ground (`ground` is null)", a.scene.display());
+        bail!(
+            "{}: local.albedo = \"plate\" needs the scene's ground (`ground` is null)",
+            set.scene_path.display()
+        );
     };
     let mut unit = scene.clone();
     if let Some(ug) = unit.file.ground.as_mut() {
@@ -322,7 +444,7 @@ fn albedo_from_plate(
         ug.texture = None;
     }
     unit.ground_texture = None;
-    let (u, unit_s) = render_one(&unit, Visibility::LocalOnly, a.threads, "unit-albedo local")?;
+    let (u, unit_s) = render_one(&unit, Visibility::LocalOnly, set.threads, frame, bar, "unit-albedo local")?;
     let mut u_img = u.beauty_image();
     let mut coverage = Image { width: u.width, height: u.height, data: u.alpha.clone() };
     if !scene.camera.dist.is_zero() {
@@ -332,7 +454,8 @@ fn albedo_from_plate(
         coverage = warp.warp_scalar(&coverage, 0.0)?;
     }
     let fallback = Rgb::from_array(g.albedo);
-    let (rho, clamped) = inlay_scene::local::albedo_from_plate(plate, &u_img, &coverage, fallback, &a.scene)?;
+    let (rho, clamped) =
+        inlay_scene::local::albedo_from_plate(plate, &u_img, &coverage, fallback, &set.scene_path)?;
     if clamped > 0 {
         eprintln!(
             "note: {clamped} pixels measured an albedo above {} (clamped): is the plate brighter than the light \
@@ -356,81 +479,130 @@ fn albedo_from_plate(
     Ok((unit_s, rho))
 }
 
-/// Runs `inlay insert`.
-pub fn run(a: Args) -> Result<()> {
-    let t_start = Instant::now();
-    let mode = CompositeMode::parse(&a.mode)?;
-    let out_format = inlay_io::ImageFormat::from_path(&a.out)?;
-    if a.threads == Some(0) {
-        bail!("--threads must be at least 1");
-    }
-    let exposure = parse_exposure(&a.exposure, &a.board_exposure)?;
-    let mut scene = inlay_scene::load_scene(&a.scene)?;
-    if let Some(spp) = a.spp {
-        if spp == 0 {
-            bail!("--spp must be at least 1");
-        }
-        scene.file.render.spp = spp;
-    }
-    if let Some(seed) = a.seed {
-        scene.file.render.seed = seed;
-    }
+/// A plate read as linear radiance, checked against the camera's size.
+struct Plate {
+    image: Image<Rgb>,
+    /// True for a linear (HDR) file: it does not clip.
+    linear: bool,
+}
 
-    // The plate: linear radiance at the camera's size.
-    let plate_file = plate_path(&a, &scene)?;
-    let plate_format = inlay_io::ImageFormat::from_path(&plate_file)?;
-    let response = a.response.as_deref().map(PlateResponse::load).transpose()?;
-    let plate = match &response {
-        None => inlay_io::read_rgb(&plate_file),
+/// Reads a plate (8-bit through sRGB or `--response`), checks its size against `camera` and its
+/// pixels.
+fn read_plate(file: &Path, set: &Settings, camera: &inlay_core::PinholeCamera) -> Result<Plate> {
+    let plate_format = inlay_io::ImageFormat::from_path(file)?;
+    let image = match &set.response {
+        None => inlay_io::read_rgb(file),
         Some(_) if plate_format.is_linear() => {
-            bail!("--response decodes 8-bit plates, but {} is already linear radiance", plate_file.display())
+            bail!("--response decodes 8-bit plates, but {} is already linear radiance", file.display())
         }
-        Some(r) => inlay_io::read_rgb8(&plate_file).map(|codes| r.decode(&codes)),
+        Some(r) => inlay_io::read_rgb8(file).map(|codes| r.decode(&codes)),
     }
-    .with_context(|| format!("reading the plate {}", plate_file.display()))?;
-    let (cw, ch) = (scene.camera.width as usize, scene.camera.height as usize);
-    if (plate.width, plate.height) != (cw, ch) {
+    .with_context(|| format!("reading the plate {}", file.display()))?;
+    let (cw, ch) = (camera.width as usize, camera.height as usize);
+    if (image.width, image.height) != (cw, ch) {
         bail!(
             "the plate {} is {}x{} but the camera of {} is {}x{}: they must match",
-            plate_file.display(),
-            plate.width,
-            plate.height,
-            a.scene.display(),
+            file.display(),
+            image.width,
+            image.height,
+            set.scene_path.display(),
             cw,
             ch
         );
     }
-    if plate.data.iter().any(|c| !c.is_finite()) {
-        bail!("the plate {} has non-finite pixels", plate_file.display());
+    if image.data.iter().any(|c| !c.is_finite()) {
+        bail!("the plate {} has non-finite pixels", file.display());
     }
+    Ok(Plate { image, linear: plate_format.is_linear() })
+}
 
-    // The local scene (Debevec 1998 §3): its outline, validated here so that a bad polygon
-    // fails before any rendering. Until the renderer's ground can be a polygon, the ground
-    // square shrinks to the polygon's origin-centred bounding square and the change layer is
-    // clipped to the polygon's pixels.
-    let polygon = inlay_scene::resolve_local_ground(&scene)?;
+/// The local scene's outline (Debevec 1998 §3), validated before any rendering; ground pixels
+/// are back-projected through the scene's `camera`. Until the renderer's ground can be a
+/// polygon, the ground square shrinks to the polygon's origin-centred bounding square and the
+/// change layer is clipped to the polygon's pixels.
+fn prepare_local(
+    scene: &mut inlay_scene::LoadedScene,
+    set: &Settings,
+) -> Result<Option<inlay_scene::GroundPolygon>> {
+    let polygon = inlay_scene::resolve_local_ground(scene)?;
     if let Some(poly) = &polygon {
         let Some(g) = scene.file.ground.as_mut() else {
             bail!(
                 "{}: local: a ground polygon needs the scene's ground (`ground` is null)",
-                a.scene.display()
+                set.scene_path.display()
             );
         };
         g.size = 2.0 * poly.centred_half_extent();
     }
+    Ok(polygon)
+}
+
+/// `--exposure board`: the scale measured on the chessboard's white squares of the reference
+/// view, recorded in `<out stem>.exposure.json`.
+fn board_exposure_scale(
+    scene: &inlay_scene::LoadedScene,
+    spec: &super::board_exposure::BoardSpec,
+    set: &Settings,
+) -> Result<f32> {
+    let ref_format = inlay_io::ImageFormat::from_path(&spec.reference)?;
+    let (reference, clip) = match &set.response {
+        _ if ref_format.is_linear() => (inlay_io::read_rgb(&spec.reference), f32::INFINITY),
+        None => (inlay_io::read_rgb(&spec.reference), 1.0),
+        Some(r) => (inlay_io::read_rgb8(&spec.reference).map(|c| r.decode(&c)), r.white()),
+    };
+    let reference =
+        reference.with_context(|| format!("reading the reference view {}", spec.reference.display()))?;
+    let est = super::board_exposure::estimate(scene, spec, &reference, clip, set.threads)?;
+    let e = &est.exposure;
+    let record_path = super::board_exposure::record_path(&set.record_out);
+    eprintln!(
+        "exposure: board scale {:.4} from {} white squares (spread {:.2} %, contrast {:.1}); recorded in {}",
+        e.scale,
+        e.squares,
+        100.0 * e.spread,
+        e.contrast,
+        record_path.display()
+    );
+    let record = serde_json::to_string_pretty(&est.record(spec))? + "\n";
+    super::run::write_text(&record_path, &record)?;
+    Ok(e.scale)
+}
+
+/// One frame's insertion: the composite and what made it.
+struct FrameResult {
+    fin: Image<Rgb>,
+    layers: CgLayers,
+    changes: Changes,
+    albedo_img: Option<Image<Rgb>>,
+    scale: f32,
+    outside: usize,
+    unit_s: f64,
+    objects_s: f64,
+    local_s: f64,
+    composite_s: f64,
+}
+
+/// Inserts the scene's objects into one plate: `scene` carries the frame's camera, `frame`
+/// selects the sample streams. The whole per-frame work of `inlay insert`, single image or
+/// sequence.
+fn insert_frame(
+    mut scene: inlay_scene::LoadedScene,
+    plate: &Plate,
+    polygon: Option<&inlay_scene::GroundPolygon>,
+    set: &Settings,
+    frame: u32,
+    bar: Option<&indicatif::ProgressBar>,
+) -> Result<FrameResult> {
     let albedo_source = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default();
     let mut unit_s = 0.0;
     let mut albedo_img = None;
     if albedo_source == AlbedoSource::Plate {
-        let (s, rho) = albedo_from_plate(&mut scene, &plate, &a)?;
+        let (s, rho) = albedo_from_plate(&mut scene, &plate.image, set, frame, bar)?;
         unit_s = s;
         albedo_img = Some(rho);
     }
 
-    // Both renders with the same seed: identical sample streams per pixel and sample index.
-    let (spp, seed) = (scene.file.render.spp, scene.file.render.seed);
-    let (full, objects_s) = render_one(&scene, Visibility::All, a.threads, "objects")?;
-    let (local, local_s) = render_one(&scene, Visibility::LocalOnly, a.threads, "local")?;
+    let (full, local, objects_s, local_s) = render_layers(&scene, set.threads, frame, bar)?;
 
     let t_comp = Instant::now();
     let layers = CgLayers {
@@ -438,38 +610,20 @@ pub fn run(a: Args) -> Result<()> {
         local: local.beauty_image(),
         mask: Image { width: full.width, height: full.height, data: full.mask.clone() },
     };
-    let mut changes = Changes::from_layers(&layers, mode)?;
+    let mut changes = Changes::from_layers(&layers, set.mode)?;
     // Smooth first, then clip to the local scene, so that nothing spreads out of it.
-    changes.smooth_change(a.smooth)?;
-    if let Some(poly) = &polygon {
+    changes.smooth_change(set.smooth)?;
+    if let Some(poly) = polygon {
         changes.limit_change(&poly.pixel_coverage(&scene.camera))?;
     }
-    let scale = match &exposure {
+    let scale = match &set.exposure {
         Exposure::Given(s) => *s,
-        Exposure::Board(spec) => {
-            let ref_format = inlay_io::ImageFormat::from_path(&spec.reference)?;
-            let (reference, clip) = match &response {
-                _ if ref_format.is_linear() => (inlay_io::read_rgb(&spec.reference), f32::INFINITY),
-                None => (inlay_io::read_rgb(&spec.reference), 1.0),
-                Some(r) => (inlay_io::read_rgb8(&spec.reference).map(|c| r.decode(&c)), r.white()),
-            };
-            let reference = reference
-                .with_context(|| format!("reading the reference view {}", spec.reference.display()))?;
-            let est = super::board_exposure::estimate(&scene, spec, &reference, clip, a.threads)?;
-            let e = &est.exposure;
-            eprintln!(
-                "exposure: board scale {:.4} from {} white squares (spread {:.2} %, contrast {:.1}); recorded in {}",
-                e.scale, e.squares, 100.0 * e.spread, e.contrast, super::board_exposure::record_path(&a.out).display()
-            );
-            let record = serde_json::to_string_pretty(&est.record(spec))? + "\n";
-            super::run::write_text(&super::board_exposure::record_path(&a.out), &record)?;
-            e.scale
-        }
+        Exposure::Board(spec) => board_exposure_scale(&scene, spec, set)?,
         Exposure::Auto => {
             if albedo_img.is_some() {
                 bail!("--exposure auto needs a known ground albedo: with local.albedo = \"plate\" the albedo absorbs the scale");
             }
-            let weight = match &polygon {
+            let weight = match polygon {
                 Some(poly) => poly.pixel_coverage(&scene.camera),
                 None => Image { width: local.width, height: local.height, data: local.alpha.clone() },
             };
@@ -481,16 +635,20 @@ pub fn run(a: Args) -> Result<()> {
             }
             // An 8-bit plate clips at its white (linear 1, or the response's value at code 255);
             // a linear plate does not clip.
-            let clip = match &response {
-                _ if plate_format.is_linear() => f32::INFINITY,
+            let clip = match &set.response {
+                _ if plate.linear => f32::INFINITY,
                 Some(r) => r.white(),
                 None => 1.0,
             };
-            let e = estimate_exposure(&plate, &l, &w, clip)?;
-            eprintln!(
+            let e = estimate_exposure(&plate.image, &l, &w, clip)?;
+            let msg = format!(
                 "exposure: estimated scale {:.4} from {} ground pixels (plate / local render)",
                 e.scale, e.pixels
             );
+            match bar {
+                Some(pb) => pb.suspend(|| eprintln!("frame {frame}: {msg}")),
+                None => eprintln!("{msg}"),
+            }
             e.scale
         }
     };
@@ -503,37 +661,129 @@ pub fn run(a: Args) -> Result<()> {
         outside = warp.outside_pixels();
         changes = changes.distort(&warp)?;
     }
-    let fin = composite(&plate, &changes)?;
+    let fin = composite(&plate.image, &changes)?;
     let composite_s = t_comp.elapsed().as_secs_f64();
+    Ok(FrameResult {
+        fin,
+        layers,
+        changes,
+        albedo_img,
+        scale,
+        outside,
+        unit_s,
+        objects_s,
+        local_s,
+        composite_s,
+    })
+}
 
-    // Outputs.
+/// Writes a frame's final (and the PNG beside an EXR) and its passes; returns the files.
+fn write_frame(
+    out: &Path,
+    r: &FrameResult,
+    plate: &Plate,
+    passes: Option<&Path>,
+    response: Option<&PlateResponse>,
+) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
-    write_output(&a.out, &fin, response.as_ref())?;
-    written.push(a.out.clone());
-    if out_format == inlay_io::ImageFormat::Exr {
-        let png = a.out.with_extension("png");
-        write_output(&png, &fin, response.as_ref())?;
+    write_output(out, &r.fin, response)?;
+    written.push(out.to_path_buf());
+    if inlay_io::ImageFormat::from_path(out)? == inlay_io::ImageFormat::Exr {
+        let png = out.with_extension("png");
+        write_output(&png, &r.fin, response)?;
         written.push(png);
     }
-    if let Some(dir) = &a.passes {
-        written.extend(write_pass_dir(dir, &layers, &changes, &plate, &fin)?);
-        if let Some(rho) = &albedo_img {
+    if let Some(dir) = passes {
+        written.extend(write_pass_dir(dir, &r.layers, &r.changes, &plate.image, &r.fin)?);
+        if let Some(rho) = &r.albedo_img {
             let p = dir.join("albedo.exr");
             inlay_io::write_rgb(&p, rho)?;
             written.push(p);
         }
     }
+    Ok(written)
+}
+
+/// Common checks of the flags; the run's settings.
+fn settings(a: &Args) -> Result<Settings> {
+    let mode = CompositeMode::parse(&a.mode)?;
+    if a.threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    let exposure = parse_exposure(&a.exposure, &a.board_exposure)?;
+    let response = a.response.as_deref().map(PlateResponse::load).transpose()?;
+    Ok(Settings {
+        scene_path: a.scene.clone(),
+        mode,
+        exposure,
+        smooth: a.smooth,
+        threads: a.threads,
+        response,
+        record_out: a.out.clone(),
+    })
+}
+
+/// Applies `--spp` and `--seed` to a loaded scene.
+fn apply_overrides(scene: &mut inlay_scene::LoadedScene, a: &Args) -> Result<()> {
+    if let Some(spp) = a.spp {
+        if spp == 0 {
+            bail!("--spp must be at least 1");
+        }
+        scene.file.render.spp = spp;
+    }
+    if let Some(seed) = a.seed {
+        scene.file.render.seed = seed;
+    }
+    Ok(())
+}
+
+/// Runs `inlay insert`.
+pub fn run(a: Args) -> Result<()> {
+    let result = if a.sequence.frames.is_some() { run_sequence(a) } else { run_single(a) };
+    if let Err(e) = &result {
+        if let Some(i) = e.downcast_ref::<Interrupted>() {
+            eprintln!("{i}");
+            std::process::exit(130);
+        }
+    }
+    result
+}
+
+/// `inlay insert` of one plate.
+fn run_single(a: Args) -> Result<()> {
+    let t_start = Instant::now();
+    inlay_io::ImageFormat::from_path(&a.out)?;
+    let set = settings(&a)?;
+    let mut scene = inlay_scene::load_scene(&a.scene)?;
+    apply_overrides(&mut scene, &a)?;
+
+    // The plate: linear radiance at the camera's size.
+    let plate_file = plate_path(&a, &scene)?;
+    let plate = read_plate(&plate_file, &set, &scene.camera)?;
+    let (cw, ch) = (scene.camera.width as usize, scene.camera.height as usize);
+    let polygon = prepare_local(&mut scene, &set)?;
+    let (spp, seed) = (scene.file.render.spp, scene.file.render.seed);
+    let r = insert_frame(scene, &plate, polygon.as_ref(), &set, 0, None).map_err(|e| {
+        if e.is::<Interrupted>() {
+            anyhow::Error::new(Interrupted(format!("{e}: nothing written")))
+        } else {
+            e
+        }
+    })?;
+
+    // Outputs.
+    let written = write_frame(&a.out, &r, &plate, a.passes.as_deref(), set.response.as_ref())?;
     let total_s = t_start.elapsed().as_secs_f64();
-    let pipeline_s = unit_s + objects_s + local_s + composite_s;
+    let pipeline_s = r.unit_s + r.objects_s + r.local_s + r.composite_s;
     if a.json {
         let j = serde_json::json!({
-            "scene": a.scene, "plate": plate_file, "mode": mode.name(), "out": written,
+            "scene": a.scene, "plate": plate_file, "mode": set.mode.name(), "out": written,
             "width": cw, "height": ch, "spp": spp, "seed": seed,
-            "objects_render_s": objects_s, "local_render_s": local_s, "composite_s": composite_s,
-            "unit_albedo_render_s": unit_s, "exposure_scale": scale, "smooth_sigma_px": a.smooth, "albedo": if albedo_img.is_some() { "plate" } else { "uniform" },
+            "objects_render_s": r.objects_s, "local_render_s": r.local_s, "composite_s": r.composite_s,
+            "unit_albedo_render_s": r.unit_s, "exposure_scale": r.scale, "smooth_sigma_px": a.smooth, "albedo": if r.albedo_img.is_some() { "plate" } else { "uniform" },
             "ground_polygon": polygon.as_ref().map(|p| p.world_points().iter().map(|v| v.to_array()).collect::<Vec<_>>()),
             "render_and_composite_s": pipeline_s, "total_s": total_s,
-            "distortion_outside_px": outside,
+            "distortion_outside_px": r.outside,
         });
         println!("{j}");
     }
@@ -541,20 +791,345 @@ pub fn run(a: Args) -> Result<()> {
     eprintln!(
         "inserted ({} mode, {}x{}, {} spp): {}objects {:.2} s + local {:.2} s + composite {:.2} s = {:.2} s \
          ({:.2} s with loading); wrote {}",
-        mode.name(),
+        set.mode.name(),
         cw,
         ch,
         spp,
-        if albedo_img.is_some() { format!("unit-albedo local {unit_s:.2} s + ") } else { String::new() },
-        objects_s,
-        local_s,
-        composite_s,
+        if r.albedo_img.is_some() {
+            format!("unit-albedo local {:.2} s + ", r.unit_s)
+        } else {
+            String::new()
+        },
+        r.objects_s,
+        r.local_s,
+        r.composite_s,
         pipeline_s,
         total_s,
         names.join(", ")
     );
-    if outside > 0 {
-        eprintln!("note: {outside} plate pixels see beyond the rendered frame through the lens; they keep the plate");
+    if r.outside > 0 {
+        eprintln!(
+            "note: {} plate pixels see beyond the rendered frame through the lens; they keep the plate",
+            r.outside
+        );
+    }
+    Ok(())
+}
+
+/// Where a sequence's plates come from.
+enum Plates {
+    /// One image per frame: the path with its frame field.
+    Pattern(String),
+    /// The same image for every frame.
+    Single(PathBuf),
+    /// Frames of a video.
+    Video(super::video::VideoFrames, PathBuf),
+}
+
+impl Plates {
+    /// The image of `frame`; a missing file is an error naming it.
+    fn path(&self, frame: u32) -> Result<PathBuf> {
+        let p = match self {
+            Self::Pattern(p) => PathBuf::from(inlay_scene::sequence::frame_path(p, frame)),
+            Self::Single(p) => p.clone(),
+            Self::Video(v, _) => return v.frame(frame),
+        };
+        if !p.is_file() {
+            bail!("frame {frame}: the plate {} does not exist", p.display());
+        }
+        Ok(p)
+    }
+
+    /// The plate of `frame` as named in reports (a video frame as `shot.mp4#12`).
+    fn name(&self, frame: u32) -> PathBuf {
+        match self {
+            Self::Pattern(p) => PathBuf::from(inlay_scene::sequence::frame_path(p, frame)),
+            Self::Single(p) => p.clone(),
+            Self::Video(_, v) => PathBuf::from(format!("{}#{frame}", v.display())),
+        }
+    }
+}
+
+fn open_plates(path: &Path, first_frame: u32) -> Result<Plates> {
+    let text = path.to_string_lossy().into_owned();
+    if inlay_scene::sequence::is_video(path) {
+        Ok(Plates::Video(super::video::VideoFrames::open(path, first_frame)?, path.to_path_buf()))
+    } else if inlay_scene::sequence::has_frame_field(&text) {
+        Ok(Plates::Pattern(text))
+    } else {
+        Ok(Plates::Single(path.to_path_buf()))
+    }
+}
+
+/// Where a sequence's cameras come from.
+enum Cameras<'a> {
+    /// The scene's camera in every frame.
+    Scene(inlay_core::PinholeCamera),
+    /// A camera-path file.
+    Path(inlay_camera_path::CameraPath),
+    /// The chessboard in each plate.
+    Board(super::track::BoardTracker<'a>),
+}
+
+impl Cameras<'_> {
+    /// The camera of time `time` (frames; fractional inside the shutter) and, at integer
+    /// frames, how it was obtained.
+    fn camera(&mut self, frame: u32, plate: PathBuf) -> Result<(inlay_core::PinholeCamera, TrackedFrame)> {
+        match self {
+            Self::Scene(c) => {
+                let mut tf = TrackedFrame::new(frame, plate, c, None);
+                tf.status = "scene";
+                Ok((c.clone(), tf))
+            }
+            Self::Path(p) => {
+                let c = p.camera_at(frame as f64);
+                let mut tf = TrackedFrame::new(frame, plate, &c, None);
+                tf.status = "path";
+                Ok((c, tf))
+            }
+            Self::Board(t) => t.camera(frame, plate),
+        }
+    }
+
+    /// The pose for the jitter report.
+    fn frame_pose(&self, frame: u32, camera: &inlay_core::PinholeCamera) -> inlay_camera_path::FramePose {
+        if let Self::Board(t) = self {
+            if let Some(p) = t.frame_pose(frame) {
+                return p;
+            }
+        }
+        inlay_camera_path::FramePose {
+            frame: frame as i64,
+            r: camera.camera_from_world_rotation(),
+            t: camera.camera_from_world_translation(),
+            reprojection_px: None,
+        }
+    }
+}
+
+/// One rendered frame of a sequence, for the summary.
+#[derive(serde::Serialize)]
+struct FrameSummary {
+    frame: u32,
+    plate: PathBuf,
+    out: Vec<PathBuf>,
+    camera: &'static str,
+    objects_render_s: f64,
+    local_render_s: f64,
+    unit_albedo_render_s: f64,
+    composite_s: f64,
+    exposure_scale: f32,
+}
+
+/// `inlay insert --frames`: every frame of the range through [`insert_frame`].
+fn run_sequence(a: Args) -> Result<()> {
+    let t_start = Instant::now();
+    let frames_arg = a.sequence.frames.clone().unwrap_or_default();
+    let fps = a.sequence.fps.unwrap_or(24.0);
+    let range = inlay_scene::FrameRange::parse(&frames_arg).map_err(|e| anyhow::anyhow!("--frames {e}"))?;
+    let mut set = settings(&a)?;
+    if !(fps.is_finite() && fps > 0.0) {
+        bail!("--fps must be a positive number, got {fps}");
+    }
+    // Finals: OUT/frame_%04d.exr, or OUT itself when it is a pattern.
+    let out_text = a.out.to_string_lossy().into_owned();
+    let pattern = if inlay_scene::sequence::has_frame_field(&out_text) {
+        out_text
+    } else if inlay_io::ImageFormat::from_path(&a.out).is_ok() {
+        bail!(
+            "--out {}: with --frames, OUT is a directory (finals DIR/frame_0001.exr …) or a pattern with %04d",
+            a.out.display()
+        );
+    } else {
+        a.out.join("frame_%04d.exr").to_string_lossy().into_owned()
+    };
+    let out_of = |f: u32| PathBuf::from(inlay_scene::sequence::frame_path(&pattern, f));
+    inlay_io::ImageFormat::from_path(&out_of(range.first))?;
+    let out_dir = out_of(range.first).parent().map(Path::to_path_buf).unwrap_or_default();
+
+    let mut scene = inlay_scene::load_scene(&a.scene)?;
+    apply_overrides(&mut scene, &a)?;
+    let sequence = scene.file.sequence.as_ref().map(|s| s.resolve(&a.scene)).transpose()?;
+    if let Some(seq) = &sequence {
+        if !(seq.frames.spans(range.first) && seq.frames.spans(range.last)) {
+            bail!(
+                "--frames {range}: outside the scene's sequence.frames {} ({})",
+                seq.frames,
+                a.scene.display()
+            );
+        }
+    }
+    // Plates: --background, the sequence's, or the scene's single plate.
+    let plates = match (&a.background, &sequence) {
+        (Some(b), _) => open_plates(b, scene.file.sequence.as_ref().map_or(1, |s| s.first_frame))?,
+        (None, Some(seq)) => match &seq.plates {
+            inlay_scene::sequence::PlateSource::Images(p) => {
+                Plates::Pattern(p.to_string_lossy().into_owned())
+            }
+            inlay_scene::sequence::PlateSource::Video { path, first_frame } => {
+                Plates::Video(super::video::VideoFrames::open(path, *first_frame)?, path.clone())
+            }
+        },
+        (None, None) => Plates::Single(plate_path(&a, &scene)?),
+    };
+    let polygon = prepare_local(&mut scene, &set)?;
+    // A board exposure is measured once, on the reference view, for every frame.
+    if let Exposure::Board(spec) = &set.exposure {
+        set.record_out = out_dir.join("sequence.exr");
+        let scale = board_exposure_scale(&scene, spec, &set)?;
+        set.exposure = Exposure::Given(scale);
+    }
+    let span = sequence.as_ref().map_or((range.first, range.last), |s| (s.frames.first, s.frames.last));
+    let read_for_tracking = |f: u32| -> Result<(PathBuf, Image<Rgb>)> {
+        let p = plates.path(f)?;
+        let img = inlay_io::read_rgb(&p).with_context(|| format!("reading the plate {}", p.display()))?;
+        Ok((plates.name(f), img))
+    };
+    let mut cameras = match sequence.as_ref().map(|s| &s.cameras) {
+        None | Some(inlay_scene::sequence::CameraSource::Scene) => Cameras::Scene(scene.camera.clone()),
+        Some(inlay_scene::sequence::CameraSource::Path(p)) => {
+            let path = inlay_camera_path::CameraPath::read(p)?;
+            Cameras::Path(path)
+        }
+        Some(inlay_scene::sequence::CameraSource::Board(b)) => {
+            let intrinsics = inlay_camera_path::Intrinsics::of(&scene.camera);
+            Cameras::Board(super::track::BoardTracker::new(*b, intrinsics, span, read_for_tracking))
+        }
+    };
+
+    let frames = range.frames();
+    // Every plate of an image sequence must be there before anything is rendered.
+    if let Plates::Pattern(_) = &plates {
+        for &f in &frames {
+            plates.path(f)?;
+        }
+    }
+    let cancel = crate::util::interrupt_flag();
+    let pb = indicatif::ProgressBar::new(frames.len() as u64);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "insert [{elapsed_precise}] {wide_bar} {pos}/{len} frames ({eta}) {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let (spp, seed) = (scene.file.render.spp, scene.file.render.seed);
+    let mut summaries: Vec<FrameSummary> = Vec::new();
+    let mut reports: Vec<TrackedFrame> = Vec::new();
+    let mut poses = Vec::new();
+    let mut pngs = Vec::new();
+    let mut interrupted = None;
+    for &f in &frames {
+        if cancel.load(std::sync::atomic::Ordering::SeqCst) {
+            interrupted = Some(format!("interrupted before frame {f}"));
+            break;
+        }
+        pb.set_message(format!("frame {f}"));
+        let plate_file = plates.path(f)?;
+        let (camera, tracked) = cameras.camera(f, plates.name(f))?;
+        let plate = read_plate(&plate_file, &set, &camera)?;
+        let mut frame_scene = scene.clone();
+        frame_scene.camera = camera.clone();
+        let passes_dir = a.passes.as_ref().map(|d| d.join(format!("frame_{f:04}")));
+        let r = match insert_frame(frame_scene, &plate, polygon.as_ref(), &set, f, Some(&pb)) {
+            Ok(r) => r,
+            Err(e) if e.is::<Interrupted>() => {
+                interrupted = Some(format!("{e} in frame {f}"));
+                break;
+            }
+            Err(e) => return Err(e.context(format!("frame {f}"))),
+        };
+        let out = out_of(f);
+        let written = write_frame(&out, &r, &plate, passes_dir.as_deref(), set.response.as_ref())?;
+        if let Some(png) =
+            written.iter().find(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+        {
+            pngs.push(png.clone());
+        }
+        poses.push(cameras.frame_pose(f, &camera));
+        summaries.push(FrameSummary {
+            frame: f,
+            plate: plates.name(f),
+            out: written,
+            camera: tracked.status,
+            objects_render_s: r.objects_s,
+            local_render_s: r.local_s,
+            unit_albedo_render_s: r.unit_s,
+            composite_s: r.composite_s,
+            exposure_scale: r.scale,
+        });
+        reports.push(tracked);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    if summaries.is_empty() {
+        if let Some(msg) = interrupted {
+            return Err(Interrupted(format!("{msg}: nothing written")).into());
+        }
+    }
+
+    // The camera report of the frames written.
+    let (first_done, last_done) = (
+        summaries.first().map_or(range.first, |s| s.frame),
+        summaries.last().map_or(range.first, |s| s.frame),
+    );
+    let report_path = out_dir.join(format!("cameras_{first_done:04}-{last_done:04}.json"));
+    let report = super::track::TrackReport {
+        tracked: reports.iter().filter(|r| r.status == "tracked").count(),
+        missing: reports
+            .iter()
+            .filter(|r| r.status == "interpolated" || r.status == "held")
+            .map(|r| r.frame)
+            .collect(),
+        path: inlay_camera_path::path_report(&poses),
+        frames: reports,
+    };
+    super::track::write_json(&report_path, &report)?;
+    if matches!(cameras, Cameras::Board(_)) {
+        pb.suspend(|| super::track::print_report(&report));
+    }
+
+    // The video of the frames written.
+    let mut mp4 = None;
+    if interrupted.is_none() && summaries.len() > 1 && !a.sequence.no_video {
+        if pngs.len() != summaries.len() {
+            eprintln!("note: no final.mp4: the finals are not PNG (give --out DIR or a .png/.exr pattern)");
+        } else if super::video::ffmpeg_available() {
+            let p = out_dir.join("final.mp4");
+            super::video::encode_mp4(&pngs, fps, &p)?;
+            mp4 = Some(p);
+        } else {
+            eprintln!(
+                "note: ffmpeg is not installed: no final.mp4 (the frames are {}); install ffmpeg for the video",
+                pattern.replace("%04d", "NNNN")
+            );
+        }
+    }
+
+    let total_s = t_start.elapsed().as_secs_f64();
+    let render_s: f64 =
+        summaries.iter().map(|s| s.objects_render_s + s.local_render_s + s.unit_albedo_render_s).sum();
+    let composite_s: f64 = summaries.iter().map(|s| s.composite_s).sum();
+    if a.json {
+        let j = serde_json::json!({
+            "scene": a.scene, "frames": summaries, "mode": set.mode.name(),
+            "width": scene.camera.width, "height": scene.camera.height, "spp": spp, "seed": seed,
+            "camera_report": report_path, "mp4": mp4, "render_s": render_s, "composite_s": composite_s,
+            "total_s": total_s, "complete": interrupted.is_none(),
+        });
+        println!("{j}");
+    }
+    let done = summaries.len();
+    eprintln!(
+        "inserted {done} frame(s) {first_done}-{last_done} ({} mode, {} spp): render {render_s:.2} s + composite \
+         {composite_s:.2} s ({total_s:.2} s in all); wrote {} … , {}{}",
+        set.mode.name(),
+        spp,
+        summaries.first().map(|s| s.out[0].display().to_string()).unwrap_or_default(),
+        report_path.display(),
+        mp4.as_ref().map(|p| format!(", {}", p.display())).unwrap_or_default()
+    );
+    if let Some(msg) = interrupted {
+        return Err(Interrupted(format!("{msg}: frames {first_done}-{last_done} were written")).into());
     }
     Ok(())
 }

@@ -1,0 +1,402 @@
+//! `inlay insert --frames` and `inlay track`: frames rendered as separate processes equal one
+//! run byte for byte; cameras tracked from a rendered chessboard sequence recover the true
+//! path; the MP4 when ffmpeg is installed; bad input fails with one line naming the problem.
+//!
+//! Self-contained: plates are written by the test or rendered by `inlay render`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use inlay_core::glam::{DMat3, DVec3};
+use inlay_core::{Image, PinholeCamera, Rgb};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("inlay_sequence_{}_{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn inlay(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_inlay")).args(args).output().expect("run inlay")
+}
+
+fn ok(o: &Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    err
+}
+
+fn failed(o: &Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "expected exit 2, got {:?}: {err}", o.status.code());
+    assert_eq!(err.lines().filter(|l| l.starts_with("error:")).count(), 1, "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
+
+fn s(p: &Path) -> String {
+    p.to_string_lossy().into_owned()
+}
+
+fn ffmpeg_installed() -> bool {
+    Command::new("ffmpeg").arg("-version").output().map(|o| o.status.success()).unwrap_or(false)
+}
+
+// --- Frames as separate processes --------------------------------------------------------
+
+const W: u32 = 160;
+const H: u32 = 120;
+
+fn camera_at(frame: u32) -> PinholeCamera {
+    let a = (frame as f64 - 1.0) * 0.06;
+    let eye = DVec3::new(3.0 * a.sin(), -3.0 * a.cos(), 1.6);
+    PinholeCamera::look_at(W, H, 150.0, eye, DVec3::new(0.0, 0.0, 0.3), DVec3::Z)
+}
+
+/// A sequence scene over frames 1–8 whose plates are smooth gradients (different per frame)
+/// and whose camera follows a camera-path file with key frames 1 and 8.
+fn write_sequence(d: &Path) -> PathBuf {
+    std::fs::create_dir_all(d.join("plates")).unwrap();
+    for f in 1..=8u32 {
+        let img = Image {
+            width: W as usize,
+            height: H as usize,
+            data: (0..(W * H) as usize)
+                .map(|i| {
+                    let (x, y) = ((i % W as usize) as f32 / W as f32, (i / W as usize) as f32 / H as f32);
+                    Rgb::new(0.2 + 0.3 * x, 0.25 + 0.2 * y, 0.3 + 0.02 * f as f32)
+                })
+                .collect(),
+        };
+        inlay_io::write_rgb(&d.join(format!("plates/frame_{f:04}.png")), &img).unwrap();
+    }
+    let key = |f: u32| {
+        let c = camera_at(f);
+        serde_json::json!({"frame": f, "R": c.r, "t": c.t})
+    };
+    let c1 = camera_at(1);
+    std::fs::write(
+        d.join("path.json"),
+        serde_json::json!({
+            "intrinsics": {"width": W, "height": H, "K": c1.k, "dist": [0, 0, 0, 0, 0]},
+            "keyframes": [key(1), key(8)]
+        })
+        .to_string(),
+    )
+    .unwrap();
+    let scene = d.join("scene.json");
+    std::fs::write(
+        &scene,
+        serde_json::json!({
+            "camera": serde_json::to_value(c1).unwrap(),
+            "environment": {"radiance": [0.6, 0.65, 0.7]},
+            "ground": {"z": 0, "size": 6, "albedo": [0.5, 0.5, 0.5], "shadow_catcher": true},
+            "objects": [{"type": "sphere", "center": [0, 0, 0.3], "radius": 0.3,
+                         "material": {"type": "roughplastic", "albedo": [0.7, 0.3, 0.2], "alpha": 0.2}}],
+            "lights": [{"type": "distant", "direction": [0.4, -0.3, 0.8], "solid_angle_sr": 6.8e-5,
+                        "radiance": [2e4, 1.9e4, 1.8e4]}],
+            "render": {"spp": 4, "max_depth": 3},
+            "sequence": {"frames": "1-8", "plates": "plates/frame_%04d.png", "cameras": {"path": "path.json"}}
+        })
+        .to_string(),
+    )
+    .unwrap();
+    scene
+}
+
+fn bytes(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn frames_as_separate_processes_equal_one_run() {
+    let d = temp_dir("processes");
+    let scene = write_sequence(&d);
+    let full = d.join("full");
+    let t0 = std::time::Instant::now();
+    let err = ok(&inlay(&["insert", &s(&scene), "--frames", "1-8", "--out", &s(&full)]));
+    eprintln!("8 frames {W}x{H} in one run: {:.2} s", t0.elapsed().as_secs_f64());
+    for f in [3u32, 4, 7] {
+        let alone = d.join(format!("alone{f}"));
+        ok(&inlay(&[
+            "insert",
+            &s(&scene),
+            "--frames",
+            &format!("{f}-{f}"),
+            "--out",
+            &s(&alone),
+            "--threads",
+            "1",
+        ]));
+        for ext in ["exr", "png"] {
+            let name = format!("frame_{f:04}.{ext}");
+            assert!(
+                bytes(&alone.join(&name)) == bytes(&full.join(&name)),
+                "{name} alone differs from the full run"
+            );
+        }
+        // A one-frame run writes no video.
+        assert!(!alone.join("final.mp4").exists());
+        assert!(alone.join(format!("cameras_{f:04}-{f:04}.json")).is_file());
+    }
+    // Frames differ (camera, plate and sample streams), and frame 4 is not frame 3.
+    assert!(bytes(&full.join("frame_0003.exr")) != bytes(&full.join("frame_0004.exr")));
+    // The camera report: the path's cameras, interpolated between the key frames.
+    let report: serde_json::Value =
+        serde_json::from_slice(&bytes(&full.join("cameras_0001-0008.json"))).unwrap();
+    let frames = report["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 8);
+    for fr in frames {
+        assert_eq!(fr["status"], "path");
+    }
+    // The path's centre moves linearly between key frames 1 and 8 (the truth moves on a
+    // circle): frame 1 and 8 exact, frame 4 on the chord.
+    let centre = |v: &serde_json::Value| {
+        DVec3::new(v[0].as_f64().unwrap(), v[1].as_f64().unwrap(), v[2].as_f64().unwrap())
+    };
+    let (c1, c8) = (camera_at(1).center_world(), camera_at(8).center_world());
+    assert!((centre(&frames[0]["center"]) - c1).length() < 1e-9);
+    assert!((centre(&frames[7]["center"]) - c8).length() < 1e-9);
+    assert!((centre(&frames[3]["center"]) - c1.lerp(c8, 3.0 / 7.0)).length() < 1e-9);
+    assert!(report["path"]["frames"][3]["step_translation_m"].as_f64().unwrap() > 0.0);
+    // The MP4.
+    if ffmpeg_installed() {
+        let mp4 = full.join("final.mp4");
+        assert!(std::fs::metadata(&mp4).map(|m| m.len() > 1000).unwrap_or(false), "no final.mp4: {err}");
+        let probe = Command::new("ffprobe")
+            .args(["-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries"])
+            .args(["stream=codec_name,pix_fmt,nb_read_frames", "-of", "csv=p=0", &s(&mp4)])
+            .output();
+        if let Ok(p) = probe {
+            let text = String::from_utf8_lossy(&p.stdout).into_owned();
+            eprintln!("ffprobe final.mp4: {text}");
+            assert!(text.contains("h264") && text.contains("yuv420p") && text.contains('8'), "{text}");
+        }
+    } else {
+        eprintln!("skipped: ffmpeg is not installed, so no MP4 is written (checking the note instead)");
+        assert!(!full.join("final.mp4").exists());
+        assert!(err.contains("ffmpeg is not installed"), "{err}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn bad_sequence_input_is_one_line() {
+    let d = temp_dir("bad");
+    let scene = write_sequence(&d);
+    let out = d.join("out");
+    let e = failed(&inlay(&["insert", &s(&scene), "--frames", "5-2", "--out", &s(&out)]));
+    assert!(e.contains("--frames") && e.contains("before"), "{e}");
+    let e = failed(&inlay(&["insert", &s(&scene), "--frames", "7-12", "--out", &s(&out)]));
+    assert!(e.contains("sequence.frames"), "{e}");
+    let e = failed(&inlay(&["insert", &s(&scene), "--frames", "1-2", "--out", &s(&d.join("x.png"))]));
+    assert!(e.contains("directory"), "{e}");
+    // A missing plate is named, and nothing is rendered or written.
+    std::fs::remove_file(d.join("plates/frame_0005.png")).unwrap();
+    let e = failed(&inlay(&["insert", &s(&scene), "--frames", "4-6", "--out", &s(&out)]));
+    assert!(e.contains("frame_0005.png"), "{e}");
+    assert!(!out.join("frame_0004.exr").exists());
+    // A video without ffmpeg (INLAY_FFMPEG names a command that does not exist).
+    std::fs::write(d.join("shot.mp4"), b"not really a video").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_inlay"))
+        .args([
+            "insert",
+            &s(&scene),
+            "--frames",
+            "1-2",
+            "--out",
+            &s(&out),
+            "--background",
+            &s(&d.join("shot.mp4")),
+        ])
+        .env("INLAY_FFMPEG", d.join("no-such-ffmpeg"))
+        .output()
+        .unwrap();
+    let e = failed(&o);
+    assert!(e.contains("shot.mp4") && e.contains("ffmpeg"), "{e}");
+    // A scene whose sequence key is wrong names the key.
+    let text = std::fs::read_to_string(&scene).unwrap().replace("\"1-8\"", "\"8-1\"");
+    std::fs::write(d.join("bad_scene.json"), text).unwrap();
+    let e = failed(&inlay(&["insert", &s(&d.join("bad_scene.json")), "--frames", "1-1", "--out", &s(&out)]));
+    assert!(e.contains("sequence.frames"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+// --- Board tracking -----------------------------------------------------------------------
+
+const BW: u32 = 320;
+const BH: u32 = 240;
+/// Inner corners (9 × 6; 10 × 7 squares) and square side.
+const COLS: usize = 9;
+const ROWS: usize = 6;
+const SQUARE: f64 = 0.05;
+/// The ground (and its texture) spans ±GROUND/2; texels per side.
+const GROUND: f64 = 1.6;
+const TEXELS: usize = 1600;
+const FRAMES: u32 = 6;
+
+/// The true camera of a frame: moving round and up the board.
+fn board_camera(frame: u32) -> PinholeCamera {
+    let target = DVec3::new((COLS - 1) as f64 * SQUARE / 2.0, -((ROWS - 1) as f64) * SQUARE / 2.0, 0.0);
+    let az = (-95.0 + 4.0 * frame as f64).to_radians();
+    let el = (58.0 + 1.5 * frame as f64).to_radians();
+    let dist = 0.75 + 0.01 * frame as f64;
+    let eye = target + dist * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+    PinholeCamera::look_at(BW, BH, 330.0, eye, target, DVec3::Z)
+}
+
+/// The board's albedo at world (x, y): corner (i, j) at (i·s, −j·s), the square between
+/// corners 0, 1, cols, cols + 1 dark (inlay_calibrate's order), a white margin, grey table.
+fn board_albedo(x: f64, y: f64) -> f32 {
+    let (u, v) = (x / SQUARE, -y / SQUARE);
+    let inside = |m: f64| u >= -1.0 - m && u < COLS as f64 + m && v >= -1.0 - m && v < ROWS as f64 + m;
+    if !inside(0.8) {
+        0.35
+    } else if !inside(0.0) {
+        0.85
+    } else if (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0 {
+        0.04
+    } else {
+        0.85
+    }
+}
+
+fn write_board_plates(d: &Path) -> PathBuf {
+    std::fs::create_dir_all(d.join("plates")).unwrap();
+    let mut tex = Image::new(TEXELS, TEXELS, Rgb::ZERO);
+    for row in 0..TEXELS {
+        for col in 0..TEXELS {
+            let mut a = 0.0;
+            for (p, q) in [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)] {
+                let x = (col as f64 + p) / TEXELS as f64 * GROUND - GROUND / 2.0;
+                let y = GROUND / 2.0 - (row as f64 + q) / TEXELS as f64 * GROUND;
+                a += board_albedo(x, y) / 4.0;
+            }
+            tex.data[row * TEXELS + col] = Rgb::splat(a);
+        }
+    }
+    inlay_io::write_rgb(&d.join("board.exr"), &tex).unwrap();
+    let scene_for = |cam: &PinholeCamera| {
+        serde_json::json!({
+            "camera": serde_json::to_value(cam).unwrap(),
+            "environment": {"radiance": [1.0, 1.0, 1.0]},
+            "ground": {"z": 0, "size": GROUND, "albedo": [0.5, 0.5, 0.5], "texture": "board.exr"},
+            "render": {"spp": 16, "max_depth": 2}
+        })
+    };
+    for f in 1..=FRAMES {
+        let p = d.join(format!("plate_scene_{f}.json"));
+        std::fs::write(&p, scene_for(&board_camera(f)).to_string()).unwrap();
+        let out = d.join(format!("plates/frame_{f:04}.png"));
+        ok(&inlay(&["render", &s(&p), "--frame", &f.to_string(), "--out", &s(&out)]));
+    }
+    let cam = d.join("camera.json");
+    std::fs::write(&cam, serde_json::to_string(&board_camera(1)).unwrap()).unwrap();
+    cam
+}
+
+fn rotation(v: &serde_json::Value) -> DMat3 {
+    let m: [[f64; 3]; 3] = serde_json::from_value(v.clone()).unwrap();
+    DMat3::from_cols_array_2d(&m).transpose()
+}
+
+fn vec3(v: &serde_json::Value) -> DVec3 {
+    let a: [f64; 3] = serde_json::from_value(v.clone()).unwrap();
+    DVec3::from_array(a)
+}
+
+/// (rotation error °, translation error m, centre error m) against the truth of `frame`.
+fn pose_error(frame: u32, r: DMat3, t: DVec3) -> (f64, f64, f64) {
+    let truth = board_camera(frame);
+    let (rt, tt) = (truth.camera_from_world_rotation(), truth.camera_from_world_translation());
+    let d = r * rt.transpose();
+    let angle = ((d.x_axis.x + d.y_axis.y + d.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees();
+    let centre = -(r.transpose() * t);
+    (angle, (t - tt).length(), (centre - truth.center_world()).length())
+}
+
+#[test]
+fn board_tracked_cameras_recover_the_true_path() {
+    let d = temp_dir("board");
+    let cam = write_board_plates(&d);
+    // Frame 4 loses the board (a blank plate): it is interpolated from frames 3 and 5.
+    let blank = Image::new(BW as usize, BH as usize, Rgb::splat(0.3));
+    let hidden = d.join("plates/frame_0004.png");
+    std::fs::rename(&hidden, d.join("frame_0004_with_board.png")).unwrap();
+    inlay_io::write_rgb(&hidden, &blank).unwrap();
+    let plates: Vec<String> = (1..=FRAMES).map(|f| s(&d.join(format!("plates/frame_{f:04}.png")))).collect();
+    let path = d.join("camera_path.json");
+    let report = d.join("track_report.json");
+    let mut args = vec!["track".to_string()];
+    args.extend(plates.iter().cloned());
+    for a in [
+        "--camera",
+        &s(&cam),
+        "--board",
+        "9x6",
+        "--square",
+        "0.05",
+        "--out",
+        &s(&path),
+        "--report",
+        &s(&report),
+    ] {
+        args.push(a.to_string());
+    }
+    let err = ok(&inlay(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    eprintln!("{err}");
+    assert!(err.contains("interpolated from frames 3 and 5"), "{err}");
+    let p: serde_json::Value = serde_json::from_slice(&bytes(&path)).unwrap();
+    let keys = p["keyframes"].as_array().unwrap();
+    assert_eq!(keys.iter().map(|k| k["frame"].as_u64().unwrap()).collect::<Vec<_>>(), vec![1, 2, 3, 5, 6]);
+    let (mut worst_deg, mut worst_m) = (0.0f64, 0.0f64);
+    for k in keys {
+        let f = k["frame"].as_u64().unwrap() as u32;
+        let (deg, dt, dc) = pose_error(f, rotation(&k["R"]), vec3(&k["t"]));
+        eprintln!("frame {f}: rotation {deg:.4}°, t {:.3} mm, centre {:.3} mm", dt * 1e3, dc * 1e3);
+        worst_deg = worst_deg.max(deg);
+        worst_m = worst_m.max(dt).max(dc);
+    }
+    assert!(worst_deg < 0.1 && worst_m < 1e-3, "worst {worst_deg:.4}°, {:.3} mm", worst_m * 1e3);
+    let r: serde_json::Value = serde_json::from_slice(&bytes(&report)).unwrap();
+    assert_eq!(r["missing"], serde_json::json!([4]));
+    assert_eq!(r["frames"][3]["status"], "interpolated");
+    assert_eq!(r["frames"][3]["from_frames"], serde_json::json!([3, 5]));
+    assert!(r["frames"][3]["reason"].as_str().unwrap().contains("corners"), "{}", r["frames"][3]);
+    let rms = r["path"]["rms_px"].as_f64().unwrap();
+    eprintln!("tracking reprojection RMS {rms:.4} px");
+    assert!(rms > 0.0 && rms < 0.3, "{rms}");
+
+    // The same through the scene: `cameras.board` in `inlay insert --frames`, with the board
+    // back in frame 4.
+    std::fs::rename(d.join("frame_0004_with_board.png"), &hidden).unwrap();
+    let scene = d.join("scene.json");
+    std::fs::write(
+        &scene,
+        serde_json::json!({
+            "camera": "camera.json",
+            "environment": {"radiance": [1.0, 1.0, 1.0]},
+            "ground": {"z": 0, "size": GROUND, "albedo": [0.5, 0.5, 0.5]},
+            "objects": [{"type": "sphere", "center": [0.2, -0.12, 0.05], "radius": 0.05,
+                         "material": {"type": "diffuse", "albedo": [0.8, 0.2, 0.2]}}],
+            "render": {"spp": 4, "max_depth": 2},
+            "sequence": {"frames": "1-6", "plates": "plates/frame_%04d.png",
+                         "cameras": {"board": {"cols": 9, "rows": 6, "square": 0.05}}}
+        })
+        .to_string(),
+    )
+    .unwrap();
+    let out = d.join("out");
+    ok(&inlay(&["insert", &s(&scene), "--frames", "3-4", "--out", &s(&out), "--no-video"]));
+    let rep: serde_json::Value = serde_json::from_slice(&bytes(&out.join("cameras_0003-0004.json"))).unwrap();
+    for (i, f) in [3u32, 4].iter().enumerate() {
+        let fr = &rep["frames"][i];
+        assert_eq!(fr["status"], "tracked");
+        let (deg, dt, dc) = pose_error(*f, rotation(&fr["R"]), vec3(&fr["t"]));
+        assert!(deg < 0.1 && dt < 1e-3 && dc < 1e-3, "frame {f}: {deg}°, {dt} m, {dc} m");
+        assert!(fr["rms_px"].as_f64().unwrap() < 0.3);
+    }
+    assert!(out.join("frame_0004.png").is_file());
+    let _ = std::fs::remove_dir_all(&d);
+}
