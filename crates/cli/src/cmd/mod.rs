@@ -4,7 +4,6 @@ pub mod board_exposure;
 pub mod calibrate;
 pub mod cloth;
 pub mod demo;
-pub mod demo_video;
 pub mod hdr;
 pub mod insert;
 pub mod merge;
