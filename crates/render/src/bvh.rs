@@ -42,6 +42,18 @@ impl Aabb {
         self.max = self.max.max(b.max);
     }
 
+    /// True when `ray` meets the box before `t_max` (slab test; NaN-safe for axis-parallel
+    /// rays through the slab planes only in the conservative direction).
+    #[inline]
+    pub fn hit(&self, ray: &Ray, t_max: f32) -> bool {
+        let inv = ray.d.recip();
+        let t0 = (self.min - ray.o) * inv;
+        let t1 = (self.max - ray.o) * inv;
+        let near = t0.min(t1).max_element().max(0.0);
+        let far = t0.max(t1).min_element().min(t_max);
+        !(near > far)
+    }
+
     /// Half the surface area (enough for SAH ratios).
     #[inline]
     pub fn half_area(&self) -> f32 {
@@ -406,7 +418,7 @@ mod tests {
         for _ in 0..2000 {
             let o = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 6.0 - 3.0;
             let d = crate::sampling::uniform_sphere(glam::Vec2::new(rng.next_f32(), rng.next_f32()));
-            let ray = Ray { o, d };
+            let ray = Ray { o, d, time: 0.0 };
             let mut brute: Option<(f32, u32)> = None;
             for (i, t) in accel.iter().enumerate() {
                 if let Some((tt, _, _)) = Bvh::intersect_tri(t, &ray, brute.map_or(f32::INFINITY, |b| b.0)) {

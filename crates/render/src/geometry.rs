@@ -8,10 +8,11 @@ use inlay_core::{Image, PinholeCamera, Rgb};
 use inlay_scene::{EnvironmentSource, LightSpec, LoadedScene, MaterialSpec};
 
 use crate::bsdf::Material;
-use crate::bvh::Bvh;
+use crate::bvh::{Aabb, Bvh};
 use crate::envlight::{EnvLight, MapLight};
 use crate::lights::{AreaLights, DistantLight, EmitterRef};
 use crate::math::Ray;
+use crate::motion::{CameraMotion, MotionTable};
 
 /// Object index reported for the ground plane and for proxies of real objects: the local
 /// scene, which the object mask does not count.
@@ -26,6 +27,9 @@ pub(crate) struct MeshGeom {
     pub material: u32,
     pub object: i32,
     pub texture: Option<Arc<Image<Rgb>>>,
+    /// The transform over the shutter when the mesh moves (its positions are then in object
+    /// space and its triangles in an instance's own BVH).
+    pub motion: Option<Arc<MotionTable>>,
 }
 
 #[derive(Clone, Debug)]
@@ -34,6 +38,32 @@ pub(crate) struct SphereGeom {
     pub radius: f32,
     pub material: u32,
     pub object: i32,
+    /// The transform over the shutter when the sphere moves (`center`, `radius` are then in
+    /// object space; the scale is uniform).
+    pub motion: Option<Arc<MotionTable>>,
+}
+
+impl SphereGeom {
+    /// Centre and radius at time `t`.
+    #[inline]
+    pub fn at(&self, t: f32) -> (Vec3, f32) {
+        match &self.motion {
+            None => (self.center, self.radius),
+            Some(m) => {
+                let x = m.at(t);
+                (x.point(self.center), self.radius * x.scale.x)
+            }
+        }
+    }
+}
+
+/// A moving mesh: its triangles in object space under their own BVH, placed per ray time.
+#[derive(Clone, Debug)]
+pub(crate) struct Instance {
+    pub mesh: u32,
+    pub bvh: Bvh,
+    /// World bounds over the whole shutter interval.
+    pub bounds: Aabb,
 }
 
 #[derive(Clone, Debug)]
@@ -91,6 +121,11 @@ pub struct RenderScene {
     pub(crate) camera_center: Vec3,
     pub(crate) bvh: Bvh,
     pub(crate) tri_refs: Vec<(u32, u32)>,
+    pub(crate) instances: Vec<Instance>,
+    /// Start of the exposure (frame units) and its length (0: no motion blur).
+    pub(crate) time0: f32,
+    pub(crate) shutter: f32,
+    pub(crate) camera_motion: Option<CameraMotion>,
     pub(crate) meshes: Vec<MeshGeom>,
     pub(crate) spheres: Vec<SphereGeom>,
     pub(crate) ground: Option<GroundGeom>,
@@ -105,6 +140,37 @@ pub struct RenderScene {
     /// Seed.
     pub seed: u64,
     pub(crate) scale: f32,
+}
+
+/// The two scenes of a differential render (Debevec 1998): the full scene and the local scene
+/// alone, built so that a path that never meets a synthetic object is traced identically in
+/// both (the same ray offsets, the same light choices).
+#[derive(Clone, Debug)]
+pub struct DifferentialScene {
+    /// The local scene with the synthetic objects.
+    pub full: RenderScene,
+    /// The local scene alone (ground and proxies).
+    pub local: RenderScene,
+    /// True when the two scenes' lights differ (a synthetic emitter): then every path is traced
+    /// in both.
+    pub(crate) retrace_all: bool,
+}
+
+impl DifferentialScene {
+    /// Builds both scenes from a loaded scene (frame 0).
+    pub fn build(scene: &LoadedScene) -> Self {
+        Self::build_frame(scene, 0)
+    }
+
+    /// Builds both scenes as they are during frame `frame`'s exposure.
+    pub fn build_frame(scene: &LoadedScene, frame: i64) -> Self {
+        let full = RenderScene::build_frame(scene, Visibility::All, frame);
+        let mut local = RenderScene::build_frame(scene, Visibility::LocalOnly, frame);
+        // One ray-offset scale for both, so that shared path prefixes stay bit-identical.
+        local.scale = full.scale;
+        let retrace_all = full.area_lights.len() != local.area_lights.len();
+        Self { full, local, retrace_all }
+    }
 }
 
 /// Vertex normals weighted by the angle each face spans at the vertex (Thürmer & Wüthrich
@@ -129,39 +195,82 @@ pub(crate) fn angle_weighted_normals(positions: &[Vec3], indices: &[[u32; 3]]) -
 }
 
 impl RenderScene {
-    /// Builds the render scene from a loaded scene.
+    /// Builds the render scene from a loaded scene, as it is at frame 0.
     pub fn build(scene: &LoadedScene, visibility: Visibility) -> Self {
+        Self::build_frame(scene, visibility, 0)
+    }
+
+    /// Builds the render scene as it is during frame `frame`'s exposure, `[frame, frame +
+    /// render.shutter)` in frame units (CONVENTIONS.md "Time (video)"): animated objects and
+    /// a camera with `camera_keys` move over that interval (motion blur); with no shutter
+    /// they stand where they are at the frame's start. Emitters are placed at the frame's
+    /// start (area lights do not blur).
+    pub fn build_frame(scene: &LoadedScene, visibility: Visibility, frame: i64) -> Self {
+        let time0 = frame as f64;
+        let shutter = scene.file.render.shutter.max(0.0);
         let mut materials = Vec::new();
         let mut meshes = Vec::new();
         let mut spheres = Vec::new();
         let with_objects = visibility == Visibility::All;
         {
             for m in scene.meshes.iter().filter(|m| with_objects || m.proxy) {
-                materials.push(Material::from_spec(&m.material, m.texture.as_ref()));
+                let material = Material::from_spec(&m.material, m.texture.as_ref());
+                let emissive = material.emission().max_element() > 0.0;
+                materials.push(material);
+                let mut positions = m.positions.clone();
+                let mut normals_in = m.normals.clone();
+                let mut motion = None;
+                if let Some(mo) = &m.motion {
+                    if shutter > 0.0 && !emissive {
+                        motion =
+                            Some(Arc::new(MotionTable::new(&|t| mo.world_from_object(t), time0, shutter)));
+                    } else {
+                        // Placed at the frame's start: world coordinates as for a static mesh.
+                        let w = mo.world_from_object(time0);
+                        let nm = glam::DMat3::from_mat4(w).inverse().transpose();
+                        positions =
+                            positions.iter().map(|p| w.transform_point3(p.as_dvec3()).as_vec3()).collect();
+                        normals_in = normals_in.map(|ns| {
+                            ns.iter().map(|n| (nm * n.as_dvec3()).normalize_or_zero().as_vec3()).collect()
+                        });
+                    }
+                }
                 let normals = if m.face_normals {
                     None
                 } else {
-                    Some(
-                        m.normals.clone().unwrap_or_else(|| angle_weighted_normals(&m.positions, &m.indices)),
-                    )
+                    Some(normals_in.unwrap_or_else(|| angle_weighted_normals(&positions, &m.indices)))
                 };
                 meshes.push(MeshGeom {
-                    positions: m.positions.clone(),
+                    positions,
                     normals,
                     uvs: m.uvs.clone(),
                     indices: m.indices.clone(),
                     material: (materials.len() - 1) as u32,
                     object: if m.proxy { GROUND_OBJECT } else { m.object as i32 },
                     texture: m.texture.clone(),
+                    motion,
                 });
             }
             for s in scene.spheres.iter().filter(|s| with_objects || s.proxy) {
-                materials.push(Material::from_spec(&s.material, None));
+                let material = Material::from_spec(&s.material, None);
+                let emissive = material.emission().max_element() > 0.0;
+                materials.push(material);
+                let (mut center, mut radius, mut motion) = (s.center, s.radius, None);
+                if let Some(mo) = &s.motion {
+                    if shutter > 0.0 && !emissive {
+                        motion =
+                            Some(Arc::new(MotionTable::new(&|t| mo.world_from_object(t), time0, shutter)));
+                    } else {
+                        let (c, r) = mo.sphere_at(time0, s.center.as_dvec3(), s.radius as f64);
+                        (center, radius) = (c.as_vec3(), r as f32);
+                    }
+                }
                 spheres.push(SphereGeom {
-                    center: s.center,
-                    radius: s.radius,
+                    center,
+                    radius,
                     material: (materials.len() - 1) as u32,
                     object: if s.proxy { GROUND_OBJECT } else { s.object as i32 },
+                    motion,
                 });
             }
         }
@@ -177,10 +286,19 @@ impl RenderScene {
         });
         let mut tris = Vec::new();
         let mut tri_refs = Vec::new();
+        let mut instances = Vec::new();
         for (mi, m) in meshes.iter().enumerate() {
-            for (ti, t) in m.indices.iter().enumerate() {
-                tris.push(t.map(|i| m.positions[i as usize]));
-                tri_refs.push((mi as u32, ti as u32));
+            let own: Vec<[Vec3; 3]> = m.indices.iter().map(|t| t.map(|i| m.positions[i as usize])).collect();
+            match &m.motion {
+                None => {
+                    tri_refs.extend((0..own.len()).map(|ti| (mi as u32, ti as u32)));
+                    tris.extend(own);
+                }
+                Some(motion) => {
+                    let bvh = Bvh::build(&own);
+                    let bounds = motion.world_bounds(&bvh.bounds());
+                    instances.push(Instance { mesh: mi as u32, bvh, bounds });
+                }
             }
         }
         let bvh = Bvh::build(&tris);
@@ -221,8 +339,12 @@ impl RenderScene {
         }
         let mut bounds = bvh.bounds();
         for s in &spheres {
-            bounds.grow(s.center - Vec3::splat(s.radius));
-            bounds.grow(s.center + Vec3::splat(s.radius));
+            let (c, r) = s.at(time0 as f32);
+            bounds.grow(c - Vec3::splat(r));
+            bounds.grow(c + Vec3::splat(r));
+        }
+        for inst in &instances {
+            bounds.union(&inst.bounds);
         }
         let cam = &scene.camera;
         let camera_center = cam.center_world().as_vec3();
@@ -235,6 +357,26 @@ impl RenderScene {
             camera_center,
             bvh,
             tri_refs,
+            instances,
+            time0: time0 as f32,
+            shutter: shutter as f32,
+            camera_motion: (shutter > 0.0)
+                .then(|| {
+                    CameraMotion::new(
+                        scene
+                            .camera_keys
+                            .iter()
+                            .map(|(t, c)| {
+                                (
+                                    *t as f32,
+                                    c.camera_from_world_rotation().transpose().as_mat3(),
+                                    c.center_world().as_vec3(),
+                                )
+                            })
+                            .collect(),
+                    )
+                })
+                .flatten(),
             meshes,
             spheres,
             ground,
@@ -271,8 +413,20 @@ impl RenderScene {
             t_max = h.t;
             best = Some((h.t, Prim::Triangle { mesh, tri, b1: h.b1, b2: h.b2 }));
         }
+        for inst in &self.instances {
+            if !inst.bounds.hit(ray, t_max) {
+                continue;
+            }
+            let Some(motion) = &self.meshes[inst.mesh as usize].motion else { continue };
+            let local = motion.at(ray.time).ray_to_object(ray);
+            if let Some(h) = inst.bvh.intersect(&local, t_max) {
+                t_max = h.t;
+                best = Some((h.t, Prim::Triangle { mesh: inst.mesh, tri: h.prim, b1: h.b1, b2: h.b2 }));
+            }
+        }
         for (i, s) in self.spheres.iter().enumerate() {
-            if let Some(t) = intersect_sphere(s.center, s.radius, ray, t_max) {
+            let (c, r) = s.at(ray.time);
+            if let Some(t) = intersect_sphere(c, r, ray, t_max) {
                 t_max = t;
                 best = Some((t, Prim::Sphere(i as u32)));
             }
@@ -292,10 +446,22 @@ impl RenderScene {
                 return true;
             }
         }
-        if self.spheres.iter().any(|s| intersect_sphere(s.center, s.radius, ray, t_max).is_some()) {
+        if self.spheres.iter().any(|s| {
+            let (c, r) = s.at(ray.time);
+            intersect_sphere(c, r, ray, t_max).is_some()
+        }) {
             return true;
         }
-        self.bvh.occluded(ray, t_max)
+        if self.bvh.occluded(ray, t_max) {
+            return true;
+        }
+        self.instances.iter().any(|inst| {
+            inst.bounds.hit(ray, t_max)
+                && self.meshes[inst.mesh as usize]
+                    .motion
+                    .as_ref()
+                    .is_some_and(|m| inst.bvh.occluded(&m.at(ray.time).ray_to_object(ray), t_max))
+        })
     }
 
     /// Local geometry at a hit.
@@ -330,13 +496,21 @@ impl RenderScene {
                     }
                     None => Vec2::new(b1, b2),
                 };
+                let (p, ng, ns) = match &m.motion {
+                    None => (p, ng, ns),
+                    Some(motion) => {
+                        let x = motion.at(ray.time);
+                        (x.point(p), x.normal(ng), x.normal(ns))
+                    }
+                };
                 SurfaceHit { t, p, ng, ns, uv, material: m.material, object: m.object, prim }
             }
             Prim::Sphere(i) => {
                 let s = &self.spheres[i as usize];
+                let (center, radius) = s.at(ray.time);
                 let p = ray.o + ray.d * t;
-                let n = (p - s.center).normalize();
-                let p = s.center + n * s.radius;
+                let n = (p - center).normalize();
+                let p = center + n * radius;
                 let uv = Vec2::new(
                     0.5 + n.y.atan2(n.x) / std::f32::consts::TAU,
                     1.0 - n.z.clamp(-1.0, 1.0).acos() / std::f32::consts::PI,

@@ -149,14 +149,25 @@ impl RenderScene {
 
     /// Offsets a ray origin off the surface, to the side of `dir`.
     #[inline]
-    fn spawn(&self, hit: &SurfaceHit, dir: Vec3) -> Ray {
+    fn spawn(&self, hit: &SurfaceHit, dir: Vec3, time: f32) -> Ray {
         let eps = self.epsilon(hit.p);
         let side = if dir.dot(hit.ng) >= 0.0 { hit.ng } else { -hit.ng };
-        Ray { o: hit.p + side * eps, d: dir }
+        Ray { o: hit.p + side * eps, d: dir, time }
     }
 
     /// Radiance along a camera ray, and what it hit first.
-    pub(crate) fn li(&self, camera_ray: Ray, sampler: &mut PathSampler) -> (Vec3, FirstHit) {
+    ///
+    /// With `local` (the same scene without its synthetic objects, see
+    /// [`crate::DifferentialScene`]) the third value says whether the path met a synthetic
+    /// object: hit one, or had a shadow ray blocked by one that the local scene leaves open.
+    /// A path that did not is, sample for sample, the path the local scene traces.
+    pub(crate) fn li(
+        &self,
+        camera_ray: Ray,
+        sampler: &mut PathSampler,
+        local: Option<&RenderScene>,
+    ) -> (Vec3, FirstHit, bool) {
+        let mut touched = false;
         let mut ray = camera_ray;
         let mut l = Vec3::ZERO;
         let mut beta = Vec3::ONE;
@@ -173,6 +184,7 @@ impl RenderScene {
                 break;
             };
             let mut hit = self.surface(&ray, t, prim);
+            touched |= hit.object != GROUND_OBJECT;
             let material = self.material(hit.material);
             let front = ray.d.dot(hit.ng) < 0.0;
             // Emission (one-sided, front faces).
@@ -219,14 +231,20 @@ impl RenderScene {
                     let wo = frame.to_local(ls.dir);
                     let (f_diffuse, f_glossy) = material.eval_split(albedo, wi, wo);
                     if (f_diffuse + f_glossy).max_element() > 0.0 {
-                        let shadow = self.spawn(&hit, ls.dir);
+                        let shadow = self.spawn(&hit, ls.dir, ray.time);
                         // Stop short of the light point, measured from the offset origin.
                         let t_max = if ls.dist.is_finite() {
                             (ls.dist - (shadow.o - hit.p).dot(ls.dir)) * (1.0 - 1e-4)
                         } else {
                             f32::INFINITY
                         };
-                        if !self.occluded(&shadow, t_max) {
+                        let blocked = self.occluded(&shadow, t_max);
+                        if blocked && !touched {
+                            if let Some(local) = local {
+                                touched = !local.occluded(&shadow, t_max);
+                            }
+                        }
+                        if !blocked {
                             let radiance = match (ls.env_st, &self.env) {
                                 (Some(st), Some(EnvLight::Map(m))) => m.radiance_at(st),
                                 _ => ls.radiance,
@@ -255,7 +273,7 @@ impl RenderScene {
             prev_pdf = if bs.delta { None } else { Some(bs.pdf) };
             prev_glossy = bs.glossy;
             prev_p = hit.p;
-            ray = self.spawn(&hit, dir);
+            ray = self.spawn(&hit, dir, ray.time);
             depth += 1;
 
             // Russian roulette on the throughput.
@@ -267,6 +285,6 @@ impl RenderScene {
                 beta /= q;
             }
         }
-        (l, first)
+        (l, first, touched)
     }
 }

@@ -20,15 +20,16 @@ pub mod geometry;
 mod integrator;
 pub mod lights;
 pub mod math;
+mod motion;
 pub mod passes;
 mod render;
 pub mod sampler;
 pub mod sampling;
 
-pub use geometry::{RenderScene, Visibility};
+pub use geometry::{DifferentialScene, RenderScene, Visibility};
 pub use integrator::FirstHit;
 pub use passes::{PassKind, Passes, PASS_NAMES};
-pub use render::{render, Region, RenderError, RenderOptions, TILE};
+pub use render::{render, render_differential, Region, RenderError, RenderOptions, TILE};
 
 /// The largest f32 below 1.
 pub const ONE_MINUS_EPSILON: f32 = inlay_core::sobol::ONE_MINUS_EPSILON;

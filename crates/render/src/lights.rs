@@ -85,6 +85,11 @@ impl AreaLights {
         self.emitters.is_empty()
     }
 
+    /// Number of emissive primitives.
+    pub fn len(&self) -> usize {
+        self.emitters.len()
+    }
+
     /// Samples a point on an emitter as seen from `p`.
     pub(crate) fn sample(&self, scene: &RenderScene, p: Vec3, u_pick: f32, u: Vec2) -> Option<LightSample> {
         let dist = self.dist.as_ref()?;

@@ -9,6 +9,8 @@ pub struct Ray {
     pub o: Vec3,
     /// Direction (unit for camera and scattered rays).
     pub d: Vec3,
+    /// Time in frame units (where moving objects and the moving camera are).
+    pub time: f32,
 }
 
 /// An orthonormal frame whose `n` is the local +Z axis.

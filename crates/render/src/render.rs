@@ -7,7 +7,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use glam::{DVec2, Vec3};
 use rayon::prelude::*;
 
-use crate::geometry::RenderScene;
+use crate::geometry::{DifferentialScene, RenderScene};
+use crate::integrator::FirstHit;
 use crate::math::Ray;
 use crate::passes::Passes;
 use crate::sampler::PathSampler;
@@ -65,6 +66,30 @@ pub enum RenderError {
 
 /// Renders the scene's camera view into passes.
 pub fn render(scene: &RenderScene, opts: &RenderOptions) -> Result<Passes, RenderError> {
+    render_layers(scene, None, opts).map(|(p, _)| p)
+}
+
+/// Renders both layers of a differential render: the full scene (`objects`) and the local
+/// scene alone (`local`), with the same sample streams.
+///
+/// Every sample is traced once in the full scene; only a path that met a synthetic object (hit
+/// one, or had a shadow ray blocked by one) is traced again in the local scene. Any other path
+/// is, dimension for dimension, the path the local scene traces, so its radiance counts for both
+/// layers. The result equals two separate renders of the two scenes with the same seed (up to
+/// ties between equally close local surfaces), at a fraction of the second render's cost.
+pub fn render_differential(
+    scene: &DifferentialScene,
+    opts: &RenderOptions,
+) -> Result<(Passes, Passes), RenderError> {
+    let (full, local) = render_layers(&scene.full, Some(scene), opts)?;
+    Ok((full, local.unwrap_or_else(|| Passes::new(0, 0, opts.spp))))
+}
+
+fn render_layers(
+    scene: &RenderScene,
+    diff: Option<&DifferentialScene>,
+    opts: &RenderOptions,
+) -> Result<(Passes, Option<Passes>), RenderError> {
     let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
     let region = opts.region.unwrap_or(Region { x0: 0, y0: 0, x1: w, y1: h });
     if region.x1 > w || region.y1 > h || region.x0 >= region.x1 || region.y0 >= region.y1 {
@@ -85,19 +110,19 @@ pub fn render(scene: &RenderScene, opts: &RenderOptions) -> Result<Passes, Rende
     }
     let done = AtomicUsize::new(0);
     let total = tiles.len();
-    let work = || -> Vec<Option<(Region, Passes)>> {
+    let work = || -> Vec<Option<(Region, Passes, Option<Passes>)>> {
         tiles
             .par_iter()
             .map(|t| {
                 if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
                     return None;
                 }
-                let p = render_tile(scene, opts, *t);
+                let (p, l) = render_tile(scene, diff, opts, *t);
                 let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                 if let Some(cb) = opts.progress {
                     cb(n, total);
                 }
-                Some((*t, p))
+                Some((*t, p, l))
             })
             .collect()
     };
@@ -110,65 +135,123 @@ pub fn render(scene: &RenderScene, opts: &RenderOptions) -> Result<Passes, Rende
         None => work(),
     };
     let mut passes = Passes::new(w, h, opts.spp);
+    let mut local = diff.map(|_| Passes::new(w, h, opts.spp));
     let mut complete = true;
     for r in results {
         match r {
-            Some((t, p)) => passes.blit(&p, t.x0, t.y0),
+            Some((t, p, l)) => {
+                passes.blit(&p, t.x0, t.y0);
+                if let (Some(dst), Some(src)) = (local.as_mut(), l.as_ref()) {
+                    dst.blit(src, t.x0, t.y0);
+                }
+            }
             None => complete = false,
         }
     }
     passes.complete = complete;
-    Ok(passes)
+    if let Some(l) = local.as_mut() {
+        l.complete = complete;
+    }
+    Ok((passes, local))
 }
 
-/// The camera ray through continuous pixel coordinates (pixel centres at integers).
+/// The camera ray through continuous pixel coordinates (pixel centres at integers) at `time`
+/// (where a moving camera is then).
 #[inline]
-pub(crate) fn camera_ray(scene: &RenderScene, px: f64, py: f64) -> Ray {
+pub(crate) fn camera_ray(scene: &RenderScene, px: f64, py: f64, time: f32) -> Ray {
     let n = scene.camera.normalized_from_pixel(DVec2::new(px, py));
-    let d = scene.camera_world_from_camera * Vec3::new(n.x as f32, n.y as f32, 1.0);
-    Ray { o: scene.camera_center, d: d.normalize() }
+    let local = Vec3::new(n.x as f32, n.y as f32, 1.0);
+    let (world_from_camera, center) = match &scene.camera_motion {
+        Some(m) => m.at(time),
+        None => (scene.camera_world_from_camera, scene.camera_center),
+    };
+    Ray { o: center, d: (world_from_camera * local).normalize(), time }
 }
 
-fn render_tile(scene: &RenderScene, opts: &RenderOptions, t: Region) -> Passes {
+/// One pixel's running sums over its samples.
+#[derive(Default)]
+struct PixelSums {
+    radiance: Vec3,
+    alpha: f32,
+    mask: f32,
+    depth: f32,
+    normal: Vec3,
+    albedo: Vec3,
+}
+
+impl PixelSums {
+    #[inline]
+    fn add(&mut self, l: Vec3, first: &FirstHit) {
+        if l.is_finite() {
+            self.radiance += l;
+        }
+        if first.hit {
+            self.alpha += 1.0;
+            self.depth += first.depth;
+            self.normal += first.normal;
+            self.albedo += first.albedo;
+            if first.object {
+                self.mask += 1.0;
+            }
+        }
+    }
+
+    fn store(&self, p: &mut Passes, i: usize, inv: f32) {
+        p.beauty[i] = self.radiance * inv;
+        p.alpha[i] = self.alpha * inv;
+        p.mask[i] = self.mask * inv;
+        if self.alpha > 0.0 {
+            p.depth[i] = self.depth / self.alpha;
+            p.normal[i] = self.normal.normalize_or_zero();
+            p.albedo[i] = self.albedo / self.alpha;
+        }
+    }
+}
+
+fn render_tile(
+    scene: &RenderScene,
+    diff: Option<&DifferentialScene>,
+    opts: &RenderOptions,
+    t: Region,
+) -> (Passes, Option<Passes>) {
     let (tw, th) = (t.x1 - t.x0, t.y1 - t.y0);
     let mut p = Passes::new(tw, th, opts.spp);
+    let mut lp = diff.map(|_| Passes::new(tw, th, opts.spp));
     let inv = 1.0 / opts.spp as f32;
+    // Paths are re-traced in the local scene only when they met an object, unless the two
+    // scenes choose lights differently (a synthetic emitter), when every path is.
+    let track = diff.filter(|d| !d.retrace_all).map(|d| &d.local);
     for y in t.y0..t.y1 {
         for x in t.x0..t.x1 {
-            let mut sum = Vec3::ZERO;
-            let mut alpha = 0.0f32;
-            let mut mask = 0.0f32;
-            let mut depth = 0.0f32;
-            let mut normal = Vec3::ZERO;
-            let mut albedo = Vec3::ZERO;
+            let mut sums = PixelSums::default();
+            let mut local_sums = PixelSums::default();
             for i in 0..opts.spp {
                 let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
                 let u = sampler.next_4d();
-                let ray = camera_ray(scene, x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
-                let (l, first) = scene.li(ray, &mut sampler);
-                if l.is_finite() {
-                    sum += l;
-                }
-                if first.hit {
-                    alpha += 1.0;
-                    depth += first.depth;
-                    normal += first.normal;
-                    albedo += first.albedo;
-                    if first.object {
-                        mask += 1.0;
+                let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
+                // The camera block's third dimension places the sample in the shutter interval.
+                let time = scene.time0 + scene.shutter * u[2];
+                let ray = camera_ray(scene, px, py, time);
+                let (l, first, touched) = scene.li(ray, &mut sampler, track);
+                sums.add(l, &first);
+                if let Some(d) = diff {
+                    if touched || d.retrace_all {
+                        let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
+                        sampler.next_4d();
+                        let (ll, lfirst, _) =
+                            d.local.li(camera_ray(&d.local, px, py, time), &mut sampler, None);
+                        local_sums.add(ll, &lfirst);
+                    } else {
+                        local_sums.add(l, &first);
                     }
                 }
             }
             let i = (y - t.y0) * tw + (x - t.x0);
-            p.beauty[i] = sum * inv;
-            p.alpha[i] = alpha * inv;
-            p.mask[i] = mask * inv;
-            if alpha > 0.0 {
-                p.depth[i] = depth / alpha;
-                p.normal[i] = normal.normalize_or_zero();
-                p.albedo[i] = albedo / alpha;
+            sums.store(&mut p, i, inv);
+            if let Some(lp) = lp.as_mut() {
+                local_sums.store(lp, i, inv);
             }
         }
     }
-    p
+    (p, lp)
 }

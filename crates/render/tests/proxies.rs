@@ -129,3 +129,26 @@ fn reflective_proxy_shows_the_object() {
     assert!(reflected > 5, "the object should appear in the mirror proxy ({reflected} pixels)");
     assert!(full.mask.iter().all(|&m| m == 0.0), "the object itself is out of view");
 }
+
+/// The fused differential render gives, pixel for pixel, the two renders it replaces: the full
+/// scene and the local scene (ground + proxy) traced separately with the same seed.
+#[test]
+fn fused_differential_render_equals_the_two_separate_renders() {
+    let scene = scene(true);
+    let d = inlay_render::DifferentialScene::build(&scene);
+    let opts = RenderOptions { spp: 8, seed: 5, ..Default::default() };
+    let (full, local) = inlay_render::render_differential(&d, &opts).unwrap();
+    let full_alone = render(&d.full, &opts).unwrap();
+    let local_alone = render(&d.local, &opts).unwrap();
+    assert_eq!(full.beauty, full_alone.beauty);
+    assert_eq!(full.mask, full_alone.mask);
+    let n = local.beauty.len();
+    let same = (0..n).filter(|&i| local.beauty[i] == local_alone.beauty[i]).count();
+    // Equal but for ties between equally close local surfaces (none in this scene).
+    assert_eq!(same, n, "{} of {n} local pixels differ", n - same);
+    assert_eq!(local.alpha, local_alone.alpha);
+    assert!(local.mask.iter().all(|&m| m == 0.0));
+    // The objects changed something: the two layers are not the same image.
+    let changed = (0..n).filter(|&i| (full.beauty[i] - local.beauty[i]).abs().max_element() > 1e-3).count();
+    assert!(changed > n / 20, "only {changed} of {n} pixels changed");
+}

@@ -38,7 +38,8 @@ pub struct Args {
     #[arg(long, default_value = "beauty")]
     pub passes: String,
     /// Frame number (video): selects the sample streams, so a frame rendered alone equals the
-    /// same frame of a whole sequence.
+    /// same frame of a whole sequence; places animated objects at that frame (moving over
+    /// `render.shutter` for motion blur) and fills `%04d` in mesh paths with it.
     #[arg(long, default_value_t = 0)]
     pub frame: u32,
     /// Render only tile I of N (1-based; N horizontal bands aligned to the 16-pixel tile
@@ -162,7 +163,7 @@ pub fn render_with_progress(scene: &RenderScene, opts: RenderOptions, what: &str
 pub fn run(a: Args) -> Result<()> {
     let kinds = parse_passes(&a.passes)?;
     inlay_io::ImageFormat::from_path(&a.out)?;
-    let mut scene = inlay_scene::load_scene(&a.scene)?;
+    let mut scene = inlay_scene::load_scene_frame(&a.scene, a.frame as i64)?;
     if let (Some(w), Some(h)) = (a.width, a.height) {
         rescale_camera(&mut scene.camera, w, h)?;
     }
@@ -179,7 +180,7 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--threads must be at least 1");
     }
     let t_build = Instant::now();
-    let rs = RenderScene::build(&scene, Visibility::All);
+    let rs = RenderScene::build_frame(&scene, Visibility::All, a.frame as i64);
     let build_s = t_build.elapsed().as_secs_f64();
     let region = match &a.tile {
         Some(t) => Some(tile_region(t, scene.camera.width as usize, scene.camera.height as usize)?),
