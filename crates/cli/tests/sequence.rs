@@ -182,6 +182,29 @@ fn frames_as_separate_processes_equal_one_run() {
 }
 
 #[test]
+fn motion_blurred_frames_alone_equal_the_run() {
+    let d = temp_dir("shutter");
+    let scene = write_sequence(&d);
+    let text = std::fs::read_to_string(&scene).unwrap();
+    let blurred = d.join("blurred.json");
+    std::fs::write(&blurred, text.replace("\"max_depth\":3", "\"max_depth\":3,\"shutter\":0.5")).unwrap();
+    assert!(std::fs::read_to_string(&blurred).unwrap().contains("shutter"));
+    let (run, alone, sharp) = (d.join("run"), d.join("alone"), d.join("sharp"));
+    ok(&inlay(&["insert", &s(&blurred), "--frames", "2-3", "--out", &s(&run), "--no-video"]));
+    ok(&inlay(&["insert", &s(&blurred), "--frames", "3-3", "--out", &s(&alone)]));
+    ok(&inlay(&["insert", &s(&scene), "--frames", "3-3", "--out", &s(&sharp)]));
+    let name = "frame_0003.exr";
+    assert!(bytes(&run.join(name)) == bytes(&alone.join(name)), "blurred frame 3 alone differs from the run");
+    // The camera moves over the shutter: the image is not the sharp one.
+    let (a, b) =
+        (inlay_io::read_rgb(&run.join(name)).unwrap(), inlay_io::read_rgb(&sharp.join(name)).unwrap());
+    let diff = a.data.iter().zip(&b.data).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0f32, f32::max);
+    eprintln!("largest blurred − sharp difference: {diff:.3}");
+    assert!(diff > 0.05, "{diff}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
 fn bad_sequence_input_is_one_line() {
     let d = temp_dir("bad");
     let scene = write_sequence(&d);

@@ -269,7 +269,7 @@ fn render_one(
     bar: Option<&indicatif::ProgressBar>,
     what: &str,
 ) -> Result<(Passes, f64)> {
-    let rs = RenderScene::build(scene, visibility);
+    let rs = RenderScene::build_frame(scene, visibility, frame as i64);
     let opts = RenderOptions {
         spp: scene.file.render.spp,
         seed: scene.file.render.seed,
@@ -861,6 +861,9 @@ fn open_plates(path: &Path, first_frame: u32) -> Result<Plates> {
     }
 }
 
+/// Camera keys over a shutter interval (its start, middle and end).
+const SHUTTER_KEYS: usize = 3;
+
 /// Where a sequence's cameras come from.
 enum Cameras<'a> {
     /// The scene's camera in every frame.
@@ -888,6 +891,43 @@ impl Cameras<'_> {
                 Ok((c, tf))
             }
             Self::Board(t) => t.camera(frame, plate),
+        }
+    }
+
+    /// The camera at [`SHUTTER_KEYS`] times over the shutter `[frame, frame + shutter]`, for
+    /// the renderer's motion blur (`camera` is the frame's own). Board-tracked cameras move
+    /// towards the next frame's pose (linear centre, slerped rotation); after the last frame
+    /// of the sequence they stand still.
+    fn keys(
+        &mut self,
+        frame: u32,
+        shutter: f64,
+        camera: &inlay_core::PinholeCamera,
+        plates: &Plates,
+    ) -> Result<Vec<(f64, inlay_core::PinholeCamera)>> {
+        let times = (0..SHUTTER_KEYS).map(|i| frame as f64 + shutter * i as f64 / (SHUTTER_KEYS - 1) as f64);
+        match self {
+            Self::Scene(_) => Ok(Vec::new()),
+            Self::Path(p) => Ok(times.map(|t| (t, p.camera_at(t))).collect()),
+            Self::Board(tracker) => {
+                let next = if frame < tracker.span().1 {
+                    tracker.camera(frame + 1, plates.name(frame + 1))?.0
+                } else {
+                    camera.clone()
+                };
+                let key = |f: u32, c: &inlay_core::PinholeCamera| {
+                    inlay_camera_path::KeyFrame::new(
+                        f as i64,
+                        c.camera_from_world_rotation(),
+                        c.camera_from_world_translation(),
+                    )
+                };
+                let path = inlay_camera_path::CameraPath::new(
+                    inlay_camera_path::Intrinsics::of(camera),
+                    vec![key(frame, camera), key(frame + 1, &next)],
+                )?;
+                Ok(times.map(|t| (t, path.camera_at(t))).collect())
+            }
         }
     }
 
@@ -947,7 +987,7 @@ fn run_sequence(a: Args) -> Result<()> {
     inlay_io::ImageFormat::from_path(&out_of(range.first))?;
     let out_dir = out_of(range.first).parent().map(Path::to_path_buf).unwrap_or_default();
 
-    let mut scene = inlay_scene::load_scene(&a.scene)?;
+    let mut scene = inlay_scene::load_scene_frame(&a.scene, range.first as i64)?;
     apply_overrides(&mut scene, &a)?;
     let sequence = scene.file.sequence.as_ref().map(|s| s.resolve(&a.scene)).transpose()?;
     if let Some(seq) = &sequence {
@@ -1027,10 +1067,23 @@ fn run_sequence(a: Args) -> Result<()> {
         let plate_file = plates.path(f)?;
         let (camera, tracked) = cameras.camera(f, plates.name(f))?;
         let plate = read_plate(&plate_file, &set, &camera)?;
-        let mut frame_scene = scene.clone();
+        // The scene of this frame (`%04d` in mesh paths: a mesh per frame, e.g. a cloth).
+        let (mut frame_scene, frame_polygon) = if f == range.first {
+            (scene.clone(), polygon.clone())
+        } else {
+            let mut fs = inlay_scene::load_scene_frame(&a.scene, f as i64)?;
+            apply_overrides(&mut fs, &a)?;
+            let poly = prepare_local(&mut fs, &set)?;
+            (fs, poly)
+        };
         frame_scene.camera = camera.clone();
+        // Motion blur: the camera over the shutter [f, f + shutter).
+        let shutter = frame_scene.file.render.shutter;
+        if shutter > 0.0 {
+            frame_scene.camera_keys = cameras.keys(f, shutter, &camera, &plates)?;
+        }
         let passes_dir = a.passes.as_ref().map(|d| d.join(format!("frame_{f:04}")));
-        let r = match insert_frame(frame_scene, &plate, polygon.as_ref(), &set, f, Some(&pb)) {
+        let r = match insert_frame(frame_scene, &plate, frame_polygon.as_ref(), &set, f, Some(&pb)) {
             Ok(r) => r,
             Err(e) if e.is::<Interrupted>() => {
                 interrupted = Some(format!("{e} in frame {f}"));

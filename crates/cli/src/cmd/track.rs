@@ -132,6 +132,9 @@ pub struct TrackReport {
     pub path: PathReport,
 }
 
+/// Loads a frame's plate: (name for messages, linear image).
+type PlateLoader<'a> = dyn Fn(u32) -> Result<(PathBuf, Image<Rgb>)> + 'a;
+
 /// Per-frame board poses of a sequence, solved on demand and cached. A frame without a board
 /// takes its pose from the nearest tracked frames before and after it within `span` (linear
 /// centre, slerped rotation), so a frame's pose is the same whichever other frames are asked for.
@@ -139,7 +142,7 @@ pub struct BoardTracker<'a> {
     board: BoardSpec,
     intrinsics: Intrinsics,
     span: (u32, u32),
-    plate: Box<dyn Fn(u32) -> Result<(PathBuf, Image<Rgb>)> + 'a>,
+    plate: Box<PlateLoader<'a>>,
     solved: HashMap<u32, std::result::Result<PnpSolution, String>>,
 }
 
@@ -152,6 +155,11 @@ impl<'a> BoardTracker<'a> {
         plate: impl Fn(u32) -> Result<(PathBuf, Image<Rgb>)> + 'a,
     ) -> Self {
         Self { board, intrinsics, span, plate: Box::new(plate), solved: HashMap::new() }
+    }
+
+    /// The frames the tracker may look at (inclusive).
+    pub fn span(&self) -> (u32, u32) {
+        self.span
     }
 
     /// The board pose of `frame` alone (cached); `Err` is the reason there is none. Failing to
