@@ -25,7 +25,10 @@
 //!    on boards where colour cannot break the tie, corner (0,0) is the one nearest the
 //!    image's top-left.
 //! 6. **Sub-pixel refinement** of every corner by gradient orthogonality
-//!    ([`crate::subpix`]) with a window scaled to the local square size.
+//!    ([`crate::subpix`]) with a window scaled to the local square size. On the board's outer
+//!    ring of corners only pixels on the two grid lines through the corner count (their
+//!    directions from the neighbouring corners), so edges beyond a foreshortened outer row of
+//!    squares (the board's outline, a clipboard rim) do not pull the corner.
 //!
 //! Steps 1–5 run on a half-resolution pyramid level first for images larger than
 //! 2000 px (`PYRAMID_MAX_DIM`; falling back to full resolution); step 6 always runs at full resolution.
@@ -189,7 +192,9 @@ pub fn detect_chessboard(img: &Image<u8>, size: BoardSize) -> Result<Vec<DVec2>,
 /// gradients are computed only around the corner. The patch reaches 3σ + 3 px beyond anywhere
 /// the window may move (the refinement stops if it drifts more than `half`), so the result is
 /// the same as with whole-image gradients.
-fn refine_local(g: &Gray, p: DVec2, half: usize) -> Option<DVec2> {
+/// With `dirs` (the two board lines' image directions at the corner) the refinement counts only
+/// pixels on those lines ([`subpix::refine_corner_on_lines`]).
+fn refine_local(g: &Gray, p: DVec2, half: usize, dirs: Option<[DVec2; 2]>) -> Option<DVec2> {
     if !p.is_finite() {
         return None;
     }
@@ -211,7 +216,11 @@ fn refine_local(g: &Gray, p: DVec2, half: usize) -> Option<DVec2> {
     let (gx, gy) = gray::gradients(&gray::gaussian_blur(&patch, SUBPIX_SIGMA));
     let origin = DVec2::new(x0 as f64, y0 as f64);
     // A window that would leave a patch cut by the image border leaves the image too.
-    subpix::refine_corner(&gx, &gy, p - origin, half).map(|q| q + origin)
+    match dirs {
+        Some(d) => subpix::refine_corner_on_lines(&gx, &gy, p - origin, half, d),
+        None => subpix::refine_corner(&gx, &gy, p - origin, half),
+    }
+    .map(|q| q + origin)
 }
 
 /// Steps 1–5 on one image (pyramid level): the ordered, not yet refined, corners.
@@ -225,7 +234,7 @@ fn find_grid(g: &Gray, size: BoardSize) -> Result<Vec<DVec2>, DetectError> {
     let verify = |p: DVec2, spacing: f64| {
         let half =
             ((spacing * SUBPIX_WINDOW_FRACTION).round() as usize).clamp(SUBPIX_HALF_MIN, SUBPIX_HALF_MAX);
-        let q = refine_local(g, p, half)?;
+        let q = refine_local(g, p, half, None)?;
         RING_RADII.iter().find_map(|&r| ring_test(&smooth, q, r)).map(|_| q)
     };
     let mut cands = cands;
@@ -253,14 +262,38 @@ fn refine_all(corners: &mut [DVec2], size: BoardSize, g: &Gray) -> Result<(), De
             }
             let half =
                 ((spacing * SUBPIX_WINDOW_FRACTION).round() as usize).clamp(SUBPIX_HALF_MIN, SUBPIX_HALF_MAX);
+            // An inner corner's window stays within its four squares. A corner of the outer
+            // ring sees beyond the outer squares, whose extent in the image is unknown (a
+            // foreshortened outer row, the board's outline, a rim): there only pixels on the
+            // two grid lines through the corner count. (Gating the inner corners too costs
+            // accuracy on clean views; see BENCHMARKS.md.)
+            let boundary = i == 0 || j == 0 || i + 1 == size.cols || j + 1 == size.rows;
+            let gate = boundary.then(|| {
+                let row: Vec<DVec2> = (0..size.cols).map(|ii| original[j * size.cols + ii]).collect();
+                let col: Vec<DVec2> = (0..size.rows).map(|jj| original[jj * size.cols + i]).collect();
+                [line_tangent(&row, i), line_tangent(&col, j)]
+            });
             // Narrower windows are tried when a wide one fails (blur, a nearby edge of the board).
             corners[k] = (SUBPIX_HALF_MIN..=half)
                 .rev()
-                .find_map(|hw| refine_local(g, original[k], hw))
+                .find_map(|hw| refine_local(g, original[k], hw, gate))
                 .ok_or(DetectError::Refinement(k))?;
         }
     }
     Ok(())
+}
+
+/// Direction of the (lens-curved) grid line through `p[m]`, from a parabola through three
+/// consecutive corners: central at inner corners, one-sided second order at the ends.
+fn line_tangent(p: &[DVec2], m: usize) -> DVec2 {
+    let n = p.len();
+    if m == 0 {
+        -3.0 * p[0] + 4.0 * p[1] - p[2]
+    } else if m == n - 1 {
+        3.0 * p[m] - 4.0 * p[m - 1] + p[m - 2]
+    } else {
+        p[m + 1] - p[m - 1]
+    }
 }
 
 /// Steps 1–3: saddle response, non-maximum suppression, ring test.

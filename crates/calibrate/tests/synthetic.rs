@@ -4,7 +4,7 @@ use glam::DVec2;
 use inlay_calibrate::{calibrate, detect_chessboard, Board, BoardSize, CalibrationFlags, ViewInput};
 use inlay_core::Distortion;
 use inlay_testkit::chessboard::{
-    random_cameras, render_view, BoardSpec, PoseRange, RenderOptions, SyntheticView,
+    board_point, random_cameras, render_view, BoardSpec, PoseRange, RenderOptions, SyntheticView,
 };
 
 const BOARD: BoardSpec = BoardSpec { cols: 9, rows: 6, square: 0.03 };
@@ -113,6 +113,66 @@ fn blurred_noisy_corners_are_at_least_as_accurate_as_opencv_cornersubpix() {
     println!("corner RMS error {rms:.4} px");
     // OpenCV's cornerSubPix reaches 0.075 px RMS on such views.
     assert!(rms <= 0.075, "corner RMS {rms}");
+}
+
+#[test]
+fn a_rim_beside_the_outer_row_does_not_pull_the_outer_corners() {
+    // Like the clipboard edge next to the foreshortened outer row of OpenCV's left02.jpg: a
+    // dark occluder covers the board from 0.35 squares beyond corner row 0 and column 0 on
+    // (so the outer squares there are thin and an edge runs parallel to the outer grid lines
+    // within the refinement window). 640×480, K and k1 like the OpenCV left views; blur σ 0.8,
+    // noise σ 0.01 applied after the occluder.
+    let size = [640, 480];
+    let range = PoseRange { distance: [0.33, 0.5], max_tilt_deg: 50.0, max_roll_deg: 30.0, margin_px: 15.0 };
+    let board = BoardSpec { cols: 9, rows: 6, square: 0.025 };
+    let dist = Distortion([-0.29, 0.08, 0.0, 0.0, 0.0]);
+    let cams = random_cameras(4, size, [535.0, 535.0, 342.0, 235.0], dist, &board, &range, 1);
+    assert_eq!(cams.len(), 4);
+    let lim = 0.35 * board.square;
+    let (mut sq, mut n, mut max) = (0.0, 0.0, 0.0f64);
+    for (i, cam) in cams.iter().enumerate() {
+        let sharp =
+            render_view(cam, &board, &RenderOptions { levels: [0.1, 0.94, 0.45], ..Default::default() });
+        let (w, h) = (sharp.image.width, sharp.image.height);
+        let mut g = inlay_calibrate::gray::to_f32(&sharp.image);
+        for y in 0..h {
+            for x in 0..w {
+                let hidden = (0..16)
+                    .filter(|s| {
+                        let o = DVec2::new((s % 4) as f64, (s / 4) as f64) * 0.25 - 0.375;
+                        board_point(cam, DVec2::new(x as f64, y as f64) + o)
+                            .is_some_and(|b| b.y > lim || b.x < -lim)
+                    })
+                    .count() as f32
+                    / 16.0;
+                let v = &mut g.data[y * w + x];
+                *v = *v * (1.0 - hidden) + 0.15 * hidden;
+            }
+        }
+        let g = inlay_calibrate::gray::gaussian_blur(&g, 0.8);
+        let mut rng = inlay_core::rng::Pcg32::new(40 + i as u64, 3);
+        let img = inlay_core::Image {
+            width: w,
+            height: h,
+            data: g
+                .data
+                .iter()
+                .map(|&v| ((v as f64 + 0.01 * rng.next_gaussian()) * 255.0).round().clamp(0.0, 255.0) as u8)
+                .collect(),
+        };
+        let found = detect_chessboard(&img, board_size()).unwrap_or_else(|e| panic!("view {i}: {e}"));
+        for (a, b) in found.iter().zip(&sharp.corners) {
+            sq += (*a - *b).length_squared();
+            max = max.max((*a - *b).length());
+            n += 1.0;
+        }
+    }
+    let rms = (sq / n).sqrt();
+    println!("corner error with a rim: rms {rms:.4} px, max {max:.3} px");
+    // Without line gating on the outer ring: 0.43 px RMS, 2.3 px max on these four views; with
+    // it 0.074 px, 0.28 px (13 such views: 0.76 → 0.08 px RMS; OpenCV's cornerSubPix 11×11
+    // 0.95 px, and its detector misses 4 of 13; BENCHMARKS.md).
+    assert!(rms < 0.15 && max < 0.6, "rms {rms} max {max}");
 }
 
 #[test]

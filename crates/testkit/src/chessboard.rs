@@ -88,7 +88,7 @@ pub struct SyntheticView {
 }
 
 /// Board-plane (X, Y) seen through continuous pixel `px`, or `None` (behind, no inverse).
-fn board_point(cam: &PinholeCamera, px: DVec2) -> Option<DVec2> {
+pub fn board_point(cam: &PinholeCamera, px: DVec2) -> Option<DVec2> {
     let nd = cam.normalized_from_pixel(px);
     let n = cam.dist.undistort(nd)?;
     let centre = cam.center_world();
