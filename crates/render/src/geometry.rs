@@ -57,6 +57,30 @@ impl SphereGeom {
     }
 }
 
+/// The pinhole's `K⁻¹` in f32: normalised coordinates `y = (v − cy)/fy`,
+/// `x = (u − cx − skew·y)/fx`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PixelToCamera {
+    pub inv_fx: f32,
+    pub inv_fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    pub skew: f32,
+}
+
+impl PixelToCamera {
+    fn of(camera: &PinholeCamera) -> Self {
+        let k = &camera.k;
+        Self {
+            inv_fx: (1.0 / k[0][0]) as f32,
+            inv_fy: (1.0 / k[1][1]) as f32,
+            cx: k[0][2] as f32,
+            cy: k[1][2] as f32,
+            skew: k[0][1] as f32,
+        }
+    }
+}
+
 /// A moving mesh: its triangles in object space under their own BVH, placed per ray time.
 #[derive(Clone, Debug)]
 pub(crate) struct Instance {
@@ -126,6 +150,7 @@ pub struct RenderScene {
     pub(crate) time0: f32,
     pub(crate) shutter: f32,
     pub(crate) camera_motion: Option<CameraMotion>,
+    pub(crate) pixel_to_camera: PixelToCamera,
     pub(crate) meshes: Vec<MeshGeom>,
     pub(crate) spheres: Vec<SphereGeom>,
     pub(crate) ground: Option<GroundGeom>,
@@ -358,6 +383,7 @@ impl RenderScene {
             bvh,
             tri_refs,
             instances,
+            pixel_to_camera: PixelToCamera::of(cam),
             time0: time0 as f32,
             shutter: shutter as f32,
             camera_motion: (shutter > 0.0)

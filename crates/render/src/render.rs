@@ -4,7 +4,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use glam::{DVec2, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::geometry::{DifferentialScene, RenderScene};
@@ -159,8 +159,11 @@ fn render_layers(
 /// (where a moving camera is then).
 #[inline]
 pub(crate) fn camera_ray(scene: &RenderScene, px: f64, py: f64, time: f32) -> Ray {
-    let n = scene.camera.normalized_from_pixel(DVec2::new(px, py));
-    let local = Vec3::new(n.x as f32, n.y as f32, 1.0);
+    // K⁻¹ applied with the reciprocals precomputed (CameraMotion keeps K fixed).
+    let k = &scene.pixel_to_camera;
+    let y = (py as f32 - k.cy) * k.inv_fy;
+    let x = (px as f32 - k.cx - k.skew * y) * k.inv_fx;
+    let local = Vec3::new(x, y, 1.0);
     let (world_from_camera, center) = match &scene.camera_motion {
         Some(m) => m.at(time),
         None => (scene.camera_world_from_camera, scene.camera_center),
