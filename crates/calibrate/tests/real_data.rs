@@ -86,10 +86,13 @@ fn opencv_left_views_all_found_with_low_rms() {
     // OpenCV 4.11 reaches 0.409 px on these views.
     assert!(cal.rms_px <= 0.41, "rms {}", cal.rms_px);
     // The issue asks for fx within 0.3 % of OpenCV's 536.1. That value is pulled by two views
-    // where OpenCV's cornerSubPix lands up to 6 px off (left02, left13; our corners agree with
-    // OpenCV's elsewhere to 0.05–0.2 px RMS). OpenCV on its own corners without those two views
-    // gives fx 533.46 (RMS 0.199 px) and its sector detector 532.46: we test against 533.5 at
-    // 0.3 %, and keep 536.1 within 0.6 %.
+    // where OpenCV's cornerSubPix 11×11 window reaches the clipboard rim and lands up to 6 px
+    // off (left02, left13; our corners agree with OpenCV's elsewhere to 0.05–0.2 px RMS): six
+    // corners of left02's outer row alone move OpenCV's fx from 533.9 to 536.1, and the camera
+    // fitted to the other 11 views reprojects them 2–5 px from OpenCV's corners, 0.3–0.5 px from
+    // ours (BENCHMARKS.md, "fx on opencv_stereo_9x6"). OpenCV on its own corners without those
+    // two views gives fx 533.46 (RMS 0.199 px), with a 7×7 window 533.00, its sector detector
+    // 532.46: we test against 533.5 at 0.3 %, and keep 536.1 within 0.6 %.
     let fx = cal.camera.k[0][0];
     assert!((fx - 533.5).abs() / 533.5 < 0.003, "fx {fx}");
     assert!((fx - 536.1).abs() / 536.1 < 0.006, "fx {fx}");
