@@ -182,6 +182,54 @@ fn frames_as_separate_processes_equal_one_run() {
 }
 
 #[test]
+fn merged_insert_tiles_equal_the_whole_frame() {
+    let d = temp_dir("tiles");
+    let scene = write_sequence(&d);
+    let (whole, tiles) = (d.join("whole"), d.join("tiles"));
+    ok(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--out", &s(&whole)]));
+    let mut names = Vec::new();
+    for i in 1..=3 {
+        ok(&inlay(&[
+            "insert",
+            &s(&scene),
+            "--frames",
+            "5-5",
+            "--tile",
+            &format!("{i}/3"),
+            "--out",
+            &s(&tiles),
+        ]));
+        let t = tiles.join(format!("frame_0005.tile{i}.exr"));
+        assert!(t.is_file(), "{}", t.display());
+        names.push(s(&t));
+    }
+    // Nothing is composited from a tile.
+    assert!(!tiles.join("frame_0005.exr").exists());
+    let merged = tiles.join("frame_0005.layers.exr");
+    let mut args = vec!["merge".to_string()];
+    args.extend(names.iter().cloned());
+    args.extend(["--out".into(), s(&merged)]);
+    ok(&inlay(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    ok(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--layers", &s(&merged), "--out", &s(&tiles)]));
+    for ext in ["exr", "png"] {
+        let name = format!("frame_0005.{ext}");
+        assert!(
+            bytes(&tiles.join(&name)) == bytes(&whole.join(&name)),
+            "{name}: merged tiles differ from the whole frame"
+        );
+    }
+    // One tile's layers alone are not the frame's.
+    let one = d.join("one");
+    ok(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--layers", &names[0], "--out", &s(&one)]));
+    assert!(bytes(&one.join("frame_0005.exr")) != bytes(&whole.join("frame_0005.exr")));
+    let e = failed(&inlay(&["insert", &s(&scene), "--frames", "4-5", "--tile", "1/3", "--out", &s(&tiles)]));
+    assert!(e.contains("one frame"), "{e}");
+    let e = failed(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--tile", "4/3", "--out", &s(&tiles)]));
+    assert!(e.contains("--tile"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
 fn motion_blurred_frames_alone_equal_the_run() {
     let d = temp_dir("shutter");
     let scene = write_sequence(&d);

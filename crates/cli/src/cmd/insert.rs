@@ -114,6 +114,15 @@ pub struct SequenceArgs {
     /// Do not encode `final.mp4` even when ffmpeg is installed.
     #[arg(long)]
     pub no_video: bool,
+    /// With one frame (`--frames F-F`): render only band I of N of its layers (objects, local,
+    /// mask) into `OUT/frame_000F.tileI.exr`, zero elsewhere; `inlay merge` sums the N tiles
+    /// into the frame's layers and `--layers` composites them, identical to the whole frame.
+    #[arg(long, value_name = "I/N", conflicts_with = "layers")]
+    pub tile: Option<String>,
+    /// With one frame (`--frames F-F`): composite these layers (the merged tiles of `--tile`)
+    /// instead of rendering.
+    #[arg(long, value_name = "LAYERS.exr")]
+    pub layers: Option<PathBuf>,
 }
 
 /// An 8-bit camera response: decode `X = exp(g(z))` per channel, encode by the nearest code of
@@ -306,6 +315,7 @@ fn render_layers(
     threads: Option<usize>,
     frame: u32,
     bar: Option<&indicatif::ProgressBar>,
+    region: Option<inlay_render::Region>,
 ) -> Result<(Passes, Passes, f64, f64)> {
     let ds = inlay_render::DifferentialScene::build_frame(scene, frame as i64);
     let cancel = crate::util::interrupt_flag();
@@ -327,7 +337,7 @@ fn render_layers(
         frame,
         progress: Some(&progress),
         cancel: Some(&cancel),
-        ..Default::default()
+        region,
     };
     let t0 = Instant::now();
     let (full, local) = inlay_render::render_differential(&ds, &opts)?;
@@ -582,6 +592,111 @@ struct FrameResult {
     composite_s: f64,
 }
 
+/// One frame's rendered layers (full-size; zero outside a tile's band).
+struct FrameLayers {
+    /// Objects and local scene.
+    objects: Image<Rgb>,
+    /// The local scene alone.
+    local: Image<Rgb>,
+    /// The objects' coverage.
+    mask: Image<f32>,
+    /// The local scene's coverage (the `--exposure auto` weight).
+    local_alpha: Image<f32>,
+    /// The albedo measured from the plate (`local.albedo = "plate"`).
+    albedo_img: Option<Image<Rgb>>,
+    unit_s: f64,
+    objects_s: f64,
+    local_s: f64,
+}
+
+/// Names of the layers of a tile or merged-layers EXR (`--tile`, `--layers`).
+const LAYER_NAMES: [&str; 4] = ["objects", "local", "mask", "local_alpha"];
+
+impl FrameLayers {
+    /// Writes the layers as one EXR (what `--tile` writes and `inlay merge` sums).
+    fn write(&self, path: &Path) -> Result<()> {
+        let layers = [
+            rgb_layer(LAYER_NAMES[0], &self.objects),
+            rgb_layer(LAYER_NAMES[1], &self.local),
+            mask_layer(LAYER_NAMES[2], &self.mask),
+            mask_layer(LAYER_NAMES[3], &self.local_alpha),
+        ];
+        inlay_io::exr_io::write_exr_layers(path, &layers)
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// Reads the layers of a frame merged from its tiles (`inlay merge`), checked against the
+    /// camera's size.
+    fn read(path: &Path, camera: &inlay_core::PinholeCamera) -> Result<Self> {
+        let (w, h, channels) = inlay_io::exr_io::read_exr_channels(path)
+            .with_context(|| format!("reading the layers {}", path.display()))?;
+        if (w, h) != (camera.width as usize, camera.height as usize) {
+            bail!("{}: {w}x{h} layers, but the camera is {}x{}", path.display(), camera.width, camera.height);
+        }
+        let channel = |name: String| -> Result<&Vec<f32>> {
+            channels.iter().find(|(n, _)| *n == name).map(|(_, v)| v).with_context(|| {
+                format!(
+                    "{}: no channel {name} (not the layers of `inlay insert --tile` merged by `inlay merge`)",
+                    path.display()
+                )
+            })
+        };
+        let rgb = |layer: &str| -> Result<Image<Rgb>> {
+            let (r, g, b) = (
+                channel(format!("{layer}.R"))?,
+                channel(format!("{layer}.G"))?,
+                channel(format!("{layer}.B"))?,
+            );
+            Ok(Image { width: w, height: h, data: (0..w * h).map(|i| Rgb::new(r[i], g[i], b[i])).collect() })
+        };
+        let scalar = |layer: &str| -> Result<Image<f32>> {
+            Ok(Image { width: w, height: h, data: channel(format!("{layer}.Y"))?.clone() })
+        };
+        Ok(Self {
+            objects: rgb(LAYER_NAMES[0])?,
+            local: rgb(LAYER_NAMES[1])?,
+            mask: scalar(LAYER_NAMES[2])?,
+            local_alpha: scalar(LAYER_NAMES[3])?,
+            albedo_img: None,
+            unit_s: 0.0,
+            objects_s: 0.0,
+            local_s: 0.0,
+        })
+    }
+}
+
+/// Renders one frame's layers (`region`: only a tile's band of them): with `local.albedo =
+/// "plate"` first the unit-albedo local render (always whole: the ground texture it measures
+/// is needed everywhere), then the objects and local layers.
+fn render_frame(
+    scene: &mut inlay_scene::LoadedScene,
+    plate: &Plate,
+    set: &Settings,
+    frame: u32,
+    bar: Option<&indicatif::ProgressBar>,
+    region: Option<inlay_render::Region>,
+) -> Result<FrameLayers> {
+    let albedo_source = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default();
+    let mut unit_s = 0.0;
+    let mut albedo_img = None;
+    if albedo_source == AlbedoSource::Plate {
+        let (s, rho) = albedo_from_plate(scene, &plate.image, set, frame, bar)?;
+        unit_s = s;
+        albedo_img = Some(rho);
+    }
+    let (full, local, objects_s, local_s) = render_layers(scene, set.threads, frame, bar, region)?;
+    Ok(FrameLayers {
+        objects: full.beauty_image(),
+        local: local.beauty_image(),
+        mask: Image { width: full.width, height: full.height, data: full.mask.clone() },
+        local_alpha: Image { width: local.width, height: local.height, data: local.alpha.clone() },
+        albedo_img,
+        unit_s,
+        objects_s,
+        local_s,
+    })
+}
+
 /// Inserts the scene's objects into one plate: `scene` carries the frame's camera, `frame`
 /// selects the sample streams. The whole per-frame work of `inlay insert`, single image or
 /// sequence.
@@ -593,23 +708,25 @@ fn insert_frame(
     frame: u32,
     bar: Option<&indicatif::ProgressBar>,
 ) -> Result<FrameResult> {
-    let albedo_source = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default();
-    let mut unit_s = 0.0;
-    let mut albedo_img = None;
-    if albedo_source == AlbedoSource::Plate {
-        let (s, rho) = albedo_from_plate(&mut scene, &plate.image, set, frame, bar)?;
-        unit_s = s;
-        albedo_img = Some(rho);
-    }
+    let layers = render_frame(&mut scene, plate, set, frame, bar, None)?;
+    composite_frame(&scene, plate, polygon, set, frame, bar, layers)
+}
 
-    let (full, local, objects_s, local_s) = render_layers(&scene, set.threads, frame, bar)?;
-
+/// Composites one frame's layers into its plate: the change layer (smoothed, limited to the
+/// local scene, exposure-scaled, distorted to the plate) applied to the plate.
+fn composite_frame(
+    scene: &inlay_scene::LoadedScene,
+    plate: &Plate,
+    polygon: Option<&inlay_scene::GroundPolygon>,
+    set: &Settings,
+    frame: u32,
+    bar: Option<&indicatif::ProgressBar>,
+    rendered: FrameLayers,
+) -> Result<FrameResult> {
+    let FrameLayers { objects, local, mask, local_alpha, albedo_img, unit_s, objects_s, local_s } = rendered;
+    let plate_albedo = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default() == AlbedoSource::Plate;
     let t_comp = Instant::now();
-    let layers = CgLayers {
-        objects: full.beauty_image(),
-        local: local.beauty_image(),
-        mask: Image { width: full.width, height: full.height, data: full.mask.clone() },
-    };
+    let layers = CgLayers { objects, local, mask };
     let mut changes = Changes::from_layers(&layers, set.mode)?;
     // Smooth first, then clip to the local scene, so that nothing spreads out of it.
     changes.smooth_change(set.smooth)?;
@@ -618,14 +735,14 @@ fn insert_frame(
     }
     let scale = match &set.exposure {
         Exposure::Given(s) => *s,
-        Exposure::Board(spec) => board_exposure_scale(&scene, spec, set)?,
+        Exposure::Board(spec) => board_exposure_scale(scene, spec, set)?,
         Exposure::Auto => {
-            if albedo_img.is_some() {
+            if plate_albedo {
                 bail!("--exposure auto needs a known ground albedo: with local.albedo = \"plate\" the albedo absorbs the scale");
             }
             let weight = match polygon {
                 Some(poly) => poly.pixel_coverage(&scene.camera),
-                None => Image { width: local.width, height: local.height, data: local.alpha.clone() },
+                None => local_alpha,
             };
             let (mut l, mut w) = (layers.local.clone(), weight);
             if !scene.camera.dist.is_zero() {
@@ -968,6 +1085,9 @@ fn run_sequence(a: Args) -> Result<()> {
     let fps = a.sequence.fps.unwrap_or(24.0);
     let range = inlay_scene::FrameRange::parse(&frames_arg).map_err(|e| anyhow::anyhow!("--frames {e}"))?;
     let mut set = settings(&a)?;
+    if (a.sequence.tile.is_some() || a.sequence.layers.is_some()) && range.first != range.last {
+        bail!("--tile and --layers work on one frame: give --frames F-F (got {range})");
+    }
     if !(fps.is_finite() && fps > 0.0) {
         bail!("--fps must be a positive number, got {fps}");
     }
@@ -1014,7 +1134,7 @@ fn run_sequence(a: Args) -> Result<()> {
     };
     let polygon = prepare_local(&mut scene, &set)?;
     // A board exposure is measured once, on the reference view, for every frame.
-    if let Exposure::Board(spec) = &set.exposure {
+    if let (Exposure::Board(spec), None) = (&set.exposure, &a.sequence.tile) {
         set.record_out = out_dir.join("sequence.exr");
         let scale = board_exposure_scale(&scene, spec, &set)?;
         set.exposure = Exposure::Given(scale);
@@ -1083,7 +1203,35 @@ fn run_sequence(a: Args) -> Result<()> {
             frame_scene.camera_keys = cameras.keys(f, shutter, &camera, &plates)?;
         }
         let passes_dir = a.passes.as_ref().map(|d| d.join(format!("frame_{f:04}")));
-        let r = match insert_frame(frame_scene, &plate, frame_polygon.as_ref(), &set, f, Some(&pb)) {
+        let result = if let Some(spec) = &a.sequence.tile {
+            // One band of the frame's layers: written for `inlay merge`, nothing composited.
+            let region = super::render::tile_region(spec, camera.width as usize, camera.height as usize)?;
+            let index = spec.split('/').next().unwrap_or_default().trim();
+            let tile_out = super::render::sibling(&out_of(f), &format!("tile{index}"), "exr");
+            match render_frame(&mut frame_scene, &plate, &set, f, Some(&pb), Some(region)) {
+                Ok(layers) => {
+                    layers.write(&tile_out)?;
+                    pb.finish_and_clear();
+                    eprintln!(
+                        "rendered tile {spec} (rows {}..{}) of frame {f} in {:.2} s: wrote {} (`inlay merge` the \
+                         tiles, then `inlay insert --frames {f}-{f} --layers MERGED.exr`)",
+                        region.y0,
+                        region.y1,
+                        layers.unit_s + layers.objects_s + layers.local_s,
+                        tile_out.display()
+                    );
+                    return Ok(());
+                }
+                Err(e) => Err(e),
+            }
+        } else if let Some(lp) = &a.sequence.layers {
+            FrameLayers::read(lp, &camera).and_then(|layers| {
+                composite_frame(&frame_scene, &plate, frame_polygon.as_ref(), &set, f, Some(&pb), layers)
+            })
+        } else {
+            insert_frame(frame_scene, &plate, frame_polygon.as_ref(), &set, f, Some(&pb))
+        };
+        let r = match result {
             Ok(r) => r,
             Err(e) if e.is::<Interrupted>() => {
                 interrupted = Some(format!("{e} in frame {f}"));
