@@ -253,6 +253,65 @@ fn motion_blurred_frames_alone_equal_the_run() {
 }
 
 #[test]
+fn video_plates_equal_their_images() {
+    if !ffmpeg_installed() {
+        eprintln!("skipped: ffmpeg is not installed (video plates are read through it)");
+        return;
+    }
+    let d = temp_dir("video");
+    let scene = write_sequence(&d);
+    // A lossless video of the plates (FFV1, RGB): its frames decode to the PNGs' codes.
+    let video = d.join("shot.mkv");
+    let o = Command::new("ffmpeg")
+        .args(["-hide_banner", "-loglevel", "error", "-y", "-framerate", "24", "-start_number", "1", "-i"])
+        .arg(d.join("plates/frame_%04d.png"))
+        .args(["-c:v", "ffv1", "-pix_fmt", "bgr0"])
+        .arg(&video)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (from_images, from_video) = (d.join("images"), d.join("video"));
+    ok(&inlay(&["insert", &s(&scene), "--frames", "2-3", "--out", &s(&from_images), "--no-video"]));
+    ok(&inlay(&[
+        "insert",
+        &s(&scene),
+        "--frames",
+        "2-3",
+        "--background",
+        &s(&video),
+        "--out",
+        &s(&from_video),
+        "--no-video",
+    ]));
+    for f in [2, 3] {
+        let name = format!("frame_{f:04}.exr");
+        assert!(bytes(&from_images.join(&name)) == bytes(&from_video.join(&name)), "{name}");
+    }
+    // A frame past the video's end names the video.
+    let short = d.join("short.mkv");
+    let o = Command::new("ffmpeg")
+        .args(["-hide_banner", "-loglevel", "error", "-y", "-i"])
+        .arg(&video)
+        .args(["-frames:v", "5", "-c:v", "ffv1"])
+        .arg(&short)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = failed(&inlay(&[
+        "insert",
+        &s(&scene),
+        "--frames",
+        "7-7",
+        "--background",
+        &s(&short),
+        "--out",
+        &s(&from_video),
+    ]));
+    assert!(e.contains("short.mkv") && e.contains("frame 7"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
 fn bad_sequence_input_is_one_line() {
     let d = temp_dir("bad");
     let scene = write_sequence(&d);
@@ -286,6 +345,25 @@ fn bad_sequence_input_is_one_line() {
         .unwrap();
     let e = failed(&o);
     assert!(e.contains("shot.mp4") && e.contains("ffmpeg"), "{e}");
+    // Tracking plates that show no board, or whose names carry no frame number.
+    let cam = d.join("camera.json");
+    std::fs::write(&cam, serde_json::to_string(&camera_at(1)).unwrap()).unwrap();
+    let p1 = s(&d.join("plates/frame_0001.png"));
+    let p2 = s(&d.join("plates/frame_0002.png"));
+    let track = |plates: &[&str]| {
+        let mut args = vec!["track"];
+        args.extend_from_slice(plates);
+        let path = s(&d.join("path_out.json"));
+        let cam = s(&cam);
+        args.extend(["--camera", &cam, "--board", "9x6", "--square", "0.05", "--out", &path]);
+        failed(&inlay(&args))
+    };
+    let e = track(&[&p1, &p2]);
+    assert!(e.contains("no plate shows the 9x6 board") && e.contains("frame_0001.png"), "{e}");
+    assert!(!d.join("path_out.json").exists());
+    std::fs::copy(d.join("plates/frame_0001.png"), d.join("plate.png")).unwrap();
+    let e = track(&[&s(&d.join("plate.png"))]);
+    assert!(e.contains("--first-frame"), "{e}");
     // A scene whose sequence key is wrong names the key.
     let text = std::fs::read_to_string(&scene).unwrap().replace("\"1-8\"", "\"8-1\"");
     std::fs::write(d.join("bad_scene.json"), text).unwrap();

@@ -52,10 +52,14 @@ use super::render::render_with_progress;
 pub struct Args {
     /// Scene file with the local scene (ground), the objects and the camera.
     pub scene: PathBuf,
-    /// Background plate (default: the scene's `plate`).
+    /// Background plate (default: the scene's `plate`). With --frames it replaces the scene's
+    /// `sequence.plates`: a pattern with %04d, a video (through ffmpeg), or one image for all.
     #[arg(long)]
     pub background: Option<PathBuf>,
     /// The composite (.exr linear, also written as .png beside it; or .png/.jpg/.tif/.hdr/.pfm).
+    /// With --frames: a directory, DIR/frame_0001.exr + .png per frame, DIR/final.mp4 (with
+    /// ffmpeg, several frames) and the camera report DIR/cameras_A-B.json; or a pattern with
+    /// %04d such as out/shot_%04d.png.
     #[arg(long)]
     pub out: PathBuf,
     /// Samples per pixel (default: the scene's `render.spp`).
@@ -64,6 +68,15 @@ pub struct Args {
     /// Seed of every sample stream, shared by both renders (default: the scene's `render.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Adaptive sampling (default: the scene's `render.adaptive`, else off): every pixel takes
+    /// `--min-spp` samples, then more (doubling, up to `--spp`) until the composite's standard
+    /// error (luminance, linear radiance) is at most this. Pixels whose paths never meet an
+    /// object have no change to estimate and stop early; the object and its shadow take all.
+    #[arg(long, value_name = "STDERR")]
+    pub adaptive: Option<f64>,
+    /// First-pass samples of `--adaptive`.
+    #[arg(long, default_value_t = 16, requires = "adaptive")]
+    pub min_spp: u32,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -340,7 +353,24 @@ fn render_layers(
         region,
     };
     let t0 = Instant::now();
-    let (full, local) = inlay_render::render_differential(&ds, &opts)?;
+    let (full, local) = match &scene.file.render.adaptive {
+        None => inlay_render::render_differential(&ds, &opts)?,
+        Some(a) => {
+            let adaptive =
+                inlay_render::AdaptiveOptions { min_spp: a.min_spp, threshold: a.threshold as f32 };
+            let (full, local, samples) = inlay_render::render_differential_adaptive(&ds, &opts, &adaptive)?;
+            let taken: Vec<u32> = samples.into_iter().filter(|&n| n > 0).collect();
+            let mean = taken.iter().map(|&n| n as f64).sum::<f64>() / taken.len().max(1) as f64;
+            let full_spp = taken.iter().filter(|&&n| n == opts.spp).count();
+            eprintln!(
+                "adaptive sampling: {mean:.1} samples per pixel on average ({} to {}; {full_spp} of {} pixels at the maximum)",
+                adaptive.min_spp.min(opts.spp),
+                opts.spp,
+                taken.len()
+            );
+            (full, local)
+        }
+    };
     let secs = t0.elapsed().as_secs_f64();
     if let Some(pb) = &own_bar {
         pb.finish_and_clear();
@@ -851,6 +881,12 @@ fn apply_overrides(scene: &mut inlay_scene::LoadedScene, a: &Args) -> Result<()>
     if let Some(seed) = a.seed {
         scene.file.render.seed = seed;
     }
+    if let Some(threshold) = a.adaptive {
+        if !(threshold.is_finite() && threshold > 0.0) || a.min_spp == 0 {
+            bail!("--adaptive needs a positive standard error and --min-spp at least 1");
+        }
+        scene.file.render.adaptive = Some(inlay_scene::AdaptiveSpec { min_spp: a.min_spp, threshold });
+    }
     Ok(())
 }
 
@@ -1320,12 +1356,20 @@ fn run_sequence(a: Args) -> Result<()> {
         println!("{j}");
     }
     let done = summaries.len();
+    let finals = match (summaries.first(), summaries.last()) {
+        (Some(a), Some(b)) if done > 1 => {
+            format!("{} … {}", a.out[0].display(), b.out[0].display())
+        }
+        (Some(a), _) => a.out[0].display().to_string(),
+        _ => String::new(),
+    };
+    let beside = summaries.first().map_or(0, |s| s.out.len());
     eprintln!(
         "inserted {done} frame(s) {first_done}-{last_done} ({} mode, {} spp): render {render_s:.2} s + composite \
-         {composite_s:.2} s ({total_s:.2} s in all); wrote {} … , {}{}",
+         {composite_s:.2} s ({total_s:.2} s in all); wrote {finals}{}, {}{}",
         set.mode.name(),
         spp,
-        summaries.first().map(|s| s.out[0].display().to_string()).unwrap_or_default(),
+        if beside > 1 { " (+ .png)" } else { "" },
         report_path.display(),
         mp4.as_ref().map(|p| format!(", {}", p.display())).unwrap_or_default()
     );
