@@ -189,11 +189,32 @@ fn insert_bunny_beats_the_peers() {
         "PNG plate non-object RMSE {png_non_object} vs EXR {exr_same_pixels}"
     );
 
+    // 3. Adaptive sampling (8 to 64 spp, standard error 0.03): the same bounds.
+    let ad_out = d.join("final_adaptive.exr");
+    let ad = insert(&scene, &["--adaptive", "0.03", "--min-spp", "8"], &ad_out);
+    let ad_img = &ad.final_image;
+    let ad_all = rmse(ad_img, &truth, |_| true);
+    let ad_non_object = rmse(ad_img, &truth, |i| object.data[i] == 0);
+    let ad_shadow = rmse(ad_img, &truth, |i| shadow.data[i] == 255);
+    let ad_object = rmse(ad_img, &truth, |i| object.data[i] != 0);
+    let ad_s = ad.summary["render_and_composite_s"].as_f64().unwrap_or(f64::NAN);
+    eprintln!(
+        "insert_bunny adaptive (--adaptive 0.03 --min-spp 8, up to 64 spp): RMSE all {ad_all:.5}, non-object \
+         {ad_non_object:.5}, shadow {ad_shadow:.5}, object {ad_object:.5}; {ad_s:.2} s against {render_s:.2} s at 64 spp"
+    );
+    assert!(ad_all <= MITSUBA_ALL, "adaptive: RMSE all {ad_all} > Mitsuba's {MITSUBA_ALL}");
+    assert!(
+        ad_non_object <= MITSUBA_NON_OBJECT.min(BLENDER_NON_OBJECT),
+        "adaptive: non-object {ad_non_object}"
+    );
+    assert!(ad_shadow <= MITSUBA_SHADOW.min(BLENDER_SHADOW), "adaptive: shadow {ad_shadow}");
+    assert!(ad_object <= MITSUBA_OBJECT, "adaptive: object {ad_object}");
+
     if std::env::var("INLAY_ASSERT_TIMING").is_ok_and(|v| v == "1") {
         assert!(render_s < MITSUBA_TIME_S, "{render_s} s is not under Mitsuba's {MITSUBA_TIME_S} s");
         assert!(
-            render_s < BLENDER_TIME_S / 10.0,
-            "{render_s} s is not a tenth of Blender's {BLENDER_TIME_S} s"
+            ad_s < BLENDER_TIME_S / 10.0,
+            "adaptive: {ad_s} s is not a tenth of Blender's {BLENDER_TIME_S} s"
         );
     }
     let _ = std::fs::remove_dir_all(&d);

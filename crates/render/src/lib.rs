@@ -13,6 +13,7 @@
 //! `shared/docs/CONVENTIONS.md`.
 #![deny(missing_docs)]
 
+mod adaptive;
 pub mod bsdf;
 pub mod bvh;
 pub mod envlight;
@@ -26,6 +27,7 @@ mod render;
 pub mod sampler;
 pub mod sampling;
 
+pub use adaptive::{render_differential_adaptive, AdaptiveOptions};
 pub use geometry::{DifferentialScene, RenderScene, Visibility};
 pub use integrator::FirstHit;
 pub use passes::{PassKind, Passes, PASS_NAMES};

@@ -172,11 +172,11 @@ pub(crate) fn camera_ray(scene: &RenderScene, px: f64, py: f64, time: f32) -> Ra
 }
 
 /// One pixel's running sums over its samples.
-#[derive(Default)]
-struct PixelSums {
+#[derive(Clone, Default)]
+pub(crate) struct PixelSums {
     radiance: Vec3,
     alpha: f32,
-    mask: f32,
+    pub(crate) mask: f32,
     depth: f32,
     normal: Vec3,
     albedo: Vec3,
@@ -184,7 +184,7 @@ struct PixelSums {
 
 impl PixelSums {
     #[inline]
-    fn add(&mut self, l: Vec3, first: &FirstHit) {
+    pub(crate) fn add(&mut self, l: Vec3, first: &FirstHit) {
         if l.is_finite() {
             self.radiance += l;
         }
@@ -199,7 +199,7 @@ impl PixelSums {
         }
     }
 
-    fn store(&self, p: &mut Passes, i: usize, inv: f32) {
+    pub(crate) fn store(&self, p: &mut Passes, i: usize, inv: f32) {
         p.beauty[i] = self.radiance * inv;
         p.alpha[i] = self.alpha * inv;
         p.mask[i] = self.mask * inv;
@@ -221,32 +221,15 @@ fn render_tile(
     let mut p = Passes::new(tw, th, opts.spp);
     let mut lp = diff.map(|_| Passes::new(tw, th, opts.spp));
     let inv = 1.0 / opts.spp as f32;
-    // Paths are re-traced in the local scene only when they met an object, unless the two
-    // scenes choose lights differently (a synthetic emitter), when every path is.
-    let track = diff.filter(|d| !d.retrace_all).map(|d| &d.local);
     for y in t.y0..t.y1 {
         for x in t.x0..t.x1 {
             let mut sums = PixelSums::default();
             let mut local_sums = PixelSums::default();
             for i in 0..opts.spp {
-                let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
-                let u = sampler.next_4d();
-                let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
-                // The camera block's third dimension places the sample in the shutter interval.
-                let time = scene.time0 + scene.shutter * u[2];
-                let ray = camera_ray(scene, px, py, time);
-                let (l, first, touched) = scene.li(ray, &mut sampler, track);
+                let (l, first, local) = trace_sample(scene, diff, opts, x, y, i);
                 sums.add(l, &first);
-                if let Some(d) = diff {
-                    if touched || d.retrace_all {
-                        let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
-                        sampler.next_4d();
-                        let (ll, lfirst, _) =
-                            d.local.li(camera_ray(&d.local, px, py, time), &mut sampler, None);
-                        local_sums.add(ll, &lfirst);
-                    } else {
-                        local_sums.add(l, &first);
-                    }
+                if let Some((ll, lfirst)) = local {
+                    local_sums.add(ll, &lfirst);
                 }
             }
             let i = (y - t.y0) * tw + (x - t.x0);
@@ -257,4 +240,38 @@ fn render_tile(
         }
     }
     (p, lp)
+}
+
+/// Sample `i` of pixel (x, y): the full scene's radiance and first hit, and with `diff` the
+/// local scene's (the same path when it met no synthetic object).
+#[inline]
+pub(crate) fn trace_sample(
+    scene: &RenderScene,
+    diff: Option<&DifferentialScene>,
+    opts: &RenderOptions,
+    x: usize,
+    y: usize,
+    i: u32,
+) -> (Vec3, FirstHit, Option<(Vec3, FirstHit)>) {
+    // Paths are re-traced in the local scene only when they met an object, unless the two
+    // scenes choose lights differently (a synthetic emitter), when every path is.
+    let track = diff.filter(|d| !d.retrace_all).map(|d| &d.local);
+    let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
+    let u = sampler.next_4d();
+    let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
+    // The camera block's third dimension places the sample in the shutter interval.
+    let time = scene.time0 + scene.shutter * u[2];
+    let ray = camera_ray(scene, px, py, time);
+    let (l, first, touched) = scene.li(ray, &mut sampler, track);
+    let local = diff.map(|d| {
+        if touched || d.retrace_all {
+            let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
+            sampler.next_4d();
+            let (ll, lfirst, _) = d.local.li(camera_ray(&d.local, px, py, time), &mut sampler, None);
+            (ll, lfirst)
+        } else {
+            (l, first)
+        }
+    });
+    (l, first, local)
 }

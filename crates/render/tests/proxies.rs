@@ -152,3 +152,51 @@ fn fused_differential_render_equals_the_two_separate_renders() {
     let changed = (0..n).filter(|&i| (full.beauty[i] - local.beauty[i]).abs().max_element() > 1e-3).count();
     assert!(changed > n / 20, "only {changed} of {n} pixels changed");
 }
+
+/// Adaptive differential sampling: pixels whose paths never meet the object stop at the first
+/// pass, the object's pixels take every sample; a pixel that takes every sample equals the
+/// fixed-count render bit for bit (its samples are the same sequence); the result is the same
+/// at 1 and 2 threads, and a region equals that region of the whole image.
+#[test]
+fn adaptive_differential_sampling_spends_samples_where_the_change_is() {
+    let scene = scene(true);
+    let d = inlay_render::DifferentialScene::build(&scene);
+    let opts = RenderOptions { spp: 32, seed: 4, ..Default::default() };
+    let adaptive = inlay_render::AdaptiveOptions { min_spp: 4, threshold: 1e-6 };
+    let (full, local, n) = inlay_render::render_differential_adaptive(&d, &opts, &adaptive).unwrap();
+    let (full_fixed, local_fixed) = inlay_render::render_differential(&d, &opts).unwrap();
+    let px = n.len();
+    let at_max = (0..px).filter(|&i| n[i] == 32).count();
+    let at_min = (0..px).filter(|&i| n[i] == 4).count();
+    assert!(at_max > px / 10 && at_min > px / 10, "{at_max} at 32 spp, {at_min} at 4 of {px}");
+    for i in 0..px {
+        if full.mask[i] > 0.0 {
+            assert_eq!(n[i], 32, "object pixel {i} stopped at {}", n[i]);
+        }
+        if n[i] == 32 {
+            assert_eq!(full.beauty[i], full_fixed.beauty[i], "pixel {i}");
+            assert_eq!(local.beauty[i], local_fixed.beauty[i], "pixel {i}");
+        } else {
+            // Stopped early: no sample saw a change, so the two layers agree.
+            assert_eq!(full.beauty[i], local.beauty[i], "pixel {i}");
+        }
+    }
+    let one = RenderOptions { threads: Some(1), ..RenderOptions { spp: 32, seed: 4, ..Default::default() } };
+    let adaptive = inlay_render::AdaptiveOptions { min_spp: 4, threshold: 0.02 };
+    let (a, _, na) = inlay_render::render_differential_adaptive(&d, &one, &adaptive).unwrap();
+    let two = RenderOptions { threads: Some(2), ..RenderOptions { spp: 32, seed: 4, ..Default::default() } };
+    let (b, _, nb) = inlay_render::render_differential_adaptive(&d, &two, &adaptive).unwrap();
+    assert_eq!(a.beauty, b.beauty);
+    assert_eq!(na, nb);
+    let region = inlay_render::Region { x0: 17, y0: 9, x1: 61, y1: 40 };
+    let part =
+        RenderOptions { region: Some(region), ..RenderOptions { spp: 32, seed: 4, ..Default::default() } };
+    let (c, _, nc) = inlay_render::render_differential_adaptive(&d, &part, &adaptive).unwrap();
+    let w = a.width;
+    for y in region.y0..region.y1 {
+        for x in region.x0..region.x1 {
+            assert_eq!(c.beauty[y * w + x], a.beauty[y * w + x]);
+            assert_eq!(nc[y * w + x], na[y * w + x]);
+        }
+    }
+}

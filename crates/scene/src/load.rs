@@ -244,6 +244,17 @@ fn load_with(
         return Err(invalid("render.fps", format!("must be a positive number, got {}", sf.render.fps)));
     }
     let fps = sf.render.fps;
+    if let Some(a) = &sf.render.adaptive {
+        if a.min_spp == 0 {
+            return Err(invalid("render.adaptive.min_spp", "must be at least 1".into()));
+        }
+        if !(a.threshold.is_finite() && a.threshold > 0.0) {
+            return Err(invalid(
+                "render.adaptive.threshold",
+                format!("must be a positive radiance, got {}", a.threshold),
+            ));
+        }
+    }
 
     // Environment.
     let environment = match &mut sf.environment {

@@ -319,6 +319,25 @@ pub struct RenderSpec {
     /// Frames per second of the sequence (converts glTF animation seconds to frames).
     #[serde(default = "default_fps")]
     pub fps: f64,
+    /// Adaptive sampling of insertions: each pixel takes `min_spp` samples, then as many more
+    /// (doubling, up to `spp`) as it needs for the composite's standard error to fall to
+    /// `threshold`; absent = every pixel takes `spp`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptive: Option<AdaptiveSpec>,
+}
+
+/// Adaptive sampling settings (`render.adaptive`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AdaptiveSpec {
+    /// Samples every pixel takes first.
+    #[serde(default = "default_min_spp")]
+    pub min_spp: u32,
+    /// Standard error of the composite's luminance a pixel may keep (linear radiance).
+    pub threshold: f64,
+}
+
+fn default_min_spp() -> u32 {
+    16
 }
 
 impl Default for RenderSpec {
@@ -330,6 +349,7 @@ impl Default for RenderSpec {
             filter: Filter::Box,
             shutter: 0.0,
             fps: default_fps(),
+            adaptive: None,
         }
     }
 }
