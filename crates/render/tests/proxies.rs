@@ -169,11 +169,11 @@ fn adaptive_differential_sampling_spends_samples_where_the_change_is() {
     let at_max = (0..px).filter(|&i| n[i] == 32).count();
     let at_min = (0..px).filter(|&i| n[i] == 4).count();
     assert!(at_max > px / 10 && at_min > px / 10, "{at_max} at 32 spp, {at_min} at 4 of {px}");
-    for i in 0..px {
+    for (i, &ni) in n.iter().enumerate() {
         if full.mask[i] > 0.0 {
-            assert_eq!(n[i], 32, "object pixel {i} stopped at {}", n[i]);
+            assert_eq!(ni, 32, "object pixel {i} stopped at {ni}");
         }
-        if n[i] == 32 {
+        if ni == 32 {
             assert_eq!(full.beauty[i], full_fixed.beauty[i], "pixel {i}");
             assert_eq!(local.beauty[i], local_fixed.beauty[i], "pixel {i}");
         } else {
