@@ -517,6 +517,46 @@ fn board_tracked_cameras_recover_the_true_path() {
     eprintln!("tracking reprojection RMS {rms:.4} px");
     assert!(rms > 0.0 && rms < 0.3, "{rms}");
 
+    // The same plates as a (lossless) video give the same path.
+    if ffmpeg_installed() {
+        let video = d.join("shot.mkv");
+        let o = Command::new("ffmpeg")
+            .args([
+                "-hide_banner",
+                "-loglevel",
+                "error",
+                "-y",
+                "-framerate",
+                "24",
+                "-start_number",
+                "1",
+                "-i",
+            ])
+            .arg(d.join("plates/frame_%04d.png"))
+            .args(["-c:v", "ffv1", "-pix_fmt", "bgr0"])
+            .arg(&video)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let from_video = d.join("video_path.json");
+        let e = ok(&inlay(&[
+            "track",
+            &s(&video),
+            "--camera",
+            &s(&cam),
+            "--board",
+            "9x6",
+            "--square",
+            "0.05",
+            "--out",
+            &s(&from_video),
+        ]));
+        assert!(e.contains("interpolated from frames 3 and 5"), "{e}");
+        assert!(bytes(&from_video) == bytes(&path), "tracking the video differs from tracking its images");
+    } else {
+        eprintln!("skipped: ffmpeg is not installed, so tracking a video is not checked");
+    }
+
     // The same through the scene: `cameras.board` in `inlay insert --frames`, with the board
     // back in frame 4.
     std::fs::rename(d.join("frame_0004_with_board.png"), &hidden).unwrap();

@@ -27,7 +27,8 @@ use serde::Serialize;
 /// fit) are printed and written to `--report`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The plates (images), one per frame.
+    /// The plates (images), one per frame; or one video file (read through `ffmpeg`; its first
+    /// frame is `--first-frame`, default 1).
     #[arg(required = true)]
     pub plates: Vec<PathBuf>,
     /// The calibrated camera (`inlay calibrate`'s camera.json): intrinsics and distortion.
@@ -313,6 +314,22 @@ pub fn run(a: Args) -> Result<()> {
     let board = BoardSpec { cols: size.cols, rows: size.rows, square: a.square };
     let camera = read_camera(&a.camera)?;
     let intrinsics = Intrinsics::of(&camera);
+    // A video: its frames as images (kept while `_video` lives).
+    let mut a = a;
+    let mut _video = None;
+    let mut names: Option<Vec<PathBuf>> = None;
+    if let [v] = a.plates.as_slice() {
+        if inlay_scene::sequence::is_video(v) {
+            let first = a.first_frame.unwrap_or(1);
+            let frames = super::video::VideoFrames::open(v, first)?;
+            let all = frames.all()?;
+            names = Some(all.iter().map(|(f, _)| PathBuf::from(format!("{}#{f}", v.display()))).collect());
+            a.plates = all.into_iter().map(|(_, p)| p).collect();
+            a.first_frame = Some(first);
+            _video = Some(frames);
+        }
+    }
+    let names = names.unwrap_or_else(|| a.plates.clone());
     // Frame numbers.
     let frames: Vec<u32> = match a.first_frame {
         Some(f0) => (0..a.plates.len() as u32).map(|i| f0 + i).collect(),
@@ -332,17 +349,18 @@ pub fn run(a: Args) -> Result<()> {
             bail!("{} and {} are both frame {f}", q.display(), p.display());
         }
     }
-    let by_frame: HashMap<u32, &PathBuf> = frames.iter().copied().zip(&a.plates).collect();
+    let by_frame: HashMap<u32, &PathBuf> = frames.iter().copied().zip(&names).collect();
     // Detection and PnP in parallel; then the tracker only interpolates.
     let solved: Vec<(u32, std::result::Result<PnpSolution, String>)> = frames
         .par_iter()
-        .zip(&a.plates)
-        .map(|(f, p)| {
-            let img = inlay_io::read_rgb(p).with_context(|| format!("reading the plate {}", p.display()))?;
+        .zip(a.plates.par_iter().zip(&names))
+        .map(|(f, (p, name))| {
+            let img =
+                inlay_io::read_rgb(p).with_context(|| format!("reading the plate {}", name.display()))?;
             if (img.width, img.height) != (camera.width as usize, camera.height as usize) {
                 bail!(
                     "{}: the plate is {}x{} but the camera {} is {}x{}",
-                    p.display(),
+                    name.display(),
                     img.width,
                     img.height,
                     a.camera.display(),

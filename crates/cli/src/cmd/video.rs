@@ -106,6 +106,41 @@ impl VideoFrames {
     }
 }
 
+impl VideoFrames {
+    /// Extracts every frame at once; returns (frame number, PNG) in order.
+    pub fn all(&self) -> Result<Vec<(u32, PathBuf)>> {
+        let what = self.video.display().to_string();
+        run_ffmpeg(
+            &[
+                "-i".into(),
+                self.video.to_string_lossy().into_owned(),
+                "-vsync".into(),
+                "0".into(),
+                "-start_number".into(),
+                self.first_frame.to_string(),
+                "-pix_fmt".into(),
+                "rgb24".into(),
+                self.dir.join("frame_%04d.png").to_string_lossy().into_owned(),
+            ],
+            &what,
+        )?;
+        let mut frames = Vec::new();
+        let mut f = self.first_frame;
+        loop {
+            let p = self.dir.join(format!("frame_{f:04}.png"));
+            if !p.is_file() {
+                break;
+            }
+            frames.push((f, p));
+            f += 1;
+        }
+        if frames.is_empty() {
+            bail!("{what}: ffmpeg found no frames in the video");
+        }
+        Ok(frames)
+    }
+}
+
 impl Drop for VideoFrames {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.dir);
