@@ -1277,8 +1277,9 @@ fn run_sequence(a: Args) -> Result<()> {
         };
         let out = out_of(f);
         let written = write_frame(&out, &r, &plate, passes_dir.as_deref(), set.response.as_ref())?;
+        // The 8-bit final for the video: the final itself, or the PNG beside an EXR.
         if let Some(png) =
-            written.iter().find(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+            written.iter().take(2).find(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
         {
             pngs.push(png.clone());
         }
@@ -1363,13 +1364,13 @@ fn run_sequence(a: Args) -> Result<()> {
         (Some(a), _) => a.out[0].display().to_string(),
         _ => String::new(),
     };
-    let beside = summaries.first().map_or(0, |s| s.out.len());
+    let exr_finals = inlay_io::ImageFormat::from_path(&out_of(first_done))? == inlay_io::ImageFormat::Exr;
     eprintln!(
         "inserted {done} frame(s) {first_done}-{last_done} ({} mode, {} spp): render {render_s:.2} s + composite \
          {composite_s:.2} s ({total_s:.2} s in all); wrote {finals}{}, {}{}",
         set.mode.name(),
         spp,
-        if beside > 1 { " (+ .png)" } else { "" },
+        if exr_finals { " (+ .png)" } else { "" },
         report_path.display(),
         mp4.as_ref().map(|p| format!(", {}", p.display())).unwrap_or_default()
     );
