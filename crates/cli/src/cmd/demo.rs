@@ -30,9 +30,9 @@ pub struct Args {
     /// Output folder (the project folder).
     #[arg(long, default_value = "demo")]
     pub out: PathBuf,
-    /// Samples per pixel of the insertion renders.
-    #[arg(long, default_value_t = 64)]
-    pub spp: u32,
+    /// Samples per pixel of the insertion renders (default 64; 16 with `--video`).
+    #[arg(long)]
+    pub spp: Option<u32>,
     /// Width of the photos in pixels (height 3/4 of it).
     #[arg(long, default_value_t = 640)]
     pub width: u32,
@@ -42,22 +42,33 @@ pub struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// The video demo instead (into OUT/video): a synthetic sequence shot along a camera
+    /// path — a bouncing ball and a cloth falling onto a real box — through `inlay insert
+    /// --frames`, against the truth ([`super::demo_video`]).
+    #[arg(long)]
+    pub video: bool,
+    /// With `--video`: the number of frames.
+    #[arg(long, default_value_t = super::demo_video::DEFAULT_FRAMES)]
+    pub frames: u32,
 }
+
+/// Samples per pixel of the still demo's insertion by default.
+const DEFAULT_SPP: u32 = 64;
 
 // --- The known world of the shoot -------------------------------------------------------
 
 /// Inner corners of the printed board (cols × rows; 10 × 7 squares, not symmetric under a
 /// half turn, so its corner 0 is found the same way from every side).
-const BOARD: (usize, usize) = (9, 6);
+pub(super) const BOARD: (usize, usize) = (9, 6);
 /// Side of one square, metres.
-const SQUARE_M: f64 = 0.04;
+pub(super) const SQUARE_M: f64 = 0.04;
 /// White margin around the squares, in squares.
 const MARGIN_SQUARES: f64 = 0.75;
 /// Albedo of the board's light and dark squares.
 const BOARD_LIGHT: f32 = 0.85;
 const BOARD_DARK: f32 = 0.04;
 /// The table's (plain) albedo.
-const TABLE_ALBEDO: [f32; 3] = [0.5, 0.42, 0.34];
+pub(super) const TABLE_ALBEDO: [f32; 3] = [0.5, 0.42, 0.34];
 /// Edge of the square table, metres (centred on the world origin).
 const GROUND_SIZE_M: f64 = 2.4;
 /// Texels along each side of the table's texture (1.5 mm a texel).
@@ -65,7 +76,7 @@ const TEXTURE_TEXELS: usize = 3200;
 /// Exposure of every photo of the table — the chessboard photos, the reference view and the
 /// plate, as one camera setting would give (keeps the white squares below clipping) — and so
 /// of the truth. `exposure = "board"` measures it on the reference view's white squares.
-const PHOTO_EXPOSURE: f32 = 0.6;
+pub(super) const PHOTO_EXPOSURE: f32 = 0.6;
 /// Samples per pixel of the chessboard photos, the ball photos, and the plate and truth.
 const BOARD_SPP: u32 = 16;
 const BALL_SPP: u32 = 32;
@@ -75,7 +86,7 @@ const MAX_DEPTH: u32 = 4;
 
 /// The true lens: focal length as a fraction of the width, principal-point offset from the
 /// image centre (fractions of width and height), distortion [k1 k2 p1 p2 k3].
-const FOCAL_PER_WIDTH: f64 = 0.9;
+pub(super) const FOCAL_PER_WIDTH: f64 = 0.9;
 const PRINCIPAL_OFFSET: (f64, f64) = (0.015, -0.01);
 const LENS: [f64; 5] = [-0.10, 0.02, 0.0005, -0.0004, 0.0];
 /// Extra pinhole border rendered on each side (fraction of the width) so the distorted photo
@@ -100,7 +111,7 @@ const SUN_AZ_EL: (f32, f32) = (150.0, 45.0);
 const SUN_RADIUS_DEG: f32 = 8.0;
 const SUN_RADIANCE: f32 = 25.0;
 /// Size of the true environment map.
-const SKY_SIZE: (usize, usize) = (512, 256);
+pub(super) const SKY_SIZE: (usize, usize) = (512, 256);
 
 /// The mirror ball: radius, distance of its cameras, photo size, azimuth of the first camera
 /// (seen from the ball, degrees; the second is 90° further round), exposures and response.
@@ -189,10 +200,8 @@ fn board_albedo(x: f64, y: f64) -> Rgb {
 }
 
 /// The table's texture with the board (row 0 at +Y, as the ground texture is laid out), 2×2
-/// samples a texel.
-fn board_texture() -> Image<Rgb> {
-    let n = TEXTURE_TEXELS;
-    let size = GROUND_SIZE_M;
+/// samples a texel: `n` texels over a `size`-metre square.
+pub(super) fn board_texture(n: usize, size: f64) -> Image<Rgb> {
     let mut img = Image::new(n, n, Rgb::ZERO);
     img.data.par_chunks_mut(n).enumerate().for_each(|(row, line)| {
         for (col, px) in line.iter_mut().enumerate() {
@@ -300,7 +309,7 @@ fn shoot_scene(ground: serde_json::Value, objects: serde_json::Value, base: &Pat
     Ok(inlay_scene::load_scene_str(&serde_json::to_string(&json)?, false, base)?)
 }
 
-fn scaled(img: &Image<Rgb>, k: f32) -> Image<Rgb> {
+pub(super) fn scaled(img: &Image<Rgb>, k: f32) -> Image<Rgb> {
     img.map(|p| *p * k)
 }
 
@@ -335,7 +344,7 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
 
     // Chessboard photos: the reference view last.
     let mut board_scene = shoot_scene(table.clone(), serde_json::json!([]), dir)?;
-    board_scene.ground_texture = Some(std::sync::Arc::new(board_texture()));
+    board_scene.ground_texture = Some(std::sync::Arc::new(board_texture(TEXTURE_TEXELS, GROUND_SIZE_M)));
     let mut board_images = Vec::new();
     for (i, v) in BOARD_VIEWS.iter().chain(std::iter::once(&REFERENCE_VIEW)).enumerate() {
         let cam = view_camera(w, h, *v);
@@ -420,7 +429,7 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
     scene.insert("ground_size".into(), GROUND_SIZE_M.into());
     let albedo = TABLE_ALBEDO.map(|v| (v as f64 * 1e6).round() / 1e6);
     scene.insert("ground_albedo".into(), toml::Value::try_from(albedo)?);
-    scene.insert("spp".into(), (a.spp as i64).into());
+    scene.insert("spp".into(), (a.spp.unwrap_or(DEFAULT_SPP) as i64).into());
     scene.insert("seed".into(), (a.seed as i64).into());
     scene.insert("max_depth".into(), (MAX_DEPTH as i64).into());
     scene.insert("exposure".into(), "board".into());
@@ -434,7 +443,7 @@ fn shoot(dir: &Path, a: &Args) -> Result<Truth> {
 }
 
 /// Root-mean-square difference over all channels of the pixels `keep` selects.
-fn rmse_where(a: &Image<Rgb>, b: &Image<Rgb>, keep: impl Fn(usize) -> bool) -> f64 {
+pub(super) fn rmse_where(a: &Image<Rgb>, b: &Image<Rgb>, keep: impl Fn(usize) -> bool) -> f64 {
     let (mut s, mut n) = (0.0, 0usize);
     for (i, (p, q)) in a.data.iter().zip(&b.data).enumerate() {
         if keep(i) {
@@ -446,7 +455,7 @@ fn rmse_where(a: &Image<Rgb>, b: &Image<Rgb>, keep: impl Fn(usize) -> bool) -> f
 }
 
 /// Root-mean-square difference over all pixels and channels.
-fn rmse(a: &Image<Rgb>, b: &Image<Rgb>) -> f64 {
+pub(super) fn rmse(a: &Image<Rgb>, b: &Image<Rgb>) -> f64 {
     rmse_where(a, b, |_| true)
 }
 
@@ -521,7 +530,7 @@ fn probe_strip(est: &Image<Rgb>, scale: f64) -> Image<Rgb> {
 }
 
 /// Side-by-side strip: plate | final | truth | 4×|final − truth|.
-fn compare_strip(plate: &Image<Rgb>, fin: &Image<Rgb>, truth: &Image<Rgb>) -> Image<Rgb> {
+pub(super) fn compare_strip(plate: &Image<Rgb>, fin: &Image<Rgb>, truth: &Image<Rgb>) -> Image<Rgb> {
     let (w, h) = (plate.width, plate.height);
     let mut out = Image::new(4 * w, h, Rgb::ZERO);
     for y in 0..h {
@@ -537,10 +546,17 @@ fn compare_strip(plate: &Image<Rgb>, fin: &Image<Rgb>, truth: &Image<Rgb>) -> Im
 
 /// Runs `inlay demo`.
 pub fn run(a: Args) -> Result<()> {
+    if a.video {
+        return super::demo_video::run(&a);
+    }
+    if a.frames != super::demo_video::DEFAULT_FRAMES {
+        bail!("--frames is for the video demo: add --video");
+    }
+    let spp = a.spp.unwrap_or(DEFAULT_SPP);
     if a.width < 160 || a.width > 4096 || !a.width.is_multiple_of(4) {
         bail!("--width {}: must be a multiple of 4 in 160..=4096", a.width);
     }
-    if a.spp == 0 {
+    if spp == 0 {
         bail!("--spp must be at least 1");
     }
     let t_all = Instant::now();
@@ -619,7 +635,7 @@ pub fn run(a: Args) -> Result<()> {
     let total_s = t_all.elapsed().as_secs_f64();
     let report = serde_json::json!({
         "size": [truth_img.width, truth_img.height],
-        "spp": a.spp,
+        "spp": spp,
         "seed": a.seed,
         "calibration": {
             "rms_px": cal_json["rms_px"],

@@ -4,6 +4,7 @@ pub mod board_exposure;
 pub mod calibrate;
 pub mod cloth;
 pub mod demo;
+pub mod demo_video;
 pub mod hdr;
 pub mod insert;
 pub mod merge;
