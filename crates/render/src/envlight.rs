@@ -42,7 +42,11 @@ pub enum EnvLight {
 /// (marginal in q, conditional in s, each linear; PBR 4th ed. §A.5.3).
 #[derive(Clone, Debug)]
 pub struct MapLight {
-    image: Arc<Image<Rgb>>,
+    /// The map's texels (row-major, in memory backed by huge pages where the OS offers them:
+    /// lookups are random over a map of up to ~100 MB, where 4 KiB pages cost a TLB miss each).
+    texels: Vec<Rgb>,
+    width: usize,
+    height: usize,
     /// Luminance on the sampling grid (the map's own, or box-downsampled for wide maps).
     lum: Vec<f32>,
     /// Size of the sampling grid.
@@ -99,6 +103,30 @@ fn search_cdf(cdf: &[f32], u: f32) -> (usize, f32, f32) {
 /// density stays exact for what is sampled; only radiance / density varies a little more
 /// inside a grid cell). Keeps the sampling tables in cache for 4K maps.
 const MAX_SAMPLING_WIDTH: usize = 1024;
+
+/// A copy of `src` in memory the kernel is asked to back with transparent huge pages
+/// (`madvise(MADV_HUGEPAGE)` before the pages are first touched); elsewhere a plain copy.
+fn huge_page_copy<T: Copy>(src: &[T]) -> Vec<T> {
+    const HUGE: usize = 2 << 20;
+    let mut v: Vec<T> = Vec::with_capacity(src.len());
+    let bytes = std::mem::size_of_val(src);
+    #[cfg(target_os = "linux")]
+    if bytes >= 2 * HUGE {
+        let start = v.as_mut_ptr() as usize;
+        let aligned = start.next_multiple_of(HUGE);
+        let end = (start + bytes) & !(HUGE - 1);
+        if end > aligned {
+            // SAFETY: the range lies inside the vector's own, still unused allocation; the
+            // advice only changes how the kernel backs those pages, never their contents.
+            unsafe {
+                libc::madvise(aligned as *mut libc::c_void, end - aligned, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    let _ = (bytes, HUGE);
+    v.extend_from_slice(src);
+    v
+}
 
 /// The cell of a CDF containing `u` found through its guide table (see [`MapLight`]), with
 /// the offset of u in the cell and its probability.
@@ -187,15 +215,17 @@ impl MapLight {
         let total = build_cdf(&row_weights, &mut marginal_cdf);
         let (s, c) = (rotation_deg.to_radians() as f32).sin_cos();
         Self {
-            image,
+            texels: huge_page_copy(&image.data),
+            width: image.width,
+            height: image.height,
             lum,
+            row_cdf: huge_page_copy(&row_cdf),
+            guide: huge_page_copy(&guide),
             grid_w: w,
             grid_h: h,
-            guide,
             scale: intensity as f32,
             cos_rot: c,
             sin_rot: s,
-            row_cdf,
             marginal_cdf,
             row_sin,
             inv_total: if total > 0.0 { (1.0 / total) as f32 } else { 0.0 },
@@ -249,7 +279,7 @@ impl MapLight {
     /// wrapping in s, clamped in q), scaled.
     #[inline]
     fn lookup(&self, st: Vec2) -> Vec3 {
-        let (w, h) = (self.image.width, self.image.height);
+        let (w, h) = (self.width, self.height);
         let x = st.x * w as f32 - 0.5;
         let y = (st.y * h as f32 - 0.5).clamp(0.0, (h - 1) as f32);
         let x0f = x.floor();
@@ -259,7 +289,7 @@ impl MapLight {
         let y0 = y as usize;
         let y1 = (y0 + 1).min(h - 1);
         let fy = y - y0 as f32;
-        let d = &self.image.data;
+        let d = &self.texels;
         let a = d[y0 * w + x0] * (1.0 - fx) + d[y0 * w + x1] * fx;
         let b = d[y1 * w + x0] * (1.0 - fx) + d[y1 * w + x1] * fx;
         (a * (1.0 - fy) + b * fy) * self.scale
