@@ -472,7 +472,6 @@ fn board_tracked_cameras_recover_the_true_path() {
     // Frame 4 loses the board (a blank plate): it is interpolated from frames 3 and 5.
     let blank = Image::new(BW as usize, BH as usize, Rgb::splat(0.3));
     let hidden = d.join("plates/frame_0004.png");
-    std::fs::rename(&hidden, d.join("frame_0004_with_board.png")).unwrap();
     inlay_io::write_rgb(&hidden, &blank).unwrap();
     let plates: Vec<String> = (1..=FRAMES).map(|f| s(&d.join(format!("plates/frame_{f:04}.png")))).collect();
     let path = d.join("camera_path.json");
@@ -557,9 +556,8 @@ fn board_tracked_cameras_recover_the_true_path() {
         eprintln!("skipped: ffmpeg is not installed, so tracking a video is not checked");
     }
 
-    // The same through the scene: `cameras.board` in `inlay insert --frames`, with the board
-    // back in frame 4.
-    std::fs::rename(d.join("frame_0004_with_board.png"), &hidden).unwrap();
+    // The same through the scene: `cameras.board` in `inlay insert --frames` (frame 4 still
+    // without its board: interpolated, the same alone as in a run).
     let scene = d.join("scene.json");
     std::fs::write(
         &scene,
@@ -576,16 +574,25 @@ fn board_tracked_cameras_recover_the_true_path() {
         .to_string(),
     )
     .unwrap();
-    let out = d.join("out");
-    ok(&inlay(&["insert", &s(&scene), "--frames", "3-4", "--out", &s(&out), "--no-video"]));
-    let rep: serde_json::Value = serde_json::from_slice(&bytes(&out.join("cameras_0003-0004.json"))).unwrap();
-    for (i, f) in [3u32, 4].iter().enumerate() {
-        let fr = &rep["frames"][i];
+    let (out, alone) = (d.join("out"), d.join("alone"));
+    ok(&inlay(&["insert", &s(&scene), "--frames", "3-5", "--out", &s(&out), "--no-video"]));
+    ok(&inlay(&["insert", &s(&scene), "--frames", "4-4", "--out", &s(&alone)]));
+    assert!(
+        bytes(&out.join("frame_0004.exr")) == bytes(&alone.join("frame_0004.exr")),
+        "frame 4 alone differs"
+    );
+    let rep: serde_json::Value = serde_json::from_slice(&bytes(&out.join("cameras_0003-0005.json"))).unwrap();
+    for (i, f) in [3u32, 5].iter().enumerate() {
+        let fr = &rep["frames"][2 * i];
         assert_eq!(fr["status"], "tracked");
         let (deg, dt, dc) = pose_error(*f, rotation(&fr["R"]), vec3(&fr["t"]));
         assert!(deg < 0.1 && dt < 1e-3 && dc < 1e-3, "frame {f}: {deg}°, {dt} m, {dc} m");
         assert!(fr["rms_px"].as_f64().unwrap() < 0.3);
     }
-    assert!(out.join("frame_0004.png").is_file());
+    assert_eq!(rep["frames"][1]["status"], "interpolated");
+    assert_eq!(rep["missing"], serde_json::json!([4]));
+    // The interpolated camera is the same as the tracked path's at frame 4.
+    let key4 = &r["frames"][3];
+    assert_eq!(rep["frames"][1]["t"], key4["t"]);
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -348,6 +348,33 @@ mod tests {
     }
 
     #[test]
+    fn scene_files_carry_the_key() {
+        let camera = r#""camera": {"width": 4, "height": 3, "K": [[4, 0, 1.5], [0, 4, 1], [0, 0, 1]],
+                        "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "t": [0, 0, 5]}"#;
+        let text = format!(r#"{{{camera}, "sequence": {{"frames": "1-3", "plates": "p/f_%04d.png"}}}}"#);
+        let scene = crate::load_scene_str(&text, false, Path::new("/s")).unwrap();
+        let seq = scene.file.sequence.as_ref().unwrap().resolve(Path::new("/s/scene.json")).unwrap();
+        assert_eq!(seq.frames.frames(), vec![1, 2, 3]);
+        assert_eq!(seq.cameras, CameraSource::Scene);
+        assert!(crate::load_scene_str(&format!("{{{camera}}}"), false, Path::new("/s"))
+            .unwrap()
+            .file
+            .sequence
+            .is_none());
+        let bad =
+            format!(r#"{{{camera}, "sequence": {{"frames": "1-3", "plates": "p_%04d.png", "cams": 1}}}}"#);
+        let e = crate::load_scene_str(&bad, false, Path::new("/s")).unwrap_err().to_string();
+        assert!(e.contains("sequence"), "{e}");
+        let toml = "sequence = { frames = \"2-4:2\", plates = \"shot.mp4\", first_frame = 0 }\n\
+                    [camera]\nwidth = 4\nheight = 3\nK = [[4, 0, 1.5], [0, 4, 1], [0, 0, 1]]\n\
+                    R = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\nt = [0, 0, 5]\n";
+        let scene = crate::load_scene_str(toml, true, Path::new("/s")).unwrap();
+        let seq = scene.file.sequence.as_ref().unwrap().resolve(Path::new("/s/scene.toml")).unwrap();
+        assert_eq!(seq.frames.frames(), vec![2, 4]);
+        assert_eq!(seq.plates, PlateSource::Video { path: PathBuf::from("/s/shot.mp4"), first_frame: 0 });
+    }
+
+    #[test]
     fn bad_specs_name_the_key() {
         let bad = |json: &str| -> String {
             let spec: SequenceSpec = serde_json::from_str(json).unwrap();
