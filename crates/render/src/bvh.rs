@@ -137,6 +137,8 @@ impl Bvh {
             })
             .collect();
         bvh.prim_ids = prims.iter().map(|p| p.id).collect();
+        bvh.nodes = crate::mem::huge_page_copy(&bvh.nodes);
+        bvh.tris = crate::mem::huge_page_copy(&bvh.tris);
         bvh
     }
 

@@ -11,6 +11,7 @@ use inlay_core::color::luminance;
 use inlay_core::latlong::{direction_from_st, map_from_world, st_from_direction, world_from_map};
 use inlay_core::{Image, Rgb};
 
+use crate::mem::huge_page_copy;
 use crate::sampling::{uniform_sphere, UNIFORM_SPHERE_PDF};
 
 /// A sampled direction towards the environment.
@@ -103,30 +104,6 @@ fn search_cdf(cdf: &[f32], u: f32) -> (usize, f32, f32) {
 /// density stays exact for what is sampled; only radiance / density varies a little more
 /// inside a grid cell). Keeps the sampling tables in cache for 4K maps.
 const MAX_SAMPLING_WIDTH: usize = 1024;
-
-/// A copy of `src` in memory the kernel is asked to back with transparent huge pages
-/// (`madvise(MADV_HUGEPAGE)` before the pages are first touched); elsewhere a plain copy.
-fn huge_page_copy<T: Copy>(src: &[T]) -> Vec<T> {
-    const HUGE: usize = 2 << 20;
-    let mut v: Vec<T> = Vec::with_capacity(src.len());
-    let bytes = std::mem::size_of_val(src);
-    #[cfg(target_os = "linux")]
-    if bytes >= 2 * HUGE {
-        let start = v.as_mut_ptr() as usize;
-        let aligned = start.next_multiple_of(HUGE);
-        let end = (start + bytes) & !(HUGE - 1);
-        if end > aligned {
-            // SAFETY: the range lies inside the vector's own, still unused allocation; the
-            // advice only changes how the kernel backs those pages, never their contents.
-            unsafe {
-                libc::madvise(aligned as *mut libc::c_void, end - aligned, libc::MADV_HUGEPAGE);
-            }
-        }
-    }
-    let _ = (bytes, HUGE);
-    v.extend_from_slice(src);
-    v
-}
 
 /// The cell of a CDF containing `u` found through its guide table (see [`MapLight`]), with
 /// the offset of u in the cell and its probability.

@@ -21,6 +21,7 @@ pub mod geometry;
 mod integrator;
 pub mod lights;
 pub mod math;
+mod mem;
 mod motion;
 pub mod passes;
 mod render;

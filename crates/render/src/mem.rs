@@ -1,0 +1,26 @@
+//! Memory for the large, randomly read tables of a render (BVH nodes and triangles,
+//! environment maps and their sampling tables).
+
+/// A copy of `src` in memory the kernel is asked to back with transparent huge pages
+/// (`madvise(MADV_HUGEPAGE)` before the pages are first touched); elsewhere a plain copy.
+pub(crate) fn huge_page_copy<T: Copy>(src: &[T]) -> Vec<T> {
+    const HUGE: usize = 2 << 20;
+    let mut v: Vec<T> = Vec::with_capacity(src.len());
+    let bytes = std::mem::size_of_val(src);
+    #[cfg(target_os = "linux")]
+    if bytes >= 2 * HUGE {
+        let start = v.as_mut_ptr() as usize;
+        let aligned = start.next_multiple_of(HUGE);
+        let end = (start + bytes) & !(HUGE - 1);
+        if end > aligned {
+            // SAFETY: the range lies inside the vector's own, still unused allocation; the
+            // advice only changes how the kernel backs those pages, never their contents.
+            unsafe {
+                libc::madvise(aligned as *mut libc::c_void, end - aligned, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    let _ = (bytes, HUGE);
+    v.extend_from_slice(src);
+    v
+}
