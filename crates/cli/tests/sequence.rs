@@ -229,6 +229,54 @@ fn merged_insert_tiles_equal_the_whole_frame() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
+/// A unit cube's OBJ text, centred at (x, 0, 0.25), edge 0.5.
+fn cube_obj(x: f64) -> String {
+    let mut o = String::new();
+    for z in [0.0, 0.5] {
+        for y in [-0.25, 0.25] {
+            for dx in [-0.25, 0.25] {
+                o.push_str(&format!("v {} {y} {z}\n", x + dx));
+            }
+        }
+    }
+    for f in ["1 3 4 2", "5 6 8 7", "1 2 6 5", "3 7 8 4", "1 5 7 3", "2 4 8 6"] {
+        o.push_str(&format!("f {f}\n"));
+    }
+    o
+}
+
+#[test]
+fn per_frame_meshes_follow_the_frame() {
+    let d = temp_dir("meshes");
+    let scene = write_sequence(&d);
+    std::fs::create_dir_all(d.join("meshes")).unwrap();
+    for f in 1..=3u32 {
+        std::fs::write(d.join(format!("meshes/cube_{f:04}.obj")), cube_obj(-0.6 + 0.4 * f as f64)).unwrap();
+    }
+    let with_mesh = |path: &str| {
+        let mut v: serde_json::Value = serde_json::from_slice(&bytes(&scene)).unwrap();
+        v["objects"].as_array_mut().unwrap().push(serde_json::json!({"type": "mesh", "path": path,
+            "material": {"type": "diffuse", "albedo": [0.2, 0.4, 0.8]}}));
+        v
+    };
+    let (moving, fixed) = (d.join("moving.json"), d.join("fixed.json"));
+    std::fs::write(&moving, with_mesh("meshes/cube_%04d.obj").to_string()).unwrap();
+    std::fs::write(&fixed, with_mesh("meshes/cube_0003.obj").to_string()).unwrap();
+    let (run, alone) = (d.join("run"), d.join("alone"));
+    ok(&inlay(&["insert", &s(&moving), "--frames", "1-3", "--out", &s(&run), "--no-video"]));
+    ok(&inlay(&["insert", &s(&fixed), "--frames", "3-3", "--out", &s(&alone)]));
+    assert!(
+        bytes(&run.join("frame_0003.exr")) == bytes(&alone.join("frame_0003.exr")),
+        "frame 3 is not cube_0003"
+    );
+    ok(&inlay(&["insert", &s(&fixed), "--frames", "2-2", "--out", &s(&alone)]));
+    assert!(
+        bytes(&run.join("frame_0002.exr")) != bytes(&alone.join("frame_0002.exr")),
+        "frame 2 must be cube_0002"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 #[test]
 fn motion_blurred_frames_alone_equal_the_run() {
     let d = temp_dir("shutter");

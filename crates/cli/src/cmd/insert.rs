@@ -1114,6 +1114,28 @@ struct FrameSummary {
     exposure_scale: f32,
 }
 
+/// True unless the scene file's objects certainly name no per-frame mesh (`%04d` in a mesh
+/// `path`): then one load serves every frame (maps and textures are read once).
+fn has_per_frame_meshes(scene: &Path) -> bool {
+    let Ok(text) = std::fs::read_to_string(scene) else { return true };
+    let is_toml = scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    let value: Option<serde_json::Value> = if is_toml {
+        toml::from_str::<toml::Value>(&text).ok().and_then(|v| serde_json::to_value(v).ok())
+    } else {
+        serde_json::from_str(&text).ok()
+    };
+    let Some(value) = value else { return true };
+    match value.get("objects") {
+        None => false,
+        Some(serde_json::Value::Array(objects)) => objects.iter().any(|o| match o.get("path") {
+            None => false,
+            Some(serde_json::Value::String(p)) => p.contains("%04d"),
+            Some(_) => true,
+        }),
+        Some(_) => true,
+    }
+}
+
 /// `inlay insert --frames`: every frame of the range through [`insert_frame`].
 fn run_sequence(a: Args) -> Result<()> {
     let t_start = Instant::now();
@@ -1145,6 +1167,7 @@ fn run_sequence(a: Args) -> Result<()> {
 
     let mut scene = inlay_scene::load_scene_frame(&a.scene, range.first as i64)?;
     apply_overrides(&mut scene, &a)?;
+    let per_frame_meshes = has_per_frame_meshes(&a.scene);
     let sequence = scene.file.sequence.as_ref().map(|s| s.resolve(&a.scene)).transpose()?;
     if let Some(seq) = &sequence {
         if !(seq.frames.spans(range.first) && seq.frames.spans(range.last)) {
@@ -1224,7 +1247,7 @@ fn run_sequence(a: Args) -> Result<()> {
         let (camera, tracked) = cameras.camera(f, plates.name(f))?;
         let plate = read_plate(&plate_file, &set, &camera)?;
         // The scene of this frame (`%04d` in mesh paths: a mesh per frame, e.g. a cloth).
-        let (mut frame_scene, frame_polygon) = if f == range.first {
+        let (mut frame_scene, frame_polygon) = if f == range.first || !per_frame_meshes {
             (scene.clone(), polygon.clone())
         } else {
             let mut fs = inlay_scene::load_scene_frame(&a.scene, f as i64)?;
