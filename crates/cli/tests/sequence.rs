@@ -370,6 +370,9 @@ fn bad_sequence_input_is_one_line() {
     assert!(e.contains("sequence.frames"), "{e}");
     let e = failed(&inlay(&["insert", &s(&scene), "--frames", "1-2", "--out", &s(&d.join("x.png"))]));
     assert!(e.contains("directory"), "{e}");
+    // Without --frames a sequence scene says how to render it.
+    let e = failed(&inlay(&["insert", &s(&scene), "--out", &s(&d.join("one.exr"))]));
+    assert!(e.contains("--frames"), "{e}");
     // A missing plate is named, and nothing is rendered or written.
     std::fs::remove_file(d.join("plates/frame_0005.png")).unwrap();
     let e = failed(&inlay(&["insert", &s(&scene), "--frames", "4-6", "--out", &s(&out)]));

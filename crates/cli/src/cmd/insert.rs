@@ -242,6 +242,10 @@ fn plate_path(a: &Args, scene: &inlay_scene::LoadedScene) -> Result<PathBuf> {
     }
     match &scene.file.plate {
         Some(p) => Ok(PathBuf::from(p)),
+        None if scene.file.sequence.is_some() => bail!(
+            "{}: the scene is a sequence (its `sequence` key): give --frames A-B, or --background PLATE for one image",
+            a.scene.display()
+        ),
         None => {
             bail!("{}: no plate: give --background PLATE or set the scene's `plate` key", a.scene.display())
         }
