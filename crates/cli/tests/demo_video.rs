@@ -11,8 +11,8 @@ const SPP: &str = "4";
 const SEED: &str = "2";
 
 /// Bounds, from the figures measured at this size, spp and seed (2026-12-12: final-vs-truth
-/// RMSE 0.0180 against the plate's 0.0289; over the pixels the objects change 0.0359 against
-/// 0.0628; tracked camera centres within 5.6 mm, 0.41° of the truth at the start of each
+/// RMSE 0.0179 against the plate's 0.0289; over the pixels the objects change 0.0357 against
+/// 0.0634; tracked camera centres within 4.8 mm, 0.33° of the truth at the start of each
 /// exposure, the lag a motion-blurred board gives), with margin.
 const FINAL_RMSE_MAX: f64 = 0.025;
 /// Where the objects change the image the final must be far closer to the truth than the

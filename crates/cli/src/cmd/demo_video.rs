@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use glam::DVec3;
+use inlay_core::color::luminance;
 use inlay_core::{Image, PinholeCamera, Rgb};
 use inlay_render::{render_differential, DifferentialScene, RenderOptions};
 use inlay_sim::{simulate, Cloth, ClothSpec, Collider, TriangleMesh};
@@ -77,9 +78,12 @@ const CLOTH_DROP_Z: f64 = 0.30;
 const CLOTH_ALBEDO: [f32; 3] = [0.8, 0.7, 0.18];
 /// Integration steps are this fraction of the springs' stable step.
 const STEP_SAFETY: f64 = 0.8;
-/// Pixels whose truth differs from the plate by more than this (linear, after the exposure)
-/// or that the objects cover count as changed by the objects.
-const CHANGED_THRESHOLD: f32 = 0.01;
+/// Pixels that the objects cover, or where the truth's luminance differs from the plate's by
+/// more than this (linear, after the exposure) averaged over a square of CHANGED_BOX_PX
+/// pixels, count as changed by the objects. The average keeps the selection from following
+/// the truth's own noise (which would bias the errors measured over it).
+const CHANGED_THRESHOLD: f32 = 0.005;
+const CHANGED_BOX_PX: usize = 7;
 
 fn dir_of(a: &super::demo::Args) -> PathBuf {
     a.out.join("video")
@@ -220,10 +224,33 @@ struct FrameError {
     plate_rmse_changed: f64,
     final_rmse_objects: f64,
     final_bias_changed: f64,
+    final_bias_objects: f64,
     changed_pixels: usize,
     camera_centre_error_mm: Option<f64>,
     camera_rotation_error_deg: Option<f64>,
     tracking: Option<String>,
+}
+
+/// The mean over the (2r + 1)² square around each pixel (clipped at the edges).
+fn box_mean(img: &Image<f32>, r: usize) -> Image<f32> {
+    let (w, h) = (img.width, img.height);
+    let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
+        let mut out = vec![0.0; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (c, n) = if horizontal { (x, w) } else { (y, h) };
+                let (lo, hi) = (c.saturating_sub(r), (c + r).min(n - 1));
+                let mut s = 0.0;
+                for k in lo..=hi {
+                    s += if horizontal { src[y * w + k] } else { src[k * w + x] };
+                }
+                out[y * w + x] = s / (hi - lo + 1) as f32;
+            }
+        }
+        out
+    };
+    let rows = pass(&img.data, true);
+    Image { width: w, height: h, data: pass(&rows, false) }
 }
 
 /// Mean of `a − b` over all channels of the pixels `keep` selects (a bias, unlike the RMSE).
@@ -389,9 +416,15 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
             );
         }
         let mask = &masks[(f - 1) as usize];
-        let changed = |i: usize| {
-            mask[i] > 0.0 || (truth.data[i] - plate.data[i]).abs().max_element() > CHANGED_THRESHOLD
-        };
+        let diff = box_mean(
+            &Image {
+                width: truth.width,
+                height: truth.height,
+                data: truth.data.iter().zip(&plate.data).map(|(t, p)| luminance(*t - *p)).collect(),
+            },
+            CHANGED_BOX_PX / 2,
+        );
+        let changed = |i: usize| mask[i] > 0.0 || diff.data[i].abs() > CHANGED_THRESHOLD;
         let count = (0..truth.data.len()).filter(|&i| changed(i)).count();
         let all = |_: usize| true;
         let pose = poses.iter().find(|p| p.0 == f);
@@ -404,6 +437,7 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
             plate_rmse_changed: rmse_where(&plate, &truth, changed),
             final_rmse_objects: rmse_where(&fin, &truth, |i| mask[i] > 0.5),
             final_bias_changed: mean_difference(&fin, &truth, changed),
+            final_bias_objects: mean_difference(&fin, &truth, |i| mask[i] > 0.5),
             changed_pixels: count,
             camera_centre_error_mm: pose.map(|p| (p.2 - cam.center_world()).length() * 1e3),
             camera_rotation_error_deg: pose
@@ -457,7 +491,7 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
             "rmse": final_rmse, "plate_rmse": plate_rmse, "ratio": final_rmse / plate_rmse.max(1e-30),
             "rmse_changed_pixels": final_changed, "plate_rmse_changed_pixels": plate_changed,
             "bias_changed_pixels": sum_bias_ch / n_ch.max(1) as f64, "changed_pixels": n_ch,
-            "changed_pixels_definition": format!("truth object coverage > 0, or |truth − plate| > {CHANGED_THRESHOLD} in a channel"),
+            "changed_pixels_definition": format!("truth object coverage > 0, or |luminance(truth − plate)| averaged over {CHANGED_BOX_PX}x{CHANGED_BOX_PX} pixels > {CHANGED_THRESHOLD}"),
         },
         "per_frame": errors,
         "timings_s": {"world": world_s, "cloth": sim_s, "shoot": shoot_s, "shoot_loading": load_s,
