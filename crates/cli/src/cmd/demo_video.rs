@@ -228,6 +228,7 @@ struct FrameError {
     changed_pixels: usize,
     camera_centre_error_mm: Option<f64>,
     camera_rotation_error_deg: Option<f64>,
+    camera_centre_error_mid_exposure_mm: Option<f64>,
     tracking: Option<String>,
 }
 
@@ -440,6 +441,10 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
             final_bias_objects: mean_difference(&fin, &truth, |i| mask[i] > 0.5),
             changed_pixels: count,
             camera_centre_error_mm: pose.map(|p| (p.2 - cam.center_world()).length() * 1e3),
+            camera_centre_error_mid_exposure_mm: pose.map(|p| {
+                let mid = true_camera(w, h, f as f64 + SHUTTER / 2.0, n);
+                (p.2 - mid.center_world()).length() * 1e3
+            }),
             camera_rotation_error_deg: pose
                 .map(|p| rotation_angle_deg(p.3, cam.camera_from_world_rotation())),
             tracking: pose.map(|p| p.1.clone()),
@@ -464,6 +469,7 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
     let max_of = |g: &dyn Fn(&FrameError) -> Option<f64>| errors.iter().filter_map(g).fold(0.0f64, f64::max);
     let centre_max = max_of(&|e| e.camera_centre_error_mm);
     let rotation_max = max_of(&|e| e.camera_rotation_error_deg);
+    let centre_mid_max = max_of(&|e| e.camera_centre_error_mid_exposure_mm);
     let tracked = errors.iter().filter(|e| e.tracking.as_deref() == Some("tracked")).count();
     let metrics_s = t0.elapsed().as_secs_f64();
     let total_s = t_all.elapsed().as_secs_f64();
@@ -485,6 +491,7 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
         },
         "cameras": {"source": "chessboard tracked in each plate (PnP)", "tracked_frames": tracked,
                     "centre_error_max_mm": centre_max, "rotation_error_max_deg": rotation_max,
+                    "centre_error_mid_exposure_max_mm": centre_mid_max,
                     "note": "errors against the true pose at the start of each frame's exposure; the plates carry the camera's motion blur over [f, f + shutter), so a board tracked in them sits nearer the middle of the exposure"},
         "cloth": {"particles": [CLOTH_N, CLOTH_N], "substeps_per_frame": substeps, "simulate_s": sim_s},
         "final": {
