@@ -1052,9 +1052,9 @@ impl Cameras<'_> {
     }
 
     /// The camera at [`SHUTTER_KEYS`] times over the shutter `[frame, frame + shutter]`, for
-    /// the renderer's motion blur (`camera` is the frame's own). Board-tracked cameras move
-    /// towards the next frame's pose (linear centre, slerped rotation); after the last frame
-    /// of the sequence they stand still.
+    /// the renderer's motion blur (`camera` is the frame's own). A board-tracked pose is the
+    /// pose at mid-exposure; between tracked frames the camera moves linearly (centre) and by
+    /// slerp (rotation); past the first and last frame of the sequence it stands still.
     fn keys(
         &mut self,
         frame: u32,
@@ -1067,11 +1067,11 @@ impl Cameras<'_> {
             Self::Scene(_) => Ok(Vec::new()),
             Self::Path(p) => Ok(times.map(|t| (t, p.camera_at(t))).collect()),
             Self::Board(tracker) => {
-                let next = if frame < tracker.span().1 {
-                    tracker.camera(frame + 1, plates.name(frame + 1))?.0
-                } else {
-                    camera.clone()
-                };
+                // A board seen in a blurred plate gives the pose at mid-exposure, f + shutter/2:
+                // the keys are the tracked poses of this frame and its neighbours, placed at
+                // their mid-exposure times (the path holds still past the sequence's ends).
+                let (first, last) = tracker.span();
+                let mut keys = Vec::with_capacity(3);
                 let key = |f: u32, c: &inlay_core::PinholeCamera| {
                     inlay_camera_path::KeyFrame::new(
                         f as i64,
@@ -1079,11 +1079,19 @@ impl Cameras<'_> {
                         c.camera_from_world_translation(),
                     )
                 };
-                let path = inlay_camera_path::CameraPath::new(
-                    inlay_camera_path::Intrinsics::of(camera),
-                    vec![key(frame, camera), key(frame + 1, &next)],
-                )?;
-                Ok(times.map(|t| (t, path.camera_at(t))).collect())
+                if frame > first {
+                    keys.push(key(frame - 1, &tracker.camera(frame - 1, plates.name(frame - 1))?.0));
+                }
+                keys.push(key(frame, camera));
+                if frame < last {
+                    keys.push(key(frame + 1, &tracker.camera(frame + 1, plates.name(frame + 1))?.0));
+                }
+                if keys.len() < 2 {
+                    return Ok(times.map(|t| (t, camera.clone())).collect());
+                }
+                let path =
+                    inlay_camera_path::CameraPath::new(inlay_camera_path::Intrinsics::of(camera), keys)?;
+                Ok(times.map(|t| (t, path.camera_at(t - 0.5 * shutter))).collect())
             }
         }
     }
