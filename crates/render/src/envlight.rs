@@ -313,7 +313,7 @@ impl MapLight {
     }
 
     /// [`MapLight::sample`] without the radiance lookup: (direction, density, map coordinates).
-    #[inline]
+    #[inline(always)]
     pub fn sample_direction(&self, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
         let (w, h) = (self.grid_w, self.grid_h);
         let (j, uy, pj) = search_cdf(&self.marginal_cdf, u.y);

@@ -431,6 +431,7 @@ impl RenderScene {
     }
 
     /// The closest hit along `ray` before `t_max`.
+    #[inline(always)]
     pub(crate) fn intersect(&self, ray: &Ray, t_max: f32) -> Option<(f32, Prim)> {
         let mut best: Option<(f32, Prim)> = None;
         let mut t_max = t_max;
@@ -466,6 +467,7 @@ impl RenderScene {
     }
 
     /// True when something blocks `ray` before `t_max`.
+    #[inline(always)]
     pub(crate) fn occluded(&self, ray: &Ray, t_max: f32) -> bool {
         if let Some(g) = &self.ground {
             if intersect_ground(g, ray, t_max).is_some() {
@@ -491,6 +493,7 @@ impl RenderScene {
     }
 
     /// Local geometry at a hit.
+    #[inline(always)]
     pub(crate) fn surface(&self, ray: &Ray, t: f32, prim: Prim) -> SurfaceHit {
         match prim {
             Prim::Triangle { mesh, tri, b1, b2 } => {

@@ -76,6 +76,7 @@ impl RenderScene {
         Some((LightGroup::Distant(k), p))
     }
 
+    #[inline(always)]
     fn sample_light(&self, p: Vec3, u: [f32; 4]) -> Option<(LightSample, bool)> {
         let (group, p_sel) = self.pick_group(u[2])?;
         let uv = Vec2::new(u[0], u[1]);
@@ -111,6 +112,7 @@ impl RenderScene {
     /// Radiance reaching the eye along a ray that left the scene, each light at infinity
     /// weighted against BSDF sampling (`bsdf_pdf = None` for camera rays and delta bounces).
     /// The caller scales the result by the glossy share of the last BSDF sample.
+    #[inline(always)]
     fn escaped(&self, d: Vec3, bsdf_pdf: Option<f32>, glossy_share: Vec3) -> Vec3 {
         let p_sel = self.selection_probability();
         let mut l = Vec3::ZERO;
@@ -161,7 +163,10 @@ impl RenderScene {
     /// [`crate::DifferentialScene`]) the third value says whether the path met a synthetic
     /// object: hit one, or had a shadow ray blocked by one that the local scene leaves open.
     /// A path that did not is, sample for sample, the path the local scene traces.
-    pub(crate) fn li(
+    ///
+    /// `COPY` only makes separate copies for the plain render, the tracked full-scene trace and
+    /// the local re-trace, so that each has one call site and is inlined into its caller.
+    pub(crate) fn li<const COPY: u8>(
         &self,
         camera_ray: Ray,
         sampler: &mut PathSampler,

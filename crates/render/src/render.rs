@@ -157,7 +157,7 @@ fn render_layers(
 
 /// The camera ray through continuous pixel coordinates (pixel centres at integers) at `time`
 /// (where a moving camera is then).
-#[inline]
+#[inline(always)]
 pub(crate) fn camera_ray(scene: &RenderScene, px: f64, py: f64, time: f32) -> Ray {
     // K⁻¹ applied with the reciprocals precomputed (CameraMotion keeps K fixed).
     let k = &scene.pixel_to_camera;
@@ -225,11 +225,22 @@ fn render_tile(
         for x in t.x0..t.x1 {
             let mut sums = PixelSums::default();
             let mut local_sums = PixelSums::default();
-            for i in 0..opts.spp {
-                let (l, first, local) = trace_sample(scene, diff, opts, x, y, i);
-                sums.add(l, &first);
-                if let Some((ll, lfirst)) = local {
-                    local_sums.add(ll, &lfirst);
+            if diff.is_some() {
+                for i in 0..opts.spp {
+                    let (l, first, local) = trace_sample(scene, diff, opts, x, y, i);
+                    sums.add(l, &first);
+                    if let Some((ll, lfirst)) = local {
+                        local_sums.add(ll, &lfirst);
+                    }
+                }
+            } else {
+                for i in 0..opts.spp {
+                    let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
+                    let u = sampler.next_4d();
+                    let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
+                    let time = scene.time0 + scene.shutter * u[2];
+                    let (l, first, _) = scene.li::<0>(camera_ray(scene, px, py, time), &mut sampler, None);
+                    sums.add(l, &first);
                 }
             }
             let i = (y - t.y0) * tw + (x - t.x0);
@@ -244,7 +255,7 @@ fn render_tile(
 
 /// Sample `i` of pixel (x, y): the full scene's radiance and first hit, and with `diff` the
 /// local scene's (the same path when it met no synthetic object).
-#[inline]
+#[inline(never)]
 pub(crate) fn trace_sample(
     scene: &RenderScene,
     diff: Option<&DifferentialScene>,
@@ -262,12 +273,12 @@ pub(crate) fn trace_sample(
     // The camera block's third dimension places the sample in the shutter interval.
     let time = scene.time0 + scene.shutter * u[2];
     let ray = camera_ray(scene, px, py, time);
-    let (l, first, touched) = scene.li(ray, &mut sampler, track);
+    let (l, first, touched) = scene.li::<1>(ray, &mut sampler, track);
     let local = diff.map(|d| {
         if touched || d.retrace_all {
             let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
             sampler.next_4d();
-            let (ll, lfirst, _) = d.local.li(camera_ray(&d.local, px, py, time), &mut sampler, None);
+            let (ll, lfirst, _) = d.local.li::<2>(camera_ray(&d.local, px, py, time), &mut sampler, None);
             (ll, lfirst)
         } else {
             (l, first)
