@@ -22,7 +22,7 @@ pub use load::{
 };
 pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{
-    AdaptiveSpec, CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField, MaterialSpec, ObjectKind,
-    ObjectSpec, RenderSpec, SceneFile,
+    AdaptiveSpec, CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField, MaterialSpec,
+    ObjectKind, ObjectSpec, RenderSpec, SceneFile,
 };
 pub use sequence::{FrameRange, Sequence, SequenceSpec};
