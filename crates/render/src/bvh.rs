@@ -84,6 +84,14 @@ pub struct TriAccel {
     e2: Vec3,
 }
 
+impl TriAccel {
+    /// The triangle (a, b, c) in the form the intersection test takes.
+    #[inline]
+    pub fn new(a: Vec3, b: Vec3, c: Vec3) -> Self {
+        Self { p0: a, e1: b - a, e2: c - a }
+    }
+}
+
 /// A closest hit on a triangle of the BVH.
 #[derive(Clone, Copy, Debug)]
 pub struct TriHit {
@@ -263,7 +271,7 @@ impl Bvh {
     }
 
     #[inline]
-    fn intersect_tri(tri: &TriAccel, ray: &Ray, t_max: f32) -> Option<(f32, f32, f32)> {
+    pub(crate) fn intersect_tri(tri: &TriAccel, ray: &Ray, t_max: f32) -> Option<(f32, f32, f32)> {
         let pvec = ray.d.cross(tri.e2);
         let det = tri.e1.dot(pvec);
         if det.abs() < 1e-12 {
@@ -285,7 +293,40 @@ impl Bvh {
     }
 
     /// The closest triangle hit with `t < t_max`.
-    pub fn intersect(&self, ray: &Ray, mut t_max: f32) -> Option<TriHit> {
+    pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<TriHit> {
+        self.closest_with(ray, t_max, |i, tm| Self::intersect_tri(&self.tris[i], ray, tm))
+    }
+
+    /// The closest hit with `t < t_max` of primitives tested by `test` (called with the build
+    /// index of a primitive and the current `t_max`; returns `(t, b1, b2)`), over this BVH's
+    /// boxes: for primitives whose shape depends on the ray (deforming triangles).
+    pub(crate) fn intersect_prims(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        test: impl Fn(u32, f32) -> Option<(f32, f32, f32)>,
+    ) -> Option<TriHit> {
+        self.closest_with(ray, t_max, |i, tm| test(self.prim_ids[i], tm))
+    }
+
+    /// True when `test` reports a hit with `t < t_max` for any primitive (see
+    /// [`Bvh::intersect_prims`]).
+    pub(crate) fn occluded_prims(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        test: impl Fn(u32, f32) -> Option<(f32, f32, f32)>,
+    ) -> bool {
+        self.any_with(ray, t_max, |i, tm| test(self.prim_ids[i], tm).is_some())
+    }
+
+    #[inline(always)]
+    fn closest_with(
+        &self,
+        ray: &Ray,
+        mut t_max: f32,
+        leaf: impl Fn(usize, f32) -> Option<(f32, f32, f32)>,
+    ) -> Option<TriHit> {
         if self.nodes.is_empty() {
             return None;
         }
@@ -304,7 +345,7 @@ impl Bvh {
             if node.count > 0 {
                 let first = node.first as usize;
                 for i in first..first + node.count as usize {
-                    if let Some((t, b1, b2)) = Self::intersect_tri(&self.tris[i], ray, t_max) {
+                    if let Some((t, b1, b2)) = leaf(i, t_max) {
                         t_max = t;
                         best = Some(TriHit { t, prim: i as u32, b1, b2 });
                     }
@@ -348,6 +389,11 @@ impl Bvh {
 
     /// True when any triangle is hit with `t < t_max`.
     pub fn occluded(&self, ray: &Ray, t_max: f32) -> bool {
+        self.any_with(ray, t_max, |i, tm| Self::intersect_tri(&self.tris[i], ray, tm).is_some())
+    }
+
+    #[inline(always)]
+    fn any_with(&self, ray: &Ray, t_max: f32, leaf: impl Fn(usize, f32) -> bool) -> bool {
         if self.nodes.is_empty() {
             return false;
         }
@@ -364,7 +410,7 @@ impl Bvh {
             if node.count > 0 {
                 let first = node.first as usize;
                 for i in first..first + node.count as usize {
-                    if Self::intersect_tri(&self.tris[i], ray, t_max).is_some() {
+                    if leaf(i, t_max) {
                         return true;
                     }
                 }

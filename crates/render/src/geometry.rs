@@ -30,6 +30,38 @@ pub(crate) struct MeshGeom {
     /// The transform over the shutter when the mesh moves (its positions are then in object
     /// space and its triangles in an instance's own BVH).
     pub motion: Option<Arc<MotionTable>>,
+    /// Where the vertices are one frame later when the mesh deforms under motion blur (its
+    /// triangles are then in a deforming instance's BVH, interpolated per ray time).
+    pub deform: Option<Arc<DeformGeom>>,
+}
+
+impl MeshGeom {
+    /// Ray hit `(t, b1, b2)` on triangle `tri` of a deforming mesh at the ray's time.
+    #[inline]
+    fn deformed_hit(&self, tri: u32, ray: &Ray, t_max: f32) -> Option<(f32, f32, f32)> {
+        let d = self.deform.as_ref()?;
+        let s = d.s(ray.time);
+        let [a, b, c] = self.indices[tri as usize]
+            .map(|i| self.positions[i as usize].lerp(d.positions_end[i as usize], s));
+        Bvh::intersect_tri(&crate::bvh::TriAccel::new(a, b, c), ray, t_max)
+    }
+}
+
+/// A deforming mesh's vertices at the end of its interval: position = lerp(start, end, s),
+/// s = (t − t0)·inv_span.
+#[derive(Clone, Debug)]
+pub(crate) struct DeformGeom {
+    pub t0: f32,
+    pub inv_span: f32,
+    pub positions_end: Vec<Vec3>,
+    pub normals_end: Option<Vec<Vec3>>,
+}
+
+impl DeformGeom {
+    #[inline]
+    fn s(&self, t: f32) -> f32 {
+        ((t - self.t0) * self.inv_span).clamp(0.0, 1.0)
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -146,6 +178,7 @@ pub struct RenderScene {
     pub(crate) bvh: Bvh,
     pub(crate) tri_refs: Vec<(u32, u32)>,
     pub(crate) instances: Vec<Instance>,
+    pub(crate) deforming: Vec<Instance>,
     /// Start of the exposure (frame units) and its length (0: no motion blur).
     pub(crate) time0: f32,
     pub(crate) shutter: f32,
@@ -245,6 +278,24 @@ impl RenderScene {
                 let mut positions = m.positions.clone();
                 let mut normals_in = m.normals.clone();
                 let mut motion = None;
+                let deform =
+                    match &m.deformation {
+                        Some(d) if shutter > 0.0 && !emissive && m.motion.is_none() && d.t1 > d.t0 => {
+                            Some(Arc::new(DeformGeom {
+                                t0: d.t0 as f32,
+                                inv_span: (1.0 / (d.t1 - d.t0)) as f32,
+                                normals_end: if m.face_normals {
+                                    None
+                                } else {
+                                    Some(d.normals_end.clone().unwrap_or_else(|| {
+                                        angle_weighted_normals(&d.positions_end, &m.indices)
+                                    }))
+                                },
+                                positions_end: d.positions_end.clone(),
+                            }))
+                        }
+                        _ => None,
+                    };
                 if let Some(mo) = &m.motion {
                     if shutter > 0.0 && !emissive {
                         motion =
@@ -274,6 +325,7 @@ impl RenderScene {
                     object: if m.proxy { GROUND_OBJECT } else { m.object as i32 },
                     texture: m.texture.clone(),
                     motion,
+                    deform,
                 });
             }
             for s in scene.spheres.iter().filter(|s| with_objects || s.proxy) {
@@ -312,8 +364,32 @@ impl RenderScene {
         let mut tris = Vec::new();
         let mut tri_refs = Vec::new();
         let mut instances = Vec::new();
+        let mut deforming = Vec::new();
         for (mi, m) in meshes.iter().enumerate() {
             let own: Vec<[Vec3; 3]> = m.indices.iter().map(|t| t.map(|i| m.positions[i as usize])).collect();
+            if let Some(d) = &m.deform {
+                // Each triangle's box over the shutter: the vertices at its start and end
+                // (linear motion stays inside their hull), as a degenerate triangle.
+                let s1 = d.s(time0 as f32 + shutter as f32);
+                let s0 = d.s(time0 as f32);
+                let boxes: Vec<[Vec3; 3]> = m
+                    .indices
+                    .iter()
+                    .map(|t| {
+                        let mut b = Aabb::EMPTY;
+                        for &i in t {
+                            let (a, e) = (m.positions[i as usize], d.positions_end[i as usize]);
+                            b.grow(a.lerp(e, s0));
+                            b.grow(a.lerp(e, s1));
+                        }
+                        [b.min, b.max, b.min]
+                    })
+                    .collect();
+                let bvh = Bvh::build(&boxes);
+                let bounds = bvh.bounds();
+                deforming.push(Instance { mesh: mi as u32, bvh, bounds });
+                continue;
+            }
             match &m.motion {
                 None => {
                     tri_refs.extend((0..own.len()).map(|ti| (mi as u32, ti as u32)));
@@ -368,7 +444,7 @@ impl RenderScene {
             bounds.grow(c - Vec3::splat(r));
             bounds.grow(c + Vec3::splat(r));
         }
-        for inst in &instances {
+        for inst in instances.iter().chain(&deforming) {
             bounds.union(&inst.bounds);
         }
         let cam = &scene.camera;
@@ -383,6 +459,7 @@ impl RenderScene {
             bvh,
             tri_refs,
             instances,
+            deforming,
             pixel_to_camera: PixelToCamera::of(cam),
             time0: time0 as f32,
             shutter: shutter as f32,
@@ -451,6 +528,16 @@ impl RenderScene {
                 best = Some((h.t, Prim::Triangle { mesh: inst.mesh, tri: h.prim, b1: h.b1, b2: h.b2 }));
             }
         }
+        for inst in &self.deforming {
+            if !inst.bounds.hit(ray, t_max) {
+                continue;
+            }
+            let m = &self.meshes[inst.mesh as usize];
+            if let Some(h) = inst.bvh.intersect_prims(ray, t_max, |tri, tm| m.deformed_hit(tri, ray, tm)) {
+                t_max = h.t;
+                best = Some((h.t, Prim::Triangle { mesh: inst.mesh, tri: h.prim, b1: h.b1, b2: h.b2 }));
+            }
+        }
         for (i, s) in self.spheres.iter().enumerate() {
             let (c, r) = s.at(ray.time);
             if let Some(t) = intersect_sphere(c, r, ray, t_max) {
@@ -483,6 +570,13 @@ impl RenderScene {
         if self.bvh.occluded(ray, t_max) {
             return true;
         }
+        if self.deforming.iter().any(|inst| {
+            let m = &self.meshes[inst.mesh as usize];
+            inst.bounds.hit(ray, t_max)
+                && inst.bvh.occluded_prims(ray, t_max, |tri, tm| m.deformed_hit(tri, ray, tm))
+        }) {
+            return true;
+        }
         self.instances.iter().any(|inst| {
             inst.bounds.hit(ray, t_max)
                 && self.meshes[inst.mesh as usize]
@@ -499,13 +593,26 @@ impl RenderScene {
             Prim::Triangle { mesh, tri, b1, b2 } => {
                 let m = &self.meshes[mesh as usize];
                 let idx = m.indices[tri as usize];
-                let [p0, p1, p2] = idx.map(|i| m.positions[i as usize]);
+                let [p0, p1, p2] = match &m.deform {
+                    None => idx.map(|i| m.positions[i as usize]),
+                    Some(d) => {
+                        let s = d.s(ray.time);
+                        idx.map(|i| m.positions[i as usize].lerp(d.positions_end[i as usize], s))
+                    }
+                };
                 let b0 = 1.0 - b1 - b2;
                 let p = p0 * b0 + p1 * b1 + p2 * b2;
                 let ng = (p1 - p0).cross(p2 - p0).normalize_or_zero();
                 let ns = match &m.normals {
                     Some(n) => {
                         let v = n[idx[0] as usize] * b0 + n[idx[1] as usize] * b1 + n[idx[2] as usize] * b2;
+                        let v = match m.deform.as_ref().and_then(|d| d.normals_end.as_ref().map(|e| (d, e))) {
+                            None => v,
+                            Some((d, e)) => v.lerp(
+                                e[idx[0] as usize] * b0 + e[idx[1] as usize] * b1 + e[idx[2] as usize] * b2,
+                                d.s(ray.time),
+                            ),
+                        };
                         // Where the file's normals oppose the winding, the normals win and the
                         // geometric normal is flipped to their side below.
                         let v = v.normalize_or_zero();

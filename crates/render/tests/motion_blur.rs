@@ -2,7 +2,8 @@
 //! smear. Under a constant sky of radiance 1 with direct light only, the sphere (albedo ρ,
 //! convex, unoccluded) has radiance ρ and the sky 1, so each pixel's value is
 //! 1 − (1 − ρ)·f, f the fraction of (pixel area × shutter time) in which its ray meets the
-//! sphere.
+//! sphere. The same holds for a moving mesh instance and for a deforming mesh sequence
+//! (one OBJ per frame, vertices interpolated over the shutter).
 
 mod common;
 
@@ -61,6 +62,39 @@ fn mesh_scene(shutter: f64) -> inlay_scene::LoadedScene {
         cam = common::camera_json(W, H, FX),
         path = path.display()
     ))
+}
+
+/// The same motion as a deforming mesh sequence: `ball_0000.obj` at x = −1 and
+/// `ball_0001.obj` at x = +1 (frame 0 loaded; the renderer interpolates the vertices).
+fn sequence_scene(shutter: f64) -> inlay_scene::LoadedScene {
+    let dir = common::out_dir("motion_blur_sequence");
+    let unit = std::fs::read_to_string(common::out_dir("motion_blur").join("uv_sphere.obj")).unwrap();
+    for (frame, dx) in [(0, -1.0), (1, 1.0)] {
+        let moved: String = unit
+            .lines()
+            .map(|l| match l.strip_prefix("v ") {
+                Some(v) => {
+                    let c: Vec<f64> = v.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                    format!("v {} {} {}\n", c[0] * RADIUS + dx, c[1] * RADIUS, c[2] * RADIUS)
+                }
+                None => format!("{l}\n"),
+            })
+            .collect();
+        std::fs::write(dir.join(format!("ball_{frame:04}.obj")), moved).unwrap();
+    }
+    let scene = dir.join("scene.json");
+    std::fs::write(
+        &scene,
+        format!(
+            r#"{{"camera": {cam}, "ground": null, "environment": {{"radiance": [1, 1, 1]}},
+                "objects": [{{"type": "mesh", "path": "ball_%04d.obj",
+                    "material": {{"type": "diffuse", "albedo": [{ALBEDO}, {ALBEDO}, {ALBEDO}]}}}}],
+                "render": {{"max_depth": 2, "shutter": {shutter}}}}}"#,
+            cam = common::camera_json(W, H, FX)
+        ),
+    )
+    .unwrap();
+    inlay_scene::load_scene_frame(&scene, 0).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Fraction of [t0, t1] during which the ray o + s·d (unit d) meets the sphere of radius r
@@ -148,8 +182,12 @@ fn column_outliers(img: &[f32], f: &[f64], spp: u32) -> usize {
 #[test]
 fn a_sphere_crossing_the_frame_leaves_the_analytic_smear() {
     let spp = 128;
-    for (shutter, mesh) in [(1.0, false), (0.5, false), (1.0, true)] {
-        let s = if mesh { mesh_scene(shutter) } else { scene(shutter, "linear") };
+    for (shutter, kind) in [(1.0, 0), (0.5, 0), (1.0, 1), (1.0, 2), (0.5, 2)] {
+        let s = match kind {
+            0 => scene(shutter, "linear"),
+            1 => mesh_scene(shutter),
+            _ => sequence_scene(shutter),
+        };
         let rs = RenderScene::build(&s, Visibility::All);
         let p = render(&rs, &RenderOptions { spp, seed: 3, ..Default::default() }).unwrap();
         let img: Vec<f32> = p.beauty.iter().map(|c| c.x).collect();

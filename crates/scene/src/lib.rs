@@ -18,7 +18,8 @@ pub mod sequence;
 pub use animation::{AnimationError, AnimationKey, AnimationSpec, Interpolation, KeyedAnimation, Motion};
 pub use error::SceneError;
 pub use load::{
-    load_scene, load_scene_frame, load_scene_str, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere,
+    load_scene, load_scene_frame, load_scene_str, Deformation, EnvironmentSource, LoadedScene, WorldMesh,
+    WorldSphere,
 };
 pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{

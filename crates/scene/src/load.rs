@@ -45,6 +45,23 @@ pub struct WorldMesh {
     /// transforms that are not animated are baked into them) and
     /// world = `motion.world_from_object(t)` · p at time `t` in frame units.
     pub motion: Option<Arc<Motion>>,
+    /// A deforming mesh sequence (a `%04d` path, e.g. a simulated cloth) under motion blur:
+    /// the vertices of the next frame's mesh, where `positions` (at frame f) has moved by
+    /// frame f + 1; the renderer interpolates between them over the shutter.
+    pub deformation: Option<Arc<Deformation>>,
+}
+
+/// Where a deforming mesh's vertices are one frame later (same topology).
+#[derive(Clone, Debug)]
+pub struct Deformation {
+    /// Time of `positions` in frame units (the frame the mesh was loaded for).
+    pub t0: f64,
+    /// Time of `positions_end` (t0 + 1).
+    pub t1: f64,
+    /// World positions at `t1`.
+    pub positions_end: Vec<Vec3>,
+    /// World shading normals at `t1` (when the mesh has normals).
+    pub normals_end: Option<Vec<Vec3>>,
 }
 
 /// An analytic sphere with its material.
@@ -422,6 +439,13 @@ fn load_with(
                 let Some(path) = &obj.path else {
                     return Err(invalid(&key, "a mesh needs `path`".into()));
                 };
+                // The next frame's file of a mesh sequence, for deformation blur.
+                let next_path = match frame {
+                    Some(f) if path.contains(FRAME_PATTERN) && sf.render.shutter > 0.0 => {
+                        Some(resolve(base, &path.replace(FRAME_PATTERN, &format!("{:04}", f + 1))))
+                    }
+                    _ => None,
+                };
                 let path = match frame {
                     Some(f) => path.replace(FRAME_PATTERN, &format!("{f:04}")),
                     None if path.contains(FRAME_PATTERN) => {
@@ -462,6 +486,19 @@ fn load_with(
                         .collect(),
                 };
                 obj.path = Some(mp.to_string_lossy().into_owned());
+                // The next frame's parts when the sequence has one of the same topology
+                // (absent at the sequence's end: the mesh then stands still).
+                let next_parts: Option<Vec<inlay_io::MeshData>> = match (&next_path, &obj.animation) {
+                    (Some(np), None) if np.is_file() => {
+                        let parts = load_mesh(np).map_err(|e| asset(&format!("{key}.path"), e))?;
+                        let same = parts.len() == placed.len()
+                            && parts.iter().zip(&placed).all(|(a, (b, _, _))| {
+                                a.positions.len() == b.positions.len() && a.indices == b.indices
+                            });
+                        same.then_some(parts)
+                    }
+                    _ => None,
+                };
                 let mut scene_texture = None;
                 if let Some(
                     MaterialSpec::Diffuse { texture: Some(t), .. }
@@ -472,8 +509,35 @@ fn load_with(
                     *t = resolved;
                     scene_texture = Some(img);
                 }
-                for (part, motion, bake) in placed {
+                for (k, (part, motion, bake)) in placed.into_iter().enumerate() {
                     let normal_matrix = DMat3::from_mat4(bake).inverse().transpose();
+                    let deformation = next_parts.as_ref().map(|parts| {
+                        let next = &parts[k];
+                        Arc::new(Deformation {
+                            t0: frame.unwrap_or(0) as f64,
+                            t1: frame.unwrap_or(0) as f64 + 1.0,
+                            positions_end: next
+                                .positions
+                                .iter()
+                                .map(|p| bake.transform_point3(DVec3::from_array(p.map(f64::from))).as_vec3())
+                                .collect(),
+                            normals_end: next.normals.as_ref().filter(|_| !obj.face_normals).map(|ns| {
+                                ns.iter()
+                                    .map(|n| {
+                                        (normal_matrix * DVec3::from_array(n.map(f64::from)))
+                                            .normalize_or_zero()
+                                            .as_vec3()
+                                    })
+                                    .collect()
+                            }),
+                        })
+                    });
+                    if deformation.as_ref().is_some_and(|d| d.positions_end.iter().any(|p| !p.is_finite())) {
+                        return Err(invalid(
+                            &format!("{key}.path"),
+                            "the next frame's vertex positions are not finite".into(),
+                        ));
+                    }
                     let positions: Vec<Vec3> = part
                         .positions
                         .iter()
@@ -520,6 +584,7 @@ fn load_with(
                         material: mat,
                         texture,
                         motion,
+                        deformation,
                     });
                 }
             }
