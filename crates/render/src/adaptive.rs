@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use crate::geometry::DifferentialScene;
 use crate::passes::Passes;
-use crate::render::{trace_sample, PixelSums, Region, RenderError, RenderOptions};
+use crate::render::{in_pool, trace_sample, PixelSums, Region, RenderError, RenderOptions};
 
 /// How an adaptive differential render spends its samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -191,14 +191,7 @@ pub fn render_differential_adaptive(
         }
         Some((finished, counts))
     };
-    let result = match opts.threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| RenderError::Threads(n, e.to_string()))?
-            .install(work),
-        None => work(),
-    };
+    let result = in_pool(opts.threads, work)?;
     let mut full = Passes::new(w, h, opts.spp);
     let mut local = Passes::new(w, h, opts.spp);
     let mut samples = vec![0u32; w * h];

@@ -126,14 +126,7 @@ fn render_layers(
             })
             .collect()
     };
-    let results = match opts.threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| RenderError::Threads(n, e.to_string()))?
-            .install(work),
-        None => work(),
-    };
+    let results = in_pool(opts.threads, work)?;
     let mut passes = Passes::new(w, h, opts.spp);
     let mut local = diff.map(|_| Passes::new(w, h, opts.spp));
     let mut complete = true;
@@ -153,6 +146,21 @@ fn render_layers(
         l.complete = complete;
     }
     Ok((passes, local))
+}
+
+/// Runs `work` on a pool of `threads` workers (None: rayon's global pool, all cores).
+pub(crate) fn in_pool<T: Send>(
+    threads: Option<usize>,
+    work: impl FnOnce() -> T + Send,
+) -> Result<T, RenderError> {
+    match threads {
+        Some(n) => Ok(rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| RenderError::Threads(n, e.to_string()))?
+            .install(work)),
+        None => Ok(work()),
+    }
 }
 
 /// The camera ray through continuous pixel coordinates (pixel centres at integers) at `time`
