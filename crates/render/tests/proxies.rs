@@ -200,3 +200,31 @@ fn adaptive_differential_sampling_spends_samples_where_the_change_is() {
         }
     }
 }
+
+/// An animated proxy under motion blur: the box slides during the shutter. The local scene
+/// moves with it (a moving instance in both layers), so the fused render still equals the two
+/// separate renders, and the blurred proxy differs from the one standing still.
+#[test]
+fn a_moving_proxy_blurs_in_both_layers() {
+    let still = scene(true);
+    let mut text = serde_json::to_value(&still.file).unwrap();
+    let proxy = &mut text["objects"][1];
+    proxy.as_object_mut().unwrap().remove("transform");
+    proxy["animation"] = serde_json::json!({"keys": [
+        {"frame": 0, "translate": [-0.4, -0.6, 0.5]},
+        {"frame": 1, "translate": [0.4, -0.6, 0.5]}]});
+    text["render"]["shutter"] = serde_json::json!(1.0);
+    let moving = common::scene(&text.to_string());
+    assert!(moving.meshes.iter().any(|m| m.proxy && m.motion.is_some()));
+    let d = inlay_render::DifferentialScene::build(&moving);
+    let opts = RenderOptions { spp: 8, seed: 5, ..Default::default() };
+    let (full, local) = inlay_render::render_differential(&d, &opts).unwrap();
+    assert_eq!(full.beauty, render(&d.full, &opts).unwrap().beauty);
+    assert_eq!(local.beauty, render(&d.local, &opts).unwrap().beauty);
+    // The box sweeps a wider band than it covers standing still: pixels whose mean first-hit
+    // depth moved (part of the shutter on the box, part on the ground behind it).
+    let d_still = inlay_render::DifferentialScene::build(&still);
+    let (_, local_still) = inlay_render::render_differential(&d_still, &opts).unwrap();
+    let moved = local.depth.iter().zip(&local_still.depth).filter(|(a, b)| (**a - **b).abs() > 0.05).count();
+    assert!(moved > 50, "only {moved} pixels changed by the proxy's motion");
+}
