@@ -49,25 +49,38 @@ const SOBOL_DIRECTIONS: [[u32; 32]; 4] =
 /// `b` at byte position `k` of the index, so a coordinate costs four lookups.
 const BYTE_TABLES: [[[u32; 256]; 4]; 4] = byte_tables();
 
+/// `table[b]` = XOR of the `words[bit]` whose bit is set in byte `b`.
+const fn byte_table(words: [u32; 8]) -> [u32; 256] {
+    let mut table = [0u32; 256];
+    let mut b = 0;
+    while b < 256 {
+        let mut x = 0u32;
+        let mut bit = 0;
+        while bit < 8 {
+            if (b >> bit) & 1 == 1 {
+                x ^= words[bit];
+            }
+            bit += 1;
+        }
+        table[b] = x;
+        b += 1;
+    }
+    table
+}
+
 const fn byte_tables() -> [[[u32; 256]; 4]; 4] {
     let mut t = [[[0u32; 256]; 4]; 4];
     let mut d = 0;
     while d < 4 {
         let mut k = 0;
         while k < 4 {
-            let mut b = 0;
-            while b < 256 {
-                let mut x = 0u32;
-                let mut bit = 0;
-                while bit < 8 {
-                    if (b >> bit) & 1 == 1 {
-                        x ^= SOBOL_DIRECTIONS[d][k * 8 + bit];
-                    }
-                    bit += 1;
-                }
-                t[d][k][b] = x;
-                b += 1;
+            let mut words = [0u32; 8];
+            let mut bit = 0;
+            while bit < 8 {
+                words[bit] = SOBOL_DIRECTIONS[d][k * 8 + bit];
+                bit += 1;
             }
+            t[d][k] = byte_table(words);
             k += 1;
         }
         d += 1;
@@ -131,19 +144,13 @@ const fn reversed_tables() -> [[[u32; 256]; 2]; 4] {
     while d < 4 {
         let mut k = 0;
         while k < 2 {
-            let mut b = 0;
-            while b < 256 {
-                let mut x = 0u32;
-                let mut bit = 0;
-                while bit < 8 {
-                    if (b >> bit) & 1 == 1 {
-                        x ^= SOBOL_DIRECTIONS[d][15 - (k * 8 + bit)].reverse_bits();
-                    }
-                    bit += 1;
-                }
-                t[d][k][b] = x;
-                b += 1;
+            let mut words = [0u32; 8];
+            let mut bit = 0;
+            while bit < 8 {
+                words[bit] = SOBOL_DIRECTIONS[d][15 - (k * 8 + bit)].reverse_bits();
+                bit += 1;
             }
+            t[d][k] = byte_table(words);
             k += 1;
         }
         d += 1;
