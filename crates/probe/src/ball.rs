@@ -52,7 +52,7 @@ pub fn unwrap_ball(
     rotate_deg: f64,
     supersample: usize,
 ) -> Result<Image<Rgb>, ProbeError> {
-    to.check_size(w, h)?;
+    crate::resample::check_target(to, w, h, supersample)?;
     if photo.width == 0 || photo.height == 0 {
         return Err(ProbeError::Invalid("empty photo".into()));
     }
@@ -68,11 +68,6 @@ pub fn unwrap_ball(
         return Err(ProbeError::Invalid(format!(
             "ball circle ({}, {}, r {}) does not fit inside the {}x{} photo",
             circle.cx, circle.cy, circle.radius, photo.width, photo.height
-        )));
-    }
-    if supersample == 0 || supersample > MAX_SUPERSAMPLE {
-        return Err(ProbeError::Invalid(format!(
-            "supersample {supersample} must be in 1..={MAX_SUPERSAMPLE}"
         )));
     }
     let (sr, cr) = rotate_deg.to_radians().sin_cos();

@@ -19,7 +19,6 @@ use inlay_core::{Image, Rgb};
 use crate::ball::BallCircle;
 use crate::error::ProbeError;
 use crate::mapping::Mapping;
-use crate::resample::MAX_SUPERSAMPLE;
 
 /// Fixed-point iterations of the inverse mapping.
 const INVERSE_ITERATIONS: usize = 12;
@@ -161,14 +160,9 @@ pub fn unwrap_ball_oriented(
     h: usize,
     supersample: usize,
 ) -> Result<Image<Rgb>, ProbeError> {
-    to.check_size(w, h)?;
+    crate::resample::check_target(to, w, h, supersample)?;
     if photo.width == 0 || photo.height == 0 {
         return Err(ProbeError::Invalid("empty photo".into()));
-    }
-    if supersample == 0 || supersample > MAX_SUPERSAMPLE {
-        return Err(ProbeError::Invalid(format!(
-            "supersample {supersample} must be in 1..={MAX_SUPERSAMPLE}"
-        )));
     }
     let probe_from_world: Mat3 = world_from_probe.transpose().as_mat3();
     Ok(crate::resample::supersampled(to, w, h, supersample, |d_world| {

@@ -16,6 +16,17 @@ pub const DEFAULT_SUPERSAMPLE: usize = 3;
 /// Most sub-pixel samples per axis [`convert`] accepts.
 pub const MAX_SUPERSAMPLE: usize = 16;
 
+/// Checks a resampling target: the output size for `to`, and the supersampling factor.
+pub(crate) fn check_target(to: Mapping, w: usize, h: usize, supersample: usize) -> Result<(), ProbeError> {
+    to.check_size(w, h)?;
+    if supersample == 0 || supersample > MAX_SUPERSAMPLE {
+        return Err(ProbeError::Invalid(format!(
+            "supersample {supersample} must be in 1..={MAX_SUPERSAMPLE}"
+        )));
+    }
+    Ok(())
+}
+
 /// Bilinear lookup at continuous pixel coordinates (centres at +0.5), x wrapped or clamped to
 /// `[x_lo, x_hi)`.
 fn bilinear(img: &Image<Rgb>, x: f32, y: f32, x_lo: usize, x_hi: usize, wrap: bool) -> Rgb {
@@ -99,11 +110,6 @@ pub fn convert(
     supersample: usize,
 ) -> Result<Image<Rgb>, ProbeError> {
     from.check_size(src.width, src.height)?;
-    to.check_size(w, h)?;
-    if supersample == 0 || supersample > MAX_SUPERSAMPLE {
-        return Err(ProbeError::Invalid(format!(
-            "supersample {supersample} must be in 1..={MAX_SUPERSAMPLE}"
-        )));
-    }
+    check_target(to, w, h, supersample)?;
     Ok(supersampled(to, w, h, supersample, |d| sample(src, from, d)))
 }
