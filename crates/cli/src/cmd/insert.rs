@@ -874,17 +874,9 @@ fn settings(a: &Args) -> Result<Settings> {
     })
 }
 
-/// Applies `--spp` and `--seed` to a loaded scene.
+/// Applies `--spp`, `--seed` and `--adaptive` to a loaded scene.
 fn apply_overrides(scene: &mut inlay_scene::LoadedScene, a: &Args) -> Result<()> {
-    if let Some(spp) = a.spp {
-        if spp == 0 {
-            bail!("--spp must be at least 1");
-        }
-        scene.file.render.spp = spp;
-    }
-    if let Some(seed) = a.seed {
-        scene.file.render.seed = seed;
-    }
+    super::render::apply_spp_seed(scene, a.spp, a.seed)?;
     if let Some(threshold) = a.adaptive {
         if !(threshold.is_finite() && threshold > 0.0) || a.min_spp == 0 {
             bail!("--adaptive needs a positive standard error and --min-spp at least 1");

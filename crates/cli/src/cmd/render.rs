@@ -159,6 +159,20 @@ pub fn render_with_progress(scene: &RenderScene, opts: RenderOptions, what: &str
     Ok((passes, secs))
 }
 
+/// Applies `--spp` and `--seed` to a loaded scene's render settings.
+pub fn apply_spp_seed(scene: &mut inlay_scene::LoadedScene, spp: Option<u32>, seed: Option<u64>) -> Result<()> {
+    if let Some(spp) = spp {
+        if spp == 0 {
+            bail!("--spp must be at least 1");
+        }
+        scene.file.render.spp = spp;
+    }
+    if let Some(seed) = seed {
+        scene.file.render.seed = seed;
+    }
+    Ok(())
+}
+
 /// Runs `inlay render`.
 pub fn run(a: Args) -> Result<()> {
     let kinds = parse_passes(&a.passes)?;
@@ -167,15 +181,7 @@ pub fn run(a: Args) -> Result<()> {
     if let (Some(w), Some(h)) = (a.width, a.height) {
         rescale_camera(&mut scene.camera, w, h)?;
     }
-    if let Some(spp) = a.spp {
-        if spp == 0 {
-            bail!("--spp must be at least 1");
-        }
-        scene.file.render.spp = spp;
-    }
-    if let Some(seed) = a.seed {
-        scene.file.render.seed = seed;
-    }
+    apply_spp_seed(&mut scene, a.spp, a.seed)?;
     if a.threads == Some(0) {
         bail!("--threads must be at least 1");
     }
