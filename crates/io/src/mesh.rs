@@ -344,42 +344,7 @@ fn load_ply(path: &Path) -> Result<MeshData, IoError> {
 const SINGULAR_DETERMINANT: f32 = 1e-12;
 
 fn load_gltf(path: &Path) -> Result<Vec<MeshData>, IoError> {
-    let (doc, buffers, images) = gltf::import(path).map_err(|e| IoError::decode(path, e))?;
-    let scene = match doc.default_scene() {
-        Some(s) => s,
-        None => doc.scenes().next().ok_or_else(|| IoError::invalid(path, "the glTF file has no scene"))?,
-    };
-    let mut textures: Vec<Option<Image<Rgb>>> = vec![None; images.len()];
-    let mut out = Vec::new();
-    // Depth-first walk of the node hierarchy; world_from_node = parent · local (glTF 2.0 §3.5.3).
-    let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
-    stack.reverse();
-    let mut visited = 0usize;
-    while let Some((node, parent)) = stack.pop() {
-        visited += 1;
-        if visited > doc.nodes().len() * 64 + 64 {
-            return Err(IoError::invalid(path, "the node hierarchy is cyclic"));
-        }
-        let local = Mat4::from_cols_array_2d(&node.transform().matrix());
-        let world_from_node = parent * local;
-        if let Some(mesh) = node.mesh() {
-            for prim in mesh.primitives() {
-                if prim.mode() != gltf::mesh::Mode::Triangles {
-                    continue;
-                }
-                let name = mesh.name().or(node.name()).map(str::to_string);
-                let mut m = gltf_primitive(path, &prim, &buffers, world_from_node)?;
-                m.name = name;
-                m.material = Some(gltf_material(path, &prim.material(), &images, &mut textures)?);
-                out.push(m);
-            }
-        }
-        let children: Vec<_> = node.children().collect();
-        for child in children.into_iter().rev() {
-            stack.push((child, world_from_node));
-        }
-    }
-    Ok(out)
+    Ok(walk_gltf(path, &[])?.into_iter().map(|p| p.mesh).collect())
 }
 
 fn gltf_primitive(
@@ -511,6 +476,20 @@ pub fn load_gltf_anchored(path: &Path, animated: &[usize]) -> Result<Vec<GltfPar
     if MeshFormat::from_path(path)? != MeshFormat::Gltf {
         return Err(IoError::invalid(path, "not a glTF file (.gltf, .glb)"));
     }
+    let out = walk_gltf(path, animated)?;
+    if out.is_empty() {
+        return Err(IoError::invalid(path, "the file contains no triangle mesh"));
+    }
+    for p in &out {
+        validate(path, &p.mesh)?;
+    }
+    Ok(out)
+}
+
+/// Depth-first walk of the default scene's node hierarchy (world_from_node = parent · local,
+/// glTF 2.0 §3.5.3): every triangle primitive, placed relative to the one `animated` node
+/// above it if any (see [`load_gltf_anchored`]), else in scene coordinates.
+fn walk_gltf(path: &Path, animated: &[usize]) -> Result<Vec<GltfPart>, IoError> {
     let (doc, buffers, images) = gltf::import(path).map_err(|e| IoError::decode(path, e))?;
     let scene = match doc.default_scene() {
         Some(s) => s,
@@ -560,7 +539,6 @@ pub fn load_gltf_anchored(path: &Path, animated: &[usize]) -> Result<Vec<GltfPar
                 let mut m = gltf_primitive(path, &prim, &buffers, bake)?;
                 m.name = mesh.name().or(node.name()).map(str::to_string);
                 m.material = Some(gltf_material(path, &prim.material(), &images, &mut textures)?);
-                validate(path, &m)?;
                 out.push(GltfPart {
                     mesh: m,
                     anchor: anchor.map(|(a, _)| a),
@@ -572,9 +550,6 @@ pub fn load_gltf_anchored(path: &Path, animated: &[usize]) -> Result<Vec<GltfPar
         for child in children.into_iter().rev() {
             stack.push((child, scene_from_node, anchor, anchor_from_node, nested));
         }
-    }
-    if out.is_empty() {
-        return Err(IoError::invalid(path, "the file contains no triangle mesh"));
     }
     Ok(out)
 }

@@ -160,7 +160,11 @@ pub fn render_with_progress(scene: &RenderScene, opts: RenderOptions, what: &str
 }
 
 /// Applies `--spp` and `--seed` to a loaded scene's render settings.
-pub fn apply_spp_seed(scene: &mut inlay_scene::LoadedScene, spp: Option<u32>, seed: Option<u64>) -> Result<()> {
+pub fn apply_spp_seed(
+    scene: &mut inlay_scene::LoadedScene,
+    spp: Option<u32>,
+    seed: Option<u64>,
+) -> Result<()> {
     if let Some(spp) = spp {
         if spp == 0 {
             bail!("--spp must be at least 1");
