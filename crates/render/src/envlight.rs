@@ -28,8 +28,8 @@ pub struct EnvSample {
 /// The distant light at infinity.
 #[derive(Clone, Debug)]
 pub enum EnvLight {
-    /// A lat-long map.
-    Map(MapLight),
+    /// A lat-long map (shared: the two scenes of a differential render use one).
+    Map(Arc<MapLight>),
     /// Constant radiance.
     Constant(Vec3),
 }

@@ -223,7 +223,8 @@ impl DifferentialScene {
     /// Builds both scenes as they are during frame `frame`'s exposure.
     pub fn build_frame(scene: &LoadedScene, frame: i64) -> Self {
         let full = RenderScene::build_frame(scene, Visibility::All, frame);
-        let mut local = RenderScene::build_frame(scene, Visibility::LocalOnly, frame);
+        // The environment's tables (up to ~100 MB for a 4K map) are built once for both.
+        let mut local = RenderScene::build_with_env(scene, Visibility::LocalOnly, frame, full.env.clone());
         // One ray-offset scale for both, so that shared path prefixes stay bit-identical.
         local.scale = full.scale;
         let retrace_all = full.area_lights.len() != local.area_lights.len();
@@ -264,6 +265,17 @@ impl RenderScene {
     /// they stand where they are at the frame's start. Emitters are placed at the frame's
     /// start (area lights do not blur).
     pub fn build_frame(scene: &LoadedScene, visibility: Visibility, frame: i64) -> Self {
+        Self::build_with_env(scene, visibility, frame, None)
+    }
+
+    /// [`RenderScene::build_frame`] with the environment light already built (shared by the
+    /// two scenes of a differential render) or, with `None`, built here.
+    fn build_with_env(
+        scene: &LoadedScene,
+        visibility: Visibility,
+        frame: i64,
+        env: Option<EnvLight>,
+    ) -> Self {
         let time0 = frame as f64;
         let shutter = scene.file.render.shutter.max(0.0);
         let mut materials = Vec::new();
@@ -403,13 +415,17 @@ impl RenderScene {
             }
         }
         let bvh = Bvh::build(&tris);
-        let env = scene.environment.as_ref().map(|src| {
-            let spec = scene.environment_spec();
-            let (rot, intensity) = spec.map(|e| (e.rotation_deg, e.intensity)).unwrap_or((0.0, 1.0));
-            match src {
-                EnvironmentSource::Map(img) => EnvLight::Map(MapLight::new(img.clone(), rot, intensity)),
-                EnvironmentSource::Constant(c) => EnvLight::Constant(*c * intensity as f32),
-            }
+        let env = env.or_else(|| {
+            scene.environment.as_ref().map(|src| {
+                let spec = scene.environment_spec();
+                let (rot, intensity) = spec.map(|e| (e.rotation_deg, e.intensity)).unwrap_or((0.0, 1.0));
+                match src {
+                    EnvironmentSource::Map(img) => {
+                        EnvLight::Map(Arc::new(MapLight::new(img.clone(), rot, intensity)))
+                    }
+                    EnvironmentSource::Constant(c) => EnvLight::Constant(*c * intensity as f32),
+                }
+            })
         });
         let distant = scene
             .file

@@ -148,7 +148,7 @@ fn test_map_sized(w: usize, h: usize) -> Arc<inlay_core::Image<inlay_core::Rgb>>
 #[test]
 fn environment_sampling_passes_chi_square() {
     for (rot, w, h) in [(0.0, 64, 32), (150.0, 64, 32), (-60.0, 300, 150), (30.0, 2100, 1050)] {
-        let env = EnvLight::Map(MapLight::new(test_map_sized(w, h), rot, 0.7));
+        let env = EnvLight::Map(std::sync::Arc::new(MapLight::new(test_map_sized(w, h), rot, 0.7)));
         let r = chi2_test(SAMPLES, 7, &|u| env.sample(Vec2::new(u[1], u[2])).map(|s| s.dir), &|d| {
             env.pdf(d) as f64
         });
@@ -159,7 +159,7 @@ fn environment_sampling_passes_chi_square() {
 
 #[test]
 fn environment_samples_carry_the_map_radiance() {
-    let env = EnvLight::Map(MapLight::new(test_map(), 30.0, 0.7));
+    let env = EnvLight::Map(std::sync::Arc::new(MapLight::new(test_map(), 30.0, 0.7)));
     let mut rng = inlay_core::rng::Pcg32::new(1, 2);
     for _ in 0..5000 {
         let s = env.sample(Vec2::new(rng.next_f32(), rng.next_f32())).unwrap();
