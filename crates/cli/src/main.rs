@@ -52,7 +52,7 @@ enum Command {
     Hdr(cmd::hdr::Args),
     /// Unwrap a mirror-ball probe or convert an environment map; extract lights.
     Probe(cmd::probe::Args),
-    /// Insert synthetic objects into a photo by differential rendering (local + objects renders).
+    /// Insert synthetic objects into a photo by differential rendering (objects and local layers in one fused render).
     Insert(cmd::insert::Args),
     /// Track the camera through plates that show a chessboard: per-frame PnP → a camera path.
     Track(cmd::track::Args),
