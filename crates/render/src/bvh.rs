@@ -1,8 +1,11 @@
 //! A bounding volume hierarchy over triangles: binned SAH build (Wald 2007, "On fast
-//! Construction of SAH-based Bounding Volume Hierarchies"), depth-first flattened nodes,
-//! ordered stack traversal, Möller–Trumbore intersection (1997).
+//! Construction of SAH-based Bounding Volume Hierarchies") of a binary tree, collapsed into a
+//! 4-wide tree whose nodes hold their children's boxes side by side, so that one SIMD slab
+//! test checks all four (Dammertz et al. 2008, "Shallow Bounding Volume Hierarchies for Fast
+//! SIMD Ray Tracing of Incoherent Rays"); near-to-far stack traversal, Möller–Trumbore
+//! intersection (1997).
 
-use glam::{Vec3, Vec3A};
+use glam::{Vec3, Vec3A, Vec4};
 
 use crate::math::Ray;
 
@@ -12,7 +15,8 @@ const SAH_BINS: usize = 16;
 const MAX_LEAF: usize = 8;
 /// Cost of a node traversal relative to one triangle test.
 const TRAVERSAL_COST: f32 = 1.0;
-/// Traversal stack depth (the build's depth is bounded well below this).
+/// Traversal stack depth (three entries per level of the 4-wide tree at most; the binary
+/// build stops splitting long before 40 levels).
 const STACK_SIZE: usize = 64;
 
 /// An axis-aligned box.
@@ -22,6 +26,12 @@ pub struct Aabb {
     pub min: Vec3,
     /// Maximum corner.
     pub max: Vec3,
+}
+
+impl Default for Aabb {
+    fn default() -> Self {
+        Aabb::EMPTY
+    }
 }
 
 impl Aabb {
@@ -76,6 +86,22 @@ struct Node {
     axis: u32,
 }
 
+/// A node of the 4-wide tree: its children's boxes as four lanes per coordinate (empty
+/// lanes hold a box at infinity that no ray meets), and per child either a node index
+/// (`count` 0) or a range of `count` triangles starting at `child`.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Node4 {
+    min_x: Vec4,
+    min_y: Vec4,
+    min_z: Vec4,
+    max_x: Vec4,
+    max_y: Vec4,
+    max_z: Vec4,
+    child: [u32; 4],
+    count: [u32; 4],
+}
+
 /// One triangle prepared for intersection: a vertex and two edges.
 #[derive(Clone, Copy, Debug)]
 pub struct TriAccel {
@@ -108,7 +134,14 @@ pub struct TriHit {
 /// The triangle BVH.
 #[derive(Clone, Debug, Default)]
 pub struct Bvh {
+    /// The binary tree while building; empty after the collapse.
     nodes: Vec<Node>,
+    /// The 4-wide tree; node 0 is the root.
+    wide: Vec<Node4>,
+    /// Bounds of everything, and how the root is entered: a node, or (for a tree that is one
+    /// leaf) a triangle range.
+    bounds: Aabb,
+    root_leaf: Option<(u32, u32)>,
     tris: Vec<TriAccel>,
     /// Build-input index of each reordered triangle.
     prim_ids: Vec<u32>,
@@ -145,22 +178,91 @@ impl Bvh {
             })
             .collect();
         bvh.prim_ids = prims.iter().map(|p| p.id).collect();
-        bvh.nodes = crate::mem::huge_page_copy(&bvh.nodes);
+        bvh.collapse();
         bvh.tris = crate::mem::huge_page_copy(&bvh.tris);
         bvh
     }
 
-    /// Number of nodes.
+    /// Number of nodes of the 4-wide tree.
     pub fn node_count(&self) -> usize {
-        self.nodes.len()
+        self.wide.len()
     }
 
     /// Bounds of everything.
     pub fn bounds(&self) -> Aabb {
-        match self.nodes.first() {
-            Some(n) => Aabb { min: n.min.into(), max: n.max.into() },
-            None => Aabb::EMPTY,
+        self.bounds
+    }
+
+    /// Turns the binary tree into the 4-wide one: each wide node takes a binary node's two
+    /// children and keeps opening the interior child of largest surface area among them until
+    /// it has four (or only leaves).
+    fn collapse(&mut self) {
+        let root = self.nodes[0];
+        self.bounds = Aabb { min: root.min.into(), max: root.max.into() };
+        if root.count > 0 {
+            self.root_leaf = Some((root.first, root.count));
+            self.nodes = Vec::new();
+            return;
         }
+        let mut wide = Vec::with_capacity(self.nodes.len() / 2 + 1);
+        self.collapse_node(0, &mut wide);
+        self.wide = crate::mem::huge_page_copy(&wide);
+        self.nodes = Vec::new();
+    }
+
+    fn collapse_node(&self, binary: u32, wide: &mut Vec<Node4>) -> u32 {
+        let n = &self.nodes[binary as usize];
+        let mut kids: Vec<u32> = vec![n.first, n.right];
+        while kids.len() < 4 {
+            let open = kids
+                .iter()
+                .enumerate()
+                .filter(|(_, &k)| self.nodes[k as usize].count == 0)
+                .max_by(|a, b| {
+                    let area = |k: u32| {
+                        let c = &self.nodes[k as usize];
+                        Aabb { min: c.min.into(), max: c.max.into() }.half_area()
+                    };
+                    area(*a.1).total_cmp(&area(*b.1))
+                })
+                .map(|(i, _)| i);
+            let Some(i) = open else { break };
+            let k = kids.swap_remove(i);
+            let c = &self.nodes[k as usize];
+            kids.push(c.first);
+            kids.push(c.right);
+        }
+        let index = wide.len() as u32;
+        // An empty lane's box lies at +∞ on every axis: both slab distances share one sign.
+        let empty = Vec4::splat(f32::INFINITY);
+        wide.push(Node4 {
+            min_x: empty,
+            min_y: empty,
+            min_z: empty,
+            max_x: empty,
+            max_y: empty,
+            max_z: empty,
+            child: [0; 4],
+            count: [0; 4],
+        });
+        let mut node = wide[index as usize];
+        for (lane, &k) in kids.iter().enumerate() {
+            let c = self.nodes[k as usize];
+            node.min_x[lane] = c.min.x;
+            node.min_y[lane] = c.min.y;
+            node.min_z[lane] = c.min.z;
+            node.max_x[lane] = c.max.x;
+            node.max_y[lane] = c.max.y;
+            node.max_z[lane] = c.max.z;
+            if c.count > 0 {
+                node.child[lane] = c.first;
+                node.count[lane] = c.count;
+            } else {
+                node.child[lane] = self.collapse_node(k, wide);
+            }
+        }
+        wide[index as usize] = node;
+        index
     }
 
     fn build_node(&mut self, prims: &mut [BuildPrim], offset: usize) -> u32 {
@@ -258,19 +360,6 @@ impl Bvh {
     }
 
     #[inline(always)]
-    fn intersect_box(node: &Node, o: Vec3A, inv_d: Vec3A, t_max: f32) -> f32 {
-        let t0 = (node.min - o) * inv_d;
-        let t1 = (node.max - o) * inv_d;
-        let tmin = t0.min(t1).max_element().max(0.0);
-        let tmax = t0.max(t1).min_element().min(t_max);
-        if tmin <= tmax {
-            tmin
-        } else {
-            f32::INFINITY
-        }
-    }
-
-    #[inline]
     pub(crate) fn intersect_tri(tri: &TriAccel, ray: &Ray, t_max: f32) -> Option<(f32, f32, f32)> {
         let pvec = ray.d.cross(tri.e2);
         let det = tri.e1.dot(pvec);
@@ -327,62 +416,58 @@ impl Bvh {
         mut t_max: f32,
         leaf: impl Fn(usize, f32) -> Option<(f32, f32, f32)>,
     ) -> Option<TriHit> {
-        if self.nodes.is_empty() {
-            return None;
-        }
-        let inv_d = Vec3A::from(ray.d.recip());
-        let o = Vec3A::from(ray.o);
-        let neg = [inv_d.x < 0.0, inv_d.y < 0.0, inv_d.z < 0.0];
-        let mut stack = [0u32; STACK_SIZE];
-        let mut sp = 0;
-        let mut node_idx = 0u32;
         let mut best: Option<TriHit> = None;
-        if Self::intersect_box(&self.nodes[0], o, inv_d, t_max).is_infinite() {
-            return None;
-        }
-        loop {
-            let node = &self.nodes[node_idx as usize];
-            if node.count > 0 {
-                let first = node.first as usize;
-                for i in first..first + node.count as usize {
-                    if let Some((t, b1, b2)) = leaf(i, t_max) {
-                        t_max = t;
-                        best = Some(TriHit { t, prim: i as u32, b1, b2 });
+        let mut test_range = |first: u32, count: u32, t_max: &mut f32| {
+            for i in first as usize..(first + count) as usize {
+                if let Some((t, b1, b2)) = leaf(i, *t_max) {
+                    *t_max = t;
+                    best = Some(TriHit { t, prim: i as u32, b1, b2 });
+                }
+            }
+        };
+        if let Some((first, count)) = self.root_leaf {
+            test_range(first, count, &mut t_max);
+        } else if !self.wide.is_empty() {
+            let r = WideRay::new(ray);
+            // Stack entries: node index and the distance at which the ray enters it.
+            let mut stack = [(0u32, 0.0f32); STACK_SIZE];
+            let mut sp = 1;
+            while sp > 0 {
+                sp -= 1;
+                let (index, t_enter) = stack[sp];
+                if t_enter > t_max {
+                    continue;
+                }
+                let node = &self.wide[index as usize];
+                let (mask, t_near) = r.hit4(node, t_max);
+                if mask == 0 {
+                    continue;
+                }
+                // Leaves now, in lane order; inner children onto the stack far to near.
+                let mut inner = [(0u32, 0.0f32); 4];
+                let mut n_inner = 0;
+                for lane in 0..4 {
+                    if mask & (1 << lane) == 0 {
+                        continue;
                     }
-                }
-            } else {
-                let (mut a, mut b) = (node.first, node.right);
-                if neg[node.axis as usize] {
-                    std::mem::swap(&mut a, &mut b);
-                }
-                let ta = Self::intersect_box(&self.nodes[a as usize], o, inv_d, t_max);
-                let tb = Self::intersect_box(&self.nodes[b as usize], o, inv_d, t_max);
-                match (ta.is_finite(), tb.is_finite()) {
-                    (true, true) => {
-                        let (near, far) = if ta <= tb { (a, b) } else { (b, a) };
-                        if sp < STACK_SIZE {
-                            stack[sp] = far;
-                            sp += 1;
+                    if node.count[lane] > 0 {
+                        if t_near[lane] <= t_max {
+                            test_range(node.child[lane], node.count[lane], &mut t_max);
                         }
-                        node_idx = near;
-                        continue;
+                    } else {
+                        inner[n_inner] = (node.child[lane], t_near[lane]);
+                        n_inner += 1;
                     }
-                    (true, false) => {
-                        node_idx = a;
-                        continue;
+                }
+                let inner = &mut inner[..n_inner];
+                inner.sort_unstable_by(|a, b| b.1.total_cmp(&a.1));
+                for &e in inner.iter() {
+                    if sp < STACK_SIZE {
+                        stack[sp] = e;
+                        sp += 1;
                     }
-                    (false, true) => {
-                        node_idx = b;
-                        continue;
-                    }
-                    (false, false) => {}
                 }
             }
-            if sp == 0 {
-                break;
-            }
-            sp -= 1;
-            node_idx = stack[sp];
         }
         best.map(|h| TriHit { prim: self.prim_ids[h.prim as usize], ..h })
     }
@@ -394,48 +479,70 @@ impl Bvh {
 
     #[inline(always)]
     fn any_with(&self, ray: &Ray, t_max: f32, leaf: impl Fn(usize, f32) -> bool) -> bool {
-        if self.nodes.is_empty() {
+        let test_range =
+            |first: u32, count: u32| (first as usize..(first + count) as usize).any(|i| leaf(i, t_max));
+        if let Some((first, count)) = self.root_leaf {
+            return test_range(first, count);
+        }
+        if self.wide.is_empty() {
             return false;
         }
-        let inv_d = Vec3A::from(ray.d.recip());
-        let o = Vec3A::from(ray.o);
+        let r = WideRay::new(ray);
         let mut stack = [0u32; STACK_SIZE];
-        let mut sp = 0;
-        let mut node_idx = 0u32;
-        if Self::intersect_box(&self.nodes[0], o, inv_d, t_max).is_infinite() {
-            return false;
-        }
-        loop {
-            let node = &self.nodes[node_idx as usize];
-            if node.count > 0 {
-                let first = node.first as usize;
-                for i in first..first + node.count as usize {
-                    if leaf(i, t_max) {
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            let node = &self.wide[stack[sp] as usize];
+            let (mask, _) = r.hit4(node, t_max);
+            for lane in 0..4 {
+                if mask & (1 << lane) == 0 {
+                    continue;
+                }
+                if node.count[lane] > 0 {
+                    if test_range(node.child[lane], node.count[lane]) {
                         return true;
                     }
-                }
-            } else {
-                let (a, b) = (node.first, node.right);
-                let ta = Self::intersect_box(&self.nodes[a as usize], o, inv_d, t_max);
-                let tb = Self::intersect_box(&self.nodes[b as usize], o, inv_d, t_max);
-                if ta.is_finite() {
-                    if tb.is_finite() && sp < STACK_SIZE {
-                        stack[sp] = b;
-                        sp += 1;
-                    }
-                    node_idx = a;
-                    continue;
-                } else if tb.is_finite() {
-                    node_idx = b;
-                    continue;
+                } else if sp < STACK_SIZE {
+                    stack[sp] = node.child[lane];
+                    sp += 1;
                 }
             }
-            if sp == 0 {
-                return false;
-            }
-            sp -= 1;
-            node_idx = stack[sp];
         }
+        false
+    }
+}
+
+/// A ray set up for the four-box slab test: origin and inverse direction per axis, each
+/// broadcast to four lanes.
+struct WideRay {
+    o: [Vec4; 3],
+    inv_d: [Vec4; 3],
+}
+
+impl WideRay {
+    #[inline(always)]
+    fn new(ray: &Ray) -> Self {
+        let inv = ray.d.recip();
+        Self {
+            o: [Vec4::splat(ray.o.x), Vec4::splat(ray.o.y), Vec4::splat(ray.o.z)],
+            inv_d: [Vec4::splat(inv.x), Vec4::splat(inv.y), Vec4::splat(inv.z)],
+        }
+    }
+
+    /// Which of the node's four boxes the ray meets within [0, t_max] (bit per lane), and
+    /// where it enters each.
+    #[inline(always)]
+    fn hit4(&self, n: &Node4, t_max: f32) -> (u32, Vec4) {
+        let tx0 = (n.min_x - self.o[0]) * self.inv_d[0];
+        let tx1 = (n.max_x - self.o[0]) * self.inv_d[0];
+        let ty0 = (n.min_y - self.o[1]) * self.inv_d[1];
+        let ty1 = (n.max_y - self.o[1]) * self.inv_d[1];
+        let tz0 = (n.min_z - self.o[2]) * self.inv_d[2];
+        let tz1 = (n.max_z - self.o[2]) * self.inv_d[2];
+        let near = tx0.min(tx1).max(ty0.min(ty1)).max(tz0.min(tz1)).max(Vec4::ZERO);
+        let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(Vec4::splat(t_max));
+        // An empty lane (box at +∞) enters at +∞, which no box of finite geometry does.
+        ((near.cmple(far) & near.cmplt(Vec4::splat(f32::INFINITY))).bitmask(), near)
     }
 }
 
@@ -456,14 +563,13 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn matches_brute_force() {
-        let mut rng = Pcg32::new(5, 1);
-        let tris = random_soup(3000, &mut rng);
-        let bvh = Bvh::build(&tris);
+    /// Closest hits and occlusion of `rays` random rays through `tris` agree with testing
+    /// every triangle.
+    fn check_against_brute_force(tris: &[[Vec3; 3]], rays: usize, rng: &mut Pcg32) {
+        let bvh = Bvh::build(tris);
         let accel: Vec<TriAccel> =
             tris.iter().map(|t| TriAccel { p0: t[0], e1: t[1] - t[0], e2: t[2] - t[0] }).collect();
-        for _ in 0..2000 {
+        for _ in 0..rays {
             let o = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 6.0 - 3.0;
             let d = crate::sampling::uniform_sphere(glam::Vec2::new(rng.next_f32(), rng.next_f32()));
             let ray = Ray { o, d, time: 0.0 };
@@ -474,7 +580,7 @@ mod tests {
                 }
             }
             let hit = bvh.intersect(&ray, f32::INFINITY);
-            assert_eq!(hit.map(|h| h.prim), brute.map(|b| b.1));
+            assert_eq!(hit.map(|h| h.prim), brute.map(|b| b.1), "{} triangles", tris.len());
             if let (Some(h), Some(b)) = (hit, brute) {
                 assert!((h.t - b.0).abs() < 1e-5);
             }
@@ -483,5 +589,27 @@ mod tests {
                 assert!(!bvh.occluded(&ray, b.0 * 0.999));
             }
         }
+    }
+
+    #[test]
+    fn matches_brute_force() {
+        let mut rng = Pcg32::new(5, 1);
+        let tris = random_soup(3000, &mut rng);
+        check_against_brute_force(&tris, 2000, &mut rng);
+    }
+
+    /// Trees that are a single leaf, and 4-wide nodes with empty lanes.
+    #[test]
+    fn small_trees_match_brute_force() {
+        let mut rng = Pcg32::new(11, 3);
+        for n in [1usize, 2, 3, 5, 9, 17, 40] {
+            // Denser soups, so that many rays hit something.
+            let tris: Vec<[Vec3; 3]> =
+                random_soup(n, &mut rng).into_iter().map(|t| t.map(|p| p * 0.5)).collect();
+            check_against_brute_force(&tris, 400, &mut rng);
+        }
+        let empty = Bvh::build(&[]);
+        let ray = Ray { o: Vec3::ZERO, d: Vec3::X, time: 0.0 };
+        assert!(empty.intersect(&ray, f32::INFINITY).is_none() && !empty.occluded(&ray, f32::INFINITY));
     }
 }
