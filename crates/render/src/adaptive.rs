@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use crate::geometry::DifferentialScene;
 use crate::passes::Passes;
 use crate::render::{in_pool, trace_sample, PixelSums, Region, RenderError, RenderOptions};
+use crate::split::SplitMap;
 
 /// How an adaptive differential render spends its samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -112,8 +113,9 @@ pub fn render_differential_adaptive(
         }
     };
     let cancelled = || opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
+    let splits = SplitMap::for_scene(&scene.full, opts.seed, opts.frame, opts.spp, outer);
     let sample = |st: &mut PixelStats, x: usize, y: usize, i: u32| {
-        let (l, first, local) = trace_sample(&scene.full, Some(scene), opts, x, y, i);
+        let (l, first, local) = trace_sample(&scene.full, Some(scene), opts, x, y, i, splits.at(x, y));
         let (ll, lfirst) = local.unwrap_or((l, first));
         st.add(l, &first, ll, &lfirst);
     };

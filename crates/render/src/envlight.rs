@@ -11,7 +11,7 @@ use inlay_core::color::luminance;
 use inlay_core::latlong::{direction_from_st, map_from_world, st_from_direction, world_from_map};
 use inlay_core::{Image, Rgb};
 
-use crate::mem::huge_page_copy;
+use crate::mem::{huge_page_copy, prefetch};
 use crate::sampling::{uniform_sphere, UNIFORM_SPHERE_PDF};
 
 /// A sampled direction towards the environment.
@@ -304,6 +304,19 @@ impl MapLight {
     pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
         let (dir, pdf, st) = self.sample_direction(u)?;
         Some(EnvSample { dir, radiance: self.radiance_at(st), pdf })
+    }
+
+    /// Starts loading the texels that [`MapLight::radiance_at`] will read at `st`.
+    #[inline(always)]
+    pub fn prefetch(&self, st: Vec2) {
+        let (w, h) = (self.width, self.height);
+        let x = ((st.x * w as f32 - 0.5).max(0.0) as usize).min(w - 1);
+        let y = ((st.y * h as f32 - 0.5).clamp(0.0, (h - 1) as f32) as usize).min(h - 1);
+        let y1 = (y + 1).min(h - 1);
+        let x1 = (x + 1).min(w - 1);
+        for k in [y * w + x, y * w + x1, y1 * w + x, y1 * w + x1] {
+            prefetch(&self.texels[k]);
+        }
     }
 
     /// Radiance at lat-long coordinates of the map (from [`MapLight::sample_direction`]).

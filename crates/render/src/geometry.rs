@@ -188,9 +188,14 @@ pub struct RenderScene {
     pub(crate) spheres: Vec<SphereGeom>,
     pub(crate) ground: Option<GroundGeom>,
     pub(crate) materials: Vec<Material>,
+    /// Per material: true when back faces absorb (one-sided, Mitsuba's default).
+    pub(crate) one_sided: Vec<bool>,
     pub(crate) env: Option<EnvLight>,
     pub(crate) area_lights: AreaLights,
     pub(crate) distant: Vec<DistantLight>,
+    /// Continuations traced from each path's first scattering vertex (`render.split`; None:
+    /// chosen per block, see [`crate::split`]).
+    pub(crate) split: Option<u32>,
     /// Longest path in segments (Mitsuba's meaning).
     pub max_depth: u32,
     /// Samples per pixel.
@@ -279,6 +284,7 @@ impl RenderScene {
         let time0 = frame as f64;
         let shutter = scene.file.render.shutter.max(0.0);
         let mut materials = Vec::new();
+        let mut one_sided = Vec::new();
         let mut meshes = Vec::new();
         let mut spheres = Vec::new();
         let with_objects = visibility == Visibility::All;
@@ -287,6 +293,7 @@ impl RenderScene {
                 let material = Material::from_spec(&m.material, m.texture.as_ref());
                 let emissive = material.emission().max_element() > 0.0;
                 materials.push(material);
+                one_sided.push(!m.two_sided);
                 let mut positions = m.positions.clone();
                 let mut normals_in = m.normals.clone();
                 let mut motion = None;
@@ -344,6 +351,7 @@ impl RenderScene {
                 let material = Material::from_spec(&s.material, None);
                 let emissive = material.emission().max_element() > 0.0;
                 materials.push(material);
+                one_sided.push(!s.two_sided);
                 let (mut center, mut radius, mut motion) = (s.center, s.radius, None);
                 if let Some(mo) = &s.motion {
                     if shutter > 0.0 && !emissive {
@@ -366,6 +374,7 @@ impl RenderScene {
         let ground = scene.file.ground.as_ref().map(|g| {
             materials
                 .push(Material::from_spec(&MaterialSpec::Diffuse { albedo: g.albedo, texture: None }, None));
+            one_sided.push(false);
             GroundGeom {
                 z: g.z as f32,
                 half: (g.size / 2.0) as f32,
@@ -500,9 +509,11 @@ impl RenderScene {
             spheres,
             ground,
             materials,
+            one_sided,
             env,
             area_lights: AreaLights::default(),
             distant,
+            split: scene.file.render.split,
             max_depth: scene.file.render.max_depth,
             spp: scene.file.render.spp,
             seed: scene.file.render.seed,

@@ -14,6 +14,7 @@
 
 use glam::{Vec2, Vec3};
 
+use crate::bsdf::Material;
 use crate::envlight::EnvLight;
 use crate::geometry::{RenderScene, SurfaceHit, GROUND_OBJECT};
 use crate::lights::LightSample;
@@ -39,6 +40,41 @@ pub struct FirstHit {
     pub normal: Vec3,
     /// Albedo at the hit.
     pub albedo: Vec3,
+}
+
+/// A path being traced: its next ray and what the estimator needs from the vertex before.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PathState {
+    ray: Ray,
+    /// Throughput.
+    beta: Vec3,
+    /// Density of the BSDF sample that made `ray` (None: camera ray or delta bounce).
+    prev_pdf: Option<f32>,
+    /// The glossy share of that sample's f (what BSDF-sampled light hits may carry).
+    prev_glossy: Vec3,
+    prev_p: Vec3,
+    /// Segments so far.
+    depth: u32,
+}
+
+impl PathState {
+    fn camera(ray: Ray) -> Self {
+        Self { ray, beta: Vec3::ONE, prev_pdf: None, prev_glossy: Vec3::ONE, prev_p: ray.o, depth: 0 }
+    }
+}
+
+/// What the splitting pilot measures of one sample (see [`crate::split`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct SplitProbe {
+    /// Radiance gathered up to and at the first scattering vertex.
+    pub direct: Vec3,
+    /// Radiance of the continuations (their mean).
+    pub indirect: Vec3,
+    /// Rays traced for each part.
+    pub rays_direct: u32,
+    pub rays_indirect: u32,
+    rays: u32,
+    reached: bool,
 }
 
 /// The lights NEE chooses among, with equal probability.
@@ -84,6 +120,8 @@ impl RenderScene {
             LightGroup::Env => match self.env.as_ref()? {
                 EnvLight::Map(m) => {
                     let (dir, pdf, st) = m.sample_direction(uv)?;
+                    // The radiance is read after the shadow ray: start its load now.
+                    m.prefetch(st);
                     LightSample { dir, dist: f32::INFINITY, radiance: Vec3::ZERO, pdf, env_st: Some(st) }
                 }
                 env => {
@@ -166,53 +204,93 @@ impl RenderScene {
     ///
     /// `COPY` only makes separate copies for the plain render, the tracked full-scene trace and
     /// the local re-trace, so that each has one call site and is inlined into its caller.
+    #[inline(always)]
     pub(crate) fn li<const COPY: u8>(
         &self,
         camera_ray: Ray,
         sampler: &mut PathSampler,
         local: Option<&RenderScene>,
+        split: u32,
     ) -> (Vec3, FirstHit, bool) {
         let mut touched = false;
-        let mut ray = camera_ray;
-        let mut l = Vec3::ZERO;
-        let mut beta = Vec3::ONE;
         let mut first = FirstHit::default();
-        // Density of the BSDF sample that made `ray` (None: camera ray or delta bounce), and
-        // the glossy share of that sample's f (what BSDF-sampled light hits may carry).
-        let mut prev_pdf: Option<f32> = None;
-        let mut prev_glossy = Vec3::ONE;
-        let mut prev_p = ray.o;
-        let mut depth = 0u32;
+        let mut probe = SplitProbe::default();
+        let l = self.trace::<COPY>(
+            PathState::camera(camera_ray),
+            sampler,
+            local,
+            &mut first,
+            &mut touched,
+            split.max(1),
+            &mut probe,
+        );
+        (l, first, touched)
+    }
+
+    /// A sample's radiance split into what it gathers before and after its first scattering
+    /// vertex, with the rays each part traced (the pilot of [`crate::split`]).
+    pub(crate) fn li_probe(&self, camera_ray: Ray, sampler: &mut PathSampler, probe: &mut SplitProbe) {
+        let (mut first, mut touched) = (FirstHit::default(), false);
+        let l =
+            self.trace::<3>(PathState::camera(camera_ray), sampler, None, &mut first, &mut touched, 1, probe);
+        if !probe.reached {
+            probe.direct = l;
+            probe.rays_direct = probe.rays;
+        }
+        probe.indirect = l - probe.direct;
+        probe.rays_indirect = probe.rays - probe.rays_direct;
+    }
+
+    /// Radiance carried back along the path `path` (its throughput included), continued
+    /// with `sampler`. At the path's first diffuse or glossy vertex that continues, `split`
+    /// ≥ 1 continuations are traced, each with its own sample stream (see
+    /// [`PathSampler::fork`]), and averaged; their own paths do not split again (0).
+    #[allow(clippy::too_many_arguments)]
+    fn trace<const COPY: u8>(
+        &self,
+        mut path: PathState,
+        sampler: &mut PathSampler,
+        local: Option<&RenderScene>,
+        first: &mut FirstHit,
+        touched: &mut bool,
+        mut split: u32,
+        probe: &mut SplitProbe,
+    ) -> Vec3 {
+        let mut l = Vec3::ZERO;
         loop {
+            let ray = path.ray;
+            probe.rays += 1;
             let Some((t, prim)) = self.intersect(&ray, f32::INFINITY) else {
-                l += beta * self.escaped(ray.d, prev_pdf, prev_glossy);
+                l += path.beta * self.escaped(ray.d, path.prev_pdf, path.prev_glossy);
                 break;
             };
             let mut hit = self.surface(&ray, t, prim);
-            touched |= hit.object != GROUND_OBJECT;
+            *touched |= hit.object != GROUND_OBJECT;
             let material = self.material(hit.material);
             let front = ray.d.dot(hit.ng) < 0.0;
             // Emission (one-sided, front faces).
             let le = material.emission();
             if front && le.max_element() > 0.0 {
-                let w = match prev_pdf {
+                let w = match path.prev_pdf {
                     Some(pb) => {
-                        let pl =
-                            self.selection_probability() * self.area_lights.pdf(prim, prev_p, hit.p, hit.ng);
+                        let pl = self.selection_probability()
+                            * self.area_lights.pdf(prim, path.prev_p, hit.p, hit.ng);
                         power_heuristic(pb, pl)
                     }
                     None => 1.0,
                 };
-                l += beta * le * w;
+                l += path.beta * le * w;
             }
-            // Two-sided opaque surfaces: look at the side the ray came from.
-            if !front && !material.is_transmissive() {
+            // Opaque surfaces: look at the side the ray came from. A one-sided material's
+            // back absorbs (after the first-hit passes are recorded).
+            let back = !front && !material.is_transmissive();
+            if back {
                 hit.ng = -hit.ng;
                 hit.ns = -hit.ns;
             }
             let albedo = self.albedo(&hit);
-            if depth == 0 {
-                first = FirstHit {
+            if path.depth == 0 {
+                *first = FirstHit {
                     hit: true,
                     object: hit.object != GROUND_OBJECT,
                     depth: t * ray.d.dot(self.camera_world_from_camera.z_axis),
@@ -220,7 +298,7 @@ impl RenderScene {
                     albedo,
                 };
             }
-            if depth + 1 >= self.max_depth {
+            if path.depth + 1 >= self.max_depth || (back && self.one_sided[hit.material as usize]) {
                 break;
             }
             let frame = Frame::from_normal(hit.ns);
@@ -228,7 +306,6 @@ impl RenderScene {
             // Each 4-D block puts its 2-D direction sample on the block's first two
             // dimensions, whose projection is a (0, 2)-net; discrete choices use the rest.
             let u_light = sampler.next_4d();
-            let u_bsdf = sampler.next_4d();
 
             // Next-event estimation.
             if !material.is_delta() {
@@ -243,10 +320,11 @@ impl RenderScene {
                         } else {
                             f32::INFINITY
                         };
+                        probe.rays += 1;
                         let blocked = self.occluded(&shadow, t_max);
-                        if blocked && !touched {
+                        if blocked && !*touched {
                             if let Some(local) = local {
-                                touched = !local.occluded(&shadow, t_max);
+                                *touched = !local.occluded(&shadow, t_max);
                             }
                         }
                         if !blocked {
@@ -260,36 +338,73 @@ impl RenderScene {
                                 power_heuristic(ls.pdf, material.pdf(wi, wo))
                             };
                             let w_diffuse = if diffuse_by_light { 1.0 } else { w };
-                            l += beta * (f_diffuse * w_diffuse + f_glossy * w) * radiance / ls.pdf;
+                            l += path.beta * (f_diffuse * w_diffuse + f_glossy * w) * radiance / ls.pdf;
                         }
                     }
                 }
-            }
-
-            // BSDF sampling.
-            let Some(bs) = material.sample(albedo, wi, u_bsdf[2], Vec2::new(u_bsdf[0], u_bsdf[1])) else {
-                break;
-            };
-            let dir = frame.to_world(bs.wo);
-            beta *= bs.weight;
-            if !beta.is_finite() || beta.max_element() <= 0.0 {
-                break;
-            }
-            prev_pdf = if bs.delta { None } else { Some(bs.pdf) };
-            prev_glossy = bs.glossy;
-            prev_p = hit.p;
-            ray = self.spawn(&hit, dir, ray.time);
-            depth += 1;
-
-            // Russian roulette on the throughput.
-            if depth >= RR_DEPTH {
-                let q = beta.max_element().min(RR_MAX_SURVIVAL);
-                if u_bsdf[3] >= q {
-                    break;
+                // Splitting: several continuations from the first scattering vertex, where
+                // the camera ray and the light sample are shared. One continues this loop.
+                if split > 0 {
+                    probe.reached = true;
+                    probe.direct = l;
+                    probe.rays_direct = probe.rays;
+                    if split > 1 {
+                        let mut sum = Vec3::ZERO;
+                        for k in 0..split {
+                            let mut fork = sampler.fork(k, split);
+                            let mut next = path;
+                            if self.scatter(material, albedo, &hit, &frame, wi, fork.next_4d(), &mut next) {
+                                sum += self.trace::<COPY>(next, &mut fork, local, first, touched, 0, probe);
+                            }
+                        }
+                        l += sum / split as f32;
+                        break;
+                    }
+                    split = 0;
                 }
-                beta /= q;
+            }
+            if !self.scatter(material, albedo, &hit, &frame, wi, sampler.next_4d(), &mut path) {
+                break;
             }
         }
-        (l, first, touched)
+        l
+    }
+
+    /// Continues `path` at `hit` by BSDF sampling with `u_bsdf` (direction, lobe choice,
+    /// Russian roulette); false when the path ends.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn scatter(
+        &self,
+        material: &Material,
+        albedo: Vec3,
+        hit: &SurfaceHit,
+        frame: &Frame,
+        wi: Vec3,
+        u_bsdf: [f32; 4],
+        path: &mut PathState,
+    ) -> bool {
+        let Some(bs) = material.sample(albedo, wi, u_bsdf[2], Vec2::new(u_bsdf[0], u_bsdf[1])) else {
+            return false;
+        };
+        let dir = frame.to_world(bs.wo);
+        path.beta *= bs.weight;
+        if !path.beta.is_finite() || path.beta.max_element() <= 0.0 {
+            return false;
+        }
+        path.prev_pdf = if bs.delta { None } else { Some(bs.pdf) };
+        path.prev_glossy = bs.glossy;
+        path.prev_p = hit.p;
+        path.ray = self.spawn(hit, dir, path.ray.time);
+        path.depth += 1;
+        // Russian roulette on the throughput.
+        if path.depth >= RR_DEPTH {
+            let q = path.beta.max_element().min(RR_MAX_SURVIVAL);
+            if u_bsdf[3] >= q {
+                return false;
+            }
+            path.beta /= q;
+        }
+        true
     }
 }

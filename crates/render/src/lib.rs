@@ -27,6 +27,7 @@ pub mod passes;
 mod render;
 pub mod sampler;
 pub mod sampling;
+pub mod split;
 
 pub use adaptive::{render_differential_adaptive, AdaptiveOptions};
 pub use geometry::{DifferentialScene, RenderScene, Visibility};

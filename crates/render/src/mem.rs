@@ -24,3 +24,17 @@ pub(crate) fn huge_page_copy<T: Copy>(src: &[T]) -> Vec<T> {
     v.extend_from_slice(src);
     v
 }
+
+/// Asks the CPU to start loading the cache line holding `x` (a hint: no effect on results).
+/// Used where an address is known well before its value is needed, so that the load of a
+/// large, randomly read table overlaps other work (a shadow ray's traversal).
+#[inline(always)]
+pub(crate) fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and does not change memory; `x` is a valid reference.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch(x as *const T as *const i8, std::arch::x86_64::_MM_HINT_T0);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}

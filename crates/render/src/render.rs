@@ -12,6 +12,7 @@ use crate::integrator::FirstHit;
 use crate::math::Ray;
 use crate::passes::Passes;
 use crate::sampler::PathSampler;
+use crate::split::SplitMap;
 
 /// Tile edge in pixels.
 pub const TILE: usize = 16;
@@ -75,8 +76,10 @@ pub fn render(scene: &RenderScene, opts: &RenderOptions) -> Result<Passes, Rende
 /// Every sample is traced once in the full scene; only a path that met a synthetic object (hit
 /// one, or had a shadow ray blocked by one) is traced again in the local scene. Any other path
 /// is, dimension for dimension, the path the local scene traces, so its radiance counts for both
-/// layers. The result equals two separate renders of the two scenes with the same seed (up to
-/// ties between equally close local surfaces), at a fraction of the second render's cost.
+/// layers. The result equals two separate renders of the two scenes with the same seed and a
+/// fixed `render.split` (up to ties between equally close local surfaces), at a fraction of the
+/// second render's cost. With the automatic split both layers take the full scene's choice, so
+/// that their difference keeps its correlation.
 pub fn render_differential(
     scene: &DifferentialScene,
     opts: &RenderOptions,
@@ -108,6 +111,8 @@ fn render_layers(
             tiles.push(Region { x0, y0, x1, y1 });
         }
     }
+    // How many continuations each block's paths trace (a pilot, unless the scene fixes it).
+    let splits = SplitMap::for_scene(scene, opts.seed, opts.frame, opts.spp, region);
     let done = AtomicUsize::new(0);
     let total = tiles.len();
     let work = || -> Vec<Option<(Region, Passes, Option<Passes>)>> {
@@ -117,7 +122,7 @@ fn render_layers(
                 if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
                     return None;
                 }
-                let (p, l) = render_tile(scene, diff, opts, *t);
+                let (p, l) = render_tile(scene, diff, opts, *t, &splits);
                 let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                 if let Some(cb) = opts.progress {
                     cb(n, total);
@@ -224,6 +229,7 @@ fn render_tile(
     diff: Option<&DifferentialScene>,
     opts: &RenderOptions,
     t: Region,
+    splits: &SplitMap,
 ) -> (Passes, Option<Passes>) {
     let (tw, th) = (t.x1 - t.x0, t.y1 - t.y0);
     let mut p = Passes::new(tw, th, opts.spp);
@@ -233,9 +239,10 @@ fn render_tile(
         for x in t.x0..t.x1 {
             let mut sums = PixelSums::default();
             let mut local_sums = PixelSums::default();
+            let split = splits.at(x, y);
             if diff.is_some() {
                 for i in 0..opts.spp {
-                    let (l, first, local) = trace_sample(scene, diff, opts, x, y, i);
+                    let (l, first, local) = trace_sample(scene, diff, opts, x, y, i, split);
                     sums.add(l, &first);
                     if let Some((ll, lfirst)) = local {
                         local_sums.add(ll, &lfirst);
@@ -247,7 +254,8 @@ fn render_tile(
                     let u = sampler.next_4d();
                     let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
                     let time = scene.time0 + scene.shutter * u[2];
-                    let (l, first, _) = scene.li::<0>(camera_ray(scene, px, py, time), &mut sampler, None);
+                    let (l, first, _) =
+                        scene.li::<0>(camera_ray(scene, px, py, time), &mut sampler, None, split);
                     sums.add(l, &first);
                 }
             }
@@ -261,7 +269,7 @@ fn render_tile(
     (p, lp)
 }
 
-/// Sample `i` of pixel (x, y): the full scene's radiance and first hit, and with `diff` the
+/// Sample `i` of pixel (x, y), with `split` continuations: the full scene's radiance and first hit, and with `diff` the
 /// local scene's (the same path when it met no synthetic object).
 #[inline(never)]
 pub(crate) fn trace_sample(
@@ -271,6 +279,7 @@ pub(crate) fn trace_sample(
     x: usize,
     y: usize,
     i: u32,
+    split: u32,
 ) -> (Vec3, FirstHit, Option<(Vec3, FirstHit)>) {
     // Paths are re-traced in the local scene only when they met an object, unless the two
     // scenes choose lights differently (a synthetic emitter), when every path is.
@@ -281,12 +290,13 @@ pub(crate) fn trace_sample(
     // The camera block's third dimension places the sample in the shutter interval.
     let time = scene.time0 + scene.shutter * u[2];
     let ray = camera_ray(scene, px, py, time);
-    let (l, first, touched) = scene.li::<1>(ray, &mut sampler, track);
+    let (l, first, touched) = scene.li::<1>(ray, &mut sampler, track, split);
     let local = diff.map(|d| {
         if touched || d.retrace_all {
             let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
             sampler.next_4d();
-            let (ll, lfirst, _) = d.local.li::<2>(camera_ray(&d.local, px, py, time), &mut sampler, None);
+            let (ll, lfirst, _) =
+                d.local.li::<2>(camera_ray(&d.local, px, py, time), &mut sampler, None, split);
             (ll, lfirst)
         } else {
             (l, first)

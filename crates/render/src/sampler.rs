@@ -28,6 +28,18 @@ impl PathSampler {
         Self { pixel_seed: (h ^ (h >> 32)) as u32, index, block: 0 }
     }
 
+    /// The stream of continuation `k` of `n` split at this point: from here on it draws the
+    /// blocks of sample index `index·n + k`, so the pixel's `spp·n` continuations together
+    /// are one stratified Sobol set.
+    #[inline]
+    pub fn fork(&self, k: u32, n: u32) -> Self {
+        Self {
+            pixel_seed: self.pixel_seed,
+            index: self.index.wrapping_mul(n).wrapping_add(k),
+            block: self.block,
+        }
+    }
+
     /// The next four dimensions: Owen-scrambled Sobol for the first [`STRATIFIED_BLOCKS`]
     /// blocks (the camera sample and the first bounces, where stratification pays), hashed
     /// independent numbers after that.

@@ -38,7 +38,7 @@ fn scene(with_proxy: bool) -> inlay_scene::LoadedScene {
             "lights": [{{"type": "distant", "direction": [0, 0.9, 0.3], "solid_angle_sr": 0.0005, "radiance": [4000, 4000, 4000]}}],
             "objects": [{{"type": "sphere", "center": [0, 0.6, 0.9], "radius": 0.5,
                           "material": {{"type": "diffuse", "albedo": [0.8, 0.3, 0.2]}}}}{proxy}],
-            "render": {{"max_depth": 4}}}}"#
+            "render": {{"max_depth": 4, "split": 2}}}}"#
     ))
 }
 

@@ -19,7 +19,7 @@ pub use animation::{AnimationError, AnimationKey, AnimationSpec, Interpolation, 
 pub use error::SceneError;
 pub use load::{
     load_scene, load_scene_frame, load_scene_str, Deformation, EnvironmentSource, LoadedScene, WorldMesh,
-    WorldSphere,
+    WorldSphere, MAX_SPLIT,
 };
 pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{

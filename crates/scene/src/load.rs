@@ -32,6 +32,8 @@ pub struct WorldMesh {
     pub face_normals: bool,
     /// True for a proxy of a real object (part of the local scene).
     pub proxy: bool,
+    /// True when back faces are shaded like front faces (else they absorb).
+    pub two_sided: bool,
     /// Texture coordinates.
     pub uvs: Option<Vec<Vec2>>,
     /// Triangles.
@@ -77,6 +79,8 @@ pub struct WorldSphere {
     pub material: MaterialSpec,
     /// True for a proxy of a real object (part of the local scene).
     pub proxy: bool,
+    /// True when back faces are shaded like front faces (else they absorb).
+    pub two_sided: bool,
     /// The sphere's motion (uniform scale only): `None` for a static sphere; otherwise the
     /// world centre at time `t` is `motion.world_from_object(t)` · `center` and the radius is
     /// `radius` times that matrix's scale ([`Motion::sphere_at`]).
@@ -202,6 +206,9 @@ fn resolve(base: &Path, p: &str) -> PathBuf {
 type Placed = (MeshData, Option<Arc<Motion>>, DMat4);
 
 /// The frame-number pattern of mesh sequences.
+/// Most continuations `render.split` may ask for.
+pub const MAX_SPLIT: u32 = 8;
+
 const FRAME_PATTERN: &str = "%04d";
 
 fn load_with(
@@ -261,6 +268,14 @@ fn load_with(
         return Err(invalid("render.fps", format!("must be a positive number, got {}", sf.render.fps)));
     }
     let fps = sf.render.fps;
+    if let Some(n) = sf.render.split {
+        if !(1..=MAX_SPLIT).contains(&n) {
+            return Err(invalid(
+                "render.split",
+                format!("must be 1 to {MAX_SPLIT} continuations (absent = chosen per block), got {n}"),
+            ));
+        }
+    }
     if let Some(a) = &sf.render.adaptive {
         if a.min_spp == 0 {
             return Err(invalid("render.adaptive.min_spp", "must be at least 1".into()));
@@ -432,6 +447,7 @@ fn load_with(
                     radius: radius as f32,
                     material: obj.material.clone().unwrap_or_default(),
                     proxy: obj.proxy,
+                    two_sided: obj.two_sided.unwrap_or(obj.proxy),
                     motion: keyed_motion,
                 });
             }
@@ -579,6 +595,7 @@ fn load_with(
                         normals,
                         face_normals: obj.face_normals,
                         proxy: obj.proxy,
+                        two_sided: obj.two_sided.unwrap_or(obj.proxy),
                         uvs: part.uvs.map(|uv| uv.into_iter().map(Vec2::from_array).collect()),
                         indices: part.indices,
                         material: mat,

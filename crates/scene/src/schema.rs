@@ -155,6 +155,12 @@ pub struct ObjectSpec {
     /// Flat shading even when the file has normals.
     #[serde(default)]
     pub face_normals: bool,
+    /// Shade back faces like front faces (Mitsuba's `twosided`). By default an object's
+    /// material is one-sided, as Mitsuba's BSDFs are: a ray that meets the back of a face
+    /// (against its winding) is absorbed. Proxies default to two-sided (scans of real
+    /// objects seldom have consistent winding), and so should open sheets such as cloth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub two_sided: Option<bool>,
     /// A proxy of a real object: part of the local scene (rendered in the local pass, hides
     /// synthetic objects behind it, receives and casts shadows), not of the object mask.
     #[serde(default)]
@@ -324,6 +330,11 @@ pub struct RenderSpec {
     /// `threshold`; absent = every pixel takes `spp`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adaptive: Option<AdaptiveSpec>,
+    /// Continuations traced from each path's first diffuse or glossy vertex (path
+    /// splitting, 1 = none, at most 8); absent = chosen per 16×16 block from a pilot estimate
+    /// of the direct and indirect variance and their costs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub split: Option<u32>,
 }
 
 /// Adaptive sampling settings (`render.adaptive`).
@@ -350,6 +361,7 @@ impl Default for RenderSpec {
             shutter: 0.0,
             fps: default_fps(),
             adaptive: None,
+            split: None,
         }
     }
 }

@@ -154,7 +154,7 @@ fn scene_json(w: u32, h: u32, n: u32, spp: u32, seed: u64) -> serde_json::Value 
             {"type": "sphere", "center": [0.0, 0.0, 0.0], "radius": BALL_RADIUS,
              "animation": {"interpolation": "bezier", "keys": keys},
              "material": {"type": "roughplastic", "albedo": [0.8, 0.2, 0.1], "alpha": 0.12, "ior": 1.5}},
-            {"type": "mesh", "path": "cloth/cloth_%04d.obj",
+            {"type": "mesh", "path": "cloth/cloth_%04d.obj", "two_sided": true,
              "material": {"type": "diffuse", "albedo": CLOTH_ALBEDO}}
         ],
         "render": {"spp": spp, "max_depth": MAX_DEPTH, "seed": seed, "filter": "box", "shutter": SHUTTER, "fps": FPS},
