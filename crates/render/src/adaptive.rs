@@ -113,7 +113,8 @@ pub fn render_differential_adaptive(
         }
     };
     let cancelled = || opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
-    let splits = SplitMap::for_scene(&scene.full, opts.seed, opts.frame, opts.spp, outer);
+    let splits =
+        in_pool(opts.threads, || SplitMap::for_scene(&scene.full, opts.seed, opts.frame, opts.spp, outer))?;
     let sample = |st: &mut PixelStats, x: usize, y: usize, i: u32| {
         let (l, first, local) = trace_sample(&scene.full, Some(scene), opts, x, y, i, splits.at(x, y));
         let (ll, lfirst) = local.unwrap_or((l, first));

@@ -46,6 +46,9 @@ pub struct MapLight {
     /// The map's texels (row-major, in memory backed by huge pages where the OS offers them:
     /// lookups are random over a map of up to ~100 MB, where 4 KiB pages cost a TLB miss each).
     texels: Vec<Rgb>,
+    /// True when the texels outgrow a core's L2 cache (4 MiB here): then lookups are
+    /// prefetched.
+    large: bool,
     width: usize,
     height: usize,
     /// Luminance on the sampling grid (the map's own, or box-downsampled for wide maps).
@@ -193,6 +196,7 @@ impl MapLight {
         let (s, c) = (rotation_deg.to_radians() as f32).sin_cos();
         Self {
             texels: huge_page_copy(&image.data),
+            large: std::mem::size_of_val(image.data.as_slice()) > 4 << 20,
             width: image.width,
             height: image.height,
             lum,
@@ -306,9 +310,13 @@ impl MapLight {
         Some(EnvSample { dir, radiance: self.radiance_at(st), pdf })
     }
 
-    /// Starts loading the texels that [`MapLight::radiance_at`] will read at `st`.
+    /// Starts loading the texels that [`MapLight::radiance_at`] will read at `st`, for maps
+    /// too large for the caches (others are read from cache anyway).
     #[inline(always)]
     pub fn prefetch(&self, st: Vec2) {
+        if !self.large {
+            return;
+        }
         let (w, h) = (self.width, self.height);
         let x = ((st.x * w as f32 - 0.5).max(0.0) as usize).min(w - 1);
         let y = ((st.y * h as f32 - 0.5).clamp(0.0, (h - 1) as f32) as usize).min(h - 1);

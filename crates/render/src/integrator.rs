@@ -22,6 +22,9 @@ use crate::math::{Frame, Ray};
 use crate::sampler::PathSampler;
 use crate::sampling::power_heuristic;
 
+/// The copy of the path kernel that the splitting pilot runs (it counts rays).
+const PROBE: u8 = 3;
+
 /// Paths this long (in segments) or longer may be ended by Russian roulette.
 const RR_DEPTH: u32 = 4;
 /// The survival probability is capped so that paths always can end.
@@ -215,7 +218,7 @@ impl RenderScene {
         let mut touched = false;
         let mut first = FirstHit::default();
         let mut probe = SplitProbe::default();
-        let l = self.trace::<COPY>(
+        let l = self.trace::<COPY, true>(
             PathState::camera(camera_ray),
             sampler,
             local,
@@ -231,8 +234,15 @@ impl RenderScene {
     /// vertex, with the rays each part traced (the pilot of [`crate::split`]).
     pub(crate) fn li_probe(&self, camera_ray: Ray, sampler: &mut PathSampler, probe: &mut SplitProbe) {
         let (mut first, mut touched) = (FirstHit::default(), false);
-        let l =
-            self.trace::<3>(PathState::camera(camera_ray), sampler, None, &mut first, &mut touched, 1, probe);
+        let l = self.trace::<PROBE, true>(
+            PathState::camera(camera_ray),
+            sampler,
+            None,
+            &mut first,
+            &mut touched,
+            1,
+            probe,
+        );
         if !probe.reached {
             probe.direct = l;
             probe.rays_direct = probe.rays;
@@ -245,8 +255,12 @@ impl RenderScene {
     /// with `sampler`. At the path's first diffuse or glossy vertex that continues, `split`
     /// ≥ 1 continuations are traced, each with its own sample stream (see
     /// [`PathSampler::fork`]), and averaged; their own paths do not split again (0).
+    ///
+    /// `SPLIT` compiles the splitting in (the continuations are traced by the copy without
+    /// it), so that no copy is recursive and each inlines into its caller.
     #[allow(clippy::too_many_arguments)]
-    fn trace<const COPY: u8>(
+    #[inline(always)]
+    fn trace<const COPY: u8, const SPLIT: bool>(
         &self,
         mut path: PathState,
         sampler: &mut PathSampler,
@@ -259,7 +273,9 @@ impl RenderScene {
         let mut l = Vec3::ZERO;
         loop {
             let ray = path.ray;
-            probe.rays += 1;
+            if COPY == PROBE {
+                probe.rays += 1;
+            }
             let Some((t, prim)) = self.intersect(&ray, f32::INFINITY) else {
                 l += path.beta * self.escaped(ray.d, path.prev_pdf, path.prev_glossy);
                 break;
@@ -320,7 +336,9 @@ impl RenderScene {
                         } else {
                             f32::INFINITY
                         };
-                        probe.rays += 1;
+                        if COPY == PROBE {
+                            probe.rays += 1;
+                        }
                         let blocked = self.occluded(&shadow, t_max);
                         if blocked && !*touched {
                             if let Some(local) = local {
@@ -344,17 +362,20 @@ impl RenderScene {
                 }
                 // Splitting: several continuations from the first scattering vertex, where
                 // the camera ray and the light sample are shared. One continues this loop.
-                if split > 0 {
-                    probe.reached = true;
-                    probe.direct = l;
-                    probe.rays_direct = probe.rays;
+                if SPLIT && split > 0 {
+                    if COPY == PROBE {
+                        probe.reached = true;
+                        probe.direct = l;
+                        probe.rays_direct = probe.rays;
+                    }
                     if split > 1 {
                         let mut sum = Vec3::ZERO;
                         for k in 0..split {
                             let mut fork = sampler.fork(k, split);
                             let mut next = path;
                             if self.scatter(material, albedo, &hit, &frame, wi, fork.next_4d(), &mut next) {
-                                sum += self.trace::<COPY>(next, &mut fork, local, first, touched, 0, probe);
+                                sum +=
+                                    self.continuation::<COPY>(next, &mut fork, local, first, touched, probe);
                             }
                         }
                         l += sum / split as f32;
@@ -368,6 +389,21 @@ impl RenderScene {
             }
         }
         l
+    }
+
+    /// One continuation of a split path: the kernel without splitting, kept out of line so
+    /// that the unsplit path stays compact.
+    #[inline(never)]
+    fn continuation<const COPY: u8>(
+        &self,
+        path: PathState,
+        sampler: &mut PathSampler,
+        local: Option<&RenderScene>,
+        first: &mut FirstHit,
+        touched: &mut bool,
+        probe: &mut SplitProbe,
+    ) -> Vec3 {
+        self.trace::<COPY, false>(path, sampler, local, first, touched, 0, probe)
     }
 
     /// Continues `path` at `hit` by BSDF sampling with `u_bsdf` (direction, lobe choice,

@@ -111,11 +111,11 @@ fn render_layers(
             tiles.push(Region { x0, y0, x1, y1 });
         }
     }
-    // How many continuations each block's paths trace (a pilot, unless the scene fixes it).
-    let splits = SplitMap::for_scene(scene, opts.seed, opts.frame, opts.spp, region);
     let done = AtomicUsize::new(0);
     let total = tiles.len();
     let work = || -> Vec<Option<(Region, Passes, Option<Passes>)>> {
+        // How many continuations each block's paths trace (a pilot, unless the scene fixes it).
+        let splits = SplitMap::for_scene(scene, opts.seed, opts.frame, opts.spp, region);
         tiles
             .par_iter()
             .map(|t| {

@@ -14,6 +14,7 @@
 
 use glam::Vec3;
 use inlay_core::color::luminance;
+use rayon::prelude::*;
 
 use crate::geometry::RenderScene;
 use crate::integrator::SplitProbe;
@@ -51,7 +52,8 @@ impl SplitMap {
     }
 
     /// The scene's fixed `render.split`, or the pilot's choice for the blocks `region`
-    /// touches (others stay 1), for sample streams `seed` / `frame`.
+    /// touches (others stay 1), for sample streams `seed` / `frame`. The pilot runs on the
+    /// current rayon pool.
     pub fn for_scene(scene: &RenderScene, seed: u64, frame: u32, spp: u32, region: Region) -> Self {
         let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
         if let Some(n) = scene.split {
@@ -75,9 +77,11 @@ impl SplitMap {
         // 1997), the high-dimensional continuation as n^-1, so V_I / V_D grows by
         // (spp / 4)^0.5 from the pilot to the render.
         let growth = (spp.max(PILOT_SPP / 2) as f64 / (PILOT_SPP / 2) as f64).sqrt();
-        let stats: Vec<PilotStats> = (by0..by1)
-            .flat_map(|by| (bx0..bx1).map(move |bx| (bx, by)))
-            .map(|(bx, by)| pilot_block(scene, seed, frame, bx * TILE, by * TILE, w, h))
+        let blocks: Vec<(usize, usize)> =
+            (by0..by1).flat_map(|by| (bx0..bx1).map(move |bx| (bx, by))).collect();
+        let stats: Vec<PilotStats> = blocks
+            .par_iter()
+            .map(|&(bx, by)| pilot_block(scene, seed, frame, bx * TILE, by * TILE, w, h))
             .collect();
         for by in region.y0 / TILE..region.y1.div_ceil(TILE) {
             for bx in region.x0 / TILE..region.x1.div_ceil(TILE) {
