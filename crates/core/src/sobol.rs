@@ -165,26 +165,51 @@ const fn reversed_tables() -> [[[u32; 256]; 2]; 4] {
 /// aligned block, so each 4-D block stays a (t, m, 4)-net whatever its shuffle.
 #[inline]
 pub fn owen_sobol_4d(index: u32, seed: u32) -> [f32; 4] {
-    let index_seed = crate::rng::hash_u32(seed);
+    owen_sobol_4d_seeded(index, &Sobol4dSeeds::new(seed))
+}
+
+/// The scrambling seeds [`owen_sobol_4d`] derives from its `seed`: the index shuffle's and
+/// one per dimension (a chain of hashes). They depend only on the seed, so a caller that
+/// draws many points with one seed derives them once.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Sobol4dSeeds {
+    index: u32,
+    dims: [u32; 4],
+}
+
+impl Sobol4dSeeds {
+    /// The seeds of `seed`.
+    #[inline]
+    pub fn new(seed: u32) -> Self {
+        let mut dims = [0u32; 4];
+        let mut dim_seed = seed;
+        for d in &mut dims {
+            dim_seed = crate::rng::hash_u32(dim_seed ^ 0x9e37_79b9);
+            *d = dim_seed;
+        }
+        Self { index: crate::rng::hash_u32(seed), dims }
+    }
+}
+
+/// [`owen_sobol_4d`] with its seeds derived beforehand.
+#[inline]
+pub fn owen_sobol_4d_seeded(index: u32, seeds: &Sobol4dSeeds) -> [f32; 4] {
+    let index_seed = seeds.index;
     let mut out = [0.0; 4];
     if index < 1 << 16 {
         // Fast path: r = LK(reverse16(index)) holds the shuffled index bit-reversed in its
         // low 16 bits; the tables turn it straight into reversed Sobol coordinates.
         let r = laine_karras_permutation(index.reverse_bits() >> 16, index_seed) & 0xffff;
         let (lo, hi) = ((r & 0xff) as usize, (r >> 8) as usize);
-        let mut dim_seed = seed;
         for (dim, o) in out.iter_mut().enumerate() {
-            dim_seed = crate::rng::hash_u32(dim_seed ^ 0x9e37_79b9);
             let x_rev = REVERSED[dim][0][lo] ^ REVERSED[dim][1][hi];
-            let x = laine_karras_permutation(x_rev, dim_seed).reverse_bits();
+            let x = laine_karras_permutation(x_rev, seeds.dims[dim]).reverse_bits();
             *o = (x as f32 * TO_UNIT).min(ONE_MINUS_EPSILON);
         }
     } else {
         let shuffled = nested_uniform_scramble(index, index_seed);
-        let mut dim_seed = seed;
         for (dim, o) in out.iter_mut().enumerate() {
-            dim_seed = crate::rng::hash_u32(dim_seed ^ 0x9e37_79b9);
-            let x = nested_uniform_scramble(sobol_u32(shuffled, dim), dim_seed);
+            let x = nested_uniform_scramble(sobol_u32(shuffled, dim), seeds.dims[dim]);
             *o = (x as f32 * TO_UNIT).min(ONE_MINUS_EPSILON);
         }
     }

@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use crate::geometry::DifferentialScene;
 use crate::passes::Passes;
 use crate::render::{in_pool, trace_sample, PixelSums, Region, RenderError, RenderOptions};
+use crate::sampler::PixelSampler;
 use crate::split::SplitMap;
 
 /// How an adaptive differential render spends its samples.
@@ -115,10 +116,17 @@ pub fn render_differential_adaptive(
     let cancelled = || opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     let splits =
         in_pool(opts.threads, || SplitMap::for_scene(&scene.full, opts.seed, opts.frame, opts.spp, outer))?;
-    let sample = |st: &mut PixelStats, x: usize, y: usize, i: u32| {
-        let (l, first, local) = trace_sample(&scene.full, Some(scene), opts, x, y, i, splits.at(x, y));
+    let sample = |st: &mut PixelStats, pixel: &PixelSampler, x: usize, y: usize, i: u32| {
+        let (l, first, local) = trace_sample(&scene.full, Some(scene), pixel, x, y, i, splits.at(x, y));
         let (ll, lfirst) = local.unwrap_or((l, first));
         st.add(l, &first, ll, &lfirst);
+    };
+    // A pixel's samples `range`, its streams derived once.
+    let samples = |st: &mut PixelStats, x: usize, y: usize, range: std::ops::Range<u32>| {
+        let pixel = PixelSampler::new(opts.seed, x as u32, y as u32, opts.frame);
+        for i in range {
+            sample(st, &pixel, x, y, i);
+        }
     };
     let work = || -> Option<(Vec<PixelStats>, Vec<u32>)> {
         // Pass 1.
@@ -131,9 +139,7 @@ pub fn render_differential_adaptive(
                 let row = (outer.x0..outer.x1)
                     .map(|x| {
                         let mut st = PixelStats::default();
-                        for i in 0..min_spp {
-                            sample(&mut st, x, y, i);
-                        }
+                        samples(&mut st, x, y, 0..min_spp);
                         st
                     })
                     .collect();
@@ -178,9 +184,7 @@ pub fn render_differential_adaptive(
                     .enumerate()
                     .map(|(c, st)| {
                         let mut st = st.clone();
-                        for i in min_spp..counts[r * ow + c] {
-                            sample(&mut st, outer.x0 + c, y, i);
-                        }
+                        samples(&mut st, outer.x0 + c, y, min_spp..counts[r * ow + c]);
                         st
                     })
                     .collect();

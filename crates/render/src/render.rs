@@ -11,7 +11,7 @@ use crate::geometry::{DifferentialScene, RenderScene};
 use crate::integrator::FirstHit;
 use crate::math::Ray;
 use crate::passes::Passes;
-use crate::sampler::PathSampler;
+use crate::sampler::PixelSampler;
 use crate::split::SplitMap;
 
 /// Tile edge in pixels.
@@ -240,9 +240,10 @@ fn render_tile(
             let mut sums = PixelSums::default();
             let mut local_sums = PixelSums::default();
             let split = splits.at(x, y);
+            let pixel = PixelSampler::new(opts.seed, x as u32, y as u32, opts.frame);
             if diff.is_some() {
                 for i in 0..opts.spp {
-                    let (l, first, local) = trace_sample(scene, diff, opts, x, y, i, split);
+                    let (l, first, local) = trace_sample(scene, diff, &pixel, x, y, i, split);
                     sums.add(l, &first);
                     if let Some((ll, lfirst)) = local {
                         local_sums.add(ll, &lfirst);
@@ -250,7 +251,7 @@ fn render_tile(
                 }
             } else {
                 for i in 0..opts.spp {
-                    let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
+                    let mut sampler = pixel.sample(i);
                     let u = sampler.next_4d();
                     let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
                     let time = scene.time0 + scene.shutter * u[2];
@@ -269,13 +270,14 @@ fn render_tile(
     (p, lp)
 }
 
-/// Sample `i` of pixel (x, y), with `split` continuations: the full scene's radiance and first hit, and with `diff` the
-/// local scene's (the same path when it met no synthetic object).
+/// Sample `i` of pixel (x, y) (whose streams are `pixel`), with `split` continuations: the
+/// full scene's radiance and first hit, and with `diff` the local scene's (the same path when
+/// it met no synthetic object).
 #[inline(never)]
 pub(crate) fn trace_sample(
     scene: &RenderScene,
     diff: Option<&DifferentialScene>,
-    opts: &RenderOptions,
+    pixel: &PixelSampler,
     x: usize,
     y: usize,
     i: u32,
@@ -284,7 +286,7 @@ pub(crate) fn trace_sample(
     // Paths are re-traced in the local scene only when they met an object, unless the two
     // scenes choose lights differently (a synthetic emitter), when every path is.
     let track = diff.filter(|d| !d.retrace_all).map(|d| &d.local);
-    let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
+    let mut sampler = pixel.sample(i);
     let u = sampler.next_4d();
     let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
     // The camera block's third dimension places the sample in the shutter interval.
@@ -293,7 +295,7 @@ pub(crate) fn trace_sample(
     let (l, first, touched) = scene.li::<1>(ray, &mut sampler, track, split);
     let local = diff.map(|d| {
         if touched || d.retrace_all {
-            let mut sampler = PathSampler::new(opts.seed, x as u32, y as u32, opts.frame, i);
+            let mut sampler = pixel.sample(i);
             sampler.next_4d();
             let (ll, lfirst, _) =
                 d.local.li::<2>(camera_ray(&d.local, px, py, time), &mut sampler, None, split);

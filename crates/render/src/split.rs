@@ -19,7 +19,7 @@ use rayon::prelude::*;
 use crate::geometry::RenderScene;
 use crate::integrator::SplitProbe;
 use crate::render::{camera_ray, Region, TILE};
-use crate::sampler::PathSampler;
+use crate::sampler::PixelSampler;
 
 /// Most continuations the automatic choice makes.
 const MAX_AUTO_SPLIT: u32 = 4;
@@ -150,8 +150,9 @@ fn pilot_block(
             }
             // Means of D and I over two stratified batches of the pixel's samples.
             let mut batch = [[0.0f64; 2]; 2];
+            let pixel = PixelSampler::new(seed, x as u32, y as u32, frame);
             for i in 0..PILOT_SPP {
-                let mut sampler = PathSampler::new(seed, x as u32, y as u32, frame, i);
+                let mut sampler = pixel.sample(i);
                 let u = sampler.next_4d();
                 let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
                 let time = scene.time0 + scene.shutter * u[2];
