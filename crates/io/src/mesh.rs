@@ -21,6 +21,8 @@ pub struct MeshMaterial {
     pub base_color: Option<Rgb>,
     /// Base-colour texture, decoded to linear RGB.
     pub base_color_texture: Option<Image<Rgb>>,
+    /// glTF's `doubleSided`: both sides of a face are to be shaded (OBJ: false).
+    pub double_sided: bool,
 }
 
 /// One triangle mesh in the file's coordinates (glTF: node transforms already applied).
@@ -183,7 +185,7 @@ fn load_obj(path: &Path) -> Result<Vec<MeshData>, IoError> {
             Some(name) if !name.trim().is_empty() => Some(crate::read_rgb(&dir.join(name.trim()))?),
             _ => None,
         };
-        converted.push(Some(MeshMaterial { base_color, base_color_texture }));
+        converted.push(Some(MeshMaterial { base_color, base_color_texture, double_sided: false }));
     }
     let mut out = Vec::with_capacity(models.len());
     for model in models {
@@ -413,7 +415,7 @@ fn gltf_material(
             slot.clone()
         }
     };
-    Ok(MeshMaterial { base_color, base_color_texture })
+    Ok(MeshMaterial { base_color, base_color_texture, double_sided: mat.double_sided() })
 }
 
 /// Decodes a glTF image (sRGB-encoded, glTF 2.0 §3.9.2) to linear RGB.

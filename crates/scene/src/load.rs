@@ -578,6 +578,8 @@ fn load_with(
                                 .collect::<Vec<_>>()
                         })
                     };
+                    // glTF's doubleSided stands in for `two_sided` when the object does not say.
+                    let double_sided = part.material.as_ref().is_some_and(|m| m.double_sided);
                     let (mat, texture) = match &obj.material {
                         Some(m) => (m.clone(), scene_texture.clone()),
                         None => {
@@ -595,7 +597,7 @@ fn load_with(
                         normals,
                         face_normals: obj.face_normals,
                         proxy: obj.proxy,
-                        two_sided: obj.two_sided.unwrap_or(obj.proxy),
+                        two_sided: obj.two_sided.unwrap_or(obj.proxy || double_sided),
                         uvs: part.uvs.map(|uv| uv.into_iter().map(Vec2::from_array).collect()),
                         indices: part.indices,
                         material: mat,

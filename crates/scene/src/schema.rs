@@ -158,7 +158,8 @@ pub struct ObjectSpec {
     /// Shade back faces like front faces (Mitsuba's `twosided`). By default an object's
     /// material is one-sided, as Mitsuba's BSDFs are: a ray that meets the back of a face
     /// (against its winding) is absorbed. Proxies default to two-sided (scans of real
-    /// objects seldom have consistent winding), and so should open sheets such as cloth.
+    /// objects seldom have consistent winding), and so do glTF materials marked
+    /// `doubleSided`; open sheets such as cloth should say so.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub two_sided: Option<bool>,
     /// A proxy of a real object: part of the local scene (rendered in the local pass, hides
