@@ -23,9 +23,9 @@ fn window_map(dir: &std::path::Path, name: &str) -> std::path::PathBuf {
     map
 }
 
-/// The ground around a mirror ball, seen from −Y, lit by [`window_map`] from behind the ball,
-/// which throws the window's caustic onto the ground beyond it.
-fn caustic_scene(map: &std::path::Path, objects: &str, split: &str) -> RenderScene {
+/// The ground (and `objects`) seen from −Y and above, lit by `light` (the scene file's
+/// `environment` and `lights` keys).
+fn ball_scene(light: &str, objects: &str, split: &str) -> RenderScene {
     let cam = inlay_core::PinholeCamera::look_at(
         64,
         48,
@@ -36,13 +36,18 @@ fn caustic_scene(map: &std::path::Path, objects: &str, split: &str) -> RenderSce
     );
     let cam = serde_json::to_string(&cam).unwrap();
     let s = common::scene(&format!(
-        r#"{{"camera": {cam}, "environment": {{"path": "{}"}},
+        r#"{{"camera": {cam}, {light},
             "ground": {{"size": 100, "albedo": [0.5, 0.5, 0.5]}},
             "objects": [{objects}],
-            "render": {{"max_depth": 4 {split}}}}}"#,
-        map.display()
+            "render": {{"max_depth": 4 {split}}}}}"#
     ));
     RenderScene::build(&s, Visibility::All)
+}
+
+/// Lit by [`window_map`] from behind the ball, which throws the window's caustic onto the
+/// ground beyond it.
+fn caustic_scene(map: &std::path::Path, objects: &str, split: &str) -> RenderScene {
+    ball_scene(&format!(r#""environment": {{"path": "{}"}}"#, map.display()), objects, split)
 }
 
 const BALL: &str = r#"{"type": "sphere", "center": [0, 0, 0.35], "radius": 0.35,
@@ -70,28 +75,16 @@ fn splitting_keeps_the_mean_and_lowers_caustic_noise() {
     assert!(e_split < 0.75 * e_plain, "RMSE {e_split} with 4 continuations, {e_plain} with one");
 }
 
-/// The ground around a mirror ball under a dim constant sky and a sun (a disk of 0.02 sr)
-/// behind the camera:
-/// the sun's light on the ground is smooth (next-event estimation), its caustic through the
-/// ball a rare, bright continuation.
+/// Lit by a dim constant sky and a sun (a disk of 0.02 sr) behind the camera: the sun's light
+/// on the ground is smooth (next-event estimation), its caustic through the ball a rare,
+/// bright continuation.
 fn sun_scene(objects: &str, split: &str) -> RenderScene {
-    let cam = inlay_core::PinholeCamera::look_at(
-        64,
-        48,
-        50.0,
-        glam::DVec3::new(0.0, -2.5, 2.0),
-        glam::DVec3::new(0.0, 0.5, 0.0),
-        glam::DVec3::Z,
-    );
-    let cam = serde_json::to_string(&cam).unwrap();
-    let s = common::scene(&format!(
-        r#"{{"camera": {cam}, "environment": {{"radiance": [0.2, 0.2, 0.2]}},
-            "lights": [{{"type": "distant", "direction": [0.3, -0.75, 0.6], "solid_angle_sr": 0.02, "radiance": [75, 75, 75]}}],
-            "ground": {{"size": 100, "albedo": [0.5, 0.5, 0.5]}},
-            "objects": [{objects}],
-            "render": {{"max_depth": 4 {split}}}}}"#
-    ));
-    RenderScene::build(&s, Visibility::All)
+    ball_scene(
+        r#""environment": {"radiance": [0.2, 0.2, 0.2]},
+           "lights": [{"type": "distant", "direction": [0.3, -0.75, 0.6], "solid_angle_sr": 0.02, "radiance": [75, 75, 75]}]"#,
+        objects,
+        split,
+    )
 }
 
 #[test]
