@@ -68,6 +68,8 @@ pub struct MapLight {
     guide: Vec<u32>,
     /// CDF over patch rows (H + 2 values).
     marginal_cdf: Vec<f32>,
+    /// Guide table of `marginal_cdf`, H + 1 buckets.
+    marginal_guide: Vec<u32>,
     /// sin θ at the centre of each patch row.
     row_sin: Vec<f32>,
     /// Sum of all patch weights: the density in (s, q) is bilinear luminance × sin θc / total.
@@ -84,10 +86,10 @@ fn sample_linear(u: f32, a: f32, b: f32) -> f32 {
     x.min(crate::ONE_MINUS_EPSILON)
 }
 
-/// Branch-free search of a CDF (`cdf[0] = 0`, `cdf[n] = 1`): the cell `i` with
+/// Branch-free binary search of a CDF (`cdf[0] = 0`, `cdf[n] = 1`): the cell `i` with
 /// `cdf[i] <= u < cdf[i + 1]` (the last such for empty cells), the offset of u in it and its
-/// probability.
-#[inline]
+/// probability. The reference for [`search_guided`].
+#[cfg(test)]
 fn search_cdf(cdf: &[f32], u: f32) -> (usize, f32, f32) {
     let n = cdf.len() - 1;
     let mut lo = 0usize;
@@ -193,6 +195,8 @@ impl MapLight {
         }
         let mut marginal_cdf = Vec::with_capacity(h + 2);
         let total = build_cdf(&row_weights, &mut marginal_cdf);
+        let mut marginal_guide = Vec::with_capacity(h + 1);
+        build_guide(&marginal_cdf, h + 1, &mut marginal_guide);
         let (s, c) = (rotation_deg.to_radians() as f32).sin_cos();
         Self {
             texels: huge_page_copy(&image.data),
@@ -208,6 +212,7 @@ impl MapLight {
             cos_rot: c,
             sin_rot: s,
             marginal_cdf,
+            marginal_guide,
             row_sin,
             inv_total: if total > 0.0 { (1.0 / total) as f32 } else { 0.0 },
         }
@@ -337,7 +342,7 @@ impl MapLight {
     #[inline(always)]
     pub fn sample_direction(&self, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
         let (w, h) = (self.grid_w, self.grid_h);
-        let (j, uy, pj) = search_cdf(&self.marginal_cdf, u.y);
+        let (j, uy, pj) = search_guided(&self.marginal_cdf, &self.marginal_guide, u.y);
         let row = &self.row_cdf[j * (w + 1)..(j + 1) * (w + 1)];
         let (i, ux, pi) = search_guided(row, &self.guide[j * w..(j + 1) * w], u.x);
         if pj <= 0.0 || pi <= 0.0 {
@@ -408,6 +413,36 @@ impl EnvLight {
             EnvLight::Map(m) => m.sample(u),
             EnvLight::Constant(c) => {
                 Some(EnvSample { dir: uniform_sphere(u), radiance: *c, pdf: UNIFORM_SPHERE_PDF })
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The guided search finds the cell the binary search finds, empty cells included.
+    #[test]
+    fn guided_search_equals_binary_search() {
+        let mut rng = inlay_core::rng::Pcg32::new(3, 7);
+        for n in [1usize, 2, 5, 64, 129, 1000] {
+            let weights: Vec<f32> = (0..n)
+                .map(|i| {
+                    if i % 7 == 3 {
+                        0.0
+                    } else {
+                        rng.next_f32().powi(4) * if i == n / 2 { 1e4 } else { 1.0 }
+                    }
+                })
+                .collect();
+            let mut cdf = Vec::new();
+            build_cdf(&weights, &mut cdf);
+            let mut guide = Vec::new();
+            build_guide(&cdf, n, &mut guide);
+            for k in 0..20_000 {
+                let u = if k < 1000 { k as f32 / 1000.0 } else { rng.next_f32() };
+                assert_eq!(search_guided(&cdf, &guide, u), search_cdf(&cdf, u), "n {n} u {u}");
             }
         }
     }
