@@ -11,7 +11,7 @@ use crate::geometry::{DifferentialScene, RenderScene};
 use crate::integrator::FirstHit;
 use crate::math::Ray;
 use crate::passes::Passes;
-use crate::sampler::PixelSampler;
+use crate::sampler::{PathSampler, PixelSampler};
 use crate::split::SplitMap;
 
 /// Tile edge in pixels.
@@ -168,6 +168,19 @@ pub(crate) fn in_pool<T: Send>(
     }
 }
 
+/// Draws a path's camera block: continuous coordinates of the sample in pixel (x, y) (a box
+/// filter over the pixel) and, from the block's third dimension, its time in the shutter.
+#[inline(always)]
+pub(crate) fn camera_sample(
+    scene: &RenderScene,
+    x: usize,
+    y: usize,
+    sampler: &mut PathSampler,
+) -> (f64, f64, f32) {
+    let u = sampler.next_4d();
+    (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64, scene.time0 + scene.shutter * u[2])
+}
+
 /// The camera ray through continuous pixel coordinates (pixel centres at integers) at `time`
 /// (where a moving camera is then).
 #[inline(always)]
@@ -252,9 +265,7 @@ fn render_tile(
             } else {
                 for i in 0..opts.spp {
                     let mut sampler = pixel.sample(i);
-                    let u = sampler.next_4d();
-                    let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
-                    let time = scene.time0 + scene.shutter * u[2];
+                    let (px, py, time) = camera_sample(scene, x, y, &mut sampler);
                     let (l, first, _) =
                         scene.li::<0>(camera_ray(scene, px, py, time), &mut sampler, None, split);
                     sums.add(l, &first);
@@ -287,10 +298,7 @@ pub(crate) fn trace_sample(
     // scenes choose lights differently (a synthetic emitter), when every path is.
     let track = diff.filter(|d| !d.retrace_all).map(|d| &d.local);
     let mut sampler = pixel.sample(i);
-    let u = sampler.next_4d();
-    let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
-    // The camera block's third dimension places the sample in the shutter interval.
-    let time = scene.time0 + scene.shutter * u[2];
+    let (px, py, time) = camera_sample(scene, x, y, &mut sampler);
     let ray = camera_ray(scene, px, py, time);
     let (l, first, touched) = scene.li::<1>(ray, &mut sampler, track, split);
     let local = diff.map(|d| {

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use crate::geometry::RenderScene;
 use crate::integrator::SplitProbe;
-use crate::render::{camera_ray, Region, TILE};
+use crate::render::{camera_ray, camera_sample, Region, TILE};
 use crate::sampler::PixelSampler;
 
 /// Most continuations the automatic choice makes.
@@ -153,9 +153,7 @@ fn pilot_block(
             let pixel = PixelSampler::new(seed, x as u32, y as u32, frame);
             for i in 0..PILOT_SPP {
                 let mut sampler = pixel.sample(i);
-                let u = sampler.next_4d();
-                let (px, py) = (x as f64 - 0.5 + u[0] as f64, y as f64 - 0.5 + u[1] as f64);
-                let time = scene.time0 + scene.shutter * u[2];
+                let (px, py, time) = camera_sample(scene, x, y, &mut sampler);
                 let mut probe = SplitProbe::default();
                 scene.li_probe(camera_ray(scene, px, py, time), &mut sampler, &mut probe);
                 let lum = |v: Vec3| {
