@@ -5,7 +5,7 @@
 //! SIMD Ray Tracing of Incoherent Rays"); near-to-far stack traversal, Möller–Trumbore
 //! intersection (1997).
 
-use glam::{Vec3, Vec3A, Vec4};
+use glam::{Vec3, Vec4};
 
 use crate::math::Ray;
 
@@ -72,18 +72,16 @@ impl Aabb {
     }
 }
 
+/// A node of the binary tree the build makes (and [`Bvh::collapse`] turns 4-wide).
 #[derive(Clone, Copy, Debug)]
-#[repr(C)]
 struct Node {
-    /// Box corners as SIMD vectors (the slab test is a handful of SSE instructions).
-    min: Vec3A,
-    max: Vec3A,
+    min: Vec3,
+    max: Vec3,
     /// Interior: index of the left child. Leaf: first triangle.
     first: u32,
     /// Leaf: number of triangles; interior: 0, with the right child's index in `right`.
     count: u32,
     right: u32,
-    axis: u32,
 }
 
 /// A node of the 4-wide tree: its children's boxes as four lanes per coordinate (empty
@@ -134,8 +132,6 @@ pub struct TriHit {
 /// The triangle BVH.
 #[derive(Clone, Debug, Default)]
 pub struct Bvh {
-    /// The binary tree while building; empty after the collapse.
-    nodes: Vec<Node>,
     /// The 4-wide tree; node 0 is the root.
     wide: Vec<Node4>,
     /// Bounds of everything, and how the root is entered: a node, or (for a tree that is one
@@ -165,11 +161,13 @@ impl Bvh {
                 BuildPrim { bounds: b, centroid: (b.min + b.max) * 0.5, id: i as u32 }
             })
             .collect();
-        let mut bvh = Bvh { nodes: Vec::with_capacity(2 * triangles.len().max(1)), ..Default::default() };
+        let mut bvh = Bvh::default();
         if prims.is_empty() {
             return bvh;
         }
-        bvh.build_node(&mut prims, 0);
+        // The binary tree, then its 4-wide collapse.
+        let mut nodes = Vec::with_capacity(2 * triangles.len());
+        Self::build_node(&mut nodes, &mut prims, 0);
         bvh.tris = prims
             .iter()
             .map(|p| {
@@ -178,7 +176,7 @@ impl Bvh {
             })
             .collect();
         bvh.prim_ids = prims.iter().map(|p| p.id).collect();
-        bvh.collapse();
+        bvh.collapse(&nodes);
         bvh.tris = crate::mem::huge_page_copy(&bvh.tris);
         bvh
     }
@@ -196,39 +194,37 @@ impl Bvh {
     /// Turns the binary tree into the 4-wide one: each wide node takes a binary node's two
     /// children and keeps opening the interior child of largest surface area among them until
     /// it has four (or only leaves).
-    fn collapse(&mut self) {
-        let root = self.nodes[0];
-        self.bounds = Aabb { min: root.min.into(), max: root.max.into() };
+    fn collapse(&mut self, nodes: &[Node]) {
+        let root = nodes[0];
+        self.bounds = Aabb { min: root.min, max: root.max };
         if root.count > 0 {
             self.root_leaf = Some((root.first, root.count));
-            self.nodes = Vec::new();
             return;
         }
-        let mut wide = Vec::with_capacity(self.nodes.len() / 2 + 1);
-        self.collapse_node(0, &mut wide);
+        let mut wide = Vec::with_capacity(nodes.len() / 2 + 1);
+        Self::collapse_node(nodes, 0, &mut wide);
         self.wide = crate::mem::huge_page_copy(&wide);
-        self.nodes = Vec::new();
     }
 
-    fn collapse_node(&self, binary: u32, wide: &mut Vec<Node4>) -> u32 {
-        let n = &self.nodes[binary as usize];
+    fn collapse_node(nodes: &[Node], binary: u32, wide: &mut Vec<Node4>) -> u32 {
+        let n = &nodes[binary as usize];
         let mut kids: Vec<u32> = vec![n.first, n.right];
         while kids.len() < 4 {
             let open = kids
                 .iter()
                 .enumerate()
-                .filter(|(_, &k)| self.nodes[k as usize].count == 0)
+                .filter(|(_, &k)| nodes[k as usize].count == 0)
                 .max_by(|a, b| {
                     let area = |k: u32| {
-                        let c = &self.nodes[k as usize];
-                        Aabb { min: c.min.into(), max: c.max.into() }.half_area()
+                        let c = &nodes[k as usize];
+                        Aabb { min: c.min, max: c.max }.half_area()
                     };
                     area(*a.1).total_cmp(&area(*b.1))
                 })
                 .map(|(i, _)| i);
             let Some(i) = open else { break };
             let k = kids.swap_remove(i);
-            let c = &self.nodes[k as usize];
+            let c = &nodes[k as usize];
             kids.push(c.first);
             kids.push(c.right);
         }
@@ -247,7 +243,7 @@ impl Bvh {
         });
         let mut node = wide[index as usize];
         for (lane, &k) in kids.iter().enumerate() {
-            let c = self.nodes[k as usize];
+            let c = nodes[k as usize];
             node.min_x[lane] = c.min.x;
             node.min_y[lane] = c.min.y;
             node.min_z[lane] = c.min.z;
@@ -258,28 +254,27 @@ impl Bvh {
                 node.child[lane] = c.first;
                 node.count[lane] = c.count;
             } else {
-                node.child[lane] = self.collapse_node(k, wide);
+                node.child[lane] = Self::collapse_node(nodes, k, wide);
             }
         }
         wide[index as usize] = node;
         index
     }
 
-    fn build_node(&mut self, prims: &mut [BuildPrim], offset: usize) -> u32 {
-        let index = self.nodes.len() as u32;
+    fn build_node(nodes: &mut Vec<Node>, prims: &mut [BuildPrim], offset: usize) -> u32 {
+        let index = nodes.len() as u32;
         let mut bounds = Aabb::EMPTY;
         let mut cbounds = Aabb::EMPTY;
         for p in prims.iter() {
             bounds.union(&p.bounds);
             cbounds.grow(p.centroid);
         }
-        self.nodes.push(Node {
-            min: bounds.min.into(),
-            max: bounds.max.into(),
+        nodes.push(Node {
+            min: bounds.min,
+            max: bounds.max,
             first: offset as u32,
             count: prims.len() as u32,
             right: 0,
-            axis: 0,
         });
         if prims.len() <= 2 {
             return index;
@@ -338,7 +333,6 @@ impl Bvh {
                     prims.swap(i, j);
                 }
             }
-            self.nodes[index as usize].axis = axis as u32;
             i
         } else if prims.len() > MAX_LEAF {
             // Degenerate centroids: split in the middle of the list.
@@ -350,9 +344,9 @@ impl Bvh {
             return index;
         }
         let (left, right) = prims.split_at_mut(mid);
-        let l = self.build_node(left, offset);
-        let r = self.build_node(right, offset + mid);
-        let node = &mut self.nodes[index as usize];
+        let l = Self::build_node(nodes, left, offset);
+        let r = Self::build_node(nodes, right, offset + mid);
+        let node = &mut nodes[index as usize];
         node.count = 0;
         node.first = l;
         node.right = r;
