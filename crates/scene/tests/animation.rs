@@ -293,6 +293,22 @@ fn bad_animations_name_the_key() {
     assert_eq!((s.file.render.shutter, s.file.render.fps), (0.5, 24.0));
 }
 
+/// `render.split` takes 1 to 8 continuations; absent means the renderer's choice.
+#[test]
+fn render_split_is_checked() {
+    let d = dir("split");
+    for bad in ["0", "9"] {
+        let e = load_scene_str(&format!(r#"{{{CAMERA}, "render": {{"split": {bad}}}}}"#), false, &d)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("render.split") && e.contains("1 to 8"), "{e}");
+    }
+    let s = load_scene_str(&format!(r#"{{{CAMERA}, "render": {{"split": 3}}}}"#), false, &d).unwrap();
+    assert_eq!(s.file.render.split, Some(3));
+    let s = load_scene_str(&format!(r#"{{{CAMERA}}}"#), false, &d).unwrap();
+    assert_eq!(s.file.render.split, None);
+}
+
 #[test]
 fn scene_frame_substitutes_the_frame_pattern() {
     let d = dir("frames");
