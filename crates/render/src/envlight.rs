@@ -1,13 +1,12 @@
 //! The environment light: a lat-long radiance map (CONVENTIONS.md) looked up bilinearly, turned
 //! about +Z and scaled, importance-sampled by a piecewise-constant 2-D distribution over its
-//! bilinear patches that includes the sin θ of the mapping; or a constant radiance sampled
-//! uniformly over the sphere.
+//! bilinear patches that includes the sin θ of the mapping (and, for upward-facing surfaces,
+//! the cosine to +Z); or a constant radiance sampled uniformly over the sphere.
 
 use std::f32::consts::PI;
 use std::sync::Arc;
 
 use glam::{Vec2, Vec3};
-use inlay_core::color::luminance;
 use inlay_core::latlong::{direction_from_st, map_from_world, st_from_direction, world_from_map};
 use inlay_core::{Image, Rgb};
 
@@ -38,7 +37,8 @@ pub enum EnvLight {
 ///
 /// The map is sampled in proportion to its bilinear interpolant (as Mitsuba's `envmap`
 /// does), so that radiance / density is nearly constant even across a sun a few texels wide:
-/// a patch between four texel centres is chosen with probability ∝ its mean luminance × its
+/// a patch between four texel centres is chosen with probability ∝ its mean weight (the
+/// RGB norm, see [`sampling_weight`]) × its
 /// (s, q) area × sin θ at its centre, then a point inside it from the bilinear density
 /// (marginal in q, conditional in s, each linear; PBR 4th ed. §A.5.3).
 #[derive(Clone, Debug)]
@@ -51,7 +51,8 @@ pub struct MapLight {
     large: bool,
     width: usize,
     height: usize,
-    /// Luminance on the sampling grid (the map's own, or box-downsampled for wide maps).
+    /// Sampling weights on the sampling grid (the map's own texels', or box-downsampled for
+    /// wide maps).
     lum: Vec<f32>,
     /// Size of the sampling grid.
     grid_w: usize,
@@ -66,14 +67,59 @@ pub struct MapLight {
     /// u = b / W falls, so finding a cell is a lookup plus a short forward scan — monotone in
     /// u (stratification survives) and without the dozen dependent loads of a binary search.
     guide: Vec<u32>,
+    /// The choice of patch row for directions over the whole sphere, by weight.
+    sphere: Marginal,
+    /// The choice of patch row for an upward-facing surface, by weight × cos θ.
+    up: Marginal,
+}
+
+/// A distribution over the patch rows of a [`MapLight`]: row `j` is chosen with probability
+/// ∝ Σ patch means × its (s, q) area × `row_factor[j]`, then a point in it from the row's
+/// bilinear density, so the density in (s, q) is the bilinear weight × `row_factor[j]` / total.
+#[derive(Clone, Debug)]
+struct Marginal {
     /// CDF over patch rows (H + 2 values).
-    marginal_cdf: Vec<f32>,
-    /// Guide table of `marginal_cdf`, H + 1 buckets.
-    marginal_guide: Vec<u32>,
-    /// sin θ at the centre of each patch row.
-    row_sin: Vec<f32>,
-    /// Sum of all patch weights: the density in (s, q) is bilinear luminance × sin θc / total.
+    cdf: Vec<f32>,
+    /// Guide table of `cdf`, H + 1 buckets.
+    guide: Vec<u32>,
+    /// The factor of each patch row's density (sin θ at its centre for the sphere).
+    row_factor: Vec<f32>,
+    /// 1 / the sum of all patch weights (0 for a black map).
     inv_total: f32,
+}
+
+impl Marginal {
+    /// The marginal of rows whose weight sums are `row_lum` (Σ patch means × dq / W)
+    /// weighted by `row_factor`.
+    fn new(row_lum: &[f32], row_factor: Vec<f32>) -> Self {
+        let weights: Vec<f32> = row_lum.iter().zip(&row_factor).map(|(l, f)| l * f).collect();
+        let mut cdf = Vec::with_capacity(weights.len() + 1);
+        let total = build_cdf(&weights, &mut cdf);
+        let mut guide = Vec::with_capacity(weights.len());
+        build_guide(&cdf, weights.len(), &mut guide);
+        Self { cdf, guide, row_factor, inv_total: if total > 0.0 { (1.0 / total) as f32 } else { 0.0 } }
+    }
+}
+
+/// Surfaces whose shading normal is within this angle of +Z may use [`MapLight::sample_up`]:
+/// its density stays positive down to this angle below the horizon.
+const UP_TOLERANCE_RAD: f32 = 1e-3;
+
+/// cos [`UP_TOLERANCE_RAD`]: the least `n.z` of a normal that counts as upward-facing.
+pub const UP_MIN_COS: f32 = 0.999_999_5;
+
+/// The mean over θ = πq, q in [q0, q1], of sin θ · max(cos θ + sin(tolerance), 0): the
+/// cosine-weighted row factor of an upward-facing surface, positive for every row that
+/// reaches above the tolerance band below the horizon. In closed form, as
+/// ∫ sin θ (cos θ + m) dθ = −(cos θ + m)² / 2.
+fn up_row_factor(q0: f32, q1: f32) -> f32 {
+    let margin = (UP_TOLERANCE_RAD as f64).sin();
+    let (t0, t1) = (std::f64::consts::PI * q0 as f64, std::f64::consts::PI * q1 as f64);
+    if t1 <= t0 {
+        return 0.0;
+    }
+    let clamp = |t: f64| (t.cos() + margin).max(0.0);
+    ((clamp(t0).powi(2) - clamp(t1).powi(2)) / (2.0 * (t1 - t0))) as f32
 }
 
 /// Samples x in [0, 1) with density ∝ lerp(x, a, b).
@@ -105,7 +151,17 @@ fn search_cdf(cdf: &[f32], u: f32) -> (usize, f32, f32) {
     (lo, off, width)
 }
 
-/// Maps wider than this are importance-sampled on a box-downsampled luminance grid (the
+/// The scalar a texel is importance-sampled by: the Euclidean norm of its RGB radiance. For
+/// a density ∝ s, the summed variance of the three channels' estimates, Σc ∫ Lc² / s, is
+/// least when s ∝ (Σc Lc²)^½ (Cauchy–Schwarz); luminance would weight green and leave the
+/// blue of a sky against a white sun noisy.
+#[inline]
+fn sampling_weight(c: Rgb) -> f32 {
+    let (r, g, b) = (c.x.max(0.0), c.y.max(0.0), c.z.max(0.0));
+    (r * r + g * g + b * b).sqrt()
+}
+
+/// Maps wider than this are importance-sampled on a box-downsampled weight grid (the
 /// density stays exact for what is sampled; only radiance / density varies a little more
 /// inside a grid cell). Keeps the sampling tables in cache for 4K maps.
 const MAX_SAMPLING_WIDTH: usize = 1024;
@@ -167,7 +223,7 @@ impl MapLight {
                 let (mut acc, mut n) = (0.0f64, 0usize);
                 for fy in y * factor..((y + 1) * factor).min(fh) {
                     for fx in x * factor..((x + 1) * factor).min(fw) {
-                        acc += luminance(image.data[fy * fw + fx]).max(0.0) as f64;
+                        acc += sampling_weight(image.data[fy * fw + fx]) as f64;
                         n += 1;
                     }
                 }
@@ -176,8 +232,9 @@ impl MapLight {
         }
         let mut guide = Vec::with_capacity((h + 1) * w);
         let mut row_cdf = Vec::with_capacity((h + 1) * (w + 1));
-        let mut row_weights = Vec::with_capacity(h + 1);
+        let mut row_lum = Vec::with_capacity(h + 1);
         let mut row_sin = Vec::with_capacity(h + 1);
+        let mut row_up = Vec::with_capacity(h + 1);
         let mut weights = vec![0.0f32; w];
         for j in 0..=h {
             let (q0, q1) = Self::patch_rows(j, h);
@@ -187,16 +244,13 @@ impl MapLight {
             for (i, wt) in weights.iter_mut().enumerate() {
                 let i1 = if i + 1 == w { 0 } else { i + 1 };
                 let m = 0.25 * (lum[r0 * w + i] + lum[r0 * w + i1] + lum[r1 * w + i] + lum[r1 * w + i1]);
-                *wt = m * dq * sin_c / w as f32;
+                *wt = m * dq / w as f32;
             }
-            row_weights.push(build_cdf(&weights, &mut row_cdf) as f32);
+            row_lum.push(build_cdf(&weights, &mut row_cdf) as f32);
             build_guide(&row_cdf[j * (w + 1)..(j + 1) * (w + 1)], w, &mut guide);
             row_sin.push(sin_c);
+            row_up.push(up_row_factor(q0, q1));
         }
-        let mut marginal_cdf = Vec::with_capacity(h + 2);
-        let total = build_cdf(&row_weights, &mut marginal_cdf);
-        let mut marginal_guide = Vec::with_capacity(h + 1);
-        build_guide(&marginal_cdf, h + 1, &mut marginal_guide);
         let (s, c) = (rotation_deg.to_radians() as f32).sin_cos();
         Self {
             texels: huge_page_copy(&image.data),
@@ -211,10 +265,8 @@ impl MapLight {
             scale: intensity as f32,
             cos_rot: c,
             sin_rot: s,
-            marginal_cdf,
-            marginal_guide,
-            row_sin,
-            inv_total: if total > 0.0 { (1.0 / total) as f32 } else { 0.0 },
+            sphere: Marginal::new(&row_lum, row_sin),
+            up: Marginal::new(&row_lum, row_up),
         }
     }
 
@@ -251,7 +303,7 @@ impl MapLight {
         [r0 * w + i, r0 * w + i1, r1 * w + i, r1 * w + i1]
     }
 
-    /// Bilinear luminance of the sampling grid inside patch (i, j) at local (fu, fv).
+    /// Bilinear sampling weight of the sampling grid inside patch (i, j) at local (fu, fv).
     #[inline]
     fn patch_lum(&self, i: usize, j: usize, fu: f32, fv: f32) -> f32 {
         let t = self.patch_texels(i, j);
@@ -290,6 +342,11 @@ impl MapLight {
     /// Radiance and density of [`MapLight::sample`] for one direction, sharing the lookup.
     #[inline]
     pub fn eval_pdf(&self, dir: Vec3) -> (Vec3, f32) {
+        self.eval_pdf_with(&self.sphere, dir)
+    }
+
+    #[inline]
+    fn eval_pdf_with(&self, marginal: &Marginal, dir: Vec3) -> (Vec3, f32) {
         let d = map_from_world(dir, self.cos_rot, self.sin_rot);
         let st = st_from_direction(d);
         let (i, j, fu, fv) = self.locate(st);
@@ -298,8 +355,8 @@ impl MapLight {
         if sin_theta <= 0.0 {
             return (c, 0.0);
         }
-        // Density in (s, q): P(patch) × bilinear / (mean × area) = bilinear lum × sin θc / total.
-        (c, lum * self.row_sin[j] * self.inv_total / (2.0 * PI * PI * sin_theta))
+        // Density in (s, q): P(patch) × bilinear / (mean × area) = bilinear lum × factor / total.
+        (c, lum * marginal.row_factor[j] * marginal.inv_total / (2.0 * PI * PI * sin_theta))
     }
 
     /// Density of [`MapLight::sample`] in solid angle.
@@ -308,7 +365,13 @@ impl MapLight {
         self.eval_pdf(dir).1
     }
 
-    /// Samples a direction with density ∝ the bilinear map's luminance.
+    /// Density of [`MapLight::sample_up`] in solid angle.
+    #[inline]
+    pub fn pdf_up(&self, dir: Vec3) -> f32 {
+        self.eval_pdf_with(&self.up, dir).1
+    }
+
+    /// Samples a direction with density ∝ the bilinear map's sampling weight.
     #[inline]
     pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
         let (dir, pdf, st) = self.sample_direction(u)?;
@@ -341,8 +404,26 @@ impl MapLight {
     /// [`MapLight::sample`] without the radiance lookup: (direction, density, map coordinates).
     #[inline(always)]
     pub fn sample_direction(&self, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
+        self.sample_with(&self.sphere, u)
+    }
+
+    /// Samples a direction with density ∝ the bilinear map's weight × cos θ above the
+    /// horizon: the product with the cosine of an upward-facing surface (the ground, a
+    /// table top), exact up to the variation of cos θ and sin θ within a patch row. For a
+    /// normal within [`UP_MIN_COS`] of +Z, radiance × cos / density is then nearly constant
+    /// wherever the sky is visible, where sampling by weight alone would spend a quarter
+    /// or more of its samples below the horizon and weight the rest by a varying cosine.
+    /// (The special case of product sampling, cf. Clarberg et al. 2005, where the cosine
+    /// depends on the row only; the rows' conditionals are shared with [`MapLight::sample`].)
+    #[inline(always)]
+    pub fn sample_up(&self, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
+        self.sample_with(&self.up, u)
+    }
+
+    #[inline(always)]
+    fn sample_with(&self, marginal: &Marginal, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
         let (w, h) = (self.grid_w, self.grid_h);
-        let (j, uy, pj) = search_guided(&self.marginal_cdf, &self.marginal_guide, u.y);
+        let (j, uy, pj) = search_guided(&marginal.cdf, &marginal.guide, u.y);
         let row = &self.row_cdf[j * (w + 1)..(j + 1) * (w + 1)];
         let (i, ux, pi) = search_guided(row, &self.guide[j * w..(j + 1) * w], u.x);
         if pj <= 0.0 || pi <= 0.0 {
@@ -361,7 +442,7 @@ impl MapLight {
         let q = q0 + fv * (q1 - q0);
         let sin_theta = (PI * q).sin();
         let lum = self.patch_lum(i, j, fu, fv);
-        let pdf_st = lum * self.row_sin[j] * self.inv_total;
+        let pdf_st = lum * marginal.row_factor[j] * marginal.inv_total;
         if !(pdf_st > 0.0) || sin_theta <= 0.0 {
             return None;
         }

@@ -15,7 +15,7 @@
 use glam::{Vec2, Vec3};
 
 use crate::bsdf::Material;
-use crate::envlight::EnvLight;
+use crate::envlight::{EnvLight, UP_MIN_COS};
 use crate::geometry::{RenderScene, SurfaceHit, GROUND_OBJECT};
 use crate::lights::LightSample;
 use crate::math::{Frame, Ray};
@@ -115,14 +115,19 @@ impl RenderScene {
         Some((LightGroup::Distant(k), p))
     }
 
+    /// Samples a light for a shading point at `p`; `up_diffuse` when the point's BSDF is
+    /// diffuse alone and its shading normal faces +Z (within [`UP_MIN_COS`]), so that a map
+    /// (whose diffuse light is estimated by light sampling alone) may be sampled in
+    /// proportion to luminance × cos θ. Returns the sample and whether diffuse reflection of
+    /// its light is estimated by light sampling alone.
     #[inline(always)]
-    fn sample_light(&self, p: Vec3, u: [f32; 4]) -> Option<(LightSample, bool)> {
+    fn sample_light(&self, p: Vec3, up_diffuse: bool, u: [f32; 4]) -> Option<(LightSample, bool)> {
         let (group, p_sel) = self.pick_group(u[2])?;
         let uv = Vec2::new(u[0], u[1]);
         let mut s = match group {
             LightGroup::Env => match self.env.as_ref()? {
                 EnvLight::Map(m) => {
-                    let (dir, pdf, st) = m.sample_direction(uv)?;
+                    let (dir, pdf, st) = if up_diffuse { m.sample_up(uv)? } else { m.sample_direction(uv)? };
                     // The radiance is read after the shadow ray: start its load now.
                     m.prefetch(st);
                     LightSample { dir, dist: f32::INFINITY, radiance: Vec3::ZERO, pdf, env_st: Some(st) }
@@ -325,7 +330,8 @@ impl RenderScene {
 
             // Next-event estimation.
             if !material.is_delta() {
-                if let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, u_light) {
+                let up_diffuse = hit.ns.z >= UP_MIN_COS && !material.has_glossy();
+                if let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, up_diffuse, u_light) {
                     let wo = frame.to_local(ls.dir);
                     let (f_diffuse, f_glossy) = material.eval_split(albedo, wi, wo);
                     if (f_diffuse + f_glossy).max_element() > 0.0 {

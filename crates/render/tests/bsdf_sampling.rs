@@ -168,12 +168,92 @@ fn environment_samples_carry_the_map_radiance() {
         );
         assert!((s.pdf - env.pdf(s.dir)).abs() <= 2e-3 * s.pdf, "{} vs {}", s.pdf, env.pdf(s.dir));
     }
-    // Radiance / pdf is nearly constant over the sun: the bilinear interpolant is sampled.
+    // Radiance / pdf is nearly constant over the sun: the bilinear interpolant (of the RGB
+    // norm) is sampled.
     let ratio: Vec<f32> = (0..2000)
         .filter_map(|_| env.sample(Vec2::new(rng.next_f32(), rng.next_f32())))
         .filter(|s| s.radiance.x > 50.0)
-        .map(|s| inlay_core::color::luminance(s.radiance) / s.pdf)
+        .map(|s| s.radiance.length() / s.pdf)
         .collect();
     let (lo, hi) = ratio.iter().fold((f32::MAX, 0.0f32), |(a, b), &r| (a.min(r), b.max(r)));
     assert!(!ratio.is_empty() && hi / lo < 1.5, "sun radiance/pdf spans {lo}..{hi}");
+}
+
+#[test]
+fn upward_environment_sampling_passes_chi_square() {
+    for (rot, w, h) in [(0.0, 64, 32), (-60.0, 301, 151), (30.0, 2100, 1050)] {
+        let m = MapLight::new(test_map_sized(w, h), rot, 0.7);
+        let r = chi2_test(SAMPLES, 7, &|u| m.sample_up(Vec2::new(u[1], u[2])).map(|s| s.0), &|d| {
+            m.pdf_up(d) as f64
+        });
+        assert!(r.p_value > sidak(0.01, 3), "{w}x{h} rotation {rot}: {r:?}");
+        assert!((r.pdf_integral - 1.0).abs() < 0.01, "pdf integrates to {}", r.pdf_integral);
+    }
+}
+
+/// The upward distribution covers the whole upper hemisphere (and a sliver below it, so
+/// that normals within `UP_MIN_COS` of +Z are covered too) and nothing further down; its
+/// samples' density is what `pdf_up` says.
+#[test]
+fn upward_environment_sampling_covers_the_upper_hemisphere() {
+    use inlay_render::envlight::UP_MIN_COS;
+    let m = MapLight::new(test_map_sized(64, 33), 40.0, 1.0);
+    let mut rng = inlay_core::rng::Pcg32::new(5, 9);
+    let tilt = (1.0 - UP_MIN_COS * UP_MIN_COS).sqrt();
+    for _ in 0..20_000 {
+        // Every direction above the tolerance band has a positive density.
+        let d = inlay_render::sampling::uniform_sphere(Vec2::new(rng.next_f32(), rng.next_f32()));
+        if d.z > -tilt {
+            assert!(m.pdf_up(d) > 0.0, "no density at {d:?}");
+        }
+        let (dir, pdf, _) = m.sample_up(Vec2::new(rng.next_f32(), rng.next_f32())).unwrap();
+        assert!(dir.z > -0.1, "sampled {dir:?}, far below the horizon");
+        assert!((pdf - m.pdf_up(dir)).abs() <= 2e-3 * pdf, "{pdf} vs {}", m.pdf_up(dir));
+    }
+}
+
+/// Irradiance of an upward-facing plane under a map: the estimate from the cosine-weighted
+/// distribution agrees with the one from the plain distribution (and with a fine numerical
+/// quadrature of the map), with a fraction of its variance.
+#[test]
+fn upward_sampling_estimates_irradiance_with_less_variance() {
+    let m = MapLight::new(test_map_sized(128, 64), 75.0, 1.0);
+    // Reference: midpoint quadrature of the bilinear map over the upper hemisphere.
+    let (nt, np) = (1024usize, 2048usize);
+    let mut acc = glam::DVec3::ZERO;
+    for i in 0..nt {
+        let th = (i as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
+        let mut row = glam::DVec3::ZERO;
+        for k in 0..np {
+            let ph = (k as f64 + 0.5) / np as f64 * std::f64::consts::TAU;
+            let d = glam::DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+            row += m.eval(d.as_vec3()).as_dvec3();
+        }
+        acc += row * th.cos() * th.sin();
+    }
+    let quad =
+        (acc * (std::f64::consts::FRAC_PI_2 / nt as f64 * std::f64::consts::TAU / np as f64)).as_vec3();
+    let mut rng = inlay_core::rng::Pcg32::new(11, 3);
+    let n = 200_000;
+    let mut stats = [(Vec3::ZERO, Vec3::ZERO); 2];
+    for _ in 0..n {
+        let u = Vec2::new(rng.next_f32(), rng.next_f32());
+        for (k, s) in [m.sample_direction(u), m.sample_up(u)].into_iter().enumerate() {
+            let x = s.map_or(Vec3::ZERO, |(d, pdf, _)| m.eval(d) * d.z.max(0.0) / pdf);
+            stats[k].0 += x;
+            stats[k].1 += x * x;
+        }
+    }
+    let var = |(s, s2): (Vec3, Vec3)| (s2 / n as f32 - (s / n as f32).powf(2.0)).element_sum();
+    for (k, st) in stats.iter().enumerate() {
+        let mean = st.0 / n as f32;
+        let se = (var(*st) / n as f32).sqrt();
+        eprintln!("estimator {k}: {mean} ± {se} vs quadrature {quad}");
+        assert!(
+            (mean - quad).abs().max_element() < 4.0 * se + 3e-4 * quad.max_element(),
+            "{k}: {mean} vs {quad}"
+        );
+    }
+    let (v_plain, v_up) = (var(stats[0]), var(stats[1]));
+    assert!(v_up < 0.25 * v_plain, "variance {v_up} (upward) vs {v_plain} (plain)");
 }
