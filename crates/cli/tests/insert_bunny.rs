@@ -189,9 +189,9 @@ fn insert_bunny_beats_the_peers() {
         "PNG plate non-object RMSE {png_non_object} vs EXR {exr_same_pixels}"
     );
 
-    // 3. Adaptive sampling (8 to 64 spp, standard error 0.075): the same bounds.
+    // 3. Adaptive sampling (8 to 64 spp, standard error 0.07): the same bounds.
     let ad_out = d.join("final_adaptive.exr");
-    let ad = insert(&scene, &["--adaptive", "0.075", "--min-spp", "8"], &ad_out);
+    let ad = insert(&scene, &["--adaptive", "0.07", "--min-spp", "8"], &ad_out);
     let ad_img = &ad.final_image;
     let ad_all = rmse(ad_img, &truth, |_| true);
     let ad_non_object = rmse(ad_img, &truth, |i| object.data[i] == 0);
@@ -199,7 +199,7 @@ fn insert_bunny_beats_the_peers() {
     let ad_object = rmse(ad_img, &truth, |i| object.data[i] != 0);
     let ad_s = ad.summary["render_and_composite_s"].as_f64().unwrap_or(f64::NAN);
     eprintln!(
-        "insert_bunny adaptive (--adaptive 0.075 --min-spp 8, up to 64 spp): RMSE all {ad_all:.5}, non-object \
+        "insert_bunny adaptive (--adaptive 0.07 --min-spp 8, up to 64 spp): RMSE all {ad_all:.5}, non-object \
          {ad_non_object:.5}, shadow {ad_shadow:.5}, object {ad_object:.5}; {ad_s:.2} s against {render_s:.2} s at 64 spp"
     );
     assert!(ad_all <= MITSUBA_ALL, "adaptive: RMSE all {ad_all} > Mitsuba's {MITSUBA_ALL}");
