@@ -211,5 +211,11 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(m) = mem {
         println!("peak memory {m:.0} MB; threads {}", rayon::current_num_threads());
     }
+    if results.iter().any(|r| r.mitsuba_multijitter_time_for_rmse_0_01_s.is_some()) {
+        println!(
+            "Mitsuba s: its t@0.01 at 64 spp from peers.json, measured on another day and machine; \
+             benches/side_by_side.sh times both in one sitting"
+        );
+    }
     Ok(())
 }
