@@ -89,20 +89,45 @@ def mitsuba_placed(src, out_h, out_w):
     return np.ascontiguousarray(top * (1 - ty) + bottom * ty, dtype=np.float32)
 
 
+def schema_placed(src, out_h, out_w):
+    """The inverse: a map that Mitsuba, reading it with its placement, sees as inlay sees src
+    (row y of the output at theta = pi y / (out_h - 1))."""
+    h, w, _ = src.shape
+    fy = np.arange(out_h) / (out_h - 1) * h - 0.5
+    y0 = np.floor(fy).astype(int)
+    ty = (fy - y0)[:, None, None]
+    y1 = np.clip(y0 + 1, 0, h - 1)
+    y0 = np.clip(y0, 0, h - 1)
+    fx = (np.arange(out_w) + 0.5) / out_w * w - 0.5
+    x0 = np.floor(fx).astype(int)
+    tx = (fx - x0)[None, :, None]
+    x0 %= w
+    x1 = (x0 + 1) % w
+    top = src[y0][:, x0] * (1 - tx) + src[y0][:, x1] * tx
+    bottom = src[y1][:, x0] * (1 - tx) + src[y1][:, x1] * tx
+    return np.ascontiguousarray(top * (1 - ty) + bottom * ty, dtype=np.float32)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scene")
     ap.add_argument("out_dir")
     ap.add_argument("--scale", type=int, default=8, help="output map size / input size (default 8)")
+    ap.add_argument("--for-mitsuba", action="store_true",
+                    help="the inverse: a map for Mitsuba that it reads as the schema reads the original")
     a = ap.parse_args()
     scene_dir = os.path.dirname(os.path.abspath(a.scene))
     scene = json.load(open(a.scene))
     env_path = os.path.join(scene_dir, scene["environment"]["path"])
     src = read_map(env_path)
-    out = mitsuba_placed(src, src.shape[0] * a.scale, src.shape[1] * a.scale)
+    if a.for_mitsuba:
+        out = schema_placed(src, src.shape[0] * a.scale + 1, src.shape[1] * a.scale)
+    else:
+        out = mitsuba_placed(src, src.shape[0] * a.scale, src.shape[1] * a.scale)
     os.makedirs(a.out_dir, exist_ok=True)
     name = os.path.splitext(os.path.basename(a.scene))[0]
-    map_out = os.path.abspath(os.path.join(a.out_dir, name + "_mitsuba_placed.exr"))
+    suffix = "_schema_placed_for_mitsuba" if a.for_mitsuba else "_mitsuba_placed"
+    map_out = os.path.abspath(os.path.join(a.out_dir, name + suffix + ".exr"))
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     OpenEXR.File(header, {"RGB": out}).write(map_out)
     # Paths in the copy are absolute, so it can live anywhere.
@@ -113,7 +138,7 @@ def main():
         if isinstance(obj.get("path"), str):
             obj["path"] = os.path.join(scene_dir, obj["path"])
     scene["environment"]["path"] = map_out
-    scene_out = os.path.join(a.out_dir, name + ".json")
+    scene_out = os.path.join(a.out_dir, name + ("_for_mitsuba" if a.for_mitsuba else "") + ".json")
     json.dump(scene, open(scene_out, "w"), indent=1)
     print(f"map {src.shape[1]}x{src.shape[0]} -> {out.shape[1]}x{out.shape[0]}, mean "
           f"{src.reshape(-1, 3).mean(0).round(4)} -> {out.reshape(-1, 3).mean(0).round(4)}; wrote {scene_out}")
