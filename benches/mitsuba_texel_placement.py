@@ -73,27 +73,10 @@ def read_map(path):
         return np.stack([np.asarray(ch[c].pixels, np.float32) for c in "RGB"], -1)
 
 
-def mitsuba_placed(src, out_h, out_w):
-    """src looked up as Mitsuba does, sampled at the schema's texel centres of out_h x out_w."""
+def resample(src, fy, out_w):
+    """src at fractional texel rows fy (clamped at the poles) and at the schema's column centres
+    of an out_w-wide map, bilinear, columns wrapped."""
     h, w, _ = src.shape
-    fy = (np.arange(out_h) + 0.5) / out_h * (h - 1)
-    y0 = np.clip(np.floor(fy).astype(int), 0, h - 2)
-    ty = (fy - y0)[:, None, None]
-    fx = (np.arange(out_w) + 0.5) / out_w * w - 0.5
-    x0 = np.floor(fx).astype(int)
-    tx = (fx - x0)[None, :, None]
-    x0 %= w
-    x1 = (x0 + 1) % w
-    top = src[y0][:, x0] * (1 - tx) + src[y0][:, x1] * tx
-    bottom = src[y0 + 1][:, x0] * (1 - tx) + src[y0 + 1][:, x1] * tx
-    return np.ascontiguousarray(top * (1 - ty) + bottom * ty, dtype=np.float32)
-
-
-def schema_placed(src, out_h, out_w):
-    """The inverse: a map that Mitsuba, reading it with its placement, sees as inlay sees src
-    (row y of the output at theta = pi y / (out_h - 1))."""
-    h, w, _ = src.shape
-    fy = np.arange(out_h) / (out_h - 1) * h - 0.5
     y0 = np.floor(fy).astype(int)
     ty = (fy - y0)[:, None, None]
     y1 = np.clip(y0 + 1, 0, h - 1)
@@ -106,6 +89,17 @@ def schema_placed(src, out_h, out_w):
     top = src[y0][:, x0] * (1 - tx) + src[y0][:, x1] * tx
     bottom = src[y1][:, x0] * (1 - tx) + src[y1][:, x1] * tx
     return np.ascontiguousarray(top * (1 - ty) + bottom * ty, dtype=np.float32)
+
+
+def mitsuba_placed(src, out_h, out_w):
+    """src looked up as Mitsuba does, sampled at the schema's texel centres of out_h x out_w."""
+    return resample(src, (np.arange(out_h) + 0.5) / out_h * (src.shape[0] - 1), out_w)
+
+
+def schema_placed(src, out_h, out_w):
+    """The inverse: a map that Mitsuba, reading it with its placement, sees as inlay sees src
+    (row y of the output at theta = pi y / (out_h - 1))."""
+    return resample(src, np.arange(out_h) / (out_h - 1) * src.shape[0] - 0.5, out_w)
 
 
 def main():
@@ -141,7 +135,7 @@ def main():
     scene_out = os.path.join(a.out_dir, name + ("_for_mitsuba" if a.for_mitsuba else "") + ".json")
     json.dump(scene, open(scene_out, "w"), indent=1)
     print(f"map {src.shape[1]}x{src.shape[0]} -> {out.shape[1]}x{out.shape[0]}, mean "
-          f"{src.reshape(-1, 3).mean(0).round(4)} -> {out.reshape(-1, 3).mean(0).round(4)}; wrote {scene_out}")
+          f"{src.reshape(-1, 3).mean(0, dtype=np.float64).round(4)} -> {out.reshape(-1, 3).mean(0, dtype=np.float64).round(4)}; wrote {scene_out}")
 
 
 if __name__ == "__main__":
