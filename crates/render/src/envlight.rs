@@ -53,7 +53,7 @@ pub struct MapLight {
     height: usize,
     /// Sampling weights on the sampling grid (the map's own texels', or box-downsampled for
     /// wide maps).
-    lum: Vec<f32>,
+    grid_weight: Vec<f32>,
     /// Size of the sampling grid.
     grid_w: usize,
     grid_h: usize,
@@ -89,10 +89,10 @@ struct Marginal {
 }
 
 impl Marginal {
-    /// The marginal of rows whose weight sums are `row_lum` (Σ patch means × dq / W)
+    /// The marginal of rows whose weight sums are `row_weight` (Σ patch means × dq / W)
     /// weighted by `row_factor`.
-    fn new(row_lum: &[f32], row_factor: Vec<f32>) -> Self {
-        let weights: Vec<f32> = row_lum.iter().zip(&row_factor).map(|(l, f)| l * f).collect();
+    fn new(row_weight: &[f32], row_factor: Vec<f32>) -> Self {
+        let weights: Vec<f32> = row_weight.iter().zip(&row_factor).map(|(l, f)| l * f).collect();
         let mut cdf = Vec::with_capacity(weights.len() + 1);
         let total = build_cdf(&weights, &mut cdf);
         let mut guide = Vec::with_capacity(weights.len());
@@ -217,8 +217,8 @@ impl MapLight {
         let (fw, fh) = (image.width, image.height);
         let factor = fw.div_ceil(MAX_SAMPLING_WIDTH).max(1);
         let (w, h) = (fw.div_ceil(factor), fh.div_ceil(factor));
-        let mut lum = vec![0.0f32; w * h];
-        for (y, row) in lum.chunks_mut(w).enumerate() {
+        let mut grid_weight = vec![0.0f32; w * h];
+        for (y, row) in grid_weight.chunks_mut(w).enumerate() {
             for (x, v) in row.iter_mut().enumerate() {
                 let (mut acc, mut n) = (0.0f64, 0usize);
                 for fy in y * factor..((y + 1) * factor).min(fh) {
@@ -232,7 +232,7 @@ impl MapLight {
         }
         let mut guide = Vec::with_capacity((h + 1) * w);
         let mut row_cdf = Vec::with_capacity((h + 1) * (w + 1));
-        let mut row_lum = Vec::with_capacity(h + 1);
+        let mut row_weight = Vec::with_capacity(h + 1);
         let mut row_sin = Vec::with_capacity(h + 1);
         let mut row_up = Vec::with_capacity(h + 1);
         let mut weights = vec![0.0f32; w];
@@ -243,10 +243,14 @@ impl MapLight {
             let sin_c = (PI * 0.5 * (q0 + q1)).sin();
             for (i, wt) in weights.iter_mut().enumerate() {
                 let i1 = if i + 1 == w { 0 } else { i + 1 };
-                let m = 0.25 * (lum[r0 * w + i] + lum[r0 * w + i1] + lum[r1 * w + i] + lum[r1 * w + i1]);
+                let m = 0.25
+                    * (grid_weight[r0 * w + i]
+                        + grid_weight[r0 * w + i1]
+                        + grid_weight[r1 * w + i]
+                        + grid_weight[r1 * w + i1]);
                 *wt = m * dq / w as f32;
             }
-            row_lum.push(build_cdf(&weights, &mut row_cdf) as f32);
+            row_weight.push(build_cdf(&weights, &mut row_cdf) as f32);
             build_guide(&row_cdf[j * (w + 1)..(j + 1) * (w + 1)], w, &mut guide);
             row_sin.push(sin_c);
             row_up.push(up_row_factor(q0, q1));
@@ -257,7 +261,7 @@ impl MapLight {
             large: std::mem::size_of_val(image.data.as_slice()) > 4 << 20,
             width: image.width,
             height: image.height,
-            lum,
+            grid_weight,
             row_cdf: huge_page_copy(&row_cdf),
             guide: huge_page_copy(&guide),
             grid_w: w,
@@ -265,8 +269,8 @@ impl MapLight {
             scale: intensity as f32,
             cos_rot: c,
             sin_rot: s,
-            sphere: Marginal::new(&row_lum, row_sin),
-            up: Marginal::new(&row_lum, row_up),
+            sphere: Marginal::new(&row_weight, row_sin),
+            up: Marginal::new(&row_weight, row_up),
         }
     }
 
@@ -305,9 +309,9 @@ impl MapLight {
 
     /// Bilinear sampling weight of the sampling grid inside patch (i, j) at local (fu, fv).
     #[inline]
-    fn patch_lum(&self, i: usize, j: usize, fu: f32, fv: f32) -> f32 {
+    fn patch_weight(&self, i: usize, j: usize, fu: f32, fv: f32) -> f32 {
         let t = self.patch_texels(i, j);
-        let l = &self.lum;
+        let l = &self.grid_weight;
         let top = l[t[0]] * (1.0 - fu) + l[t[1]] * fu;
         let bottom = l[t[2]] * (1.0 - fu) + l[t[3]] * fu;
         top * (1.0 - fv) + bottom * fv
@@ -350,13 +354,13 @@ impl MapLight {
         let d = map_from_world(dir, self.cos_rot, self.sin_rot);
         let st = st_from_direction(d);
         let (i, j, fu, fv) = self.locate(st);
-        let (c, lum) = (self.lookup(st), self.patch_lum(i, j, fu, fv));
+        let (c, weight) = (self.lookup(st), self.patch_weight(i, j, fu, fv));
         let sin_theta = (1.0 - (d.z / d.length()).powi(2)).max(0.0).sqrt();
         if sin_theta <= 0.0 {
             return (c, 0.0);
         }
-        // Density in (s, q): P(patch) × bilinear / (mean × area) = bilinear lum × factor / total.
-        (c, lum * marginal.row_factor[j] * marginal.inv_total / (2.0 * PI * PI * sin_theta))
+        // Density in (s, q): P(patch) × bilinear / (mean × area) = bilinear weight × factor / total.
+        (c, weight * marginal.row_factor[j] * marginal.inv_total / (2.0 * PI * PI * sin_theta))
     }
 
     /// Density of [`MapLight::sample`] in solid angle.
@@ -430,7 +434,7 @@ impl MapLight {
             return None;
         }
         let t = self.patch_texels(i, j);
-        let c = t.map(|k| self.lum[k]);
+        let c = t.map(|k| self.grid_weight[k]);
         // Marginal in v, then conditional in u, both linear.
         let fv = sample_linear(uy, c[0] + c[1], c[2] + c[3]);
         let fu = sample_linear(ux, c[0] * (1.0 - fv) + c[2] * fv, c[1] * (1.0 - fv) + c[3] * fv);
@@ -441,8 +445,8 @@ impl MapLight {
         }
         let q = q0 + fv * (q1 - q0);
         let sin_theta = (PI * q).sin();
-        let lum = self.patch_lum(i, j, fu, fv);
-        let pdf_st = lum * marginal.row_factor[j] * marginal.inv_total;
+        let weight = self.patch_weight(i, j, fu, fv);
+        let pdf_st = weight * marginal.row_factor[j] * marginal.inv_total;
         if !(pdf_st > 0.0) || sin_theta <= 0.0 {
             return None;
         }
@@ -526,5 +530,10 @@ mod tests {
                 assert_eq!(search_guided(&cdf, &guide, u), search_cdf(&cdf, u), "n {n} u {u}");
             }
         }
+    }
+
+    #[test]
+    fn up_min_cos_is_the_cosine_of_the_tolerance() {
+        assert!((UP_TOLERANCE_RAD.cos() - UP_MIN_COS).abs() <= f32::EPSILON, "{}", UP_TOLERANCE_RAD.cos());
     }
 }

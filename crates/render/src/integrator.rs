@@ -118,7 +118,7 @@ impl RenderScene {
     /// Samples a light for a shading point at `p`; `up_diffuse` when the point's BSDF is
     /// diffuse alone and its shading normal faces +Z (within [`UP_MIN_COS`]), so that a map
     /// (whose diffuse light is estimated by light sampling alone) may be sampled in
-    /// proportion to luminance × cos θ. Returns the sample and whether diffuse reflection of
+    /// proportion to its sampling weight × cos θ. Returns the sample and whether diffuse reflection of
     /// its light is estimated by light sampling alone.
     #[inline(always)]
     fn sample_light(&self, p: Vec3, up_diffuse: bool, u: [f32; 4]) -> Option<(LightSample, bool)> {
