@@ -95,6 +95,17 @@ fn missing_mesh_names_the_file_and_key() {
 }
 
 #[test]
+fn missing_scene_file_is_named_once() {
+    let d = tmp("noscene");
+    let scene = d.join("absent.json");
+    let out = d.join("o.exr");
+    let (code, err) = run(&[scene.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_clean_failure(code, &err, &["absent.json"]);
+    assert_eq!(err.matches("absent.json").count(), 1, "the path once, without an empty key: {err}");
+    assert!(!out.exists());
+}
+
+#[test]
 fn malformed_json_and_unknown_material() {
     let d = tmp("json");
     let p = d.join("bad.json");

@@ -34,12 +34,12 @@ pub enum SceneError {
         #[source]
         source: crate::animation::AnimationError,
     },
-    /// A file the scene refers to cannot be read.
-    #[error("{}: {key}: {source}", file.display())]
+    /// A file the scene refers to (or the scene file itself, with an empty key) cannot be read.
+    #[error("{}", asset_message(file, key, source))]
     Asset {
         /// The scene file.
         file: PathBuf,
-        /// The key that names the asset.
+        /// The key that names the asset (empty when the scene file itself cannot be read).
         key: String,
         /// The underlying I/O or decoding error (names the asset file).
         #[source]
@@ -52,5 +52,15 @@ fn key_prefix(key: &str) -> String {
         String::new()
     } else {
         format!("{key}: ")
+    }
+}
+
+/// `scene: key: asset error`, or just the asset error (which names its file) when the scene
+/// file itself is what cannot be read.
+fn asset_message(file: &std::path::Path, key: &str, source: &inlay_io::IoError) -> String {
+    if key.is_empty() {
+        source.to_string()
+    } else {
+        format!("{}: {key}: {source}", file.display())
     }
 }
