@@ -3,7 +3,7 @@
 placement (row y at theta = pi (y + 0.5) / H), sees what Mitsuba 3 reads from the original
 (row y at theta = pi y / (H - 1); columns at (x + 0.5) / W), both bilinear. Writes the map
 and a copy of the scene that uses it, to show how much of a render's difference from a
-Mitsuba reference is this placement (BENCHMARKS.md, "Fireflies at 256 spp, session 5").
+Mitsuba reference is this placement (BENCHMARKS.md, "Fireflies at 256 spp (EPYC, 2026-12-17)").
 
     python benches/mitsuba_texel_placement.py ../shared/bench/scenes/sphere_sun.json OUT_DIR
     inlay render OUT_DIR/sphere_sun.json --spp 256 --out x.exr

@@ -77,6 +77,13 @@ fn main() {
         Command::Run(a) => cmd::run::run(a),
     };
     if let Err(e) = result {
+        // A run stopped by Ctrl-C says what it kept and exits 130, as a shell expects.
+        let cancelled =
+            e.chain().any(|c| c.downcast_ref::<inlay_pipeline::Error>().is_some_and(|p| p.is_cancelled()));
+        if cancelled {
+            eprintln!("{e:#}");
+            std::process::exit(util::EXIT_INTERRUPTED);
+        }
         util::report_error(&e);
         std::process::exit(2);
     }

@@ -28,10 +28,12 @@ mod error;
 pub mod exposure;
 mod linalg;
 pub mod merge;
+pub mod plate;
 pub mod plot;
 pub mod response;
 
 pub use bracket::{Bracket, Exposure};
 pub use error::HdrError;
 pub use merge::{merge, MergeOptions, RadianceMap};
+pub use plate::PlateResponse;
 pub use response::{recover_response, Response, ResponseMethod, ResponseOptions};

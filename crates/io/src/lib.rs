@@ -9,18 +9,24 @@
 //! are linear. See `shared/docs/CONVENTIONS.md`.
 #![deny(missing_docs)]
 
+pub mod camera;
 mod error;
 pub mod exif;
 pub mod exr_io;
 pub mod gltf_anim;
 pub mod hdr;
 pub mod image_io;
+pub mod layers;
 pub mod mesh;
 pub mod mesh_write;
 pub mod pfm;
+pub mod text;
 
+pub use camera::read_camera;
 pub use error::{IoError, IoErrorKind};
 pub use image_io::{
     read_luma8, read_rgb, read_rgb8, write_atomic, write_rgb, write_rgb8, ImageFormat, Layer,
 };
+pub use layers::InsertionLayers;
 pub use mesh::{load_mesh, MeshData, MeshMaterial};
+pub use text::{read_text, write_text};

@@ -131,7 +131,8 @@ pub fn run(a: Args) -> Result<()> {
         let mut last = None;
         for seed in a.seed..a.seed + a.runs as u64 {
             let opts = RenderOptions { spp: a.spp, seed, threads: a.threads, ..Default::default() };
-            let (passes, secs) = super::render::render_with_progress(&rs, opts, &name)?;
+            let (passes, secs) =
+                inlay_pipeline::render::render_observed(&rs, opts, &name, &crate::util::Terminal::new())?;
             if !passes.complete {
                 bail!("interrupted");
             }

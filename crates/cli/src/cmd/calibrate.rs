@@ -4,11 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
-use inlay_calibrate::{
-    calibrate, detect_chessboard, Board, BoardSize, Calibration, CalibrationFlags, ViewInput,
-};
-use rayon::prelude::*;
+use anyhow::Result;
+use inlay_calibrate::{Calibration, CalibrationFlags};
+use inlay_pipeline::calibrate::CalibrateSettings;
 
 /// Calibrate the camera from photos of a printed chessboard.
 ///
@@ -55,109 +53,31 @@ pub struct Args {
     pub json: bool,
 }
 
-/// Parses `COLSxROWS`.
-pub fn parse_board(s: &str) -> Result<BoardSize> {
-    let parsed = s
-        .to_ascii_lowercase()
-        .split_once('x')
-        .and_then(|(c, r)| Some(BoardSize { cols: c.trim().parse().ok()?, rows: r.trim().parse().ok()? }));
-    match parsed {
-        Some(b) if b.cols >= 3 && b.rows >= 3 => Ok(b),
-        Some(_) => bail!("--board {s}: need at least 3x3 inner corners"),
-        None => bail!("--board {s}: expected COLSxROWS inner corners, e.g. 9x6"),
-    }
-}
-
-fn display_name(p: &Path) -> String {
-    p.display().to_string()
-}
-
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
-    let size = parse_board(&args.board)?;
-    if !(args.square > 0.0 && args.square.is_finite()) {
-        bail!("--square {}: must be a positive length in metres", args.square);
-    }
-    let reference = match &args.reference {
-        Some(r) => Some(
-            args.images
-                .iter()
-                .position(|p| p == r || p.file_name() == r.file_name() && r.components().count() == 1)
-                .with_context(|| format!("--reference {} is not one of the images", r.display()))?,
-        ),
-        None => Some(args.images.len() - 1),
-    };
-    let start = Instant::now();
-    let views: Vec<ViewInput> = args
-        .images
-        .par_iter()
-        .map(|p| match inlay_io::read_luma8(p) {
-            Ok(img) => ViewInput {
-                image: display_name(p),
-                width: img.width,
-                height: img.height,
-                corners: detect_chessboard(&img, size).map_err(|e| e.to_string()),
-            },
-            Err(e) => ViewInput {
-                image: display_name(p),
-                width: 0,
-                height: 0,
-                corners: Err(format!("unreadable: {e}")),
-            },
-        })
-        .collect();
-    for v in &views {
-        if let Err(reason) = &v.corners {
-            if reason.starts_with("unreadable") {
-                eprintln!("warning: {}: {reason}", v.image);
-            }
-        }
-    }
-    // A reference view that cannot be read is an error of its own, naming the file.
-    if let Some(r) = reference {
-        if let Err(reason) = &views[r].corners {
-            if reason.starts_with("unreadable") {
-                bail!("reference view {}: {reason}", views[r].image);
-            }
-        }
-    }
+    let board = inlay_pipeline::calibrate::parse_board(&args.board, args.square, "--board")?;
     let flags = CalibrationFlags {
         fix_k3: args.fix_k3,
         zero_tangent: args.zero_tangent,
         fix_aspect: args.fix_aspect,
         ..Default::default()
     };
-    let cal = calibrate(&views, Board { size, square_m: args.square }, flags, reference)?;
+    let settings = CalibrateSettings::new(args.images.clone(), board, args.reference.as_deref(), flags)?;
+    let start = Instant::now();
+    let observer = crate::util::Terminal::new();
+    let cal = inlay_pipeline::calibrate::run(&settings, &observer)?;
+    drop(observer);
     let elapsed = start.elapsed().as_secs_f64();
-    let json = serde_json::to_string_pretty(&cal)?;
-    inlay_io::write_atomic(&args.out, |w| {
-        use std::io::Write;
-        w.write_all(json.as_bytes())
-            .and_then(|_| w.write_all(b"\n"))
-            .map_err(|e| inlay_io::IoError::new(&args.out, e))
-    })?;
+    inlay_pipeline::calibrate::save(&cal, &args.out)?;
     if let Some(dir) = &args.overlay {
-        write_overlays(&cal, &args.images, dir)?;
+        inlay_pipeline::calibrate::write_overlays(&cal, &args.images, dir)?;
     }
     if args.json {
-        println!("{json}");
+        println!("{}", serde_json::to_string_pretty(&cal)?);
     } else {
         print_summary(&cal, elapsed, &args.out);
     }
     Ok(())
-}
-
-fn write_overlays(cal: &Calibration, images: &[PathBuf], dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("{}: cannot create the overlay folder", dir.display()))?;
-    images.par_iter().enumerate().try_for_each(|(i, p)| -> Result<()> {
-        let Ok(mut img) = inlay_io::read_rgb8(p) else { return Ok(()) };
-        inlay_calibrate::overlay::draw_overlay(&mut img, cal, i);
-        let stem =
-            p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| format!("view{i}"));
-        inlay_io::write_rgb8(&dir.join(format!("{stem}.png")), &img)?;
-        Ok(())
-    })
 }
 
 fn print_summary(cal: &Calibration, elapsed: f64, out: &Path) {

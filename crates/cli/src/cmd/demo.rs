@@ -11,7 +11,8 @@ use inlay_render::{RenderOptions, RenderScene, Visibility};
 use inlay_scene::LoadedScene;
 use rayon::prelude::*;
 
-use super::run::{write_text, PROJECT_FILE};
+use inlay_pipeline::project::PROJECT_FILE;
+use inlay_pipeline::write_text;
 
 /// Run the whole pipeline on a synthetic photo shoot and compare it with the truth.
 ///
@@ -567,8 +568,10 @@ pub fn run(a: Args) -> Result<()> {
     let shoot_s = t0.elapsed().as_secs_f64();
     println!("demo: synthetic shoot written to {} in {shoot_s:.2} s", dir.join("capture").display());
 
-    let run_args = super::run::Args { project: dir.clone(), force: false, spp: None, threads: a.threads };
-    let stages = super::run::run_project(&run_args)?;
+    let run_settings = inlay_pipeline::project::RunSettings { force: false, spp: None, threads: a.threads };
+    let observer = crate::util::Terminal::new();
+    let stages = inlay_pipeline::project::run_project(&dir, &run_settings, &observer)?;
+    drop(observer);
 
     // Ground truth: the objects really there, true light, true lens.
     let t0 = Instant::now();

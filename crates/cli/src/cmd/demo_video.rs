@@ -25,7 +25,7 @@ use super::demo::{
     board_texture, compare_strip, cube_obj, rmse_where, scaled, sky_map, BOARD, FOCAL_PER_WIDTH,
     PHOTO_EXPOSURE, SKY_SIZE, SQUARE_M, TABLE_ALBEDO,
 };
-use super::run::write_text;
+use inlay_pipeline::write_text;
 
 /// Frames of the sequence by default.
 pub const DEFAULT_FRAMES: u32 = 24;
@@ -368,28 +368,24 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
     // The sequence pipeline, through insert's own flags.
     let t0 = Instant::now();
     let out = dir.join("out");
-    let mut argv: Vec<std::ffi::OsString> = vec![
-        "insert".into(),
-        scene_path.clone().into(),
-        "--frames".into(),
-        format!("1-{n}").into(),
-        "--out".into(),
-        out.clone().into(),
-        "--spp".into(),
-        spp.to_string().into(),
-        "--seed".into(),
-        a.seed.to_string().into(),
-        "--exposure".into(),
-        PHOTO_EXPOSURE.to_string().into(),
-    ];
-    if let Some(t) = a.threads {
-        argv.extend(["--threads".into(), t.to_string().into()]);
-    }
-    let cmd = <super::insert::Args as clap::Args>::augment_args(clap::Command::new("insert"));
-    let m = cmd.try_get_matches_from(&argv).context("demo --video: building insert's arguments")?;
-    let args = <super::insert::Args as clap::FromArgMatches>::from_arg_matches(&m)
-        .context("demo --video: building insert's arguments")?;
-    super::insert::run(args).context("demo --video: inlay insert --frames")?;
+    let mut settings = inlay_pipeline::insert::InsertSettings::new(scene_path.clone(), out.clone());
+    settings.overrides = inlay_pipeline::settings::Overrides {
+        spp: Some(spp),
+        seed: Some(a.seed),
+        adaptive: None,
+        threads: a.threads,
+    };
+    settings.exposure = inlay_pipeline::insert::Exposure::Given(PHOTO_EXPOSURE);
+    settings.sequence = Some(inlay_pipeline::insert::SequenceSettings {
+        frames: inlay_scene::FrameRange { first: 1, last: n, step: 1 },
+        fps: 24.0,
+        video: true,
+        tile: None,
+        layers: None,
+    });
+    let observer = crate::util::Terminal::new();
+    inlay_pipeline::insert::run(&settings, &observer).context("demo --video: inlay insert --frames")?;
+    drop(observer);
     let insert_s = t0.elapsed().as_secs_f64();
 
     // Errors against the truth.

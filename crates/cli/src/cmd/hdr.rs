@@ -1,16 +1,13 @@
 //! `inlay hdr`: merge bracketed exposures into a linear HDR radiance map.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
-use inlay_hdr::exposure::{exposures_from_exif, parse_time, parse_times};
-use inlay_hdr::merge::{MergeWeighting, FLAG_CLIPPED, FLAG_DARK, FLAG_GHOST};
+use anyhow::Result;
+use inlay_hdr::merge::MergeWeighting;
 use inlay_hdr::response::{DEFAULT_LAMBDA, DEFAULT_ROBERTSON_ITERATIONS, DEFAULT_SAMPLES};
-use inlay_hdr::{
-    merge, recover_response, Bracket, Exposure, MergeOptions, Response, ResponseMethod, ResponseOptions,
-};
-use inlay_io::{ImageFormat, Layer};
+use inlay_hdr::{ResponseMethod, ResponseOptions};
+use inlay_pipeline::hdr::{HdrSettings, Times};
 
 /// Width and height of the response plot, pixels.
 const PLOT_SIZE: (usize, usize) = (640, 480);
@@ -73,172 +70,51 @@ pub struct Args {
     pub json: bool,
 }
 
-fn display_name(p: &Path) -> String {
-    p.to_string_lossy().to_string()
-}
-
-fn sidecar(out: &Path, suffix: &str) -> PathBuf {
-    let stem = out.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "radiance".into());
-    out.with_file_name(format!("{stem}.{suffix}"))
-}
-
-/// The exposure of each image, from `--times` or EXIF.
-fn exposures(args: &Args, names: &[String]) -> Result<(Vec<f64>, &'static str)> {
-    if args.times.is_empty() {
-        let mut exif = Vec::with_capacity(args.images.len());
-        for p in &args.images {
-            exif.push(
-                inlay_io::exif::read_exposure(p).context("give --times FILE or --times T1 T2 … instead")?,
-            );
-        }
-        return Ok((exposures_from_exif(names, &exif)?, "exif"));
-    }
-    let single_file = args.times.len() == 1
-        && (Path::new(&args.times[0]).is_file() || parse_time(&args.times[0]).is_none());
-    if single_file {
-        let path = Path::new(&args.times[0]);
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("{}: cannot read times file", path.display()))?;
-        let file = parse_times(&text).with_context(|| path.display().to_string())?;
-        return Ok((file.for_images(names).with_context(|| path.display().to_string())?, "times file"));
-    }
-    let mut v = Vec::with_capacity(args.times.len());
-    for t in &args.times {
-        v.push(
-            parse_time(t)
-                .with_context(|| format!("--times: {t:?} is not a positive time (e.g. 0.01 or 1/250)"))?,
-        );
-    }
-    if v.len() != names.len() {
-        bail!("--times gives {} values for {} images", v.len(), names.len());
-    }
-    Ok((v, "command line"))
-}
-
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
     let t_start = Instant::now();
     // Validate everything cheap before reading images.
-    let format = ImageFormat::from_path(&args.out)?;
-    if !format.is_linear() {
-        bail!("{}: the radiance map must be .exr, .hdr or .pfm (linear)", args.out.display());
-    }
+    inlay_pipeline::hdr::check_radiance_path(&args.out)?;
     let method: ResponseMethod = args.method.parse()?;
     let weighting: MergeWeighting = args.weighting.parse()?;
-    if args.images.len() < inlay_hdr::bracket::MIN_EXPOSURES {
-        bail!("need at least {} images, got {}", inlay_hdr::bracket::MIN_EXPOSURES, args.images.len());
-    }
-    if let Some(r) = args.reference {
-        if r >= args.images.len() {
-            bail!("--reference {r}: there are only {} images (indices from 0)", args.images.len());
-        }
-    }
-    let given: Option<Response> = match &args.response {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
-            let r: Response = serde_json::from_str(&text)
-                .with_context(|| format!("{}: not a response JSON", p.display()))?;
-            r.validate().with_context(|| p.display().to_string())?;
-            Some(r)
-        }
-        None => None,
+    let mut s = HdrSettings::new(args.images.clone(), Times::parse(&args.times)?);
+    s.recovery = ResponseOptions {
+        method,
+        lambda: args.lambda,
+        samples: args.samples,
+        max_iterations: args.iterations,
     };
-    let names: Vec<String> = args.images.iter().map(|p| display_name(p)).collect();
-    let (times, source) = exposures(&args, &names)?;
-
-    let t0 = Instant::now();
-    let mut frames = Vec::with_capacity(args.images.len());
-    for (p, &t) in args.images.iter().zip(&times) {
-        frames.push(Exposure { name: display_name(p), image: inlay_io::read_rgb8(p)?, exposure: t });
-    }
-    let load_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let mut bracket = Bracket::new(frames)?;
-
-    let t0 = Instant::now();
-    if args.align {
-        bracket.align();
-    }
-    let align_ms = t0.elapsed().as_secs_f64() * 1e3;
-
-    let t0 = Instant::now();
-    let recovered = given.is_none();
-    let response = match given {
-        Some(r) => r,
-        None => recover_response(
-            &bracket,
-            &ResponseOptions {
-                method,
-                lambda: args.lambda,
-                samples: args.samples,
-                max_iterations: args.iterations,
-            },
-        )?,
-    };
-    let response_ms = t0.elapsed().as_secs_f64() * 1e3;
-
-    let t0 = Instant::now();
-    let map = merge(
-        &bracket,
-        &response,
-        &MergeOptions { weighting, deghost: args.deghost, reference: args.reference },
-    )?;
-    let merge_ms = t0.elapsed().as_secs_f64() * 1e3;
+    s.weighting = weighting;
+    s.align = args.align;
+    s.deghost = args.deghost;
+    s.reference = args.reference;
+    s.validate()?;
+    s.response = args.response.as_deref().map(inlay_pipeline::hdr::read_response).transpose()?;
+    let source = s.times.source();
+    let observer = crate::util::Terminal::new();
+    let made = inlay_pipeline::hdr::run(&s, &observer)?;
+    drop(observer);
+    let (map, bracket, response, recovered) = (&made.map, &made.bracket, &made.response, made.recovered);
+    let [load_ms, align_ms, response_ms, merge_ms] = made.timings_ms;
 
     let t0 = Instant::now();
     let (w, h) = (map.radiance.width, map.radiance.height);
-    let mut mask_path = None;
-    if format == ImageFormat::Exr {
-        let bit = |f: u8, b: u8| if f & b != 0 { 1.0f32 } else { 0.0 };
-        inlay_io::exr_io::write_exr_layers(
-            &args.out,
-            &[
-                Layer {
-                    name: "beauty".into(),
-                    channels: vec!["R".into(), "G".into(), "B".into()],
-                    width: w,
-                    height: h,
-                    data: map.radiance.data.iter().flat_map(|p| p.to_array()).collect(),
-                },
-                Layer {
-                    name: "mask".into(),
-                    channels: vec!["clipped".into(), "dark".into(), "ghost".into()],
-                    width: w,
-                    height: h,
-                    data: map
-                        .flags
-                        .data
-                        .iter()
-                        .flat_map(|&f| [bit(f, FLAG_CLIPPED), bit(f, FLAG_DARK), bit(f, FLAG_GHOST)])
-                        .collect(),
-                },
-            ],
-        )?;
-    } else {
-        inlay_io::write_rgb(&args.out, &map.radiance)?;
-        if map.flags.data.iter().any(|&f| f != 0) {
-            let p = sidecar(&args.out, "mask.png");
-            let on = |f: u8, b: u8| if f & b != 0 { 255u8 } else { 0 };
-            let img = map.flags.map(|&f| [on(f, FLAG_CLIPPED), on(f, FLAG_DARK), on(f, FLAG_GHOST)]);
-            inlay_io::write_rgb8(&p, &img)?;
-            mask_path = Some(p);
-        }
-    }
+    let mask_path = inlay_pipeline::hdr::save(map, &args.out)?;
     let response_path = if recovered {
-        let p = args.response_out.clone().unwrap_or_else(|| sidecar(&args.out, "response.json"));
-        let json = serde_json::to_string_pretty(&response)?;
-        inlay_io::write_atomic(&p, |f| {
-            std::io::Write::write_all(f, (json + "\n").as_bytes()).map_err(|e| inlay_io::IoError::new(&p, e))
-        })?;
+        let p = args
+            .response_out
+            .clone()
+            .unwrap_or_else(|| inlay_pipeline::hdr::sidecar(&args.out, "response.json"));
+        inlay_pipeline::write_json(&p, response)?;
         Some(p)
     } else {
         None
     };
     if let Some(p) = &args.plot {
-        let img = inlay_hdr::plot::plot_response(&response, PLOT_SIZE.0, PLOT_SIZE.1);
+        let img = inlay_hdr::plot::plot_response(response, PLOT_SIZE.0, PLOT_SIZE.1);
         inlay_io::write_rgb8(p, &img)?;
     }
     let write_ms = t0.elapsed().as_secs_f64() * 1e3;
-
     if args.json {
         let frames: Vec<serde_json::Value> = bracket
             .frames

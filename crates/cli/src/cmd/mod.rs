@@ -1,6 +1,5 @@
 //! Subcommands, one module each.
 pub mod bench;
-pub mod board_exposure;
 pub mod calibrate;
 pub mod cloth;
 pub mod demo;
@@ -13,4 +12,3 @@ pub mod render;
 pub mod run;
 pub mod track;
 pub mod undistort;
-pub mod video;

@@ -2,13 +2,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
-use glam::DMat3;
-use inlay_probe::perspective::{unwrap_ball_oriented, Intrinsics, PerspectiveBall};
+use anyhow::{bail, Result};
+use inlay_pipeline::probe::{BallCamera, Circle, ProbeSettings, SecondView};
 use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
-use inlay_probe::{
-    convert, detect_ball, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping,
-};
+use inlay_probe::{LightOptions, Mapping};
 
 /// Turn a light probe into an environment map in the world frame.
 ///
@@ -82,173 +79,67 @@ pub struct Args {
     pub json: bool,
 }
 
-fn out_size(m: Mapping, width: Option<usize>) -> (usize, usize) {
-    match m {
-        Mapping::LatLong => {
-            let w = width.unwrap_or(1024);
-            (w, (w / 2).max(1))
-        }
-        Mapping::Angular | Mapping::MirrorBall => {
-            let w = width.unwrap_or(512);
-            (w, w)
-        }
-        Mapping::Cube => {
-            let w = width.unwrap_or(6 * 256);
-            (w, (w / 6).max(1))
-        }
-    }
-}
-
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
-    if args.sun_illuminance.is_some() && args.lights.is_none() {
-        bail!("--sun-illuminance needs --lights FILE");
-    }
     let fmt = inlay_io::ImageFormat::from_path(&args.out)?;
     if !fmt.is_linear() {
         bail!("{}: the environment map must be .exr, .hdr or .pfm (linear)", args.out.display());
     }
     let to: Mapping = args.format.parse()?;
     let from: Mapping = args.from.parse()?;
-    let parse_circle = |s: &Option<String>, photo: &std::path::Path| -> Result<Option<BallCircle>> {
-        match s.as_deref() {
-            None => Ok(None),
-            Some("auto") => {
-                let img = inlay_io::read_rgb(photo)?;
-                Ok(Some(detect_ball(&img).with_context(|| format!("{}: finding the ball", photo.display()))?))
+    let camera = match (&args.camera, args.focal_px) {
+        (Some(p), _) => BallCamera::Calibrated(Box::new(inlay_io::read_camera(p)?)),
+        (None, Some(f)) => {
+            if !(f.is_finite() && f > 0.0) {
+                bail!("--focal-px {f}: must be a positive length in pixels");
             }
-            Some(t) => Ok(Some(t.parse()?)),
+            BallCamera::FocalPx(f)
         }
+        (None, None) => BallCamera::Orthographic,
     };
-    let circle = parse_circle(&args.circle, &args.input)?;
-    let second_circle = match &args.second {
-        Some(p) => parse_circle(&args.second_circle, p)?,
-        None => None,
+    let s = ProbeSettings {
+        input: args.input.clone(),
+        circle: args.circle.as_deref().map(Circle::parse).transpose()?,
+        second: match &args.second {
+            Some(photo) => Some(SecondView {
+                photo: photo.clone(),
+                circle: args.second_circle.as_deref().map(Circle::parse).transpose()?,
+                angle_deg: args.second_angle,
+            }),
+            None => None,
+        },
+        camera,
+        from,
+        to,
+        width: args.width,
+        rotate_deg: args.rotate,
+        supersample: args.supersample,
+        lights: args
+            .lights
+            .as_ref()
+            .map(|_| LightOptions { remove: !args.keep_lights, ..Default::default() }),
+        sun_illuminance: args.sun_illuminance,
     };
-    if args.second.is_some() && circle.is_none() {
-        bail!("--second needs --circle (the ball's circle in the first photo)");
-    }
-    let (w, h) = out_size(to, args.width);
-    to.check_size(w, h).context("--width")?;
-    let input = inlay_io::read_rgb(&args.input)?;
-
-    // Build the lat-long first when lights are wanted (extraction works on lat-long) or two
-    // views are merged.
-    let work_map = if args.lights.is_some() || args.second.is_some() { Mapping::LatLong } else { to };
-    let (ww, wh) = if work_map == to { (w, h) } else { out_size(Mapping::LatLong, None) };
-    // The photo's intrinsics and, from a camera JSON, its camera_from_world rotation.
-    let intrinsics =
-        |img: &inlay_core::Image<inlay_core::Rgb>| -> Result<Option<(Intrinsics, Option<DMat3>)>> {
-            if let Some(p) = &args.camera {
-                let text =
-                    std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
-                let cam: inlay_core::PinholeCamera = serde_json::from_str(&text)
-                    .with_context(|| format!("{}: not a camera JSON", p.display()))?;
-                if (cam.width as usize, cam.height as usize) != (img.width, img.height) {
-                    bail!(
-                        "{}: camera is {}x{} but the photo is {}x{}",
-                        p.display(),
-                        cam.width,
-                        cam.height,
-                        img.width,
-                        img.height
-                    );
-                }
-                let (f, c) = (cam.focal(), cam.principal_point());
-                let k = Intrinsics { fx: f.x, fy: f.y, cx: c.x, cy: c.y };
-                return Ok(Some((k, Some(cam.camera_from_world_rotation()))));
-            }
-            Ok(args.focal_px.map(|f| {
-                let k = Intrinsics {
-                    fx: f,
-                    fy: f,
-                    cx: (img.width as f64 - 1.0) / 2.0,
-                    cy: (img.height as f64 - 1.0) / 2.0,
-                };
-                (k, None)
-            }))
-        };
-    // With a calibrated camera the probe is oriented by the camera's pose (then turned by
-    // `rotate` about world +Z); otherwise `rotate` alone orients it.
-    let unwrap = |img: &inlay_core::Image<inlay_core::Rgb>,
-                  c: BallCircle,
-                  rotate: f64|
-     -> Result<inlay_core::Image<inlay_core::Rgb>> {
-        Ok(match intrinsics(img)? {
-            Some((k, pose)) => {
-                let ball = PerspectiveBall::new(k, c)?;
-                let turn = DMat3::from_rotation_z(rotate.to_radians());
-                let world_from_probe = match pose {
-                    Some(r) => turn * ball.world_from_probe(r),
-                    None => turn,
-                };
-                unwrap_ball_oriented(img, &ball, world_from_probe, work_map, ww, wh, args.supersample)?
-            }
-            None => unwrap_ball(img, c, work_map, ww, wh, rotate, args.supersample)?,
-        })
-    };
-    let mut env = match circle {
-        Some(c) => unwrap(&input, c, args.rotate).with_context(|| args.input.display().to_string())?,
-        None => {
-            if args.rotate != 0.0 {
-                bail!(
-                    "--rotate applies to --circle (ball) input; rotate a map with the scene's rotation_deg"
-                );
-            }
-            convert(&input, from, work_map, ww, wh, args.supersample)
-                .with_context(|| args.input.display().to_string())?
-        }
-    };
-    let mut registration = None;
-    if let (Some(second), Some(c1)) = (&args.second, circle) {
-        let photo2 = inlay_io::read_rgb(second)?;
-        let c2 = second_circle.unwrap_or(c1);
-        let v2 = unwrap_ball(
-            &photo2,
-            c2,
-            Mapping::LatLong,
-            ww,
-            wh,
-            args.rotate + args.second_angle,
-            args.supersample,
-        )
-        .with_context(|| second.display().to_string())?;
-        let m = merge_two_views(&env, &v2, args.second_angle)?;
-        env = m.env;
-        registration =
-            Some(serde_json::json!({"second_angle_deg": m.second_angle_deg, "residual_deg": m.residual_deg}));
-        if args.lights.is_none() && to != Mapping::LatLong {
-            env = convert(&env, Mapping::LatLong, to, w, h, args.supersample)?;
-        }
-    }
+    let observer = crate::util::Terminal::new();
+    let made = inlay_pipeline::probe::run(&s, &observer)?;
+    drop(observer);
+    let env = &made.env;
     let mut lights_json = None;
-    if let Some(path) = &args.lights {
-        let opts = LightOptions { remove: !args.keep_lights, ..Default::default() };
-        let (mut lights, rest) = extract_lights(&env, &opts)?;
-        if let Some(e) = args.sun_illuminance {
-            let sun = lights.first_mut().context("--sun-illuminance: no light was extracted")?;
-            sun.rescale_to_illuminance(e)?;
-        }
-        env = rest;
-        let json = serde_json::to_string_pretty(&lights)?;
-        inlay_io::write_atomic(path, |w| {
-            std::io::Write::write_all(w, (json + "\n").as_bytes())
-                .map_err(|e| inlay_io::IoError::new(path, e))
-        })?;
-        lights_json = Some(serde_json::to_value(&lights)?);
-        if to != Mapping::LatLong {
-            env = convert(&env, Mapping::LatLong, to, w, h, args.supersample)?;
-        }
+    if let (Some(path), Some(lights)) = (&args.lights, &made.lights) {
+        inlay_pipeline::write_json(path, lights)?;
+        lights_json = Some(serde_json::to_value(lights)?);
     }
-    inlay_io::write_rgb(&args.out, &env)?;
+    inlay_io::write_rgb(&args.out, env)?;
     if args.json {
+        let registration =
+            made.registration.map(|(a, r)| serde_json::json!({"second_angle_deg": a, "residual_deg": r}));
         let summary = serde_json::json!({
             "out": args.out,
             "format": to.name(),
             "width": env.width,
             "height": env.height,
-            "source": if circle.is_some() { "mirrorball photo" } else { from.name() },
-            "circle": circle,
+            "source": if made.circle.is_some() { "mirrorball photo" } else { from.name() },
+            "circle": made.circle,
             "rotate_deg": args.rotate,
             "lights": lights_json,
             "two_view_registration": registration,

@@ -1,4 +1,4 @@
-//! `inlay insert --exposure board` (not a subcommand): the exposure scale between the probe's
+//! `--exposure board`: the exposure scale between the probe's
 //! light and the photos, measured on the chessboard's white squares in the reference view.
 //!
 //! The reference view is the photo taken from the plate's viewpoint with the board lying on
@@ -13,10 +13,10 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use crate::{bail, Context, Result};
 use inlay_composite::{
     estimate_board_exposure, BoardExposure, BoardExposureOptions, BoardLayout, DistortionWarp,
-    DEFAULT_SQUARE_INTERIOR, DEFAULT_WHITE_REFLECTANCE,
+    DEFAULT_SQUARE_INTERIOR,
 };
 use inlay_core::glam::DVec2;
 use inlay_core::{Image, Rgb};
@@ -32,25 +32,6 @@ const GROUND_DEPTH_TOLERANCE: f32 = 2e-3;
 /// The prediction's ground reaches at least this many squares beyond the board.
 const GROUND_MARGIN_SQUARES: f64 = 3.0;
 
-/// The flags of `--exposure board`.
-#[derive(clap::Args, Debug, Clone, Default)]
-pub struct BoardExposureArgs {
-    /// With `--exposure board`: the reference view (the photo from the plate's viewpoint with
-    /// the chessboard lying on the table, same exposure as the plate; linear EXR/HDR/PFM, or
-    /// 8-bit decoded through sRGB or `--response`). Its pose is the camera's.
-    #[arg(long, value_name = "REF")]
-    pub reference: Option<PathBuf>,
-    /// With `--exposure board`: the board's inner corners, COLSxROWS (as for `inlay calibrate`).
-    #[arg(long, value_name = "COLSxROWS")]
-    pub board: Option<String>,
-    /// With `--exposure board`: the side of a square, metres.
-    #[arg(long, value_name = "METRES")]
-    pub square: Option<f64>,
-    /// With `--exposure board`: the reflectance of the white squares.
-    #[arg(long, default_value_t = DEFAULT_WHITE_REFLECTANCE)]
-    pub reflectance: f32,
-}
-
 /// `--exposure board` with its flags checked.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BoardSpec {
@@ -62,27 +43,15 @@ pub struct BoardSpec {
     pub reflectance: f32,
 }
 
-impl BoardExposureArgs {
-    /// Checks the flags `--exposure board` needs.
-    pub fn spec(&self) -> Result<BoardSpec> {
-        let Some(reference) = self.reference.clone() else {
-            bail!("--exposure board needs --reference REF (the reference view with the chessboard)")
-        };
-        let Some(board) = &self.board else { bail!("--exposure board needs --board COLSxROWS") };
-        let Some(square) = self.square else { bail!("--exposure board needs --square METRES") };
-        let size = super::calibrate::parse_board(board)?;
-        if !(square.is_finite() && square > 0.0) {
-            bail!("--square must be a finite length > 0 (metres), got {square}");
+impl BoardSpec {
+    /// Checks what `--exposure board` needs: the reference view, the board, its squares'
+    /// reflectance in (0, 1].
+    pub fn new(reference: PathBuf, board: inlay_calibrate::Board, reflectance: f32) -> Result<Self> {
+        if !(reflectance.is_finite() && reflectance > 0.0 && reflectance <= 1.0) {
+            bail!("--reflectance must be in (0, 1], got {reflectance}");
         }
-        let r = self.reflectance;
-        if !(r.is_finite() && r > 0.0 && r <= 1.0) {
-            bail!("--reflectance must be in (0, 1], got {r}");
-        }
-        Ok(BoardSpec {
-            reference,
-            layout: BoardLayout { cols: size.cols, rows: size.rows, square },
-            reflectance: r,
-        })
+        let layout = BoardLayout { cols: board.size.cols, rows: board.size.rows, square: board.square_m };
+        Ok(Self { reference, layout, reflectance })
     }
 }
 
@@ -100,6 +69,7 @@ pub fn predict_board(
     layout: &BoardLayout,
     reflectance: f32,
     threads: Option<usize>,
+    observer: &dyn crate::Observer,
 ) -> Result<(Image<Rgb>, Image<f32>, f64)> {
     let mut s = scene.clone();
     let Some(g) = s.file.ground.as_mut() else {
@@ -124,9 +94,9 @@ pub fn predict_board(
         threads,
         ..Default::default()
     };
-    let (passes, secs) = super::render::render_with_progress(&rs, opts, "board prediction")?;
+    let (passes, secs) = crate::render::render_observed(&rs, opts, "board prediction", observer)?;
     if !passes.complete {
-        bail!("interrupted while rendering the board prediction");
+        return Err(crate::Error::Cancelled("interrupted while rendering the board prediction".into()));
     }
     let cam = &scene.camera;
     let (w, h) = (passes.width, passes.height);
@@ -202,6 +172,7 @@ pub fn estimate(
     reference: &Image<Rgb>,
     clip: f32,
     threads: Option<usize>,
+    observer: &dyn crate::Observer,
 ) -> Result<BoardEstimate> {
     let cam = &scene.camera;
     if (reference.width, reference.height) != (cam.width as usize, cam.height as usize) {
@@ -215,7 +186,8 @@ pub fn estimate(
             cam.height
         );
     }
-    let (predicted, weight, render_s) = predict_board(scene, &spec.layout, spec.reflectance, threads)?;
+    let (predicted, weight, render_s) =
+        predict_board(scene, &spec.layout, spec.reflectance, threads, observer)?;
     let opts = BoardExposureOptions { clip, ..Default::default() };
     let exposure = estimate_board_exposure(reference, &predicted, &weight, cam, &spec.layout, &opts)
         .with_context(|| format!("--exposure board on {}", spec.reference.display()))?;

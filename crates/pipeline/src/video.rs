@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use anyhow::{bail, Context, Result};
+use crate::{bail, Context, Result};
 
 /// The `ffmpeg` command (the `INLAY_FFMPEG` environment variable overrides it, e.g. for a
 /// build outside `PATH`, or a name that does not exist to test the absent case).

@@ -1,0 +1,129 @@
+//! The calibrate stage: chessboard photos → [`Calibration`] (intrinsics, distortion, the
+//! reference view's pose; the world frame is that view's board).
+
+use std::path::{Path, PathBuf};
+
+use inlay_calibrate::{
+    calibrate, detect_chessboard, Board, BoardSize, Calibration, CalibrationFlags, ViewInput,
+};
+use rayon::prelude::*;
+
+use crate::{bail, Context, Observer, Result};
+
+/// Parses a board `COLSxROWS` (inner corners) with its square side in metres; `key` names the
+/// setting in messages (`--board`, `calibrate.board`).
+pub fn parse_board(text: &str, square_m: f64, key: &str) -> Result<Board> {
+    let parsed = text
+        .to_ascii_lowercase()
+        .split_once('x')
+        .and_then(|(c, r)| Some(BoardSize { cols: c.trim().parse().ok()?, rows: r.trim().parse().ok()? }));
+    let size = match parsed {
+        Some(b) if b.cols >= 3 && b.rows >= 3 => b,
+        Some(_) => bail!("{key} {text}: need at least 3x3 inner corners"),
+        None => bail!("{key} {text}: expected COLSxROWS inner corners, e.g. 9x6"),
+    };
+    if !(square_m > 0.0 && square_m.is_finite()) {
+        let square_key =
+            if key.starts_with("--") { "--square".to_string() } else { key.replace("board", "square") };
+        bail!("{square_key} {square_m}: must be a positive length in metres");
+    }
+    Ok(Board { size, square_m })
+}
+
+/// What the calibrate stage needs, validated.
+#[derive(Clone, Debug)]
+pub struct CalibrateSettings {
+    /// The chessboard photos.
+    pub images: Vec<PathBuf>,
+    /// The board.
+    pub board: Board,
+    /// Index in `images` of the reference view (the plate's viewpoint).
+    pub reference: usize,
+    /// Parameters held fixed.
+    pub flags: CalibrationFlags,
+}
+
+impl CalibrateSettings {
+    /// Checks the settings; `reference` must be one of `images` (by path, or by file name when
+    /// given as a bare name), default the last image.
+    pub fn new(
+        images: Vec<PathBuf>,
+        board: Board,
+        reference: Option<&Path>,
+        flags: CalibrationFlags,
+    ) -> Result<Self> {
+        if images.is_empty() {
+            bail!("calibrate: no chessboard photos given");
+        }
+        let reference = match reference {
+            Some(r) => images
+                .iter()
+                .position(|p| p == r || p.file_name() == r.file_name() && r.components().count() == 1)
+                .with_context(|| format!("--reference {} is not one of the images", r.display()))?,
+            None => images.len() - 1,
+        };
+        Ok(Self { images, board, reference, flags })
+    }
+}
+
+/// Detects the board in every photo and calibrates.
+pub fn run(s: &CalibrateSettings, observer: &dyn Observer) -> Result<Calibration> {
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let views: Vec<ViewInput> = s
+        .images
+        .par_iter()
+        .map(|p| {
+            let view = match inlay_io::read_luma8(p) {
+                Ok(img) => ViewInput {
+                    image: p.display().to_string(),
+                    width: img.width,
+                    height: img.height,
+                    corners: detect_chessboard(&img, s.board.size).map_err(|e| e.to_string()),
+                },
+                Err(e) => ViewInput {
+                    image: p.display().to_string(),
+                    width: 0,
+                    height: 0,
+                    corners: Err(format!("unreadable: {e}")),
+                },
+            };
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            observer.progress("chessboard detection", n, s.images.len());
+            view
+        })
+        .collect();
+    for v in &views {
+        if let Err(reason) = &v.corners {
+            if reason.starts_with("unreadable") {
+                observer.note(&format!("warning: {}: {reason}", v.image));
+            }
+        }
+    }
+    // A reference view that cannot be read is an error of its own, naming the file.
+    if let Err(reason) = &views[s.reference].corners {
+        if reason.starts_with("unreadable") {
+            bail!("reference view {}: {reason}", views[s.reference].image);
+        }
+    }
+    Ok(calibrate(&views, s.board, s.flags, Some(s.reference))?)
+}
+
+/// Writes the calibration (the scene's `camera` with `rms_px`, `std` and the views) as JSON.
+pub fn save(cal: &Calibration, path: &Path) -> Result<()> {
+    crate::write_json(path, cal)
+}
+
+/// Draws the detected and reprojected corners (and the world axes on the reference view) on
+/// every readable photo, one PNG each in `dir`.
+pub fn write_overlays(cal: &Calibration, images: &[PathBuf], dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{}: cannot create the overlay folder", dir.display()))?;
+    images.par_iter().enumerate().try_for_each(|(i, p)| -> Result<()> {
+        let Ok(mut img) = inlay_io::read_rgb8(p) else { return Ok(()) };
+        inlay_calibrate::overlay::draw_overlay(&mut img, cal, i);
+        let stem =
+            p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| format!("view{i}"));
+        inlay_io::write_rgb8(&dir.join(format!("{stem}.png")), &img)?;
+        Ok(())
+    })
+}

@@ -1,0 +1,182 @@
+//! The pipeline's error: a stage crate's typed error, a bad setting, a cancelled run, each
+//! wrapped in the contexts that say where it happened (`stage insert: frame 3: …`).
+
+use std::fmt;
+
+/// What went wrong in a pipeline call.
+#[derive(Debug)]
+pub enum Error {
+    /// A bad setting or input, said in one line (the key or flag that holds it included).
+    Invalid(String),
+    /// The work was stopped through the observer (Ctrl-C); the text says what was kept.
+    Cancelled(String),
+    /// A context around an inner error.
+    Context {
+        /// Where it happened.
+        message: String,
+        /// What happened.
+        source: Box<Error>,
+    },
+    /// Reading or writing a file.
+    Io(inlay_io::IoError),
+    /// A scene file.
+    Scene(inlay_scene::SceneError),
+    /// A render.
+    Render(inlay_render::RenderError),
+    /// Camera calibration.
+    Calibration(inlay_calibrate::CalibrationError),
+    /// HDR merging.
+    Hdr(inlay_hdr::HdrError),
+    /// Light probes.
+    Probe(inlay_probe::ProbeError),
+    /// Compositing.
+    Composite(inlay_composite::CompositeError),
+    /// Camera paths and tracking.
+    CameraPath(inlay_camera_path::CameraPathError),
+    /// Cloth simulation.
+    Sim(inlay_sim::SimError),
+    /// An exposure measured on a chessboard.
+    BoardExposure(inlay_composite::BoardExposureError),
+    /// A camera pose from points.
+    Pnp(inlay_camera_path::PnpError),
+    /// A JSON text.
+    Json(serde_json::Error),
+    /// A TOML text.
+    Toml(toml::de::Error),
+    /// The operating system.
+    Os(std::io::Error),
+}
+
+/// The pipeline's result.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// True when the error, or one it wraps, is a cancellation.
+    pub fn is_cancelled(&self) -> bool {
+        match self {
+            Self::Cancelled(_) => true,
+            Self::Context { source, .. } => source.is_cancelled(),
+            _ => false,
+        }
+    }
+
+    /// Wraps the error in a context.
+    pub fn context(self, message: impl Into<String>) -> Self {
+        Self::Context { message: message.into(), source: Box::new(self) }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Invalid(m) | Self::Cancelled(m) => f.write_str(m),
+            Self::Context { message, .. } => f.write_str(message),
+            Self::Io(e) => e.fmt(f),
+            Self::Scene(e) => e.fmt(f),
+            Self::Render(e) => e.fmt(f),
+            Self::Calibration(e) => e.fmt(f),
+            Self::Hdr(e) => e.fmt(f),
+            Self::Probe(e) => e.fmt(f),
+            Self::Composite(e) => e.fmt(f),
+            Self::CameraPath(e) => e.fmt(f),
+            Self::Sim(e) => e.fmt(f),
+            Self::BoardExposure(e) => e.fmt(f),
+            Self::Pnp(e) => e.fmt(f),
+            Self::Json(e) => e.fmt(f),
+            Self::Toml(e) => e.fmt(f),
+            Self::Os(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Invalid(_) | Self::Cancelled(_) => None,
+            Self::Context { source, .. } => Some(source.as_ref()),
+            Self::Io(e) => e.source(),
+            Self::Scene(e) => e.source(),
+            Self::Render(e) => e.source(),
+            Self::Calibration(e) => e.source(),
+            Self::Hdr(e) => e.source(),
+            Self::Probe(e) => e.source(),
+            Self::Composite(e) => e.source(),
+            Self::CameraPath(e) => e.source(),
+            Self::Sim(e) => e.source(),
+            Self::BoardExposure(e) => e.source(),
+            Self::Pnp(e) => e.source(),
+            Self::Json(e) => e.source(),
+            Self::Toml(e) => e.source(),
+            Self::Os(e) => e.source(),
+        }
+    }
+}
+
+macro_rules! from_errors {
+    ($($variant:ident($t:ty)),* $(,)?) => {
+        $(impl From<$t> for Error {
+            fn from(e: $t) -> Self {
+                Self::$variant(e)
+            }
+        })*
+    };
+}
+
+from_errors!(
+    Io(inlay_io::IoError),
+    Scene(inlay_scene::SceneError),
+    Render(inlay_render::RenderError),
+    Calibration(inlay_calibrate::CalibrationError),
+    Hdr(inlay_hdr::HdrError),
+    Probe(inlay_probe::ProbeError),
+    Composite(inlay_composite::CompositeError),
+    CameraPath(inlay_camera_path::CameraPathError),
+    Sim(inlay_sim::SimError),
+    BoardExposure(inlay_composite::BoardExposureError),
+    Pnp(inlay_camera_path::PnpError),
+    Json(serde_json::Error),
+    Toml(toml::de::Error),
+    Os(std::io::Error),
+);
+
+/// Contexts on results and options: `.context("reading the plate")?`.
+pub trait Context<T> {
+    /// Wraps an error (or a `None`) in `message`.
+    fn context(self, message: impl Into<String>) -> Result<T>;
+    /// Wraps an error (or a `None`) in the message `f` makes, made only on failure.
+    fn with_context<S: Into<String>>(self, f: impl FnOnce() -> S) -> Result<T>;
+}
+
+impl<T, E: Into<Error>> Context<T> for std::result::Result<T, E> {
+    fn context(self, message: impl Into<String>) -> Result<T> {
+        self.map_err(|e| e.into().context(message))
+    }
+    fn with_context<S: Into<String>>(self, f: impl FnOnce() -> S) -> Result<T> {
+        self.map_err(|e| e.into().context(f()))
+    }
+}
+
+impl<T> Context<T> for Option<T> {
+    fn context(self, message: impl Into<String>) -> Result<T> {
+        self.ok_or_else(|| Error::Invalid(message.into()))
+    }
+    fn with_context<S: Into<String>>(self, f: impl FnOnce() -> S) -> Result<T> {
+        self.ok_or_else(|| Error::Invalid(f().into()))
+    }
+}
+
+/// Returns early with [`Error::Invalid`] made by `format!`.
+#[macro_export]
+macro_rules! bail {
+    ($($arg:tt)*) => {
+        return Err($crate::Error::Invalid(format!($($arg)*)))
+    };
+}
+
+/// An [`Error::Invalid`] made by `format!`.
+#[macro_export]
+macro_rules! invalid {
+    ($($arg:tt)*) => {
+        $crate::Error::Invalid(format!($($arg)*))
+    };
+}

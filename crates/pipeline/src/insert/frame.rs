@@ -1,0 +1,516 @@
+//! One frame of an insertion: the layers rendered (objects and local scene in one fused pass,
+//! the unit-albedo ground when the albedo comes from the plate), then composited into the plate.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use inlay_composite::{composite, contact_sheet, estimate_exposure, CgLayers, Changes, DistortionWarp};
+use inlay_core::{Image, Rgb};
+use inlay_render::{Passes, RenderOptions, RenderScene, Visibility};
+use inlay_scene::AlbedoSource;
+
+use super::{Exposure, Settings};
+use crate::{bail, Context, Observer, Result};
+
+/// Writes an image by extension; 8-bit formats go through the plate's response when given.
+fn write_output(path: &Path, img: &Image<Rgb>, response: Option<&inlay_hdr::PlateResponse>) -> Result<()> {
+    let format = inlay_io::ImageFormat::from_path(path)?;
+    match response {
+        Some(r) if !format.is_linear() => inlay_io::write_rgb8(path, &r.encode(img)),
+        _ => inlay_io::write_rgb(path, img),
+    }
+    .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Renders one visibility of frame `frame` of the scene; [`crate::Error::Cancelled`] if the
+/// observer stopped it.
+fn render_one(
+    scene: &inlay_scene::LoadedScene,
+    visibility: Visibility,
+    threads: Option<usize>,
+    frame: u32,
+    observer: &dyn Observer,
+    what: &str,
+) -> Result<(Passes, f64)> {
+    let rs = RenderScene::build_frame(scene, visibility, frame as i64);
+    let opts = RenderOptions {
+        spp: scene.file.render.spp,
+        seed: scene.file.render.seed,
+        threads,
+        frame,
+        ..Default::default()
+    };
+    let (passes, secs) = crate::render::render_observed(&rs, opts, what, observer)?;
+    if !passes.complete {
+        return Err(crate::Error::Cancelled(format!("interrupted while rendering {what}")));
+    }
+    Ok((passes, secs))
+}
+
+/// The two layers of an insertion, with the same seed and frame (identical sample streams per
+/// pixel and sample index): the whole scene (objects and local scene) and the local scene
+/// alone, in one fused pass (`inlay_render::render_differential`: a path is traced again
+/// without the objects only when it met one). Returns (objects, local, seconds, 0): the
+/// second time is part of the first.
+fn render_layers(
+    scene: &inlay_scene::LoadedScene,
+    threads: Option<usize>,
+    frame: u32,
+    observer: &dyn Observer,
+    region: Option<inlay_render::Region>,
+) -> Result<(Passes, Passes, f64, f64)> {
+    let ds = inlay_render::DifferentialScene::build_frame(scene, frame as i64);
+    let progress = |done: usize, total: usize| observer.progress("objects + local", done, total);
+    let opts = RenderOptions {
+        spp: scene.file.render.spp,
+        seed: scene.file.render.seed,
+        threads,
+        frame,
+        progress: Some(&progress),
+        cancel: Some(observer.cancel_flag()),
+        region,
+    };
+    let t0 = Instant::now();
+    let (full, local) = match &scene.file.render.adaptive {
+        None => inlay_render::render_differential(&ds, &opts)?,
+        Some(a) => {
+            let adaptive =
+                inlay_render::AdaptiveOptions { min_spp: a.min_spp, threshold: a.threshold as f32 };
+            let (full, local, samples) = inlay_render::render_differential_adaptive(&ds, &opts, &adaptive)?;
+            let taken: Vec<u32> = samples.into_iter().filter(|&n| n > 0).collect();
+            let mean = taken.iter().map(|&n| n as f64).sum::<f64>() / taken.len().max(1) as f64;
+            let full_spp = taken.iter().filter(|&&n| n == opts.spp).count();
+            observer.note(&format!(
+                "adaptive sampling: {mean:.1} samples per pixel on average ({} to {}; {full_spp} of {} pixels at the maximum)",
+                adaptive.min_spp.min(opts.spp),
+                opts.spp,
+                taken.len()
+            ));
+            (full, local)
+        }
+    };
+    let secs = t0.elapsed().as_secs_f64();
+    if !full.complete {
+        return Err(crate::Error::Cancelled("interrupted while rendering objects + local".into()));
+    }
+    Ok((full, local, secs, 0.0))
+}
+
+/// Writes the intermediate layers and the contact sheet into `dir`; returns the files.
+fn write_pass_dir(
+    dir: &Path,
+    layers: &CgLayers,
+    changes: &Changes,
+    plate: &Image<Rgb>,
+    fin: &Image<Rgb>,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let diff = Image {
+        width: layers.objects.width,
+        height: layers.objects.height,
+        data: layers.objects.data.iter().zip(&layers.local.data).map(|(f, l)| *f - *l).collect(),
+    };
+    let mut written = Vec::new();
+    for (name, layer) in [
+        ("local", inlay_io::Layer::rgb("beauty", &layers.local)),
+        ("objects", inlay_io::Layer::rgb("beauty", &layers.objects)),
+        ("mask", inlay_io::Layer::scalar("mask", &layers.mask)),
+        ("difference", inlay_io::Layer::rgb("beauty", &diff)),
+        ("change", inlay_io::Layer::rgb("beauty", &changes.change)),
+    ] {
+        let p = dir.join(format!("{name}.exr"));
+        inlay_io::exr_io::write_exr_layers(&p, &[layer])?;
+        written.push(p);
+    }
+    let sheet = contact_sheet(layers, plate, fin)?;
+    let p = dir.join("contact_sheet.png");
+    inlay_io::write_rgb8(&p, &sheet)?;
+    written.push(p);
+    Ok(written)
+}
+
+/// Ground texels per side: at most this many (memory: 12 bytes a texel).
+const MAX_TEXTURE_RES: usize = 2048;
+/// Ground texels per side: at least this many.
+const MIN_TEXTURE_RES: usize = 256;
+
+/// The texture resolution that gives the ground's nearest visible point (the bottom row of the
+/// image) about one texel per pixel footprint, within [MIN_TEXTURE_RES, MAX_TEXTURE_RES].
+fn texture_resolution(camera: &inlay_core::PinholeCamera, z: f64, half: f64) -> (usize, f64) {
+    let c = camera.center_world();
+    let fx = camera.focal().x;
+    let row = camera.height as f64 - 1.0;
+    let footprint = (0..=8)
+        .map(|i| {
+            let d = camera.ray_direction_world(inlay_core::glam::DVec2::new(
+                i as f64 / 8.0 * (camera.width as f64 - 1.0),
+                row,
+            ));
+            let t = (z - c.z) / d.z;
+            if d.z < 0.0 && t > 0.0 {
+                t / fx
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(f64::INFINITY, f64::min);
+    let want = (2.0 * half / footprint).ceil();
+    let res = if want.is_finite() {
+        (want as usize).clamp(MIN_TEXTURE_RES, MAX_TEXTURE_RES)
+    } else {
+        MIN_TEXTURE_RES
+    };
+    (res, footprint)
+}
+
+/// Debevec 1998 §5: measures the ground's albedo from the plate (plate / render of a
+/// unit-albedo ground, which is irradiance / π) and puts it on the ground as a texture, so that
+/// rendering the local scene reproduces the plate. Returns the render time and the per-pixel
+/// albedo (plate geometry).
+fn albedo_from_plate(
+    scene: &mut inlay_scene::LoadedScene,
+    plate: &Image<Rgb>,
+    set: &Settings,
+    frame: u32,
+    observer: &dyn Observer,
+) -> Result<(f64, Image<Rgb>)> {
+    let Some(g) = scene.file.ground.clone() else {
+        bail!(
+            "{}: local.albedo = \"plate\" needs the scene's ground (`ground` is null)",
+            set.scene_path.display()
+        );
+    };
+    let mut unit = scene.clone();
+    if let Some(ug) = unit.file.ground.as_mut() {
+        ug.albedo = [1.0; 3];
+        ug.texture = None;
+    }
+    unit.ground_texture = None;
+    let (u, unit_s) =
+        render_one(&unit, Visibility::LocalOnly, set.threads, frame, observer, "unit-albedo local")?;
+    let mut u_img = u.beauty_image();
+    let mut coverage = Image { width: u.width, height: u.height, data: u.alpha.clone() };
+    if !scene.camera.dist.is_zero() {
+        // The plate is the distorted image: bring the render to it before dividing.
+        let warp = DistortionWarp::new(&scene.camera)?;
+        u_img = warp.warp_rgb(&u_img, Rgb::ZERO)?;
+        coverage = warp.warp_scalar(&coverage, 0.0)?;
+    }
+    let fallback = Rgb::from_array(g.albedo);
+    let (rho, clamped) =
+        inlay_scene::local::albedo_from_plate(plate, &u_img, &coverage, fallback, &set.scene_path)?;
+    if clamped > 0 {
+        observer.note(&format!(
+            "note: {clamped} pixels measured an albedo above {} (clamped): is the plate brighter than the light \
+             predicts (exposure, --exposure)?",
+            inlay_scene::local::MAX_ALBEDO
+        ));
+    }
+    let half = g.size / 2.0;
+    let (res, footprint) = texture_resolution(&scene.camera, g.z, half);
+    let texel = 2.0 * half / res as f64;
+    if texel > 2.0 * footprint {
+        observer.note(&format!(
+            "note: ground texels are {:.1} mm, coarser than the nearest pixel's {:.1} mm footprint: give a ground \
+             polygon (local.ground_pixels) or a smaller ground.size",
+            texel * 1e3,
+            footprint * 1e3
+        ));
+    }
+    let tex = inlay_scene::local::ground_texture_from_pixels(&scene.camera, &rho, g.z, half, res, fallback);
+    scene.ground_texture = Some(std::sync::Arc::new(tex));
+    Ok((unit_s, rho))
+}
+
+/// A plate read as linear radiance, checked against the camera's size.
+pub(super) struct Plate {
+    pub(super) image: Image<Rgb>,
+    /// True for a linear (HDR) file: it does not clip.
+    pub(super) linear: bool,
+}
+
+/// Reads a plate (8-bit through sRGB or `--response`), checks its size against `camera` and its
+/// pixels.
+pub(super) fn read_plate(file: &Path, set: &Settings, camera: &inlay_core::PinholeCamera) -> Result<Plate> {
+    let plate_format = inlay_io::ImageFormat::from_path(file)?;
+    let image = match &set.response {
+        None => inlay_io::read_rgb(file),
+        Some(_) if plate_format.is_linear() => {
+            bail!("--response decodes 8-bit plates, but {} is already linear radiance", file.display())
+        }
+        Some(r) => inlay_io::read_rgb8(file).map(|codes| r.decode(&codes)),
+    }
+    .with_context(|| format!("reading the plate {}", file.display()))?;
+    let (cw, ch) = (camera.width as usize, camera.height as usize);
+    if (image.width, image.height) != (cw, ch) {
+        bail!(
+            "the plate {} is {}x{} but the camera of {} is {}x{}: they must match",
+            file.display(),
+            image.width,
+            image.height,
+            set.scene_path.display(),
+            cw,
+            ch
+        );
+    }
+    if image.data.iter().any(|c| !c.is_finite()) {
+        bail!("the plate {} has non-finite pixels", file.display());
+    }
+    Ok(Plate { image, linear: plate_format.is_linear() })
+}
+
+/// The local scene's outline (Debevec 1998 §3), validated before any rendering; ground pixels
+/// are back-projected through the scene's `camera`. Until the renderer's ground can be a
+/// polygon, the ground square shrinks to the polygon's origin-centred bounding square and the
+/// change layer is clipped to the polygon's pixels.
+pub(super) fn prepare_local(
+    scene: &mut inlay_scene::LoadedScene,
+    set: &Settings,
+) -> Result<Option<inlay_scene::GroundPolygon>> {
+    let polygon = inlay_scene::resolve_local_ground(scene)?;
+    if let Some(poly) = &polygon {
+        let Some(g) = scene.file.ground.as_mut() else {
+            bail!(
+                "{}: local: a ground polygon needs the scene's ground (`ground` is null)",
+                set.scene_path.display()
+            );
+        };
+        g.size = 2.0 * poly.centred_half_extent();
+    }
+    Ok(polygon)
+}
+
+/// `--exposure board`: the scale measured on the chessboard's white squares of the reference
+/// view, recorded in `<out stem>.exposure.json`.
+pub(super) fn board_exposure_scale(
+    scene: &inlay_scene::LoadedScene,
+    spec: &crate::board::BoardSpec,
+    set: &Settings,
+    observer: &dyn Observer,
+) -> Result<f32> {
+    let ref_format = inlay_io::ImageFormat::from_path(&spec.reference)?;
+    let (reference, clip) = match &set.response {
+        _ if ref_format.is_linear() => (inlay_io::read_rgb(&spec.reference), f32::INFINITY),
+        None => (inlay_io::read_rgb(&spec.reference), 1.0),
+        Some(r) => (inlay_io::read_rgb8(&spec.reference).map(|c| r.decode(&c)), r.white()),
+    };
+    let reference =
+        reference.with_context(|| format!("reading the reference view {}", spec.reference.display()))?;
+    let est = crate::board::estimate(scene, spec, &reference, clip, set.threads, observer)?;
+    let e = &est.exposure;
+    let record_path = crate::board::record_path(&set.record_out);
+    observer.note(&format!(
+        "exposure: board scale {:.4} from {} white squares (spread {:.2} %, contrast {:.1}); recorded in {}",
+        e.scale,
+        e.squares,
+        100.0 * e.spread,
+        e.contrast,
+        record_path.display()
+    ));
+    let record = serde_json::to_string_pretty(&est.record(spec))? + "\n";
+    crate::write_text(&record_path, &record)?;
+    Ok(e.scale)
+}
+
+/// One frame's insertion: the composite and what made it.
+pub(super) struct FrameResult {
+    pub(super) fin: Image<Rgb>,
+    pub(super) layers: CgLayers,
+    pub(super) changes: Changes,
+    pub(super) albedo_img: Option<Image<Rgb>>,
+    pub(super) scale: f32,
+    pub(super) outside: usize,
+    pub(super) unit_s: f64,
+    pub(super) objects_s: f64,
+    pub(super) local_s: f64,
+    pub(super) composite_s: f64,
+}
+
+/// One frame's rendered layers (full-size; zero outside a tile's band) and what made them.
+pub struct FrameLayers {
+    /// Objects, local scene, mask, local coverage.
+    pub layers: inlay_io::InsertionLayers,
+    /// The albedo measured from the plate (`local.albedo = "plate"`).
+    pub albedo_img: Option<Image<Rgb>>,
+    /// Seconds of the unit-albedo render.
+    pub unit_s: f64,
+    /// Seconds of the objects + local render.
+    pub objects_s: f64,
+    /// Seconds of the local render (part of the fused render: 0).
+    pub local_s: f64,
+}
+
+impl FrameLayers {
+    /// Writes the layers as one EXR (what `--tile` writes and `inlay merge` sums).
+    pub fn write(&self, path: &Path) -> Result<()> {
+        self.layers.write(path).with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// Reads the layers of a frame merged from its tiles (`inlay merge`), checked against the
+    /// camera's size.
+    pub fn read(path: &Path, camera: &inlay_core::PinholeCamera) -> Result<Self> {
+        let layers = inlay_io::InsertionLayers::read(path, camera.width as usize, camera.height as usize)
+            .with_context(|| format!("reading the layers {}", path.display()))?;
+        Ok(Self { layers, albedo_img: None, unit_s: 0.0, objects_s: 0.0, local_s: 0.0 })
+    }
+}
+
+/// Renders one frame's layers (`region`: only a tile's band of them): with `local.albedo =
+/// "plate"` first the unit-albedo local render (always whole: the ground texture it measures
+/// is needed everywhere), then the objects and local layers.
+pub(super) fn render_frame(
+    scene: &mut inlay_scene::LoadedScene,
+    plate: &Plate,
+    set: &Settings,
+    frame: u32,
+    observer: &dyn Observer,
+    region: Option<inlay_render::Region>,
+) -> Result<FrameLayers> {
+    let albedo_source = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default();
+    let mut unit_s = 0.0;
+    let mut albedo_img = None;
+    if albedo_source == AlbedoSource::Plate {
+        let (s, rho) = albedo_from_plate(scene, &plate.image, set, frame, observer)?;
+        unit_s = s;
+        albedo_img = Some(rho);
+    }
+    let (full, local, objects_s, local_s) = render_layers(scene, set.threads, frame, observer, region)?;
+    Ok(FrameLayers {
+        layers: inlay_io::InsertionLayers {
+            objects: full.beauty_image(),
+            local: local.beauty_image(),
+            mask: Image { width: full.width, height: full.height, data: full.mask.clone() },
+            local_alpha: Image { width: local.width, height: local.height, data: local.alpha.clone() },
+        },
+        albedo_img,
+        unit_s,
+        objects_s,
+        local_s,
+    })
+}
+
+/// Inserts the scene's objects into one plate: `scene` carries the frame's camera, `frame`
+/// selects the sample streams. The whole per-frame work of `inlay insert`, single image or
+/// sequence.
+pub(super) fn insert_frame(
+    mut scene: inlay_scene::LoadedScene,
+    plate: &Plate,
+    polygon: Option<&inlay_scene::GroundPolygon>,
+    set: &Settings,
+    frame: u32,
+    observer: &dyn Observer,
+) -> Result<FrameResult> {
+    let layers = render_frame(&mut scene, plate, set, frame, observer, None)?;
+    composite_frame(&scene, plate, polygon, set, frame, observer, layers)
+}
+
+/// Composites one frame's layers into its plate: the change layer (smoothed, limited to the
+/// local scene, exposure-scaled, distorted to the plate) applied to the plate.
+pub(super) fn composite_frame(
+    scene: &inlay_scene::LoadedScene,
+    plate: &Plate,
+    polygon: Option<&inlay_scene::GroundPolygon>,
+    set: &Settings,
+    frame: u32,
+    observer: &dyn Observer,
+    rendered: FrameLayers,
+) -> Result<FrameResult> {
+    let FrameLayers { layers, albedo_img, unit_s, objects_s, local_s } = rendered;
+    let inlay_io::InsertionLayers { objects, local, mask, local_alpha } = layers;
+    let plate_albedo = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default() == AlbedoSource::Plate;
+    let t_comp = Instant::now();
+    let layers = CgLayers { objects, local, mask };
+    let mut changes = Changes::from_layers(&layers, set.mode)?;
+    // Smooth first, then clip to the local scene, so that nothing spreads out of it.
+    changes.smooth_change(set.smooth)?;
+    if let Some(poly) = polygon {
+        changes.limit_change(&poly.pixel_coverage(&scene.camera))?;
+    }
+    let scale = match &set.exposure {
+        Exposure::Given(s) => *s,
+        Exposure::Board(spec) => board_exposure_scale(scene, spec, set, observer)?,
+        Exposure::Auto => {
+            if plate_albedo {
+                bail!("--exposure auto needs a known ground albedo: with local.albedo = \"plate\" the albedo absorbs the scale");
+            }
+            let weight = match polygon {
+                Some(poly) => poly.pixel_coverage(&scene.camera),
+                None => local_alpha,
+            };
+            let (mut l, mut w) = (layers.local.clone(), weight);
+            if !scene.camera.dist.is_zero() {
+                let warp = DistortionWarp::new(&scene.camera)?;
+                l = warp.warp_rgb(&l, Rgb::ZERO)?;
+                w = warp.warp_scalar(&w, 0.0)?;
+            }
+            // An 8-bit plate clips at its white (linear 1, or the response's value at code 255);
+            // a linear plate does not clip.
+            let clip = match &set.response {
+                _ if plate.linear => f32::INFINITY,
+                Some(r) => r.white(),
+                None => 1.0,
+            };
+            let e = estimate_exposure(&plate.image, &l, &w, clip)?;
+            let msg = format!(
+                "exposure: estimated scale {:.4} from {} ground pixels (plate / local render)",
+                e.scale, e.pixels
+            );
+            if set.in_sequence {
+                observer.note(&format!("frame {frame}: {msg}"));
+            } else {
+                observer.note(&msg);
+            }
+            e.scale
+        }
+    };
+    if scale != 1.0 {
+        changes.scale_exposure(scale)?;
+    }
+    let mut outside = 0;
+    if !scene.camera.dist.is_zero() {
+        let warp = DistortionWarp::new(&scene.camera)?;
+        outside = warp.outside_pixels();
+        changes = changes.distort(&warp)?;
+    }
+    let fin = composite(&plate.image, &changes)?;
+    let composite_s = t_comp.elapsed().as_secs_f64();
+    Ok(FrameResult {
+        fin,
+        layers,
+        changes,
+        albedo_img,
+        scale,
+        outside,
+        unit_s,
+        objects_s,
+        local_s,
+        composite_s,
+    })
+}
+
+/// Writes a frame's final (and the PNG beside an EXR) and its passes; returns the files.
+pub(super) fn write_frame(
+    out: &Path,
+    r: &FrameResult,
+    plate: &Plate,
+    passes: Option<&Path>,
+    response: Option<&inlay_hdr::PlateResponse>,
+) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    write_output(out, &r.fin, response)?;
+    written.push(out.to_path_buf());
+    if inlay_io::ImageFormat::from_path(out)? == inlay_io::ImageFormat::Exr {
+        let png = out.with_extension("png");
+        write_output(&png, &r.fin, response)?;
+        written.push(png);
+    }
+    if let Some(dir) = passes {
+        written.extend(write_pass_dir(dir, &r.layers, &r.changes, &plate.image, &r.fin)?);
+        if let Some(rho) = &r.albedo_img {
+            let p = dir.join("albedo.exr");
+            inlay_io::write_rgb(&p, rho)?;
+            written.push(p);
+        }
+    }
+    Ok(written)
+}

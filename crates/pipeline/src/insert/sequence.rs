@@ -1,0 +1,452 @@
+//! `insert --frames`: every frame of a sequence, each with its own plate, camera and sample
+//! streams, then the camera report and the video.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use inlay_core::{Image, Rgb};
+
+use super::frame::board_exposure_scale;
+use super::frame::{
+    composite_frame, insert_frame, prepare_local, read_plate, render_frame, write_frame, FrameLayers,
+};
+use super::{apply_overrides, plate_path, settings, Exposure, InsertSettings, SequenceSettings};
+use crate::track::TrackedFrame;
+use crate::{bail, Context, Observer, Result};
+
+/// Where a sequence's plates come from.
+enum Plates {
+    /// One image per frame: the path with its frame field.
+    Pattern(String),
+    /// The same image for every frame.
+    Single(PathBuf),
+    /// Frames of a video.
+    Video(crate::video::VideoFrames, PathBuf),
+}
+
+impl Plates {
+    /// The image of `frame`; a missing file is an error naming it.
+    fn path(&self, frame: u32) -> Result<PathBuf> {
+        let p = match self {
+            Self::Pattern(p) => PathBuf::from(inlay_scene::sequence::frame_path(p, frame)),
+            Self::Single(p) => p.clone(),
+            Self::Video(v, _) => return v.frame(frame),
+        };
+        if !p.is_file() {
+            bail!("frame {frame}: the plate {} does not exist", p.display());
+        }
+        Ok(p)
+    }
+
+    /// The plate of `frame` as named in reports (a video frame as `shot.mp4#12`).
+    fn name(&self, frame: u32) -> PathBuf {
+        match self {
+            Self::Pattern(p) => PathBuf::from(inlay_scene::sequence::frame_path(p, frame)),
+            Self::Single(p) => p.clone(),
+            Self::Video(_, v) => PathBuf::from(format!("{}#{frame}", v.display())),
+        }
+    }
+}
+
+fn open_plates(path: &Path, first_frame: u32) -> Result<Plates> {
+    let text = path.to_string_lossy().into_owned();
+    if inlay_scene::sequence::is_video(path) {
+        Ok(Plates::Video(crate::video::VideoFrames::open(path, first_frame)?, path.to_path_buf()))
+    } else if inlay_scene::sequence::has_frame_field(&text) {
+        Ok(Plates::Pattern(text))
+    } else {
+        Ok(Plates::Single(path.to_path_buf()))
+    }
+}
+
+/// Camera keys over a shutter interval (its start, middle and end).
+const SHUTTER_KEYS: usize = 3;
+
+/// Where a sequence's cameras come from.
+enum Cameras<'a> {
+    /// The scene's camera in every frame.
+    Scene(inlay_core::PinholeCamera),
+    /// A camera-path file.
+    Path(inlay_camera_path::CameraPath),
+    /// The chessboard in each plate.
+    Board(crate::track::BoardTracker<'a>),
+}
+
+impl Cameras<'_> {
+    /// The camera of time `time` (frames; fractional inside the shutter) and, at integer
+    /// frames, how it was obtained.
+    fn camera(&mut self, frame: u32, plate: PathBuf) -> Result<(inlay_core::PinholeCamera, TrackedFrame)> {
+        match self {
+            Self::Scene(c) => {
+                let mut tf = TrackedFrame::new(frame, plate, c, None);
+                tf.status = "scene";
+                Ok((c.clone(), tf))
+            }
+            Self::Path(p) => {
+                let c = p.camera_at(frame as f64);
+                let mut tf = TrackedFrame::new(frame, plate, &c, None);
+                tf.status = "path";
+                Ok((c, tf))
+            }
+            Self::Board(t) => t.camera(frame, plate),
+        }
+    }
+
+    /// The camera at [`SHUTTER_KEYS`] times over the shutter `[frame, frame + shutter]`, for
+    /// the renderer's motion blur (`camera` is the frame's own). A board-tracked pose is the
+    /// pose at mid-exposure; between tracked frames the camera moves linearly (centre) and by
+    /// slerp (rotation); past the first and last frame of the sequence it stands still.
+    fn keys(
+        &mut self,
+        frame: u32,
+        shutter: f64,
+        camera: &inlay_core::PinholeCamera,
+        plates: &Plates,
+    ) -> Result<Vec<(f64, inlay_core::PinholeCamera)>> {
+        let times = (0..SHUTTER_KEYS).map(|i| frame as f64 + shutter * i as f64 / (SHUTTER_KEYS - 1) as f64);
+        match self {
+            Self::Scene(_) => Ok(Vec::new()),
+            Self::Path(p) => Ok(times.map(|t| (t, p.camera_at(t))).collect()),
+            Self::Board(tracker) => {
+                // A board seen in a blurred plate gives the pose at mid-exposure, f + shutter/2:
+                // the keys are the tracked poses of this frame and its neighbours, placed at
+                // their mid-exposure times (the path holds still past the sequence's ends).
+                let (first, last) = tracker.span();
+                let mut keys = Vec::with_capacity(3);
+                let key = |f: u32, c: &inlay_core::PinholeCamera| {
+                    inlay_camera_path::KeyFrame::new(
+                        f as i64,
+                        c.camera_from_world_rotation(),
+                        c.camera_from_world_translation(),
+                    )
+                };
+                if frame > first {
+                    keys.push(key(frame - 1, &tracker.camera(frame - 1, plates.name(frame - 1))?.0));
+                }
+                keys.push(key(frame, camera));
+                if frame < last {
+                    keys.push(key(frame + 1, &tracker.camera(frame + 1, plates.name(frame + 1))?.0));
+                }
+                if keys.len() < 2 {
+                    return Ok(times.map(|t| (t, camera.clone())).collect());
+                }
+                let path =
+                    inlay_camera_path::CameraPath::new(inlay_camera_path::Intrinsics::of(camera), keys)?;
+                Ok(times.map(|t| (t, path.camera_at(t - 0.5 * shutter))).collect())
+            }
+        }
+    }
+
+    /// The pose for the jitter report.
+    fn frame_pose(&self, frame: u32, camera: &inlay_core::PinholeCamera) -> inlay_camera_path::FramePose {
+        if let Self::Board(t) = self {
+            if let Some(p) = t.frame_pose(frame) {
+                return p;
+            }
+        }
+        inlay_camera_path::FramePose {
+            frame: frame as i64,
+            r: camera.camera_from_world_rotation(),
+            t: camera.camera_from_world_translation(),
+            reprojection_px: None,
+        }
+    }
+}
+
+/// One rendered frame of a sequence, for the summary.
+#[derive(serde::Serialize)]
+struct FrameSummary {
+    frame: u32,
+    plate: PathBuf,
+    out: Vec<PathBuf>,
+    camera: &'static str,
+    objects_render_s: f64,
+    local_render_s: f64,
+    unit_albedo_render_s: f64,
+    composite_s: f64,
+    exposure_scale: f32,
+}
+
+/// True unless the scene file's objects certainly name no per-frame mesh (`%04d` in a mesh
+/// `path`): then one load serves every frame (maps and textures are read once).
+fn has_per_frame_meshes(scene: &Path) -> bool {
+    let Ok(text) = std::fs::read_to_string(scene) else { return true };
+    let is_toml = scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    let value: Option<serde_json::Value> = if is_toml {
+        toml::from_str::<toml::Value>(&text).ok().and_then(|v| serde_json::to_value(v).ok())
+    } else {
+        serde_json::from_str(&text).ok()
+    };
+    let Some(value) = value else { return true };
+    match value.get("objects") {
+        None => false,
+        Some(serde_json::Value::Array(objects)) => objects.iter().any(|o| match o.get("path") {
+            None => false,
+            Some(serde_json::Value::String(p)) => p.contains("%04d"),
+            Some(_) => true,
+        }),
+        Some(_) => true,
+    }
+}
+
+/// `inlay insert --frames`: every frame of the range through [`insert_frame`].
+pub(super) fn run_sequence(
+    a: &InsertSettings,
+    sq: &SequenceSettings,
+    observer: &dyn Observer,
+) -> Result<serde_json::Value> {
+    let t_start = Instant::now();
+    let fps = sq.fps;
+    let range = sq.frames;
+    let mut set = settings(a)?;
+    if (sq.tile.is_some() || sq.layers.is_some()) && range.first != range.last {
+        bail!("--tile and --layers work on one frame: give --frames F-F (got {range})");
+    }
+    if !(fps.is_finite() && fps > 0.0) {
+        bail!("--fps must be a positive number, got {fps}");
+    }
+    // Finals: OUT/frame_%04d.exr, or OUT itself when it is a pattern.
+    let out_text = a.out.to_string_lossy().into_owned();
+    let pattern = if inlay_scene::sequence::has_frame_field(&out_text) {
+        out_text
+    } else if inlay_io::ImageFormat::from_path(&a.out).is_ok() {
+        bail!(
+            "--out {}: with --frames, OUT is a directory (finals DIR/frame_0001.exr …) or a pattern with %04d",
+            a.out.display()
+        );
+    } else {
+        a.out.join("frame_%04d.exr").to_string_lossy().into_owned()
+    };
+    let out_of = |f: u32| PathBuf::from(inlay_scene::sequence::frame_path(&pattern, f));
+    inlay_io::ImageFormat::from_path(&out_of(range.first))?;
+    let out_dir = out_of(range.first).parent().map(Path::to_path_buf).unwrap_or_default();
+
+    let mut scene = inlay_scene::load_scene_frame(&a.scene, range.first as i64)?;
+    apply_overrides(&mut scene, a)?;
+    let per_frame_meshes = has_per_frame_meshes(&a.scene);
+    let sequence = scene.file.sequence.as_ref().map(|s| s.resolve(&a.scene)).transpose()?;
+    if let Some(seq) = &sequence {
+        if !(seq.frames.spans(range.first) && seq.frames.spans(range.last)) {
+            bail!(
+                "--frames {range}: outside the scene's sequence.frames {} ({})",
+                seq.frames,
+                a.scene.display()
+            );
+        }
+    }
+    // Plates: --background, the sequence's, or the scene's single plate.
+    let plates = match (&a.background, &sequence) {
+        (Some(b), _) => open_plates(b, scene.file.sequence.as_ref().map_or(1, |s| s.first_frame))?,
+        (None, Some(seq)) => match &seq.plates {
+            inlay_scene::sequence::PlateSource::Images(p) => {
+                Plates::Pattern(p.to_string_lossy().into_owned())
+            }
+            inlay_scene::sequence::PlateSource::Video { path, first_frame } => {
+                Plates::Video(crate::video::VideoFrames::open(path, *first_frame)?, path.clone())
+            }
+        },
+        (None, None) => Plates::Single(plate_path(a, &scene)?),
+    };
+    let polygon = prepare_local(&mut scene, &set)?;
+    // A board exposure is measured once, on the reference view, for every frame.
+    if let (Exposure::Board(spec), None) = (&set.exposure, &sq.tile) {
+        set.record_out = out_dir.join("sequence.exr");
+        let scale = board_exposure_scale(&scene, spec, &set, observer)?;
+        set.exposure = Exposure::Given(scale);
+    }
+    let span = sequence.as_ref().map_or((range.first, range.last), |s| (s.frames.first, s.frames.last));
+    let read_for_tracking = |f: u32| -> Result<(PathBuf, Image<Rgb>)> {
+        let p = plates.path(f)?;
+        let img = inlay_io::read_rgb(&p).with_context(|| format!("reading the plate {}", p.display()))?;
+        Ok((plates.name(f), img))
+    };
+    let mut cameras = match sequence.as_ref().map(|s| &s.cameras) {
+        None | Some(inlay_scene::sequence::CameraSource::Scene) => Cameras::Scene(scene.camera.clone()),
+        Some(inlay_scene::sequence::CameraSource::Path(p)) => {
+            let path = inlay_camera_path::CameraPath::read(p)?;
+            Cameras::Path(path)
+        }
+        Some(inlay_scene::sequence::CameraSource::Board(b)) => {
+            let intrinsics = inlay_camera_path::Intrinsics::of(&scene.camera);
+            Cameras::Board(crate::track::BoardTracker::new(*b, intrinsics, span, read_for_tracking))
+        }
+    };
+
+    let frames = range.frames();
+    // Every plate of an image sequence must be there before anything is rendered.
+    if let Plates::Pattern(_) = &plates {
+        for &f in &frames {
+            plates.path(f)?;
+        }
+    }
+    let (spp, seed) = (scene.file.render.spp, scene.file.render.seed);
+    let mut summaries: Vec<FrameSummary> = Vec::new();
+    let mut reports: Vec<TrackedFrame> = Vec::new();
+    let mut poses = Vec::new();
+    let mut pngs = Vec::new();
+    let mut interrupted = None;
+    for &f in &frames {
+        if observer.cancelled() {
+            interrupted = Some(format!("interrupted before frame {f}"));
+            break;
+        }
+        let plate_file = plates.path(f)?;
+        let (camera, tracked) = cameras.camera(f, plates.name(f))?;
+        let plate = read_plate(&plate_file, &set, &camera)?;
+        // The scene of this frame (`%04d` in mesh paths: a mesh per frame, e.g. a cloth).
+        let (mut frame_scene, frame_polygon) = if f == range.first || !per_frame_meshes {
+            (scene.clone(), polygon.clone())
+        } else {
+            let mut fs = inlay_scene::load_scene_frame(&a.scene, f as i64)?;
+            apply_overrides(&mut fs, a)?;
+            let poly = prepare_local(&mut fs, &set)?;
+            (fs, poly)
+        };
+        frame_scene.camera = camera.clone();
+        // Motion blur: the camera over the shutter [f, f + shutter).
+        let shutter = frame_scene.file.render.shutter;
+        if shutter > 0.0 {
+            frame_scene.camera_keys = cameras.keys(f, shutter, &camera, &plates)?;
+        }
+        let passes_dir = a.passes.as_ref().map(|d| d.join(format!("frame_{f:04}")));
+        let result = if let Some(spec) = &sq.tile {
+            // One band of the frame's layers: written for `inlay merge`, nothing composited.
+            let region = crate::render::tile_region(spec, camera.width as usize, camera.height as usize)?;
+            let index = spec.split('/').next().unwrap_or_default().trim();
+            let tile_out = crate::render::sibling(&out_of(f), &format!("tile{index}"), "exr");
+            match render_frame(&mut frame_scene, &plate, &set, f, observer, Some(region)) {
+                Ok(layers) => {
+                    layers.write(&tile_out)?;
+                    observer.note(&format!(
+                        "rendered tile {spec} (rows {}..{}) of frame {f} in {:.2} s: wrote {} (`inlay merge` the \
+                         tiles, then `inlay insert --frames {f}-{f} --layers MERGED.exr`)",
+                        region.y0,
+                        region.y1,
+                        layers.unit_s + layers.objects_s + layers.local_s,
+                        tile_out.display()
+                    ));
+                    return Ok(serde_json::json!({
+                        "scene": a.scene, "frame": f, "tile": spec, "rows": [region.y0, region.y1], "out": tile_out,
+                        "render_s": layers.unit_s + layers.objects_s + layers.local_s,
+                    }));
+                }
+                Err(e) => Err(e),
+            }
+        } else if let Some(lp) = &sq.layers {
+            FrameLayers::read(lp, &camera).and_then(|layers| {
+                composite_frame(&frame_scene, &plate, frame_polygon.as_ref(), &set, f, observer, layers)
+            })
+        } else {
+            insert_frame(frame_scene, &plate, frame_polygon.as_ref(), &set, f, observer)
+        };
+        let r = match result {
+            Ok(r) => r,
+            Err(e) if e.is_cancelled() => {
+                interrupted = Some(format!("{e} in frame {f}"));
+                break;
+            }
+            Err(e) => return Err(e.context(format!("frame {f}"))),
+        };
+        let out = out_of(f);
+        let written = write_frame(&out, &r, &plate, passes_dir.as_deref(), set.response.as_ref())?;
+        // The 8-bit final for the video: the final itself, or the PNG beside an EXR.
+        if let Some(png) =
+            written.iter().take(2).find(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+        {
+            pngs.push(png.clone());
+        }
+        poses.push(cameras.frame_pose(f, &camera));
+        summaries.push(FrameSummary {
+            frame: f,
+            plate: plates.name(f),
+            out: written,
+            camera: tracked.status,
+            objects_render_s: r.objects_s,
+            local_render_s: r.local_s,
+            unit_albedo_render_s: r.unit_s,
+            composite_s: r.composite_s,
+            exposure_scale: r.scale,
+        });
+        reports.push(tracked);
+        observer.progress("frames", summaries.len(), frames.len());
+    }
+    if summaries.is_empty() {
+        if let Some(msg) = interrupted {
+            return Err(crate::Error::Cancelled(format!("{msg}: nothing written")));
+        }
+    }
+
+    // The camera report of the frames written.
+    let (first_done, last_done) = (
+        summaries.first().map_or(range.first, |s| s.frame),
+        summaries.last().map_or(range.first, |s| s.frame),
+    );
+    let report_path = out_dir.join(format!("cameras_{first_done:04}-{last_done:04}.json"));
+    let report = crate::track::TrackReport {
+        tracked: reports.iter().filter(|r| r.status == "tracked").count(),
+        missing: reports
+            .iter()
+            .filter(|r| r.status == "interpolated" || r.status == "held")
+            .map(|r| r.frame)
+            .collect(),
+        path: inlay_camera_path::path_report(&poses),
+        frames: reports,
+    };
+    crate::write_json(&report_path, &report)?;
+    if matches!(cameras, Cameras::Board(_)) {
+        for line in crate::track::report_lines(&report) {
+            observer.note(&line);
+        }
+    }
+
+    // The video of the frames written.
+    let mut mp4 = None;
+    if interrupted.is_none() && summaries.len() > 1 && sq.video {
+        if pngs.len() != summaries.len() {
+            observer
+                .note("note: no final.mp4: the finals are not PNG (give --out DIR or a .png/.exr pattern)");
+        } else if crate::video::ffmpeg_available() {
+            let p = out_dir.join("final.mp4");
+            crate::video::encode_mp4(&pngs, fps, &p)?;
+            mp4 = Some(p);
+        } else {
+            observer.note(&format!(
+                "note: ffmpeg is not installed: no final.mp4 (the frames are {}); install ffmpeg for the video",
+                pattern.replace("%04d", "NNNN")
+            ));
+        }
+    }
+
+    let total_s = t_start.elapsed().as_secs_f64();
+    let render_s: f64 =
+        summaries.iter().map(|s| s.objects_render_s + s.local_render_s + s.unit_albedo_render_s).sum();
+    let composite_s: f64 = summaries.iter().map(|s| s.composite_s).sum();
+    let j = serde_json::json!({
+        "scene": a.scene, "frames": summaries, "mode": set.mode.name(),
+        "width": scene.camera.width, "height": scene.camera.height, "spp": spp, "seed": seed,
+        "camera_report": report_path, "mp4": mp4, "render_s": render_s, "composite_s": composite_s,
+        "total_s": total_s, "complete": interrupted.is_none(),
+    });
+    let done = summaries.len();
+    let finals = match (summaries.first(), summaries.last()) {
+        (Some(a), Some(b)) if done > 1 => {
+            format!("{} … {}", a.out[0].display(), b.out[0].display())
+        }
+        (Some(a), _) => a.out[0].display().to_string(),
+        _ => String::new(),
+    };
+    let exr_finals = inlay_io::ImageFormat::from_path(&out_of(first_done))? == inlay_io::ImageFormat::Exr;
+    observer.note(&format!(
+        "inserted {done} frame(s) {first_done}-{last_done} ({} mode, {} spp): render {render_s:.2} s + composite \
+         {composite_s:.2} s ({total_s:.2} s in all); wrote {finals}{}, {}{}",
+        set.mode.name(),
+        spp,
+        if exr_finals { " (+ .png)" } else { "" },
+        report_path.display(),
+        mp4.as_ref().map(|p| format!(", {}", p.display())).unwrap_or_default()
+    ));
+    if let Some(msg) = interrupted {
+        return Err(crate::Error::Cancelled(format!("{msg}: frames {first_done}-{last_done} were written")));
+    }
+    Ok(j)
+}

@@ -1,0 +1,201 @@
+//! Rendering as a library call: a scene (one frame, a tile of it) through the path tracer with
+//! progress and cancellation from an [`Observer`], and the passes written by extension.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use inlay_render::{PassKind, Passes, RenderOptions, RenderScene, Visibility};
+
+use crate::{bail, Context, Observer, Result};
+
+/// The band of tile `i` of `n` (1-based) of a `height`-pixel image: rows aligned to the
+/// renderer's tile grid.
+pub fn tile_region(spec: &str, width: usize, height: usize) -> Result<inlay_render::Region> {
+    let (i, n) = spec
+        .split_once('/')
+        .and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)))
+        .ok_or_else(|| crate::invalid!("--tile {spec:?}: expected I/N, e.g. 2/8"))?;
+    let rows = height.div_ceil(inlay_render::TILE);
+    if n == 0 || i == 0 || i > n {
+        bail!("--tile {spec:?}: I must be in 1..=N and N at least 1");
+    }
+    if n > rows {
+        bail!("--tile {spec:?}: the image has only {rows} tile rows");
+    }
+    let (r0, r1) = ((i - 1) * rows / n, i * rows / n);
+    Ok(inlay_render::Region {
+        x0: 0,
+        y0: r0 * inlay_render::TILE,
+        x1: width,
+        y1: (r1 * inlay_render::TILE).min(height),
+    })
+}
+
+/// Parses a `--passes` list (beauty is always included first).
+pub fn parse_passes(list: &str) -> Result<Vec<PassKind>> {
+    let mut out = vec![PassKind::Beauty];
+    for name in list.split(',').filter(|s| !s.trim().is_empty()) {
+        let k = PassKind::parse(name).map_err(crate::Error::Invalid)?;
+        if !out.contains(&k) {
+            out.push(k);
+        }
+    }
+    Ok(out)
+}
+
+/// Scales K for a new image size, keeping the field of view (pixel centres stay centres).
+pub fn rescale_camera(cam: &mut inlay_core::PinholeCamera, width: u32, height: u32) -> Result<()> {
+    if width == 0 || height == 0 {
+        bail!("--width and --height must be positive");
+    }
+    let sx = width as f64 / cam.width as f64;
+    let sy = height as f64 / cam.height as f64;
+    cam.k[0][0] *= sx;
+    cam.k[0][1] *= sx;
+    cam.k[1][1] *= sy;
+    cam.k[0][2] = (cam.k[0][2] + 0.5) * sx - 0.5;
+    cam.k[1][2] = (cam.k[1][2] + 0.5) * sy - 0.5;
+    cam.width = width;
+    cam.height = height;
+    Ok(())
+}
+
+/// Writes passes to `out` by its extension; returns the files written.
+pub fn write_passes(out: &Path, passes: &Passes, kinds: &[PassKind]) -> Result<Vec<PathBuf>> {
+    let fmt = inlay_io::ImageFormat::from_path(out)?;
+    let layers = |kinds: &[PassKind]| -> Vec<inlay_io::Layer> {
+        kinds
+            .iter()
+            .map(|k| {
+                let (ch, data) = passes.channels(*k);
+                inlay_io::Layer {
+                    name: k.name().to_string(),
+                    channels: ch.iter().map(|c| c.to_string()).collect(),
+                    width: passes.width,
+                    height: passes.height,
+                    data,
+                }
+            })
+            .collect()
+    };
+    let mut written = vec![out.to_path_buf()];
+    if fmt == inlay_io::ImageFormat::Exr {
+        inlay_io::exr_io::write_exr_layers(out, &layers(kinds))?;
+    } else {
+        inlay_io::write_rgb(out, &passes.beauty_image())?;
+        let extra: Vec<PassKind> = kinds.iter().copied().filter(|k| *k != PassKind::Beauty).collect();
+        if !extra.is_empty() {
+            let p = sibling(out, "passes", "exr");
+            inlay_io::exr_io::write_exr_layers(&p, &layers(&extra))?;
+            written.push(p);
+        }
+    }
+    Ok(written)
+}
+
+/// `dir/stem.tag.ext` next to `path`.
+pub fn sibling(path: &Path, tag: &str, ext: &str) -> PathBuf {
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    path.with_file_name(format!("{stem}.{tag}.{ext}"))
+}
+
+/// Renders with the observer's progress and cancellation; returns the passes (their
+/// `complete` is false when cancelled) and the seconds spent.
+pub fn render_observed(
+    scene: &RenderScene,
+    opts: RenderOptions,
+    what: &str,
+    observer: &dyn Observer,
+) -> Result<(Passes, f64)> {
+    let progress = |done: usize, total: usize| observer.progress(what, done, total);
+    let opts = RenderOptions { progress: Some(&progress), cancel: Some(observer.cancel_flag()), ..opts };
+    let t0 = Instant::now();
+    let passes = inlay_render::render(scene, &opts)?;
+    Ok((passes, t0.elapsed().as_secs_f64()))
+}
+
+/// What `inlay render` needs, validated.
+#[derive(Clone, Debug)]
+pub struct RenderSettings {
+    /// The scene file.
+    pub scene: PathBuf,
+    /// The output (format by extension).
+    pub out: PathBuf,
+    /// The passes to write (beauty first).
+    pub passes: Vec<PassKind>,
+    /// Overrides of the scene's render settings.
+    pub overrides: crate::settings::Overrides,
+    /// A new image size (K scaled, the field of view kept).
+    pub size: Option<(u32, u32)>,
+    /// The frame (animation, camera path, sample streams).
+    pub frame: u32,
+    /// Only band I of N (`I/N`).
+    pub tile: Option<String>,
+}
+
+/// What a render made.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RenderReport {
+    /// The files written.
+    pub out: Vec<PathBuf>,
+    /// Image width.
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Render seconds.
+    pub render_s: f64,
+    /// Scene build seconds.
+    pub build_s: f64,
+    /// Samples per second.
+    pub samples_per_s: f64,
+    /// False when cancelled: the finished tiles went to `<out>.partial.<ext>`.
+    pub complete: bool,
+}
+
+/// Renders a scene file and writes its passes; when cancelled, the finished tiles go to
+/// `<out>.partial.<ext>` and the report says `complete: false`.
+pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<RenderReport> {
+    inlay_io::ImageFormat::from_path(&s.out)?;
+    let mut scene = inlay_scene::load_scene_frame(&s.scene, s.frame as i64)?;
+    if let Some((w, h)) = s.size {
+        rescale_camera(&mut scene.camera, w, h)?;
+    }
+    let render = s.overrides.apply(&scene.file.render)?;
+    let t_build = Instant::now();
+    let rs = RenderScene::build_frame(&scene, Visibility::All, s.frame as i64);
+    let build_s = t_build.elapsed().as_secs_f64();
+    let region = match &s.tile {
+        Some(t) => Some(tile_region(t, scene.camera.width as usize, scene.camera.height as usize)?),
+        None => None,
+    };
+    let opts = RenderOptions {
+        spp: render.spp,
+        seed: render.seed,
+        threads: s.overrides.threads,
+        frame: s.frame,
+        region,
+        ..Default::default()
+    };
+    let (passes, secs) = render_observed(&rs, opts, "render", observer)?;
+    let out = if passes.complete {
+        s.out.clone()
+    } else {
+        let ext = s.out.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_else(|| "exr".into());
+        sibling(&s.out, "partial", &ext)
+    };
+    let written =
+        write_passes(&out, &passes, &s.passes).with_context(|| format!("writing {}", out.display()))?;
+    let samples = (passes.width * passes.height) as f64 * passes.spp as f64;
+    Ok(RenderReport {
+        out: written,
+        width: passes.width,
+        height: passes.height,
+        spp: passes.spp,
+        render_s: secs,
+        build_s,
+        samples_per_s: samples / secs,
+        complete: passes.complete,
+    })
+}

@@ -1,0 +1,70 @@
+//! The stages of the pipeline and their order, written once.
+
+/// A stage of the pipeline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Stage {
+    /// Chessboard photos → the camera (intrinsics, distortion, the reference pose).
+    Calibrate,
+    /// Each mirror-ball view's bracket → a radiance map.
+    Hdr,
+    /// The radiance maps of the ball → an environment map in the world frame.
+    Probe,
+    /// Camera, environment, ground and objects → the scene file.
+    Scene,
+    /// The scene rendered and composited into the plate.
+    Insert,
+    /// The cameras of a sequence from the chessboard in its plates.
+    Track,
+}
+
+/// The one name table of [`Stage`].
+const STAGE_NAMES: &[(&str, Stage)] = &[
+    ("calibrate", Stage::Calibrate),
+    ("hdr", Stage::Hdr),
+    ("probe", Stage::Probe),
+    ("scene", Stage::Scene),
+    ("insert", Stage::Insert),
+    ("track", Stage::Track),
+];
+
+impl Stage {
+    /// The order in which a project runs its stages (track runs for sequences, on its own).
+    pub const ORDER: [Stage; 5] = [Stage::Calibrate, Stage::Hdr, Stage::Probe, Stage::Scene, Stage::Insert];
+
+    /// The stage's name.
+    pub fn name(self) -> &'static str {
+        STAGE_NAMES.iter().find(|(_, s)| *s == self).map_or("?", |(n, _)| n)
+    }
+
+    /// The stage called `name`; an unknown name lists the valid ones.
+    pub fn parse(name: &str) -> crate::Result<Self> {
+        let low = name.trim().to_ascii_lowercase();
+        STAGE_NAMES.iter().find(|(n, _)| *n == low).map(|(_, s)| *s).ok_or_else(|| {
+            let valid: Vec<&str> = STAGE_NAMES.iter().map(|(n, _)| *n).collect();
+            crate::invalid!("unknown stage {name:?} (valid: {})", valid.join(", "))
+        })
+    }
+
+    /// The stages that come after this one in [`Stage::ORDER`].
+    pub fn downstream(self) -> &'static [Stage] {
+        let i = Self::ORDER.iter().position(|s| *s == self).map_or(Self::ORDER.len(), |i| i + 1);
+        &Self::ORDER[i..]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_order() {
+        for (n, s) in STAGE_NAMES {
+            assert_eq!(Stage::parse(n).unwrap(), *s);
+            assert_eq!(s.name(), *n);
+        }
+        let e = Stage::parse("calibrat").unwrap_err().to_string();
+        assert!(e.contains("valid: calibrate, hdr, probe, scene, insert, track"), "{e}");
+        assert_eq!(Stage::Probe.downstream(), &[Stage::Scene, Stage::Insert]);
+        assert_eq!(Stage::ORDER[0], Stage::Calibrate);
+    }
+}
