@@ -20,7 +20,7 @@ fn sigint_keeps_finished_stages_and_a_rerun_resumes() {
         PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("run_interrupt_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     // A small demo project, run once whole: its final is the reference.
-    let o = inlay(&["demo", "--out", &s(&dir), "--width", "160", "--spp", "4", "--seed", "3"]);
+    let o = inlay(&["demo", "--out", &s(&dir), "--width", "240", "--spp", "8", "--seed", "1"]);
     assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
     let out = dir.join("out");
     let reference = std::fs::read(out.join("final.exr")).unwrap();

@@ -89,12 +89,7 @@ pub fn run(args: Args) -> Result<()> {
     let from: Mapping = args.from.parse()?;
     let camera = match (&args.camera, args.focal_px) {
         (Some(p), _) => BallCamera::Calibrated(Box::new(inlay_io::read_camera(p)?)),
-        (None, Some(f)) => {
-            if !(f.is_finite() && f > 0.0) {
-                bail!("--focal-px {f}: must be a positive length in pixels");
-            }
-            BallCamera::FocalPx(f)
-        }
+        (None, Some(f)) => BallCamera::FocalPx(f),
         (None, None) => BallCamera::Orthographic,
     };
     let s = ProbeSettings {
