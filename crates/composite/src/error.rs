@@ -30,13 +30,8 @@ pub enum CompositeError {
         value: f64,
     },
     /// A compositing mode name is not one of the table's.
-    #[error("unknown compositing mode {name:?} (valid: {valid})")]
-    UnknownMode {
-        /// The name given.
-        name: String,
-        /// The valid names, comma-separated.
-        valid: String,
-    },
+    #[error(transparent)]
+    UnknownMode(#[from] inlay_core::UnknownName),
     /// An image has no pixels.
     #[error("{what} is empty")]
     Empty {

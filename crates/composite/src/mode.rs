@@ -1,5 +1,7 @@
 //! The compositing modes (a closed set with one name table).
 
+use inlay_core::NameTable;
+
 use crate::error::CompositeError;
 
 /// How the local scene's change is carried onto the plate.
@@ -15,24 +17,21 @@ pub enum CompositeMode {
 }
 
 /// The one name table of [`CompositeMode`].
-pub const MODE_NAMES: &[(&str, CompositeMode)] =
-    &[("differential", CompositeMode::Differential), ("attenuation", CompositeMode::Attenuation)];
+pub const MODE_NAMES: NameTable<CompositeMode> = NameTable::new(
+    "compositing mode",
+    &[("differential", CompositeMode::Differential), ("attenuation", CompositeMode::Attenuation)],
+)
+.ignore_case();
 
 impl CompositeMode {
     /// The mode called `name` (case-insensitive); the error lists the valid names.
     pub fn parse(name: &str) -> Result<Self, CompositeError> {
-        let key = name.trim().to_ascii_lowercase();
-        MODE_NAMES.iter().find(|(n, _)| *n == key).map(|(_, m)| *m).ok_or_else(|| {
-            CompositeError::UnknownMode {
-                name: name.to_string(),
-                valid: MODE_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-            }
-        })
+        Ok(MODE_NAMES.lookup(name)?)
     }
 
     /// The mode's name in the table.
     pub fn name(self) -> &'static str {
-        MODE_NAMES.iter().find(|(_, m)| *m == self).map(|(n, _)| *n).unwrap_or("differential")
+        MODE_NAMES.name_of(self)
     }
 
     /// The change value that leaves the plate as it is (0 for a difference, 1 for a ratio).

@@ -1,5 +1,6 @@
 //! Shared foundations of inlay: vectors and named-frame transforms, the OpenCV camera model,
-//! colour encodings, images, the lat-long direction mapping and seeded sampling.
+//! colour encodings, images, the lat-long direction mapping, seeded sampling and the name
+//! tables of closed enums.
 //!
 //! This crate does no I/O and depends on none of inlay's other crates.
 //!
@@ -13,6 +14,7 @@ pub mod camera;
 pub mod color;
 pub mod image;
 pub mod latlong;
+pub mod names;
 pub mod rng;
 pub mod sobol;
 pub mod transform;
@@ -20,6 +22,7 @@ pub mod transform;
 pub use camera::{Distortion, PinholeCamera};
 pub use color::Rgb;
 pub use image::Image;
+pub use names::{NameTable, UnknownName};
 pub use transform::ObjectTransform;
 
 pub use glam;

@@ -73,13 +73,6 @@ pub enum HdrError {
     #[error("response: {0}")]
     Response(String),
     /// A name that is not in a closed set.
-    #[error("unknown {what} {name:?} (valid: {valid})")]
-    UnknownName {
-        /// The kind of name.
-        what: &'static str,
-        /// The name given.
-        name: String,
-        /// The valid names.
-        valid: String,
-    },
+    #[error(transparent)]
+    UnknownName(#[from] inlay_core::UnknownName),
 }

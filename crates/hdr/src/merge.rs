@@ -7,7 +7,7 @@
 //! lower bound the shortest exposure gives; black even in the longest → [`FLAG_DARK`] with the
 //! upper bound of the longest.
 
-use inlay_core::{Image, Rgb};
+use inlay_core::{Image, NameTable, Rgb};
 use rayon::prelude::*;
 
 use crate::bracket::Bracket;
@@ -44,20 +44,14 @@ pub enum MergeWeighting {
 }
 
 /// The one name table of [`MergeWeighting`].
-pub const MERGE_WEIGHTING_NAMES: &[(&str, MergeWeighting)] =
-    &[("hat", MergeWeighting::Hat), ("noise", MergeWeighting::Noise)];
+pub const MERGE_WEIGHTING_NAMES: NameTable<MergeWeighting> =
+    NameTable::new("merge weighting", &[("hat", MergeWeighting::Hat), ("noise", MergeWeighting::Noise)])
+        .ignore_case();
 
 impl std::str::FromStr for MergeWeighting {
     type Err = HdrError;
     fn from_str(s: &str) -> Result<Self, HdrError> {
-        let low = s.to_ascii_lowercase();
-        MERGE_WEIGHTING_NAMES.iter().find(|(n, _)| *n == low).map(|(_, m)| *m).ok_or_else(|| {
-            HdrError::UnknownName {
-                what: "merge weighting",
-                name: s.to_string(),
-                valid: MERGE_WEIGHTING_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-            }
-        })
+        Ok(MERGE_WEIGHTING_NAMES.lookup(s)?)
     }
 }
 

@@ -9,6 +9,7 @@
 //!   maximum-likelihood irradiance `x_i = Σ_j w_ij t_j I(z_ij) / Σ_j w_ij t_j²` and the response
 //!   `I(m) = mean over {(i, j): z_ij = m} of t_j x_i`, normalised to `I(128) = 1`.
 
+use inlay_core::NameTable;
 use serde::{Deserialize, Serialize};
 
 use crate::bracket::Bracket;
@@ -58,27 +59,23 @@ pub enum ResponseMethod {
 }
 
 /// The one name table of [`ResponseMethod`].
-pub const RESPONSE_METHOD_NAMES: &[(&str, ResponseMethod)] =
-    &[("debevec", ResponseMethod::Debevec), ("robertson", ResponseMethod::Robertson)];
+pub const RESPONSE_METHOD_NAMES: NameTable<ResponseMethod> = NameTable::new(
+    "response method",
+    &[("debevec", ResponseMethod::Debevec), ("robertson", ResponseMethod::Robertson)],
+)
+.ignore_case();
 
 impl std::str::FromStr for ResponseMethod {
     type Err = HdrError;
     fn from_str(s: &str) -> Result<Self, HdrError> {
-        let low = s.to_ascii_lowercase();
-        RESPONSE_METHOD_NAMES.iter().find(|(n, _)| *n == low).map(|(_, m)| *m).ok_or_else(|| {
-            HdrError::UnknownName {
-                what: "response method",
-                name: s.to_string(),
-                valid: RESPONSE_METHOD_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-            }
-        })
+        Ok(RESPONSE_METHOD_NAMES.lookup(s)?)
     }
 }
 
 impl ResponseMethod {
     /// The method's name in the name table.
     pub fn name(self) -> &'static str {
-        RESPONSE_METHOD_NAMES.iter().find(|(_, m)| *m == self).map_or("?", |(n, _)| n)
+        RESPONSE_METHOD_NAMES.name_of(self)
     }
 }
 

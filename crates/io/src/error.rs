@@ -9,14 +9,9 @@ pub enum IoErrorKind {
     /// The file is not a valid instance of its format (truncated, corrupt, unsupported variant).
     #[error("cannot decode: {0}")]
     Decode(String),
-    /// The file extension names no format inlay knows.
-    #[error("unknown format {ext:?} (valid: {valid})")]
-    UnknownFormat {
-        /// The extension found.
-        ext: String,
-        /// The valid extensions.
-        valid: String,
-    },
+    /// The file extension (lower case) names no format inlay knows; boxed to keep errors small.
+    #[error(transparent)]
+    UnknownFormat(Box<inlay_core::UnknownName>),
     /// The data to write cannot be represented (empty image, wrong sizes, …).
     #[error("invalid data: {0}")]
     Invalid(String),
@@ -47,4 +42,14 @@ impl IoError {
     pub fn invalid(path: &Path, msg: impl std::fmt::Display) -> Self {
         Self::new(path, IoErrorKind::Invalid(msg.to_string()))
     }
+}
+
+/// The format in `table` named by `path`'s extension (lower-cased); the error names the file
+/// and lists the valid extensions.
+pub(crate) fn format_from_path<T: Copy + PartialEq>(
+    table: &inlay_core::NameTable<T>,
+    path: &Path,
+) -> Result<T, IoError> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    table.lookup(&ext).map_err(|e| IoError::new(path, IoErrorKind::UnknownFormat(Box::new(e))))
 }

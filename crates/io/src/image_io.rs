@@ -4,9 +4,9 @@ use std::io::Write;
 use std::path::Path;
 
 use inlay_core::color::{linear_to_srgb8, srgb8_to_linear_table};
-use inlay_core::{Image, Rgb};
+use inlay_core::{Image, NameTable, Rgb};
 
-use crate::error::{IoError, IoErrorKind};
+use crate::error::IoError;
 
 /// The image formats inlay reads and writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -26,31 +26,25 @@ pub enum ImageFormat {
 }
 
 /// The one name table of [`ImageFormat`]: extensions, lower case.
-const FORMAT_NAMES: &[(&str, ImageFormat)] = &[
-    ("png", ImageFormat::Png),
-    ("jpg", ImageFormat::Jpeg),
-    ("jpeg", ImageFormat::Jpeg),
-    ("tif", ImageFormat::Tiff),
-    ("tiff", ImageFormat::Tiff),
-    ("exr", ImageFormat::Exr),
-    ("hdr", ImageFormat::Hdr),
-    ("pic", ImageFormat::Hdr),
-    ("pfm", ImageFormat::Pfm),
-];
+const FORMAT_NAMES: NameTable<ImageFormat> = NameTable::new(
+    "format",
+    &[
+        ("png", ImageFormat::Png),
+        ("jpg", ImageFormat::Jpeg),
+        ("jpeg", ImageFormat::Jpeg),
+        ("tif", ImageFormat::Tiff),
+        ("tiff", ImageFormat::Tiff),
+        ("exr", ImageFormat::Exr),
+        ("hdr", ImageFormat::Hdr),
+        ("pic", ImageFormat::Hdr),
+        ("pfm", ImageFormat::Pfm),
+    ],
+);
 
 impl ImageFormat {
     /// The format named by a path's extension.
     pub fn from_path(path: &Path) -> Result<Self, IoError> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-        FORMAT_NAMES.iter().find(|(n, _)| *n == ext).map(|(_, f)| *f).ok_or_else(|| {
-            IoError::new(
-                path,
-                IoErrorKind::UnknownFormat {
-                    ext,
-                    valid: FORMAT_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-                },
-            )
-        })
+        crate::error::format_from_path(&FORMAT_NAMES, path)
     }
 
     /// True for the linear floating-point formats (EXR, HDR, PFM).
@@ -230,6 +224,13 @@ mod tests {
         let data =
             (0..w * h).map(|i| Rgb::new(i as f32 * 0.37, 1.0 / (1.0 + i as f32), 0.01 * i as f32)).collect();
         Image { width: w, height: h, data }
+    }
+
+    #[test]
+    fn format_from_extension_ignores_case_and_lists_valid() {
+        assert_eq!(ImageFormat::from_path(Path::new("a.JPEG")).unwrap(), ImageFormat::Jpeg);
+        let e = ImageFormat::from_path(Path::new("a.Gif")).unwrap_err().to_string();
+        assert_eq!(e, "a.Gif: unknown format \"gif\" (valid: png, jpg, jpeg, tif, tiff, exr, hdr, pic, pfm)");
     }
 
     #[test]

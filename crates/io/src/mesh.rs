@@ -10,7 +10,7 @@ use std::path::Path;
 
 use glam::{Mat3, Mat4, Vec3};
 use inlay_core::color::srgb8_to_linear_table;
-use inlay_core::{Image, Rgb};
+use inlay_core::{Image, NameTable, Rgb};
 
 use crate::error::{IoError, IoErrorKind};
 
@@ -55,27 +55,21 @@ pub enum MeshFormat {
 }
 
 /// The one name table of [`MeshFormat`]: extensions, lower case.
-const MESH_FORMAT_NAMES: &[(&str, MeshFormat)] = &[
-    ("obj", MeshFormat::Obj),
-    ("ply", MeshFormat::Ply),
-    ("gltf", MeshFormat::Gltf),
-    ("glb", MeshFormat::Gltf),
-];
+const MESH_FORMAT_NAMES: NameTable<MeshFormat> = NameTable::new(
+    "format",
+    &[
+        ("obj", MeshFormat::Obj),
+        ("ply", MeshFormat::Ply),
+        ("gltf", MeshFormat::Gltf),
+        ("glb", MeshFormat::Gltf),
+    ],
+);
 
 impl MeshFormat {
     /// The format named by a path's extension (case-insensitive); unknown extensions list the
     /// valid ones.
     pub fn from_path(path: &Path) -> Result<Self, IoError> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-        MESH_FORMAT_NAMES.iter().find(|(n, _)| *n == ext).map(|(_, f)| *f).ok_or_else(|| {
-            IoError::new(
-                path,
-                IoErrorKind::UnknownFormat {
-                    ext,
-                    valid: MESH_FORMAT_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-                },
-            )
-        })
+        crate::error::format_from_path(&MESH_FORMAT_NAMES, path)
     }
 }
 

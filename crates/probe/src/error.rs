@@ -4,15 +4,8 @@
 #[derive(Debug, thiserror::Error)]
 pub enum ProbeError {
     /// A name that is not in a closed set.
-    #[error("unknown {what} {name:?} (valid: {valid})")]
-    UnknownName {
-        /// The kind of name.
-        what: &'static str,
-        /// The name given.
-        name: String,
-        /// The valid names.
-        valid: String,
-    },
+    #[error(transparent)]
+    UnknownName(#[from] inlay_core::UnknownName),
     /// An image whose size does not fit its mapping.
     #[error("{mapping} image must be {expect}, got {w}x{h}")]
     BadSize {

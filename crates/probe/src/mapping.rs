@@ -4,6 +4,7 @@
 //! `[col, col + 1) × [row, row + 1)`, its centre is `(col + 0.5, row + 0.5)`.
 
 use glam::{Vec2, Vec3};
+use inlay_core::NameTable;
 
 use crate::error::ProbeError;
 
@@ -23,24 +24,21 @@ pub enum Mapping {
 }
 
 /// The one name table of [`Mapping`].
-pub const MAPPING_NAMES: &[(&str, Mapping)] = &[
-    ("latlong", Mapping::LatLong),
-    ("angular", Mapping::Angular),
-    ("mirrorball", Mapping::MirrorBall),
-    ("cube", Mapping::Cube),
-];
+pub const MAPPING_NAMES: NameTable<Mapping> = NameTable::new(
+    "mapping",
+    &[
+        ("latlong", Mapping::LatLong),
+        ("angular", Mapping::Angular),
+        ("mirrorball", Mapping::MirrorBall),
+        ("cube", Mapping::Cube),
+    ],
+)
+.ignore_case();
 
 impl std::str::FromStr for Mapping {
     type Err = ProbeError;
     fn from_str(s: &str) -> Result<Self, ProbeError> {
-        let low = s.to_ascii_lowercase();
-        MAPPING_NAMES.iter().find(|(n, _)| *n == low).map(|(_, m)| *m).ok_or_else(|| {
-            ProbeError::UnknownName {
-                what: "mapping",
-                name: s.to_string(),
-                valid: MAPPING_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-            }
-        })
+        Ok(MAPPING_NAMES.lookup(s)?)
     }
 }
 
@@ -75,7 +73,7 @@ fn from_cam(c: Vec3) -> Vec3 {
 impl Mapping {
     /// The mapping's name in the name table.
     pub fn name(self) -> &'static str {
-        MAPPING_NAMES.iter().find(|(_, m)| *m == self).map_or("?", |(n, _)| n)
+        MAPPING_NAMES.name_of(self)
     }
 
     /// Checks that a `w × h` image can hold this mapping (disc maps square, cube 6:1).

@@ -2,6 +2,7 @@
 //! coverage), depth (camera z in metres), normal (world shading normal), albedo.
 
 use glam::Vec3;
+use inlay_core::{NameTable, UnknownName};
 use serde::{Deserialize, Serialize};
 
 /// The passes a render can write (the one name table of `--passes`).
@@ -23,29 +24,27 @@ pub enum PassKind {
 }
 
 /// Names of the passes.
-pub const PASS_NAMES: &[(&str, PassKind)] = &[
-    ("beauty", PassKind::Beauty),
-    ("alpha", PassKind::Alpha),
-    ("mask", PassKind::Mask),
-    ("depth", PassKind::Depth),
-    ("normal", PassKind::Normal),
-    ("albedo", PassKind::Albedo),
-];
+pub const PASS_NAMES: NameTable<PassKind> = NameTable::new(
+    "pass",
+    &[
+        ("beauty", PassKind::Beauty),
+        ("alpha", PassKind::Alpha),
+        ("mask", PassKind::Mask),
+        ("depth", PassKind::Depth),
+        ("normal", PassKind::Normal),
+        ("albedo", PassKind::Albedo),
+    ],
+);
 
 impl PassKind {
     /// Parses a pass name; the error lists the valid ones.
-    pub fn parse(name: &str) -> Result<Self, String> {
-        PASS_NAMES.iter().find(|(n, _)| *n == name.trim()).map(|(_, k)| *k).ok_or_else(|| {
-            format!(
-                "unknown pass {name:?} (valid: {})",
-                PASS_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
-            )
-        })
+    pub fn parse(name: &str) -> Result<Self, UnknownName> {
+        PASS_NAMES.lookup(name)
     }
 
     /// The pass's name.
     pub fn name(self) -> &'static str {
-        PASS_NAMES.iter().find(|(_, k)| *k == self).map(|(n, _)| *n).unwrap_or("?")
+        PASS_NAMES.name_of(self)
     }
 }
 
@@ -123,5 +122,20 @@ impl Passes {
             PassKind::Normal => (vec!["X", "Y", "Z"], v3(&self.normal)),
             PassKind::Albedo => (vec!["R", "G", "B"], v3(&self.albedo)),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pass_names_round_trip_and_unknown_lists_valid() {
+        for (n, k) in PASS_NAMES {
+            assert_eq!(PassKind::parse(&format!(" {n} ")).unwrap(), *k);
+            assert_eq!(k.name(), *n);
+        }
+        let e = PassKind::parse("Beauty").unwrap_err().to_string();
+        assert_eq!(e, "unknown pass \"Beauty\" (valid: beauty, alpha, mask, depth, normal, albedo)");
     }
 }
