@@ -8,16 +8,9 @@ use inlay_calibrate::{
 };
 use rayon::prelude::*;
 
-/// `shared/data/calib/<set>`: the workspace root is two levels above this crate, and
-/// `shared/` sits beside the workspace.
+/// `shared/data/calib/<set>` ([`inlay_testkit::shared`] finds the folder).
 fn data_dir(set: &str) -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/calib").join(set);
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!("skipped: {} is absent", dir.display());
-        None
-    }
+    inlay_testkit::shared::find_or_skip(Path::new("data/calib").join(set))
 }
 
 fn images(dir: &Path, prefix: &str) -> Vec<PathBuf> {

@@ -2,18 +2,14 @@
 //! so no other test of this crate competes for the two cores). Skips, printing why, when
 //! `shared/data/calib/` is absent.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use inlay_calibrate::{calibrate, detect_chessboard, Board, BoardSize, CalibrationFlags, ViewInput};
 use rayon::prelude::*;
 
 fn left_views() -> Option<Vec<PathBuf>> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/calib/opencv_stereo_9x6");
-    if !dir.is_dir() {
-        println!("skipped: {} is absent", dir.display());
-        return None;
-    }
+    let dir = inlay_testkit::shared::find_or_skip("data/calib/opencv_stereo_9x6")?;
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
         .ok()?
         .filter_map(|e| e.ok().map(|e| e.path()))

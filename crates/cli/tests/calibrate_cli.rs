@@ -210,11 +210,7 @@ fn undistort_writes_image_camera_and_stmaps() {
 
 #[test]
 fn opencv_left_views_through_the_cli() {
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/calib/opencv_stereo_9x6");
-    if !data.is_dir() {
-        println!("skipped: {} is absent", data.display());
-        return;
-    }
+    let Some(data) = inlay_testkit::shared::find_or_skip("data/calib/opencv_stereo_9x6") else { return };
     let mut images: Vec<PathBuf> = std::fs::read_dir(&data)
         .expect("dir")
         .filter_map(|e| e.ok().map(|e| e.path()))

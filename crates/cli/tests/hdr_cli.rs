@@ -178,13 +178,11 @@ fn bad_input_is_a_clear_error() {
 
 #[test]
 fn exposures_from_exif_of_real_jpegs() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
-    let root = if root.is_dir() { root } else { PathBuf::from("/work/shared") };
-    let s = root.join("data/scenes/pietka_livingroom_mirrorball");
-    if !s.join("raw1.jpg").is_file() {
-        println!("skipped: {} is absent", s.display());
+    let Some(raw1) = inlay_testkit::shared::find_or_skip("data/scenes/pietka_livingroom_mirrorball/raw1.jpg")
+    else {
         return;
-    }
+    };
+    let s = raw1.parent().expect("a folder holds raw1.jpg");
     let d = temp_dir("exif");
     let out = d.join("rad.hdr").to_string_lossy().to_string();
     let imgs: Vec<String> = ["raw1.jpg", "raw2.jpg", "raw3.jpg"]

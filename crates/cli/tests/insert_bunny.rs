@@ -29,13 +29,6 @@ const BLENDER_TIME_S: f64 = 34.6;
 /// plate's by this fraction (quantisation).
 const PNG_TOLERANCE: f64 = 0.10;
 
-fn shared_dir() -> Option<PathBuf> {
-    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    [workspace.join("../shared"), PathBuf::from("/work/shared")]
-        .into_iter()
-        .find(|d| d.join("bench/scenes/insert_bunny.json").is_file())
-}
-
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("inlay_insert_{}_{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -104,12 +97,10 @@ fn insert(scene: &Path, extra: &[&str], out: &Path) -> Run {
 
 #[test]
 fn insert_bunny_beats_the_peers() {
-    let Some(shared) = shared_dir() else {
-        eprintln!(
-            "SKIPPED insert_bunny: neither ../shared nor /work/shared holds bench/scenes/insert_bunny.json"
-        );
+    if inlay_testkit::shared::find_or_skip("bench/scenes/insert_bunny.json").is_none() {
         return;
-    };
+    }
+    let shared = inlay_testkit::shared::shared_dir().expect("found above");
     let scene = shared.join("bench/scenes/insert_bunny.json");
     let refs = shared.join("bench/refs/insert_bunny");
     let truth = inlay_io::read_rgb(&refs.join("truth.exr")).expect("truth");

@@ -299,13 +299,10 @@ fn renderer_mirror_ball_unwraps_to_its_environment() {
 fn extracted_sun_renders_like_the_full_map() {
     use glam::DVec3;
     use inlay_core::PinholeCamera;
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
-    let root = if root.is_dir() { root } else { PathBuf::from("/work/shared") };
-    let venice = root.join("data/probes/polyhaven_1k/venice_sunset_1k.hdr");
-    if !venice.is_file() {
-        println!("skipped: {} is absent", venice.display());
+    let Some(venice) = inlay_testkit::shared::find_or_skip("data/probes/polyhaven_1k/venice_sunset_1k.hdr")
+    else {
         return;
-    }
+    };
     let d = temp_dir("sun");
     let s = |n: &str| d.join(n).to_string_lossy().to_string();
     let o = inlay(&[

@@ -13,7 +13,11 @@ use inlay_hdr::{merge, recover_response, Bracket, Exposure, MergeOptions, Respon
 fn main() {
     let mut args = std::env::args().skip(1);
     let dir = args.next().map(PathBuf::from).unwrap_or_else(|| {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/hdr/memorial_church")
+        let shared = inlay_testkit::shared::shared_dir().unwrap_or_else(|why| {
+            eprintln!("{why}; or give the bracket's folder as the first argument");
+            std::process::exit(2);
+        });
+        shared.join("data/hdr/memorial_church")
     });
     let runs: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(9);
     let text = match std::fs::read_to_string(dir.join("shutter_times.txt")) {

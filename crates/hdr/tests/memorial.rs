@@ -7,15 +7,10 @@ use inlay_core::color::luminance;
 use inlay_hdr::exposure::parse_times;
 use inlay_hdr::{merge, recover_response, Bracket, Exposure, MergeOptions, ResponseMethod, ResponseOptions};
 
+/// The bracket's folder, or `None` after printing why the test skips.
 fn memorial_dir() -> Option<PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    for cand in [root.join("../shared"), PathBuf::from("/work/shared")] {
-        let d = cand.join("data/hdr/memorial_church");
-        if d.join("shutter_times.txt").is_file() {
-            return Some(d);
-        }
-    }
-    None
+    let times = inlay_testkit::shared::find_or_skip("data/hdr/memorial_church/shutter_times.txt")?;
+    times.parent().map(PathBuf::from)
 }
 
 fn load(dir: &Path) -> Bracket {
@@ -60,10 +55,7 @@ fn log_lum_correlation(
 
 #[test]
 fn memorial_matches_reference() {
-    let Some(dir) = memorial_dir() else {
-        println!("skipped: ../shared/data/hdr/memorial_church is absent");
-        return;
-    };
+    let Some(dir) = memorial_dir() else { return };
     let reference = inlay_io::read_rgb(&dir.join("reference_radiance_map/memorial.hdr")).unwrap();
     let b = load(&dir);
     assert_eq!((b.width, b.height), (reference.width, reference.height));
@@ -100,10 +92,7 @@ fn shifted(img: &inlay_core::Image<[u8; 3]>, dx: i32, dy: i32) -> inlay_core::Im
 
 #[test]
 fn mtb_recovers_shifts_of_the_darkest_and_brightest_frames() {
-    let Some(dir) = memorial_dir() else {
-        println!("skipped: ../shared/data/hdr/memorial_church is absent");
-        return;
-    };
+    let Some(dir) = memorial_dir() else { return };
     let mut b = load(&dir);
     // Sorted order: frame 0 is 1/1024 s (nearly black), frame 15 is 32 s (mostly white).
     let shifts = [(0usize, (-4i32, 1i32)), (3, (2, -3)), (12, (5, 2)), (15, (3, -2))];

@@ -93,17 +93,11 @@ mod tests {
 
     #[test]
     fn shared_jpeg_exif() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/scenes/pietka_livingroom_mirrorball/raw1.jpg");
-        let p = if p.is_file() {
-            p
-        } else {
-            Path::new("/work/shared/data/scenes/pietka_livingroom_mirrorball/raw1.jpg").to_path_buf()
-        };
-        if !p.is_file() {
-            println!("skipped: {} is absent", p.display());
+        let Some(p) =
+            inlay_testkit::shared::find_or_skip("data/scenes/pietka_livingroom_mirrorball/raw1.jpg")
+        else {
             return;
-        }
+        };
         let e = read_exposure(&p).unwrap();
         assert_eq!(e.exposure_time_s, Some(0.1));
         assert_eq!(e.f_number, Some(5.6));

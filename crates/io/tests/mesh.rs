@@ -1,5 +1,5 @@
 //! Mesh loading: fixtures written by the tests themselves, plus the real meshes in
-//! `../shared/data/meshes` when that folder is present.
+//! `shared/data/meshes` when that folder is present ([`inlay_testkit::shared`]).
 
 use std::path::{Path, PathBuf};
 
@@ -14,13 +14,6 @@ fn tmpdir(name: &str) -> PathBuf {
 
 fn close3(a: [f32; 3], b: [f32; 3], tol: f32) -> bool {
     a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= tol)
-}
-
-fn shared_dir() -> Option<PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    [root.join("../shared"), PathBuf::from("/work/shared")]
-        .into_iter()
-        .find(|cand| cand.join("data").is_dir())
 }
 
 // ------------------------------------------------------------------------------------- OBJ
@@ -208,15 +201,9 @@ fn ply_nan_truncated_and_bad_index_are_errors() {
 
 #[test]
 fn stanford_bunny() {
-    let Some(shared) = shared_dir() else {
-        println!("skipped: ../shared (or /work/shared) is absent");
+    let Some(p) = inlay_testkit::shared::find_or_skip("data/meshes/stanford_bunny/bun_zipper.ply") else {
         return;
     };
-    let p = shared.join("data/meshes/stanford_bunny/bun_zipper.ply");
-    if !p.is_file() {
-        println!("skipped: {} is absent", p.display());
-        return;
-    }
     let meshes = load_mesh(&p).unwrap();
     assert_eq!(meshes.len(), 1);
     assert_eq!(meshes[0].positions.len(), 35_947);
@@ -225,11 +212,8 @@ fn stanford_bunny() {
 
 #[test]
 fn shared_objs() {
-    let Some(shared) = shared_dir() else {
-        println!("skipped: ../shared (or /work/shared) is absent");
-        return;
-    };
-    let teapot = shared.join("data/meshes/utah_teapot/teapot.obj");
+    let Some(meshes) = inlay_testkit::shared::find_or_skip("data/meshes") else { return };
+    let teapot = meshes.join("utah_teapot/teapot.obj");
     if teapot.is_file() {
         let m = load_mesh(&teapot).unwrap();
         let tris: usize = m.iter().map(|m| m.indices.len()).sum();
@@ -239,7 +223,7 @@ fn shared_objs() {
     } else {
         println!("skipped: {} is absent", teapot.display());
     }
-    let cornell = shared.join("data/meshes/cornell_box/CornellBox-Original.obj");
+    let cornell = meshes.join("cornell_box/CornellBox-Original.obj");
     if cornell.is_file() {
         let m = load_mesh(&cornell).unwrap();
         assert!(m.len() >= 5);

@@ -72,13 +72,10 @@ fn finds_the_ball_within_a_third_of_a_pixel() {
 
 #[test]
 fn finds_the_real_ball_in_pietka_raw1() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
-    let root = if root.is_dir() { root } else { std::path::PathBuf::from("/work/shared") };
-    let p = root.join("data/scenes/pietka_livingroom_mirrorball/raw1.jpg");
-    if !p.is_file() {
-        println!("skipped: {} is absent", p.display());
+    let Some(p) = inlay_testkit::shared::find_or_skip("data/scenes/pietka_livingroom_mirrorball/raw1.jpg")
+    else {
         return;
-    }
+    };
     let c = detect_ball(&inlay_io::read_rgb(&p).unwrap()).unwrap();
     println!("raw1.jpg: ball at ({:.2}, {:.2}), r {:.2}", c.cx, c.cy, c.radius);
     // Checked by eye on a zoomed overlay: the outline sits on the ball's rim to ~1 px.

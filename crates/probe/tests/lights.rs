@@ -1,12 +1,11 @@
 //! Light extraction: a synthetic sun of known direction and energy, energy conservation, and
-//! the sun of a real Poly Haven sunset when `../shared` is present.
-
-use std::path::{Path, PathBuf};
+//! the sun of a real Poly Haven sunset when `shared/` is present.
 
 use glam::{DVec3, Vec3};
 use inlay_core::color::luminance;
 use inlay_core::{Image, Rgb};
 use inlay_probe::{extract_lights, LightOptions, Mapping};
+use inlay_testkit::shared::find_or_skip;
 
 fn total_energy(img: &Image<Rgb>) -> DVec3 {
     let mut e = DVec3::ZERO;
@@ -83,22 +82,9 @@ fn uniform_map_has_no_lights_and_bad_maps_are_errors() {
     assert!(e.contains("(6, 1)"), "{e}");
 }
 
-fn shared() -> Option<PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    [root.join("../shared"), PathBuf::from("/work/shared")].into_iter().find(|c| c.join("data").is_dir())
-}
-
 #[test]
 fn venice_sunset_sun() {
-    let Some(s) = shared() else {
-        println!("skipped: ../shared is absent");
-        return;
-    };
-    let p = s.join("data/probes/polyhaven_1k/venice_sunset_1k.hdr");
-    if !p.is_file() {
-        println!("skipped: {} is absent", p.display());
-        return;
-    }
+    let Some(p) = find_or_skip("data/probes/polyhaven_1k/venice_sunset_1k.hdr") else { return };
     let env = inlay_io::read_rgb(&p).unwrap();
     let (w, h) = (env.width, env.height);
     let (imax, _) = env
@@ -138,15 +124,7 @@ fn irradiance(env: &Image<Rgb>, n: DVec3) -> f64 {
 
 #[test]
 fn lights_plus_rest_give_the_same_irradiance_as_the_full_map() {
-    let Some(s) = shared() else {
-        println!("skipped: ../shared is absent");
-        return;
-    };
-    let p = s.join("data/probes/polyhaven_1k/venice_sunset_1k.hdr");
-    if !p.is_file() {
-        println!("skipped: {} is absent", p.display());
-        return;
-    }
+    let Some(p) = find_or_skip("data/probes/polyhaven_1k/venice_sunset_1k.hdr") else { return };
     let env = inlay_io::read_rgb(&p).unwrap();
     let (lights, rest) = extract_lights(&env, &LightOptions::default()).unwrap();
     // A diffuse surface's shading is its irradiance: compare for normals around the sphere.

@@ -10,7 +10,8 @@
 mod common;
 
 use inlay_render::{render, RenderOptions, RenderScene, Visibility};
-use inlay_testkit::compare::{compare, failure_dir, shared_dir, variance_from_pair};
+use inlay_testkit::compare::{compare, failure_dir, variance_from_pair};
+use inlay_testkit::shared::shared_dir;
 
 /// Samples per pixel of the test renders (kept low: CI has 2 cores).
 const SPP: u32 = 16;

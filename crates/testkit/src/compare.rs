@@ -79,13 +79,5 @@ pub fn failure_dir() -> std::path::PathBuf {
     ws.join("target").join("test-failures")
 }
 
-/// Finds the shared folder (`../shared` beside the workspace), or says why not.
-pub fn shared_dir() -> Result<std::path::PathBuf, String> {
-    let ws = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let p = ws.join("../shared");
-    if p.is_dir() {
-        Ok(p)
-    } else {
-        Err(format!("{} is absent", p.display()))
-    }
-}
+/// The shared-folder finder, also at its first home here.
+pub use crate::shared::shared_dir;

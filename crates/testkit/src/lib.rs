@@ -1,5 +1,6 @@
 //! Test-only helpers for inlay: the chi-square harness for samplers, statistical image
-//! comparison, and synthetic fixtures with known ground truth.
+//! comparison, synthetic fixtures with known ground truth, and the finder of the shared data
+//! folder ([`shared::shared_dir`]).
 //!
 //! # Conventions
 //! Fixtures follow `shared/docs/CONVENTIONS.md` (frames, camera model, lat-long mapping).
@@ -8,3 +9,4 @@
 pub mod chessboard;
 pub mod chi2;
 pub mod compare;
+pub mod shared;
