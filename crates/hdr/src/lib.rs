@@ -24,6 +24,7 @@
 
 pub mod align;
 pub mod bracket;
+mod codes;
 mod error;
 pub mod exposure;
 mod linalg;

@@ -14,10 +14,7 @@ use crate::bracket::Bracket;
 use crate::error::HdrError;
 use crate::response::{hat_weight, Response, LEVELS};
 
-/// Code values at or below this are treated as black (no weight in the merge).
-pub const MERGE_MIN_CODE: u8 = 3;
-/// Code values at or above this are treated as clipped (no weight in the merge).
-pub const MERGE_MAX_CODE: u8 = 252;
+pub use crate::codes::{MERGE_MAX_CODE, MERGE_MIN_CODE};
 /// Flag bit: some channel is clipped in every exposure.
 pub const FLAG_CLIPPED: u8 = 1;
 /// Flag bit: some channel is black in every exposure.

@@ -4,7 +4,7 @@
 
 use inlay_core::Image;
 
-use crate::merge::{MERGE_MAX_CODE, MERGE_MIN_CODE};
+use crate::codes::{MERGE_MAX_CODE, MERGE_MIN_CODE};
 use crate::response::{Response, LEVELS};
 
 /// Margin around the plot area, pixels.

@@ -549,7 +549,7 @@ fn robertson_channel(
 /// exposures, where an S-shaped response is steep, dominate. Codes outside
 /// [`MERGE_MIN_CODE`, `MERGE_MAX_CODE`] get no weight.
 fn robertson_weights(inv: &[f64]) -> Vec<f64> {
-    use crate::merge::{MERGE_MAX_CODE, MERGE_MIN_CODE};
+    use crate::codes::{MERGE_MAX_CODE, MERGE_MIN_CODE};
     let mut w = vec![0.0; LEVELS];
     let norm = inv[GAUGE_CODE].max(f64::MIN_POSITIVE);
     for (z, wz) in w.iter_mut().enumerate() {

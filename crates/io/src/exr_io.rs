@@ -6,7 +6,7 @@ use exr::prelude::*;
 use inlay_core::{Image as CoreImage, Rgb};
 
 use crate::error::IoError;
-use crate::image_io::Layer as InlayLayer;
+use crate::layer::Layer as InlayLayer;
 
 /// Width, height and named float32 channels of an EXR file.
 pub type ExrChannels = (usize, usize, Vec<(String, Vec<f32>)>);
@@ -103,7 +103,7 @@ pub fn write_exr_layers(path: &Path, layers: &[InlayLayer]) -> std::result::Resu
         channels,
     );
     let image = exr::image::Image::from_layer(layer);
-    crate::image_io::write_atomic(path, |out| {
+    crate::atomic::write_atomic(path, |out| {
         let mut cursor = std::io::Cursor::new(Vec::new());
         image.write().non_parallel().to_buffered(&mut cursor).map_err(|e| IoError::invalid(path, e))?;
         std::io::Write::write_all(out, cursor.get_ref()).map_err(|e| IoError::new(path, e))

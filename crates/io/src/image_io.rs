@@ -6,7 +6,9 @@ use std::path::Path;
 use inlay_core::color::{linear_to_srgb8, srgb8_to_linear_table};
 use inlay_core::{Image, NameTable, Rgb};
 
+pub use crate::atomic::write_atomic;
 use crate::error::IoError;
+pub use crate::layer::Layer;
 
 /// The image formats inlay reads and writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,21 +53,6 @@ impl ImageFormat {
     pub fn is_linear(self) -> bool {
         matches!(self, ImageFormat::Exr | ImageFormat::Hdr | ImageFormat::Pfm)
     }
-}
-
-/// A named layer of a multi-layer image (e.g. a render pass).
-#[derive(Clone, Debug)]
-pub struct Layer {
-    /// Layer name (`beauty` is written as the plain R, G, B channels).
-    pub name: String,
-    /// Channel names within the layer, e.g. `["R", "G", "B"]` or `["Z"]`.
-    pub channels: Vec<String>,
-    /// Width in pixels.
-    pub width: usize,
-    /// Height in pixels.
-    pub height: usize,
-    /// Samples, pixel-interleaved: `data[(y * width + x) * channels.len() + c]`.
-    pub data: Vec<f32>,
 }
 
 /// How far from its end a JPEG's end-of-image marker may sit (some cameras append data).
@@ -133,30 +120,6 @@ pub fn read_luma8(path: &Path) -> Result<Image<u8>, IoError> {
     let img = decode_8bit(path)?.to_luma8();
     let (w, h) = (img.width() as usize, img.height() as usize);
     Ok(Image { width: w, height: h, data: img.into_raw() })
-}
-
-/// Writes `bytes` produced by `fill` to `path` through a temporary file and a rename.
-pub fn write_atomic(
-    path: &Path,
-    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<(), IoError>,
-) -> Result<(), IoError> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| IoError::new(path, e))?;
-    let name = path.file_name().ok_or_else(|| IoError::invalid(path, "not a file name"))?;
-    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
-    let result = (|| {
-        let file = std::fs::File::create(&tmp).map_err(|e| IoError::new(path, e))?;
-        let mut w = std::io::BufWriter::new(file);
-        fill(&mut w)?;
-        w.flush().map_err(|e| IoError::new(path, e))?;
-        let file = w.into_inner().map_err(|e| IoError::new(path, e.into_error()))?;
-        file.sync_all().map_err(|e| IoError::new(path, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| IoError::new(path, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 fn check_size(path: &Path, w: usize, h: usize, n: usize) -> Result<(), IoError> {

@@ -9,12 +9,14 @@
 //! are linear. See `shared/docs/CONVENTIONS.md`.
 #![deny(missing_docs)]
 
+mod atomic;
 mod error;
 pub mod exif;
 pub mod exr_io;
 pub mod gltf_anim;
 pub mod hdr;
 pub mod image_io;
+mod layer;
 pub mod mesh;
 pub mod mesh_write;
 pub mod pfm;

@@ -4,8 +4,8 @@
 use std::io::Write;
 use std::path::Path;
 
+use crate::atomic::write_atomic;
 use crate::error::IoError;
-use crate::image_io::write_atomic;
 use crate::mesh::MeshData;
 
 /// Writes `mesh` as an OBJ file (`v`, `vt`, `vn`, `f a/a/a`), atomically. Texture

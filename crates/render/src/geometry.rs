@@ -10,9 +10,10 @@ use inlay_scene::{EnvironmentSource, LightSpec, LoadedScene, MaterialSpec};
 use crate::bsdf::Material;
 use crate::bvh::{Aabb, Bvh};
 use crate::envlight::{EnvLight, MapLight};
-use crate::lights::{AreaLights, DistantLight, EmitterRef};
+use crate::lights::{AreaLights, DistantLight, EmitterGeometry, EmitterRef};
 use crate::math::Ray;
 use crate::motion::{CameraMotion, MotionTable};
+use crate::prim::Prim;
 
 /// Object index reported for the ground plane and for proxies of real objects: the local
 /// scene, which the object mask does not count.
@@ -128,14 +129,6 @@ pub(crate) struct GroundGeom {
     pub half: f32,
     pub material: u32,
     pub texture: Option<Arc<Image<Rgb>>>,
-}
-
-/// What a ray hit.
-#[derive(Clone, Copy, Debug)]
-pub(crate) enum Prim {
-    Triangle { mesh: u32, tri: u32, b1: f32, b2: f32 },
-    Sphere(u32),
-    Ground,
 }
 
 /// The local geometry at a hit.
@@ -715,6 +708,26 @@ impl RenderScene {
 
     pub(crate) fn material(&self, i: u32) -> &Material {
         &self.materials[i as usize]
+    }
+}
+
+impl EmitterGeometry for RenderScene {
+    fn mesh_count(&self) -> usize {
+        self.meshes.len()
+    }
+    fn sphere_count(&self) -> usize {
+        self.spheres.len()
+    }
+    fn triangle(&self, mesh: u32, tri: u32) -> ([Vec3; 3], u32) {
+        let m = &self.meshes[mesh as usize];
+        (m.indices[tri as usize].map(|k| m.positions[k as usize]), m.material)
+    }
+    fn sphere(&self, s: u32) -> (Vec3, f32, u32) {
+        let sp = &self.spheres[s as usize];
+        (sp.center, sp.radius, sp.material)
+    }
+    fn emission(&self, m: u32) -> Vec3 {
+        self.material(m).emission()
     }
 }
 

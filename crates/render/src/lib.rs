@@ -24,6 +24,8 @@ pub mod math;
 mod mem;
 mod motion;
 pub mod passes;
+mod pixels;
+mod prim;
 mod render;
 pub mod sampler;
 pub mod sampling;

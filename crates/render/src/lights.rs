@@ -3,8 +3,8 @@
 
 use glam::{Vec2, Vec3};
 
-use crate::geometry::{Prim, RenderScene};
 use crate::math::Frame;
+use crate::prim::Prim;
 use crate::sampling::{uniform_cone, uniform_sphere, uniform_triangle, Distribution1D};
 
 /// A sampled point on a light.
@@ -22,6 +22,21 @@ pub struct LightSample {
     /// the sample is known to matter (unoccluded, f > 0), saving the cache misses of a 4K
     /// map's texels for the rest; `radiance` is zero until then.
     pub env_st: Option<Vec2>,
+}
+
+/// What the area lights read of the scene's primitives. The render scene implements it, so
+/// this module depends on no scene type while the scene owns its lights.
+pub(crate) trait EmitterGeometry {
+    /// Number of meshes.
+    fn mesh_count(&self) -> usize;
+    /// Number of spheres.
+    fn sphere_count(&self) -> usize;
+    /// Corners and material of triangle `tri` of mesh `mesh`.
+    fn triangle(&self, mesh: u32, tri: u32) -> ([Vec3; 3], u32);
+    /// Centre, radius and material of sphere `s`.
+    fn sphere(&self, s: u32) -> (Vec3, f32, u32);
+    /// Radiance emitted by material `m`.
+    fn emission(&self, m: u32) -> Vec3;
 }
 
 /// One emissive primitive.
@@ -51,32 +66,36 @@ pub struct AreaLights {
 }
 
 impl AreaLights {
-    pub(crate) fn new(scene: &RenderScene, emitters: Vec<EmitterRef>) -> Self {
-        let mut mesh_offset = vec![None; scene.meshes.len()];
-        let mut sphere_index = vec![None; scene.spheres.len()];
+    pub(crate) fn new(scene: &impl EmitterGeometry, emitters: Vec<EmitterRef>) -> Self {
+        let mut mesh_offset = vec![None; scene.mesh_count()];
+        let mut sphere_index = vec![None; scene.sphere_count()];
         let mut areas = Vec::with_capacity(emitters.len());
         let mut power = Vec::with_capacity(emitters.len());
         for (i, e) in emitters.iter().enumerate() {
             let (area, material) = match *e {
                 EmitterRef::Triangle { mesh, tri } => {
-                    let m = &scene.meshes[mesh as usize];
                     if tri == 0 {
                         mesh_offset[mesh as usize] = Some(i as u32);
                     }
-                    let [a, b, c] = m.indices[tri as usize].map(|k| m.positions[k as usize]);
-                    (0.5 * (b - a).cross(c - a).length(), m.material)
+                    let ([a, b, c], material) = scene.triangle(mesh, tri);
+                    (0.5 * (b - a).cross(c - a).length(), material)
                 }
                 EmitterRef::Sphere(s) => {
                     sphere_index[s as usize] = Some(i as u32);
-                    let sp = &scene.spheres[s as usize];
-                    (4.0 * std::f32::consts::PI * sp.radius * sp.radius, sp.material)
+                    let (_, radius, material) = scene.sphere(s);
+                    (4.0 * std::f32::consts::PI * radius * radius, material)
                 }
             };
             areas.push(area);
-            power.push(area * inlay_core::color::luminance(scene.material(material).emission()));
+            power.push(area * inlay_core::color::luminance(scene.emission(material)));
         }
         let dist = (!emitters.is_empty()).then(|| Distribution1D::new(&power));
-        let spheres = scene.spheres.iter().map(|s| (s.center, s.radius)).collect();
+        let spheres = (0..scene.sphere_count() as u32)
+            .map(|s| {
+                let (center, radius, _) = scene.sphere(s);
+                (center, radius)
+            })
+            .collect();
         Self { emitters, areas, dist, mesh_offset, sphere_index, spheres }
     }
 
@@ -91,26 +110,31 @@ impl AreaLights {
     }
 
     /// Samples a point on an emitter as seen from `p`.
-    pub(crate) fn sample(&self, scene: &RenderScene, p: Vec3, u_pick: f32, u: Vec2) -> Option<LightSample> {
+    pub(crate) fn sample(
+        &self,
+        scene: &impl EmitterGeometry,
+        p: Vec3,
+        u_pick: f32,
+        u: Vec2,
+    ) -> Option<LightSample> {
         let dist = self.dist.as_ref()?;
         let (i, _, pmf) = dist.sample_discrete(u_pick);
         let (q, n, material) = match self.emitters[i] {
             EmitterRef::Triangle { mesh, tri } => {
-                let m = &scene.meshes[mesh as usize];
-                let [a, b, c] = m.indices[tri as usize].map(|k| m.positions[k as usize]);
+                let ([a, b, c], material) = scene.triangle(mesh, tri);
                 let (b0, b1) = uniform_triangle(u);
                 let q = a * b0 + b * b1 + c * (1.0 - b0 - b1);
-                (q, (b - a).cross(c - a).normalize_or_zero(), m.material)
+                (q, (b - a).cross(c - a).normalize_or_zero(), material)
             }
             EmitterRef::Sphere(s) => {
-                let sp = &scene.spheres[s as usize];
-                if let Some(ls) = sample_sphere_cone(sp.center, sp.radius, p, u) {
-                    let radiance = scene.material(sp.material).emission();
+                let (center, radius, material) = scene.sphere(s);
+                if let Some(ls) = sample_sphere_cone(center, radius, p, u) {
+                    let radiance = scene.emission(material);
                     return Some(LightSample { radiance, pdf: ls.pdf * pmf, env_st: None, ..ls });
                 }
                 // Inside the sphere: sample its area.
                 let n = uniform_sphere(u);
-                (sp.center + n * sp.radius, n, sp.material)
+                (center + n * radius, n, material)
             }
         };
         let to = q - p;
@@ -125,7 +149,7 @@ impl AreaLights {
             return None; // one-sided emitters: the back faces emit nothing
         }
         let pdf = pmf / self.areas[i] * d2 / cos_l;
-        let radiance = scene.material(material).emission();
+        let radiance = scene.emission(material);
         Some(LightSample { dir, dist: d, radiance, pdf, env_st: None })
     }
 

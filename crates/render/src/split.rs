@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use crate::geometry::RenderScene;
 use crate::integrator::SplitProbe;
-use crate::render::{camera_ray, camera_sample, Region, TILE};
+use crate::pixels::{camera_ray, camera_sample, Region, TILE};
 use crate::sampler::PixelSampler;
 
 /// Most continuations the automatic choice makes.

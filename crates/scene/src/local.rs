@@ -18,10 +18,10 @@ use std::path::Path;
 
 use glam::{DVec2, DVec3};
 use inlay_core::{Image, PinholeCamera, Rgb};
-use serde::{Deserialize, Serialize};
 
 use crate::error::SceneError;
 use crate::load::LoadedScene;
+pub use crate::schema::{AlbedoSource, LocalSpec};
 
 /// A point of `ground_points` may lie this far (metres) off the ground plane.
 pub const PLANE_TOLERANCE_M: f64 = 1e-3;
@@ -34,32 +34,6 @@ pub const MAX_ALBEDO: f32 = 1.0;
 pub const MIN_UNIT_RADIANCE: f32 = 1e-5;
 /// Ground coverage (the local render's alpha) needed to measure a pixel's albedo.
 pub const MIN_GROUND_COVERAGE: f32 = 0.999;
-
-/// Where the local scene's albedo comes from (the one name table is the serde names).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AlbedoSource {
-    /// The ground's own `albedo` (and `texture`, if any).
-    #[default]
-    Uniform,
-    /// Per pixel from the plate: albedo = plate radiance / rendered radiance of a unit-albedo
-    /// ground (= irradiance / π), so that rendering the local scene reproduces the plate.
-    Plate,
-}
-
-/// The `local` key of a scene file.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub struct LocalSpec {
-    /// The ground's outline as pixels clicked on the plate, in order around the polygon.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ground_pixels: Option<Vec<[f64; 2]>>,
-    /// The ground's outline as world points on the plane, in order around the polygon.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ground_points: Option<Vec<[f64; 3]>>,
-    /// Where the ground's albedo comes from.
-    #[serde(default)]
-    pub albedo: AlbedoSource,
-}
 
 /// What is wrong with a ground polygon (the caller names the file and key).
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]

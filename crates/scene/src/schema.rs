@@ -34,7 +34,7 @@ pub struct SceneFile {
     /// The local scene of an insertion: a ground polygon clicked on the plate (or world
     /// points) and where its albedo comes from ([`crate::local`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub local: Option<crate::local::LocalSpec>,
+    pub local: Option<LocalSpec>,
     /// A video insert's frames, plates and per-frame cameras ([`crate::sequence`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sequence: Option<crate::sequence::SequenceSpec>,
@@ -376,4 +376,30 @@ fn default_spp() -> u32 {
 }
 fn default_depth() -> u32 {
     8
+}
+
+/// Where the local scene's albedo comes from (the one name table is the serde names).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AlbedoSource {
+    /// The ground's own `albedo` (and `texture`, if any).
+    #[default]
+    Uniform,
+    /// Per pixel from the plate: albedo = plate radiance / rendered radiance of a unit-albedo
+    /// ground (= irradiance / π), so that rendering the local scene reproduces the plate.
+    Plate,
+}
+
+/// The `local` key of a scene file.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct LocalSpec {
+    /// The ground's outline as pixels clicked on the plate, in order around the polygon.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_pixels: Option<Vec<[f64; 2]>>,
+    /// The ground's outline as world points on the plane, in order around the polygon.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_points: Option<Vec<[f64; 3]>>,
+    /// Where the ground's albedo comes from.
+    #[serde(default)]
+    pub albedo: AlbedoSource,
 }
