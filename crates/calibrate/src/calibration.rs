@@ -171,64 +171,10 @@ pub fn calibrate(
     flags: CalibrationFlags,
     reference: Option<usize>,
 ) -> Result<Calibration, CalibrationError> {
-    if !(board.square_m > 0.0 && board.square_m.is_finite()) {
-        return Err(CalibrationError::Board(format!("square size {} must be positive", board.square_m)));
-    }
-    if board.size.cols < 3 || board.size.rows < 3 {
-        return Err(CalibrationError::Board(format!("{} needs at least 3x3 inner corners", board.size)));
-    }
+    check_board(&board)?;
     let n_corners = board.size.cols * board.size.rows;
-    // Calibration image size: the most common size among views with a board.
-    let mut sizes: Vec<((usize, usize), usize)> = Vec::new();
-    for v in views.iter().filter(|v| v.corners.is_ok()) {
-        match sizes.iter_mut().find(|s| s.0 == (v.width, v.height)) {
-            Some(s) => s.1 += 1,
-            None => sizes.push(((v.width, v.height), 1)),
-        }
-    }
-    let (width, height) = sizes.iter().max_by_key(|s| s.1).map(|s| s.0).unwrap_or((0, 0));
-    let mut reports: Vec<ViewReport> = views
-        .iter()
-        .map(|v| {
-            let (found, reason) = match &v.corners {
-                Ok(c) if c.len() != n_corners => {
-                    (true, Some(format!("{} corners detected, expected {n_corners}", c.len())))
-                }
-                Ok(_)
-                    if v.width.abs_diff(width) > SIZE_TOLERANCE_PX
-                        || v.height.abs_diff(height) > SIZE_TOLERANCE_PX =>
-                {
-                    (
-                        true,
-                        Some(format!(
-                            "image size {}x{} differs from the calibration size {width}x{height}",
-                            v.width, v.height
-                        )),
-                    )
-                }
-                Ok(_) => (true, None),
-                Err(e) => (false, Some(e.clone())),
-            };
-            let note = (reason.is_none() && (v.width, v.height) != (width, height)).then(|| {
-                format!(
-                    "image size {}x{} differs from {width}x{height} by at most {SIZE_TOLERANCE_PX} px: used as is, same \
-                     top-left pixel origin",
-                    v.width, v.height
-                )
-            });
-            ViewReport {
-                image: v.image.clone(),
-                found,
-                used: reason.is_none(),
-                reason,
-                note,
-                rms_px: None,
-                r: None,
-                t: None,
-                corners: v.corners.as_ref().ok().cloned(),
-            }
-        })
-        .collect();
+    let (width, height) = calibration_size(views);
+    let mut reports = view_reports(views, n_corners, width, height);
     if let Some(r) = reference {
         if let Some(reason) = reports.get(r).and_then(|v| v.reason.clone()) {
             return Err(CalibrationError::Reference { image: reports[r].image.clone(), reason });
@@ -236,111 +182,29 @@ pub fn calibrate(
     }
     let world = board.world_points();
     let mut used: Vec<usize> = (0..views.len()).filter(|&i| reports[i].used).collect();
-    let too_few = |used: &[usize], reports: &[ViewReport]| {
-        let mut details = String::new();
-        for r in reports.iter().filter(|r| !r.used) {
-            details.push_str(&format!("; {}: {}", r.image, r.reason.as_deref().unwrap_or("not used")));
-        }
-        CalibrationError::TooFewViews { usable: used.len(), details }
-    };
     if used.len() < MIN_VIEWS {
         return Err(too_few(&used, &reports));
     }
-    let pixels = |i: usize| views[i].corners.as_ref().map(|c| c.as_slice()).unwrap_or(&[]);
-
-    // Closed-form initialisation (Zhang 2000).
+    let fit = Fit { views, world: &world, flags };
     let board2d: Vec<DVec2> = world.iter().map(|p| DVec2::new(p.x, p.y)).collect();
-    let mut hs = Vec::new();
-    for &i in &used {
-        hs.push(zhang::homography(&board2d, pixels(i)).ok_or_else(|| {
-            CalibrationError::Initialisation(format!("degenerate corner layout in {}", views[i].image))
-        })?);
-    }
-    let (w, h) = (width as f64, height as f64);
-    let centre = DVec2::new((w - 1.0) / 2.0, (h - 1.0) / 2.0);
-    let mut k0 = match zhang::zhang_intrinsics(&hs, w, h) {
-        Some([fx, fy, cx, cy]) if fx < 20.0 * w && fy < 20.0 * w => [fx, fy, cx, cy],
-        _ => {
-            let [fx, fy] =
-                zhang::focal_with_principal_point(&hs, centre, flags.fix_aspect).ok_or_else(|| {
-                    CalibrationError::Initialisation("views do not constrain the focal length".into())
-                })?;
-            [fx, fy, centre.x, centre.y]
-        }
-    };
-    if flags.fix_aspect {
-        let f = (k0[0] * k0[1]).sqrt();
-        k0[0] = f;
-        k0[1] = f;
-    }
-    let kmat = |k: &[f64; 4]| {
-        DMat3::from_cols(DVec3::new(k[0], 0.0, 0.0), DVec3::new(0.0, k[1], 0.0), DVec3::new(k[2], k[3], 1.0))
-    };
-    let intr0: Intrinsics = [k0[0], k0[1], k0[2], k0[3], 0.0, 0.0, 0.0, 0.0, 0.0];
-    let mut poses0 = Vec::new();
-    for (hm, &i) in hs.iter().zip(&used) {
-        let (r, t) = zhang::pose_from_homography(hm, &kmat(&k0))
-            .ok_or_else(|| CalibrationError::Initialisation(format!("no pose for {}", views[i].image)))?;
-        poses0.push(Pose { r, t });
-    }
+    let (k0, poses0) = fit.initial_guess(&used, &board2d, (width as f64, height as f64))?;
 
     // Levenberg–Marquardt, then outlier rejection and a refit.
-    let mut intr = intr0;
+    let intr0: Intrinsics = [k0[0], k0[1], k0[2], k0[3], 0.0, 0.0, 0.0, 0.0, 0.0];
     let mut all_poses: Vec<Option<Pose>> = vec![None; views.len()];
     for (p, &i) in poses0.iter().zip(&used) {
         all_poses[i] = Some(*p);
     }
-    let mut solution;
-    loop {
-        let obs: Vec<ViewObservations> =
-            used.iter().map(|&i| ViewObservations { world: &world, pixels: pixels(i) }).collect();
-        let init: Vec<Pose> = used.iter().map(|&i| all_poses[i].unwrap_or(poses0[0])).collect();
-        solution = lm::refine(&obs, intr, init, flags).ok_or_else(|| {
-            CalibrationError::Initialisation("board behind the camera in the initial poses".into())
-        })?;
-        intr = solution.intrinsics;
-        for (p, &i) in solution.poses.iter().zip(&used) {
-            all_poses[i] = Some(*p);
-        }
-        let mut sorted = solution.view_rms_px.clone();
-        sorted.sort_by(f64::total_cmp);
-        let median = sorted[sorted.len() / 2];
-        let limit = (OUTLIER_FACTOR * median).max(OUTLIER_MIN_RMS_PX);
-        let outliers: Vec<usize> =
-            used.iter().zip(&solution.view_rms_px).filter(|(_, &e)| e > limit).map(|(&i, _)| i).collect();
-        if outliers.is_empty() || used.len() - outliers.len() < MIN_VIEWS {
-            break;
-        }
-        for &i in &outliers {
-            reports[i].used = false;
-            let e = solution.view_rms_px[used.iter().position(|&u| u == i).unwrap_or(0)];
-            reports[i].reason =
-                Some(format!("outlier: RMS {e:.3} px > {limit:.3} px ({OUTLIER_FACTOR}× the median view)"));
-        }
-        used.retain(|i| !outliers.contains(i));
-    }
+    let solution =
+        fit.refine_rejecting_outliers(intr0, poses0[0], &mut used, &mut all_poses, &mut reports)?;
     if used.len() < MIN_VIEWS {
         return Err(too_few(&used, &reports));
     }
     for (k, &i) in used.iter().enumerate() {
         reports[i].rms_px = Some(solution.view_rms_px[k]);
     }
-    // Views with a board that were left out: pose with the intrinsics fixed.
-    let pose_only = CalibrationFlags { fix_intrinsics: true, ..flags };
-    for i in 0..views.len() {
-        if reports[i].used || !reports[i].found || pixels(i).len() != n_corners {
-            continue;
-        }
-        let start = zhang::homography(&board2d, pixels(i))
-            .and_then(|hm| zhang::pose_from_homography(&hm, &kmat(&[intr[0], intr[1], intr[2], intr[3]])));
-        if let Some((r, t)) = start {
-            let obs = [ViewObservations { world: &world, pixels: pixels(i) }];
-            if let Some(s) = lm::refine(&obs, intr, vec![Pose { r, t }], pose_only) {
-                all_poses[i] = Some(s.poses[0]);
-                reports[i].rms_px = Some(s.view_rms_px[0]);
-            }
-        }
-    }
+    let intr = solution.intrinsics;
+    fit.pose_left_out_views(&board2d, n_corners, intr, &mut all_poses, &mut reports);
     for (rep, p) in reports.iter_mut().zip(&all_poses) {
         if let (Some(p), true) = (p, rep.found && rep.rms_px.is_some()) {
             rep.r = Some(to_rows(&p.r));
@@ -384,4 +248,210 @@ pub fn calibrate(
         reference,
         views: reports,
     })
+}
+
+fn check_board(board: &Board) -> Result<(), CalibrationError> {
+    if !(board.square_m > 0.0 && board.square_m.is_finite()) {
+        return Err(CalibrationError::Board(format!("square size {} must be positive", board.square_m)));
+    }
+    if board.size.cols < 3 || board.size.rows < 3 {
+        return Err(CalibrationError::Board(format!("{} needs at least 3x3 inner corners", board.size)));
+    }
+    Ok(())
+}
+
+/// Calibration image size: the most common size among views with a board.
+fn calibration_size(views: &[ViewInput]) -> (usize, usize) {
+    let mut sizes: Vec<((usize, usize), usize)> = Vec::new();
+    for v in views.iter().filter(|v| v.corners.is_ok()) {
+        match sizes.iter_mut().find(|s| s.0 == (v.width, v.height)) {
+            Some(s) => s.1 += 1,
+            None => sizes.push(((v.width, v.height), 1)),
+        }
+    }
+    sizes.iter().max_by_key(|s| s.1).map(|s| s.0).unwrap_or((0, 0))
+}
+
+/// The too-few-views error, listing why each view was left out.
+fn too_few(used: &[usize], reports: &[ViewReport]) -> CalibrationError {
+    let mut details = String::new();
+    for r in reports.iter().filter(|r| !r.used) {
+        details.push_str(&format!("; {}: {}", r.image, r.reason.as_deref().unwrap_or("not used")));
+    }
+    CalibrationError::TooFewViews { usable: used.len(), details }
+}
+
+/// `K` from `[fx, fy, cx, cy]`.
+fn kmat(k: &[f64; 4]) -> DMat3 {
+    DMat3::from_cols(DVec3::new(k[0], 0.0, 0.0), DVec3::new(0.0, k[1], 0.0), DVec3::new(k[2], k[3], 1.0))
+}
+
+/// What every fitting step shares: the views, the board's corners and the flags.
+struct Fit<'a> {
+    views: &'a [ViewInput],
+    world: &'a [DVec3],
+    flags: CalibrationFlags,
+}
+
+impl Fit<'_> {
+    fn pixels(&self, i: usize) -> &[DVec2] {
+        self.views[i].corners.as_ref().map(|c| c.as_slice()).unwrap_or(&[])
+    }
+
+    /// Closed-form initialisation (Zhang 2000): `[fx, fy, cx, cy]` and a pose per used view.
+    fn initial_guess(
+        &self,
+        used: &[usize],
+        board2d: &[DVec2],
+        (w, h): (f64, f64),
+    ) -> Result<([f64; 4], Vec<Pose>), CalibrationError> {
+        let (views, flags) = (self.views, self.flags);
+        let mut hs = Vec::new();
+        for &i in used {
+            hs.push(zhang::homography(board2d, self.pixels(i)).ok_or_else(|| {
+                CalibrationError::Initialisation(format!("degenerate corner layout in {}", views[i].image))
+            })?);
+        }
+        let centre = DVec2::new((w - 1.0) / 2.0, (h - 1.0) / 2.0);
+        let mut k0 = match zhang::zhang_intrinsics(&hs, w, h) {
+            Some([fx, fy, cx, cy]) if fx < 20.0 * w && fy < 20.0 * w => [fx, fy, cx, cy],
+            _ => {
+                let [fx, fy] =
+                    zhang::focal_with_principal_point(&hs, centre, flags.fix_aspect).ok_or_else(|| {
+                        CalibrationError::Initialisation("views do not constrain the focal length".into())
+                    })?;
+                [fx, fy, centre.x, centre.y]
+            }
+        };
+        if flags.fix_aspect {
+            let f = (k0[0] * k0[1]).sqrt();
+            k0[0] = f;
+            k0[1] = f;
+        }
+        let mut poses0 = Vec::new();
+        for (hm, &i) in hs.iter().zip(used) {
+            let (r, t) = zhang::pose_from_homography(hm, &kmat(&k0))
+                .ok_or_else(|| CalibrationError::Initialisation(format!("no pose for {}", views[i].image)))?;
+            poses0.push(Pose { r, t });
+        }
+        Ok((k0, poses0))
+    }
+
+    /// Levenberg–Marquardt over the `used` views; views whose RMS exceeds
+    /// [`OUTLIER_FACTOR`] × the median are marked outliers in `reports` and the fit repeats
+    /// without them (while at least [`MIN_VIEWS`] remain). `all_poses` holds the latest pose of
+    /// every view fitted; a view without one starts from `fallback_pose`.
+    fn refine_rejecting_outliers(
+        &self,
+        mut intr: Intrinsics,
+        fallback_pose: Pose,
+        used: &mut Vec<usize>,
+        all_poses: &mut [Option<Pose>],
+        reports: &mut [ViewReport],
+    ) -> Result<lm::Solution, CalibrationError> {
+        loop {
+            let obs: Vec<ViewObservations> = used
+                .iter()
+                .map(|&i| ViewObservations { world: self.world, pixels: self.pixels(i) })
+                .collect();
+            let init: Vec<Pose> = used.iter().map(|&i| all_poses[i].unwrap_or(fallback_pose)).collect();
+            let solution = lm::refine(&obs, intr, init, self.flags).ok_or_else(|| {
+                CalibrationError::Initialisation("board behind the camera in the initial poses".into())
+            })?;
+            intr = solution.intrinsics;
+            for (p, &i) in solution.poses.iter().zip(used.iter()) {
+                all_poses[i] = Some(*p);
+            }
+            let mut sorted = solution.view_rms_px.clone();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted[sorted.len() / 2];
+            let limit = (OUTLIER_FACTOR * median).max(OUTLIER_MIN_RMS_PX);
+            let outliers: Vec<usize> =
+                used.iter().zip(&solution.view_rms_px).filter(|(_, &e)| e > limit).map(|(&i, _)| i).collect();
+            if outliers.is_empty() || used.len() - outliers.len() < MIN_VIEWS {
+                return Ok(solution);
+            }
+            for &i in &outliers {
+                reports[i].used = false;
+                let e = solution.view_rms_px[used.iter().position(|&u| u == i).unwrap_or(0)];
+                reports[i].reason = Some(format!(
+                    "outlier: RMS {e:.3} px > {limit:.3} px ({OUTLIER_FACTOR}× the median view)"
+                ));
+            }
+            used.retain(|i| !outliers.contains(i));
+        }
+    }
+
+    /// Views with a board that were left out: pose with the intrinsics fixed.
+    fn pose_left_out_views(
+        &self,
+        board2d: &[DVec2],
+        n_corners: usize,
+        intr: Intrinsics,
+        all_poses: &mut [Option<Pose>],
+        reports: &mut [ViewReport],
+    ) {
+        let pose_only = CalibrationFlags { fix_intrinsics: true, ..self.flags };
+        for i in 0..self.views.len() {
+            if reports[i].used || !reports[i].found || self.pixels(i).len() != n_corners {
+                continue;
+            }
+            let start = zhang::homography(board2d, self.pixels(i)).and_then(|hm| {
+                zhang::pose_from_homography(&hm, &kmat(&[intr[0], intr[1], intr[2], intr[3]]))
+            });
+            if let Some((r, t)) = start {
+                let obs = [ViewObservations { world: self.world, pixels: self.pixels(i) }];
+                if let Some(s) = lm::refine(&obs, intr, vec![Pose { r, t }], pose_only) {
+                    all_poses[i] = Some(s.poses[0]);
+                    reports[i].rms_px = Some(s.view_rms_px[0]);
+                }
+            }
+        }
+    }
+}
+
+/// A report per view: whether a board was found, and why a view is not used.
+fn view_reports(views: &[ViewInput], n_corners: usize, width: usize, height: usize) -> Vec<ViewReport> {
+    views
+        .iter()
+        .map(|v| {
+            let (found, reason) = match &v.corners {
+                Ok(c) if c.len() != n_corners => {
+                    (true, Some(format!("{} corners detected, expected {n_corners}", c.len())))
+                }
+                Ok(_)
+                    if v.width.abs_diff(width) > SIZE_TOLERANCE_PX
+                        || v.height.abs_diff(height) > SIZE_TOLERANCE_PX =>
+                {
+                    (
+                        true,
+                        Some(format!(
+                            "image size {}x{} differs from the calibration size {width}x{height}",
+                            v.width, v.height
+                        )),
+                    )
+                }
+                Ok(_) => (true, None),
+                Err(e) => (false, Some(e.clone())),
+            };
+            let note = (reason.is_none() && (v.width, v.height) != (width, height)).then(|| {
+                format!(
+                    "image size {}x{} differs from {width}x{height} by at most {SIZE_TOLERANCE_PX} px: used as is, same \
+                     top-left pixel origin",
+                    v.width, v.height
+                )
+            });
+            ViewReport {
+                image: v.image.clone(),
+                found,
+                used: reason.is_none(),
+                reason,
+                note,
+                rms_px: None,
+                r: None,
+                t: None,
+                corners: v.corners.as_ref().ok().cloned(),
+            }
+        })
+        .collect()
 }

@@ -5,12 +5,11 @@ use std::sync::Arc;
 
 use glam::{Mat3, Vec2, Vec3};
 use inlay_core::{Image, PinholeCamera, Rgb};
-use inlay_scene::{EnvironmentSource, LightSpec, LoadedScene, MaterialSpec};
 
 use crate::bsdf::Material;
 use crate::bvh::{Aabb, Bvh};
-use crate::envlight::{EnvLight, MapLight};
-use crate::lights::{AreaLights, DistantLight, EmitterGeometry, EmitterRef};
+use crate::envlight::EnvLight;
+use crate::lights::{AreaLights, DistantLight, EmitterGeometry};
 use crate::math::Ray;
 use crate::motion::{CameraMotion, MotionTable};
 use crate::prim::Prim;
@@ -60,7 +59,7 @@ pub(crate) struct DeformGeom {
 
 impl DeformGeom {
     #[inline]
-    fn s(&self, t: f32) -> f32 {
+    pub(crate) fn s(&self, t: f32) -> f32 {
         ((t - self.t0) * self.inv_span).clamp(0.0, 1.0)
     }
 }
@@ -102,7 +101,7 @@ pub(crate) struct PixelToCamera {
 }
 
 impl PixelToCamera {
-    fn of(camera: &PinholeCamera) -> Self {
+    pub(crate) fn of(camera: &PinholeCamera) -> Self {
         let k = &camera.k;
         Self {
             inv_fx: (1.0 / k[0][0]) as f32,
@@ -212,310 +211,7 @@ pub struct DifferentialScene {
     pub(crate) retrace_all: bool,
 }
 
-impl DifferentialScene {
-    /// Builds both scenes from a loaded scene (frame 0).
-    pub fn build(scene: &LoadedScene) -> Self {
-        Self::build_frame(scene, 0)
-    }
-
-    /// Builds both scenes as they are during frame `frame`'s exposure.
-    pub fn build_frame(scene: &LoadedScene, frame: i64) -> Self {
-        let full = RenderScene::build_frame(scene, Visibility::All, frame);
-        // The environment's tables (up to ~100 MB for a 4K map) are built once for both.
-        let mut local = RenderScene::build_with_env(scene, Visibility::LocalOnly, frame, full.env.clone());
-        // One ray-offset scale for both, so that shared path prefixes stay bit-identical.
-        local.scale = full.scale;
-        let retrace_all = full.area_lights.len() != local.area_lights.len();
-        Self { full, local, retrace_all }
-    }
-}
-
-/// Vertex normals weighted by the angle each face spans at the vertex (Thürmer & Wüthrich
-/// 1998), as Mitsuba computes them for meshes without normals.
-pub(crate) fn angle_weighted_normals(positions: &[Vec3], indices: &[[u32; 3]]) -> Vec<Vec3> {
-    let mut n = vec![Vec3::ZERO; positions.len()];
-    for tri in indices {
-        let p = tri.map(|i| positions[i as usize]);
-        let face = (p[1] - p[0]).cross(p[2] - p[0]);
-        if face.length_squared() == 0.0 {
-            continue;
-        }
-        let face = face.normalize();
-        for k in 0..3 {
-            let a = (p[(k + 1) % 3] - p[k]).normalize_or_zero();
-            let b = (p[(k + 2) % 3] - p[k]).normalize_or_zero();
-            let angle = a.dot(b).clamp(-1.0, 1.0).acos();
-            n[tri[k] as usize] += face * angle;
-        }
-    }
-    n.iter().map(|v| v.normalize_or_zero()).collect()
-}
-
 impl RenderScene {
-    /// Builds the render scene from a loaded scene, as it is at frame 0.
-    pub fn build(scene: &LoadedScene, visibility: Visibility) -> Self {
-        Self::build_frame(scene, visibility, 0)
-    }
-
-    /// Builds the render scene as it is during frame `frame`'s exposure, `[frame, frame +
-    /// render.shutter)` in frame units (CONVENTIONS.md "Time (video)"): animated objects and
-    /// a camera with `camera_keys` move over that interval (motion blur); with no shutter
-    /// they stand where they are at the frame's start. Emitters are placed at the frame's
-    /// start (area lights do not blur).
-    pub fn build_frame(scene: &LoadedScene, visibility: Visibility, frame: i64) -> Self {
-        Self::build_with_env(scene, visibility, frame, None)
-    }
-
-    /// [`RenderScene::build_frame`] with the environment light already built (shared by the
-    /// two scenes of a differential render) or, with `None`, built here.
-    fn build_with_env(
-        scene: &LoadedScene,
-        visibility: Visibility,
-        frame: i64,
-        env: Option<EnvLight>,
-    ) -> Self {
-        let time0 = frame as f64;
-        let shutter = scene.file.render.shutter.max(0.0);
-        let mut materials = Vec::new();
-        let mut one_sided = Vec::new();
-        let mut meshes = Vec::new();
-        let mut spheres = Vec::new();
-        let with_objects = visibility == Visibility::All;
-        {
-            for m in scene.meshes.iter().filter(|m| with_objects || m.proxy) {
-                let material = Material::from_spec(&m.material, m.texture.as_ref());
-                let emissive = material.emission().max_element() > 0.0;
-                materials.push(material);
-                one_sided.push(!m.two_sided);
-                let mut positions = m.positions.clone();
-                let mut normals_in = m.normals.clone();
-                let mut motion = None;
-                let deform =
-                    match &m.deformation {
-                        Some(d) if shutter > 0.0 && !emissive && m.motion.is_none() && d.t1 > d.t0 => {
-                            Some(Arc::new(DeformGeom {
-                                t0: d.t0 as f32,
-                                inv_span: (1.0 / (d.t1 - d.t0)) as f32,
-                                normals_end: if m.face_normals {
-                                    None
-                                } else {
-                                    Some(d.normals_end.clone().unwrap_or_else(|| {
-                                        angle_weighted_normals(&d.positions_end, &m.indices)
-                                    }))
-                                },
-                                positions_end: d.positions_end.clone(),
-                            }))
-                        }
-                        _ => None,
-                    };
-                if let Some(mo) = &m.motion {
-                    if shutter > 0.0 && !emissive {
-                        motion =
-                            Some(Arc::new(MotionTable::new(&|t| mo.world_from_object(t), time0, shutter)));
-                    } else {
-                        // Placed at the frame's start: world coordinates as for a static mesh.
-                        let w = mo.world_from_object(time0);
-                        let nm = glam::DMat3::from_mat4(w).inverse().transpose();
-                        positions =
-                            positions.iter().map(|p| w.transform_point3(p.as_dvec3()).as_vec3()).collect();
-                        normals_in = normals_in.map(|ns| {
-                            ns.iter().map(|n| (nm * n.as_dvec3()).normalize_or_zero().as_vec3()).collect()
-                        });
-                    }
-                }
-                let normals = if m.face_normals {
-                    None
-                } else {
-                    Some(normals_in.unwrap_or_else(|| angle_weighted_normals(&positions, &m.indices)))
-                };
-                meshes.push(MeshGeom {
-                    positions,
-                    normals,
-                    uvs: m.uvs.clone(),
-                    indices: m.indices.clone(),
-                    material: (materials.len() - 1) as u32,
-                    object: if m.proxy { GROUND_OBJECT } else { m.object as i32 },
-                    texture: m.texture.clone(),
-                    motion,
-                    deform,
-                });
-            }
-            for s in scene.spheres.iter().filter(|s| with_objects || s.proxy) {
-                let material = Material::from_spec(&s.material, None);
-                let emissive = material.emission().max_element() > 0.0;
-                materials.push(material);
-                one_sided.push(!s.two_sided);
-                let (mut center, mut radius, mut motion) = (s.center, s.radius, None);
-                if let Some(mo) = &s.motion {
-                    if shutter > 0.0 && !emissive {
-                        motion =
-                            Some(Arc::new(MotionTable::new(&|t| mo.world_from_object(t), time0, shutter)));
-                    } else {
-                        let (c, r) = mo.sphere_at(time0, s.center.as_dvec3(), s.radius as f64);
-                        (center, radius) = (c.as_vec3(), r as f32);
-                    }
-                }
-                spheres.push(SphereGeom {
-                    center,
-                    radius,
-                    material: (materials.len() - 1) as u32,
-                    object: if s.proxy { GROUND_OBJECT } else { s.object as i32 },
-                    motion,
-                });
-            }
-        }
-        let ground = scene.file.ground.as_ref().map(|g| {
-            materials
-                .push(Material::from_spec(&MaterialSpec::Diffuse { albedo: g.albedo, texture: None }, None));
-            one_sided.push(false);
-            GroundGeom {
-                z: g.z as f32,
-                half: (g.size / 2.0) as f32,
-                material: (materials.len() - 1) as u32,
-                texture: scene.ground_texture.clone(),
-            }
-        });
-        let mut tris = Vec::new();
-        let mut tri_refs = Vec::new();
-        let mut instances = Vec::new();
-        let mut deforming = Vec::new();
-        for (mi, m) in meshes.iter().enumerate() {
-            let own: Vec<[Vec3; 3]> = m.indices.iter().map(|t| t.map(|i| m.positions[i as usize])).collect();
-            if let Some(d) = &m.deform {
-                // Each triangle's box over the shutter: the vertices at its start and end
-                // (linear motion stays inside their hull), as a degenerate triangle.
-                let s1 = d.s(time0 as f32 + shutter as f32);
-                let s0 = d.s(time0 as f32);
-                let boxes: Vec<[Vec3; 3]> = m
-                    .indices
-                    .iter()
-                    .map(|t| {
-                        let mut b = Aabb::EMPTY;
-                        for &i in t {
-                            let (a, e) = (m.positions[i as usize], d.positions_end[i as usize]);
-                            b.grow(a.lerp(e, s0));
-                            b.grow(a.lerp(e, s1));
-                        }
-                        [b.min, b.max, b.min]
-                    })
-                    .collect();
-                let bvh = Bvh::build(&boxes);
-                let bounds = bvh.bounds();
-                deforming.push(Instance { mesh: mi as u32, bvh, bounds });
-                continue;
-            }
-            match &m.motion {
-                None => {
-                    tri_refs.extend((0..own.len()).map(|ti| (mi as u32, ti as u32)));
-                    tris.extend(own);
-                }
-                Some(motion) => {
-                    let bvh = Bvh::build(&own);
-                    let bounds = motion.world_bounds(&bvh.bounds());
-                    instances.push(Instance { mesh: mi as u32, bvh, bounds });
-                }
-            }
-        }
-        let bvh = Bvh::build(&tris);
-        let env = env.or_else(|| {
-            scene.environment.as_ref().map(|src| {
-                let spec = scene.environment_spec();
-                let (rot, intensity) = spec.map(|e| (e.rotation_deg, e.intensity)).unwrap_or((0.0, 1.0));
-                match src {
-                    EnvironmentSource::Map(img) => {
-                        EnvLight::Map(Arc::new(MapLight::new(img.clone(), rot, intensity)))
-                    }
-                    EnvironmentSource::Constant(c) => EnvLight::Constant(*c * intensity as f32),
-                }
-            })
-        });
-        let distant = scene
-            .file
-            .lights
-            .list()
-            .iter()
-            .map(|l| match l {
-                LightSpec::Distant { direction, solid_angle_sr, radiance } => DistantLight::new(
-                    glam::DVec3::from_array(*direction).normalize().as_vec3(),
-                    *solid_angle_sr as f32,
-                    Vec3::from_array(*radiance),
-                ),
-            })
-            .collect();
-        let mut emitters = Vec::new();
-        for (mi, m) in meshes.iter().enumerate() {
-            let le = materials[m.material as usize].emission();
-            if le.max_element() > 0.0 {
-                for ti in 0..m.indices.len() {
-                    emitters.push(EmitterRef::Triangle { mesh: mi as u32, tri: ti as u32 });
-                }
-            }
-        }
-        for (si, s) in spheres.iter().enumerate() {
-            if materials[s.material as usize].emission().max_element() > 0.0 {
-                emitters.push(EmitterRef::Sphere(si as u32));
-            }
-        }
-        let mut bounds = bvh.bounds();
-        for s in &spheres {
-            let (c, r) = s.at(time0 as f32);
-            bounds.grow(c - Vec3::splat(r));
-            bounds.grow(c + Vec3::splat(r));
-        }
-        for inst in instances.iter().chain(&deforming) {
-            bounds.union(&inst.bounds);
-        }
-        let cam = &scene.camera;
-        let camera_center = cam.center_world().as_vec3();
-        bounds.grow(camera_center);
-        let scale =
-            if bounds.min.is_finite() { (bounds.max - bounds.min).max_element().max(1.0) } else { 1.0 };
-        let mut rs = RenderScene {
-            camera: cam.clone(),
-            camera_world_from_camera: cam.camera_from_world_rotation().transpose().as_mat3(),
-            camera_center,
-            bvh,
-            tri_refs,
-            instances,
-            deforming,
-            pixel_to_camera: PixelToCamera::of(cam),
-            time0: time0 as f32,
-            shutter: shutter as f32,
-            camera_motion: (shutter > 0.0)
-                .then(|| {
-                    CameraMotion::new(
-                        scene
-                            .camera_keys
-                            .iter()
-                            .map(|(t, c)| {
-                                (
-                                    *t as f32,
-                                    c.camera_from_world_rotation().transpose().as_mat3(),
-                                    c.center_world().as_vec3(),
-                                )
-                            })
-                            .collect(),
-                    )
-                })
-                .flatten(),
-            meshes,
-            spheres,
-            ground,
-            materials,
-            one_sided,
-            env,
-            area_lights: AreaLights::default(),
-            distant,
-            split: scene.file.render.split,
-            max_depth: scene.file.render.max_depth,
-            spp: scene.file.render.spp,
-            seed: scene.file.render.seed,
-            scale,
-        };
-        rs.area_lights = AreaLights::new(&rs, emitters);
-        rs
-    }
-
     /// The environment light, if any.
     pub fn environment(&self) -> Option<&EnvLight> {
         self.env.as_ref()

@@ -15,6 +15,7 @@
 
 mod adaptive;
 pub mod bsdf;
+mod build;
 pub mod bvh;
 pub mod envlight;
 pub mod geometry;

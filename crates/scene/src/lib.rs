@@ -9,9 +9,12 @@
 #![deny(missing_docs)]
 
 pub mod animation;
+mod ctx;
 mod error;
 mod load;
+mod loaded;
 pub mod local;
+mod objects;
 pub mod schema;
 pub mod sequence;
 

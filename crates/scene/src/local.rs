@@ -20,7 +20,7 @@ use glam::{DVec2, DVec3};
 use inlay_core::{Image, PinholeCamera, Rgb};
 
 use crate::error::SceneError;
-use crate::load::LoadedScene;
+use crate::loaded::LoadedScene;
 pub use crate::schema::{AlbedoSource, LocalSpec};
 
 /// A point of `ground_points` may lie this far (metres) off the ground plane.
