@@ -391,8 +391,6 @@ impl RenderScene {
             distant: distant_lights(scene),
             split: scene.file.render.split,
             max_depth: scene.file.render.max_depth,
-            spp: scene.file.render.spp,
-            seed: scene.file.render.seed,
             scale,
         };
         rs.area_lights = AreaLights::new(&rs, emitters);

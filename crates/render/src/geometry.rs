@@ -190,10 +190,6 @@ pub struct RenderScene {
     pub(crate) split: Option<u32>,
     /// Longest path in segments (Mitsuba's meaning).
     pub max_depth: u32,
-    /// Samples per pixel.
-    pub spp: u32,
-    /// Seed.
-    pub seed: u64,
     pub(crate) scale: f32,
 }
 
