@@ -23,6 +23,15 @@ pub enum SceneError {
         /// What is wrong.
         message: String,
     },
+    /// A render setting out of range, not tied to a file (flags, a project or a caller's
+    /// overrides); the key is as written at its [`crate::SettingOrigin`].
+    #[error("{key}: {message}")]
+    Setting {
+        /// The key as the user wrote it (`--spp`, `render.spp`, `scene.spp`).
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
     /// An object's keyframes cannot become a motion.
     #[error("{}: {key}: {source}", file.display())]
     Animation {

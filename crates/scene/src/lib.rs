@@ -17,16 +17,16 @@ pub mod local;
 mod objects;
 pub mod schema;
 pub mod sequence;
+mod settings;
 
 pub use animation::{AnimationError, AnimationKey, AnimationSpec, Interpolation, KeyedAnimation, Motion};
 pub use error::SceneError;
-pub use load::{
-    load_scene, load_scene_frame, load_scene_str, Deformation, EnvironmentSource, LoadedScene, WorldMesh,
-    WorldSphere, MAX_SPLIT,
-};
+pub use load::{load_scene, load_scene_frame, load_scene_str};
+pub use loaded::{Deformation, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere};
 pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{
     AdaptiveSpec, CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField, MaterialSpec,
     ObjectKind, ObjectSpec, RenderSpec, SceneFile,
 };
 pub use sequence::{FrameRange, Sequence, SequenceSpec};
+pub use settings::{RenderOverrides, SettingOrigin, MAX_SPLIT};

@@ -9,9 +9,10 @@ use inlay_io::read_rgb;
 
 use crate::ctx::{check_colour, LoadCtx};
 use crate::error::SceneError;
-pub use crate::loaded::{Deformation, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere};
+use crate::loaded::{EnvironmentSource, LoadedScene};
 use crate::objects::load_objects;
-use crate::schema::{CameraSpec, EnvironmentSpec, GroundSpec, LightSpec, LightsField, RenderSpec, SceneFile};
+use crate::schema::{CameraSpec, EnvironmentSpec, GroundSpec, LightSpec, LightsField, SceneFile};
+use crate::settings::SettingOrigin;
 
 #[derive(Clone, Copy)]
 enum Syntax {
@@ -80,9 +81,6 @@ fn parse(text: &str, syntax: Syntax, file: &Path) -> Result<SceneFile, SceneErro
     }
 }
 
-/// Most continuations `render.split` may ask for.
-pub const MAX_SPLIT: u32 = 8;
-
 /// Parses, validates and loads: the camera, render settings, environment, ground, lights,
 /// objects and plate, in that order (the first problem found is the error).
 fn load_with(
@@ -95,7 +93,11 @@ fn load_with(
     let mut sf = parse(text, syntax, file)?;
     let ctx = LoadCtx { file, base, frame };
     let camera = load_camera(&ctx, &mut sf.camera)?;
-    check_render(&ctx, &sf.render)?;
+    // The render settings: one checker, its errors placed in this file.
+    sf.render.validate(SettingOrigin::Scene).map_err(|e| match e {
+        SceneError::Setting { key, message } => ctx.invalid(&key, message),
+        other => other,
+    })?;
     let environment = load_environment(&ctx, sf.environment.as_mut())?;
     let ground_texture = load_ground(&ctx, sf.ground.as_mut())?;
     load_lights(&ctx, &mut sf.lights)?;
@@ -140,47 +142,6 @@ fn parse_json_file<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> R
         key: e.path().to_string(),
         message: e.into_inner().to_string(),
     })
-}
-
-/// The render settings' ranges.
-fn check_render(ctx: &LoadCtx, render: &RenderSpec) -> Result<(), SceneError> {
-    let invalid = |key: &str, message: String| ctx.invalid(key, message);
-    if render.spp == 0 {
-        return Err(invalid("render.spp", "must be at least 1".into()));
-    }
-    if render.max_depth == 0 {
-        return Err(invalid("render.max_depth", "must be at least 1 (1 = emitters only)".into()));
-    }
-    let shutter = render.shutter;
-    if !(shutter.is_finite() && (0.0..=1.0).contains(&shutter)) {
-        return Err(invalid(
-            "render.shutter",
-            format!("must be in [0, 1] frames (0 = no motion blur), got {shutter}"),
-        ));
-    }
-    if !(render.fps.is_finite() && render.fps > 0.0) {
-        return Err(invalid("render.fps", format!("must be a positive number, got {}", render.fps)));
-    }
-    if let Some(n) = render.split {
-        if !(1..=MAX_SPLIT).contains(&n) {
-            return Err(invalid(
-                "render.split",
-                format!("must be 1 to {MAX_SPLIT} continuations (absent = chosen per block), got {n}"),
-            ));
-        }
-    }
-    if let Some(a) = &render.adaptive {
-        if a.min_spp == 0 {
-            return Err(invalid("render.adaptive.min_spp", "must be at least 1".into()));
-        }
-        if !(a.threshold.is_finite() && a.threshold > 0.0) {
-            return Err(invalid(
-                "render.adaptive.threshold",
-                format!("must be a positive radiance, got {}", a.threshold),
-            ));
-        }
-    }
-    Ok(())
 }
 
 /// The environment's radiance source; a map's path is resolved in place.
@@ -359,6 +320,9 @@ mod tests {
         assert!(load_scene_str(&text, false, &dir()).unwrap_err().to_string().contains("render.spp"));
         let text = format!("{{{CAMERA}, \"ground\": {{\"albedo\": [0.5, 1.5, 0.5]}}}}");
         assert!(load_scene_str(&text, false, &dir()).unwrap_err().to_string().contains("ground.albedo"));
+        let text = format!("{{{CAMERA}, \"render\": {{\"split\": 9}}}}");
+        let e = load_scene_str(&text, false, &dir()).unwrap_err().to_string();
+        assert!(e.contains("<scene>.json: render.split: must be 1 to 8"), "{e}");
         let text = format!("{{{CAMERA}, \"render\": {{\"filter\": \"gaussian\"}}}}");
         let e = load_scene_str(&text, false, &dir()).unwrap_err().to_string();
         assert!(e.contains("render.filter") && e.contains("box"), "{e}");
