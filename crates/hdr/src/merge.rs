@@ -7,17 +7,14 @@
 //! lower bound the shortest exposure gives; black even in the longest → [`FLAG_DARK`] with the
 //! upper bound of the longest.
 
-use inlay_core::{Image, Rgb};
+use inlay_core::{Image, NameTable, Rgb};
 use rayon::prelude::*;
 
 use crate::bracket::Bracket;
 use crate::error::HdrError;
 use crate::response::{hat_weight, Response, LEVELS};
 
-/// Code values at or below this are treated as black (no weight in the merge).
-pub const MERGE_MIN_CODE: u8 = 3;
-/// Code values at or above this are treated as clipped (no weight in the merge).
-pub const MERGE_MAX_CODE: u8 = 252;
+pub use crate::codes::{MERGE_MAX_CODE, MERGE_MIN_CODE};
 /// Flag bit: some channel is clipped in every exposure.
 pub const FLAG_CLIPPED: u8 = 1;
 /// Flag bit: some channel is black in every exposure.
@@ -44,20 +41,14 @@ pub enum MergeWeighting {
 }
 
 /// The one name table of [`MergeWeighting`].
-pub const MERGE_WEIGHTING_NAMES: &[(&str, MergeWeighting)] =
-    &[("hat", MergeWeighting::Hat), ("noise", MergeWeighting::Noise)];
+pub const MERGE_WEIGHTING_NAMES: NameTable<MergeWeighting> =
+    NameTable::new("merge weighting", &[("hat", MergeWeighting::Hat), ("noise", MergeWeighting::Noise)])
+        .ignore_case();
 
 impl std::str::FromStr for MergeWeighting {
     type Err = HdrError;
     fn from_str(s: &str) -> Result<Self, HdrError> {
-        let low = s.to_ascii_lowercase();
-        MERGE_WEIGHTING_NAMES.iter().find(|(n, _)| *n == low).map(|(_, m)| *m).ok_or_else(|| {
-            HdrError::UnknownName {
-                what: "merge weighting",
-                name: s.to_string(),
-                valid: MERGE_WEIGHTING_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-            }
-        })
+        Ok(MERGE_WEIGHTING_NAMES.lookup(s)?)
     }
 }
 

@@ -4,9 +4,11 @@ use std::io::Write;
 use std::path::Path;
 
 use inlay_core::color::{linear_to_srgb8, srgb8_to_linear_table};
-use inlay_core::{Image, Rgb};
+use inlay_core::{Image, NameTable, Rgb};
 
-use crate::error::{IoError, IoErrorKind};
+pub use crate::atomic::write_atomic;
+use crate::error::IoError;
+pub use crate::layer::Layer;
 
 /// The image formats inlay reads and writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -26,52 +28,31 @@ pub enum ImageFormat {
 }
 
 /// The one name table of [`ImageFormat`]: extensions, lower case.
-const FORMAT_NAMES: &[(&str, ImageFormat)] = &[
-    ("png", ImageFormat::Png),
-    ("jpg", ImageFormat::Jpeg),
-    ("jpeg", ImageFormat::Jpeg),
-    ("tif", ImageFormat::Tiff),
-    ("tiff", ImageFormat::Tiff),
-    ("exr", ImageFormat::Exr),
-    ("hdr", ImageFormat::Hdr),
-    ("pic", ImageFormat::Hdr),
-    ("pfm", ImageFormat::Pfm),
-];
+const FORMAT_NAMES: NameTable<ImageFormat> = NameTable::new(
+    "format",
+    &[
+        ("png", ImageFormat::Png),
+        ("jpg", ImageFormat::Jpeg),
+        ("jpeg", ImageFormat::Jpeg),
+        ("tif", ImageFormat::Tiff),
+        ("tiff", ImageFormat::Tiff),
+        ("exr", ImageFormat::Exr),
+        ("hdr", ImageFormat::Hdr),
+        ("pic", ImageFormat::Hdr),
+        ("pfm", ImageFormat::Pfm),
+    ],
+);
 
 impl ImageFormat {
     /// The format named by a path's extension.
     pub fn from_path(path: &Path) -> Result<Self, IoError> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-        FORMAT_NAMES.iter().find(|(n, _)| *n == ext).map(|(_, f)| *f).ok_or_else(|| {
-            IoError::new(
-                path,
-                IoErrorKind::UnknownFormat {
-                    ext,
-                    valid: FORMAT_NAMES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-                },
-            )
-        })
+        crate::error::format_from_path(&FORMAT_NAMES, path)
     }
 
     /// True for the linear floating-point formats (EXR, HDR, PFM).
     pub fn is_linear(self) -> bool {
         matches!(self, ImageFormat::Exr | ImageFormat::Hdr | ImageFormat::Pfm)
     }
-}
-
-/// A named layer of a multi-layer image (e.g. a render pass).
-#[derive(Clone, Debug)]
-pub struct Layer {
-    /// Layer name (`beauty` is written as the plain R, G, B channels).
-    pub name: String,
-    /// Channel names within the layer, e.g. `["R", "G", "B"]` or `["Z"]`.
-    pub channels: Vec<String>,
-    /// Width in pixels.
-    pub width: usize,
-    /// Height in pixels.
-    pub height: usize,
-    /// Samples, pixel-interleaved: `data[(y * width + x) * channels.len() + c]`.
-    pub data: Vec<f32>,
 }
 
 /// How far from its end a JPEG's end-of-image marker may sit (some cameras append data).
@@ -141,30 +122,6 @@ pub fn read_luma8(path: &Path) -> Result<Image<u8>, IoError> {
     Ok(Image { width: w, height: h, data: img.into_raw() })
 }
 
-/// Writes `bytes` produced by `fill` to `path` through a temporary file and a rename.
-pub fn write_atomic(
-    path: &Path,
-    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<(), IoError>,
-) -> Result<(), IoError> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| IoError::new(path, e))?;
-    let name = path.file_name().ok_or_else(|| IoError::invalid(path, "not a file name"))?;
-    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
-    let result = (|| {
-        let file = std::fs::File::create(&tmp).map_err(|e| IoError::new(path, e))?;
-        let mut w = std::io::BufWriter::new(file);
-        fill(&mut w)?;
-        w.flush().map_err(|e| IoError::new(path, e))?;
-        let file = w.into_inner().map_err(|e| IoError::new(path, e.into_error()))?;
-        file.sync_all().map_err(|e| IoError::new(path, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| IoError::new(path, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-
 fn check_size(path: &Path, w: usize, h: usize, n: usize) -> Result<(), IoError> {
     if w == 0 || h == 0 {
         return Err(IoError::invalid(path, format!("image size {w}x{h} is empty")));
@@ -230,6 +187,13 @@ mod tests {
         let data =
             (0..w * h).map(|i| Rgb::new(i as f32 * 0.37, 1.0 / (1.0 + i as f32), 0.01 * i as f32)).collect();
         Image { width: w, height: h, data }
+    }
+
+    #[test]
+    fn format_from_extension_ignores_case_and_lists_valid() {
+        assert_eq!(ImageFormat::from_path(Path::new("a.JPEG")).unwrap(), ImageFormat::Jpeg);
+        let e = ImageFormat::from_path(Path::new("a.Gif")).unwrap_err().to_string();
+        assert_eq!(e, "a.Gif: unknown format \"gif\" (valid: png, jpg, jpeg, tif, tiff, exr, hdr, pic, pfm)");
     }
 
     #[test]

@@ -205,12 +205,12 @@ impl Project {
             bail!("probe.width = {}: must be in 8..=16384", self.probe.width);
         }
         let s = &self.scene;
-        if s.spp == 0 {
-            bail!("scene.spp must be at least 1");
-        }
-        if s.max_depth == 0 {
-            bail!("scene.max_depth must be at least 1");
-        }
+        let render = inlay_scene::RenderOverrides {
+            spp: Some(s.spp),
+            max_depth: Some(s.max_depth),
+            ..Default::default()
+        };
+        inlay_scene::RenderSpec::default().with_overrides(&render, inlay_scene::SettingOrigin::Project)?;
         if !(s.ground_size.is_finite() && s.ground_size > 0.0) {
             bail!("scene.ground_size = {}: must be a positive length in metres", s.ground_size);
         }
@@ -366,9 +366,8 @@ pub struct RunSettings {
 /// run keeps the records of the stages that finished, so the next run resumes after them.
 pub fn run_project(dir: &Path, settings: &RunSettings, observer: &dyn Observer) -> Result<Vec<StageReport>> {
     let p = Project::load(dir)?;
-    if settings.spp == Some(0) {
-        bail!("--spp must be at least 1");
-    }
+    let flags = inlay_scene::RenderOverrides { spp: settings.spp, ..Default::default() };
+    crate::settings::Overrides::flags(flags, settings.threads).validate()?;
     let out = dir.join(&p.out);
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     let rel = |s: &str| dir.join(s);
@@ -505,10 +504,13 @@ pub fn run_project(dir: &Path, settings: &RunSettings, observer: &dyn Observer) 
                 reports.push(run_stage(&out, run, settings.force, observer, || {
                     let mut is = crate::insert::InsertSettings::new(scene.clone(), fin.clone());
                     is.overrides = crate::settings::Overrides {
-                        spp: Some(spp),
-                        seed: Some(s.seed),
-                        adaptive: None,
+                        render: inlay_scene::RenderOverrides {
+                            spp: Some(spp),
+                            seed: Some(s.seed),
+                            ..Default::default()
+                        },
                         threads: settings.threads,
+                        origin: inlay_scene::SettingOrigin::Project,
                     };
                     is.passes = Some(out.join("passes"));
                     is.exposure = exposure.clone();

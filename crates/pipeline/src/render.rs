@@ -35,7 +35,7 @@ pub fn tile_region(spec: &str, width: usize, height: usize) -> Result<inlay_rend
 pub fn parse_passes(list: &str) -> Result<Vec<PassKind>> {
     let mut out = vec![PassKind::Beauty];
     for name in list.split(',').filter(|s| !s.trim().is_empty()) {
-        let k = PassKind::parse(name).map_err(crate::Error::Invalid)?;
+        let k = PassKind::parse(name).map_err(|e| crate::Error::Invalid(e.to_string()))?;
         if !out.contains(&k) {
             out.push(k);
         }

@@ -1,7 +1,9 @@
 //! Render settings a caller may override on top of a scene's `render` block (flags of the
-//! CLI, `project.toml`, a studio's controls), validated once, here.
+//! CLI, `project.toml`, a studio's controls). The values are checked by the scene's one
+//! checker ([`inlay_scene::RenderSpec::with_overrides`]), which names the key as the caller
+//! wrote it; the worker-thread count, which no scene holds, is checked here.
 
-use inlay_scene::{AdaptiveSpec, RenderSpec};
+use inlay_scene::{RenderOverrides, RenderSpec, SettingOrigin};
 
 use crate::{bail, Result};
 
@@ -9,50 +11,64 @@ use crate::{bail, Result};
 pub const MAX_THREADS: usize = 1024;
 
 /// Overrides of a scene's render settings; `None` keeps the scene's value.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Overrides {
-    /// Samples per pixel (`--spp`).
-    pub spp: Option<u32>,
-    /// Seed of every sample stream (`--seed`).
-    pub seed: Option<u64>,
-    /// Adaptive sampling (`--adaptive STDERR --min-spp N`).
-    pub adaptive: Option<AdaptiveSpec>,
+    /// The render settings overridden (spp, seed, adaptive sampling, split, …).
+    pub render: RenderOverrides,
     /// Worker threads (`--threads`; None: all cores).
     pub threads: Option<usize>,
+    /// Where the values came from, for the keys in messages.
+    pub origin: SettingOrigin,
+}
+
+impl Default for Overrides {
+    fn default() -> Self {
+        Self { render: RenderOverrides::default(), threads: None, origin: SettingOrigin::Flags }
+    }
 }
 
 impl Overrides {
-    /// Checks every value given.
+    /// Overrides given as command-line flags.
+    pub fn flags(render: RenderOverrides, threads: Option<usize>) -> Self {
+        Self { render, threads, origin: SettingOrigin::Flags }
+    }
+
+    /// Checks every value given, once, before any work.
     pub fn validate(&self) -> Result<()> {
-        if self.spp == Some(0) {
-            bail!("--spp must be at least 1");
-        }
         if let Some(t) = self.threads {
             if t == 0 || t > MAX_THREADS {
                 bail!("--threads must be in 1..={MAX_THREADS}, got {t}");
             }
         }
-        if let Some(a) = &self.adaptive {
-            if !(a.threshold.is_finite() && a.threshold > 0.0) || a.min_spp == 0 {
-                bail!("--adaptive needs a positive standard error and --min-spp at least 1");
-            }
-        }
+        RenderSpec::default().with_overrides(&self.render, self.origin)?;
         Ok(())
     }
 
     /// The scene's render settings with these applied.
     pub fn apply(&self, render: &RenderSpec) -> Result<RenderSpec> {
-        self.validate()?;
-        let mut r = render.clone();
-        if let Some(spp) = self.spp {
-            r.spp = spp;
-        }
-        if let Some(seed) = self.seed {
-            r.seed = seed;
-        }
-        if let Some(a) = self.adaptive {
-            r.adaptive = Some(a);
-        }
-        Ok(r)
+        Ok(render.with_overrides(&self.render, self.origin)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_bad_value_is_refused_with_its_key() {
+        let bad = |render: RenderOverrides, threads, origin| {
+            Overrides { render, threads, origin }.validate().unwrap_err().to_string()
+        };
+        let spp0 = RenderOverrides { spp: Some(0), ..Default::default() };
+        assert!(bad(spp0.clone(), None, SettingOrigin::Flags).starts_with("--spp"));
+        assert!(bad(spp0, None, SettingOrigin::Project).starts_with("scene.spp"));
+        let e = bad(RenderOverrides::default(), Some(0), SettingOrigin::Flags);
+        assert!(e.contains("--threads"), "{e}");
+        let e = bad(RenderOverrides::default(), Some(MAX_THREADS + 1), SettingOrigin::Flags);
+        assert!(e.contains("--threads"), "{e}");
+        let ok =
+            Overrides::flags(RenderOverrides { spp: Some(4), seed: Some(9), ..Default::default() }, Some(2));
+        let r = ok.apply(&RenderSpec::default()).unwrap();
+        assert_eq!((r.spp, r.seed), (4, 9));
     }
 }

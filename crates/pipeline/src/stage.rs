@@ -18,14 +18,18 @@ pub enum Stage {
 }
 
 /// The one name table of [`Stage`].
-const STAGE_NAMES: &[(&str, Stage)] = &[
-    ("calibrate", Stage::Calibrate),
-    ("hdr", Stage::Hdr),
-    ("probe", Stage::Probe),
-    ("scene", Stage::Scene),
-    ("insert", Stage::Insert),
-    ("track", Stage::Track),
-];
+pub const STAGE_NAMES: inlay_core::NameTable<Stage> = inlay_core::NameTable::new(
+    "stage",
+    &[
+        ("calibrate", Stage::Calibrate),
+        ("hdr", Stage::Hdr),
+        ("probe", Stage::Probe),
+        ("scene", Stage::Scene),
+        ("insert", Stage::Insert),
+        ("track", Stage::Track),
+    ],
+)
+.ignore_case();
 
 impl Stage {
     /// The order in which a project runs its stages (track runs for sequences, on its own).
@@ -33,16 +37,12 @@ impl Stage {
 
     /// The stage's name.
     pub fn name(self) -> &'static str {
-        STAGE_NAMES.iter().find(|(_, s)| *s == self).map_or("?", |(n, _)| n)
+        STAGE_NAMES.name_of(self)
     }
 
     /// The stage called `name`; an unknown name lists the valid ones.
     pub fn parse(name: &str) -> crate::Result<Self> {
-        let low = name.trim().to_ascii_lowercase();
-        STAGE_NAMES.iter().find(|(n, _)| *n == low).map(|(_, s)| *s).ok_or_else(|| {
-            let valid: Vec<&str> = STAGE_NAMES.iter().map(|(n, _)| *n).collect();
-            crate::invalid!("unknown stage {name:?} (valid: {})", valid.join(", "))
-        })
+        STAGE_NAMES.lookup(name).map_err(|e| crate::Error::Invalid(e.to_string()))
     }
 
     /// The stages that come after this one in [`Stage::ORDER`].
@@ -58,7 +58,7 @@ mod tests {
 
     #[test]
     fn names_round_trip_and_order() {
-        for (n, s) in STAGE_NAMES {
+        for (n, s) in STAGE_NAMES.iter() {
             assert_eq!(Stage::parse(n).unwrap(), *s);
             assert_eq!(s.name(), *n);
         }

@@ -15,6 +15,7 @@
 
 mod adaptive;
 pub mod bsdf;
+mod build;
 pub mod bvh;
 pub mod envlight;
 pub mod geometry;
@@ -24,6 +25,8 @@ pub mod math;
 mod mem;
 mod motion;
 pub mod passes;
+mod pixels;
+mod prim;
 mod render;
 pub mod sampler;
 pub mod sampling;

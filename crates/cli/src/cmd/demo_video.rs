@@ -369,12 +369,10 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
     let t0 = Instant::now();
     let out = dir.join("out");
     let mut settings = inlay_pipeline::insert::InsertSettings::new(scene_path.clone(), out.clone());
-    settings.overrides = inlay_pipeline::settings::Overrides {
-        spp: Some(spp),
-        seed: Some(a.seed),
-        adaptive: None,
-        threads: a.threads,
-    };
+    settings.overrides = inlay_pipeline::settings::Overrides::flags(
+        inlay_scene::RenderOverrides { spp: Some(spp), seed: Some(a.seed), ..Default::default() },
+        a.threads,
+    );
     settings.exposure = inlay_pipeline::insert::Exposure::Given(PHOTO_EXPOSURE);
     settings.sequence = Some(inlay_pipeline::insert::SequenceSettings {
         frames: inlay_scene::FrameRange { first: 1, last: n, step: 1 },

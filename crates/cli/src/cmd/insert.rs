@@ -168,14 +168,17 @@ impl Args {
     pub fn settings(&self) -> Result<InsertSettings> {
         let mut s = InsertSettings::new(self.scene.clone(), self.out.clone());
         s.background = self.background.clone();
-        s.overrides = inlay_pipeline::settings::Overrides {
-            spp: self.spp,
-            seed: self.seed,
-            adaptive: self
-                .adaptive
-                .map(|threshold| inlay_scene::AdaptiveSpec { min_spp: self.min_spp, threshold }),
-            threads: self.threads,
-        };
+        s.overrides = inlay_pipeline::settings::Overrides::flags(
+            inlay_scene::RenderOverrides {
+                spp: self.spp,
+                seed: self.seed,
+                adaptive: self
+                    .adaptive
+                    .map(|threshold| inlay_scene::AdaptiveSpec { min_spp: self.min_spp, threshold }),
+                ..Default::default()
+            },
+            self.threads,
+        );
         s.overrides.validate()?;
         s.passes = self.passes.clone();
         s.mode = CompositeMode::parse(&self.mode)?;

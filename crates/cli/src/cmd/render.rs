@@ -60,12 +60,10 @@ pub fn run(a: Args) -> Result<()> {
         scene: a.scene.clone(),
         out: a.out.clone(),
         passes: inlay_pipeline::render::parse_passes(&a.passes)?,
-        overrides: inlay_pipeline::settings::Overrides {
-            spp: a.spp,
-            seed: a.seed,
-            adaptive: None,
-            threads: a.threads,
-        },
+        overrides: inlay_pipeline::settings::Overrides::flags(
+            inlay_scene::RenderOverrides { spp: a.spp, seed: a.seed, ..Default::default() },
+            a.threads,
+        ),
         size,
         frame: a.frame,
         tile: a.tile.clone(),

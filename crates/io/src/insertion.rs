@@ -1,5 +1,5 @@
-//! Named image layers of an EXR and the layer set of an insertion (what a tile render writes,
-//! `inlay merge` sums and compositing reads back).
+//! The layer set of an insertion: what a tile render writes, `inlay merge` sums and
+//! compositing reads back.
 
 use std::path::Path;
 
@@ -7,30 +7,6 @@ use inlay_core::{Image, Rgb};
 
 use crate::exr_io::{read_exr_channels, write_exr_layers};
 use crate::{IoError, Layer};
-
-impl Layer {
-    /// An RGB layer (`beauty` is written as the plain R, G, B channels).
-    pub fn rgb(name: &str, img: &Image<Rgb>) -> Self {
-        Self {
-            name: name.to_string(),
-            channels: vec!["R".into(), "G".into(), "B".into()],
-            width: img.width,
-            height: img.height,
-            data: img.data.iter().flat_map(|p| p.to_array()).collect(),
-        }
-    }
-
-    /// A one-channel layer (channel `Y`).
-    pub fn scalar(name: &str, img: &Image<f32>) -> Self {
-        Self {
-            name: name.to_string(),
-            channels: vec!["Y".into()],
-            width: img.width,
-            height: img.height,
-            data: img.data.clone(),
-        }
-    }
-}
 
 /// The rendered layers of one frame of an insertion (full-size; zero outside a tile's band).
 #[derive(Clone, Debug)]
