@@ -43,6 +43,8 @@ pub enum Error {
     Json(serde_json::Error),
     /// A TOML text.
     Toml(toml::de::Error),
+    /// A value that TOML cannot hold.
+    TomlValue(toml::ser::Error),
     /// The operating system.
     Os(std::io::Error),
 }
@@ -84,6 +86,7 @@ impl fmt::Display for Error {
             Self::Pnp(e) => e.fmt(f),
             Self::Json(e) => e.fmt(f),
             Self::Toml(e) => e.fmt(f),
+            Self::TomlValue(e) => e.fmt(f),
             Self::Os(e) => e.fmt(f),
         }
     }
@@ -107,6 +110,7 @@ impl std::error::Error for Error {
             Self::Pnp(e) => e.source(),
             Self::Json(e) => e.source(),
             Self::Toml(e) => e.source(),
+            Self::TomlValue(e) => e.source(),
             Self::Os(e) => e.source(),
         }
     }
@@ -136,6 +140,7 @@ from_errors!(
     Pnp(inlay_camera_path::PnpError),
     Json(serde_json::Error),
     Toml(toml::de::Error),
+    TomlValue(toml::ser::Error),
     Os(std::io::Error),
 );
 

@@ -15,6 +15,7 @@
 
 pub mod board;
 pub mod calibrate;
+pub mod demo;
 mod error;
 pub mod hdr;
 pub mod insert;

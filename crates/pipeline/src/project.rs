@@ -177,8 +177,13 @@ impl Project {
 
     /// Writes the project file into `dir`.
     pub fn save(&self, dir: &Path) -> Result<()> {
+        self.save_with_header(dir, "")
+    }
+
+    /// Writes the project file into `dir` after `header` (comment lines).
+    pub fn save_with_header(&self, dir: &Path, header: &str) -> Result<()> {
         let text = toml::to_string_pretty(self).map_err(|e| crate::invalid!("project.toml: {e}"))?;
-        crate::write_text(&dir.join(PROJECT_FILE), &text)
+        crate::write_text(&dir.join(PROJECT_FILE), &format!("{header}{text}"))
     }
 
     /// Checks every value, naming its key.
@@ -365,164 +370,211 @@ pub struct RunSettings {
 /// Runs the project's pipeline in [`Stage::ORDER`]; returns one report per stage. A cancelled
 /// run keeps the records of the stages that finished, so the next run resumes after them.
 pub fn run_project(dir: &Path, settings: &RunSettings, observer: &dyn Observer) -> Result<Vec<StageReport>> {
-    let p = Project::load(dir)?;
+    run_project_value(dir, &Project::load(dir)?, settings, observer)
+}
+
+/// [`run_project`] of a project given as a value (checked here) whose paths are relative to
+/// `dir`.
+pub fn run_project_value(
+    dir: &Path,
+    p: &Project,
+    settings: &RunSettings,
+    observer: &dyn Observer,
+) -> Result<Vec<StageReport>> {
+    p.validate()?;
     let flags = inlay_scene::RenderOverrides { spp: settings.spp, ..Default::default() };
     crate::settings::Overrides::flags(flags, settings.threads).validate()?;
     let out = dir.join(&p.out);
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
-    let rel = |s: &str| dir.join(s);
     let mut reports = Vec::new();
     let camera = out.join("camera.json");
     let env = out.join("env.exr");
     let scene = out.join("scene.json");
     let balls: Vec<PathBuf> = (0..p.ball.len()).map(|i| out.join(format!("ball_{i}.exr"))).collect();
+    let ctx = Ctx {
+        p,
+        dir,
+        out: &out,
+        camera: &camera,
+        env: &env,
+        scene: &scene,
+        balls: &balls,
+        settings,
+        observer,
+    };
     for stage in Stage::ORDER {
         match stage {
-            // Chessboard photos -> camera.json (world = the reference view's board).
-            Stage::Calibrate => {
-                let c = &p.calibrate;
-                let images: Vec<PathBuf> = c.images.iter().map(|s| rel(s)).collect();
-                let run = StageRun {
-                    stage,
-                    name: stage.name().into(),
-                    inputs: images.clone(),
-                    options: serde_json::to_string(c)?,
-                    artifacts: vec![camera.clone()],
-                };
-                reports.push(run_stage(&out, run, settings.force, observer, || {
-                    let board = crate::calibrate::parse_board(&c.board, c.square, "calibrate.board")?;
-                    let flags = inlay_calibrate::CalibrationFlags {
-                        fix_k3: c.fix_k3,
-                        zero_tangent: c.zero_tangent,
-                        fix_aspect: c.fix_aspect,
-                        ..Default::default()
-                    };
-                    let s = crate::calibrate::CalibrateSettings::new(
-                        images.clone(),
-                        board,
-                        Some(&rel(&c.reference)),
-                        flags,
-                    )?;
-                    let cal = crate::calibrate::run(&s, observer)?;
-                    crate::calibrate::save(&cal, &camera)
-                })?);
-            }
-            // Each ball view's bracket -> ball_N.exr.
-            Stage::Hdr => {
-                for (i, b) in p.ball.iter().enumerate() {
-                    let imgs: Vec<PathBuf> = b.images.iter().map(|s| rel(s)).collect();
-                    let mut inputs = imgs.clone();
-                    inputs.push(rel(&b.times));
-                    let run = StageRun {
-                        stage,
-                        name: format!("{}_{i}", stage.name()),
-                        inputs,
-                        options: serde_json::to_string(b)?,
-                        artifacts: vec![balls[i].clone()],
-                    };
-                    reports.push(run_stage(&out, run, settings.force, observer, || {
-                        let s = crate::hdr::HdrSettings::new(
-                            imgs.clone(),
-                            crate::hdr::Times::File(rel(&b.times)),
-                        );
-                        let made = crate::hdr::run(&s, observer)?;
-                        crate::hdr::save(&made.map, &balls[i])?;
-                        let response = crate::hdr::sidecar(&balls[i], "response.json");
-                        crate::write_json(&response, &made.response)
-                    })?);
-                }
-            }
-            // Unwrap (and merge the second view) -> env.exr in the world frame.
-            Stage::Probe => {
-                let pr = &p.probe;
-                let run = StageRun {
-                    stage,
-                    name: stage.name().into(),
-                    inputs: balls.clone(),
-                    options: serde_json::to_string(pr)?,
-                    artifacts: vec![env.clone()],
-                };
-                reports.push(run_stage(&out, run, settings.force, observer, || {
-                    let circle = crate::probe::Circle::parse(&pr.circle)?;
-                    let mut s = crate::probe::ProbeSettings::ball(balls[0].clone(), circle, pr.width);
-                    s.rotate_deg = pr.rotate;
-                    s.second = balls.get(1).map(|b| crate::probe::SecondView {
-                        photo: b.clone(),
-                        circle: None,
-                        angle_deg: pr.second_angle,
-                    });
-                    let made = crate::probe::run(&s, observer)?;
-                    Ok(inlay_io::write_rgb(&env, &made.env)?)
-                })?);
-            }
-            // Camera + env + ground + objects -> scene.json (paths relative to it).
-            Stage::Scene => {
-                let (json, object_files) = scene_json(&p, dir);
-                let mut inputs = vec![camera.clone(), env.clone(), rel(&p.plate)];
-                inputs.extend(object_files);
-                let run = StageRun {
-                    stage,
-                    name: stage.name().into(),
-                    inputs,
-                    options: format!("{}|{}", serde_json::to_string(&p.scene)?, p.plate),
-                    artifacts: vec![scene.clone()],
-                };
-                reports.push(run_stage(&out, run, settings.force, observer, || {
-                    // Built as a value, checked by the scene loader before it is written, so a
-                    // bad object is reported by this stage with its key.
-                    let text = serde_json::to_string_pretty(&json)? + "\n";
-                    inlay_scene::load_scene_str(&text, false, &out)
-                        .map_err(|e| crate::Error::from(e).context(scene.display().to_string()))?;
-                    crate::write_text(&scene, &text)
-                })?);
-            }
-            // Render local + objects, composite over the plate -> final.exr/.png.
-            Stage::Insert => {
-                let s = &p.scene;
-                let fin = out.join("final.exr");
-                let spp = settings.spp.unwrap_or(s.spp);
-                let exposure =
-                    crate::insert::Exposure::parse(&s.exposure, || p.board_spec(dir), "scene.exposure")?;
-                let board = matches!(exposure, crate::insert::Exposure::Board(_));
-                let mut artifacts = vec![fin.clone(), fin.with_extension("png")];
-                let mut inputs = vec![scene.clone(), camera.clone(), env.clone(), rel(&p.plate)];
-                inputs.extend(s.objects.iter().filter_map(|o| o.get("path")?.as_str().map(&rel)));
-                if board {
-                    artifacts.push(crate::board::record_path(&fin));
-                    inputs.push(rel(&p.calibrate.reference));
-                }
-                let run = StageRun {
-                    stage,
-                    name: stage.name().into(),
-                    inputs,
-                    options: format!(
-                        "spp {spp} seed {} exposure {} reflectance {}",
-                        s.seed, s.exposure, s.board_reflectance
-                    ),
-                    artifacts,
-                };
-                reports.push(run_stage(&out, run, settings.force, observer, || {
-                    let mut is = crate::insert::InsertSettings::new(scene.clone(), fin.clone());
-                    is.overrides = crate::settings::Overrides {
-                        render: inlay_scene::RenderOverrides {
-                            spp: Some(spp),
-                            seed: Some(s.seed),
-                            ..Default::default()
-                        },
-                        threads: settings.threads,
-                        origin: inlay_scene::SettingOrigin::Project,
-                    };
-                    is.passes = Some(out.join("passes"));
-                    is.exposure = exposure.clone();
-                    crate::insert::run(&is, observer).map(|_| ())
-                })?);
-            }
+            Stage::Calibrate => calibrate_stage(&ctx, stage, &mut reports)?,
+            Stage::Hdr => hdr_stages(&ctx, stage, &mut reports)?,
+            Stage::Probe => probe_stage(&ctx, stage, &mut reports)?,
+            Stage::Scene => scene_stage(&ctx, stage, &mut reports)?,
+            Stage::Insert => insert_stage(&ctx, stage, &mut reports)?,
             Stage::Track => unreachable!("track is not in a project's order"),
         }
     }
     let summary = serde_json::to_string_pretty(&reports)? + "\n";
     crate::write_text(&out.join("run.json"), &summary)?;
     Ok(reports)
+}
+
+/// What every stage of a project run sees: the project, its folders and artifact paths.
+#[derive(Clone, Copy)]
+struct Ctx<'a> {
+    p: &'a Project,
+    dir: &'a Path,
+    out: &'a Path,
+    camera: &'a Path,
+    env: &'a Path,
+    scene: &'a Path,
+    balls: &'a [PathBuf],
+    settings: &'a RunSettings,
+    observer: &'a dyn Observer,
+}
+
+/// Chessboard photos -> camera.json (world = the reference view's board).
+fn calibrate_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Result<()> {
+    let Ctx { p, dir, out, camera, settings, observer, .. } = *c;
+    let rel = |s: &str| dir.join(s);
+    let c = &p.calibrate;
+    let images: Vec<PathBuf> = c.images.iter().map(|s| rel(s)).collect();
+    let run = StageRun {
+        stage,
+        name: stage.name().into(),
+        inputs: images.clone(),
+        options: serde_json::to_string(c)?,
+        artifacts: vec![camera.to_path_buf()],
+    };
+    reports.push(run_stage(out, run, settings.force, observer, || {
+        let board = crate::calibrate::parse_board(&c.board, c.square, "calibrate.board")?;
+        let flags = inlay_calibrate::CalibrationFlags {
+            fix_k3: c.fix_k3,
+            zero_tangent: c.zero_tangent,
+            fix_aspect: c.fix_aspect,
+            ..Default::default()
+        };
+        let s =
+            crate::calibrate::CalibrateSettings::new(images.clone(), board, Some(&rel(&c.reference)), flags)?;
+        let cal = crate::calibrate::run(&s, observer)?;
+        crate::calibrate::save(&cal, camera)
+    })?);
+    Ok(())
+}
+
+/// Each ball view's bracket -> ball_N.exr.
+fn hdr_stages(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Result<()> {
+    let Ctx { p, dir, out, balls, settings, observer, .. } = *c;
+    let rel = |s: &str| dir.join(s);
+    for (i, b) in p.ball.iter().enumerate() {
+        let imgs: Vec<PathBuf> = b.images.iter().map(|s| rel(s)).collect();
+        let mut inputs = imgs.clone();
+        inputs.push(rel(&b.times));
+        let run = StageRun {
+            stage,
+            name: format!("{}_{i}", stage.name()),
+            inputs,
+            options: serde_json::to_string(b)?,
+            artifacts: vec![balls[i].clone()],
+        };
+        reports.push(run_stage(out, run, settings.force, observer, || {
+            let s = crate::hdr::HdrSettings::new(imgs.clone(), crate::hdr::Times::File(rel(&b.times)));
+            let made = crate::hdr::run(&s, observer)?;
+            crate::hdr::save(&made.map, &balls[i])?;
+            let response = crate::hdr::sidecar(&balls[i], "response.json");
+            crate::write_json(&response, &made.response)
+        })?);
+    }
+    Ok(())
+}
+
+/// Unwrap (and merge the second view) -> env.exr in the world frame.
+fn probe_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Result<()> {
+    let Ctx { p, out, env, balls, settings, observer, .. } = *c;
+    let pr = &p.probe;
+    let run = StageRun {
+        stage,
+        name: stage.name().into(),
+        inputs: balls.to_vec(),
+        options: serde_json::to_string(pr)?,
+        artifacts: vec![env.to_path_buf()],
+    };
+    reports.push(run_stage(out, run, settings.force, observer, || {
+        let circle = crate::probe::Circle::parse(&pr.circle)?;
+        let mut s = crate::probe::ProbeSettings::ball(balls[0].clone(), circle, pr.width);
+        s.rotate_deg = pr.rotate;
+        s.second = balls.get(1).map(|b| crate::probe::SecondView {
+            photo: b.clone(),
+            circle: None,
+            angle_deg: pr.second_angle,
+        });
+        let made = crate::probe::run(&s, observer)?;
+        Ok(inlay_io::write_rgb(env, &made.env)?)
+    })?);
+    Ok(())
+}
+
+/// Camera + env + ground + objects -> scene.json (paths relative to it).
+fn scene_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Result<()> {
+    let Ctx { p, dir, out, camera, env, scene, settings, observer, .. } = *c;
+    let rel = |s: &str| dir.join(s);
+    let (json, object_files) = scene_json(p, dir);
+    let mut inputs = vec![camera.to_path_buf(), env.to_path_buf(), rel(&p.plate)];
+    inputs.extend(object_files);
+    let run = StageRun {
+        stage,
+        name: stage.name().into(),
+        inputs,
+        options: format!("{}|{}", serde_json::to_string(&p.scene)?, p.plate),
+        artifacts: vec![scene.to_path_buf()],
+    };
+    reports.push(run_stage(out, run, settings.force, observer, || {
+        // Built as a value, checked by the scene loader before it is written, so a
+        // bad object is reported by this stage with its key.
+        let text = serde_json::to_string_pretty(&json)? + "\n";
+        inlay_scene::load_scene_str(&text, false, out)
+            .map_err(|e| crate::Error::from(e).context(scene.display().to_string()))?;
+        crate::write_text(scene, &text)
+    })?);
+    Ok(())
+}
+
+/// Render local + objects, composite over the plate -> final.exr/.png.
+fn insert_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Result<()> {
+    let Ctx { p, dir, out, camera, env, scene, settings, observer, .. } = *c;
+    let rel = |s: &str| dir.join(s);
+    let s = &p.scene;
+    let fin = out.join("final.exr");
+    let spp = settings.spp.unwrap_or(s.spp);
+    let exposure = crate::insert::Exposure::parse(&s.exposure, || p.board_spec(dir), "scene.exposure")?;
+    let board = matches!(exposure, crate::insert::Exposure::Board(_));
+    let mut artifacts = vec![fin.clone(), fin.with_extension("png")];
+    let mut inputs = vec![scene.to_path_buf(), camera.to_path_buf(), env.to_path_buf(), rel(&p.plate)];
+    inputs.extend(s.objects.iter().filter_map(|o| o.get("path")?.as_str().map(&rel)));
+    if board {
+        artifacts.push(crate::board::record_path(&fin));
+        inputs.push(rel(&p.calibrate.reference));
+    }
+    let run = StageRun {
+        stage,
+        name: stage.name().into(),
+        inputs,
+        options: format!(
+            "spp {spp} seed {} exposure {} reflectance {}",
+            s.seed, s.exposure, s.board_reflectance
+        ),
+        artifacts,
+    };
+    reports.push(run_stage(out, run, settings.force, observer, || {
+        let mut is = crate::insert::InsertSettings::new(scene.to_path_buf(), fin.clone());
+        is.overrides = crate::settings::Overrides {
+            render: inlay_scene::RenderOverrides { spp: Some(spp), seed: Some(s.seed), ..Default::default() },
+            threads: settings.threads,
+            origin: inlay_scene::SettingOrigin::Project,
+        };
+        is.passes = Some(out.join("passes"));
+        is.exposure = exposure.clone();
+        crate::insert::run(&is, observer).map(|_| ())
+    })?);
+    Ok(())
 }
 
 /// The scene artifact of a project (paths relative to `out/`) and the object files it names.

@@ -3,7 +3,6 @@ pub mod bench;
 pub mod calibrate;
 pub mod cloth;
 pub mod demo;
-pub mod demo_video;
 pub mod hdr;
 pub mod insert;
 pub mod merge;

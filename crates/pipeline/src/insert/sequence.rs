@@ -205,18 +205,7 @@ pub(super) fn run_sequence(
     if !(fps.is_finite() && fps > 0.0) {
         bail!("--fps must be a positive number, got {fps}");
     }
-    // Finals: OUT/frame_%04d.exr, or OUT itself when it is a pattern.
-    let out_text = a.out.to_string_lossy().into_owned();
-    let pattern = if inlay_scene::sequence::has_frame_field(&out_text) {
-        out_text
-    } else if inlay_io::ImageFormat::from_path(&a.out).is_ok() {
-        bail!(
-            "--out {}: with --frames, OUT is a directory (finals DIR/frame_0001.exr …) or a pattern with %04d",
-            a.out.display()
-        );
-    } else {
-        a.out.join("frame_%04d.exr").to_string_lossy().into_owned()
-    };
+    let pattern = finals_pattern(&a.out)?;
     let out_of = |f: u32| PathBuf::from(inlay_scene::sequence::frame_path(&pattern, f));
     inlay_io::ImageFormat::from_path(&out_of(range.first))?;
     let out_dir = out_of(range.first).parent().map(Path::to_path_buf).unwrap_or_default();
@@ -234,19 +223,7 @@ pub(super) fn run_sequence(
             );
         }
     }
-    // Plates: --background, the sequence's, or the scene's single plate.
-    let plates = match (&a.background, &sequence) {
-        (Some(b), _) => open_plates(b, scene.file.sequence.as_ref().map_or(1, |s| s.first_frame))?,
-        (None, Some(seq)) => match &seq.plates {
-            inlay_scene::sequence::PlateSource::Images(p) => {
-                Plates::Pattern(p.to_string_lossy().into_owned())
-            }
-            inlay_scene::sequence::PlateSource::Video { path, first_frame } => {
-                Plates::Video(crate::video::VideoFrames::open(path, *first_frame)?, path.clone())
-            }
-        },
-        (None, None) => Plates::Single(plate_path(a, &scene)?),
-    };
+    let plates = sequence_plates(a, &scene, sequence.as_ref())?;
     let polygon = prepare_local(&mut scene, &set)?;
     // A board exposure is measured once, on the reference view, for every frame.
     if let (Exposure::Board(spec), None) = (&set.exposure, &sq.tile) {
@@ -255,22 +232,7 @@ pub(super) fn run_sequence(
         set.exposure = Exposure::Given(scale);
     }
     let span = sequence.as_ref().map_or((range.first, range.last), |s| (s.frames.first, s.frames.last));
-    let read_for_tracking = |f: u32| -> Result<(PathBuf, Image<Rgb>)> {
-        let p = plates.path(f)?;
-        let img = inlay_io::read_rgb(&p).with_context(|| format!("reading the plate {}", p.display()))?;
-        Ok((plates.name(f), img))
-    };
-    let mut cameras = match sequence.as_ref().map(|s| &s.cameras) {
-        None | Some(inlay_scene::sequence::CameraSource::Scene) => Cameras::Scene(scene.camera.clone()),
-        Some(inlay_scene::sequence::CameraSource::Path(p)) => {
-            let path = inlay_camera_path::CameraPath::read(p)?;
-            Cameras::Path(path)
-        }
-        Some(inlay_scene::sequence::CameraSource::Board(b)) => {
-            let intrinsics = inlay_camera_path::Intrinsics::of(&scene.camera);
-            Cameras::Board(crate::track::BoardTracker::new(*b, intrinsics, span, read_for_tracking))
-        }
-    };
+    let mut cameras = sequence_cameras(sequence.as_ref(), &scene.camera, span, &plates)?;
 
     let frames = range.frames();
     // Every plate of an image sequence must be there before anything is rendered.
@@ -376,6 +338,64 @@ pub(super) fn run_sequence(
         }
     }
 
+    let done = Done {
+        summaries,
+        reports,
+        poses,
+        pngs,
+        interrupted,
+        board_cameras: matches!(cameras, Cameras::Board(_)),
+    };
+    let run = RunInfo {
+        range,
+        out_dir: &out_dir,
+        pattern: &pattern,
+        fps,
+        spp,
+        seed,
+        width: scene.camera.width,
+        height: scene.camera.height,
+        t_start,
+    };
+    finish_sequence(a, sq, &set, run, done, observer)
+}
+
+/// What the frame loop of [`run_sequence`] made.
+struct Done {
+    summaries: Vec<FrameSummary>,
+    reports: Vec<TrackedFrame>,
+    poses: Vec<inlay_camera_path::FramePose>,
+    pngs: Vec<PathBuf>,
+    interrupted: Option<String>,
+    /// The cameras came from the board in each plate (the report is printed).
+    board_cameras: bool,
+}
+
+/// The run's fixed facts that the end of a sequence reports.
+struct RunInfo<'a> {
+    range: inlay_scene::FrameRange,
+    out_dir: &'a Path,
+    pattern: &'a str,
+    fps: f64,
+    spp: u32,
+    seed: u64,
+    width: u32,
+    height: u32,
+    t_start: Instant,
+}
+
+/// The end of a sequence: the camera report and the video of the frames written, the summary.
+fn finish_sequence(
+    a: &InsertSettings,
+    sq: &SequenceSettings,
+    set: &super::Settings,
+    run: RunInfo<'_>,
+    done: Done,
+    observer: &dyn Observer,
+) -> Result<serde_json::Value> {
+    let RunInfo { range, out_dir, pattern, fps, spp, seed, t_start, .. } = run;
+    let Done { summaries, reports, poses, pngs, interrupted, .. } = done;
+    let out_of = |f: u32| PathBuf::from(inlay_scene::sequence::frame_path(pattern, f));
     // The camera report of the frames written.
     let (first_done, last_done) = (
         summaries.first().map_or(range.first, |s| s.frame),
@@ -393,7 +413,7 @@ pub(super) fn run_sequence(
         frames: reports,
     };
     crate::write_json(&report_path, &report)?;
-    if matches!(cameras, Cameras::Board(_)) {
+    if done.board_cameras {
         for line in crate::track::report_lines(&report) {
             observer.note(&line);
         }
@@ -423,7 +443,7 @@ pub(super) fn run_sequence(
     let composite_s: f64 = summaries.iter().map(|s| s.composite_s).sum();
     let j = serde_json::json!({
         "scene": a.scene, "frames": summaries, "mode": set.mode.name(),
-        "width": scene.camera.width, "height": scene.camera.height, "spp": spp, "seed": seed,
+        "width": run.width, "height": run.height, "spp": spp, "seed": seed,
         "camera_report": report_path, "mp4": mp4, "render_s": render_s, "composite_s": composite_s,
         "total_s": total_s, "complete": interrupted.is_none(),
     });
@@ -449,4 +469,65 @@ pub(super) fn run_sequence(
         return Err(crate::Error::Cancelled(format!("{msg}: frames {first_done}-{last_done} were written")));
     }
     Ok(j)
+}
+
+/// The finals' path pattern: OUT/frame_%04d.exr, or OUT itself when it is a pattern.
+fn finals_pattern(out: &Path) -> Result<String> {
+    let out_text = out.to_string_lossy().into_owned();
+    Ok(if inlay_scene::sequence::has_frame_field(&out_text) {
+        out_text
+    } else if inlay_io::ImageFormat::from_path(out).is_ok() {
+        bail!(
+            "--out {}: with --frames, OUT is a directory (finals DIR/frame_0001.exr …) or a pattern with %04d",
+            out.display()
+        );
+    } else {
+        out.join("frame_%04d.exr").to_string_lossy().into_owned()
+    })
+}
+
+/// The plates: `--background`, the sequence's, or the scene's single plate.
+fn sequence_plates(
+    a: &InsertSettings,
+    scene: &inlay_scene::LoadedScene,
+    sequence: Option<&inlay_scene::Sequence>,
+) -> Result<Plates> {
+    Ok(match (&a.background, sequence) {
+        (Some(b), _) => open_plates(b, scene.file.sequence.as_ref().map_or(1, |s| s.first_frame))?,
+        (None, Some(seq)) => match &seq.plates {
+            inlay_scene::sequence::PlateSource::Images(p) => {
+                Plates::Pattern(p.to_string_lossy().into_owned())
+            }
+            inlay_scene::sequence::PlateSource::Video { path, first_frame } => {
+                Plates::Video(crate::video::VideoFrames::open(path, *first_frame)?, path.clone())
+            }
+        },
+        (None, None) => Plates::Single(plate_path(a, scene)?),
+    })
+}
+
+/// Where the sequence's cameras come from: the scene's, a camera-path file, or the board in
+/// each plate (tracked over `span`).
+fn sequence_cameras<'a>(
+    sequence: Option<&inlay_scene::Sequence>,
+    camera: &inlay_core::PinholeCamera,
+    span: (u32, u32),
+    plates: &'a Plates,
+) -> Result<Cameras<'a>> {
+    let read_for_tracking = |f: u32| -> Result<(PathBuf, Image<Rgb>)> {
+        let p = plates.path(f)?;
+        let img = inlay_io::read_rgb(&p).with_context(|| format!("reading the plate {}", p.display()))?;
+        Ok((plates.name(f), img))
+    };
+    Ok(match sequence.map(|s| &s.cameras) {
+        None | Some(inlay_scene::sequence::CameraSource::Scene) => Cameras::Scene(camera.clone()),
+        Some(inlay_scene::sequence::CameraSource::Path(p)) => {
+            let path = inlay_camera_path::CameraPath::read(p)?;
+            Cameras::Path(path)
+        }
+        Some(inlay_scene::sequence::CameraSource::Board(b)) => {
+            let intrinsics = inlay_camera_path::Intrinsics::of(camera);
+            Cameras::Board(crate::track::BoardTracker::new(*b, intrinsics, span, read_for_tracking))
+        }
+    })
 }

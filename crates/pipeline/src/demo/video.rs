@@ -14,18 +14,18 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
+use crate::{bail, Context, Observer, Result};
 use glam::DVec3;
 use inlay_core::color::luminance;
 use inlay_core::{Image, PinholeCamera, Rgb};
 use inlay_render::{render_differential, DifferentialScene, RenderOptions};
 use inlay_sim::{simulate, Cloth, ClothSpec, Collider, TriangleMesh};
 
-use super::demo::{
+use super::{
     board_texture, compare_strip, cube_obj, rmse_where, scaled, sky_map, BOARD, FOCAL_PER_WIDTH,
     PHOTO_EXPOSURE, SKY_SIZE, SQUARE_M, TABLE_ALBEDO,
 };
-use inlay_pipeline::write_text;
+use crate::write_text;
 
 /// Frames of the sequence by default.
 pub const DEFAULT_FRAMES: u32 = 24;
@@ -85,7 +85,7 @@ const STEP_SAFETY: f64 = 0.8;
 const CHANGED_THRESHOLD: f32 = 0.005;
 const CHANGED_BOX_PX: usize = 7;
 
-fn dir_of(a: &super::demo::Args) -> PathBuf {
+fn dir_of(a: &super::DemoSettings) -> PathBuf {
     a.out.join("video")
 }
 
@@ -274,7 +274,10 @@ fn rotation_angle_deg(a: glam::DMat3, b: glam::DMat3) -> f64 {
 }
 
 /// The tracked pose of each frame from the sequence's camera report, by frame number.
-fn tracked_poses(out: &Path, n: u32) -> Result<Vec<(u32, String, DVec3, glam::DMat3)>> {
+/// A tracked camera of the report: frame, how it was found, centre, camera_from_world rotation.
+type TrackedPose = (u32, String, DVec3, glam::DMat3);
+
+fn tracked_poses(out: &Path, n: u32) -> Result<Vec<TrackedPose>> {
     let path = out.join(format!("cameras_{:04}-{n:04}.json", 1));
     let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
     let v: serde_json::Value =
@@ -301,22 +304,14 @@ fn load_average() -> Option<[f64; 3]> {
     (v.len() == 3).then(|| [v[0], v[1], v[2]])
 }
 
-/// Runs `inlay demo --video`.
-pub fn run(a: &super::demo::Args) -> Result<()> {
+/// Runs the video demo (into `OUT/video`); returns its report.
+pub fn run(a: &super::DemoSettings, observer: &dyn Observer) -> Result<serde_json::Value> {
     let n = a.frames;
     let spp = a.spp.unwrap_or(DEFAULT_SPP);
     if !(2..=1000).contains(&n) {
         bail!("--frames {n}: the video demo needs 2..=1000 frames");
     }
-    if a.width < 160 || a.width > 4096 || !a.width.is_multiple_of(4) {
-        bail!("--width {}: must be a multiple of 4 in 160..=4096", a.width);
-    }
-    if spp == 0 {
-        bail!("--spp must be at least 1");
-    }
-    if a.threads == Some(0) {
-        bail!("--threads must be at least 1");
-    }
+    a.validate()?;
     let load_before = load_average();
     let t_all = Instant::now();
     let (w, h) = (a.width, a.width * 3 / 4);
@@ -338,52 +333,36 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
     let scene_path = dir.join("scene.json");
     let scene = scene_json(w, h, n, spp, a.seed);
     write_text(&scene_path, &(serde_json::to_string_pretty(&scene)? + "\n"))?;
-    println!(
+    observer.status(&format!(
         "demo --video: sky, table and box in {world_s:.2} s; cloth {CLOTH_N}x{CLOTH_N} over {n} frames ({substeps} substeps a frame) in {sim_s:.2} s"
-    );
+    ));
 
     // The shoot: plates and truth along the camera path.
     let t0 = Instant::now();
-    let shoot_seed = a.seed + SHOOT_SEED_OFFSET;
-    let mut truth_cams = Vec::new();
-    let mut masks = Vec::new();
-    let (mut load_s, mut render_s) = (0.0, 0.0);
-    for f in 1..=n {
-        let cam = true_camera(w, h, f as f64, n);
-        let shot = shoot_frame(&scene_path, (w, h, n), f, shoot_seed, a.threads)?;
-        let (plate, truth, mask) = (shot.plate, shot.truth, shot.mask);
-        load_s += shot.load_s;
-        render_s += shot.render_s;
-        inlay_io::write_rgb(&dir.join(format!("plates/frame_{f:04}.png")), &plate)?;
-        inlay_io::write_rgb(&dir.join(format!("truth/frame_{f:04}.exr")), &truth)?;
-        masks.push(mask);
-        truth_cams.push(cam);
-    }
-    write_text(&dir.join("truth/cameras.json"), &(serde_json::to_string_pretty(&truth_cams)? + "\n"))?;
+    let shot = shoot_sequence(&dir, &scene_path, (w, h, n), a)?;
+    let (truth_cams, masks, load_s, render_s) = (shot.cameras, shot.masks, shot.load_s, shot.render_s);
     let shoot_s = t0.elapsed().as_secs_f64();
-    println!(
+    observer.status(&format!(
         "demo --video: shot {n} plates and truth frames ({w}x{h}, {SHOOT_SPP} spp) in {shoot_s:.2} s (loading {load_s:.2} s, rendering {render_s:.2} s)"
-    );
+    ));
 
-    // The sequence pipeline, through insert's own flags.
+    // The sequence pipeline.
     let t0 = Instant::now();
     let out = dir.join("out");
-    let mut settings = inlay_pipeline::insert::InsertSettings::new(scene_path.clone(), out.clone());
-    settings.overrides = inlay_pipeline::settings::Overrides::flags(
+    let mut settings = crate::insert::InsertSettings::new(scene_path.clone(), out.clone());
+    settings.overrides = crate::settings::Overrides::flags(
         inlay_scene::RenderOverrides { spp: Some(spp), seed: Some(a.seed), ..Default::default() },
         a.threads,
     );
-    settings.exposure = inlay_pipeline::insert::Exposure::Given(PHOTO_EXPOSURE);
-    settings.sequence = Some(inlay_pipeline::insert::SequenceSettings {
+    settings.exposure = crate::insert::Exposure::Given(PHOTO_EXPOSURE);
+    settings.sequence = Some(crate::insert::SequenceSettings {
         frames: inlay_scene::FrameRange { first: 1, last: n, step: 1 },
         fps: 24.0,
         video: true,
         tile: None,
         layers: None,
     });
-    let observer = crate::util::Terminal::new();
-    inlay_pipeline::insert::run(&settings, &observer).context("demo --video: inlay insert --frames")?;
-    drop(observer);
+    crate::insert::run(&settings, observer).context("demo --video: inlay insert --frames")?;
     let insert_s = t0.elapsed().as_secs_f64();
 
     // Errors against the truth.
@@ -395,64 +374,14 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
     let mut sum_bias_ch = 0.0;
     let mid = n.div_ceil(2);
     for f in 1..=n {
-        let truth = inlay_io::read_rgb(&dir.join(format!("truth/frame_{f:04}.exr")))?;
-        let plate = inlay_io::read_rgb(&dir.join(format!("plates/frame_{f:04}.png")))?;
-        let fin_path = out.join(format!("frame_{f:04}.exr"));
-        let fin =
-            inlay_io::read_rgb(&fin_path).with_context(|| format!("{}: the final", fin_path.display()))?;
-        if (fin.width, fin.height) != (truth.width, truth.height) {
-            bail!(
-                "{} is {}x{}, the truth {}x{}",
-                fin_path.display(),
-                fin.width,
-                fin.height,
-                truth.width,
-                truth.height
-            );
-        }
-        let mask = &masks[(f - 1) as usize];
-        let diff = box_mean(
-            &Image {
-                width: truth.width,
-                height: truth.height,
-                data: truth.data.iter().zip(&plate.data).map(|(t, p)| luminance(*t - *p)).collect(),
-            },
-            CHANGED_BOX_PX / 2,
-        );
-        let changed = |i: usize| mask[i] > 0.0 || diff.data[i].abs() > CHANGED_THRESHOLD;
-        let count = (0..truth.data.len()).filter(|&i| changed(i)).count();
-        let all = |_: usize| true;
-        let pose = poses.iter().find(|p| p.0 == f);
         let cam = &truth_cams[(f - 1) as usize];
-        let e = FrameError {
-            frame: f,
-            final_rmse: rmse_where(&fin, &truth, all),
-            plate_rmse: rmse_where(&plate, &truth, all),
-            final_rmse_changed: rmse_where(&fin, &truth, changed),
-            plate_rmse_changed: rmse_where(&plate, &truth, changed),
-            final_rmse_objects: rmse_where(&fin, &truth, |i| mask[i] > 0.5),
-            final_bias_changed: mean_difference(&fin, &truth, changed),
-            final_bias_objects: mean_difference(&fin, &truth, |i| mask[i] > 0.5),
-            changed_pixels: count,
-            camera_centre_error_mm: pose.map(|p| (p.2 - cam.center_world()).length() * 1e3),
-            camera_centre_error_mid_exposure_mm: pose.map(|p| {
-                let mid = true_camera(w, h, f as f64 + SHUTTER / 2.0, n);
-                (p.2 - mid.center_world()).length() * 1e3
-            }),
-            camera_rotation_error_deg: pose
-                .map(|p| rotation_angle_deg(p.3, cam.camera_from_world_rotation())),
-            tracking: pose.map(|p| p.1.clone()),
-        };
-        let px = truth.data.len() as f64;
+        let (e, count, px) = frame_error(&dir, (w, h, n), f, &masks[(f - 1) as usize], cam, &poses)?;
         sum_final += e.final_rmse.powi(2) * px;
         sum_plate += e.plate_rmse.powi(2) * px;
         sum_final_ch += e.final_rmse_changed.powi(2) * count as f64;
         sum_plate_ch += e.plate_rmse_changed.powi(2) * count as f64;
         sum_bias_ch += e.final_bias_changed * count as f64;
         n_ch += count;
-        if f == mid {
-            inlay_io::write_rgb(&dir.join("compare.png"), &compare_strip(&plate, &fin, &truth))?;
-        }
         errors.push(e);
     }
     let total_px = (n as f64) * (w as f64) * (h as f64);
@@ -509,16 +438,111 @@ pub fn run(a: &super::demo::Args) -> Result<()> {
         }
     });
     write_text(&dir.join("report.json"), &(serde_json::to_string_pretty(&report)? + "\n"))?;
-    println!(
+    observer.status(&format!(
         "demo --video: cameras tracked in {tracked} of {n} frames (centre within {centre_max:.1} mm, rotation within {rotation_max:.3}°)"
-    );
-    println!(
+    ));
+    observer.status(&format!(
         "demo --video: final vs truth RMSE {final_rmse:.5} (plate alone {plate_rmse:.5}); where the objects change the image {final_changed:.5} (plate alone {plate_changed:.5})"
-    );
-    println!(
+    ));
+    observer.status(&format!(
         "demo --video: {total_s:.1} s total (shoot {shoot_s:.1} s, insert {insert_s:.1} s); wrote {} and {}",
         dir.join("report.json").display(),
         dir.join("compare.png").display()
+    ));
+    Ok(report)
+}
+
+/// The true cameras, coverage masks and timings of a shot sequence.
+struct Shot {
+    cameras: Vec<PinholeCamera>,
+    masks: Vec<Vec<f32>>,
+    load_s: f64,
+    render_s: f64,
+}
+
+/// Renders every frame's plate and truth along the camera path into `dir/plates` and
+/// `dir/truth`.
+fn shoot_sequence(
+    dir: &Path,
+    scene_path: &Path,
+    (w, h, n): (u32, u32, u32),
+    a: &super::DemoSettings,
+) -> Result<Shot> {
+    let shoot_seed = a.seed + SHOOT_SEED_OFFSET;
+    let mut truth_cams = Vec::new();
+    let mut masks = Vec::new();
+    let (mut load_s, mut render_s) = (0.0, 0.0);
+    for f in 1..=n {
+        let cam = true_camera(w, h, f as f64, n);
+        let shot = shoot_frame(scene_path, (w, h, n), f, shoot_seed, a.threads)?;
+        let (plate, truth, mask) = (shot.plate, shot.truth, shot.mask);
+        load_s += shot.load_s;
+        render_s += shot.render_s;
+        inlay_io::write_rgb(&dir.join(format!("plates/frame_{f:04}.png")), &plate)?;
+        inlay_io::write_rgb(&dir.join(format!("truth/frame_{f:04}.exr")), &truth)?;
+        masks.push(mask);
+        truth_cams.push(cam);
+    }
+    write_text(&dir.join("truth/cameras.json"), &(serde_json::to_string_pretty(&truth_cams)? + "\n"))?;
+    Ok(Shot { cameras: truth_cams, masks, load_s, render_s })
+}
+
+/// One frame's errors against the truth, the number of pixels the objects change, and the
+/// frame's pixel count; the middle frame's comparison strip goes to `dir/compare.png`.
+fn frame_error(
+    dir: &Path,
+    (w, h, n): (u32, u32, u32),
+    f: u32,
+    mask: &[f32],
+    cam: &PinholeCamera,
+    poses: &[TrackedPose],
+) -> Result<(FrameError, usize, f64)> {
+    let truth = inlay_io::read_rgb(&dir.join(format!("truth/frame_{f:04}.exr")))?;
+    let plate = inlay_io::read_rgb(&dir.join(format!("plates/frame_{f:04}.png")))?;
+    let fin_path = dir.join("out").join(format!("frame_{f:04}.exr"));
+    let fin = inlay_io::read_rgb(&fin_path).with_context(|| format!("{}: the final", fin_path.display()))?;
+    if (fin.width, fin.height) != (truth.width, truth.height) {
+        bail!(
+            "{} is {}x{}, the truth {}x{}",
+            fin_path.display(),
+            fin.width,
+            fin.height,
+            truth.width,
+            truth.height
+        );
+    }
+    let diff = box_mean(
+        &Image {
+            width: truth.width,
+            height: truth.height,
+            data: truth.data.iter().zip(&plate.data).map(|(t, p)| luminance(*t - *p)).collect(),
+        },
+        CHANGED_BOX_PX / 2,
     );
-    Ok(())
+    let changed = |i: usize| mask[i] > 0.0 || diff.data[i].abs() > CHANGED_THRESHOLD;
+    let count = (0..truth.data.len()).filter(|&i| changed(i)).count();
+    let all = |_: usize| true;
+    let pose = poses.iter().find(|p| p.0 == f);
+    let e = FrameError {
+        frame: f,
+        final_rmse: rmse_where(&fin, &truth, all),
+        plate_rmse: rmse_where(&plate, &truth, all),
+        final_rmse_changed: rmse_where(&fin, &truth, changed),
+        plate_rmse_changed: rmse_where(&plate, &truth, changed),
+        final_rmse_objects: rmse_where(&fin, &truth, |i| mask[i] > 0.5),
+        final_bias_changed: mean_difference(&fin, &truth, changed),
+        final_bias_objects: mean_difference(&fin, &truth, |i| mask[i] > 0.5),
+        changed_pixels: count,
+        camera_centre_error_mm: pose.map(|p| (p.2 - cam.center_world()).length() * 1e3),
+        camera_centre_error_mid_exposure_mm: pose.map(|p| {
+            let mid = true_camera(w, h, f as f64 + SHUTTER / 2.0, n);
+            (p.2 - mid.center_world()).length() * 1e3
+        }),
+        camera_rotation_error_deg: pose.map(|p| rotation_angle_deg(p.3, cam.camera_from_world_rotation())),
+        tracking: pose.map(|p| p.1.clone()),
+    };
+    if f == n.div_ceil(2) {
+        inlay_io::write_rgb(&dir.join("compare.png"), &compare_strip(&plate, &fin, &truth))?;
+    }
+    Ok((e, count, truth.data.len() as f64))
 }
