@@ -1,5 +1,5 @@
 //! Development tool: detects and calibrates, printing the result as JSON.
-use inlay_calibrate::{calibrate, detect_chessboard, Board, BoardSize, CalibrationFlags, ViewInput};
+use inlay_calibrate::{calibrate, detect_chessboard, BoardSize, CalibrationFlags, Chessboard, ViewInput};
 use rayon::prelude::*;
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -44,7 +44,7 @@ fn main() {
         println!("mine - opencv: mean {:?} rms {:.4}", sum / n, (sq / n).sqrt());
     }
     let flags = CalibrationFlags { fix_aspect, ..Default::default() };
-    let cal = calibrate(&views, Board { size, square_m: 0.025 }, flags, None).expect("calibrate");
+    let cal = calibrate(&views, Chessboard::of(size, 0.025), flags, None).expect("calibrate");
     let t2 = t.elapsed().as_secs_f64();
     println!("detect {:.3} s, total {:.3} s", t1, t2);
     println!("K {:?}\ndist {:?}\nrms {:.4} std {:?}", cal.camera.k, cal.camera.dist.0, cal.rms_px, cal.std);

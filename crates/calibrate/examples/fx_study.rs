@@ -21,12 +21,10 @@ use std::path::Path;
 
 use glam::DVec2;
 use inlay_calibrate::{
-    calibrate, detect_chessboard, Board, BoardSize, Calibration, CalibrationFlags, ViewInput,
+    calibrate, detect_chessboard, BoardSize, Calibration, CalibrationFlags, Chessboard, ViewInput,
 };
 use inlay_core::Distortion;
-use inlay_testkit::chessboard::{
-    board_point, random_cameras, render_view, BoardSpec, PoseRange, RenderOptions,
-};
+use inlay_testkit::chessboard::{board_point, random_cameras, render_view, PoseRange, RenderOptions};
 use rayon::prelude::*;
 
 const SIZE: BoardSize = BoardSize { cols: 9, rows: 6 };
@@ -51,7 +49,7 @@ fn run(set: &[(String, Vec<DVec2>)], fix_aspect: bool) -> Calibration {
         .map(|(n, c)| ViewInput { image: n.clone(), width: 640, height: 480, corners: Ok(c.clone()) })
         .collect();
     let flags = CalibrationFlags { fix_aspect, ..Default::default() };
-    calibrate(&views, Board { size: SIZE, square_m: SQUARE }, flags, None).expect("calibrate")
+    calibrate(&views, Chessboard::of(SIZE, SQUARE), flags, None).expect("calibrate")
 }
 
 fn line(c: &Calibration) -> String {
@@ -77,7 +75,7 @@ fn line(c: &Calibration) -> String {
 /// then blurred, lit, noised and quantised like `render_view`.
 fn rimmed_view(
     cam: &inlay_core::PinholeCamera,
-    board: &BoardSpec,
+    board: &Chessboard,
     opts: &RenderOptions,
     rim: f64,
 ) -> inlay_testkit::chessboard::SyntheticView {
@@ -187,7 +185,7 @@ fn main() {
             let noise: f64 = args[5].parse().expect("NOISE");
             let rim: f64 = args.get(6).map(|r| r.parse().expect("RIM")).unwrap_or(0.0);
             std::fs::create_dir_all(dir).expect("out dir");
-            let board = BoardSpec { cols: SIZE.cols, rows: SIZE.rows, square: SQUARE };
+            let board = Chessboard { cols: SIZE.cols, rows: SIZE.rows, square: SQUARE };
             // Dark/white levels 25/240 and distances and tilts like the real set: squares of 20–45 px, boards turned up to 50°.
             let range =
                 PoseRange { distance: [0.33, 0.5], max_tilt_deg: 50.0, max_roll_deg: 30.0, margin_px: 15.0 };

@@ -1,9 +1,9 @@
 //! Development tool: detection rate and corner error on synthetic views under hard conditions.
 use inlay_calibrate::{detect_chessboard, BoardSize};
 use inlay_core::Distortion;
-use inlay_testkit::chessboard::{random_cameras, render_view, BoardSpec, PoseRange, RenderOptions};
+use inlay_testkit::chessboard::{random_cameras, render_view, Chessboard, PoseRange, RenderOptions};
 fn main() {
-    let board = BoardSpec { cols: 9, rows: 6, square: 0.03 };
+    let board = Chessboard { cols: 9, rows: 6, square: 0.03 };
     let size = BoardSize { cols: 9, rows: 6 };
     type Case = (&'static str, [u32; 2], f64, f64, f64, f64, f64, [f64; 2]);
     let cases: Vec<Case> = vec![

@@ -10,8 +10,7 @@ use glam::{DMat3, DVec2, DVec3};
 use inlay_core::{Distortion, PinholeCamera};
 use serde::{Deserialize, Serialize};
 
-use crate::detect::BoardSize;
-use crate::lm::{self, CalibrationFlags, Intrinsics, Pose, ViewObservations};
+use crate::lm::{self, CalibrationFlags, IntrinsicParams, Pose, ViewObservations};
 use crate::zhang;
 
 /// Fewest usable views for a calibration.
@@ -25,29 +24,7 @@ pub const OUTLIER_FACTOR: f64 = 5.0;
 /// … and also exceeds this absolute RMS (pixels).
 pub const OUTLIER_MIN_RMS_PX: f64 = 2.0;
 
-/// The chessboard: inner-corner counts and square size.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Board {
-    /// Inner corners per row and per column.
-    #[serde(flatten)]
-    pub size: BoardSize,
-    /// Square side (metres).
-    pub square_m: f64,
-}
-
-impl Board {
-    /// World coordinates of the inner corners in detection order (row by row): corner
-    /// (i, j) is at `(i·s, −j·s, 0)`. OpenCV's object points are `(i·s, j·s, 0)` with Z into
-    /// the board (away from the camera, since its corner order turns clockwise in the
-    /// image); a 180° turn about X gives CONVENTIONS.md's frame with Z out of the board
-    /// towards the camera, hence the minus sign on Y.
-    pub fn world_points(&self) -> Vec<DVec3> {
-        let s = self.square_m;
-        (0..self.size.rows)
-            .flat_map(|j| (0..self.size.cols).map(move |i| DVec3::new(i as f64 * s, -(j as f64) * s, 0.0)))
-            .collect()
-    }
-}
+pub use inlay_core::Chessboard;
 
 /// One input view: its name, size and detection outcome.
 #[derive(Clone, Debug)]
@@ -123,7 +100,7 @@ pub struct Calibration {
     /// Standard deviations of the intrinsics.
     pub std: IntrinsicsStd,
     /// The board.
-    pub board: Board,
+    pub board: Chessboard,
     /// The fixed-parameter flags used.
     pub flags: CalibrationFlags,
     /// Index into `views` of the reference view.
@@ -167,12 +144,12 @@ fn to_rows(m: &DMat3) -> [[f64; 3]; 3] {
 /// with a usable board — the last image when it has one).
 pub fn calibrate(
     views: &[ViewInput],
-    board: Board,
+    board: Chessboard,
     flags: CalibrationFlags,
     reference: Option<usize>,
 ) -> Result<Calibration, CalibrationError> {
     check_board(&board)?;
-    let n_corners = board.size.cols * board.size.rows;
+    let n_corners = board.cols * board.rows;
     let (width, height) = calibration_size(views);
     let mut reports = view_reports(views, n_corners, width, height);
     if let Some(r) = reference {
@@ -190,7 +167,7 @@ pub fn calibrate(
     let (k0, poses0) = fit.initial_guess(&used, &board2d, (width as f64, height as f64))?;
 
     // Levenberg–Marquardt, then outlier rejection and a refit.
-    let intr0: Intrinsics = [k0[0], k0[1], k0[2], k0[3], 0.0, 0.0, 0.0, 0.0, 0.0];
+    let intr0: IntrinsicParams = [k0[0], k0[1], k0[2], k0[3], 0.0, 0.0, 0.0, 0.0, 0.0];
     let mut all_poses: Vec<Option<Pose>> = vec![None; views.len()];
     for (p, &i) in poses0.iter().zip(&used) {
         all_poses[i] = Some(*p);
@@ -250,12 +227,12 @@ pub fn calibrate(
     })
 }
 
-fn check_board(board: &Board) -> Result<(), CalibrationError> {
-    if !(board.square_m > 0.0 && board.square_m.is_finite()) {
-        return Err(CalibrationError::Board(format!("square size {} must be positive", board.square_m)));
+fn check_board(board: &Chessboard) -> Result<(), CalibrationError> {
+    if !(board.square > 0.0 && board.square.is_finite()) {
+        return Err(CalibrationError::Board(format!("square size {} must be positive", board.square)));
     }
-    if board.size.cols < 3 || board.size.rows < 3 {
-        return Err(CalibrationError::Board(format!("{} needs at least 3x3 inner corners", board.size)));
+    if board.cols < 3 || board.rows < 3 {
+        return Err(CalibrationError::Board(format!("{} needs at least 3x3 inner corners", board.size())));
     }
     Ok(())
 }
@@ -343,7 +320,7 @@ impl Fit<'_> {
     /// every view fitted; a view without one starts from `fallback_pose`.
     fn refine_rejecting_outliers(
         &self,
-        mut intr: Intrinsics,
+        mut intr: IntrinsicParams,
         fallback_pose: Pose,
         used: &mut Vec<usize>,
         all_poses: &mut [Option<Pose>],
@@ -387,7 +364,7 @@ impl Fit<'_> {
         &self,
         board2d: &[DVec2],
         n_corners: usize,
-        intr: Intrinsics,
+        intr: IntrinsicParams,
         all_poses: &mut [Option<Pose>],
         reports: &mut [ViewReport],
     ) {

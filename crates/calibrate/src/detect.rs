@@ -37,7 +37,6 @@ use std::collections::{HashMap, VecDeque};
 
 use glam::DVec2;
 use inlay_core::Image;
-use serde::{Deserialize, Serialize};
 
 use crate::gray::{self, Gray};
 use crate::subpix;
@@ -83,20 +82,7 @@ const SUBPIX_HALF_MAX: usize = 12;
 /// Gaussian σ (pixels) of the smoothing before the sub-pixel gradients.
 pub const SUBPIX_SIGMA: f32 = 1.0;
 
-/// The number of inner corners of a chessboard: `cols` per row, `rows` per column.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct BoardSize {
-    /// Inner corners along a row (OpenCV's pattern width).
-    pub cols: usize,
-    /// Inner corners along a column (OpenCV's pattern height).
-    pub rows: usize,
-}
-
-impl std::fmt::Display for BoardSize {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}x{}", self.cols, self.rows)
-    }
-}
+pub use inlay_core::BoardSize;
 
 /// Why a board was not found in an image.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]

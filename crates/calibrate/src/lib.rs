@@ -36,7 +36,8 @@ pub mod undistort;
 pub mod zhang;
 
 pub use calibration::{
-    calibrate, Board, Calibration, CalibrationError, IntrinsicsStd, ViewInput, ViewReport, SIZE_TOLERANCE_PX,
+    calibrate, Calibration, CalibrationError, Chessboard, IntrinsicsStd, ViewInput, ViewReport,
+    SIZE_TOLERANCE_PX,
 };
 pub use detect::{detect_chessboard, BoardSize, DetectError};
 pub use lm::CalibrationFlags;

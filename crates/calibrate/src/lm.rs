@@ -37,10 +37,10 @@ pub struct CalibrationFlags {
     pub fix_intrinsics: bool,
 }
 
-/// Intrinsics in the order `[fx, fy, cx, cy, k1, k2, p1, p2, k3]`.
-pub type Intrinsics = [f64; 9];
+/// The intrinsic parameters in the order `[fx, fy, cx, cy, k1, k2, p1, p2, k3]`.
+pub type IntrinsicParams = [f64; 9];
 
-/// Names of the entries of [`Intrinsics`].
+/// Names of the entries of [`IntrinsicParams`].
 pub const INTRINSIC_NAMES: [&str; 9] = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"];
 
 /// One view's observations: board points (world frame, Z = 0) and their detected pixels.
@@ -65,7 +65,7 @@ pub struct Pose {
 #[derive(Clone, Debug)]
 pub struct Solution {
     /// Refined intrinsics.
-    pub intrinsics: Intrinsics,
+    pub intrinsics: IntrinsicParams,
     /// Refined poses, one per view.
     pub poses: Vec<Pose>,
     /// Overall RMS reprojection error (pixels): `sqrt(Σ |r|² / points)`.
@@ -78,7 +78,7 @@ pub struct Solution {
     pub iterations: usize,
 }
 
-/// The free intrinsic parameters: indices into [`Intrinsics`]; with a fixed aspect ratio the
+/// The free intrinsic parameters: indices into [`IntrinsicParams`]; with a fixed aspect ratio the
 /// first free parameter is the common focal `f` (fx = aspect · f, fy = f), tagged `usize::MAX`.
 fn free_intrinsics(flags: CalibrationFlags) -> Vec<usize> {
     if flags.fix_intrinsics {
@@ -105,7 +105,7 @@ type JacobianSlots<'a> = (&'a mut [[f64; 9]; 2], &'a mut [[f64; 6]; 2]);
 
 /// Projects one point; returns the pixel and, if asked, the 2×9 derivative with respect to
 /// the intrinsics and the 2×6 derivative with respect to the pose (ω, t).
-fn project(k: &Intrinsics, pose: &Pose, x_world: DVec3, jac: Option<JacobianSlots>) -> Option<DVec2> {
+fn project(k: &IntrinsicParams, pose: &Pose, x_world: DVec3, jac: Option<JacobianSlots>) -> Option<DVec2> {
     let a = pose.r * x_world;
     let pc = a + pose.t;
     if pc.z <= 0.0 {
@@ -167,7 +167,7 @@ fn project(k: &Intrinsics, pose: &Pose, x_world: DVec3, jac: Option<JacobianSlot
 }
 
 /// Projects `x_world` with intrinsics `k` and pose `pose` (OpenCV's model).
-pub fn project_point(k: &Intrinsics, pose: &Pose, x_world: DVec3) -> Option<DVec2> {
+pub fn project_point(k: &IntrinsicParams, pose: &Pose, x_world: DVec3) -> Option<DVec2> {
     project(k, pose, x_world, None)
 }
 
@@ -181,7 +181,7 @@ pub fn exp_so3(w: DVec3) -> DMat3 {
 }
 
 /// Sum of squared residuals, per view, and whether every point projected.
-fn costs(views: &[ViewObservations], k: &Intrinsics, poses: &[Pose]) -> Option<Vec<f64>> {
+fn costs(views: &[ViewObservations], k: &IntrinsicParams, poses: &[Pose]) -> Option<Vec<f64>> {
     views
         .iter()
         .zip(poses)
@@ -198,7 +198,7 @@ fn costs(views: &[ViewObservations], k: &Intrinsics, poses: &[Pose]) -> Option<V
 /// Builds `JᵀJ` and `Jᵀr` over the free parameters.
 fn normal_equations(
     views: &[ViewObservations],
-    k: &Intrinsics,
+    k: &IntrinsicParams,
     poses: &[Pose],
     free: &[usize],
     aspect: f64,
@@ -242,12 +242,12 @@ fn normal_equations(
 }
 
 fn apply_step(
-    k: &Intrinsics,
+    k: &IntrinsicParams,
     poses: &[Pose],
     free: &[usize],
     aspect: f64,
     delta: &DVector<f64>,
-) -> (Intrinsics, Vec<Pose>) {
+) -> (IntrinsicParams, Vec<Pose>) {
     let mut k2 = *k;
     for (q, &f) in free.iter().enumerate() {
         if f == usize::MAX {
@@ -276,7 +276,7 @@ fn apply_step(
 /// at the start.
 pub fn refine(
     views: &[ViewObservations],
-    k: Intrinsics,
+    k: IntrinsicParams,
     poses: Vec<Pose>,
     flags: CalibrationFlags,
 ) -> Option<Solution> {
@@ -363,7 +363,7 @@ mod tests {
     #[test]
     fn projection_matches_hand_computed_opencv_formula() {
         // Identity pose, point (0.1, −0.2, 1): x = 0.1, y = −0.2, r² = 0.05.
-        let k: Intrinsics = [800.0, 780.0, 320.0, 240.0, -0.3, 0.1, 0.001, -0.002, 0.05];
+        let k: IntrinsicParams = [800.0, 780.0, 320.0, 240.0, -0.3, 0.1, 0.001, -0.002, 0.05];
         let pose = Pose { r: DMat3::IDENTITY, t: DVec3::ZERO };
         let p = project_point(&k, &pose, DVec3::new(0.1, -0.2, 1.0)).unwrap();
         // radial = 1 − 0.3·0.05 + 0.1·0.0025 + 0.05·0.000125 = 0.98525625
@@ -378,7 +378,7 @@ mod tests {
 
     #[test]
     fn analytic_jacobian_matches_finite_differences() {
-        let k: Intrinsics = [800.0, 790.0, 320.0, 240.0, -0.3, 0.1, 0.001, -0.002, 0.05];
+        let k: IntrinsicParams = [800.0, 790.0, 320.0, 240.0, -0.3, 0.1, 0.001, -0.002, 0.05];
         let pose = Pose { r: exp_so3(DVec3::new(0.2, -0.3, 0.1)), t: DVec3::new(0.1, -0.05, 0.8) };
         let xw = DVec3::new(0.12, -0.07, 0.0);
         let mut ji = [[0.0; 9]; 2];

@@ -80,7 +80,7 @@ pub fn draw_overlay(img: &mut Image<[u8; 3]>, cal: &Calibration, index: usize) {
     }
     if index == cal.reference {
         if let Some(cam) = view_camera(cal, index) {
-            let len = AXIS_SQUARES * cal.board.square_m;
+            let len = AXIS_SQUARES * cal.board.square;
             let thick = (2.0 * scale).round() as i64;
             for (axis, colour) in [DVec3::X, DVec3::Y, DVec3::Z].iter().zip(AXIS_COLOURS) {
                 let pts: Vec<Option<DVec2>> = (0..=AXIS_STEPS)

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use inlay_calibrate::{
-    calibrate, detect_chessboard, Board, BoardSize, Calibration, CalibrationFlags, ViewInput,
+    calibrate, detect_chessboard, BoardSize, Calibration, CalibrationFlags, Chessboard, ViewInput,
 };
 use rayon::prelude::*;
 
@@ -49,7 +49,7 @@ fn detect_all(paths: &[PathBuf], size: BoardSize) -> Vec<ViewInput> {
 fn run(paths: &[PathBuf], flags: CalibrationFlags) -> Calibration {
     let size = BoardSize { cols: 9, rows: 6 };
     let views = detect_all(paths, size);
-    calibrate(&views, Board { size, square_m: 0.025 }, flags, None).expect("calibration")
+    calibrate(&views, Chessboard::of(size, 0.025), flags, None).expect("calibration")
 }
 
 fn summary(c: &Calibration) -> String {
@@ -152,8 +152,7 @@ fn bouguet_example_all_twenty_views_with_its_13x12_board() {
     let paths: Vec<PathBuf> = (1..=20).map(|i| dir.join(format!("Image{i}.tif"))).collect();
     let size = BoardSize { cols: 13, rows: 12 };
     let views = detect_all(&paths, size);
-    let cal =
-        calibrate(&views, Board { size, square_m: 0.03 }, CalibrationFlags::default(), None).expect("cal");
+    let cal = calibrate(&views, Chessboard::of(size, 0.03), CalibrationFlags::default(), None).expect("cal");
     println!("{}", summary(&cal));
     for v in &cal.views {
         assert!(v.found && v.used, "{}: {:?}", v.image, v.reason);

@@ -1,13 +1,13 @@
 //! Known-answer tests on synthetic chessboard views rendered by `inlay_testkit::chessboard`.
 
 use glam::DVec2;
-use inlay_calibrate::{calibrate, detect_chessboard, Board, BoardSize, CalibrationFlags, ViewInput};
+use inlay_calibrate::{calibrate, detect_chessboard, BoardSize, CalibrationFlags, Chessboard, ViewInput};
 use inlay_core::Distortion;
 use inlay_testkit::chessboard::{
-    board_point, random_cameras, render_view, BoardSpec, PoseRange, RenderOptions, SyntheticView,
+    board_point, random_cameras, render_view, PoseRange, RenderOptions, SyntheticView,
 };
 
-const BOARD: BoardSpec = BoardSpec { cols: 9, rows: 6, square: 0.03 };
+const BOARD: Chessboard = Chessboard { cols: 9, rows: 6, square: 0.03 };
 
 fn views(
     size: [u32; 2],
@@ -59,13 +59,9 @@ fn noise_free_views_recover_intrinsics_within_a_tenth_of_a_percent() {
             corners: detect_chessboard(&v.image, board_size()).map_err(|e| e.to_string()),
         })
         .collect();
-    let cal = calibrate(
-        &inputs,
-        Board { size: board_size(), square_m: BOARD.square },
-        CalibrationFlags::default(),
-        None,
-    )
-    .expect("calibration");
+    let cal =
+        calibrate(&inputs, Chessboard::of(board_size(), BOARD.square), CalibrationFlags::default(), None)
+            .expect("calibration");
     let got = [cal.camera.k[0][0], cal.camera.k[1][1], cal.camera.k[0][2], cal.camera.k[1][2]];
     println!("K {got:?} dist {:?} rms {:.4}", cal.camera.dist.0, cal.rms_px);
     for (g, t) in got.iter().zip(&k) {
@@ -124,7 +120,7 @@ fn a_rim_beside_the_outer_row_does_not_pull_the_outer_corners() {
     // noise σ 0.01 applied after the occluder.
     let size = [640, 480];
     let range = PoseRange { distance: [0.33, 0.5], max_tilt_deg: 50.0, max_roll_deg: 30.0, margin_px: 15.0 };
-    let board = BoardSpec { cols: 9, rows: 6, square: 0.025 };
+    let board = Chessboard { cols: 9, rows: 6, square: 0.025 };
     let dist = Distortion([-0.29, 0.08, 0.0, 0.0, 0.0]);
     let cams = random_cameras(4, size, [535.0, 535.0, 342.0, 235.0], dist, &board, &range, 1);
     assert_eq!(cams.len(), 4);
@@ -238,7 +234,7 @@ fn a_view_with_bad_corners_is_reported_as_an_outlier_and_left_out() {
             *p += DVec2::new(rng.next_gaussian(), rng.next_gaussian()) * 4.0;
         }
     }
-    let board = Board { size: board_size(), square_m: BOARD.square };
+    let board = Chessboard::of(board_size(), BOARD.square);
     let cal = calibrate(&inp, board, CalibrationFlags::default(), None).expect("calibration");
     let v = &cal.views[2];
     assert!(v.found && !v.used, "{v:?}");
@@ -259,7 +255,7 @@ fn flags_hold_their_parameters_fixed() {
         RenderOptions::default(),
         41,
     );
-    let board = Board { size: board_size(), square_m: BOARD.square };
+    let board = Chessboard::of(board_size(), BOARD.square);
     let flags = CalibrationFlags { fix_aspect: true, fix_k3: true, zero_tangent: true, ..Default::default() };
     let cal = calibrate(&inputs(&vs), board, flags, None).expect("calibration");
     assert_eq!(cal.camera.k[0][0], cal.camera.k[1][1]);
@@ -281,7 +277,7 @@ fn nearly_fronto_parallel_views_still_calibrate() {
     let vs: Vec<SyntheticView> =
         cams.iter().map(|c| render_view(c, &BOARD, &RenderOptions::default())).collect();
     let flags = CalibrationFlags { fix_k3: true, zero_tangent: true, fix_aspect: true, ..Default::default() };
-    let board = Board { size: board_size(), square_m: BOARD.square };
+    let board = Chessboard::of(board_size(), BOARD.square);
     let cal = calibrate(&inputs(&vs), board, flags, None).expect("calibration");
     println!("fronto-parallel: K {:?} rms {:.4}", cal.camera.k, cal.rms_px);
     assert!((cal.camera.k[0][0] - 700.0).abs() / 700.0 < 0.02, "fx {}", cal.camera.k[0][0]);

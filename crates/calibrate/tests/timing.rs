@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use inlay_calibrate::{calibrate, detect_chessboard, Board, BoardSize, CalibrationFlags, ViewInput};
+use inlay_calibrate::{calibrate, detect_chessboard, BoardSize, CalibrationFlags, Chessboard, ViewInput};
 use rayon::prelude::*;
 
 fn left_views() -> Option<Vec<PathBuf>> {
@@ -48,8 +48,8 @@ fn thirteen_left_views_detect_and_calibrate_in_under_half_a_second() {
     for _ in 0..3 {
         let t = Instant::now();
         let views = detect_all(&paths, size);
-        let cal = calibrate(&views, Board { size, square_m: 0.025 }, CalibrationFlags::default(), None)
-            .expect("cal");
+        let cal =
+            calibrate(&views, Chessboard::of(size, 0.025), CalibrationFlags::default(), None).expect("cal");
         best = best.min(t.elapsed().as_secs_f64());
         assert!(cal.rms_px < 0.41);
     }

@@ -20,51 +20,12 @@
 use std::path::{Path, PathBuf};
 
 use glam::{DMat3, DQuat, DVec3};
-use inlay_core::{Distortion, PinholeCamera};
+pub use inlay_core::Intrinsics;
+use inlay_core::PinholeCamera;
 use serde::{Deserialize, Serialize};
 
 /// A rotation matrix is accepted when `‖RᵀR − I‖_max` and `|det R − 1|` are below this.
 pub const ROTATION_TOLERANCE: f64 = 1e-6;
-
-/// The intrinsics shared by every frame of a path.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Intrinsics {
-    /// Image width, pixels.
-    pub width: u32,
-    /// Image height, pixels.
-    pub height: u32,
-    /// `[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`, rows, pixels.
-    #[serde(rename = "K")]
-    pub k: [[f64; 3]; 3],
-    /// `[k1, k2, p1, p2, k3]`.
-    #[serde(default)]
-    pub dist: Distortion,
-}
-
-impl Intrinsics {
-    /// The intrinsics of a camera.
-    pub fn of(camera: &PinholeCamera) -> Self {
-        Self { width: camera.width, height: camera.height, k: camera.k, dist: camera.dist }
-    }
-
-    /// A camera with these intrinsics and the pose `camera_from_world` = (r, t).
-    pub fn camera(&self, r: DMat3, t: DVec3) -> PinholeCamera {
-        PinholeCamera {
-            width: self.width,
-            height: self.height,
-            k: self.k,
-            r: r.transpose().to_cols_array_2d(),
-            t: t.to_array(),
-            dist: self.dist,
-        }
-    }
-
-    /// Checks the intrinsics as [`PinholeCamera::validate`] does.
-    pub fn validate(&self) -> Result<(), CameraPathError> {
-        self.camera(DMat3::IDENTITY, DVec3::ZERO).validate().map_err(CameraPathError::Intrinsics)
-    }
-}
 
 /// A key frame: the `camera_from_world` pose at an integer frame.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -180,7 +141,7 @@ pub fn check_rotation(r: &DMat3) -> Result<(), String> {
 impl CameraPath {
     /// A path from key frames in any order; checks intrinsics, rotations and uniqueness.
     pub fn new(intrinsics: Intrinsics, mut keyframes: Vec<KeyFrame>) -> Result<Self, CameraPathError> {
-        intrinsics.validate()?;
+        intrinsics.validate().map_err(CameraPathError::Intrinsics)?;
         if keyframes.is_empty() {
             return Err(CameraPathError::Empty);
         }

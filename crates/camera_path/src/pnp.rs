@@ -220,7 +220,7 @@ pub fn solve_pnp(
     // 4. Levenberg–Marquardt over the six pose parameters, intrinsics fixed.
     let k = intrinsics.k;
     let d = intrinsics.dist.0;
-    let params: lm::Intrinsics = [k[0][0], k[1][1], k[0][2], k[1][2], d[0], d[1], d[2], d[3], d[4]];
+    let params: lm::IntrinsicParams = [k[0][0], k[1][1], k[0][2], k[1][2], d[0], d[1], d[2], d[3], d[4]];
     let flags = CalibrationFlags { fix_intrinsics: true, ..CalibrationFlags::default() };
     let views = [ViewObservations { world, pixels }];
     let sol = lm::refine(&views, params, vec![Pose { r: r0, t: t0 }], flags).ok_or(PnpError::Refinement)?;

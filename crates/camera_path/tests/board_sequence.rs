@@ -6,7 +6,7 @@ use inlay_calibrate::{detect_chessboard, BoardSize};
 use inlay_camera_path::{path_report, solve_pnp, CameraPath, FramePose, Intrinsics};
 use inlay_core::glam::{DMat3, DVec3};
 use inlay_core::{Distortion, PinholeCamera};
-use inlay_testkit::chessboard::{render_view, BoardSpec, RenderOptions};
+use inlay_testkit::chessboard::{render_view, Chessboard, RenderOptions};
 
 fn rotation_angle_deg(a: DMat3, b: DMat3) -> f64 {
     let m = a.transpose() * b;
@@ -15,7 +15,7 @@ fn rotation_angle_deg(a: DMat3, b: DMat3) -> f64 {
 
 #[test]
 fn poses_from_detected_corners_along_a_camera_path() {
-    let board = BoardSpec { cols: 9, rows: 6, square: 0.04 };
+    let board = Chessboard { cols: 9, rows: 6, square: 0.04 };
     let centre = board.centre();
     let frames = 12;
     let mut solutions = Vec::new();
@@ -39,7 +39,7 @@ fn poses_from_detected_corners_along_a_camera_path() {
         let view = render_view(&cam, &board, &opts);
         let corners = detect_chessboard(&view.image, BoardSize { cols: 9, rows: 6 }).expect("board found");
         let intr = Intrinsics::of(&cam);
-        let sol = solve_pnp(&board.world_corners(), &corners, &intr).expect("pnp");
+        let sol = solve_pnp(&board.world_points(), &corners, &intr).expect("pnp");
         let (r, t) = (cam.camera_from_world_rotation(), cam.camera_from_world_translation());
         worst_deg = worst_deg.max(rotation_angle_deg(sol.r, r));
         worst_mm = worst_mm.max((sol.t - t).length() * 1e3);

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use inlay_calibrate::{Board, BoardSize};
+use inlay_calibrate::Chessboard;
 use inlay_camera_path::{
     path_report, solve_pnp, CameraPath, CameraPathError, FramePose, Interpolation, Intrinsics, KeyFrame,
     PnpError, PnpInit,
@@ -188,7 +188,7 @@ fn pnp_recovers_chessboard_poses_within_a_tenth_of_a_degree_and_a_millimetre() {
     // corner inside the 640 × 480 frame (the board spans roughly half the image or more).
     // Farther away the error is limited by the 0.1 px noise itself, not by the solver: see
     // `pnp_accuracy_study` (ignored) for the numbers per distance.
-    let board = Board { size: BoardSize { cols: 9, rows: 6 }, square_m: 0.04 };
+    let board = Chessboard { cols: 9, rows: 6, square: 0.04 };
     let world = board.world_points();
     let centre = world.iter().copied().sum::<DVec3>() / world.len() as f64;
     let intr = intrinsics();
@@ -232,7 +232,7 @@ fn pnp_recovers_chessboard_poses_within_a_tenth_of_a_degree_and_a_millimetre() {
 #[test]
 fn pnp_handles_a_planar_target_in_any_plane() {
     // The board moved off Z = 0 by a rigid transform: the plane is found from the points.
-    let board = Board { size: BoardSize { cols: 9, rows: 6 }, square_m: 0.04 };
+    let board = Chessboard { cols: 9, rows: 6, square: 0.04 };
     let placement = DMat3::from_euler(inlay_core::glam::EulerRot::ZYX, 0.7, -0.4, 0.9);
     let offset = DVec3::new(0.3, -0.2, 0.5);
     let world: Vec<DVec3> = board.world_points().iter().map(|p| placement * *p + offset).collect();
@@ -365,7 +365,7 @@ fn jitter_report_finds_injected_noise_and_nothing_on_a_smooth_path() {
 fn pnp_accuracy_study() {
     let intr = intrinsics();
     for (cols, rows, sq) in [(9, 6, 0.025), (9, 6, 0.04), (11, 8, 0.03)] {
-        let board = Board { size: BoardSize { cols, rows }, square_m: sq };
+        let board = Chessboard { cols, rows, square: sq };
         let world = board.world_points();
         let centre = world.iter().copied().sum::<DVec3>() / world.len() as f64;
         for noise in [0.0, 0.1] {

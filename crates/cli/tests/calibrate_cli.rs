@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use inlay_core::{Distortion, Image};
-use inlay_testkit::chessboard::{random_cameras, render_view, BoardSpec, PoseRange, RenderOptions};
+use inlay_testkit::chessboard::{random_cameras, render_view, Chessboard, PoseRange, RenderOptions};
 
-const BOARD: BoardSpec = BoardSpec { cols: 9, rows: 6, square: 0.025 };
+const BOARD: Chessboard = Chessboard { cols: 9, rows: 6, square: 0.025 };
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("inlay_calibrate_cli_{}_{name}", std::process::id()));

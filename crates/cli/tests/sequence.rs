@@ -423,7 +423,7 @@ fn bad_sequence_input_is_one_line() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
-// --- Board tracking -----------------------------------------------------------------------
+// --- Chessboard tracking -----------------------------------------------------------------------
 
 const BW: u32 = 320;
 const BH: u32 = 240;

@@ -92,20 +92,12 @@ const OUTLINE_POINTS_PER_SIDE: usize = 8;
 /// Outline points must lie this far inside the image's pixel centres.
 const OUTLINE_MARGIN_PX: f64 = 1.0;
 
-/// A printed chessboard lying on the ground plane Z = 0 in the board's world frame of
-/// `inlay_calibrate` (CONVENTIONS.md): inner corner (i, j) at `(i·s, −j·s, 0)`, the square
-/// bounded by corners 0, 1, `cols`, `cols + 1` dark. The board has `(cols + 1) × (rows + 1)`
-/// squares; square (a, b) spans `u = x/s ∈ [a, a + 1]`, `v = −y/s ∈ [b, b + 1]` for
-/// `a ∈ −1..cols`, `b ∈ −1..rows`, and is white when `a + b` is odd.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BoardLayout {
-    /// Inner corners along a row.
-    pub cols: usize,
-    /// Inner corners along a column.
-    pub rows: usize,
-    /// Side of a square, metres.
-    pub square: f64,
-}
+/// The board measured: a printed chessboard lying on the ground plane Z = 0 in its own world
+/// frame (CONVENTIONS.md): inner corner (i, j) at `(i·s, −j·s, 0)`, the square bounded by
+/// corners 0, 1, `cols`, `cols + 1` dark. The board has `(cols + 1) × (rows + 1)` squares;
+/// square (a, b) spans `u = x/s ∈ [a, a + 1]`, `v = −y/s ∈ [b, b + 1]` for `a ∈ −1..cols`,
+/// `b ∈ −1..rows`, and is white when `a + b` is odd.
+pub use inlay_core::Chessboard;
 
 /// Settings of [`estimate_board_exposure`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -128,7 +120,7 @@ impl Default for BoardExposureOptions {
 /// One measured square.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SquareMeasure {
-    /// The square's index (a, b) (see [`BoardLayout`]).
+    /// The square's index (a, b) (see [`Chessboard`]).
     pub square: [i32; 2],
     /// True for a white square.
     pub white: bool,
@@ -246,7 +238,7 @@ fn ground_point(camera: &PinholeCamera, px: DVec2) -> Option<DVec3> {
 }
 
 /// True when square (a, b)'s outline projects entirely inside the image (with distortion).
-fn square_inside(camera: &PinholeCamera, board: &BoardLayout, a: i32, b: i32) -> bool {
+fn square_inside(camera: &PinholeCamera, board: &Chessboard, a: i32, b: i32) -> bool {
     let (w, h) = (camera.width as f64, camera.height as f64);
     let s = board.square;
     let n = OUTLINE_POINTS_PER_SIDE;
@@ -290,7 +282,7 @@ pub fn estimate_board_exposure(
     predicted: &Image<Rgb>,
     ground: &Image<f32>,
     camera: &PinholeCamera,
-    board: &BoardLayout,
+    board: &Chessboard,
     opts: &BoardExposureOptions,
 ) -> Result<BoardExposure, BoardExposureError> {
     if (reference.width, reference.height) != (camera.width as usize, camera.height as usize) {
@@ -466,8 +458,8 @@ mod tests {
     }
     /// A camera looking down at the board's middle from 0.7 m, 40° up, with barrel
     /// distortion (the reference view's kind of lens).
-    fn board_camera() -> (PinholeCamera, BoardLayout) {
-        let board = BoardLayout { cols: 9, rows: 6, square: 0.03 };
+    fn board_camera() -> (PinholeCamera, Chessboard) {
+        let board = Chessboard { cols: 9, rows: 6, square: 0.03 };
         let target = DVec3::new(0.12, -0.075, 0.0);
         let (az, el) = ((-60f64).to_radians(), 40f64.to_radians());
         let eye = target + 0.7 * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
@@ -478,7 +470,7 @@ mod tests {
 
     /// Reflectance of the printed board (white 0.85, dark 0.04, a white margin) at a ground
     /// point, and the table's 0.3 elsewhere.
-    fn albedo(board: &BoardLayout, p: DVec3) -> f32 {
+    fn albedo(board: &Chessboard, p: DVec3) -> f32 {
         let (u, v) = (p.x / board.square, -p.y / board.square);
         if u < -1.5 || v < -1.5 || u >= board.cols as f64 + 0.5 || v >= board.rows as f64 + 0.5 {
             return 0.3;
@@ -495,7 +487,7 @@ mod tests {
 
     /// The reference view (`scale` · albedo · E/π, E varying over the table) and the
     /// prediction for a white ground (0.85 · E/π, with ±3 % pseudo-random noise).
-    fn synthetic_views(cam: &PinholeCamera, board: &BoardLayout, scale: f32) -> (Image<Rgb>, Image<Rgb>) {
+    fn synthetic_views(cam: &PinholeCamera, board: &Chessboard, scale: f32) -> (Image<Rgb>, Image<Rgb>) {
         let (w, h) = (cam.width as usize, cam.height as usize);
         let mut reference = Image::new(w, h, Rgb::ZERO);
         let mut predicted = Image::new(w, h, Rgb::ZERO);

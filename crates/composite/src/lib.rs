@@ -38,7 +38,7 @@ pub use distort::DistortionWarp;
 pub use error::CompositeError;
 pub use exposure::{
     estimate_board_exposure, estimate_exposure, BoardExposure, BoardExposureError, BoardExposureOptions,
-    BoardLayout, ExposureEstimate, SquareMeasure, SquareRejections, DEFAULT_SQUARE_INTERIOR,
+    Chessboard, ExposureEstimate, SquareMeasure, SquareRejections, DEFAULT_SQUARE_INTERIOR,
     DEFAULT_WHITE_REFLECTANCE, MIN_BOARD_CONTRAST, MIN_BOARD_SQUARES,
 };
 pub use mode::{CompositeMode, MODE_NAMES};

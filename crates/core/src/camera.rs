@@ -281,3 +281,64 @@ mod tests {
         assert!((d - to_p).length() < 1e-12);
     }
 }
+
+/// A camera's intrinsics (size, K, lens distortion) without a pose: what every frame of a
+/// camera path shares, what a ball photo's perspective model needs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Intrinsics {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// `[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`, rows, pixels.
+    #[serde(rename = "K")]
+    pub k: [[f64; 3]; 3],
+    /// `[k1, k2, p1, p2, k3]`.
+    #[serde(default)]
+    pub dist: Distortion,
+}
+
+impl Intrinsics {
+    /// The intrinsics of a camera.
+    pub fn of(camera: &PinholeCamera) -> Self {
+        Self { width: camera.width, height: camera.height, k: camera.k, dist: camera.dist }
+    }
+
+    /// A distortion-free pinhole of focal lengths (fx, fy) and principal point (cx, cy), pixels.
+    pub fn pinhole(width: u32, height: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
+        Self {
+            width,
+            height,
+            k: [[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]],
+            dist: Distortion::default(),
+        }
+    }
+
+    /// Focal lengths (fx, fy), pixels.
+    pub fn focal(&self) -> glam::DVec2 {
+        glam::DVec2::new(self.k[0][0], self.k[1][1])
+    }
+
+    /// Principal point (cx, cy), pixels.
+    pub fn principal_point(&self) -> glam::DVec2 {
+        glam::DVec2::new(self.k[0][2], self.k[1][2])
+    }
+
+    /// A camera with these intrinsics and the pose `camera_from_world` = (r, t).
+    pub fn camera(&self, r: glam::DMat3, t: glam::DVec3) -> PinholeCamera {
+        PinholeCamera {
+            width: self.width,
+            height: self.height,
+            k: self.k,
+            r: r.transpose().to_cols_array_2d(),
+            t: t.to_array(),
+            dist: self.dist,
+        }
+    }
+
+    /// Checks the intrinsics as [`PinholeCamera::validate`] does.
+    pub fn validate(&self) -> Result<(), String> {
+        self.camera(glam::DMat3::IDENTITY, glam::DVec3::ZERO).validate()
+    }
+}

@@ -10,6 +10,7 @@
 //! (`camera_from_world`); the centre of the top-left pixel is (0, 0); linear Rec. 709 RGB.
 #![deny(missing_docs)]
 
+pub mod board;
 pub mod camera;
 pub mod color;
 pub mod image;
@@ -19,7 +20,8 @@ pub mod rng;
 pub mod sobol;
 pub mod transform;
 
-pub use camera::{Distortion, PinholeCamera};
+pub use board::{BoardSize, Chessboard};
+pub use camera::{Distortion, Intrinsics, PinholeCamera};
 pub use color::Rgb;
 pub use image::Image;
 pub use names::{NameTable, UnknownName};

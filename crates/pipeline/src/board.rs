@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use crate::{bail, Context, Result};
 use inlay_composite::{
-    estimate_board_exposure, BoardExposure, BoardExposureOptions, BoardLayout, DistortionWarp,
+    estimate_board_exposure, BoardExposure, BoardExposureOptions, Chessboard, DistortionWarp,
     DEFAULT_SQUARE_INTERIOR,
 };
 use inlay_core::glam::DVec2;
@@ -34,23 +34,23 @@ const GROUND_MARGIN_SQUARES: f64 = 3.0;
 
 /// `--exposure board` with its flags checked.
 #[derive(Clone, Debug, PartialEq)]
-pub struct BoardSpec {
+pub struct BoardExposureSpec {
     /// The reference view.
     pub reference: PathBuf,
     /// The board.
-    pub layout: BoardLayout,
+    pub layout: Chessboard,
     /// The white squares' reflectance.
     pub reflectance: f32,
 }
 
-impl BoardSpec {
+impl BoardExposureSpec {
     /// Checks what `--exposure board` needs: the reference view, the board, its squares'
     /// reflectance in (0, 1].
-    pub fn new(reference: PathBuf, board: inlay_calibrate::Board, reflectance: f32) -> Result<Self> {
+    pub fn new(reference: PathBuf, board: inlay_calibrate::Chessboard, reflectance: f32) -> Result<Self> {
         if !(reflectance.is_finite() && reflectance > 0.0 && reflectance <= 1.0) {
             bail!("--reflectance must be in (0, 1], got {reflectance}");
         }
-        let layout = BoardLayout { cols: board.size.cols, rows: board.size.rows, square: board.square_m };
+        let layout = Chessboard { cols: board.cols, rows: board.rows, square: board.square };
         Ok(Self { reference, layout, reflectance })
     }
 }
@@ -66,7 +66,7 @@ pub fn record_path(out: &Path) -> PathBuf {
 /// unoccluded. Returns (prediction, weight, render seconds).
 pub fn predict_board(
     scene: &LoadedScene,
-    layout: &BoardLayout,
+    layout: &Chessboard,
     reflectance: f32,
     threads: Option<usize>,
     observer: &dyn crate::Observer,
@@ -137,7 +137,7 @@ pub struct BoardEstimate {
 
 impl BoardEstimate {
     /// The record: the scale with its count, spread and every square.
-    pub fn record(&self, spec: &BoardSpec) -> serde_json::Value {
+    pub fn record(&self, spec: &BoardExposureSpec) -> serde_json::Value {
         let e = &self.exposure;
         serde_json::json!({
             "method": "board",
@@ -168,7 +168,7 @@ impl BoardEstimate {
 /// Measures the scale on `reference` (linear radiance; pixels at or above `clip` are clipped).
 pub fn estimate(
     scene: &LoadedScene,
-    spec: &BoardSpec,
+    spec: &BoardExposureSpec,
     reference: &Image<Rgb>,
     clip: f32,
     threads: Option<usize>,

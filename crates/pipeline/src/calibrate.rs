@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use inlay_calibrate::{
-    calibrate, detect_chessboard, Board, BoardSize, Calibration, CalibrationFlags, ViewInput,
+    calibrate, detect_chessboard, BoardSize, Calibration, CalibrationFlags, Chessboard, ViewInput,
 };
 use rayon::prelude::*;
 
@@ -12,22 +12,14 @@ use crate::{bail, Context, Observer, Result};
 
 /// Parses a board `COLSxROWS` (inner corners) with its square side in metres; `key` names the
 /// setting in messages (`--board`, `calibrate.board`).
-pub fn parse_board(text: &str, square_m: f64, key: &str) -> Result<Board> {
-    let parsed = text
-        .to_ascii_lowercase()
-        .split_once('x')
-        .and_then(|(c, r)| Some(BoardSize { cols: c.trim().parse().ok()?, rows: r.trim().parse().ok()? }));
-    let size = match parsed {
-        Some(b) if b.cols >= 3 && b.rows >= 3 => b,
-        Some(_) => bail!("{key} {text}: need at least 3x3 inner corners"),
-        None => bail!("{key} {text}: expected COLSxROWS inner corners, e.g. 9x6"),
-    };
+pub fn parse_board(text: &str, square_m: f64, key: &str) -> Result<Chessboard> {
+    let size = BoardSize::parse(text).map_err(|e| crate::invalid!("{key} {e}"))?;
     if !(square_m > 0.0 && square_m.is_finite()) {
         let square_key =
             if key.starts_with("--") { "--square".to_string() } else { key.replace("board", "square") };
         bail!("{square_key} {square_m}: must be a positive length in metres");
     }
-    Ok(Board { size, square_m })
+    Ok(Chessboard::of(size, square_m))
 }
 
 /// What the calibrate stage needs, validated.
@@ -36,7 +28,7 @@ pub struct CalibrateSettings {
     /// The chessboard photos.
     pub images: Vec<PathBuf>,
     /// The board.
-    pub board: Board,
+    pub board: Chessboard,
     /// Index in `images` of the reference view (the plate's viewpoint).
     pub reference: usize,
     /// Parameters held fixed.
@@ -48,7 +40,7 @@ impl CalibrateSettings {
     /// given as a bare name), default the last image.
     pub fn new(
         images: Vec<PathBuf>,
-        board: Board,
+        board: Chessboard,
         reference: Option<&Path>,
         flags: CalibrationFlags,
     ) -> Result<Self> {
@@ -78,7 +70,7 @@ pub fn run(s: &CalibrateSettings, observer: &dyn Observer) -> Result<Calibration
                     image: p.display().to_string(),
                     width: img.width,
                     height: img.height,
-                    corners: detect_chessboard(&img, s.board.size).map_err(|e| e.to_string()),
+                    corners: detect_chessboard(&img, s.board.size()).map_err(|e| e.to_string()),
                 },
                 Err(e) => ViewInput {
                     image: p.display().to_string(),

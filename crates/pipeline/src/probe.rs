@@ -4,8 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use glam::DMat3;
+use inlay_core::Intrinsics;
 use inlay_core::{Image, PinholeCamera, Rgb};
-use inlay_probe::perspective::{unwrap_ball_oriented, Intrinsics, PerspectiveBall};
+use inlay_probe::perspective::{unwrap_ball_oriented, PerspectiveBall};
 use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
 use inlay_probe::{
     convert, detect_ball, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping,
@@ -169,20 +170,15 @@ fn intrinsics(camera: &BallCamera, img: &Image<Rgb>) -> Result<Option<(Intrinsic
     match camera {
         BallCamera::Orthographic => Ok(None),
         BallCamera::FocalPx(f) => {
-            let k = Intrinsics {
-                fx: *f,
-                fy: *f,
-                cx: (img.width as f64 - 1.0) / 2.0,
-                cy: (img.height as f64 - 1.0) / 2.0,
-            };
+            let (cx, cy) = ((img.width as f64 - 1.0) / 2.0, (img.height as f64 - 1.0) / 2.0);
+            let k = Intrinsics::pinhole(img.width as u32, img.height as u32, *f, *f, cx, cy);
             Ok(Some((k, None)))
         }
         BallCamera::Calibrated(cam) => {
             if (cam.width as usize, cam.height as usize) != (img.width, img.height) {
                 bail!("camera is {}x{} but the photo is {}x{}", cam.width, cam.height, img.width, img.height);
             }
-            let (f, c) = (cam.focal(), cam.principal_point());
-            let k = Intrinsics { fx: f.x, fy: f.y, cx: c.x, cy: c.y };
+            let k = Intrinsics::of(cam);
             Ok(Some((k, Some(cam.camera_from_world_rotation()))))
         }
     }
@@ -209,7 +205,7 @@ pub fn run(s: &ProbeSettings, observer: &dyn Observer) -> Result<ProbeOutput> {
     let unwrap = |img: &Image<Rgb>, c: BallCircle, rotate: f64| -> Result<Image<Rgb>> {
         Ok(match intrinsics(&s.camera, img)? {
             Some((k, pose)) => {
-                let ball = PerspectiveBall::new(k, c)?;
+                let ball = PerspectiveBall::new(&k, c)?;
                 let turn = DMat3::from_rotation_z(rotate.to_radians());
                 let world_from_probe = match pose {
                     Some(r) => turn * ball.world_from_probe(r),

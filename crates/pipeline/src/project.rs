@@ -231,10 +231,10 @@ impl Project {
     }
 
     /// The chessboard of the reference view as `--exposure board` needs it.
-    fn board_spec(&self, dir: &Path) -> Result<crate::board::BoardSpec> {
+    fn board_spec(&self, dir: &Path) -> Result<crate::board::BoardExposureSpec> {
         let c = &self.calibrate;
         let board = crate::calibrate::parse_board(&c.board, c.square, "calibrate.board")?;
-        crate::board::BoardSpec::new(dir.join(&c.reference), board, self.scene.board_reflectance)
+        crate::board::BoardExposureSpec::new(dir.join(&c.reference), board, self.scene.board_reflectance)
             .context("scene.board_reflectance")
     }
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::{bail, Context, Result};
 use inlay_camera_path::{path_report, solve_pnp, CameraPath, FramePose, Intrinsics, PathReport, PnpSolution};
 use inlay_core::{Image, PinholeCamera, Rgb};
-use inlay_scene::sequence::BoardSpec;
+use inlay_scene::sequence::Chessboard;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -20,12 +20,12 @@ pub fn luma8(img: &Image<Rgb>) -> Image<u8> {
 /// The board's pose in one plate: detection, then PnP; the error says why it failed.
 pub fn board_pose(
     plate: &Image<Rgb>,
-    board: BoardSpec,
+    board: Chessboard,
     intrinsics: &Intrinsics,
 ) -> Result<PnpSolution, String> {
     let size = inlay_calibrate::BoardSize { cols: board.cols, rows: board.rows };
     let corners = inlay_calibrate::detect_chessboard(&luma8(plate), size).map_err(|e| e.to_string())?;
-    let world = inlay_calibrate::Board { size, square_m: board.square }.world_points();
+    let world = inlay_calibrate::Chessboard::of(size, board.square).world_points();
     solve_pnp(&world, &corners, intrinsics).map_err(|e| format!("pose: {e}"))
 }
 
@@ -98,7 +98,7 @@ type PlateLoader<'a> = dyn Fn(u32) -> Result<(PathBuf, Image<Rgb>)> + 'a;
 /// takes its pose from the nearest tracked frames before and after it within `span` (linear
 /// centre, slerped rotation), so a frame's pose is the same whichever other frames are asked for.
 pub struct BoardTracker<'a> {
-    board: BoardSpec,
+    board: Chessboard,
     intrinsics: Intrinsics,
     span: (u32, u32),
     plate: Box<PlateLoader<'a>>,
@@ -108,7 +108,7 @@ pub struct BoardTracker<'a> {
 impl<'a> BoardTracker<'a> {
     /// A tracker over frames `span` (inclusive) whose plates `plate` loads.
     pub fn new(
-        board: BoardSpec,
+        board: Chessboard,
         intrinsics: Intrinsics,
         span: (u32, u32),
         plate: impl Fn(u32) -> Result<(PathBuf, Image<Rgb>)> + 'a,
@@ -253,7 +253,7 @@ pub struct TrackSettings {
     /// The calibrated camera: intrinsics and distortion.
     pub camera: PinholeCamera,
     /// The board.
-    pub board: inlay_calibrate::Board,
+    pub board: inlay_calibrate::Chessboard,
     /// Number the plates from this frame in the order given (None: from their file names).
     pub first_frame: Option<u32>,
 }
@@ -269,8 +269,8 @@ pub struct TrackOutput {
 /// The camera of every plate from the chessboard in it (detection and PnP per frame), frames
 /// without a board interpolated from their neighbours.
 pub fn track(s: &TrackSettings, observer: &dyn crate::Observer) -> Result<TrackOutput> {
-    let size = s.board.size;
-    let board = BoardSpec { cols: size.cols, rows: size.rows, square: s.board.square_m };
+    let size = s.board.size();
+    let board = s.board;
     let camera = &s.camera;
     let intrinsics = Intrinsics::of(camera);
     let a = s.clone();

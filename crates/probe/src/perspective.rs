@@ -17,6 +17,8 @@ use glam::{DMat3, DVec3, Mat3};
 use inlay_core::{Image, Rgb};
 
 use crate::ball::BallCircle;
+pub use inlay_core::Intrinsics;
+
 use crate::error::ProbeError;
 use crate::mapping::Mapping;
 
@@ -25,35 +27,27 @@ const INVERSE_ITERATIONS: usize = 12;
 /// Directions closer than this (cosine distance) to straight behind the ball have no pixel.
 const BLIND_SPOT_COS: f64 = 1e-9;
 
-/// Pinhole intrinsics of the ball photo, pixels.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Intrinsics {
-    /// Focal length along x.
-    pub fx: f64,
-    /// Focal length along y.
-    pub fy: f64,
-    /// Principal point x.
-    pub cx: f64,
-    /// Principal point y.
-    pub cy: f64,
-}
-
 /// A ball seen in perspective: its centre and the probe frame, in camera coordinates.
 #[derive(Clone, Copy, Debug)]
 pub struct PerspectiveBall {
-    k: Intrinsics,
+    /// Focal lengths, pixels.
+    f: glam::DVec2,
+    /// Principal point, pixels.
+    c: glam::DVec2,
     centre: DVec3,
     /// Probe axes X (towards the camera), Y (image right), Z (image up) in camera coordinates.
     axes: [DVec3; 3],
 }
 
 impl PerspectiveBall {
-    /// The ball whose outline is `circle` in a photo with intrinsics `k`.
-    pub fn new(k: Intrinsics, circle: BallCircle) -> Result<Self, ProbeError> {
-        if !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite()) {
-            return Err(ProbeError::Invalid(format!("focal lengths ({}, {}) must be positive", k.fx, k.fy)));
+    /// The ball whose outline is `circle` in a photo with intrinsics `k` (its lens distortion
+    /// already removed: only K is used).
+    pub fn new(k: &Intrinsics, circle: BallCircle) -> Result<Self, ProbeError> {
+        let (f, pp) = (k.focal(), k.principal_point());
+        if !(f.x > 0.0 && f.y > 0.0 && f.x.is_finite() && f.y.is_finite()) {
+            return Err(ProbeError::Invalid(format!("focal lengths ({}, {}) must be positive", f.x, f.y)));
         }
-        let ray = |u: f64, v: f64| DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0).normalize();
+        let ray = |u: f64, v: f64| DVec3::new((u - pp.x) / f.x, (v - pp.y) / f.y, 1.0).normalize();
         let c = ray(circle.cx, circle.cy);
         // Angular radius from the four extreme points of the circle (their mean angle).
         let alpha = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
@@ -76,7 +70,7 @@ impl PerspectiveBall {
         let up = DVec3::new(0.0, -1.0, 0.0);
         let z = (up - x * up.dot(x)).normalize();
         let y = z.cross(x);
-        Ok(Self { k, centre, axes: [x, y, z] })
+        Ok(Self { f, c: pp, centre, axes: [x, y, z] })
     }
 
     fn cam_from_probe(&self, d: DVec3) -> DVec3 {
@@ -102,7 +96,7 @@ impl PerspectiveBall {
     /// The probe-frame direction reflected at photo pixel (u, v) (pixel centres at integers);
     /// `None` off the ball.
     pub fn direction(&self, u: f64, v: f64) -> Option<DVec3> {
-        let ray = DVec3::new((u - self.k.cx) / self.k.fx, (v - self.k.cy) / self.k.fy, 1.0).normalize();
+        let ray = DVec3::new((u - self.c.x) / self.f.x, (v - self.c.y) / self.f.y, 1.0).normalize();
         let b = ray.dot(self.centre);
         let disc = b * b - self.centre.length_squared() + 1.0;
         if disc < 0.0 {
@@ -129,7 +123,7 @@ impl PerspectiveBall {
             n = next.normalize();
         }
         let p = self.centre + n;
-        Some((self.k.cx + self.k.fx * p.x / p.z, self.k.cy + self.k.fy * p.y / p.z))
+        Some((self.c.x + self.f.x * p.x / p.z, self.c.y + self.f.y * p.y / p.z))
     }
 }
 

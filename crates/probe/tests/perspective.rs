@@ -14,9 +14,9 @@ fn env_fn(d: Vec3) -> Rgb {
 
 #[test]
 fn perspective_round_trip_and_unwrap() {
-    let k = Intrinsics { fx: 300.0, fy: 300.0, cx: 199.5, cy: 149.5 };
+    let k = Intrinsics::pinhole(400, 300, 300.0, 300.0, 199.5, 149.5);
     let circle = BallCircle { cx: 290.0, cy: 90.0, radius: 55.0 };
-    let ball = PerspectiveBall::new(k, circle).unwrap();
+    let ball = PerspectiveBall::new(&k, circle).unwrap();
     // Pixel → direction → pixel.
     let mut worst = 0.0f64;
     for v in (40..140).step_by(3) {
@@ -72,7 +72,7 @@ fn perspective_round_trip_and_unwrap() {
     println!("unwrap error median / p95: perspective {em:.4} / {ep:.4}, orthographic {om:.4} / {op:.4}");
     assert!(ep < 0.04, "perspective p95 {ep}");
     assert!(op > 2.0 * ep, "the orthographic model should be visibly worse here");
-    assert!(PerspectiveBall::new(Intrinsics { fx: -1.0, ..k }, circle).is_err());
+    assert!(PerspectiveBall::new(&Intrinsics::pinhole(400, 300, -1.0, 300.0, 199.5, 149.5), circle).is_err());
 }
 
 #[test]
@@ -111,8 +111,8 @@ fn calibrated_camera_orients_the_probe_in_the_world() {
     // The ball's outline: centred (the camera looks at it), angular radius asin(ρ / distance).
     let alpha = (rho / (eye - ball_c).length()).asin();
     let circle = BallCircle { cx: pp.x, cy: pp.y, radius: f.x * alpha.tan() };
-    let k = Intrinsics { fx: f.x, fy: f.y, cx: pp.x, cy: pp.y };
-    let ball = PerspectiveBall::new(k, circle).unwrap();
+    let k = Intrinsics::pinhole(cam.width, cam.height, f.x, f.y, pp.x, pp.y);
+    let ball = PerspectiveBall::new(&k, circle).unwrap();
     let world_from_probe = ball.world_from_probe(cam.camera_from_world_rotation());
     // The probe's +X points from the ball to the camera, in the world.
     let x_world = world_from_probe * DVec3::X;

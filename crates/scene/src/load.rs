@@ -123,8 +123,7 @@ fn load_camera(ctx: &LoadCtx, spec: &mut CameraSpec) -> Result<PinholeCamera, Sc
         CameraSpec::Inline(c) => c.clone(),
         CameraSpec::Path(p) => {
             let cp = ctx.resolve(p);
-            let text = std::fs::read_to_string(&cp)
-                .map_err(|e| ctx.asset("camera", inlay_io::IoError::new(&cp, e)))?;
+            let text = inlay_io::read_text(&cp).map_err(|e| ctx.asset("camera", e))?;
             let cam: PinholeCamera = parse_json_file(&text, &cp)?;
             *spec = CameraSpec::Path(cp.to_string_lossy().into_owned());
             cam

@@ -65,20 +65,10 @@ pub enum CamerasSpec {
     /// A camera-path file.
     Path(String),
     /// The chessboard seen in each plate.
-    Board(BoardSpec),
+    Board(Chessboard),
 }
 
-/// A chessboard: inner corners per row (`cols`) and per column (`rows`), square side.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BoardSpec {
-    /// Inner corners along a row.
-    pub cols: usize,
-    /// Inner corners along a column.
-    pub rows: usize,
-    /// Side of a square, metres.
-    pub square: f64,
-}
+pub use inlay_core::Chessboard;
 
 /// An inclusive range of frames with a step: `first, first + step, …` up to `last`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -226,7 +216,7 @@ pub enum CameraSource {
     /// A camera-path file.
     Path(PathBuf),
     /// The chessboard in each plate.
-    Board(BoardSpec),
+    Board(Chessboard),
 }
 
 /// A validated sequence with resolved paths.
@@ -344,7 +334,7 @@ mod tests {
         .unwrap();
         let s = spec.resolve(Path::new("scene.json")).unwrap();
         assert_eq!(s.plates, PlateSource::Video { path: PathBuf::from("shot.MP4"), first_frame: 0 });
-        assert_eq!(s.cameras, CameraSource::Board(BoardSpec { cols: 9, rows: 6, square: 0.025 }));
+        assert_eq!(s.cameras, CameraSource::Board(Chessboard { cols: 9, rows: 6, square: 0.025 }));
     }
 
     #[test]

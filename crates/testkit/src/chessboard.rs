@@ -16,35 +16,7 @@ use glam::{DVec2, DVec3};
 use inlay_core::rng::Pcg32;
 use inlay_core::{Distortion, Image, PinholeCamera};
 
-/// The board: inner corners per row (`cols`) and per column (`rows`), square side (metres).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BoardSpec {
-    /// Inner corners along a row.
-    pub cols: usize,
-    /// Inner corners along a column.
-    pub rows: usize,
-    /// Square side, metres.
-    pub square: f64,
-}
-
-impl BoardSpec {
-    /// World positions of the inner corners, row by row.
-    pub fn world_corners(&self) -> Vec<DVec3> {
-        let s = self.square;
-        (0..self.rows)
-            .flat_map(|j| (0..self.cols).map(move |i| DVec3::new(i as f64 * s, -(j as f64) * s, 0.0)))
-            .collect()
-    }
-
-    /// The board's centre (world).
-    pub fn centre(&self) -> DVec3 {
-        DVec3::new(
-            (self.cols - 1) as f64 * self.square / 2.0,
-            -((self.rows - 1) as f64) * self.square / 2.0,
-            0.0,
-        )
-    }
-}
+pub use inlay_core::Chessboard;
 
 /// Rendering options.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -103,7 +75,7 @@ pub fn board_point(cam: &PinholeCamera, px: DVec2) -> Option<DVec2> {
     })
 }
 
-fn shade(board: &BoardSpec, levels: [f64; 3], p: Option<DVec2>) -> f64 {
+fn shade(board: &Chessboard, levels: [f64; 3], p: Option<DVec2>) -> f64 {
     let Some(p) = p else { return levels[2] };
     let a = (p.x / board.square).floor() as i64;
     let b = (-p.y / board.square).floor() as i64;
@@ -150,7 +122,7 @@ fn blur(img: &mut [f64], w: usize, h: usize, sigma: f64) {
 }
 
 /// Renders the board as seen by `camera`.
-pub fn render_view(camera: &PinholeCamera, board: &BoardSpec, opts: &RenderOptions) -> SyntheticView {
+pub fn render_view(camera: &PinholeCamera, board: &Chessboard, opts: &RenderOptions) -> SyntheticView {
     let (w, h) = (camera.width as usize, camera.height as usize);
     // Board points through the pixel corners (x − ½, y − ½), x ∈ 0..=w, y ∈ 0..=h.
     let lattice: Vec<Option<DVec2>> = (0..=h)
@@ -198,7 +170,7 @@ pub fn render_view(camera: &PinholeCamera, board: &BoardSpec, opts: &RenderOptio
             (v * 255.0).round().clamp(0.0, 255.0) as u8
         })
         .collect();
-    let corners = board.world_corners().iter().map(|p| camera.project(*p).unwrap_or(DVec2::NAN)).collect();
+    let corners = board.world_points().iter().map(|p| camera.project(*p).unwrap_or(DVec2::NAN)).collect();
     SyntheticView { image: Image { width: w, height: h, data }, camera: camera.clone(), corners }
 }
 
@@ -222,7 +194,7 @@ pub fn random_cameras(
     size: [u32; 2],
     k: [f64; 4],
     dist: Distortion,
-    board: &BoardSpec,
+    board: &Chessboard,
     range: &PoseRange,
     seed: u64,
 ) -> Vec<PinholeCamera> {
@@ -244,7 +216,7 @@ pub fn random_cameras(
         let mut cam = PinholeCamera::look_at(size[0], size[1], k[0], eye, target, up);
         cam.k = [[k[0], 0.0, k[2]], [0.0, k[1], k[3]], [0.0, 0.0, 1.0]];
         cam.dist = dist;
-        let inside = board.world_corners().iter().all(|p| {
+        let inside = board.world_points().iter().all(|p| {
             cam.project(*p).is_some_and(|q| {
                 q.x >= range.margin_px
                     && q.y >= range.margin_px
@@ -277,7 +249,7 @@ mod tests {
 
     #[test]
     fn corners_project_where_the_checker_changes() {
-        let board = BoardSpec { cols: 5, rows: 4, square: 0.03 };
+        let board = Chessboard { cols: 5, rows: 4, square: 0.03 };
         let range =
             PoseRange { distance: [0.35, 0.4], max_tilt_deg: 20.0, max_roll_deg: 10.0, margin_px: 20.0 };
         let cams = random_cameras(

@@ -150,7 +150,7 @@ pub struct BoardExposureArgs {
 
 impl BoardExposureArgs {
     /// Checks the flags `--exposure board` needs.
-    fn spec(&self) -> inlay_pipeline::Result<inlay_pipeline::board::BoardSpec> {
+    fn spec(&self) -> inlay_pipeline::Result<inlay_pipeline::board::BoardExposureSpec> {
         let missing = |m: &str| inlay_pipeline::Error::Invalid(m.to_string());
         let reference = self.reference.clone().ok_or_else(|| {
             missing("--exposure board needs --reference REF (the reference view with the chessboard)")
@@ -159,7 +159,7 @@ impl BoardExposureArgs {
             self.board.as_deref().ok_or_else(|| missing("--exposure board needs --board COLSxROWS"))?;
         let square = self.square.ok_or_else(|| missing("--exposure board needs --square METRES"))?;
         let board = inlay_pipeline::calibrate::parse_board(board, square, "--board")?;
-        inlay_pipeline::board::BoardSpec::new(reference, board, self.reflectance)
+        inlay_pipeline::board::BoardExposureSpec::new(reference, board, self.reflectance)
     }
 }
 

@@ -1,6 +1,6 @@
 //! `inlay undistort`: remove the lens distortion from a photo, or write ST maps of the lens.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use inlay_calibrate::undistort::{keep_all_k, st_maps, undistort_image};
@@ -34,23 +34,12 @@ pub struct Args {
     pub stmap: Option<PathBuf>,
 }
 
-/// Reads a camera JSON file.
-pub fn read_camera(path: &Path) -> Result<PinholeCamera> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let cam: PinholeCamera =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a camera JSON", path.display()))?;
-    cam.validate()
-        .map_err(anyhow::Error::msg)
-        .with_context(|| format!("{}: invalid camera", path.display()))?;
-    Ok(cam)
-}
-
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
     if args.out.is_none() && args.stmap.is_none() {
         bail!("nothing to do: give --out and/or --stmap");
     }
-    let cam = read_camera(&args.camera)?;
+    let cam = inlay_io::read_camera(&args.camera)?;
     let new_k = if args.keep_all {
         keep_all_k(&cam).context("the distortion cannot be inverted at the image border; drop --keep-all")?
     } else {

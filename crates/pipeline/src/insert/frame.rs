@@ -9,7 +9,7 @@ use inlay_core::{Image, Rgb};
 use inlay_render::{Passes, RenderOptions, RenderScene, Visibility};
 use inlay_scene::AlbedoSource;
 
-use super::{Exposure, Settings};
+use super::settings::{Exposure, Settings};
 use crate::{bail, Context, Observer, Result};
 
 /// Writes an image by extension; 8-bit formats go through the plate's response when given.
@@ -284,7 +284,7 @@ pub(super) fn prepare_local(
 /// view, recorded in `<out stem>.exposure.json`.
 pub(super) fn board_exposure_scale(
     scene: &inlay_scene::LoadedScene,
-    spec: &crate::board::BoardSpec,
+    spec: &crate::board::BoardExposureSpec,
     set: &Settings,
     observer: &dyn Observer,
 ) -> Result<f32> {

@@ -10,7 +10,7 @@ use super::frame::board_exposure_scale;
 use super::frame::{
     composite_frame, insert_frame, prepare_local, read_plate, render_frame, write_frame, FrameLayers,
 };
-use super::{apply_overrides, plate_path, settings, Exposure, InsertSettings, SequenceSettings};
+use super::settings::{apply_overrides, plate_path, settings, Exposure, InsertSettings, SequenceSettings};
 use crate::track::TrackedFrame;
 use crate::{bail, Context, Observer, Result};
 
@@ -388,7 +388,7 @@ struct RunInfo<'a> {
 fn finish_sequence(
     a: &InsertSettings,
     sq: &SequenceSettings,
-    set: &super::Settings,
+    set: &super::settings::Settings,
     run: RunInfo<'_>,
     done: Done,
     observer: &dyn Observer,
