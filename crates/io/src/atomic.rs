@@ -13,7 +13,11 @@ pub fn write_atomic(
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| IoError::new(path, e))?;
     let name = path.file_name().ok_or_else(|| IoError::invalid(path, "not a file name"))?;
-    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    // Unique per process and per write, so threads writing the same file never share a
+    // temporary (the last rename wins, whole).
+    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{}.{}.{n}.tmp", name.to_string_lossy(), std::process::id()));
     let result = (|| {
         let file = std::fs::File::create(&tmp).map_err(|e| IoError::new(path, e))?;
         let mut w = std::io::BufWriter::new(file);

@@ -8,7 +8,8 @@ use inlay_render::{render, RenderOptions, RenderScene, Visibility};
 fn scene(with_proxy: bool) -> inlay_scene::LoadedScene {
     let dir = common::out_dir("proxies");
     let cube = dir.join("box.obj");
-    std::fs::write(
+    // Written atomically: the tests run in parallel and each rewrites the same file.
+    inlay_io::write_text(
         &cube,
         "v -0.5 -0.5 -0.5\nv 0.5 -0.5 -0.5\nv -0.5 0.5 -0.5\nv 0.5 0.5 -0.5\nv -0.5 -0.5 0.5\nv 0.5 -0.5 0.5\nv -0.5 0.5 0.5\nv 0.5 0.5 0.5\n\
          f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n",

@@ -1,0 +1,51 @@
+//! The `project.toml` shown in README.md ("Projects") is a valid project, and the keys it
+//! documents are refused by name when their values are bad.
+
+use std::path::Path;
+
+use inlay_pipeline::project::Project;
+
+fn readme_project() -> String {
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../README.md")).unwrap();
+    let section = &readme[readme.find("## Projects").expect("README has a Projects section")..];
+    let start = section.find("```toml\n").expect("a toml block") + "```toml\n".len();
+    let end = start + section[start..].find("```").unwrap();
+    section[start..end].to_string()
+}
+
+/// The error and its sources as the CLI prints them: `outer: inner: …`.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        text.push_str(": ");
+        text.push_str(&c.to_string());
+        cur = c.source();
+    }
+    text
+}
+
+#[test]
+fn readme_project_parses_and_bad_values_name_their_key() {
+    let text = readme_project();
+    let p = Project::parse(&text, Path::new("README.md")).unwrap();
+    assert_eq!(p.calibrate.board, "9x6");
+    assert_eq!(p.ball.len(), 1);
+    for (from, to, key) in [
+        ("spp = 64", "spp = 0", "scene.spp"),
+        ("board = \"9x6\"", "board = \"2x6\"", "calibrate.board"),
+        ("width = 256", "width = 0", "probe.width"),
+        ("exposure = \"board\"", "exposure = \"bright\"", "scene.exposure"),
+        ("board_reflectance = 0.85", "board_reflectance = 1.5", "scene.board_reflectance"),
+    ] {
+        assert!(text.contains(from), "{from}");
+        let e = chain(&Project::parse(&text.replacen(from, to, 1), Path::new("README.md")).unwrap_err());
+        assert!(e.contains(key), "{to}: {e}");
+    }
+    let e = chain(
+        &Project::parse(&text.replacen("[probe]", "[probe]\nbogus = 1", 1), Path::new("README.md"))
+            .unwrap_err(),
+    );
+    assert!(e.contains("bogus"), "{e}");
+}
