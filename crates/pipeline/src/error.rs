@@ -3,20 +3,56 @@
 
 use std::fmt;
 
-/// What went wrong in a pipeline call.
-#[derive(Debug)]
-pub enum Error {
-    /// A bad setting or input, said in one line (the key or flag that holds it included).
-    Invalid(String),
-    /// The work was stopped through the observer (Ctrl-C); the text says what was kept.
-    Cancelled(String),
-    /// A context around an inner error.
-    Context {
-        /// Where it happened.
-        message: String,
-        /// What happened.
-        source: Box<Error>,
-    },
+/// Defines [`Error`]: its own variants, then one variant per stage crate's error (with
+/// `From`, `Display` and `source` passing through), each listed once.
+macro_rules! pipeline_error {
+    ($($(#[doc = $doc:literal])* $variant:ident($t:ty),)*) => {
+        /// What went wrong in a pipeline call.
+        #[derive(Debug)]
+        pub enum Error {
+            /// A bad setting or input, said in one line (the key or flag that holds it included).
+            Invalid(String),
+            /// The work was stopped through the observer (Ctrl-C); the text says what was kept.
+            Cancelled(String),
+            /// A context around an inner error.
+            Context {
+                /// Where it happened.
+                message: String,
+                /// What happened.
+                source: Box<Error>,
+            },
+            $($(#[doc = $doc])* $variant($t),)*
+        }
+
+        impl fmt::Display for Error {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                match self {
+                    Self::Invalid(m) | Self::Cancelled(m) => f.write_str(m),
+                    Self::Context { message, .. } => f.write_str(message),
+                    $(Self::$variant(e) => e.fmt(f),)*
+                }
+            }
+        }
+
+        impl std::error::Error for Error {
+            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+                match self {
+                    Self::Invalid(_) | Self::Cancelled(_) => None,
+                    Self::Context { source, .. } => Some(source.as_ref()),
+                    $(Self::$variant(e) => e.source(),)*
+                }
+            }
+        }
+
+        $(impl From<$t> for Error {
+            fn from(e: $t) -> Self {
+                Self::$variant(e)
+            }
+        })*
+    };
+}
+
+pipeline_error!(
     /// Reading or writing a file.
     Io(inlay_io::IoError),
     /// A scene file.
@@ -47,7 +83,7 @@ pub enum Error {
     TomlValue(toml::ser::Error),
     /// The operating system.
     Os(std::io::Error),
-}
+);
 
 /// The pipeline's result.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
@@ -67,82 +103,6 @@ impl Error {
         Self::Context { message: message.into(), source: Box::new(self) }
     }
 }
-
-impl fmt::Display for Error {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Invalid(m) | Self::Cancelled(m) => f.write_str(m),
-            Self::Context { message, .. } => f.write_str(message),
-            Self::Io(e) => e.fmt(f),
-            Self::Scene(e) => e.fmt(f),
-            Self::Render(e) => e.fmt(f),
-            Self::Calibration(e) => e.fmt(f),
-            Self::Hdr(e) => e.fmt(f),
-            Self::Probe(e) => e.fmt(f),
-            Self::Composite(e) => e.fmt(f),
-            Self::CameraPath(e) => e.fmt(f),
-            Self::Sim(e) => e.fmt(f),
-            Self::BoardExposure(e) => e.fmt(f),
-            Self::Pnp(e) => e.fmt(f),
-            Self::Json(e) => e.fmt(f),
-            Self::Toml(e) => e.fmt(f),
-            Self::TomlValue(e) => e.fmt(f),
-            Self::Os(e) => e.fmt(f),
-        }
-    }
-}
-
-impl std::error::Error for Error {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            Self::Invalid(_) | Self::Cancelled(_) => None,
-            Self::Context { source, .. } => Some(source.as_ref()),
-            Self::Io(e) => e.source(),
-            Self::Scene(e) => e.source(),
-            Self::Render(e) => e.source(),
-            Self::Calibration(e) => e.source(),
-            Self::Hdr(e) => e.source(),
-            Self::Probe(e) => e.source(),
-            Self::Composite(e) => e.source(),
-            Self::CameraPath(e) => e.source(),
-            Self::Sim(e) => e.source(),
-            Self::BoardExposure(e) => e.source(),
-            Self::Pnp(e) => e.source(),
-            Self::Json(e) => e.source(),
-            Self::Toml(e) => e.source(),
-            Self::TomlValue(e) => e.source(),
-            Self::Os(e) => e.source(),
-        }
-    }
-}
-
-macro_rules! from_errors {
-    ($($variant:ident($t:ty)),* $(,)?) => {
-        $(impl From<$t> for Error {
-            fn from(e: $t) -> Self {
-                Self::$variant(e)
-            }
-        })*
-    };
-}
-
-from_errors!(
-    Io(inlay_io::IoError),
-    Scene(inlay_scene::SceneError),
-    Render(inlay_render::RenderError),
-    Calibration(inlay_calibrate::CalibrationError),
-    Hdr(inlay_hdr::HdrError),
-    Probe(inlay_probe::ProbeError),
-    Composite(inlay_composite::CompositeError),
-    CameraPath(inlay_camera_path::CameraPathError),
-    Sim(inlay_sim::SimError),
-    BoardExposure(inlay_composite::BoardExposureError),
-    Pnp(inlay_camera_path::PnpError),
-    Json(serde_json::Error),
-    Toml(toml::de::Error),
-    TomlValue(toml::ser::Error),
-    Os(std::io::Error),
-);
 
 /// Contexts on results and options: `.context("reading the plate")?`.
 pub trait Context<T> {
