@@ -273,25 +273,8 @@ pub(super) fn run_sequence(
         let passes_dir = a.passes.as_ref().map(|d| d.join(format!("frame_{f:04}")));
         let result = if let Some(spec) = &sq.tile {
             // One band of the frame's layers: written for `inlay merge`, nothing composited.
-            let region = crate::render::tile_region(spec, camera.width as usize, camera.height as usize)?;
-            let index = spec.split('/').next().unwrap_or_default().trim();
-            let tile_out = crate::render::sibling(&out_of(f), &format!("tile{index}"), "exr");
-            match render_frame(&mut frame_scene, &plate, &set, f, observer, Some(region)) {
-                Ok(layers) => {
-                    layers.write(&tile_out)?;
-                    observer.note(&format!(
-                        "rendered tile {spec} (rows {}..{}) of frame {f} in {:.2} s: wrote {} (`inlay merge` the \
-                         tiles, then `inlay insert --frames {f}-{f} --layers MERGED.exr`)",
-                        region.y0,
-                        region.y1,
-                        layers.unit_s + layers.objects_s + layers.local_s,
-                        tile_out.display()
-                    ));
-                    return Ok(serde_json::json!({
-                        "scene": a.scene, "frame": f, "tile": spec, "rows": [region.y0, region.y1], "out": tile_out,
-                        "render_s": layers.unit_s + layers.objects_s + layers.local_s,
-                    }));
-                }
+            match render_tile(a, spec, &mut frame_scene, &plate, &set, f, &out_of(f), observer) {
+                Ok(summary) => return Ok(summary),
                 Err(e) => Err(e),
             }
         } else if let Some(lp) = &sq.layers {
@@ -530,4 +513,37 @@ fn sequence_cameras<'a>(
             Cameras::Board(crate::track::BoardTracker::new(*b, intrinsics, span, read_for_tracking))
         }
     })
+}
+
+/// Renders band `spec` (`I/N`) of frame `f`'s layers into `<final stem>.tileI.exr` beside the
+/// frame's final `out`; returns the tile's summary.
+#[allow(clippy::too_many_arguments)]
+fn render_tile(
+    a: &InsertSettings,
+    spec: &str,
+    scene: &mut inlay_scene::LoadedScene,
+    plate: &super::frame::Plate,
+    set: &super::settings::Settings,
+    f: u32,
+    out: &Path,
+    observer: &dyn Observer,
+) -> Result<serde_json::Value> {
+    let camera = &scene.camera;
+    let region = crate::render::tile_region(spec, camera.width as usize, camera.height as usize)?;
+    let index = spec.split('/').next().unwrap_or_default().trim();
+    let tile_out = crate::render::sibling(out, &format!("tile{index}"), "exr");
+    let layers = render_frame(scene, plate, set, f, observer, Some(region))?;
+    layers.write(&tile_out)?;
+    let render_s = layers.unit_s + layers.objects_s + layers.local_s;
+    observer.note(&format!(
+        "rendered tile {spec} (rows {}..{}) of frame {f} in {render_s:.2} s: wrote {} (`inlay merge` the \
+         tiles, then `inlay insert --frames {f}-{f} --layers MERGED.exr`)",
+        region.y0,
+        region.y1,
+        tile_out.display()
+    ));
+    Ok(serde_json::json!({
+        "scene": a.scene, "frame": f, "tile": spec, "rows": [region.y0, region.y1], "out": tile_out,
+        "render_s": render_s,
+    }))
 }
