@@ -44,12 +44,6 @@ impl Stage {
     pub fn parse(name: &str) -> crate::Result<Self> {
         STAGE_NAMES.lookup(name).map_err(|e| crate::Error::Invalid(e.to_string()))
     }
-
-    /// The stages that come after this one in [`Stage::ORDER`].
-    pub fn downstream(self) -> &'static [Stage] {
-        let i = Self::ORDER.iter().position(|s| *s == self).map_or(Self::ORDER.len(), |i| i + 1);
-        &Self::ORDER[i..]
-    }
 }
 
 #[cfg(test)]
@@ -64,7 +58,6 @@ mod tests {
         }
         let e = Stage::parse("calibrat").unwrap_err().to_string();
         assert!(e.contains("valid: calibrate, hdr, probe, scene, insert, track"), "{e}");
-        assert_eq!(Stage::Probe.downstream(), &[Stage::Scene, Stage::Insert]);
         assert_eq!(Stage::ORDER[0], Stage::Calibrate);
     }
 }
