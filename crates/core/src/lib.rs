@@ -15,6 +15,7 @@ pub mod camera;
 pub mod color;
 pub mod image;
 pub mod latlong;
+pub mod limits;
 pub mod names;
 pub mod rng;
 pub mod sobol;
@@ -24,6 +25,7 @@ pub use board::{BoardSize, Chessboard};
 pub use camera::{Distortion, Intrinsics, PinholeCamera};
 pub use color::Rgb;
 pub use image::Image;
+pub use limits::{FileKind, LimitExceeded, Limits};
 pub use names::{NameTable, UnknownName};
 pub use transform::ObjectTransform;
 

@@ -12,6 +12,9 @@ pub enum IoErrorKind {
     /// The file extension (lower case) names no format inlay knows; boxed to keep errors small.
     #[error(transparent)]
     UnknownFormat(Box<inlay_core::UnknownName>),
+    /// A size read from the file or asked for exceeds a resource limit.
+    #[error(transparent)]
+    Limit(#[from] inlay_core::LimitExceeded),
     /// The data to write cannot be represented (empty image, wrong sizes, …).
     #[error("invalid data: {0}")]
     Invalid(String),

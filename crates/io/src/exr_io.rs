@@ -14,19 +14,28 @@ pub type ExrChannels = (usize, usize, Vec<(String, Vec<f32>)>);
 /// All channels of every layer (part) of an EXR file, as float32, named `layer.channel` (or
 /// `channel` for unnamed layers).
 pub fn read_exr_channels(path: &Path) -> std::result::Result<ExrChannels, IoError> {
+    let bytes = crate::input::read_bytes(path, inlay_core::FileKind::Image)?;
+    let decode_error = |e: exr::error::Error| match e {
+        exr::error::Error::Io(io) if io.kind() != std::io::ErrorKind::UnexpectedEof => IoError::new(path, io),
+        other => IoError::decode(path, other),
+    };
+    // Every part's data window is checked against the limits before its pixels are allocated
+    // (the header of a damaged file can declare any size).
+    let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(&bytes[..]), false)
+        .map_err(decode_error)?;
+    for header in &meta.headers {
+        let size = header.layer_size;
+        let per_pixel = 4 * header.channels.list.len().max(1) as u64;
+        crate::input::check_image_size(path, size.width() as u64, size.height() as u64, per_pixel)?;
+    }
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .all_layers()
         .all_attributes()
-        .from_file(path)
-        .map_err(|e| match e {
-            exr::error::Error::Io(io) if io.kind() != std::io::ErrorKind::UnexpectedEof => {
-                IoError::new(path, io)
-            }
-            other => IoError::decode(path, other),
-        })?;
+        .from_buffered(std::io::Cursor::new(bytes))
+        .map_err(decode_error)?;
     let first = image.layer_data.first().ok_or_else(|| IoError::decode(path, "no layers"))?;
     let (w, h) = (first.size.width(), first.size.height());
     if w == 0 || h == 0 {

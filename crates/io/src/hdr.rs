@@ -31,7 +31,7 @@ fn rgb_to_rgbe(c: Rgb) -> [u8; 4] {
 
 /// Reads a Radiance `.hdr` file as linear RGB.
 pub fn read_hdr(path: &Path) -> Result<Image<Rgb>, IoError> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
+    let bytes = crate::input::read_bytes(path, inlay_core::FileKind::Image)?;
     let mut pos = 0;
     let mut saw_magic = false;
     let mut exposure = 1.0f32;
@@ -84,6 +84,7 @@ pub fn read_hdr(path: &Path) -> Result<Image<Rgb>, IoError> {
     if w == 0 || h == 0 {
         return Err(IoError::decode(path, "image has zero size"));
     }
+    crate::input::check_image_size(path, w as u64, h as u64, 12)?;
     let truncated = || IoError::decode(path, "truncated pixel data");
     let mut data = vec![Rgb::ZERO; w * h];
     let mut scan = vec![[0u8; 4]; w];

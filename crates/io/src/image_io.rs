@@ -59,7 +59,7 @@ impl ImageFormat {
 const JPEG_TRAILER_WINDOW: usize = 64 * 1024;
 
 fn decode_8bit(path: &Path) -> Result<image::DynamicImage, IoError> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
+    let bytes = crate::input::read_bytes(path, inlay_core::FileKind::Image)?;
     // The JPEG decoder returns the rows it has for a file cut short; a missing end-of-image
     // marker (FF D9) near the end is how a truncated JPEG shows.
     if bytes.starts_with(&[0xFF, 0xD8]) {
@@ -68,8 +68,19 @@ fn decode_8bit(path: &Path) -> Result<image::DynamicImage, IoError> {
             return Err(IoError::decode(path, "truncated JPEG (no end-of-image marker)"));
         }
     }
-    let reader = image::ImageReader::new(std::io::Cursor::new(bytes));
-    let reader = reader.with_guessed_format().map_err(|e| IoError::new(path, e))?;
+    let open = || {
+        image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+            .with_guessed_format()
+            .map_err(|e| IoError::new(path, e))
+    };
+    // The header's size is checked against the limits before any pixel is decoded (the float
+    // copy made by `read_rgb` is 12 bytes a pixel).
+    let (w, h) = open()?.into_dimensions().map_err(|e| IoError::decode(path, e))?;
+    crate::input::check_image_size(path, w as u64, h as u64, 12)?;
+    let mut reader = open()?;
+    let mut decoder_limits = image::Limits::default();
+    decoder_limits.max_alloc = Some(inlay_core::limits::current().alloc);
+    reader.limits(decoder_limits);
     let img = reader.decode().map_err(|e| IoError::decode(path, e))?;
     if img.width() == 0 || img.height() == 0 {
         return Err(IoError::decode(path, "image has zero size"));

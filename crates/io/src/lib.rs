@@ -17,6 +17,7 @@ pub mod exr_io;
 pub mod gltf_anim;
 pub mod hdr;
 pub mod image_io;
+pub mod input;
 pub mod insertion;
 mod layer;
 pub mod mesh;
@@ -29,6 +30,7 @@ pub use error::{IoError, IoErrorKind};
 pub use image_io::{
     read_luma8, read_rgb, read_rgb8, write_atomic, write_rgb, write_rgb8, ImageFormat, Layer,
 };
+pub use input::{open_input, read_bytes};
 pub use insertion::InsertionLayers;
 pub use mesh::{load_mesh, MeshData, MeshMaterial};
 pub use text::{read_text, write_text};

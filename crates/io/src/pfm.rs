@@ -9,7 +9,7 @@ use crate::error::IoError;
 
 /// Reads a PFM file.
 pub fn read_pfm(path: &Path) -> Result<Image<Rgb>, IoError> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
+    let bytes = crate::input::read_bytes(path, inlay_core::FileKind::Image)?;
     let mut pos = 0;
     let mut token = || -> Result<String, IoError> {
         while pos < bytes.len() && bytes[pos].is_ascii_whitespace() {
@@ -31,12 +31,19 @@ pub fn read_pfm(path: &Path) -> Result<Image<Rgb>, IoError> {
     };
     let parse =
         |s: String| s.parse::<f64>().map_err(|_| IoError::decode(path, format!("bad header value {s:?}")));
-    let w = parse(token()?)? as usize;
-    let h = parse(token()?)? as usize;
+    let size = |s: String| {
+        s.parse::<u64>().map_err(|_| IoError::decode(path, format!("bad image size {s:?}")))
+    };
+    let (w, h) = (size(token()?)?, size(token()?)?);
     let scale = parse(token()?)?;
     pos += 1; // the single whitespace byte after the scale
     if w == 0 || h == 0 {
         return Err(IoError::decode(path, "image has zero size"));
+    }
+    crate::input::check_image_size(path, w, h, 12)?;
+    let (w, h) = (w as usize, h as usize);
+    if !scale.is_finite() || scale == 0.0 {
+        return Err(IoError::decode(path, format!("bad scale {scale}")));
     }
     let need = w * h * channels * 4;
     let body = bytes.get(pos..pos + need).ok_or_else(|| IoError::decode(path, "truncated pixel data"))?;

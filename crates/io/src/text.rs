@@ -1,27 +1,13 @@
 //! Text files (JSON, TOML, times files): read with a size limit, written atomically.
 
-use std::io::Read;
 use std::path::Path;
 
 use crate::{write_atomic, IoError};
 
-/// The largest text file read (settings, cameras, times): 64 MiB. A larger file, or a device
-/// such as `/dev/zero`, is refused instead of read without end.
-pub const MAX_TEXT_BYTES: u64 = 64 << 20;
-
-/// Reads a UTF-8 text file of at most [`MAX_TEXT_BYTES`] that is a regular file.
+/// Reads a UTF-8 text file: a regular file within the `text` size limit.
 pub fn read_text(path: &Path) -> Result<String, IoError> {
-    let file = std::fs::File::open(path).map_err(|e| IoError::new(path, e))?;
-    let meta = file.metadata().map_err(|e| IoError::new(path, e))?;
-    if !meta.is_file() {
-        return Err(IoError::invalid(path, "not a regular file"));
-    }
-    let mut text = String::new();
-    file.take(MAX_TEXT_BYTES + 1).read_to_string(&mut text).map_err(|e| IoError::new(path, e))?;
-    if text.len() as u64 > MAX_TEXT_BYTES {
-        return Err(IoError::invalid(path, format!("larger than {} MiB", MAX_TEXT_BYTES >> 20)));
-    }
-    Ok(text)
+    let bytes = crate::input::read_bytes(path, inlay_core::FileKind::Text)?;
+    String::from_utf8(bytes).map_err(|e| IoError::decode(path, format!("not UTF-8 text ({e})")))
 }
 
 /// Writes `text` to `path` through a temporary file and a rename.
@@ -40,7 +26,7 @@ mod tests {
         write_text(&p, "{\"a\": 1}\n").unwrap();
         assert_eq!(read_text(&p).unwrap(), "{\"a\": 1}\n");
         let e = read_text(&dir).unwrap_err().to_string();
-        assert!(e.contains("not a regular file"), "{e}");
+        assert!(e.contains("a directory"), "{e}");
         #[cfg(unix)]
         {
             let e = read_text(Path::new("/dev/zero")).unwrap_err().to_string();
