@@ -61,7 +61,15 @@ enum Command {
 }
 
 fn main() {
-    let cli = Cli::parse();
+    // Limits first: argument parsers (threads, sizes) check against them.
+    if let Err(e) = util::install_limits() {
+        util::report_error(&e);
+        std::process::exit(2);
+    }
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => util::exit_usage(e),
+    };
     let result = match cli.command {
         Command::Render(a) => cmd::render::run(a),
         Command::Merge(a) => cmd::merge::run(a),

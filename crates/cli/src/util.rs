@@ -80,5 +80,74 @@ impl inlay_pipeline::Observer for Terminal {
     }
 }
 
+/// Installs the process's resource limits: the defaults, with `INLAY_LIMITS` applied.
+pub fn install_limits() -> anyhow::Result<()> {
+    let mut limits = inlay_core::Limits::default();
+    if let Some(spec) = std::env::var_os("INLAY_LIMITS") {
+        let spec = spec.to_str().ok_or_else(|| anyhow::anyhow!("INLAY_LIMITS is not UTF-8"))?;
+        limits = limits.with_spec(spec).map_err(|e| anyhow::anyhow!("INLAY_LIMITS: {e}"))?;
+    }
+    inlay_core::limits::install(limits);
+    Ok(())
+}
+
+/// Prints a command-line usage error as one `error:` line with a hint, and exits 2; help
+/// and version requests print in full and exit 0.
+pub fn exit_usage(e: clap::Error) -> ! {
+    use clap::error::ErrorKind;
+    if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion)
+        || e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    {
+        let _ = e.print();
+        std::process::exit(if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { 2 } else { 0 });
+    }
+    eprintln!("error: {} (see '{} --help')", usage_line(&e.render().to_string()), command_path());
+    std::process::exit(2);
+}
+
+/// clap's message without its usage block and tips, joined into one line.
+fn usage_line(rendered: &str) -> String {
+    let mut parts = Vec::new();
+    for line in rendered.lines() {
+        let t = line.trim();
+        if t.starts_with("Usage:") || t.starts_with("For more information") {
+            break;
+        }
+        if t.is_empty() {
+            continue;
+        }
+        match t.strip_prefix("tip:") {
+            Some(tip) => parts.push(format!("; {}", tip.trim())),
+            None => parts.push(format!(" {}", t.strip_prefix("error:").unwrap_or(t).trim())),
+        }
+    }
+    parts.concat().trim_start().to_string()
+}
+
+/// `inlay` or `inlay SUBCOMMAND`, for the hint after a usage error.
+fn command_path() -> String {
+    use clap::CommandFactory;
+    let names: Vec<String> =
+        crate::Cli::command().get_subcommands().map(|c| c.get_name().to_string()).collect();
+    match std::env::args().skip(1).find(|a| !a.starts_with('-')) {
+        Some(sub) if names.contains(&sub) => format!("inlay {sub}"),
+        _ => "inlay".to_string(),
+    }
+}
+
+/// Parses `--threads N`: at least 1, within the `threads` limit, clamped to the machine's
+/// cores with a note.
+pub fn parse_threads(s: &str) -> Result<usize, String> {
+    let n: u64 = s.trim().parse().map_err(|_| format!("{s:?} is not a whole number"))?;
+    if n == 0 {
+        return Err("must be at least 1".into());
+    }
+    let (n, note) = inlay_core::limits::current().threads(n).map_err(|e| e.to_string())?;
+    if let Some(note) = note {
+        eprintln!("note: {note}");
+    }
+    Ok(n)
+}
+
 /// Exit status of a run stopped by Ctrl-C.
 pub const EXIT_INTERRUPTED: i32 = 130;

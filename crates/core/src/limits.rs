@@ -4,8 +4,8 @@
 //! A size read from a file header or typed on the command line is checked here before any
 //! buffer is made, so a hostile or mistaken input gives one error naming the value, the limit
 //! and the key that raises it, instead of an abort. The defaults are generous for real work;
-//! the command line installs the process's limits once ([`install`]) from `INLAY_LIMITS` and
-//! `--limit KEY=VALUE`.
+//! the command line installs the process's limits once ([`install`]) from the environment
+//! variable `INLAY_LIMITS` (`INLAY_LIMITS=image-side=65536,alloc=64G`).
 
 use std::fmt;
 use std::sync::OnceLock;
@@ -23,7 +23,7 @@ pub enum FileKind {
     Mesh,
 }
 
-/// One limit: its key in `INLAY_LIMITS` / `--limit`.
+/// One limit, named by its key in `INLAY_LIMITS`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LimitKey {
     /// Largest width or height of an image, in pixels.
@@ -46,7 +46,7 @@ pub enum LimitKey {
     Particles,
 }
 
-/// The names of [`LimitKey`], as written in `INLAY_LIMITS` and `--limit`.
+/// The names of [`LimitKey`], as written in `INLAY_LIMITS`.
 pub const LIMIT_KEYS: NameTable<LimitKey> = NameTable::new(
     "limit",
     &[
@@ -103,7 +103,7 @@ impl Default for Limits {
 
 /// A value over its limit; the message names what, the value, the limit and how to raise it.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("{what} {value} exceeds the limit {limit} (raise it with --limit {key}=N or INLAY_LIMITS={key}=N)")]
+#[error("{what} {value} exceeds the limit {limit} (raise it with INLAY_LIMITS={key}=N)")]
 pub struct LimitExceeded {
     /// What was measured ("image width", "samples per pixel", …).
     pub what: String,
@@ -115,7 +115,7 @@ pub struct LimitExceeded {
     pub key: &'static str,
 }
 
-/// A malformed `INLAY_LIMITS` / `--limit` entry.
+/// A malformed `INLAY_LIMITS` entry.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum LimitParseError {
     /// An entry without `=`.
@@ -283,7 +283,7 @@ mod tests {
         assert!(l.check_image(32768, 32768, 4).is_ok());
         let e = l.check_image(200000, 100000, 12).unwrap_err();
         assert_eq!((e.value, e.limit, e.key), (200000, 32768, "image-side"));
-        assert!(e.to_string().contains("--limit image-side=N"), "{e}");
+        assert!(e.to_string().contains("INLAY_LIMITS=image-side=N"), "{e}");
         let e = l.check_image(32768, 32768, 32).unwrap_err();
         assert_eq!(e.key, "alloc");
         let e = l.check_image(u64::MAX, u64::MAX, u64::MAX).unwrap_err();

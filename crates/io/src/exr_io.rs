@@ -98,6 +98,9 @@ pub fn write_exr_layers(path: &Path, layers: &[InlayLayer]) -> std::result::Resu
         if (layer.width, layer.height) != (w, h) || layer.data.len() != w * h * n {
             return Err(IoError::invalid(path, format!("layer {} has the wrong size", layer.name)));
         }
+        if let Some(msg) = crate::image_io::non_finite_at(layer.data.iter().copied(), w, n) {
+            return Err(IoError::invalid(path, format!("layer {}: {msg}", layer.name)));
+        }
         for (c, ch) in layer.channels.iter().enumerate() {
             let name = if layer.name == "beauty" { ch.clone() } else { format!("{}.{ch}", layer.name) };
             let samples: Vec<f32> = layer.data.iter().skip(c).step_by(n).copied().collect();

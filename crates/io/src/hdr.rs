@@ -161,6 +161,7 @@ pub fn read_hdr(path: &Path) -> Result<Image<Rgb>, IoError> {
 
 /// Writes a Radiance `.hdr` file (flat RGBE scanlines, `-Y H +X W`).
 pub fn write_hdr(path: &Path, img: &Image<Rgb>) -> Result<(), IoError> {
+    crate::image_io::check_finite_rgb(path, img)?;
     crate::atomic::write_atomic(path, |w| {
         let mut buf = format!("#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y {} +X {}\n", img.height, img.width)
             .into_bytes();

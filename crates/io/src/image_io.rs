@@ -143,10 +143,27 @@ fn check_size(path: &Path, w: usize, h: usize, n: usize) -> Result<(), IoError> 
     Ok(())
 }
 
+/// Where the first NaN or infinity of `values` sits (`channels` interleaved values a pixel,
+/// `width` pixels a row), said for an error: an image holding one is a failed computation.
+pub(crate) fn non_finite_at(values: impl Iterator<Item = f32>, width: usize, channels: usize) -> Option<String> {
+    let (i, v) = values.enumerate().find(|(_, v)| !v.is_finite())?;
+    let (p, c) = (i / channels.max(1), i % channels.max(1));
+    Some(format!("pixel ({}, {}) channel {c} is {v} (not written)", p % width.max(1), p / width.max(1)))
+}
+
+/// Refuses an RGB image holding a non-finite value.
+pub(crate) fn check_finite_rgb(path: &Path, img: &Image<Rgb>) -> Result<(), IoError> {
+    match non_finite_at(img.data.iter().flat_map(|p| p.to_array()), img.width, 3) {
+        Some(msg) => Err(IoError::invalid(path, msg)),
+        None => Ok(()),
+    }
+}
+
 /// Writes a linear RGB image; the format follows the extension. 8-bit formats are
-/// sRGB-encoded and clipped.
+/// sRGB-encoded and clipped. An image with a non-finite value is refused.
 pub fn write_rgb(path: &Path, img: &Image<Rgb>) -> Result<(), IoError> {
     check_size(path, img.width, img.height, img.data.len())?;
+    check_finite_rgb(path, img)?;
     match ImageFormat::from_path(path)? {
         ImageFormat::Exr => crate::exr_io::write_exr_layers(
             path,
@@ -185,6 +202,25 @@ pub fn write_rgb8(path: &Path, img: &Image<[u8; 3]>) -> Result<(), IoError> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn non_finite_pixels_are_not_written_in_any_format() {
+        let dir = std::env::temp_dir().join(format!("inlay_nan_write_{}", std::process::id()));
+        let mut img = Image { width: 3, height: 2, data: vec![Rgb::splat(0.5); 6] };
+        img.data[4].y = f32::NAN;
+        for ext in ["exr", "hdr", "pfm", "png"] {
+            let path = dir.join(format!("a.{ext}"));
+            let e = write_rgb(&path, &img).unwrap_err().to_string();
+            assert!(e.contains("pixel (1, 1) channel 1 is NaN"), "{ext}: {e}");
+            assert!(!path.exists(), "{ext}");
+        }
+        let e = crate::hdr::write_hdr(&dir.join("b.hdr"), &img).unwrap_err().to_string();
+        assert!(e.contains("NaN"), "{e}");
+        let layer = Layer { name: "depth".into(), channels: vec!["Z".into()], width: 2, height: 1, data: vec![1.0, f32::INFINITY] };
+        let e = crate::exr_io::write_exr_layers(&dir.join("c.exr"), &[layer]).unwrap_err().to_string();
+        assert!(e.contains("layer depth: pixel (1, 0) channel 0 is inf"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     use super::*;
 
     fn tmpdir(name: &str) -> std::path::PathBuf {

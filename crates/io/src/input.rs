@@ -75,7 +75,7 @@ mod tests {
         let file = std::fs::File::create(&f).unwrap();
         file.set_len(2 << 30).unwrap(); // 2 GiB declared, no blocks written
         let e = read_bytes(&f, FileKind::Text).unwrap_err().to_string();
-        assert!(e.contains("exceeds the limit") && e.contains("--limit text=N"), "{e}");
+        assert!(e.contains("exceeds the limit") && e.contains("INLAY_LIMITS=text=N"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -19,6 +19,7 @@ pub mod hdr;
 pub mod image_io;
 pub mod input;
 pub mod insertion;
+pub mod json;
 mod layer;
 pub mod mesh;
 pub mod mesh_write;
@@ -32,5 +33,6 @@ pub use image_io::{
 };
 pub use input::{open_input, read_bytes};
 pub use insertion::InsertionLayers;
+pub use json::{check_finite, to_json_pretty};
 pub use mesh::{load_mesh, MeshData, MeshMaterial};
 pub use text::{read_text, write_text};

@@ -23,6 +23,17 @@ pub fn write_obj(path: &Path, mesh: &MeshData) -> Result<(), IoError> {
     if mesh.normals.is_some() != normals.is_some() || mesh.uvs.is_some() != uvs.is_some() {
         return Err(IoError::invalid(path, "attribute arrays differ in length from positions"));
     }
+    // A non-finite vertex is a failed computation (a simulation that blew up): not written.
+    let attrs = [("position", Some(&mesh.positions)), ("normal", normals)];
+    for (what, values) in attrs {
+        let bad = values.and_then(|v| v.iter().enumerate().find(|(_, p)| p.iter().any(|c| !c.is_finite())));
+        if let Some((i, p)) = bad {
+            return Err(IoError::invalid(path, format!("vertex {i} {what} {p:?} is not finite (not written)")));
+        }
+    }
+    if let Some((i, t)) = uvs.and_then(|v| v.iter().enumerate().find(|(_, t)| t.iter().any(|c| !c.is_finite()))) {
+        return Err(IoError::invalid(path, format!("vertex {i} texture coordinate {t:?} is not finite (not written)")));
+    }
     write_atomic(path, |w| {
         let os = |e: std::io::Error| IoError::new(path, e);
         writeln!(w, "# written by inlay").map_err(os)?;
@@ -87,5 +98,21 @@ mod tests {
             }
         }
         assert!(write_obj(&path, &MeshData::default()).is_err());
+    }
+
+    #[test]
+    fn non_finite_vertices_are_not_written() {
+        let dir = std::env::temp_dir().join(format!("inlay_obj_nan_{}", std::process::id()));
+        let path = dir.join("cloth.obj");
+        let mut mesh = MeshData {
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            indices: vec![[0, 1, 2]],
+            ..Default::default()
+        };
+        mesh.positions[2][2] = f32::NEG_INFINITY;
+        let e = write_obj(&path, &mesh).unwrap_err().to_string();
+        assert!(e.contains("vertex 2 position") && e.contains("not finite"), "{e}");
+        assert!(!path.exists());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -70,6 +70,7 @@ pub fn read_pfm(path: &Path) -> Result<Image<Rgb>, IoError> {
 
 /// Writes a colour PFM (little-endian).
 pub fn write_pfm(path: &Path, img: &Image<Rgb>) -> Result<(), IoError> {
+    crate::image_io::check_finite_rgb(path, img)?;
     crate::atomic::write_atomic(path, |w| {
         let mut buf = format!("PF\n{} {}\n-1.0\n", img.width, img.height).into_bytes();
         buf.reserve(img.width * img.height * 12);

@@ -77,6 +77,8 @@ pipeline_error!(
     Pnp(inlay_camera_path::PnpError),
     /// A JSON text.
     Json(serde_json::Error),
+    /// An artifact that cannot be written as JSON (a non-finite number).
+    JsonOut(inlay_io::json::JsonError),
     /// A TOML text.
     Toml(toml::de::Error),
     /// A value that TOML cannot hold.

@@ -41,6 +41,6 @@ pub fn write_text(path: &Path, text: &str) -> Result<()> {
 
 /// Writes a value as pretty JSON with a final newline, atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)? + "\n";
+    let text = inlay_io::to_json_pretty(value)?;
     write_text(path, &text).with_context(|| format!("writing {}", path.display()))
 }

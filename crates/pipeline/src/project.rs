@@ -412,7 +412,7 @@ pub fn run_project_value(
             Stage::Track => unreachable!("track is not in a project's order"),
         }
     }
-    let summary = serde_json::to_string_pretty(&reports)? + "\n";
+    let summary = inlay_io::to_json_pretty(&reports)?;
     crate::write_text(&out.join("run.json"), &summary)?;
     Ok(reports)
 }
@@ -529,7 +529,7 @@ fn scene_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Res
     reports.push(run_stage(out, run, settings.force, observer, || {
         // Built as a value, checked by the scene loader before it is written, so a
         // bad object is reported by this stage with its key.
-        let text = serde_json::to_string_pretty(&json)? + "\n";
+        let text = inlay_io::to_json_pretty(&json)?;
         inlay_scene::load_scene_str(&text, false, out)
             .map_err(|e| crate::Error::from(e).context(scene.display().to_string()))?;
         crate::write_text(scene, &text)

@@ -48,6 +48,9 @@ pub fn rescale_camera(cam: &mut inlay_core::PinholeCamera, width: u32, height: u
     if width == 0 || height == 0 {
         bail!("--width and --height must be positive");
     }
+    inlay_core::limits::current()
+        .check_image(width as u64, height as u64, inlay_render::Passes::BYTES_PER_PIXEL)
+        .map_err(|e| crate::Error::Invalid(format!("--width {width} --height {height}: {e}")))?;
     let sx = width as f64 / cam.width as f64;
     let sy = height as f64 / cam.height as f64;
     cam.k[0][0] *= sx;

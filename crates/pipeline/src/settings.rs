@@ -7,9 +7,6 @@ use inlay_scene::{RenderOverrides, RenderSpec, SettingOrigin};
 
 use crate::{bail, Result};
 
-/// The most worker threads a render may ask for.
-pub const MAX_THREADS: usize = 1024;
-
 /// Overrides of a scene's render settings; `None` keeps the scene's value.
 #[derive(Clone, Debug)]
 pub struct Overrides {
@@ -36,8 +33,9 @@ impl Overrides {
     /// Checks every value given, once, before any work.
     pub fn validate(&self) -> Result<()> {
         if let Some(t) = self.threads {
-            if t == 0 || t > MAX_THREADS {
-                bail!("--threads must be in 1..={MAX_THREADS}, got {t}");
+            let max = inlay_core::limits::current().threads;
+            if t == 0 || t as u64 > max {
+                bail!("--threads must be in 1..={max} (the `threads` limit), got {t}");
             }
         }
         RenderSpec::default().with_overrides(&self.render, self.origin)?;
@@ -64,7 +62,7 @@ mod tests {
         assert!(bad(spp0, None, SettingOrigin::Project).starts_with("scene.spp"));
         let e = bad(RenderOverrides::default(), Some(0), SettingOrigin::Flags);
         assert!(e.contains("--threads"), "{e}");
-        let e = bad(RenderOverrides::default(), Some(MAX_THREADS + 1), SettingOrigin::Flags);
+        let e = bad(RenderOverrides::default(), Some(inlay_core::limits::current().threads as usize + 1), SettingOrigin::Flags);
         assert!(e.contains("--threads"), "{e}");
         let ok =
             Overrides::flags(RenderOverrides { spp: Some(4), seed: Some(9), ..Default::default() }, Some(2));

@@ -74,7 +74,11 @@ pub struct Passes {
 }
 
 impl Passes {
-    /// Zeroed passes.
+    /// Bytes a pixel of every pass takes, with room for the render's own per-pixel state (for
+    /// the memory limit).
+    pub const BYTES_PER_PIXEL: u64 = 64;
+
+    /// Passes of `width`×`height`, all zero.
     pub fn new(width: usize, height: usize, spp: u32) -> Self {
         let n = width * height;
         Self {

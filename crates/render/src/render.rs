@@ -49,6 +49,9 @@ pub enum RenderError {
     /// The region lies outside the image.
     #[error("region {0:?} is outside the {1}x{2} image")]
     Region(Region, usize, usize),
+    /// The image or the sample count exceeds a resource limit.
+    #[error(transparent)]
+    Limit(#[from] inlay_core::LimitExceeded),
 }
 
 /// Renders the scene's camera view into passes.
@@ -80,6 +83,11 @@ fn render_layers(
     opts: &RenderOptions,
 ) -> Result<(Passes, Option<Passes>), RenderError> {
     let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
+    // The passes' buffers, per layer, before any is allocated.
+    let limits = inlay_core::limits::current();
+    let layers = if diff.is_some() { 2 } else { 1 };
+    limits.check_image(w as u64, h as u64, layers * Passes::BYTES_PER_PIXEL)?;
+    limits.check_samples("samples per pixel", opts.spp as u64)?;
     let region = opts.region.unwrap_or(Region { x0: 0, y0: 0, x1: w, y1: h });
     if region.x1 > w || region.y1 > h || region.x0 >= region.x1 || region.y0 >= region.y1 {
         return Err(RenderError::Region(region, w, h));

@@ -30,7 +30,7 @@ pub struct Args {
     #[arg(long)]
     pub scene: Option<String>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::util::parse_threads)]
     pub threads: Option<usize>,
     /// Write each render here as `<scene>_seed<N>.exr`.
     #[arg(long)]

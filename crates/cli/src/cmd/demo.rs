@@ -32,7 +32,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::util::parse_threads)]
     pub threads: Option<usize>,
     /// The video demo instead (into OUT/video): a synthetic sequence shot along a camera
     /// path — a bouncing ball and a cloth falling onto a real box — through `inlay insert

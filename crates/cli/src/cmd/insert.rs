@@ -69,7 +69,7 @@ pub struct Args {
     #[arg(long, default_value_t = 16, requires = "adaptive")]
     pub min_spp: u32,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::util::parse_threads)]
     pub threads: Option<usize>,
     /// Also write local.exr, objects.exr, mask.exr, difference.exr (objects − local), change.exr
     /// (the change layer as composited: smoothed, limited, scaled, distorted) and

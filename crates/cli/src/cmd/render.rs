@@ -24,7 +24,7 @@ pub struct Args {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Worker threads (default: all cores). The image does not depend on it.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::util::parse_threads)]
     pub threads: Option<usize>,
     /// Output width; K is scaled to keep the field of view (give --height too).
     #[arg(long, requires = "height")]

@@ -30,7 +30,7 @@ pub struct Args {
     #[arg(long)]
     pub spp: Option<u32>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::util::parse_threads)]
     pub threads: Option<usize>,
 }
 

@@ -571,7 +571,7 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
     let truth_img = scaled(&truth_img, PHOTO_EXPOSURE);
     inlay_io::write_rgb(&dir.join("truth/truth.exr"), &truth_img)?;
     inlay_io::write_rgb(&dir.join("truth/truth.png"), &truth_img)?;
-    write_text(&dir.join("truth/camera.json"), &(serde_json::to_string_pretty(&truth.camera)? + "\n"))?;
+    write_text(&dir.join("truth/camera.json"), &inlay_io::to_json_pretty(&truth.camera)?)?;
     let truth_s = t0.elapsed().as_secs_f64();
 
     // Errors.
@@ -659,7 +659,7 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
             "contact_sheet": "out/passes/contact_sheet.png"
         }
     });
-    write_text(&dir.join("report.json"), &(serde_json::to_string_pretty(&report)? + "\n"))?;
+    write_text(&dir.join("report.json"), &inlay_io::to_json_pretty(&report)?)?;
     observer.status(&format!(
         "demo: calibration rms {:.3} px, fx {:.2} (true {:.2}, {:.2} %), principal point off by {:.2} px, reference pose off by {:.1} mm and {:.3}°",
         cal_json["rms_px"].as_f64().unwrap_or(f64::NAN),

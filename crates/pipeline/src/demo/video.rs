@@ -332,7 +332,7 @@ pub fn run(a: &super::DemoSettings, observer: &dyn Observer) -> Result<serde_jso
     let (substeps, sim_s) = simulate_cloth(&dir, n)?;
     let scene_path = dir.join("scene.json");
     let scene = scene_json(w, h, n, spp, a.seed);
-    write_text(&scene_path, &(serde_json::to_string_pretty(&scene)? + "\n"))?;
+    write_text(&scene_path, &inlay_io::to_json_pretty(&scene)?)?;
     observer.status(&format!(
         "demo --video: sky, table and box in {world_s:.2} s; cloth {CLOTH_N}x{CLOTH_N} over {n} frames ({substeps} substeps a frame) in {sim_s:.2} s"
     ));
@@ -437,7 +437,7 @@ pub fn run(a: &super::DemoSettings, observer: &dyn Observer) -> Result<serde_jso
             "compare": format!("compare.png (frame {mid}: plate | final | truth | 4×|final − truth|)"),
         }
     });
-    write_text(&dir.join("report.json"), &(serde_json::to_string_pretty(&report)? + "\n"))?;
+    write_text(&dir.join("report.json"), &inlay_io::to_json_pretty(&report)?)?;
     observer.status(&format!(
         "demo --video: cameras tracked in {tracked} of {n} frames (centre within {centre_max:.1} mm, rotation within {rotation_max:.3}°)"
     ));
@@ -483,7 +483,7 @@ fn shoot_sequence(
         masks.push(mask);
         truth_cams.push(cam);
     }
-    write_text(&dir.join("truth/cameras.json"), &(serde_json::to_string_pretty(&truth_cams)? + "\n"))?;
+    write_text(&dir.join("truth/cameras.json"), &inlay_io::to_json_pretty(&truth_cams)?)?;
     Ok(Shot { cameras: truth_cams, masks, load_s, render_s })
 }
 

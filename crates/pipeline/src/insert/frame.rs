@@ -307,7 +307,7 @@ pub(super) fn board_exposure_scale(
         e.contrast,
         record_path.display()
     ));
-    let record = serde_json::to_string_pretty(&est.record(spec))? + "\n";
+    let record = inlay_io::to_json_pretty(&est.record(spec))?;
     crate::write_text(&record_path, &record)?;
     Ok(e.scale)
 }
