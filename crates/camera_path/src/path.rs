@@ -216,12 +216,9 @@ impl CameraPath {
 
     /// Writes the path file atomically.
     pub fn write(&self, path: &Path) -> Result<(), CameraPathError> {
-        let text = self.to_json();
-        inlay_io::write_atomic(path, |w| {
-            use std::io::Write;
-            w.write_all(text.as_bytes()).map_err(|e| inlay_io::IoError::new(path, e))?;
-            w.write_all(b"\n").map_err(|e| inlay_io::IoError::new(path, e))
-        })?;
+        // A non-finite pose is refused with its key rather than written as `null`.
+        let text = inlay_io::to_json_pretty(self).map_err(|e| inlay_io::IoError::invalid(path, e))?;
+        inlay_io::write_text(path, &text)?;
         Ok(())
     }
 

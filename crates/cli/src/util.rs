@@ -99,7 +99,11 @@ pub fn exit_usage(e: clap::Error) -> ! {
         || e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
     {
         let _ = e.print();
-        std::process::exit(if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { 2 } else { 0 });
+        std::process::exit(if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+            2
+        } else {
+            0
+        });
     }
     eprintln!("error: {} (see '{} --help')", usage_line(&e.render().to_string()), command_path());
     std::process::exit(2);

@@ -226,7 +226,8 @@ impl Limits {
         self.check(LimitKey::Threads, "--threads", requested)?;
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
         if requested > cores {
-            let note = format!("--threads {requested} is more than this machine's {cores} cores; using {cores}");
+            let note =
+                format!("--threads {requested} is more than this machine's {cores} cores; using {cores}");
             return Ok((cores as usize, Some(note)));
         }
         Ok((requested as usize, None))

@@ -78,12 +78,14 @@ fn remove_stale(dir: &Path, prefix: &str) {
     let me = std::process::id();
     for entry in entries.flatten() {
         let name = entry.file_name();
-        let Some(rest) = name.to_str().and_then(|n| n.strip_prefix(prefix)).and_then(|r| r.strip_suffix(".tmp"))
+        let Some(rest) =
+            name.to_str().and_then(|n| n.strip_prefix(prefix)).and_then(|r| r.strip_suffix(".tmp"))
         else {
             continue;
         };
         let Some((pid, n)) = rest.split_once('.') else { continue };
-        let (Ok(pid), true) = (pid.parse::<u32>(), n.bytes().all(|b| b.is_ascii_digit()) && !n.is_empty()) else {
+        let (Ok(pid), true) = (pid.parse::<u32>(), n.bytes().all(|b| b.is_ascii_digit()) && !n.is_empty())
+        else {
             continue;
         };
         if pid != me && !process_alive(pid) {
@@ -113,8 +115,10 @@ mod tests {
     }
 
     fn names(d: &Path) -> Vec<String> {
-        let mut v: Vec<String> =
-            std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
         v.sort();
         v
     }
@@ -123,7 +127,8 @@ mod tests {
     fn a_long_name_fits_and_errors_and_panics_leave_nothing() {
         let d = dir("long");
         let long = format!("{}.exr", "n".repeat(250));
-        write_atomic(&d.join(&long), |w| w.write_all(b"x").map_err(|e| IoError::new(Path::new("x"), e))).unwrap();
+        write_atomic(&d.join(&long), |w| w.write_all(b"x").map_err(|e| IoError::new(Path::new("x"), e)))
+            .unwrap();
         assert_eq!(names(&d), vec![long.clone()]);
         let e = write_atomic(&d.join("b.json"), |_| Err(IoError::invalid(Path::new("b"), "no")));
         assert!(e.is_err());
@@ -152,7 +157,8 @@ mod tests {
         for n in [&stale, &live, &other] {
             std::fs::write(d.join(n), b"partial").unwrap();
         }
-        write_atomic(&d.join("a.json"), |w| w.write_all(b"{}").map_err(|e| IoError::new(Path::new("a"), e))).unwrap();
+        write_atomic(&d.join("a.json"), |w| w.write_all(b"{}").map_err(|e| IoError::new(Path::new("a"), e)))
+            .unwrap();
         assert_eq!(names(&d), vec![live, other, "a.json".to_string()]);
         let _ = std::fs::remove_dir_all(&d);
     }

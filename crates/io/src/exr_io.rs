@@ -121,3 +121,34 @@ pub fn write_exr_layers(path: &Path, layers: &[InlayLayer]) -> std::result::Resu
         std::io::Write::write_all(out, cursor.get_ref()).map_err(|e| IoError::new(path, e))
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An EXR whose data window declares 10⁸×5·10⁷ pixels is refused from its header, before
+    /// the reader allocates.
+    #[test]
+    fn a_huge_data_window_is_refused_from_the_header() {
+        let dir = std::env::temp_dir().join(format!("inlay_exr_window_{}", std::process::id()));
+        let p = dir.join("a.exr");
+        let layer = InlayLayer {
+            name: "beauty".into(),
+            channels: vec!["Y".into()],
+            width: 4,
+            height: 2,
+            data: vec![0.5; 8],
+        };
+        write_exr_layers(&p, &[layer]).unwrap();
+        assert_eq!(read_exr_channels(&p).unwrap().0, 4);
+        let mut bytes = std::fs::read(&p).unwrap();
+        // dataWindow\0 box2i\0 <size 16> xmin ymin xmax ymax (i32, little-endian).
+        let at = bytes.windows(17).position(|w| w == b"dataWindow\0box2i\0").unwrap() + 17 + 4;
+        bytes[at + 8..at + 12].copy_from_slice(&(100_000_000i32 - 1).to_le_bytes());
+        bytes[at + 12..at + 16].copy_from_slice(&(50_000_000i32 - 1).to_le_bytes());
+        std::fs::write(&p, &bytes).unwrap();
+        let e = read_exr_channels(&p).unwrap_err().to_string();
+        assert!(e.contains("exceeds the limit") && e.contains("image-side"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

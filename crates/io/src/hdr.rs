@@ -86,6 +86,11 @@ pub fn read_hdr(path: &Path) -> Result<Image<Rgb>, IoError> {
     }
     crate::input::check_image_size(path, w as u64, h as u64, 12)?;
     let truncated = || IoError::decode(path, "truncated pixel data");
+    // Every scanline takes at least 4 bytes (an RLE header or one pixel), so a header that
+    // declares more rows than the file can hold is refused before the pixels are allocated.
+    if ((bytes.len() - pos) as u64) < 4 * h as u64 {
+        return Err(truncated());
+    }
     let mut data = vec![Rgb::ZERO; w * h];
     let mut scan = vec![[0u8; 4]; w];
     for row in 0..h {

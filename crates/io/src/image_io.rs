@@ -145,7 +145,11 @@ fn check_size(path: &Path, w: usize, h: usize, n: usize) -> Result<(), IoError> 
 
 /// Where the first NaN or infinity of `values` sits (`channels` interleaved values a pixel,
 /// `width` pixels a row), said for an error: an image holding one is a failed computation.
-pub(crate) fn non_finite_at(values: impl Iterator<Item = f32>, width: usize, channels: usize) -> Option<String> {
+pub(crate) fn non_finite_at(
+    values: impl Iterator<Item = f32>,
+    width: usize,
+    channels: usize,
+) -> Option<String> {
     let (i, v) = values.enumerate().find(|(_, v)| !v.is_finite())?;
     let (p, c) = (i / channels.max(1), i % channels.max(1));
     Some(format!("pixel ({}, {}) channel {c} is {v} (not written)", p % width.max(1), p / width.max(1)))
@@ -215,7 +219,13 @@ mod tests {
         }
         let e = crate::hdr::write_hdr(&dir.join("b.hdr"), &img).unwrap_err().to_string();
         assert!(e.contains("NaN"), "{e}");
-        let layer = Layer { name: "depth".into(), channels: vec!["Z".into()], width: 2, height: 1, data: vec![1.0, f32::INFINITY] };
+        let layer = Layer {
+            name: "depth".into(),
+            channels: vec!["Z".into()],
+            width: 2,
+            height: 1,
+            data: vec![1.0, f32::INFINITY],
+        };
         let e = crate::exr_io::write_exr_layers(&dir.join("c.exr"), &[layer]).unwrap_err().to_string();
         assert!(e.contains("layer depth: pixel (1, 0) channel 0 is inf"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);

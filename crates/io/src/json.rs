@@ -254,7 +254,11 @@ impl ser::SerializeMap for Compound<'_> {
     fn serialize_value<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Stop> {
         self.next_index(v)
     }
-    fn serialize_entry<K: Serialize + ?Sized, V: Serialize + ?Sized>(&mut self, k: &K, v: &V) -> Result<(), Stop> {
+    fn serialize_entry<K: Serialize + ?Sized, V: Serialize + ?Sized>(
+        &mut self,
+        k: &K,
+        v: &V,
+    ) -> Result<(), Stop> {
         // String keys name the path; other keys fall back to the entry's position.
         match serde_json::to_value(k) {
             Ok(serde_json::Value::String(s)) => self.element(Seg::Key(s), v),
@@ -309,7 +313,11 @@ mod tests {
     #[test]
     fn names_the_key_of_the_first_non_finite_number() {
         let mut file = File {
-            intrinsics: Camera { k: [[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]], dist: vec![0.1], name: None },
+            intrinsics: Camera {
+                k: [[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]],
+                dist: vec![0.1],
+                name: None,
+            },
             lights: [("sun".to_string(), 3.0)].into(),
         };
         assert!(to_json_pretty(&file).unwrap().ends_with("}\n"));

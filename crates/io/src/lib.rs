@@ -23,6 +23,7 @@ pub mod json;
 mod layer;
 pub mod mesh;
 pub mod mesh_write;
+pub mod output;
 pub mod pfm;
 pub mod text;
 
@@ -35,4 +36,5 @@ pub use input::{open_input, read_bytes};
 pub use insertion::InsertionLayers;
 pub use json::{check_finite, to_json_pretty};
 pub use mesh::{load_mesh, MeshData, MeshMaterial};
+pub use output::{check_output_dir, check_output_file};
 pub use text::{read_text, write_text};

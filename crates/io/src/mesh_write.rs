@@ -28,11 +28,19 @@ pub fn write_obj(path: &Path, mesh: &MeshData) -> Result<(), IoError> {
     for (what, values) in attrs {
         let bad = values.and_then(|v| v.iter().enumerate().find(|(_, p)| p.iter().any(|c| !c.is_finite())));
         if let Some((i, p)) = bad {
-            return Err(IoError::invalid(path, format!("vertex {i} {what} {p:?} is not finite (not written)")));
+            return Err(IoError::invalid(
+                path,
+                format!("vertex {i} {what} {p:?} is not finite (not written)"),
+            ));
         }
     }
-    if let Some((i, t)) = uvs.and_then(|v| v.iter().enumerate().find(|(_, t)| t.iter().any(|c| !c.is_finite()))) {
-        return Err(IoError::invalid(path, format!("vertex {i} texture coordinate {t:?} is not finite (not written)")));
+    if let Some((i, t)) =
+        uvs.and_then(|v| v.iter().enumerate().find(|(_, t)| t.iter().any(|c| !c.is_finite())))
+    {
+        return Err(IoError::invalid(
+            path,
+            format!("vertex {i} texture coordinate {t:?} is not finite (not written)"),
+        ));
     }
     write_atomic(path, |w| {
         let os = |e: std::io::Error| IoError::new(path, e);

@@ -31,9 +31,8 @@ pub fn read_pfm(path: &Path) -> Result<Image<Rgb>, IoError> {
     };
     let parse =
         |s: String| s.parse::<f64>().map_err(|_| IoError::decode(path, format!("bad header value {s:?}")));
-    let size = |s: String| {
-        s.parse::<u64>().map_err(|_| IoError::decode(path, format!("bad image size {s:?}")))
-    };
+    let size =
+        |s: String| s.parse::<u64>().map_err(|_| IoError::decode(path, format!("bad image size {s:?}")));
     let (w, h) = (size(token()?)?, size(token()?)?);
     let scale = parse(token()?)?;
     pos += 1; // the single whitespace byte after the scale
@@ -45,7 +44,10 @@ pub fn read_pfm(path: &Path) -> Result<Image<Rgb>, IoError> {
     if !scale.is_finite() || scale == 0.0 {
         return Err(IoError::decode(path, format!("bad scale {scale}")));
     }
-    let need = w * h * channels * 4;
+    let need = w
+        .checked_mul(h)
+        .and_then(|n| n.checked_mul(channels * 4))
+        .ok_or_else(|| IoError::decode(path, "image too large"))?;
     let body = bytes.get(pos..pos + need).ok_or_else(|| IoError::decode(path, "truncated pixel data"))?;
     let little = scale < 0.0;
     let val = |i: usize| {

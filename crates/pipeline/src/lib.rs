@@ -34,6 +34,43 @@ pub use error::{Context, Error, Result};
 pub use observer::{check_cancel, Observer, Quiet};
 pub use stage::Stage;
 
+/// The outputs a command has written so far, so that a failure after some of them says which
+/// exist (outputs are checked writable before the work, so this is the rare case of a disk
+/// that fills or a folder removed meanwhile).
+#[derive(Debug, Default)]
+pub struct Written(pub Vec<std::path::PathBuf>);
+
+impl Written {
+    /// Records `path` when `result` is Ok; otherwise wraps the error with what was written.
+    pub fn add<T>(&mut self, path: &Path, result: Result<T>) -> Result<T> {
+        match result {
+            Ok(v) => {
+                self.0.push(path.to_path_buf());
+                Ok(v)
+            }
+            Err(e) if self.0.is_empty() => Err(e),
+            Err(e) => {
+                let list: Vec<String> = self.0.iter().map(|p| p.display().to_string()).collect();
+                Err(e.context(format!("after writing {}", list.join(", "))))
+            }
+        }
+    }
+}
+
+/// Checks every output file and folder before the work starts.
+pub fn check_outputs<'a>(
+    files: impl IntoIterator<Item = &'a Path>,
+    folders: impl IntoIterator<Item = &'a Path>,
+) -> Result<()> {
+    for f in files {
+        inlay_io::check_output_file(f)?;
+    }
+    for d in folders {
+        inlay_io::check_output_dir(d)?;
+    }
+    Ok(())
+}
+
 /// Writes a text file atomically (a temporary file renamed into place).
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
     Ok(inlay_io::write_text(path, text)?)

@@ -62,7 +62,11 @@ mod tests {
         assert!(bad(spp0, None, SettingOrigin::Project).starts_with("scene.spp"));
         let e = bad(RenderOverrides::default(), Some(0), SettingOrigin::Flags);
         assert!(e.contains("--threads"), "{e}");
-        let e = bad(RenderOverrides::default(), Some(inlay_core::limits::current().threads as usize + 1), SettingOrigin::Flags);
+        let e = bad(
+            RenderOverrides::default(),
+            Some(inlay_core::limits::current().threads as usize + 1),
+            SettingOrigin::Flags,
+        );
         assert!(e.contains("--threads"), "{e}");
         let ok =
             Overrides::flags(RenderOverrides { spp: Some(4), seed: Some(9), ..Default::default() }, Some(2));

@@ -63,14 +63,16 @@ pub fn run(args: Args) -> Result<()> {
         ..Default::default()
     };
     let settings = CalibrateSettings::new(args.images.clone(), board, args.reference.as_deref(), flags)?;
+    inlay_pipeline::check_outputs([args.out.as_path()], args.overlay.as_deref())?;
     let start = Instant::now();
     let observer = crate::util::Terminal::new();
     let cal = inlay_pipeline::calibrate::run(&settings, &observer)?;
     drop(observer);
     let elapsed = start.elapsed().as_secs_f64();
-    inlay_pipeline::calibrate::save(&cal, &args.out)?;
+    let mut written = inlay_pipeline::Written::default();
+    written.add(&args.out, inlay_pipeline::calibrate::save(&cal, &args.out))?;
     if let Some(dir) = &args.overlay {
-        inlay_pipeline::calibrate::write_overlays(&cal, &args.images, dir)?;
+        written.add(dir, inlay_pipeline::calibrate::write_overlays(&cal, &args.images, dir))?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&cal)?);

@@ -57,16 +57,18 @@ pub fn run(a: Args) -> Result<()> {
         board,
         first_frame: a.first_frame,
     };
+    inlay_pipeline::check_outputs([a.out.as_path()].into_iter().chain(a.report.as_deref()), None)?;
     let observer = crate::util::Terminal::new();
     let made = inlay_pipeline::track::track(&settings, &observer)?;
     drop(observer);
     let report = &made.report;
-    made.path.write(&a.out)?;
+    let mut written = inlay_pipeline::Written::default();
+    written.add(&a.out, made.path.write(&a.out).map_err(Into::into))?;
     for line in inlay_pipeline::track::report_lines(report) {
         eprintln!("{line}");
     }
     if let Some(r) = &a.report {
-        inlay_pipeline::write_json(r, report)?;
+        written.add(r, inlay_pipeline::write_json(r, report))?;
     }
     if a.json {
         println!("{}", serde_json::to_string(report)?);

@@ -496,21 +496,22 @@ pub(super) fn write_frame(
     passes: Option<&Path>,
     response: Option<&inlay_hdr::PlateResponse>,
 ) -> Result<Vec<PathBuf>> {
-    let mut written = Vec::new();
-    write_output(out, &r.fin, response)?;
-    written.push(out.to_path_buf());
+    let mut written = crate::Written::default();
+    written.add(out, write_output(out, &r.fin, response))?;
     if inlay_io::ImageFormat::from_path(out)? == inlay_io::ImageFormat::Exr {
         let png = out.with_extension("png");
-        write_output(&png, &r.fin, response)?;
-        written.push(png);
+        written.add(&png, write_output(&png, &r.fin, response))?;
     }
     if let Some(dir) = passes {
-        written.extend(write_pass_dir(dir, &r.layers, &r.changes, &plate.image, &r.fin)?);
+        let files = write_pass_dir(dir, &r.layers, &r.changes, &plate.image, &r.fin);
+        let files = written.add(dir, files)?;
+        written.0.pop();
+        written.0.extend(files);
         if let Some(rho) = &r.albedo_img {
             let p = dir.join("albedo.exr");
-            inlay_io::write_rgb(&p, rho)?;
-            written.push(p);
+            written.add(&p, inlay_io::write_rgb(&p, rho).map_err(Into::into))?;
         }
     }
+    let written = written.0;
     Ok(written)
 }
