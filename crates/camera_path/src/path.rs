@@ -203,8 +203,8 @@ impl CameraPath {
 
     /// Reads and validates a path file.
     pub fn read(path: &Path) -> Result<Self, CameraPathError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| CameraPathError::File { path: path.to_path_buf(), reason: e.to_string() })?;
+        let text = inlay_io::read_text(path)
+            .map_err(|e| CameraPathError::File { path: path.to_path_buf(), reason: e.kind.to_string() })?;
         Self::from_json(&text, path)
     }
 

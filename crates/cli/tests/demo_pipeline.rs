@@ -126,6 +126,13 @@ fn demo_matches_truth_and_rerun_skips_every_stage() {
     assert_eq!(status_of(&after, "probe"), "ran", "{out}");
     assert_eq!(status_of(&after, "insert"), "skipped", "{out}");
     assert!(dir.join("out/env.exr").is_file());
+    // A damaged artifact (cut short) is not trusted: its hash differs from the one recorded.
+    let env = std::fs::OpenOptions::new().write(true).open(dir.join("out/env.exr")).unwrap();
+    env.set_len(env.metadata().unwrap().len() / 2).unwrap();
+    drop(env);
+    let out = ok(&inlay(&["run", &s(&dir)]));
+    assert_eq!(status_of(&statuses(&dir), "probe"), "ran", "a truncated env.exr reruns the probe:\n{out}");
+    assert!(inlay_io::exr_io::read_exr_rgb(&dir.join("out/env.exr")).is_ok());
     let out = ok(&inlay(&["run", &s(&dir), "--force"]));
     for st in STAGES {
         assert_eq!(status_of(&statuses(&dir), st), "ran", "stage {st} with --force:\n{out}");

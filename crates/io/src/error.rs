@@ -12,12 +12,19 @@ pub enum IoErrorKind {
     /// The file extension (lower case) names no format inlay knows; boxed to keep errors small.
     #[error(transparent)]
     UnknownFormat(Box<inlay_core::UnknownName>),
-    /// A size read from the file or asked for exceeds a resource limit.
+    /// A size read from the file or asked for exceeds a resource limit; boxed to keep errors
+    /// small.
     #[error(transparent)]
-    Limit(#[from] inlay_core::LimitExceeded),
+    Limit(Box<inlay_core::LimitExceeded>),
     /// The data to write cannot be represented (empty image, wrong sizes, …).
     #[error("invalid data: {0}")]
     Invalid(String),
+}
+
+impl From<inlay_core::LimitExceeded> for IoErrorKind {
+    fn from(e: inlay_core::LimitExceeded) -> Self {
+        Self::Limit(Box::new(e))
+    }
 }
 
 /// An error reading or writing a file; it names the file.

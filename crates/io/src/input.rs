@@ -37,7 +37,7 @@ pub fn read_bytes(path: &Path, kind: FileKind) -> Result<Vec<u8>, IoError> {
 pub fn check_image_size(path: &Path, width: u64, height: u64, bytes_per_pixel: u64) -> Result<(), IoError> {
     limits::current()
         .check_image(width, height, bytes_per_pixel)
-        .map_err(|e| IoError::new(path, IoErrorKind::Limit(e)))
+        .map_err(|e| IoError::new(path, IoErrorKind::from(e)))
 }
 
 #[cfg(test)]

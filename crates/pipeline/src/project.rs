@@ -262,7 +262,8 @@ impl Fnv {
 /// The hash of a file's bytes.
 fn file_hash(p: &Path) -> Result<String> {
     let mut h = Fnv::new();
-    h.bytes(&std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?);
+    // Inputs and artifacts are images at most: read within that limit, regular files only.
+    h.bytes(&inlay_io::read_bytes(p, inlay_core::FileKind::Image)?);
     Ok(format!("{:016x}", h.0))
 }
 
@@ -297,7 +298,7 @@ impl StageRun {
         h.bytes(self.name.as_bytes());
         h.bytes(self.options.as_bytes());
         for p in &self.inputs {
-            let data = std::fs::read(p)
+            let data = inlay_io::read_bytes(p, inlay_core::FileKind::Image)
                 .with_context(|| format!("stage {}: cannot read input {}", self.name, p.display()))?;
             h.bytes(p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default().as_bytes());
             h.bytes(&data);

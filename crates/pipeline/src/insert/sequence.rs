@@ -170,7 +170,7 @@ struct FrameSummary {
 /// True unless the scene file's objects certainly name no per-frame mesh (`%04d` in a mesh
 /// `path`): then one load serves every frame (maps and textures are read once).
 fn has_per_frame_meshes(scene: &Path) -> bool {
-    let Ok(text) = std::fs::read_to_string(scene) else { return true };
+    let Ok(text) = inlay_io::read_text(scene) else { return true };
     let is_toml = scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
     let value: Option<serde_json::Value> = if is_toml {
         toml::from_str::<toml::Value>(&text).ok().and_then(|v| serde_json::to_value(v).ok())
