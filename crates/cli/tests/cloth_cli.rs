@@ -29,7 +29,7 @@ fn cloth_drapes_over_a_sphere_and_writes_every_frame() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let last = out.join("cloth_0029.obj");
     assert!(out.join("cloth_0000.obj").is_file() && last.is_file());
-    let mesh = &inlay_io::load_mesh(&last).unwrap()[0];
+    let mesh = &inlay_io::load_mesh(&last).unwrap().meshes[0];
     let centre = glam::Vec3::new(0.0, 0.0, 0.3);
     let inside = mesh
         .positions

@@ -73,12 +73,10 @@ pub struct GltfAnimation {
 /// values are finite, and that no node property is targeted twice in one animation; every
 /// error names the file, the animation and the channel.
 pub fn read_gltf_animations(path: &Path) -> Result<Vec<GltfAnimation>, IoError> {
-    let gltf = gltf::Gltf::open(path).map_err(|e| IoError::decode(path, e))?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone())
-        .map_err(|e| IoError::decode(path, e))?;
+    let src = crate::mesh::read_gltf(path)?;
+    let buffers = &src.buffers;
     let mut out = Vec::new();
-    for anim in gltf.document.animations() {
+    for anim in src.doc.animations() {
         let mut nodes: Vec<GltfNodeAnimation> = Vec::new();
         for channel in anim.channels() {
             let where_ = format!("animation {} channel {}", anim.index(), channel.index());
@@ -94,7 +92,16 @@ pub fn read_gltf_animations(path: &Path) -> Result<Vec<GltfAnimation>, IoError> 
                 gltf::animation::Interpolation::Step => GltfInterpolation::Step,
                 gltf::animation::Interpolation::CubicSpline => GltfInterpolation::CubicSpline,
             };
-            let reader = channel.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+            let sampler = channel.sampler();
+            use crate::mesh::{accessor_types as types, check_accessor};
+            check_accessor(path, &src, &sampler.input(), &format!("{where_}: input"), types::SCALAR_F32)?;
+            let output_types = match property {
+                gltf::animation::Property::Translation | gltf::animation::Property::Scale => types::VEC3_F32,
+                gltf::animation::Property::Rotation => types::ROTATIONS,
+                gltf::animation::Property::MorphTargetWeights => types::WEIGHTS,
+            };
+            check_accessor(path, &src, &sampler.output(), &format!("{where_}: output"), output_types)?;
+            let reader = channel.reader(|b| buffers.get(b.index()).map(|d| &d[..]));
             let times: Vec<f64> = reader
                 .read_inputs()
                 .ok_or_else(|| bad("the sampler has no input times".into()))?
@@ -294,7 +301,7 @@ mod tests {
         assert_eq!(anchored[0].scene_from_anchor_parent, glam::Mat4::IDENTITY);
         let plain = crate::mesh::load_gltf_anchored(&p, &[]).unwrap();
         assert_eq!(plain[0].anchor, None);
-        assert_eq!(plain[0].mesh.positions, crate::load_mesh(&p).unwrap()[0].positions);
+        assert_eq!(plain[0].mesh.positions, crate::load_mesh(&p).unwrap().meshes[0].positions);
         assert_eq!(plain[0].mesh.positions[1], [1.0, 0.0, 5.0]);
     }
 

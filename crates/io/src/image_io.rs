@@ -60,6 +60,12 @@ const JPEG_TRAILER_WINDOW: usize = 64 * 1024;
 
 fn decode_8bit(path: &Path) -> Result<image::DynamicImage, IoError> {
     let bytes = crate::input::read_bytes(path, inlay_core::FileKind::Image)?;
+    decode_8bit_bytes(path, &bytes)
+}
+
+/// Decodes an encoded PNG/JPEG/TIFF held in memory (`path` names it in errors), its header's
+/// size checked against the limits before any pixel is decoded.
+pub(crate) fn decode_8bit_bytes(path: &Path, bytes: &[u8]) -> Result<image::DynamicImage, IoError> {
     // The JPEG decoder returns the rows it has for a file cut short; a missing end-of-image
     // marker (FF D9) near the end is how a truncated JPEG shows.
     if bytes.starts_with(&[0xFF, 0xD8]) {
@@ -69,7 +75,7 @@ fn decode_8bit(path: &Path) -> Result<image::DynamicImage, IoError> {
         }
     }
     let open = || {
-        image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+        image::ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
             .map_err(|e| IoError::new(path, e))
     };
@@ -95,28 +101,28 @@ pub fn read_rgb(path: &Path) -> Result<Image<Rgb>, IoError> {
         ImageFormat::Exr => crate::exr_io::read_exr_rgb(path)?,
         ImageFormat::Hdr => crate::hdr::read_hdr(path)?,
         ImageFormat::Pfm => crate::pfm::read_pfm(path)?,
-        _ => {
-            let img = decode_8bit(path)?;
-            let (w, h) = (img.width() as usize, img.height() as usize);
-            if img.color().bytes_per_pixel() / img.color().channel_count().max(1) > 1 {
-                let rgb = img.to_rgb32f();
-                let data = rgb
-                    .pixels()
-                    .map(|p| Rgb::from_array(p.0.map(inlay_core::color::srgb_to_linear)))
-                    .collect();
-                Image { width: w, height: h, data }
-            } else {
-                let table = srgb8_to_linear_table();
-                let rgb = img.to_rgb8();
-                let data = rgb.pixels().map(|p| Rgb::from_array(p.0.map(|v| table[v as usize]))).collect();
-                Image { width: w, height: h, data }
-            }
-        }
+        _ => srgb_to_linear_image(&decode_8bit(path)?),
     };
     if img.width == 0 || img.height == 0 {
         return Err(IoError::decode(path, "image has zero size"));
     }
     Ok(img)
+}
+
+/// An sRGB-encoded (8- or 16-bit) image decoded to linear RGB.
+pub(crate) fn srgb_to_linear_image(img: &image::DynamicImage) -> Image<Rgb> {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    if img.color().bytes_per_pixel() / img.color().channel_count().max(1) > 1 {
+        let rgb = img.to_rgb32f();
+        let data =
+            rgb.pixels().map(|p| Rgb::from_array(p.0.map(inlay_core::color::srgb_to_linear))).collect();
+        Image { width: w, height: h, data }
+    } else {
+        let table = srgb8_to_linear_table();
+        let rgb = img.to_rgb8();
+        let data = rgb.pixels().map(|p| Rgb::from_array(p.0.map(|v| table[v as usize]))).collect();
+        Image { width: w, height: h, data }
+    }
 }
 
 /// Reads an 8-bit image's raw RGB code values (no transfer function applied).

@@ -32,5 +32,5 @@ pub use image_io::{
 };
 pub use input::{open_input, read_bytes};
 pub use insertion::InsertionLayers;
-pub use mesh::{load_mesh, MeshData, MeshMaterial};
+pub use mesh::{load_mesh, MeshData, MeshFile, MeshMaterial};
 pub use text::{read_text, write_text};

@@ -6,13 +6,14 @@
 //! ([`validate`]): at least one triangle, finite coordinates, indices in range, attribute
 //! arrays as long as the position array.
 
-use std::path::Path;
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
 
 use glam::{Mat3, Mat4, Vec3};
-use inlay_core::color::srgb8_to_linear_table;
-use inlay_core::{Image, NameTable, Rgb};
+use inlay_core::{limits, FileKind, Image, NameTable, Rgb};
 
 use crate::error::{IoError, IoErrorKind};
+use crate::input::read_bytes;
 
 /// Material data a mesh file carries (OBJ's MTL `Kd`/`map_Kd`, glTF's base colour).
 #[derive(Clone, Debug, Default)]
@@ -73,19 +74,33 @@ impl MeshFormat {
     }
 }
 
+/// The meshes of one file, with the notes its loader has for the user (an OBJ's `mtllib`
+/// that does not exist, …): the load succeeded, but the caller should show them.
+#[derive(Clone, Debug, Default)]
+pub struct MeshFile {
+    /// The triangle meshes, at least one.
+    pub meshes: Vec<MeshData>,
+    /// Warnings, one line each, naming the file.
+    pub notes: Vec<String>,
+}
+
 /// Loads every triangle mesh in a file; the format follows the extension (`obj`, `ply`,
 /// `gltf`, `glb`). Rejects NaN/infinite coordinates and out-of-range indices, naming the file.
+/// Every file (the mesh, its MTL libraries, textures and glTF buffers) is read within the
+/// limits of [`inlay_core::limits`]: regular files only, sizes checked before allocating.
 ///
-/// - OBJ: one [`MeshData`] per OBJ model (object/group); a missing MTL file is not an error
-///   (the materials are then absent), a missing `map_Kd` texture is.
-/// - PLY: one [`MeshData`].
+/// - OBJ: one [`MeshData`] per OBJ model (object/group); a missing MTL file is a note (the
+///   materials are then absent), an unreadable or broken one and a missing `map_Kd` texture
+///   are errors.
+/// - PLY: one [`MeshData`]; element counts larger than the file could hold are refused
+///   before parsing.
 /// - glTF: one [`MeshData`] per triangle primitive reached from the default scene (the first
 ///   scene when none is marked default), with the node transforms applied.
-pub fn load_mesh(path: &Path) -> Result<Vec<MeshData>, IoError> {
-    // Open first so that a missing file is an OS error naming the path, whatever the format.
-    std::fs::File::open(path).map_err(|e| IoError::new(path, e))?;
-    let meshes = match MeshFormat::from_path(path)? {
-        MeshFormat::Obj => load_obj(path)?,
+pub fn load_mesh(path: &Path) -> Result<MeshFile, IoError> {
+    let format = MeshFormat::from_path(path)?;
+    let mut notes = Vec::new();
+    let meshes = match format {
+        MeshFormat::Obj => load_obj(path, &mut notes)?,
         MeshFormat::Ply => vec![load_ply(path)?],
         MeshFormat::Gltf => load_gltf(path)?,
     };
@@ -101,7 +116,7 @@ pub fn load_mesh(path: &Path) -> Result<Vec<MeshData>, IoError> {
             }
         })?;
     }
-    Ok(meshes)
+    Ok(MeshFile { meshes, notes })
 }
 
 fn kind_message(kind: &IoErrorKind) -> String {
@@ -165,13 +180,49 @@ fn chunk3(v: &[f32]) -> Vec<[f32; 3]> {
     v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
 }
 
-fn load_obj(path: &Path) -> Result<Vec<MeshData>, IoError> {
+fn load_obj(path: &Path, notes: &mut Vec<String>) -> Result<Vec<MeshData>, IoError> {
+    let bytes = read_bytes(path, FileKind::Mesh)?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    // tobj calls the loader once per `mtllib`; it keeps going after a failed one, so the
+    // first error is kept here and returned after the parse.
+    let mtl_error: RefCell<Option<IoError>> = RefCell::new(None);
+    let mtl_notes: RefCell<Vec<String>> = RefCell::new(Vec::new());
+    let load_mtl = |name: &Path| -> tobj::MTLLoadResult {
+        let p = dir.join(name);
+        match read_bytes(&p, FileKind::Text) {
+            Ok(text) => match check_mtl(&text) {
+                Err(msg) => {
+                    mtl_error.borrow_mut().get_or_insert_with(|| IoError::decode(&p, format!("MTL: {msg}")));
+                    Err(tobj::LoadError::MaterialParseError)
+                }
+                Ok(()) => tobj::load_mtl_buf(&mut &text[..]).inspect_err(|e| {
+                    mtl_error.borrow_mut().get_or_insert_with(|| IoError::decode(&p, format!("MTL: {e}")));
+                }),
+            },
+            Err(e) if matches!(&e.kind, IoErrorKind::Os(os) if os.kind() == std::io::ErrorKind::NotFound) => {
+                mtl_notes.borrow_mut().push(format!(
+                    "{}: material library {} (mtllib) not found; its materials are missing",
+                    path.display(),
+                    p.display()
+                ));
+                Err(tobj::LoadError::OpenFileFailed)
+            }
+            Err(e) => {
+                mtl_error.borrow_mut().get_or_insert(e);
+                Err(tobj::LoadError::OpenFileFailed)
+            }
+        }
+    };
     // One index per vertex, polygons triangulated, points and lines dropped.
     let opts = tobj::GPU_LOAD_OPTIONS;
-    let (models, materials) = tobj::load_obj(path, &opts).map_err(|e| IoError::decode(path, e))?;
-    // A missing or broken MTL leaves the meshes without colours rather than failing the load.
+    let (models, materials) =
+        tobj::load_obj_buf(&mut &bytes[..], &opts, load_mtl).map_err(|e| IoError::decode(path, e))?;
+    if let Some(e) = mtl_error.into_inner() {
+        return Err(e);
+    }
+    notes.extend(mtl_notes.into_inner());
+    // The MTL errors were handled above; what is left is "no material library at all".
     let materials = materials.unwrap_or_default();
-    let dir = path.parent().unwrap_or(Path::new("."));
     let mut converted: Vec<Option<MeshMaterial>> = Vec::with_capacity(materials.len());
     for mat in &materials {
         let base_color = mat.diffuse.map(|d| Rgb::new(d[0], d[1], d[2]));
@@ -200,6 +251,21 @@ fn load_obj(path: &Path) -> Result<Vec<MeshData>, IoError> {
     // OBJ files often carry empty groups (a `g` line with no faces); drop them.
     out.retain(|m| !m.indices.is_empty());
     Ok(out)
+}
+
+/// What tobj's MTL parser takes on trust: a colour line (`Ka`, `Kd`, `Ks`, `Ke`) with fewer
+/// than three numbers makes it panic, so such lines are refused here first.
+fn check_mtl(text: &[u8]) -> Result<(), String> {
+    for (n, line) in text.split(|&b| b == b'\n').enumerate() {
+        let line = String::from_utf8_lossy(line);
+        let mut words = line.split_whitespace();
+        if let Some(key @ ("Ka" | "Kd" | "Ks" | "Ke")) = words.next() {
+            if words.count() < 3 {
+                return Err(format!("line {}: `{key}` needs three numbers (r g b)", n + 1));
+            }
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -239,17 +305,70 @@ fn ply_index_list(p: &ply_rs_bw::ply::Property) -> Option<Vec<i64>> {
     })
 }
 
+/// Bytes the parser keeps per parsed element and per property (a map entry with its key):
+/// an estimate, so that the memory a header asks for is checked before parsing.
+const PLY_ELEMENT_BYTES: u64 = 64;
+const PLY_PROPERTY_BYTES: u64 = 96;
+
+/// Checks a PLY header's element counts before the payload is parsed: the payload (of
+/// `payload_len` bytes) must be able to hold them (a binary scalar takes its size, a list at
+/// least its count; an ASCII value at least two characters), and the parsed elements must fit
+/// the allocation limit.
+fn check_ply_header(path: &Path, header: &ply_rs_bw::ply::Header, payload_len: u64) -> Result<(), IoError> {
+    use ply_rs_bw::ply::{Encoding, PropertyType, ScalarType};
+    let scalar_size = |t: &ScalarType| -> u64 {
+        match t {
+            ScalarType::Char | ScalarType::UChar => 1,
+            ScalarType::Short | ScalarType::UShort => 2,
+            ScalarType::Int | ScalarType::UInt | ScalarType::Float => 4,
+            ScalarType::Double => 8,
+        }
+    };
+    let mut min_total = 0u64;
+    let mut memory = 0u64;
+    for el in header.elements.values() {
+        let per_element: u64 = el
+            .properties
+            .values()
+            .map(|p| match (&header.encoding, &p.data_type) {
+                (Encoding::Ascii, _) => 2,
+                (_, PropertyType::Scalar(t)) => scalar_size(t),
+                (_, PropertyType::List(count, _)) => scalar_size(count),
+            })
+            .sum();
+        let count = el.count as u64;
+        min_total = min_total.saturating_add(count.saturating_mul(per_element.max(1)));
+        let props = el.properties.len() as u64;
+        memory = memory.saturating_add(count.saturating_mul(PLY_ELEMENT_BYTES + PLY_PROPERTY_BYTES * props));
+        if min_total > payload_len {
+            return Err(IoError::decode(
+                path,
+                format!(
+                    "the header declares {count} `{}` elements; the {payload_len} bytes after it cannot \
+                     hold them (truncated or corrupt)",
+                    el.name
+                ),
+            ));
+        }
+    }
+    limits::current()
+        .check_alloc("PLY elements: parsed size in bytes", memory)
+        .map_err(|e| IoError::new(path, e))
+}
+
 fn load_ply(path: &Path) -> Result<MeshData, IoError> {
     use ply_rs_bw::ply::DefaultElement;
-    let file = std::fs::File::open(path).map_err(|e| IoError::new(path, e))?;
-    let mut reader = std::io::BufReader::new(file);
-    let ply = ply_rs_bw::parser::Parser::<DefaultElement>::new()
-        .read_ply(&mut reader)
-        .map_err(|e| IoError::decode(path, e))?;
+    let bytes = read_bytes(path, FileKind::Mesh)?;
+    let parser = ply_rs_bw::parser::Parser::<DefaultElement>::new();
+    let mut reader = ply_rs_bw::parser::Reader::new(std::io::Cursor::new(&bytes[..]));
+    let header = parser.read_header(&mut reader).map_err(|e| IoError::decode(path, e))?;
+    let payload_len = (bytes.len() as u64).saturating_sub(reader.get_ref().position());
+    check_ply_header(path, &header, payload_len)?;
+    let payload = parser.read_payload(&mut reader, &header).map_err(|e| IoError::decode(path, e))?;
     // The parser reads as many elements as the header declares; check the counts anyway so a
     // short payload is always reported as truncation.
-    for el in ply.header.elements.values() {
-        let got = ply.payload.get(&el.name).map_or(0, |v| v.len());
+    for el in header.elements.values() {
+        let got = payload.get(&el.name).map_or(0, |v| v.len());
         if got != el.count {
             return Err(IoError::decode(
                 path,
@@ -257,8 +376,8 @@ fn load_ply(path: &Path) -> Result<MeshData, IoError> {
             ));
         }
     }
-    let vertices = ply.payload.get("vertex").ok_or_else(|| IoError::decode(path, "no `vertex` element"))?;
-    let faces = ply.payload.get("face").map(|v| v.as_slice()).unwrap_or(&[]);
+    let vertices = payload.get("vertex").ok_or_else(|| IoError::decode(path, "no `vertex` element"))?;
+    let faces = payload.get("face").map(|v| v.as_slice()).unwrap_or(&[]);
 
     let scalar = |el: &DefaultElement, i: usize, key: &str| -> Result<Option<f32>, IoError> {
         match el.get(key) {
@@ -343,13 +462,304 @@ fn load_gltf(path: &Path) -> Result<Vec<MeshData>, IoError> {
     Ok(walk_gltf(path, &[])?.into_iter().map(|p| p.mesh).collect())
 }
 
+/// A glTF document and its buffers' bytes, every one read within the limits.
+pub(crate) struct GltfSource {
+    /// The validated document.
+    pub doc: gltf::Document,
+    /// The bytes of each buffer (at least its `byteLength`).
+    pub buffers: Vec<Vec<u8>>,
+    /// The folder relative URIs resolve against.
+    pub base: PathBuf,
+}
+
+/// Reads a `.gltf` or `.glb` and its buffers: the file and every external buffer through the
+/// bounded reader, each declared `byteLength` checked against the allocation limit first.
+pub(crate) fn read_gltf(path: &Path) -> Result<GltfSource, IoError> {
+    let bytes = read_bytes(path, FileKind::Mesh)?;
+    let gltf::Gltf { document, mut blob } =
+        gltf::Gltf::from_slice_without_validation(&bytes).map_err(|e| IoError::decode(path, e))?;
+    drop(bytes);
+    // gltf-json's validation indexes the accessors with each POSITION before checking it
+    // (and panics on a bad one), so that index is checked first.
+    let root = document.into_json();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let position = gltf::json::validation::Checked::Valid(gltf::Semantic::Positions);
+            if let Some(i) = prim.attributes.get(&position) {
+                if i.value() >= root.accessors.len() {
+                    return Err(IoError::decode(
+                        path,
+                        format!(
+                            "meshes[{m}].primitives[{p}]: POSITION accessor {} does not exist",
+                            i.value()
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    // Enumerations validation lets through as invalid, which gltf's accessors then unwrap.
+    use gltf::json::validation::Checked;
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            if prim.mode == Checked::Invalid {
+                return Err(IoError::decode(
+                    path,
+                    format!("meshes[{m}].primitives[{p}].mode is not a glTF mode"),
+                ));
+            }
+        }
+    }
+    for (a, anim) in root.animations.iter().enumerate() {
+        for (c, channel) in anim.channels.iter().enumerate() {
+            // gltf-json validates a channel's sampler but not its target.
+            if channel.target.node.value() >= root.nodes.len() {
+                return Err(IoError::decode(
+                    path,
+                    format!(
+                        "animations[{a}].channels[{c}].target.node {} does not exist",
+                        channel.target.node.value()
+                    ),
+                ));
+            }
+            if channel.target.path == Checked::Invalid {
+                return Err(IoError::decode(
+                    path,
+                    format!("animations[{a}].channels[{c}].target.path: valid: translation, rotation, scale, weights"),
+                ));
+            }
+        }
+        for (k, sampler) in anim.samplers.iter().enumerate() {
+            if sampler.interpolation == Checked::Invalid {
+                return Err(IoError::decode(
+                    path,
+                    format!("animations[{a}].samplers[{k}].interpolation: valid: LINEAR, STEP, CUBICSPLINE"),
+                ));
+            }
+        }
+    }
+    // gltf's `Image::source` unwraps what validation does not check: a uri, or a bufferView
+    // with its mimeType.
+    for (i, image) in root.images.iter().enumerate() {
+        let ok = match (&image.uri, &image.buffer_view) {
+            (Some(_), None) => true,
+            (None, Some(_)) => image.mime_type.is_some(),
+            _ => false,
+        };
+        if !ok {
+            return Err(IoError::decode(
+                path,
+                format!("images[{i}] needs a `uri`, or a `bufferView` with a `mimeType`"),
+            ));
+        }
+    }
+    let doc = gltf::Document::from_json(root).map_err(|e| IoError::decode(path, e))?;
+    let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let mut buffers = Vec::with_capacity(doc.buffers().len());
+    for b in doc.buffers() {
+        let i = b.index();
+        limits::current()
+            .check_alloc(format!("glTF buffer {i}: byteLength"), b.length() as u64)
+            .map_err(|e| IoError::new(path, e))?;
+        let mut data = match b.source() {
+            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
+                IoError::decode(path, format!("buffer {i} refers to a missing GLB binary chunk"))
+            })?,
+            gltf::buffer::Source::Uri(uri) => {
+                read_uri(path, &base, uri, FileKind::Mesh, &format!("buffer {i}"))?
+            }
+        };
+        if data.len() < b.length() {
+            return Err(IoError::decode(
+                path,
+                format!("buffer {i} holds {} bytes, but its byteLength is {}", data.len(), b.length()),
+            ));
+        }
+        while !data.len().is_multiple_of(4) {
+            data.push(0);
+        }
+        buffers.push(data);
+    }
+    Ok(GltfSource { doc, buffers, base })
+}
+
+/// The bytes a glTF URI names: a base64 `data:` URI, or a file (`file:` or relative to `base`,
+/// percent-decoded) read within the limits of `kind`.
+fn read_uri(path: &Path, base: &Path, uri: &str, kind: FileKind, what: &str) -> Result<Vec<u8>, IoError> {
+    if let Some(rest) = uri.strip_prefix("data:") {
+        let data = rest.split_once(";base64,").map(|(_, d)| d).ok_or_else(|| {
+            IoError::decode(path, format!("{what}: a data URI must be base64 (`data:…;base64,…`)"))
+        })?;
+        return base64_decode(data)
+            .ok_or_else(|| IoError::decode(path, format!("{what}: the data URI is not valid base64")));
+    }
+    let file = if let Some(p) = uri.strip_prefix("file://").or_else(|| uri.strip_prefix("file:")) {
+        PathBuf::from(p)
+    } else if uri.contains(':') {
+        return Err(IoError::decode(
+            path,
+            format!("{what}: URI scheme of {uri:?} unsupported (data:, file: or a relative path)"),
+        ));
+    } else {
+        let decoded = percent_decode(uri).ok_or_else(|| {
+            IoError::decode(path, format!("{what}: URI {uri:?} is not valid percent-encoded UTF-8"))
+        })?;
+        base.join(decoded)
+    };
+    read_bytes(&file, kind)
+}
+
+/// Decodes `%XX` escapes; None for a malformed escape or a result that is not UTF-8.
+fn percent_decode(s: &str) -> Option<String> {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' {
+            let hex = std::str::from_utf8(b.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
+/// Standard base64 (padding optional, whitespace refused); None when malformed.
+fn base64_decode(s: &str) -> Option<Vec<u8>> {
+    let s = s.trim_end_matches('=');
+    let mut out = Vec::with_capacity(s.len() / 4 * 3 + 3);
+    let (mut acc, mut bits) = (0u32, 0u32);
+    for c in s.bytes() {
+        let v = match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' | b'-' => 62,
+            b'/' | b'_' => 63,
+            _ => return None,
+        } as u32;
+        acc = (acc << 6) | v;
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+            acc &= (1 << bits) - 1;
+        }
+    }
+    (bits < 6).then_some(out)
+}
+
+/// Checks that an accessor's data lies inside its buffer views and buffers and that its
+/// element count fits the allocation limit, so that reading it can neither fail silently
+/// (gltf's reader returns fewer items) nor allocate what the file does not hold.
+/// The component types and shapes gltf's reader accepts for one use of an accessor (it
+/// panics on any other); empty: any.
+pub(crate) type AccessorTypes = &'static [(gltf::accessor::DataType, gltf::accessor::Dimensions)];
+
+/// Accessor types of positions and normals, and of texture coordinates, indices and key times.
+pub(crate) mod accessor_types {
+    use super::AccessorTypes;
+    use gltf::accessor::DataType::{F32, I16, I8, U16, U32, U8};
+    use gltf::accessor::Dimensions::{Scalar, Vec2, Vec3, Vec4};
+    /// POSITION, NORMAL, translation and scale keys.
+    pub const VEC3_F32: AccessorTypes = &[(F32, Vec3)];
+    /// TEXCOORD_n.
+    pub const TEX_COORDS: AccessorTypes = &[(F32, Vec2), (U8, Vec2), (U16, Vec2)];
+    /// Indices.
+    pub const INDICES: AccessorTypes = &[(U8, Scalar), (U16, Scalar), (U32, Scalar)];
+    /// Key times.
+    pub const SCALAR_F32: AccessorTypes = &[(F32, Scalar)];
+    /// Rotation keys.
+    pub const ROTATIONS: AccessorTypes = &[(F32, Vec4), (I8, Vec4), (U8, Vec4), (I16, Vec4), (U16, Vec4)];
+    /// Morph-target weight keys.
+    pub const WEIGHTS: AccessorTypes =
+        &[(F32, Scalar), (I8, Scalar), (U8, Scalar), (I16, Scalar), (U16, Scalar)];
+}
+
+pub(crate) fn check_accessor(
+    path: &Path,
+    src: &GltfSource,
+    acc: &gltf::Accessor,
+    what: &str,
+    types: AccessorTypes,
+) -> Result<(), IoError> {
+    let bad = |m: String| IoError::decode(path, format!("{what} (accessor {}): {m}", acc.index()));
+    let shape = (acc.data_type(), acc.dimensions());
+    if !types.is_empty() && !types.contains(&shape) {
+        return Err(bad(format!(
+            "a {:?} {:?} accessor cannot be read here (valid: {types:?})",
+            shape.1, shape.0
+        )));
+    }
+    let size = acc.size();
+    let count = acc.count();
+    if count == 0 {
+        return Err(bad("count is 0".into()));
+    }
+    // The reader yields items of at most 16 bytes (a VEC4 of f32) widened to at most 32.
+    limits::current()
+        .check_alloc(format!("glTF accessor {}: bytes", acc.index()), (count as u64).saturating_mul(32))
+        .map_err(|e| IoError::new(path, e))?;
+    let span = |view: gltf::buffer::View, offset: usize, n: usize, item: usize| -> Result<(), IoError> {
+        let stride = view.stride().unwrap_or(item);
+        if stride < item {
+            return Err(bad(format!("byteStride {stride} is less than the element size {item}")));
+        }
+        let end =
+            (n - 1).checked_mul(stride).and_then(|x| x.checked_add(offset)).and_then(|x| x.checked_add(item));
+        if end.is_none_or(|e| e > view.length()) {
+            return Err(bad(format!(
+                "{n} elements from offset {offset} overrun buffer view {}",
+                view.index()
+            )));
+        }
+        let buffer_len = src.buffers.get(view.buffer().index()).map_or(0, Vec::len);
+        if view.offset().checked_add(view.length()).is_none_or(|e| e > buffer_len) {
+            return Err(bad(format!(
+                "buffer view {} overruns buffer {}",
+                view.index(),
+                view.buffer().index()
+            )));
+        }
+        Ok(())
+    };
+    if let Some(view) = acc.view() {
+        span(view, acc.offset(), count, size)?;
+    }
+    if let Some(sparse) = acc.sparse() {
+        let n = sparse.count();
+        if n == 0 || n > count {
+            return Err(bad(format!("sparse count {n} must be 1 to {count}")));
+        }
+        span(sparse.indices().view(), sparse.indices().offset(), n, sparse.indices().index_type().size())?;
+        span(sparse.values().view(), sparse.values().offset(), n, size)?;
+    }
+    Ok(())
+}
+
 fn gltf_primitive(
     path: &Path,
+    src: &GltfSource,
     prim: &gltf::Primitive,
-    buffers: &[gltf::buffer::Data],
     world_from_node: Mat4,
 ) -> Result<MeshData, IoError> {
-    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+    let what = |s: &str| format!("primitive {} {s}", prim.index());
+    for (semantic, acc) in prim.attributes() {
+        use gltf::Semantic as S;
+        let types = match semantic {
+            S::Positions | S::Normals => accessor_types::VEC3_F32,
+            S::TexCoords(0) => accessor_types::TEX_COORDS,
+            _ => &[],
+        };
+        check_accessor(path, src, &acc, &what(&format!("{semantic:?}")), types)?;
+    }
+    if let Some(acc) = prim.indices() {
+        check_accessor(path, src, &acc, &what("indices"), accessor_types::INDICES)?;
+    }
+    let reader = prim.reader(|b| src.buffers.get(b.index()).map(|d| &d[..]));
     let positions: Vec<[f32; 3]> = reader
         .read_positions()
         .ok_or_else(|| IoError::decode(path, format!("primitive {} has no POSITION", prim.index())))?
@@ -388,8 +798,8 @@ fn gltf_primitive(
 
 fn gltf_material(
     path: &Path,
+    src: &GltfSource,
     mat: &gltf::Material,
-    images: &[gltf::image::Data],
     cache: &mut [Option<Image<Rgb>>],
 ) -> Result<MeshMaterial, IoError> {
     let pbr = mat.pbr_metallic_roughness();
@@ -398,13 +808,12 @@ fn gltf_material(
     let base_color_texture = match pbr.base_color_texture() {
         None => None,
         Some(info) => {
-            let idx = info.texture().source().index();
+            let image = info.texture().source();
+            let idx = image.index();
             let slot =
                 cache.get_mut(idx).ok_or_else(|| IoError::decode(path, format!("image {idx} missing")))?;
             if slot.is_none() {
-                let data =
-                    images.get(idx).ok_or_else(|| IoError::decode(path, format!("image {idx} missing")))?;
-                *slot = Some(gltf_image_to_linear(path, idx, data)?);
+                *slot = Some(gltf_image(path, src, &image)?);
             }
             slot.clone()
         }
@@ -412,40 +821,32 @@ fn gltf_material(
     Ok(MeshMaterial { base_color, base_color_texture, double_sided: mat.double_sided() })
 }
 
-/// Decodes a glTF image (sRGB-encoded, glTF 2.0 §3.9.2) to linear RGB.
-fn gltf_image_to_linear(path: &Path, idx: usize, data: &gltf::image::Data) -> Result<Image<Rgb>, IoError> {
-    use gltf::image::Format;
-    let channels = match data.format {
-        Format::R8 => 1,
-        Format::R8G8 => 2,
-        Format::R8G8B8 => 3,
-        Format::R8G8B8A8 => 4,
-        other => {
-            return Err(IoError::decode(
-                path,
-                format!(
-                    "image {idx}: pixel format {other:?} unsupported (valid: R8, R8G8, R8G8B8, R8G8B8A8)"
-                ),
-            ))
+/// Decodes a glTF image (PNG or JPEG, sRGB-encoded, glTF 2.0 §3.9.2) to linear RGB, within
+/// the limits: an external file through the bounded reader, its size checked before decoding.
+fn gltf_image(path: &Path, src: &GltfSource, image: &gltf::Image) -> Result<Image<Rgb>, IoError> {
+    let idx = image.index();
+    let what = format!("image {idx}");
+    let (bytes, name) = match image.source() {
+        gltf::image::Source::View { view, .. } => {
+            let buffer = src.buffers.get(view.buffer().index()).map_or(&[][..], |b| &b[..]);
+            let bytes = view
+                .offset()
+                .checked_add(view.length())
+                .and_then(|end| buffer.get(view.offset()..end))
+                .ok_or_else(|| {
+                    IoError::decode(path, format!("{what}: buffer view {} overruns its buffer", view.index()))
+                })?;
+            (bytes.to_vec(), path.to_path_buf())
+        }
+        gltf::image::Source::Uri { uri, .. } => {
+            let bytes = read_uri(path, &src.base, uri, FileKind::Image, &what)?;
+            let name = if uri.starts_with("data:") { path.to_path_buf() } else { src.base.join(uri) };
+            (bytes, name)
         }
     };
-    let (w, h) = (data.width as usize, data.height as usize);
-    if w == 0 || h == 0 || data.pixels.len() != w * h * channels {
-        return Err(IoError::decode(
-            path,
-            format!("image {idx}: {} bytes for {w}x{h}x{channels}", data.pixels.len()),
-        ));
-    }
-    let table = srgb8_to_linear_table();
-    let px = data
-        .pixels
-        .chunks_exact(channels)
-        .map(|c| match channels {
-            1 | 2 => Rgb::splat(table[c[0] as usize]),
-            _ => Rgb::new(table[c[0] as usize], table[c[1] as usize], table[c[2] as usize]),
-        })
-        .collect();
-    Image::from_vec(w, h, px).ok_or_else(|| IoError::decode(path, format!("image {idx}: size mismatch")))
+    let img = crate::image_io::decode_8bit_bytes(&name, &bytes)
+        .map_err(|e| IoError::decode(path, format!("{what}: {}", kind_message(&e.kind))))?;
+    Ok(crate::image_io::srgb_to_linear_image(&img))
 }
 
 /// A glTF triangle primitive placed relative to the one animated node above it, if any
@@ -486,12 +887,13 @@ pub fn load_gltf_anchored(path: &Path, animated: &[usize]) -> Result<Vec<GltfPar
 /// glTF 2.0 §3.5.3): every triangle primitive, placed relative to the one `animated` node
 /// above it if any (see [`load_gltf_anchored`]), else in scene coordinates.
 fn walk_gltf(path: &Path, animated: &[usize]) -> Result<Vec<GltfPart>, IoError> {
-    let (doc, buffers, images) = gltf::import(path).map_err(|e| IoError::decode(path, e))?;
+    let src = read_gltf(path)?;
+    let doc = &src.doc;
     let scene = match doc.default_scene() {
         Some(s) => s,
         None => doc.scenes().next().ok_or_else(|| IoError::invalid(path, "the glTF file has no scene"))?,
     };
-    let mut textures: Vec<Option<Image<Rgb>>> = vec![None; images.len()];
+    let mut textures: Vec<Option<Image<Rgb>>> = vec![None; doc.images().len()];
     let mut out = Vec::new();
     // (node, scene_from_parent, anchor, anchor_from_parent, nested animated nodes), where
     // anchor = (animated node, scene_from_anchor_parent).
@@ -532,9 +934,9 @@ fn walk_gltf(path: &Path, animated: &[usize]) -> Result<Vec<GltfPart>, IoError> 
                 if prim.mode() != gltf::mesh::Mode::Triangles {
                     continue;
                 }
-                let mut m = gltf_primitive(path, &prim, &buffers, bake)?;
+                let mut m = gltf_primitive(path, &src, &prim, bake)?;
                 m.name = mesh.name().or(node.name()).map(str::to_string);
-                m.material = Some(gltf_material(path, &prim.material(), &images, &mut textures)?);
+                m.material = Some(gltf_material(path, &src, &prim.material(), &mut textures)?);
                 out.push(GltfPart {
                     mesh: m,
                     anchor: anchor.map(|(a, _)| a),

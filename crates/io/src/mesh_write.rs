@@ -73,7 +73,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("inlay_obj_write_{}", std::process::id()));
         let path = dir.join("quad.obj");
         write_obj(&path, &mesh).expect("write");
-        let back = crate::mesh::load_mesh(&path).expect("read");
+        let back = crate::mesh::load_mesh(&path).expect("read").meshes;
         let _ = std::fs::remove_dir_all(&dir);
         assert_eq!(back.len(), 1);
         let b = &back[0];

@@ -39,7 +39,7 @@ fn obj_with_mtl_colour_texture_normals_uvs() {
          o tri\nusemtl textured\nf 1/1/2 2/2/2 5/3/2\n",
     )
     .unwrap();
-    let meshes = load_mesh(&d.join("a.obj")).unwrap();
+    let meshes = load_mesh(&d.join("a.obj")).unwrap().meshes;
     assert_eq!(meshes.len(), 2);
     let quad = &meshes[0];
     assert_eq!(quad.indices.len(), 2);
@@ -65,14 +65,41 @@ fn obj_with_mtl_colour_texture_normals_uvs() {
 }
 
 #[test]
-fn obj_missing_mtl_loads_without_colours() {
+fn obj_missing_mtl_loads_without_colours_and_says_so() {
     let d = tmpdir("obj-nomtl");
     std::fs::write(d.join("a.obj"), "mtllib nowhere.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl x\nf 1 2 3\n")
         .unwrap();
-    let meshes = load_mesh(&d.join("a.obj")).unwrap();
+    let file = load_mesh(&d.join("a.obj")).unwrap();
+    let meshes = &file.meshes;
     assert_eq!(meshes.len(), 1);
     assert!(meshes[0].material.as_ref().and_then(|m| m.base_color).is_none());
     assert!(meshes[0].normals.is_none() && meshes[0].uvs.is_none());
+    let [note] = &file.notes[..] else { panic!("one note expected: {:?}", file.notes) };
+    assert!(note.contains("a.obj") && note.contains("nowhere.mtl") && note.contains("not found"), "{note}");
+    // A file without `mtllib` has nothing to say.
+    std::fs::write(d.join("b.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    assert!(load_mesh(&d.join("b.obj")).unwrap().notes.is_empty());
+}
+
+#[test]
+fn obj_broken_or_hostile_mtl_is_an_error() {
+    let d = tmpdir("obj-badmtl");
+    let obj = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl x\nf 1 2 3\n";
+    std::fs::write(d.join("a.obj"), obj).unwrap();
+    std::fs::write(d.join("m.mtl"), "newmtl x\nKd 1 oops\n").unwrap();
+    let e = load_mesh(&d.join("a.obj")).unwrap_err().to_string();
+    assert!(e.contains("m.mtl"), "{e}");
+    // A colour of two numbers made tobj panic (found by tests/fuzz.rs of inlay-pipeline).
+    std::fs::write(d.join("m.mtl"), "newmtl x\nKs 0.1 0.1\n").unwrap();
+    let e = load_mesh(&d.join("a.obj")).unwrap_err().to_string();
+    assert!(e.contains("m.mtl") && e.contains("line 2") && e.contains("three numbers"), "{e}");
+    #[cfg(unix)]
+    {
+        std::fs::remove_file(d.join("m.mtl")).unwrap();
+        std::os::unix::fs::symlink("/dev/zero", d.join("m.mtl")).unwrap();
+        let e = load_mesh(&d.join("a.obj")).unwrap_err().to_string();
+        assert!(e.contains("m.mtl") && e.contains("not a regular file"), "{e}");
+    }
 }
 
 #[test]
@@ -118,7 +145,7 @@ fn ascii_ply_quad_and_triangle() {
          4 0 1 2 3\n3 0 1 4\n"
     );
     std::fs::write(d.join("a.ply"), text).unwrap();
-    let m = &load_mesh(&d.join("a.ply")).unwrap()[0];
+    let m = &load_mesh(&d.join("a.ply")).unwrap().meshes[0];
     assert_eq!(m.positions.len(), 5);
     assert_eq!(m.indices, vec![[0, 1, 2], [0, 2, 3], [0, 1, 4]]);
     assert_eq!(m.normals.as_ref().unwrap()[4], [1.0, 0.0, 0.0]);
@@ -158,7 +185,7 @@ fn binary_ply_both_endiannesses() {
     for be in [false, true] {
         let p = d.join(format!("b{be}.ply"));
         std::fs::write(&p, binary_ply(be, false)).unwrap();
-        let m = &load_mesh(&p).unwrap()[0];
+        let m = &load_mesh(&p).unwrap().meshes[0];
         assert_eq!(
             m.positions,
             vec![[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 3.0, 0.0], [0.0, 3.0, 1.5]],
@@ -204,7 +231,7 @@ fn stanford_bunny() {
     let Some(p) = inlay_testkit::shared::find_or_skip("data/meshes/stanford_bunny/bun_zipper.ply") else {
         return;
     };
-    let meshes = load_mesh(&p).unwrap();
+    let meshes = load_mesh(&p).unwrap().meshes;
     assert_eq!(meshes.len(), 1);
     assert_eq!(meshes[0].positions.len(), 35_947);
     assert_eq!(meshes[0].indices.len(), 69_451);
@@ -215,7 +242,7 @@ fn shared_objs() {
     let Some(meshes) = inlay_testkit::shared::find_or_skip("data/meshes") else { return };
     let teapot = meshes.join("utah_teapot/teapot.obj");
     if teapot.is_file() {
-        let m = load_mesh(&teapot).unwrap();
+        let m = load_mesh(&teapot).unwrap().meshes;
         let tris: usize = m.iter().map(|m| m.indices.len()).sum();
         assert_eq!(tris, 6_320);
         let verts: usize = m.iter().map(|m| m.positions.len()).sum();
@@ -225,7 +252,7 @@ fn shared_objs() {
     }
     let cornell = meshes.join("cornell_box/CornellBox-Original.obj");
     if cornell.is_file() {
-        let m = load_mesh(&cornell).unwrap();
+        let m = load_mesh(&cornell).unwrap().meshes;
         assert!(m.len() >= 5);
         assert!(m.iter().all(|m| m.material.as_ref().and_then(|x| x.base_color).is_some()));
     } else {
@@ -322,7 +349,7 @@ fn gltf_embedded_buffer_node_transform_and_texture() {
     let uri = format!("data:application/octet-stream;base64,{}", base64(&bin));
     let (json, _) = gltf_fixture(&uri, true);
     std::fs::write(d.join("a.gltf"), json).unwrap();
-    let meshes = load_mesh(&d.join("a.gltf")).unwrap();
+    let meshes = load_mesh(&d.join("a.gltf")).unwrap().meshes;
     assert_eq!(meshes.len(), 1, "the LINES primitive is skipped");
     check_gltf_triangle(&meshes[0]);
     let t = meshes[0].material.as_ref().unwrap().base_color_texture.as_ref().unwrap();
@@ -352,7 +379,7 @@ fn glb_binary_chunk() {
     glb.extend(b"BIN\0");
     glb.extend(&bin);
     std::fs::write(d.join("a.glb"), &glb).unwrap();
-    let meshes = load_mesh(&d.join("a.glb")).unwrap();
+    let meshes = load_mesh(&d.join("a.glb")).unwrap().meshes;
     assert_eq!(meshes.len(), 1);
     check_gltf_triangle(&meshes[0]);
 

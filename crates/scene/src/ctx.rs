@@ -1,6 +1,7 @@
 //! What every loading step knows of the scene it loads: the file (named in errors), the folder
 //! relative paths resolve against, and the video frame; plus the colour check they share.
 
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 
 use crate::animation::AnimationError;
@@ -14,6 +15,10 @@ pub(crate) struct LoadCtx<'a> {
     pub base: &'a Path,
     /// The video frame, when loading one (`%04d` in mesh paths becomes it).
     pub frame: Option<i64>,
+    /// Warnings found so far (a mesh's missing MTL file, …), for [`LoadedScene::notes`].
+    ///
+    /// [`LoadedScene::notes`]: crate::LoadedScene::notes
+    pub notes: RefCell<Vec<String>>,
 }
 
 impl LoadCtx<'_> {
@@ -35,6 +40,18 @@ impl LoadCtx<'_> {
             key: if rel.is_empty() { format!("{key}.animation") } else { format!("{key}.animation.{rel}") },
             source: e,
         }
+    }
+
+    /// A mesh file's meshes; its notes are kept as warnings of the object at `key`.
+    pub fn noted(&self, key: &str, file: inlay_io::MeshFile) -> Vec<inlay_io::MeshData> {
+        let mut notes = self.notes.borrow_mut();
+        for n in file.notes {
+            let line = format!("{}: {key}: {n}", self.file.display());
+            if !notes.contains(&line) {
+                notes.push(line);
+            }
+        }
+        file.meshes
     }
 
     /// `p` as written in the scene, made absolute against the scene's folder.

@@ -91,7 +91,7 @@ fn load_with(
     frame: Option<i64>,
 ) -> Result<LoadedScene, SceneError> {
     let mut sf = parse(text, syntax, file)?;
-    let ctx = LoadCtx { file, base, frame };
+    let ctx = LoadCtx { file, base, frame, notes: Default::default() };
     let camera = load_camera(&ctx, &mut sf.camera)?;
     // The render settings: one checker, its errors placed in this file.
     sf.render.validate(SettingOrigin::Scene).map_err(|e| match e {
@@ -114,6 +114,7 @@ fn load_with(
         meshes,
         spheres,
         camera_keys: Vec::new(),
+        notes: ctx.notes.into_inner(),
     })
 }
 

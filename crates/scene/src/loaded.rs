@@ -110,6 +110,9 @@ pub struct LoadedScene {
     /// empty (the default) means the static `camera`. The renderer interpolates between keys
     /// at ray times; the loader never fills it (the sequence code does, per video frame).
     pub camera_keys: Vec<(f64, PinholeCamera)>,
+    /// Warnings found while loading, one line each naming the scene file and key (a mesh's
+    /// `mtllib` that does not exist, …): the scene loaded, but the caller should show them.
+    pub notes: Vec<String>,
 }
 
 impl LoadedScene {

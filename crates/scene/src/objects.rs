@@ -148,8 +148,8 @@ fn load_mesh_object(
     // Each part with its motion and the matrix baked into its vertices.
     let placed: Vec<Placed> = match &obj.animation {
         Some(AnimationSpec::Gltf) => gltf_motion_parts(ctx, &mp, render.fps, world_from_object, key)?,
-        _ => load_mesh(&mp)
-            .map_err(|e| ctx.asset(&format!("{key}.path"), e))?
+        _ => ctx
+            .noted(&format!("{key}.path"), load_mesh(&mp).map_err(|e| ctx.asset(&format!("{key}.path"), e))?)
             .into_iter()
             .map(|m| match &keyed_motion {
                 Some(mo) => (m, Some(mo.clone()), DMat4::IDENTITY),
@@ -276,7 +276,10 @@ fn next_frame_parts(
     if !next_path.is_file() {
         return Ok(None);
     }
-    let parts = load_mesh(next_path).map_err(|e| ctx.asset(&format!("{key}.path"), e))?;
+    let parts = ctx.noted(
+        &format!("{key}.path"),
+        load_mesh(next_path).map_err(|e| ctx.asset(&format!("{key}.path"), e))?,
+    );
     let same = parts.len() == placed.len()
         && parts
             .iter()

@@ -63,7 +63,8 @@ pub fn parse_collider(s: &str) -> Result<Collider> {
             Ok(Collider::plane(DVec3::new(v[0], v[1], v[2]), n.normalize()))
         }
         "mesh" => {
-            let parts = inlay_io::load_mesh(std::path::Path::new(rest))?;
+            // A collider uses only the geometry: material notes do not apply.
+            let parts = inlay_io::load_mesh(std::path::Path::new(rest))?.meshes;
             let mut positions = Vec::new();
             let mut triangles = Vec::new();
             for p in &parts {
