@@ -159,6 +159,7 @@ pub struct RenderReport {
 pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<RenderReport> {
     inlay_io::ImageFormat::from_path(&s.out)?;
     let mut scene = inlay_scene::load_scene_frame(&s.scene, s.frame as i64)?;
+    scene.notes.iter().for_each(|n| observer.note(&format!("warning: {n}")));
     if let Some((w, h)) = s.size {
         rescale_camera(&mut scene.camera, w, h)?;
     }

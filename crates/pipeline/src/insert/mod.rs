@@ -29,6 +29,7 @@ fn run_single(a: &InsertSettings, observer: &dyn Observer) -> Result<serde_json:
     inlay_io::ImageFormat::from_path(&a.out)?;
     let set = settings(a)?;
     let mut scene = inlay_scene::load_scene(&a.scene)?;
+    scene.notes.iter().for_each(|n| observer.note(&format!("warning: {n}")));
     apply_overrides(&mut scene, a)?;
 
     // The plate: linear radiance at the camera's size.

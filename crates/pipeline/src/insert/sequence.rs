@@ -211,6 +211,7 @@ pub(super) fn run_sequence(
     let out_dir = out_of(range.first).parent().map(Path::to_path_buf).unwrap_or_default();
 
     let mut scene = inlay_scene::load_scene_frame(&a.scene, range.first as i64)?;
+    scene.notes.iter().for_each(|n| observer.note(&format!("warning: {n}")));
     apply_overrides(&mut scene, a)?;
     let per_frame_meshes = has_per_frame_meshes(&a.scene);
     let sequence = scene.file.sequence.as_ref().map(|s| s.resolve(&a.scene)).transpose()?;
