@@ -72,6 +72,7 @@ const FORMATS: &[Format] = &[
         sample: |d| image_sample(d, "a.hdr"),
         read: |d| read_image(d, "a.hdr"),
     },
+    Format { name: "hdr_rle", file: "a.hdr", sample: hdr_rle, read: |d| read_image(d, "a.hdr") },
     Format {
         name: "pfm",
         file: "a.pfm",
@@ -392,6 +393,22 @@ fn image_sample(dir: &Path, name: &str) -> Vec<u8> {
     std::fs::read(&p).unwrap()
 }
 
+/// A Radiance file with run-length encoded scanlines (the writer's are flat): per line the
+/// 2 2 W/256 W%256 marker, then each of R, G, B, E as a run and a literal stretch.
+fn hdr_rle(_: &Path) -> Vec<u8> {
+    let (w, h) = (13u8, 4u8);
+    let mut out = format!("#?RADIANCE\nFORMAT=32-bit_rle_rgbe\nEXPOSURE=1.5\n\n-Y {h} +X {w}\n").into_bytes();
+    for y in 0..h {
+        out.extend([2, 2, 0, w]);
+        for c in 0..4u8 {
+            out.extend([128 + 5, 100 + c + y]);
+            out.push(w - 5);
+            out.extend((0..w - 5).map(|x| if c == 3 { 128 } else { x * 20 + c }));
+        }
+    }
+    out
+}
+
 fn read_image(dir: &Path, name: &str) -> Result<(), String> {
     let p = dir.join(name);
     let img = inlay_io::read_rgb(&p).map_err(err)?;
@@ -596,8 +613,13 @@ fn env_u64(key: &str, default: u64) -> u64 {
     std::env::var(key).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
+/// Where the regression inputs live (`INLAY_FUZZ_REGRESSIONS` moves them, for the harness's
+/// own test).
 fn regressions_dir(format: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions").join(format)
+    let root = std::env::var_os("INLAY_FUZZ_REGRESSIONS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions"));
+    root.join(format)
 }
 
 fn work_dir(format: &str) -> PathBuf {
@@ -632,7 +654,7 @@ fn feed(f: &Format, dir: &Path, input: &[u8], current: &Path) -> Result<bool, St
 /// Exits with status 3 (after printing why) at the first failure; the input is in `current`.
 fn run_child(name: &str) {
     assert!(limits::install(child_limits()));
-    let f = FORMATS.iter().find(|f| f.name == name).expect("known format");
+    let f = FORMATS.iter().chain(SELF_TEST).find(|f| f.name == name).expect("known format");
     let parent = std::env::var("INLAY_FUZZ_PARENT").unwrap_or_default();
     let current = current_path(name, &parent);
     let dir = work_dir(name);
@@ -691,7 +713,8 @@ fn fuzz_child() {
 }
 
 /// Runs one format's child under `ulimit -v`; Err with what happened and the saved input.
-fn run_format(f: &Format) -> Result<String, String> {
+/// `regressions`: where to keep a failing input (None: the default folder).
+fn run_format(f: &Format, regressions: Option<&Path>) -> Result<String, String> {
     let exe = std::env::current_exe().unwrap();
     let pid = std::process::id().to_string();
     let current = current_path(f.name, &pid);
@@ -706,6 +729,7 @@ fn run_format(f: &Format) -> Result<String, String> {
         .env("INLAY_FUZZ_CHILD", f.name)
         .env("INLAY_FUZZ_PARENT", &pid)
         .env("RUST_BACKTRACE", "0")
+        .envs(regressions.map(|r| ("INLAY_FUZZ_REGRESSIONS", r)))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -742,7 +766,7 @@ fn run_format(f: &Format) -> Result<String, String> {
     // Keep the input that failed as a regression, unless it is already one.
     let saved = match std::fs::read(&current) {
         Ok(input) if !log.contains("regression ") => {
-            let dir = regressions_dir(f.name);
+            let dir = regressions.map_or_else(|| regressions_dir(f.name), |r| r.join(f.name));
             std::fs::create_dir_all(&dir).unwrap();
             let ext = Path::new(f.file).extension().and_then(|e| e.to_str()).unwrap_or("bin");
             let p = dir.join(format!("{:016x}.{ext}", fnv(&input)));
@@ -770,7 +794,7 @@ fn every_reader_survives_mutations() {
         .map(|s| s.split(',').map(|x| x.trim().to_string()).collect());
     let mut failures = Vec::new();
     for f in FORMATS.iter().filter(|f| only.as_ref().is_none_or(|o| o.iter().any(|x| x == f.name))) {
-        match run_format(f) {
+        match run_format(f, None) {
             Ok(summary) => println!("{summary}"),
             Err(e) => failures.push(e),
         }
@@ -785,4 +809,48 @@ fn mutations_are_deterministic_and_varied() {
     let distinct: std::collections::HashSet<Vec<u8>> = (0..200).map(|s| mutate(&sample, s)).collect();
     assert!(distinct.len() > 150, "{}", distinct.len());
     assert!((0..200).any(|s| mutate(&sample, s).windows(4).any(|w| w == b"nan\n" || w == b"nan ")));
+}
+
+/// Readers that fail on purpose, to show the harness catches each kind of failure.
+const SELF_TEST: &[Format] = &[
+    Format {
+        name: "selftest_panic",
+        file: "x.txt",
+        sample: |_| b"ok".to_vec(),
+        read: |d| {
+            if std::fs::read(d.join("x.txt")).unwrap() != b"ok" {
+                panic!("a reader bug");
+            }
+            Ok(())
+        },
+    },
+    Format {
+        name: "selftest_alloc",
+        file: "x.txt",
+        sample: |_| b"ok".to_vec(),
+        read: |d| {
+            if std::fs::read(d.join("x.txt")).unwrap() != b"ok" {
+                // A size taken on trust: more than the child's address space.
+                let v = vec![1u8; 8 << 30];
+                return Err(format!("{}", v[v.len() - 1]));
+            }
+            Ok(())
+        },
+    },
+];
+
+#[test]
+fn the_harness_reports_panics_and_aborts_with_the_input() {
+    if std::env::var("INLAY_FUZZ_CHILD").is_ok() || !cfg!(unix) {
+        return;
+    }
+    let root = std::env::temp_dir().join(format!("inlay-fuzz-selftest-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    for (f, want) in SELF_TEST.iter().zip(["panic: a reader bug", "signal"]) {
+        let e = run_format(f, Some(&root)).unwrap_err();
+        assert!(e.contains(want) && e.contains("saved as"), "{}: {e}", f.name);
+        let saved: Vec<_> = std::fs::read_dir(root.join(f.name)).unwrap().collect();
+        assert_eq!(saved.len(), 1, "{}: the failing input is kept", f.name);
+    }
+    let _ = std::fs::remove_dir_all(&root);
 }
