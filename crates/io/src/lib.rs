@@ -35,6 +35,6 @@ pub use image_io::{
 pub use input::{open_input, read_bytes};
 pub use insertion::InsertionLayers;
 pub use json::{check_finite, to_json_pretty};
-pub use mesh::{load_mesh, MeshData, MeshMaterial};
+pub use mesh::{load_mesh, MeshData, MeshFile, MeshMaterial};
 pub use output::{check_output_dir, check_output_file};
 pub use text::{read_text, write_text};
