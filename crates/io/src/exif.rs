@@ -52,8 +52,9 @@ fn rational(value: &Value) -> Option<f64> {
 /// corrupt block is an error naming the file; absent tags are `None`. Non-positive or
 /// non-finite values are treated as absent.
 pub fn read_exposure(path: &Path) -> Result<ExifExposure, IoError> {
-    let file = std::fs::File::open(path).map_err(|e| IoError::new(path, e))?;
-    let mut reader = std::io::BufReader::new(file);
+    let (file, _) = crate::input::open_input(path, inlay_core::FileKind::Image)?;
+    let limit = inlay_core::limits::current().file_limit(inlay_core::FileKind::Image);
+    let mut reader = std::io::BufReader::new(std::io::Read::take(file, limit));
     let exif = ::exif::Reader::new()
         .read_from_container(&mut reader)
         .map_err(|e| IoError::decode(path, format!("no readable EXIF: {e}")))?;
