@@ -205,7 +205,14 @@ fn merged_insert_tiles_equal_the_whole_frame() {
     }
     // Nothing is composited from a tile.
     assert!(!tiles.join("frame_0005.exr").exists());
+    // Each tile carries its index, count and frame; a duplicate or a gap is refused.
+    let tag = inlay_io::exr_io::read_tile_tag(Path::new(&names[1])).unwrap().expect("tile tag");
+    assert_eq!((tag.index, tag.count, tag.frame, tag.width, tag.height), (2, 3, 5, W as usize, H as usize));
     let merged = tiles.join("frame_0005.layers.exr");
+    let e = failed(&inlay(&["merge", &names[0], &names[2], &names[0], "--out", &s(&merged)]));
+    assert!(e.contains("given twice"), "{e}");
+    let e = failed(&inlay(&["merge", &names[0], &names[2], "--out", &s(&merged)]));
+    assert!(e.contains("missing tile 2 of 3"), "{e}");
     let mut args = vec!["merge".to_string()];
     args.extend(names.iter().cloned());
     args.extend(["--out".into(), s(&merged)]);

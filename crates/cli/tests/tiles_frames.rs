@@ -103,3 +103,67 @@ fn bad_tile_specs_are_refused() {
         assert!(String::from_utf8_lossy(&out.stderr).contains("--tile"), "{spec}");
     }
 }
+
+fn merge(d: &std::path::Path, tiles: &[&std::path::Path]) -> std::process::Output {
+    let mut args = vec!["merge".to_string()];
+    args.extend(tiles.iter().map(|t| t.to_str().unwrap().to_string()));
+    args.extend(["--out".to_string(), d.join("m.exr").to_str().unwrap().to_string()]);
+    Command::new(env!("CARGO_BIN_EXE_inlay")).args(&args).output().unwrap()
+}
+
+/// One `error:` line (exit 2) containing `what`.
+fn refused(out: &std::process::Output, what: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with("error: ") && err.contains(what), "{err}");
+}
+
+#[test]
+fn merge_refuses_duplicate_missing_and_mixed_tiles() {
+    let d = dir().join("refuse");
+    std::fs::create_dir_all(&d).unwrap();
+    let s = scene(&d);
+    let s = s.to_str().unwrap();
+    let tile = |name: &str, spec: &str, extra: &[&str]| -> PathBuf {
+        let t = d.join(name);
+        let mut args = vec!["render", s, "--out", t.to_str().unwrap(), "--tile", spec];
+        args.extend_from_slice(extra);
+        inlay(&args);
+        t
+    };
+    let t1 = tile("t1.exr", "1/3", &["--frame", "2"]);
+    let t2 = tile("t2.exr", "2/3", &["--frame", "2"]);
+    let t3 = tile("t3.exr", "3/3", &["--frame", "2"]);
+    let ok = merge(&d, &[&t1, &t2, &t3]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    // The same file twice, or a copy of it.
+    refused(&merge(&d, &[&t1, &t1]), "given twice");
+    let copy = d.join("t1copy.exr");
+    std::fs::copy(&t1, &copy).unwrap();
+    refused(&merge(&d, &[&t1, &copy, &t2, &t3]), "are both tile 1/3");
+    // A gap.
+    refused(&merge(&d, &[&t1, &t3]), "missing tile 2 of 3");
+    // Mixtures: another frame, another count, another render (spp), another size.
+    refused(&merge(&d, &[&t1, &tile("f3.exr", "2/3", &["--frame", "3"]), &t3]), "frame 3");
+    refused(&merge(&d, &[&t1, &tile("n2.exr", "2/2", &["--frame", "2"])]), "tile 2/2");
+    refused(
+        &merge(&d, &[&t1, &tile("spp.exr", "2/3", &["--frame", "2", "--spp", "2"]), &t3]),
+        "another render",
+    );
+    let size = tile("size.exr", "2/3", &["--frame", "2", "--width", "64", "--height", "48"]);
+    refused(&merge(&d, &[&t1, &size, &t3]), "64x48");
+    // A file without tile attributes (a whole render, or a merged frame).
+    let whole = d.join("whole.exr");
+    inlay(&["render", s, "--out", whole.to_str().unwrap(), "--frame", "2"]);
+    refused(&merge(&d, &[&t1, &whole]), "no tile attributes");
+    refused(&merge(&d, &[&d.join("m.exr")]), "no tile attributes");
+    // A tile is an EXR (the header carries the tag).
+    let png = d.join("t.png");
+    let out = Command::new(env!("CARGO_BIN_EXE_inlay"))
+        .args(["render", s, "--out", png.to_str().unwrap(), "--tile", "1/3"])
+        .output()
+        .unwrap();
+    refused(&out, ".exr");
+    assert!(!png.exists());
+}

@@ -87,6 +87,138 @@ pub fn read_exr_rgb(path: &Path) -> std::result::Result<CoreImage<Rgb>, IoError>
 /// channels keep their plain names (R, G, B, A); other layers are written as `layer.channel`,
 /// the naming Blender, Nuke and Mitsuba read as layers.
 pub fn write_exr_layers(path: &Path, layers: &[InlayLayer]) -> std::result::Result<(), IoError> {
+    write_exr(path, layers, None)
+}
+
+/// Writes one tile of a render ([`write_exr_layers`]) with its [`TileTag`] in the header.
+pub fn write_exr_tile(path: &Path, layers: &[InlayLayer], tag: &TileTag) -> std::result::Result<(), IoError> {
+    if layers.first().is_some_and(|l| (l.width, l.height) != (tag.width, tag.height)) {
+        return Err(IoError::invalid(path, "the tile's layers are not the frame's size"));
+    }
+    write_exr(path, layers, Some(tag))
+}
+
+/// What identifies one tile of a render, written in its EXR header (`inlay.tile.index`,
+/// `inlay.tile.count`, `inlay.frame`, `inlay.width`, `inlay.height`, `inlay.render`), so that
+/// `inlay merge` can refuse duplicates, gaps and tiles of different renders.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TileTag {
+    /// The band, 1-based.
+    pub index: u32,
+    /// How many bands the frame was cut into.
+    pub count: u32,
+    /// The frame rendered.
+    pub frame: u32,
+    /// Width of the whole frame (a tile is full-size, zero outside its band).
+    pub width: usize,
+    /// Height of the whole frame.
+    pub height: usize,
+    /// What was rendered (command, scene fingerprint, settings; ASCII): tiles merge only when
+    /// it is the same.
+    pub render: String,
+}
+
+const TAG_INDEX: &str = "inlay.tile.index";
+const TAG_COUNT: &str = "inlay.tile.count";
+const TAG_FRAME: &str = "inlay.frame";
+const TAG_WIDTH: &str = "inlay.width";
+const TAG_HEIGHT: &str = "inlay.height";
+const TAG_RENDER: &str = "inlay.render";
+
+impl TileTag {
+    /// A 64-bit FNV-1a fingerprint of some bytes (e.g. the scene file), as 16 hex digits.
+    pub fn fingerprint(bytes: &[u8]) -> String {
+        let h =
+            bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
+        format!("{h:016x}")
+    }
+
+    fn attributes(&self) -> Option<Vec<(Text, AttributeValue)>> {
+        let int = |v: usize| i32::try_from(v).ok().map(AttributeValue::I32);
+        let text = |s: &str| Text::new_or_none(s).map(AttributeValue::Text);
+        Some(vec![
+            (Text::from(TAG_INDEX), int(self.index as usize)?),
+            (Text::from(TAG_COUNT), int(self.count as usize)?),
+            (Text::from(TAG_FRAME), text(&self.frame.to_string())?),
+            (Text::from(TAG_WIDTH), int(self.width)?),
+            (Text::from(TAG_HEIGHT), int(self.height)?),
+            (Text::from(TAG_RENDER), text(&self.render)?),
+        ])
+    }
+
+    /// The tag among a header's attributes: `Ok(None)` when there is none, an error naming the
+    /// attribute when it is partial or malformed.
+    fn from_attributes(
+        attrs: &std::collections::HashMap<Text, AttributeValue>,
+    ) -> std::result::Result<Option<Self>, String> {
+        if ![TAG_INDEX, TAG_COUNT, TAG_FRAME, TAG_WIDTH, TAG_HEIGHT, TAG_RENDER]
+            .iter()
+            .any(|k| attrs.contains_key(&Text::from(*k)))
+        {
+            return Ok(None);
+        }
+        let get = |k: &str| attrs.get(&Text::from(k)).ok_or_else(|| format!("attribute {k} is missing"));
+        let int = |k: &str| -> std::result::Result<usize, String> {
+            match get(k)? {
+                AttributeValue::I32(v) if *v >= 0 => Ok(*v as usize),
+                _ => Err(format!("attribute {k} is not a non-negative int")),
+            }
+        };
+        let text = |k: &str| -> std::result::Result<String, String> {
+            match get(k)? {
+                AttributeValue::Text(t) => Ok(t.to_string()),
+                _ => Err(format!("attribute {k} is not a string")),
+            }
+        };
+        let (index, count) = (int(TAG_INDEX)?, int(TAG_COUNT)?);
+        if index == 0 || index > count || count > u32::MAX as usize {
+            return Err(format!("tile {index}/{count}: not a tile of 1..=N"));
+        }
+        let frame = text(TAG_FRAME)?
+            .parse::<u32>()
+            .map_err(|_| format!("attribute {TAG_FRAME} is not a frame number"))?;
+        Ok(Some(Self {
+            index: index as u32,
+            count: count as u32,
+            frame,
+            width: int(TAG_WIDTH)?,
+            height: int(TAG_HEIGHT)?,
+            render: text(TAG_RENDER)?,
+        }))
+    }
+}
+
+/// The [`TileTag`] of an EXR (its header only is read): `None` for a file without one (not
+/// written by a `--tile` render).
+pub fn read_tile_tag(path: &Path) -> std::result::Result<Option<TileTag>, IoError> {
+    let (file, _) = crate::input::open_input(path, inlay_core::FileKind::Image)?;
+    let meta = exr::meta::MetaData::read_from_buffered(std::io::BufReader::new(file), false)
+        .map_err(|e| IoError::decode(path, e))?;
+    let header = meta.headers.first().ok_or_else(|| IoError::decode(path, "no layers"))?;
+    let tag = match TileTag::from_attributes(&header.own_attributes.other) {
+        Ok(None) => TileTag::from_attributes(&header.shared_attributes.other),
+        other => other,
+    };
+    let tag = tag.map_err(|e| IoError::decode(path, e))?;
+    if let Some(t) = &tag {
+        let size = header.layer_size;
+        if (size.width(), size.height()) != (t.width, t.height) {
+            return Err(IoError::decode(
+                path,
+                format!(
+                    "{}x{} pixels, but its tile attributes say {}x{}",
+                    size.width(),
+                    size.height(),
+                    t.width,
+                    t.height
+                ),
+            ));
+        }
+    }
+    Ok(tag)
+}
+
+fn write_exr(path: &Path, layers: &[InlayLayer], tag: Option<&TileTag>) -> std::result::Result<(), IoError> {
     let first = layers.first().ok_or_else(|| IoError::invalid(path, "no layers to write"))?;
     let (w, h) = (first.width, first.height);
     if w == 0 || h == 0 {
@@ -105,9 +237,16 @@ pub fn write_exr_layers(path: &Path, layers: &[InlayLayer]) -> std::result::Resu
         }
     }
     let channels = AnyChannels::sort(list);
+    let mut attributes = LayerAttributes::default();
+    if let Some(tag) = tag {
+        let attrs = tag.attributes().ok_or_else(|| {
+            IoError::invalid(path, "tile attributes out of range (sizes below 2^31, ASCII render text)")
+        })?;
+        attributes.other.extend(attrs);
+    }
     let layer = exr::image::Layer::new(
         (w, h),
-        LayerAttributes::default(),
+        attributes,
         Encoding { compression: Compression::ZIP16, ..Encoding::default() },
         channels,
     );

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use inlay_core::{Image, Rgb};
 
-use crate::exr_io::{read_exr_channels, write_exr_layers};
+use crate::exr_io::{read_exr_channels, write_exr_layers, write_exr_tile, TileTag};
 use crate::{IoError, Layer};
 
 /// The rendered layers of one frame of an insertion (full-size; zero outside a tile's band).
@@ -27,16 +27,22 @@ pub const INSERTION_LAYER_NAMES: [&str; 4] = ["objects", "local", "mask", "local
 impl InsertionLayers {
     /// Writes the layers as one EXR.
     pub fn write(&self, path: &Path) -> Result<(), IoError> {
+        write_exr_layers(path, &self.layers())
+    }
+
+    /// Writes one tile's layers as one EXR with its [`TileTag`] (what `inlay merge` checks).
+    pub fn write_tile(&self, path: &Path, tag: &TileTag) -> Result<(), IoError> {
+        write_exr_tile(path, &self.layers(), tag)
+    }
+
+    fn layers(&self) -> [Layer; 4] {
         let [objects, local, mask, local_alpha] = INSERTION_LAYER_NAMES;
-        write_exr_layers(
-            path,
-            &[
-                Layer::rgb(objects, &self.objects),
-                Layer::rgb(local, &self.local),
-                Layer::scalar(mask, &self.mask),
-                Layer::scalar(local_alpha, &self.local_alpha),
-            ],
-        )
+        [
+            Layer::rgb(objects, &self.objects),
+            Layer::rgb(local, &self.local),
+            Layer::scalar(mask, &self.mask),
+            Layer::scalar(local_alpha, &self.local_alpha),
+        ]
     }
 
     /// Reads the layers (e.g. tiles summed by `inlay merge`); they must be `width`×`height`.

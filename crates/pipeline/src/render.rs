@@ -31,6 +31,13 @@ pub fn tile_region(spec: &str, width: usize, height: usize) -> Result<inlay_rend
     })
 }
 
+/// The index and count of a tile spec `I/N` (checked by [`tile_region`]).
+pub fn tile_index(spec: &str) -> Result<(u32, u32)> {
+    spec.split_once('/')
+        .and_then(|(i, n)| Some((i.trim().parse::<u32>().ok()?, n.trim().parse::<u32>().ok()?)))
+        .ok_or_else(|| crate::invalid!("--tile {spec:?}: expected I/N, e.g. 2/8"))
+}
+
 /// Parses a `--passes` list (beauty is always included first).
 pub fn parse_passes(list: &str) -> Result<Vec<PassKind>> {
     let mut out = vec![PassKind::Beauty];
@@ -60,8 +67,14 @@ pub fn rescale_camera(cam: &mut inlay_core::PinholeCamera, width: u32, height: u
     Ok(())
 }
 
-/// Writes passes to `out` by its extension; returns the files written.
-pub fn write_passes(out: &Path, passes: &Passes, kinds: &[PassKind]) -> Result<Vec<PathBuf>> {
+/// Writes passes to `out` by its extension; returns the files written. A tile (`tag`) is
+/// written as EXR only, with its tag in the header.
+pub fn write_passes(
+    out: &Path,
+    passes: &Passes,
+    kinds: &[PassKind],
+    tag: Option<&inlay_io::exr_io::TileTag>,
+) -> Result<Vec<PathBuf>> {
     let fmt = inlay_io::ImageFormat::from_path(out)?;
     let layers = |kinds: &[PassKind]| -> Vec<inlay_io::Layer> {
         kinds
@@ -79,7 +92,12 @@ pub fn write_passes(out: &Path, passes: &Passes, kinds: &[PassKind]) -> Result<V
             .collect()
     };
     let mut written = vec![out.to_path_buf()];
-    if fmt == inlay_io::ImageFormat::Exr {
+    if let Some(tag) = tag {
+        if fmt != inlay_io::ImageFormat::Exr {
+            bail!("{}: a tile is written as EXR (what `inlay merge` reads)", out.display());
+        }
+        inlay_io::exr_io::write_exr_tile(out, &layers(kinds), tag)?;
+    } else if fmt == inlay_io::ImageFormat::Exr {
         inlay_io::exr_io::write_exr_layers(out, &layers(kinds))?;
     } else {
         inlay_io::write_rgb(out, &passes.beauty_image())?;
@@ -157,7 +175,13 @@ pub struct RenderReport {
 /// Renders a scene file and writes its passes; when cancelled, the finished tiles go to
 /// `<out>.partial.<ext>` and the report says `complete: false`.
 pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<RenderReport> {
-    inlay_io::ImageFormat::from_path(&s.out)?;
+    let fmt = inlay_io::ImageFormat::from_path(&s.out)?;
+    if s.tile.is_some() && fmt != inlay_io::ImageFormat::Exr {
+        bail!(
+            "--tile: {} must be an .exr (a tile carries its index in the EXR header for `inlay merge`)",
+            s.out.display()
+        );
+    }
     let mut scene = inlay_scene::load_scene_frame(&s.scene, s.frame as i64)?;
     if let Some((w, h)) = s.size {
         rescale_camera(&mut scene.camera, w, h)?;
@@ -166,10 +190,25 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
     let t_build = Instant::now();
     let rs = RenderScene::build_frame(&scene, Visibility::All, s.frame as i64);
     let build_s = t_build.elapsed().as_secs_f64();
-    let region = match &s.tile {
-        Some(t) => Some(tile_region(t, scene.camera.width as usize, scene.camera.height as usize)?),
+    let (width, height) = (scene.camera.width as usize, scene.camera.height as usize);
+    let tile = match &s.tile {
+        Some(t) => {
+            let region = tile_region(t, width, height)?;
+            let (index, count) = tile_index(t)?;
+            let scene_bytes = inlay_io::read_bytes(&s.scene, inlay_core::FileKind::Text)?;
+            let names: Vec<&str> = s.passes.iter().map(|k| k.name()).collect();
+            let settings = serde_json::to_string(&render)?;
+            let fingerprint = inlay_io::exr_io::TileTag::fingerprint(
+                &[&scene_bytes[..], settings.as_bytes(), names.join(",").as_bytes()].concat(),
+            );
+            let render =
+                format!("render scene+settings {fingerprint} spp {} seed {}", render.spp, render.seed);
+            let tag = inlay_io::exr_io::TileTag { index, count, frame: s.frame, width, height, render };
+            Some((region, tag))
+        }
         None => None,
     };
+    let region = tile.as_ref().map(|(r, _)| *r);
     let opts = RenderOptions {
         spp: render.spp,
         seed: render.seed,
@@ -185,8 +224,10 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
         let ext = s.out.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_else(|| "exr".into());
         sibling(&s.out, "partial", &ext)
     };
+    // A cancelled tile is partial: written untagged, so `inlay merge` refuses it.
+    let tag = tile.as_ref().filter(|_| passes.complete).map(|(_, t)| t);
     let written =
-        write_passes(&out, &passes, &s.passes).with_context(|| format!("writing {}", out.display()))?;
+        write_passes(&out, &passes, &s.passes, tag).with_context(|| format!("writing {}", out.display()))?;
     let samples = (passes.width * passes.height) as f64 * passes.spp as f64;
     Ok(RenderReport {
         out: written,

@@ -341,9 +341,10 @@ pub struct FrameLayers {
 }
 
 impl FrameLayers {
-    /// Writes the layers as one EXR (what `--tile` writes and `inlay merge` sums).
-    pub fn write(&self, path: &Path) -> Result<()> {
-        self.layers.write(path).with_context(|| format!("writing {}", path.display()))
+    /// Writes a tile's layers as one EXR with its tag (what `--tile` writes and `inlay merge`
+    /// sums).
+    pub fn write_tile(&self, path: &Path, tag: &inlay_io::exr_io::TileTag) -> Result<()> {
+        self.layers.write_tile(path, tag).with_context(|| format!("writing {}", path.display()))
     }
 
     /// Reads the layers of a frame merged from its tiles (`inlay merge`), checked against the

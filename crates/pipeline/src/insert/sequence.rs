@@ -530,10 +530,25 @@ fn render_tile(
 ) -> Result<serde_json::Value> {
     let camera = &scene.camera;
     let region = crate::render::tile_region(spec, camera.width as usize, camera.height as usize)?;
-    let index = spec.split('/').next().unwrap_or_default().trim();
+    let (index, count) = crate::render::tile_index(spec)?;
     let tile_out = crate::render::sibling(out, &format!("tile{index}"), "exr");
+    let scene_bytes = inlay_io::read_bytes(&a.scene, inlay_core::FileKind::Text)?;
+    let settings = serde_json::to_string(&scene.file.render)?;
+    let fingerprint =
+        inlay_io::exr_io::TileTag::fingerprint(&[&scene_bytes[..], settings.as_bytes()].concat());
+    let tag = inlay_io::exr_io::TileTag {
+        index,
+        count,
+        frame: f,
+        width: camera.width as usize,
+        height: camera.height as usize,
+        render: format!(
+            "insert scene+settings {fingerprint} spp {} seed {}",
+            scene.file.render.spp, scene.file.render.seed
+        ),
+    };
     let layers = render_frame(scene, plate, set, f, observer, Some(region))?;
-    layers.write(&tile_out)?;
+    layers.write_tile(&tile_out, &tag)?;
     let render_s = layers.unit_s + layers.objects_s + layers.local_s;
     observer.note(&format!(
         "rendered tile {spec} (rows {}..{}) of frame {f} in {render_s:.2} s: wrote {} (`inlay merge` the \
