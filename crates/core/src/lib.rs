@@ -22,7 +22,7 @@ pub mod sobol;
 pub mod transform;
 
 pub use board::{BoardSize, Chessboard};
-pub use camera::{Distortion, Intrinsics, PinholeCamera};
+pub use camera::{Distortion, Intrinsics, PinholeCamera, MAX_DISTORTION_SCALE};
 pub use color::Rgb;
 pub use image::Image;
 pub use limits::{FileKind, LimitExceeded, Limits};
