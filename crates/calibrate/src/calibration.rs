@@ -134,6 +134,20 @@ pub enum CalibrationError {
     /// The board specification is invalid.
     #[error("invalid board: {0}")]
     Board(String),
+    /// Two views are the same photo (identical corners): it would count twice.
+    #[error(
+        "{first} and {second} are the same view (identical corners): one photo given twice would count as two \
+         views; give each photo once"
+    )]
+    DuplicateViews {
+        /// The earlier image.
+        first: String,
+        /// The later one.
+        second: String,
+    },
+    /// The fitted lens model is not monotonic and invertible over the image.
+    #[error("the fitted lens is not usable over the image: {0}; hold k3 at 0 (--fix-k3) or add views that fill the image's corners")]
+    Lens(String),
 }
 
 fn to_rows(m: &DMat3) -> [[f64; 3]; 3] {
@@ -151,6 +165,7 @@ pub fn calibrate(
     check_board(&board)?;
     let n_corners = board.cols * board.rows;
     let (width, height) = calibration_size(views);
+    check_duplicates(views)?;
     let mut reports = view_reports(views, n_corners, width, height);
     if let Some(r) = reference {
         if let Some(reason) = reports.get(r).and_then(|v| v.reason.clone()) {
@@ -206,6 +221,7 @@ pub fn calibrate(
         t: ref_pose.t.to_array(),
         dist: Distortion([intr[4], intr[5], intr[6], intr[7], intr[8]]),
     };
+    inlay_core::Intrinsics::of(&camera).check_distortion().map_err(CalibrationError::Lens)?;
     Ok(Calibration {
         camera,
         rms_px: solution.rms_px,
@@ -225,6 +241,27 @@ pub fn calibrate(
         reference,
         views: reports,
     })
+}
+
+/// Refuses two views whose detected corners are bit for bit the same: the detector is
+/// deterministic, so that is one photo given twice (two photos never agree to the last bit).
+fn check_duplicates(views: &[ViewInput]) -> Result<(), CalibrationError> {
+    let key = |c: &[DVec2]| -> Vec<u64> { c.iter().flat_map(|p| [p.x.to_bits(), p.y.to_bits()]).collect() };
+    let mut seen: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::new();
+    for (i, v) in views.iter().enumerate() {
+        let Ok(c) = &v.corners else { continue };
+        if c.is_empty() {
+            continue;
+        }
+        if let Some(&j) = seen.get(&key(c)) {
+            return Err(CalibrationError::DuplicateViews {
+                first: views[j].image.clone(),
+                second: v.image.clone(),
+            });
+        }
+        seen.insert(key(c), i);
+    }
+    Ok(())
 }
 
 fn check_board(board: &Chessboard) -> Result<(), CalibrationError> {

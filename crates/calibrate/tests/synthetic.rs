@@ -283,3 +283,21 @@ fn nearly_fronto_parallel_views_still_calibrate() {
     assert!((cal.camera.k[0][0] - 700.0).abs() / 700.0 < 0.02, "fx {}", cal.camera.k[0][0]);
     assert!(cal.std.fx.is_some_and(|s| s > 0.0));
 }
+
+#[test]
+fn a_view_given_twice_is_refused() {
+    let k = [600.0, 600.0, 320.0, 240.0];
+    let vs = views([640, 480], k, Distortion([-0.1, 0.02, 0.0, 0.0, 0.0]), 4, RenderOptions::default(), 41);
+    let input = |name: &str, v: &SyntheticView| ViewInput {
+        image: name.into(),
+        width: 640,
+        height: 480,
+        corners: Ok(v.corners.clone()),
+    };
+    let mut inputs: Vec<ViewInput> =
+        vs.iter().enumerate().map(|(i, v)| input(&format!("view{i}"), v)).collect();
+    assert!(calibrate(&inputs, BOARD, CalibrationFlags::default(), None).is_ok());
+    inputs.push(input("again", &vs[1]));
+    let e = calibrate(&inputs, BOARD, CalibrationFlags::default(), None).unwrap_err().to_string();
+    assert!(e.contains("view1 and again are the same view"), "{e}");
+}

@@ -127,6 +127,12 @@ fn image_of_another_size_is_left_out() {
         v["reason"].as_str().unwrap_or("").contains("320x240 differs from the calibration size 640x480"),
         "{v}"
     );
+    // Four views near the centre leave k3 free to fold the model before the corners: the fit
+    // is redone with k3 = 0, saying so, and the camera written is invertible over the image.
+    let refit = stderr(&o).contains("refitting with k3 = 0");
+    assert_eq!(j["flags"]["fix_k3"].as_bool(), Some(refit), "{}", stderr(&o));
+    let cam: inlay_core::PinholeCamera = serde_json::from_value(j).expect("camera");
+    cam.validate().expect("an invertible lens");
 }
 
 #[test]
@@ -239,4 +245,107 @@ fn opencv_left_views_through_the_cli() {
     // R, t are the reference view's: the same as its entry in `views`.
     assert_eq!(j["R"], j["views"][0]["R"]);
     assert_eq!(std::fs::read_dir(&overlay).expect("overlays").count(), 13);
+}
+
+/// Exit 2 with one `error:` line containing every one of `what`.
+fn refused(o: &Output, what: &[&str]) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.starts_with("error:") && e.trim_end().lines().count() == 1, "{e}");
+    assert!(what.iter().all(|w| e.contains(w)), "{what:?}: {e}");
+}
+
+#[test]
+fn a_photo_given_twice_is_refused() {
+    let dir = temp_dir("duplicates");
+    let images = board_views(&dir, 3, [640, 480], 9);
+    let out = dir.join("camera.json");
+    // The same path three times: one view, not three.
+    let same = vec![images[0].clone(), images[0].clone(), images[0].clone()];
+    refused(&calibrate(&same, "9x6", &out, &[]), &["view9_0.png", "given twice"]);
+    // Another file with the same pixels (a copy, or the same photo re-saved as another format).
+    let copy = dir.join("copy.png");
+    std::fs::copy(&images[1], &copy).unwrap();
+    let mut with_copy = images.clone();
+    with_copy.push(copy.clone());
+    refused(&calibrate(&with_copy, "9x6", &out, &[]), &["view9_1.png", "copy.png", "identical pixels"]);
+    let tiff = dir.join("copy.tiff");
+    inlay_io::write_rgb8(&tiff, &inlay_io::read_rgb8(&images[2]).unwrap()).unwrap();
+    let mut with_tiff = images.clone();
+    with_tiff.insert(0, tiff);
+    refused(&calibrate(&with_tiff, "9x6", &out, &[]), &["copy.tiff", "view9_2.png", "identical pixels"]);
+    assert!(!out.exists());
+    // Distinct photos calibrate.
+    let o = calibrate(&images, "9x6", &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// A camera JSON of a 640×480 image at f = 500 with distortion `dist`.
+fn camera_with(dir: &Path, dist: &str) -> PathBuf {
+    let p = dir.join("lens.json");
+    std::fs::write(
+        &p,
+        format!(
+            r#"{{"width": 640, "height": 480, "K": [[500, 0, 319.5], [0, 500, 239.5], [0, 0, 1]],
+                "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "t": [0, 0, 1], "dist": {dist}}}"#
+        ),
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn undistort_refuses_a_lens_that_is_not_invertible_over_the_image() {
+    let dir = temp_dir("badlens");
+    let photo = board_views(&dir, 1, [640, 480], 10).remove(0);
+    let out = dir.join("u.png");
+    let run = |cam: &Path, keep_all: bool| {
+        let mut args = vec![
+            "undistort".to_string(),
+            photo.display().to_string(),
+            "--camera".into(),
+            cam.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
+        if keep_all {
+            args.push("--keep-all".into());
+        }
+        inlay(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    // Monotonic but absurd (the whole photo would come from a pixel of the pinhole image),
+    // folding back inside the image (k1 alone, or a k3), and folding tangential terms.
+    for (dist, what) in [
+        ("[1e10, 0, 0, 0, 0]", "scales the radius"),
+        ("[-5, 0, 0, 0, 0]", "folds back"),
+        ("[-0.1, 0.02, 0, 0, -2]", "folds back"),
+        ("[0, 0, 3, 0, 0]", "lens model"),
+    ] {
+        let cam = camera_with(&dir, dist);
+        for keep_all in [false, true] {
+            refused(&run(&cam, keep_all), &["lens.json", "invalid camera", what]);
+            assert!(!out.exists(), "{dist}");
+        }
+    }
+    // A real lens passes.
+    let o = run(&camera_with(&dir, "[-0.28, 0.07, 0.0012, -0.0007, 0.02]"), true);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The same check on a scene's camera: `insert` refused the lens instead of returning the
+    // plate with the object gone.
+    let scene = dir.join("scene.json");
+    std::fs::write(
+        &scene,
+        format!(
+            r#"{{"camera": {{"width": 640, "height": 480, "K": [[500, 0, 319.5], [0, 500, 239.5], [0, 0, 1]],
+                "R": [[1, 0, 0], [0, 0, -1], [0, 1, 0]], "t": [0, 0.2, 1], "dist": [1e10, 0, 0, 0, 0]}},
+                "plate": {:?}, "environment": {{"radiance": [1, 1, 1]}},
+                "objects": [{{"type": "sphere", "center": [0, 0, 0.1], "radius": 0.1}}], "render": {{"spp": 1}}}}"#,
+            photo.display().to_string()
+        ),
+    )
+    .unwrap();
+    let composite = dir.join("composite.png");
+    let o = inlay(&["insert", &scene.display().to_string(), "--out", &composite.display().to_string()]);
+    refused(&o, &["scene.json", "camera", "scales the radius"]);
+    assert!(!composite.exists());
 }

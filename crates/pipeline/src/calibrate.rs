@@ -4,7 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use inlay_calibrate::{
-    calibrate, detect_chessboard, BoardSize, Calibration, CalibrationFlags, Chessboard, ViewInput,
+    calibrate, detect_chessboard, BoardSize, Calibration, CalibrationError, CalibrationFlags, Chessboard,
+    ViewInput,
 };
 use rayon::prelude::*;
 
@@ -61,29 +62,36 @@ impl CalibrateSettings {
 /// Detects the board in every photo and calibrates.
 pub fn run(s: &CalibrateSettings, observer: &dyn Observer) -> Result<Calibration> {
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let views: Vec<ViewInput> = s
+    let (views, hashes): (Vec<ViewInput>, Vec<Option<u64>>) = s
         .images
         .par_iter()
         .map(|p| {
             let view = match inlay_io::read_luma8(p) {
-                Ok(img) => ViewInput {
-                    image: p.display().to_string(),
-                    width: img.width,
-                    height: img.height,
-                    corners: detect_chessboard(&img, s.board.size()).map_err(|e| e.to_string()),
-                },
-                Err(e) => ViewInput {
-                    image: p.display().to_string(),
-                    width: 0,
-                    height: 0,
-                    corners: Err(format!("unreadable: {e}")),
-                },
+                Ok(img) => (
+                    ViewInput {
+                        image: p.display().to_string(),
+                        width: img.width,
+                        height: img.height,
+                        corners: detect_chessboard(&img, s.board.size()).map_err(|e| e.to_string()),
+                    },
+                    Some(pixel_hash(&img)),
+                ),
+                Err(e) => (
+                    ViewInput {
+                        image: p.display().to_string(),
+                        width: 0,
+                        height: 0,
+                        corners: Err(format!("unreadable: {e}")),
+                    },
+                    None,
+                ),
             };
             let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             observer.progress("chessboard detection", n, s.images.len());
             view
         })
-        .collect();
+        .unzip();
+    check_duplicates(&s.images, &hashes)?;
     for v in &views {
         if let Err(reason) = &v.corners {
             if reason.starts_with("unreadable") {
@@ -97,7 +105,50 @@ pub fn run(s: &CalibrateSettings, observer: &dyn Observer) -> Result<Calibration
             bail!("reference view {}: {reason}", views[s.reference].image);
         }
     }
-    Ok(calibrate(&views, s.board, s.flags, Some(s.reference))?)
+    match calibrate(&views, s.board, s.flags, Some(s.reference)) {
+        // A free k3 is what most often folds the model inside the image (few views, none near
+        // the corners): refit without it, saying so (the result's `flags` record it).
+        Err(CalibrationError::Lens(why)) if !s.flags.fix_k3 => {
+            observer.note(&format!(
+                "warning: the fit with a free k3 is not usable over the image ({why}); refitting with k3 = 0"
+            ));
+            let flags = CalibrationFlags { fix_k3: true, ..s.flags };
+            Ok(calibrate(&views, s.board, flags, Some(s.reference))?)
+        }
+        other => Ok(other?),
+    }
+}
+
+/// A hash of a decoded photo (size and pixels).
+fn pixel_hash(img: &inlay_core::Image<u8>) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    (img.width, img.height, &img.data).hash(&mut h);
+    h.finish()
+}
+
+/// Refuses a photo given twice (the same path, or another file with the same pixels): it
+/// would count as two views and bias the fit.
+fn check_duplicates(images: &[PathBuf], hashes: &[Option<u64>]) -> Result<()> {
+    let mut seen: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
+    for (i, h) in hashes.iter().enumerate() {
+        let Some(h) = h else { continue };
+        if let Some(&j) = seen.get(h) {
+            let (a, b) = (&images[j], &images[i]);
+            let same =
+                std::fs::canonicalize(a).ok().zip(std::fs::canonicalize(b).ok()).is_some_and(|(x, y)| x == y);
+            if same {
+                bail!("calibrate: {} is given twice: a photo counts as one view, give it once", b.display());
+            }
+            bail!(
+                "calibrate: {} and {} are the same photo (identical pixels): it would count as two views, give it once",
+                a.display(),
+                b.display()
+            );
+        }
+        seen.insert(*h, i);
+    }
+    Ok(())
 }
 
 /// Writes the calibration (the scene's `camera` with `rms_px`, `std` and the views) as JSON.
