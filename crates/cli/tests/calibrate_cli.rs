@@ -349,3 +349,40 @@ fn undistort_refuses_a_lens_that_is_not_invertible_over_the_image() {
     refused(&o, &["scene.json", "camera", "scales the radius"]);
     assert!(!composite.exists());
 }
+
+#[test]
+fn output_names_must_match_the_format_written() {
+    let dir = temp_dir("extensions");
+    let images = board_views(&dir, 3, [640, 480], 11);
+    // calibrate writes JSON: a camera named .png is refused before any work.
+    let png = dir.join("camera.png");
+    refused(&calibrate(&images, "9x6", &png, &[]), &["--out", "camera.png", ".json"]);
+    assert!(!png.exists());
+    // ST maps are float: an ST map named .png (EXR bytes under a PNG name before) is refused.
+    let cam = camera_with(&dir, "[-0.1, 0.02, 0, 0, 0]");
+    let st = dir.join("st.png");
+    let o = inlay(&[
+        "undistort",
+        &images[0].display().to_string(),
+        "--camera",
+        &cam.display().to_string(),
+        "--stmap",
+        &st.display().to_string(),
+    ]);
+    refused(&o, &["--stmap", "st.png", ".exr"]);
+    assert!(!st.exists());
+    // Nor is anything written when --out is fine but --stmap is not.
+    let out = dir.join("u.png");
+    let o = inlay(&[
+        "undistort",
+        &images[0].display().to_string(),
+        "--camera",
+        &cam.display().to_string(),
+        "--out",
+        &out.display().to_string(),
+        "--stmap",
+        &dir.join("st.jpg").display().to_string(),
+    ]);
+    refused(&o, &["--stmap", "st.jpg"]);
+    assert!(!out.exists());
+}

@@ -28,7 +28,7 @@ pub struct Args {
     /// Side of one square in metres.
     #[arg(long)]
     pub square: f64,
-    /// Output camera JSON.
+    /// Output camera (a `.json`).
     #[arg(long)]
     pub out: PathBuf,
     /// The reference view (board lying on the table, seen from the background's viewpoint);
@@ -55,6 +55,9 @@ pub struct Args {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
+    if !args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) {
+        anyhow::bail!("--out {}: the camera is written as JSON; name the file .json", args.out.display());
+    }
     let board = inlay_pipeline::calibrate::parse_board(&args.board, args.square, "--board")?;
     let flags = CalibrationFlags {
         fix_k3: args.fix_k3,

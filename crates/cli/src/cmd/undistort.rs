@@ -29,7 +29,7 @@ pub struct Args {
     /// Use a new K that keeps every pixel of the photo instead of the same K.
     #[arg(long)]
     pub keep_all: bool,
-    /// ST maps (EXR).
+    /// ST maps (an `.exr`: the maps are float).
     #[arg(long)]
     pub stmap: Option<PathBuf>,
 }
@@ -38,6 +38,15 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     if args.out.is_none() && args.stmap.is_none() {
         bail!("nothing to do: give --out and/or --stmap");
+    }
+    // The outputs' names must say what is written, before any work.
+    if let Some(out) = &args.out {
+        inlay_io::ImageFormat::from_path(out)?;
+    }
+    if let Some(st) = &args.stmap {
+        if !matches!(inlay_io::ImageFormat::from_path(st), Ok(inlay_io::ImageFormat::Exr)) {
+            bail!("--stmap {}: ST maps are float (s, t) written as EXR; name the file .exr", st.display());
+        }
     }
     let cam = inlay_io::read_camera(&args.camera)?;
     let new_k = if args.keep_all {
@@ -64,8 +73,7 @@ pub fn run(args: Args) -> Result<()> {
             out.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default()
         ));
         let json = serde_json::to_string_pretty(&pinhole)?;
-        std::fs::write(&cam_path, json + "\n")
-            .with_context(|| format!("{}: cannot write", cam_path.display()))?;
+        inlay_io::write_text(&cam_path, &(json + "\n"))?;
         println!(
             "{} (K fx {:.3} fy {:.3} cx {:.3} cy {:.3}; camera {})",
             out.display(),
