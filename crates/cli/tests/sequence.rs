@@ -225,10 +225,13 @@ fn merged_insert_tiles_equal_the_whole_frame() {
             "{name}: merged tiles differ from the whole frame"
         );
     }
-    // One tile's layers alone are not the frame's.
+    // One tile's layers alone are not the frame's: refused (it composited a frame with two
+    // bands missing).
     let one = d.join("one");
-    ok(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--layers", &names[0], "--out", &s(&one)]));
-    assert!(bytes(&one.join("frame_0005.exr")) != bytes(&whole.join("frame_0005.exr")));
+    let e =
+        failed(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--layers", &names[0], "--out", &s(&one)]));
+    assert!(e.contains("tile 1/3 of frame 5") && e.contains("inlay merge"), "{e}");
+    assert!(!one.join("frame_0005.exr").exists());
     let e = failed(&inlay(&["insert", &s(&scene), "--frames", "4-5", "--tile", "1/3", "--out", &s(&tiles)]));
     assert!(e.contains("one frame"), "{e}");
     let e = failed(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--tile", "4/3", "--out", &s(&tiles)]));

@@ -350,6 +350,17 @@ impl FrameLayers {
     /// Reads the layers of a frame merged from its tiles (`inlay merge`), checked against the
     /// camera's size.
     pub fn read(path: &Path, camera: &inlay_core::PinholeCamera) -> Result<Self> {
+        // One band alone is not the frame's layers (the rest would be composited as empty).
+        if let Some(t) = inlay_io::exr_io::read_tile_tag(path)? {
+            bail!(
+                "{}: tile {}/{} of frame {}, not a whole frame's layers: `inlay merge` the {} tiles first",
+                path.display(),
+                t.index,
+                t.count,
+                t.frame,
+                t.count
+            );
+        }
         let layers = inlay_io::InsertionLayers::read(path, camera.width as usize, camera.height as usize)
             .with_context(|| format!("reading the layers {}", path.display()))?;
         Ok(Self { layers, albedo_img: None, unit_s: 0.0, objects_s: 0.0, local_s: 0.0 })
