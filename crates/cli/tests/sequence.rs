@@ -205,7 +205,14 @@ fn merged_insert_tiles_equal_the_whole_frame() {
     }
     // Nothing is composited from a tile.
     assert!(!tiles.join("frame_0005.exr").exists());
+    // Each tile carries its index, count and frame; a duplicate or a gap is refused.
+    let tag = inlay_io::exr_io::read_tile_tag(Path::new(&names[1])).unwrap().expect("tile tag");
+    assert_eq!((tag.index, tag.count, tag.frame, tag.width, tag.height), (2, 3, 5, W as usize, H as usize));
     let merged = tiles.join("frame_0005.layers.exr");
+    let e = failed(&inlay(&["merge", &names[0], &names[2], &names[0], "--out", &s(&merged)]));
+    assert!(e.contains("given twice"), "{e}");
+    let e = failed(&inlay(&["merge", &names[0], &names[2], "--out", &s(&merged)]));
+    assert!(e.contains("missing tile 2 of 3"), "{e}");
     let mut args = vec!["merge".to_string()];
     args.extend(names.iter().cloned());
     args.extend(["--out".into(), s(&merged)]);
@@ -218,10 +225,13 @@ fn merged_insert_tiles_equal_the_whole_frame() {
             "{name}: merged tiles differ from the whole frame"
         );
     }
-    // One tile's layers alone are not the frame's.
+    // One tile's layers alone are not the frame's: refused (it composited a frame with two
+    // bands missing).
     let one = d.join("one");
-    ok(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--layers", &names[0], "--out", &s(&one)]));
-    assert!(bytes(&one.join("frame_0005.exr")) != bytes(&whole.join("frame_0005.exr")));
+    let e =
+        failed(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--layers", &names[0], "--out", &s(&one)]));
+    assert!(e.contains("tile 1/3 of frame 5") && e.contains("inlay merge"), "{e}");
+    assert!(!one.join("frame_0005.exr").exists());
     let e = failed(&inlay(&["insert", &s(&scene), "--frames", "4-5", "--tile", "1/3", "--out", &s(&tiles)]));
     assert!(e.contains("one frame"), "{e}");
     let e = failed(&inlay(&["insert", &s(&scene), "--frames", "5-5", "--tile", "4/3", "--out", &s(&tiles)]));

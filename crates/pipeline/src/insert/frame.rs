@@ -341,14 +341,26 @@ pub struct FrameLayers {
 }
 
 impl FrameLayers {
-    /// Writes the layers as one EXR (what `--tile` writes and `inlay merge` sums).
-    pub fn write(&self, path: &Path) -> Result<()> {
-        self.layers.write(path).with_context(|| format!("writing {}", path.display()))
+    /// Writes a tile's layers as one EXR with its tag (what `--tile` writes and `inlay merge`
+    /// sums).
+    pub fn write_tile(&self, path: &Path, tag: &inlay_io::exr_io::TileTag) -> Result<()> {
+        self.layers.write_tile(path, tag).with_context(|| format!("writing {}", path.display()))
     }
 
     /// Reads the layers of a frame merged from its tiles (`inlay merge`), checked against the
     /// camera's size.
     pub fn read(path: &Path, camera: &inlay_core::PinholeCamera) -> Result<Self> {
+        // One band alone is not the frame's layers (the rest would be composited as empty).
+        if let Some(t) = inlay_io::exr_io::read_tile_tag(path)? {
+            bail!(
+                "{}: tile {}/{} of frame {}, not a whole frame's layers: `inlay merge` the {} tiles first",
+                path.display(),
+                t.index,
+                t.count,
+                t.frame,
+                t.count
+            );
+        }
         let layers = inlay_io::InsertionLayers::read(path, camera.width as usize, camera.height as usize)
             .with_context(|| format!("reading the layers {}", path.display()))?;
         Ok(Self { layers, albedo_img: None, unit_s: 0.0, objects_s: 0.0, local_s: 0.0 })
