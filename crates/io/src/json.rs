@@ -200,49 +200,31 @@ impl<'a> ser::Serializer for &'a mut Checker {
     }
 }
 
-impl ser::SerializeSeq for Compound<'_> {
-    type Ok = ();
-    type Error = Stop;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Stop> {
-        self.next_index(v)
-    }
-    fn end(self) -> Result<(), Stop> {
-        Ok(())
-    }
+/// The sequence-like compounds: elements are numbered; a variant's name was pushed on entry
+/// and is popped at the end.
+macro_rules! indexed {
+    ($($tr:ident :: $f:ident, $pops:expr;)*) => {$(
+        impl ser::$tr for Compound<'_> {
+            type Ok = ();
+            type Error = Stop;
+            fn $f<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Stop> {
+                self.next_index(v)
+            }
+            fn end(self) -> Result<(), Stop> {
+                if $pops {
+                    self.c.path.pop();
+                }
+                Ok(())
+            }
+        }
+    )*};
 }
 
-impl ser::SerializeTuple for Compound<'_> {
-    type Ok = ();
-    type Error = Stop;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Stop> {
-        self.next_index(v)
-    }
-    fn end(self) -> Result<(), Stop> {
-        Ok(())
-    }
-}
-
-impl ser::SerializeTupleStruct for Compound<'_> {
-    type Ok = ();
-    type Error = Stop;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Stop> {
-        self.next_index(v)
-    }
-    fn end(self) -> Result<(), Stop> {
-        Ok(())
-    }
-}
-
-impl ser::SerializeTupleVariant for Compound<'_> {
-    type Ok = ();
-    type Error = Stop;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Stop> {
-        self.next_index(v)
-    }
-    fn end(self) -> Result<(), Stop> {
-        self.c.path.pop();
-        Ok(())
-    }
+indexed! {
+    SerializeSeq::serialize_element, false;
+    SerializeTuple::serialize_element, false;
+    SerializeTupleStruct::serialize_field, false;
+    SerializeTupleVariant::serialize_field, true;
 }
 
 impl ser::SerializeMap for Compound<'_> {
@@ -270,27 +252,28 @@ impl ser::SerializeMap for Compound<'_> {
     }
 }
 
-impl ser::SerializeStruct for Compound<'_> {
-    type Ok = ();
-    type Error = Stop;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, v: &T) -> Result<(), Stop> {
-        self.element(Seg::Key(key.into()), v)
-    }
-    fn end(self) -> Result<(), Stop> {
-        Ok(())
-    }
+/// The struct-like compounds: fields are named; a variant's name is popped at the end.
+macro_rules! named {
+    ($($tr:ident, $pops:expr;)*) => {$(
+        impl ser::$tr for Compound<'_> {
+            type Ok = ();
+            type Error = Stop;
+            fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, v: &T) -> Result<(), Stop> {
+                self.element(Seg::Key(key.into()), v)
+            }
+            fn end(self) -> Result<(), Stop> {
+                if $pops {
+                    self.c.path.pop();
+                }
+                Ok(())
+            }
+        }
+    )*};
 }
 
-impl ser::SerializeStructVariant for Compound<'_> {
-    type Ok = ();
-    type Error = Stop;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, v: &T) -> Result<(), Stop> {
-        self.element(Seg::Key(key.into()), v)
-    }
-    fn end(self) -> Result<(), Stop> {
-        self.c.path.pop();
-        Ok(())
-    }
+named! {
+    SerializeStruct, false;
+    SerializeStructVariant, true;
 }
 
 #[cfg(test)]
