@@ -103,6 +103,25 @@ pub struct UnknownName {
     pub valid: String,
 }
 
+/// Turns serde's `unknown field `x`, expected one of `a`, `b`` at key path `path` (as
+/// serde_path_to_error prints it) into the unknown key's path (`path.x`) and
+/// `unknown key (valid: a, b)`, the way every strict file reader words it; None for any other
+/// message.
+pub fn unknown_key(path: &str, message: &str) -> Option<(String, String)> {
+    let rest = message.strip_prefix("unknown field `")?;
+    let (name, expected) = rest.split_once('`')?;
+    let valid: Vec<&str> = expected.split('`').skip(1).step_by(2).collect();
+    let valid = if valid.is_empty() { "none".to_string() } else { valid.join(", ") };
+    // serde_path_to_error's path may or may not end at the unknown key already.
+    let ends_with_name = path == name || path.ends_with(&format!(".{name}"));
+    let key = match path {
+        _ if ends_with_name => path.to_string(),
+        "" | "." => name.to_string(),
+        p => format!("{p}.{name}"),
+    };
+    Some((key, format!("unknown key (valid: {valid})")))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -128,5 +147,18 @@ mod tests {
         let e = EXACT.lookup("c").unwrap_err();
         assert_eq!(e.to_string(), "unknown letter \"c\" (valid: a, b, bee)");
         assert_eq!(EXACT.into_iter().count(), 3);
+    }
+
+    #[test]
+    fn serde_messages_become_key_and_valid_list() {
+        let (k, m) = unknown_key("", "unknown field `objekts`, expected one of `camera`, `objects`").unwrap();
+        assert_eq!((k.as_str(), m.as_str()), ("objekts", "unknown key (valid: camera, objects)"));
+        let (k, m) = unknown_key("ground", "unknown field `bogus`, expected `z`").unwrap();
+        assert_eq!((k.as_str(), m.as_str()), ("ground.bogus", "unknown key (valid: z)"));
+        let (k, _) = unknown_key("ground.bogus", "unknown field `bogus`, expected `z`").unwrap();
+        assert_eq!(k, "ground.bogus");
+        let (_, m) = unknown_key("a", "unknown field `b`, there are no fields").unwrap();
+        assert_eq!(m, "unknown key (valid: none)");
+        assert!(unknown_key("a", "invalid type: string").is_none());
     }
 }

@@ -30,8 +30,10 @@ impl Scale {
 }
 
 /// `{translate, rotate_deg, scale}`: scale first, then rotate X, Y, Z (R = Rz·Ry·Rx), then
-/// translate; the result is a `world_from_object` matrix.
+/// translate; the result is a `world_from_object` matrix. Unknown keys are refused (a typo
+/// such as `rotate` would otherwise place the object unrotated).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ObjectTransform {
     /// Translation in metres.
     #[serde(default)]

@@ -61,6 +61,7 @@ pub enum AnimationSpec {
 
 /// Keyframes written in the scene file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct KeyedAnimation {
     /// How the keys are joined.
     #[serde(default)]
@@ -83,6 +84,7 @@ pub enum Interpolation {
 
 /// One keyframe: a frame and the static transform's keys.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AnimationKey {
     /// The frame (frame units; fractions allowed).
     pub frame: f64,

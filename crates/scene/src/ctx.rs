@@ -24,7 +24,7 @@ impl LoadCtx<'_> {
 
     /// A file named at `key` that cannot be read.
     pub fn asset(&self, key: &str, source: inlay_io::IoError) -> SceneError {
-        SceneError::Asset { file: self.file.to_path_buf(), key: key.into(), source }
+        SceneError::Asset { file: self.file.to_path_buf(), key: key.into(), source: Box::new(source) }
     }
 
     /// Keyframes of the object at `key` that cannot become a motion.

@@ -50,9 +50,9 @@ pub enum SceneError {
         file: PathBuf,
         /// The key that names the asset (empty when the scene file itself cannot be read).
         key: String,
-        /// The underlying I/O or decoding error (names the asset file).
+        /// The underlying I/O or decoding error (names the asset file); boxed, as it is large.
         #[source]
-        source: inlay_io::IoError,
+        source: Box<inlay_io::IoError>,
     },
 }
 

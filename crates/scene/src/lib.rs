@@ -18,6 +18,7 @@ mod objects;
 pub mod schema;
 pub mod sequence;
 mod settings;
+mod strict;
 
 pub use animation::{AnimationError, AnimationKey, AnimationSpec, Interpolation, KeyedAnimation, Motion};
 pub use error::SceneError;

@@ -35,10 +35,11 @@ pub fn load_scene_frame(path: &Path, frame: i64) -> Result<LoadedScene, SceneErr
 }
 
 fn load_file(path: &Path, frame: Option<i64>) -> Result<LoadedScene, SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|e| SceneError::Asset {
+    // A regular file within the text limit (inlay_io's bounded read).
+    let text = inlay_io::read_text(path).map_err(|e| SceneError::Asset {
         file: path.to_path_buf(),
         key: String::new(),
-        source: inlay_io::IoError::new(path, e),
+        source: Box::new(e),
     })?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let syntax = match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) {
@@ -60,9 +61,14 @@ pub fn load_scene_str(text: &str, toml: bool, base_dir: &Path) -> Result<LoadedS
     )
 }
 
+/// A schema error at `key`; an unknown key names itself and lists the valid ones.
+fn schema_error(file: &Path, key: String, message: String) -> SceneError {
+    let (key, message) = inlay_core::names::unknown_key(&key, &message).unwrap_or((key, message));
+    SceneError::Schema { file: file.to_path_buf(), key, message }
+}
+
 fn parse(text: &str, syntax: Syntax, file: &Path) -> Result<SceneFile, SceneError> {
-    let schema_err =
-        |key: String, message: String| SceneError::Schema { file: file.to_path_buf(), key, message };
+    let schema_err = |key: String, message: String| schema_error(file, key, message);
     match syntax {
         Syntax::Json => {
             let mut de = serde_json::Deserializer::from_str(text);
@@ -136,11 +142,8 @@ fn load_camera(ctx: &LoadCtx, spec: &mut CameraSpec) -> Result<PinholeCamera, Sc
 /// JSON text of a file the scene names (camera, lights), with schema errors naming that file.
 fn parse_json_file<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T, SceneError> {
     let mut de = serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(&mut de).map_err(|e| SceneError::Schema {
-        file: path.to_path_buf(),
-        key: e.path().to_string(),
-        message: e.into_inner().to_string(),
-    })
+    serde_path_to_error::deserialize(&mut de)
+        .map_err(|e| schema_error(path, e.path().to_string(), e.into_inner().to_string()))
 }
 
 /// The environment's radiance source; a map's path is resolved in place.
@@ -202,8 +205,7 @@ fn load_ground(
 fn load_lights(ctx: &LoadCtx, lights: &mut LightsField) -> Result<(), SceneError> {
     if let LightsField::Path(lp) = lights {
         let path = ctx.resolve(lp);
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| ctx.asset("lights", inlay_io::IoError::new(&path, e)))?;
+        let text = inlay_io::read_text(&path).map_err(|e| ctx.asset("lights", e))?;
         *lights = LightsField::List(parse_json_file(&text, &path)?);
     }
     for (i, l) in lights.list().iter().enumerate() {
@@ -311,6 +313,131 @@ mod tests {
         assert_eq!(s.spheres.len(), 1);
         assert_eq!(s.file.render.spp, 4);
         assert!(matches!(s.environment, Some(EnvironmentSource::Constant(_))));
+    }
+
+    /// The error for `text` (JSON or TOML) must name `key` as an unknown key and list `valid`.
+    fn unknown(text: &str, toml: bool, key: &str, valid: &[&str]) {
+        let e = load_scene_str(text, toml, &dir()).unwrap_err().to_string();
+        let file = if toml { "<scene>.toml" } else { "<scene>.json" };
+        assert!(e.contains(&format!("{file}: {key}: unknown key (valid: ")), "{key}: {e}");
+        for v in valid {
+            assert!(e.contains(v), "{key}: {v} not listed: {e}");
+        }
+    }
+
+    #[test]
+    fn unknown_keys_are_refused_at_every_level() {
+        let obj = r#""type": "sphere", "center": [0,0,1], "radius": 1"#;
+        let cases: Vec<(String, &str, Vec<&str>)> = vec![
+            (format!("{{{CAMERA}, \"objekts\": []}}"), "objekts", vec!["camera", "objects", "render", "ground"]),
+            (format!("{{{CAMERA}, \"rendr\": {{}}}}"), "rendr", vec!["render"]),
+            (format!("{{{CAMERA}, \"ground\": {{\"bogus\": 1}}}}"), "ground.bogus", vec!["albedo", "size"]),
+            (format!("{{{CAMERA}, \"ground\": {{\"polygon\": []}}}}"), "ground.polygon", vec!["texture"]),
+            (format!("{{{CAMERA}, \"render\": {{\"sp\": 4}}}}"), "render.sp", vec!["spp", "max_depth"]),
+            (
+                format!("{{{CAMERA}, \"render\": {{\"adaptive\": {{\"threshold\": 0.1, \"min\": 4}}}}}}"),
+                "render.adaptive.min",
+                vec!["min_spp", "threshold"],
+            ),
+            (
+                format!("{{{CAMERA}, \"environment\": {{\"radiance\": [1,1,1], \"rotation\": 3}}}}"),
+                "environment.rotation",
+                vec!["rotation_deg"],
+            ),
+            (format!("{{{CAMERA}, \"objects\": [{{{obj}, \"radius_m\": 1}}]}}"), "objects[0].radius_m", vec!["radius"]),
+            (
+                format!("{{{CAMERA}, \"objects\": [{{{obj}, \"material\": {{\"type\": \"diffuse\", \"albdo\": [1,1,1]}}}}]}}"),
+                "objects[0].material.albdo",
+                vec!["albedo", "texture"],
+            ),
+            (
+                format!("{{{CAMERA}, \"objects\": [{{{obj}, \"transform\": {{\"rotate\": [0,0,9]}}}}]}}"),
+                "objects[0].transform.rotate",
+                vec!["rotate_deg", "translate", "scale"],
+            ),
+            (
+                format!("{{{CAMERA}, \"objects\": [{{{obj}, \"animation\": {{\"keys\": [], \"interp\": \"linear\"}}}}]}}"),
+                "objects[0].animation.interp",
+                vec!["interpolation", "keys"],
+            ),
+            (
+                format!("{{{CAMERA}, \"objects\": [{{{obj}, \"animation\": {{\"keys\": [{{\"frame\": 0, \"rot\": [0,0,0]}}]}}}}]}}"),
+                "objects[0].animation.keys[0].rot",
+                vec!["rotate_deg", "frame"],
+            ),
+            (
+                format!("{{{CAMERA}, \"lights\": [{{\"type\": \"distant\", \"direction\": [0,0,1], \"solid_angle_sr\": 0.01, \"radiance\": [1,1,1], \"colour\": 1}}]}}"),
+                "lights[0].colour",
+                vec!["direction", "radiance", "pixels"],
+            ),
+            (format!("{{{CAMERA}, \"local\": {{\"ground_pixel\": []}}}}"), "local.ground_pixel", vec!["ground_pixels"]),
+            (
+                format!("{{{CAMERA}, \"sequence\": {{\"frames\": \"1-2\", \"plates\": \"p%04d.exr\", \"fps\": 3}}}}"),
+                "sequence.fps",
+                vec!["frames", "plates", "cameras"],
+            ),
+            (
+                r#"{"camera": {"width": 64, "height": 48, "K": [[60,0,31.5],[0,60,23.5],[0,0,1]],
+                    "R": [[1,0,0],[0,0,-1],[0,1,0]], "t": [0, 0.5, 4], "distortion": [0,0,0,0,0]}}"#
+                    .to_string(),
+                "camera.distortion",
+                vec!["width", "K", "dist"],
+            ),
+        ];
+        for (text, key, valid) in &cases {
+            unknown(text, false, key, valid);
+        }
+        let toml_cam = "[camera]\nwidth = 32\nheight = 24\nK = [[30.0, 0.0, 15.5], [0.0, 30.0, 11.5], [0.0, 0.0, 1.0]]\n\
+            R = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]\nt = [0.0, 0.5, 4.0]\n";
+        unknown(&format!("{toml_cam}[rendr]\nspp = 4\n"), true, "rendr", &["render"]);
+        unknown(&format!("{toml_cam}[ground]\nbogus = 1\n"), true, "ground.bogus", &["albedo"]);
+        unknown(
+            &format!("{toml_cam}[[objects]]\ntype = \"sphere\"\nradius = 1.0\ncentre = [0.0, 0.0, 1.0]\n"),
+            true,
+            "objects[0].centre",
+            &["center"],
+        );
+        unknown(
+            &format!("{toml_cam}[[objects]]\ntype = \"sphere\"\nradius = 1.0\n[objects.material]\ntype = \"mirror\"\ntint = [1.0, 1.0, 1.0]\n"),
+            true,
+            "objects[0].material.tint",
+            &["albedo"],
+        );
+        unknown(&format!("extra = 1\n{toml_cam}"), true, "extra", &["camera"]);
+        unknown(&toml_cam.replace("t = [", "tt = 1\nt = ["), true, "camera.tt", &["dist"]);
+    }
+
+    #[test]
+    fn probe_lights_files_and_calibrate_cameras_still_load() {
+        let d = dir();
+        // `inlay probe --lights` records the region's pixel count.
+        std::fs::write(
+            d.join("probe_lights.json"),
+            r#"[{"type": "distant", "direction": [0, 0, 1], "solid_angle_sr": 0.001, "radiance": [5, 5, 5], "pixels": 12}]"#,
+        )
+        .unwrap();
+        let s =
+            load_scene_str(&format!("{{{CAMERA}, \"lights\": \"probe_lights.json\"}}"), false, &d).unwrap();
+        assert_eq!(s.file.lights.list().len(), 1);
+        // A camera file may be `inlay calibrate`'s report (extra keys beside the camera's).
+        std::fs::write(
+            d.join("calibrated.json"),
+            r#"{"width": 64, "height": 48, "K": [[60,0,31.5],[0,60,23.5],[0,0,1]], "dist": [0,0,0,0,0],
+                "R": [[1,0,0],[0,0,-1],[0,1,0]], "t": [0, 0.5, 4], "rms_px": 0.1, "views": []}"#,
+        )
+        .unwrap();
+        let s = load_scene_str(r#"{"camera": "calibrated.json"}"#, false, &d).unwrap();
+        assert_eq!(s.camera.width, 64);
+        // A lights file with a typo is refused, naming that file.
+        std::fs::write(
+            d.join("typo_lights.json"),
+            r#"[{"type": "distant", "direction": [0, 0, 1], "solid_angle": 0.001, "radiance": [5, 5, 5]}]"#,
+        )
+        .unwrap();
+        let e = load_scene_str(&format!("{{{CAMERA}, \"lights\": \"typo_lights.json\"}}"), false, &d)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("typo_lights.json: [0].solid_angle: unknown key (valid: "), "{e}");
     }
 
     #[test]

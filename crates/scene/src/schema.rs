@@ -4,8 +4,9 @@
 use inlay_core::{ObjectTransform, PinholeCamera};
 use serde::{Deserialize, Serialize};
 
-/// A whole scene file.
+/// A whole scene file. Every table of the schema refuses keys it does not know.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SceneFile {
     /// Schema version (1).
     #[serde(default = "one")]
@@ -48,8 +49,9 @@ fn default_ground() -> Option<GroundSpec> {
     Some(GroundSpec::default())
 }
 
-/// A camera: inline, or the path of a camera JSON file.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+/// A camera: inline, or the path of a camera JSON file. An inline camera takes only the
+/// camera's keys; a camera file may carry more (`inlay calibrate`'s report).
+#[derive(Clone, Debug, Serialize)]
 #[serde(untagged)]
 pub enum CameraSpec {
     /// Path of a JSON file with the camera's keys.
@@ -60,6 +62,7 @@ pub enum CameraSpec {
 
 /// The distant scene: a lat-long radiance map, or a constant radiance.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EnvironmentSpec {
     /// Lat-long map (`.hdr`, `.exr`, `.pfm`); exclusive with `radiance`.
     #[serde(default)]
@@ -81,6 +84,7 @@ fn unit() -> f64 {
 
 /// A square Lambertian ground plane centred on the origin.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GroundSpec {
     /// Height of the plane.
     #[serde(default)]
@@ -129,6 +133,7 @@ pub enum ObjectKind {
 ///
 /// One flat record (rather than a tagged enum) so that errors inside it keep their key path.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ObjectSpec {
     /// `sphere` or `mesh`.
     #[serde(rename = "type")]
@@ -178,7 +183,7 @@ pub struct ObjectSpec {
 
 /// A surface material. The `type` names are the one table of valid materials.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "lowercase")]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
 pub enum MaterialSpec {
     /// Lambertian reflector.
     Diffuse {
@@ -255,7 +260,7 @@ fn default_ior() -> f32 {
 }
 
 /// The `lights` key: inline, or a file.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize)]
 #[serde(untagged)]
 pub enum LightsField {
     /// A JSON file with a list of lights.
@@ -280,9 +285,10 @@ impl LightsField {
     }
 }
 
-/// An explicit light.
+/// An explicit light. Read strictly; the `pixels` count `inlay probe --lights` writes is
+/// accepted and dropped.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "lowercase")]
+#[serde(tag = "type", rename_all = "lowercase", from = "crate::strict::LightIn")]
 pub enum LightSpec {
     /// A distant disk source (a sun): uniform radiance within a cone about `direction`.
     Distant {
@@ -306,6 +312,7 @@ pub enum Filter {
 
 /// Render settings.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RenderSpec {
     /// Samples per pixel.
     #[serde(default = "default_spp")]
@@ -340,6 +347,7 @@ pub struct RenderSpec {
 
 /// Adaptive sampling settings (`render.adaptive`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AdaptiveSpec {
     /// Samples every pixel takes first.
     #[serde(default = "default_min_spp")]
@@ -392,6 +400,7 @@ pub enum AlbedoSource {
 
 /// The `local` key of a scene file.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LocalSpec {
     /// The ground's outline as pixels clicked on the plate, in order around the polygon.
     #[serde(default, skip_serializing_if = "Option::is_none")]
