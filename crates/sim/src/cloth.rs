@@ -34,7 +34,7 @@ use glam::DVec3;
 use crate::collider::Collider;
 use crate::frame::ClothFrame;
 use crate::hash::SpatialHash;
-use crate::spec::{ClothSpec, Friction, SimError};
+use crate::spec::{ClothSpec, Friction, SimError, FRAME_BYTES_PER_PARTICLE, MAX_SUBSTEPS};
 
 /// Fraction of the missing separation restored per step by self-repulsion (below 1 to
 /// avoid jitter between neighbouring pairs).
@@ -99,6 +99,12 @@ impl Cloth {
     pub fn new(spec: &ClothSpec) -> Result<Self, SimError> {
         spec.validate()?;
         let (nx, ny) = (spec.resolution[0] as usize, spec.resolution[1] as usize);
+        // Springs (at most 6 a particle) and the per-particle state (x, v, force, 1/m, hash).
+        let n = (nx * ny) as u64;
+        let bytes = n * (6 * std::mem::size_of::<Spring>() as u64 + 3 * 24 + 8 + 40);
+        inlay_core::limits::current()
+            .check_alloc(format!("a cloth of {nx}x{ny} particles: bytes"), bytes)
+            .map_err(|source| SimError::Limit { key: "resolution".into(), source })?;
         let world_from_cloth = spec.initial_transform.world_from_object();
         let mut x = Vec::with_capacity(nx * ny);
         for j in 0..ny {
@@ -268,6 +274,16 @@ impl Cloth {
     /// The current state as a render mesh at time `time` (frames).
     pub fn frame(&self, time: f64) -> ClothFrame {
         ClothFrame::from_grid(&self.x, self.nx, self.ny, time)
+    }
+
+    /// [`Cloth::frame`], or [`SimError::Diverged`] when a position or normal of the mesh is
+    /// not finite (positions beyond the f32 range of the written meshes included).
+    pub fn checked_frame(&self, time: f64) -> Result<ClothFrame, SimError> {
+        let frame = self.frame(time);
+        if !frame.is_finite() {
+            return Err(SimError::Diverged { step: self.step_count });
+        }
+        Ok(frame)
     }
 
     /// Advances by `dt` seconds from time `t` (frames), `dt_frames = dt · frame_rate`.
@@ -480,8 +496,9 @@ fn contact_response(
 
 /// Simulates `spec` among `colliders` and returns `frames` meshes: frame 0 is the initial
 /// state, frame f + 1 follows frame f after `substeps` steps of `1 / (frame_rate · substeps)`
-/// seconds. Errors on an invalid spec or collider, a step beyond the stability bound, or
-/// divergence.
+/// seconds. Errors on an invalid spec or collider, sizes beyond the process's limits (the
+/// frames are all kept), a step beyond the stability bound, or divergence (a frame that is not
+/// finite as f32 is never returned).
 pub fn simulate(
     spec: &ClothSpec,
     colliders: &[Collider],
@@ -492,9 +509,21 @@ pub fn simulate(
     for (i, c) in colliders.iter().enumerate() {
         c.validate(i)?;
     }
-    if substeps == 0 {
-        return Err(SimError::InvalidSpec { key: "substeps".into(), reason: "must be at least 1".into() });
+    if substeps == 0 || substeps > MAX_SUBSTEPS {
+        return Err(SimError::InvalidSpec {
+            key: "substeps".into(),
+            reason: format!("{substeps}: must be 1 to {MAX_SUBSTEPS}"),
+        });
     }
+    // Every frame is kept: check their memory before making any.
+    let frame_bytes = (cloth.x.len() as u64).saturating_mul(FRAME_BYTES_PER_PARTICLE);
+    let (nx, ny) = cloth.resolution();
+    inlay_core::limits::current()
+        .check_alloc(
+            format!("{frames} frames of a {nx}x{ny} cloth: bytes"),
+            (frames as u64).saturating_mul(frame_bytes),
+        )
+        .map_err(SimError::TooManyFrames)?;
     let dt = 1.0 / (spec.frame_rate * substeps as f64);
     let limit = cloth.stable_step();
     if dt > limit {
@@ -509,7 +538,7 @@ pub fn simulate(
                 cloth.step(colliders, t, dt)?;
             }
         }
-        out.push(cloth.frame(f as f64));
+        out.push(cloth.checked_frame(f as f64)?);
     }
     Ok(out)
 }

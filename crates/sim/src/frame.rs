@@ -52,6 +52,11 @@ impl ClothFrame {
         }
     }
 
+    /// True when every position and normal is finite (what a mesh file may hold).
+    pub fn is_finite(&self) -> bool {
+        self.positions.iter().chain(&self.normals).flatten().all(|v| v.is_finite())
+    }
+
     /// The frame as mesh data for the renderer or an OBJ writer.
     pub fn to_mesh_data(&self) -> inlay_io::MeshData {
         inlay_io::MeshData {

@@ -11,6 +11,20 @@ pub const DEFAULT_STRAIN_ITERATIONS: u32 = 8;
 pub const DEFAULT_FRAME_RATE: f64 = 24.0;
 /// Standard gravity (m/s²), pointing down −Z.
 pub const STANDARD_GRAVITY: f64 = 9.81;
+/// Largest gravity magnitude a spec may ask for, m/s² (about 1000 g).
+pub const MAX_GRAVITY: f64 = 1.0e4;
+/// Largest extent a spec may place: cloth sides, thickness and every placed particle
+/// coordinate stay within this many metres of the origin.
+pub const MAX_EXTENT_M: f64 = 1.0e4;
+/// Highest frame rate, frames per second.
+pub const MAX_FRAME_RATE: f64 = 1.0e5;
+/// Most strain-limit passes per step.
+pub const MAX_STRAIN_ITERATIONS: u32 = 1000;
+/// Most integration steps per frame.
+pub const MAX_SUBSTEPS: u32 = 100_000;
+/// Bytes one particle takes in one stored frame: position, normal (3 × f32 each), UV
+/// (2 × f32), and its share of two triangles (2 × 3 × u32).
+pub const FRAME_BYTES_PER_PARTICLE: u64 = 12 + 12 + 8 + 24;
 
 /// Coulomb friction coefficients (dimensionless). Static ≥ kinetic.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -36,6 +50,12 @@ impl Friction {
 
     fn validate(&self, key: &str) -> Result<(), SimError> {
         let Friction { static_coefficient: s, kinetic_coefficient: k } = *self;
+        if !(s.is_finite() && k.is_finite()) {
+            return Err(SimError::InvalidSpec {
+                key: key.into(),
+                reason: format!("static {s} and kinetic {k} must be finite"),
+            });
+        }
         if !(s >= 0.0 && k >= 0.0 && s.is_finite() && k.is_finite()) || k > s {
             return Err(SimError::InvalidSpec {
                 key: key.into(),
@@ -149,7 +169,23 @@ impl ClothSpec {
         self.resolution[0] as usize * self.resolution[1] as usize
     }
 
-    /// Checks every field; errors name the offending key.
+    /// Reads a spec from JSON (keys left out take their defaults, unknown keys are refused)
+    /// and checks it; errors name the key path (`friction.static`, `gravity`).
+    pub fn from_json(text: &str) -> Result<Self, SimError> {
+        let mut de = serde_json::Deserializer::from_str(text);
+        let spec: ClothSpec = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let path = e.path().to_string();
+            let path = if path == "." { String::new() } else { path };
+            let message = e.into_inner().to_string();
+            let (key, message) = inlay_core::names::unknown_key(&path, &message).unwrap_or((path, message));
+            SimError::Parse { key, message }
+        })?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Checks every field, and the particle count against the process's limits
+    /// (`inlay_core::limits`); errors name the offending key.
     pub fn validate(&self) -> Result<(), SimError> {
         let bad = |key: &str, reason: String| Err(SimError::InvalidSpec { key: key.into(), reason });
         let positive = |v: f64| v.is_finite() && v > 0.0;
@@ -157,10 +193,17 @@ impl ClothSpec {
         if !(positive(self.size[0]) && positive(self.size[1])) {
             return bad("size", format!("{:?} must be positive", self.size));
         }
+        if self.size.iter().any(|&s| s > MAX_EXTENT_M) {
+            return bad("size", format!("{:?}: at most {MAX_EXTENT_M} m a side", self.size));
+        }
         if self.resolution[0] < 2 || self.resolution[1] < 2 {
             return bad("resolution", format!("{:?} needs at least 2 particles per side", self.resolution));
         }
-        if self.particle_count() > u32::MAX as usize / 2 {
+        let particles = self.resolution[0] as u64 * self.resolution[1] as u64;
+        inlay_core::limits::current()
+            .check_particles(particles)
+            .map_err(|source| SimError::Limit { key: "resolution".into(), source })?;
+        if particles > u32::MAX as u64 / 2 {
             return bad("resolution", "too many particles".into());
         }
         if !positive(self.mass) {
@@ -178,6 +221,9 @@ impl ClothSpec {
                 return bad(key, format!("{v} must be finite and >= 0"));
             }
         }
+        if self.thickness > MAX_EXTENT_M {
+            return bad("thickness", format!("{}: at most {MAX_EXTENT_M} m", self.thickness));
+        }
         self.friction.validate("friction")?;
         if let Some(limit) = self.strain_limit {
             if !positive(limit) {
@@ -185,10 +231,23 @@ impl ClothSpec {
             }
         }
         if !self.gravity.iter().all(|g| g.is_finite()) {
-            return bad("gravity", "must be finite".into());
+            return bad("gravity", format!("{:?} must be finite", self.gravity));
         }
-        if !positive(self.frame_rate) {
-            return bad("frame_rate", format!("{} must be positive", self.frame_rate));
+        let g = glam::DVec3::from_array(self.gravity);
+        if g.abs().max_element() > MAX_GRAVITY || g.length() > MAX_GRAVITY {
+            return bad("gravity", format!("{:?}: at most {MAX_GRAVITY} m/s² in magnitude", self.gravity));
+        }
+        if !positive(self.frame_rate) || self.frame_rate > MAX_FRAME_RATE {
+            return bad(
+                "frame_rate",
+                format!("{} must be positive and at most {MAX_FRAME_RATE}", self.frame_rate),
+            );
+        }
+        if self.strain_iterations > MAX_STRAIN_ITERATIONS {
+            return bad(
+                "strain_iterations",
+                format!("{} is more than {MAX_STRAIN_ITERATIONS}", self.strain_iterations),
+            );
         }
         let n = self.particle_count();
         if let Some(&p) = self.pinned.iter().find(|&&p| p as usize >= n) {
@@ -199,6 +258,18 @@ impl ClothSpec {
         {
             return bad("initial_transform", "must be finite".into());
         }
+        // The transform is affine: the placed grid's extremes are at its corners.
+        let m = t.world_from_object();
+        let [hx, hy] = self.size.map(|s| s / 2.0);
+        for corner in [[-hx, -hy], [hx, -hy], [-hx, hy], [hx, hy]] {
+            let p = m.transform_point3(glam::DVec3::new(corner[0], corner[1], 0.0));
+            if !(p.abs().max_element() <= MAX_EXTENT_M) {
+                return bad(
+                    "initial_transform",
+                    format!("places the cloth at {p:?}, beyond {MAX_EXTENT_M} m from the origin"),
+                );
+            }
+        }
         Ok(())
     }
 }
@@ -206,6 +277,27 @@ impl ClothSpec {
 /// Errors of the cloth simulator.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// The spec's text does not parse or does not fit the schema (an unknown key, a wrong
+    /// type); `key` is the key path, empty for a syntax error.
+    #[error("cloth spec: {}{message}", if key.is_empty() { String::new() } else { format!("`{key}`: ") })]
+    Parse {
+        /// The key path.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A size of the spec exceeds a resource limit.
+    #[error("cloth spec: `{key}`: {source}")]
+    Limit {
+        /// The key that asked for it.
+        key: String,
+        /// The limit exceeded.
+        #[source]
+        source: inlay_core::limits::LimitExceeded,
+    },
+    /// The frames asked for would not fit in memory.
+    #[error(transparent)]
+    TooManyFrames(inlay_core::limits::LimitExceeded),
     /// A field of the [`ClothSpec`] (or a collider) is out of range.
     #[error("cloth spec: `{key}`: {reason}")]
     InvalidSpec {
@@ -235,8 +327,9 @@ pub enum SimError {
         /// What is wrong with it.
         reason: String,
     },
-    /// The state became non-finite (should not happen within the stability bound).
-    #[error("simulation diverged at step {step}")]
+    /// The state became non-finite, or left the range of the f32 meshes it is written as
+    /// (should not happen within the stability bound).
+    #[error("simulation diverged at step {step}: a position is no longer finite")]
     Diverged {
         /// The step at which a non-finite position appeared.
         step: u64,

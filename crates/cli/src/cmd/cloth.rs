@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use glam::DVec3;
-use inlay_sim::{simulate, ClothSpec, Collider, TriangleMesh};
+use inlay_sim::{simulate, ClothSpec, Collider, SimError, TriangleMesh};
 
 /// Simulate a cloth (mass–spring, Provot's strain limit, friction and collisions) and write
 /// `DIR/cloth_0000.obj` … one mesh per frame, ready for a scene's `objects`.
@@ -20,10 +20,11 @@ pub struct Args {
     #[arg(long = "collider")]
     pub colliders: Vec<String>,
     /// Frames to write (frame 0 is the initial state).
-    #[arg(long, default_value_t = 24)]
-    pub frames: usize,
-    /// Integration steps per frame.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 24, value_parser = clap::value_parser!(u32).range(1..))]
+    pub frames: u32,
+    /// Integration steps per frame (at most 100000).
+    #[arg(long, default_value_t = 50,
+          value_parser = clap::value_parser!(u32).range(1..=inlay_sim::spec::MAX_SUBSTEPS as i64))]
     pub substeps: u32,
     /// Output folder.
     #[arg(long)]
@@ -82,16 +83,15 @@ pub fn parse_collider(s: &str) -> Result<Collider> {
 
 /// Runs `inlay cloth`.
 pub fn run(a: Args) -> Result<()> {
-    let text =
-        std::fs::read_to_string(&a.spec).with_context(|| format!("{}: cannot read", a.spec.display()))?;
-    let spec: ClothSpec =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a cloth spec", a.spec.display()))?;
+    let text = inlay_io::read_text(&a.spec)?;
+    let spec = ClothSpec::from_json(&text).with_context(|| a.spec.display().to_string())?;
     let colliders: Vec<Collider> = a.colliders.iter().map(|c| parse_collider(c)).collect::<Result<_>>()?;
-    if a.frames == 0 || a.substeps == 0 {
-        bail!("--frames and --substeps must be at least 1");
-    }
     let t0 = std::time::Instant::now();
-    let frames = simulate(&spec, &colliders, a.frames, a.substeps)?;
+    // Every frame is checked (finite, within limits) before any is written.
+    let frames = simulate(&spec, &colliders, a.frames as usize, a.substeps).map_err(|e| match e {
+        SimError::TooManyFrames(_) => anyhow::Error::new(e).context(format!("--frames {}", a.frames)),
+        e => e.into(),
+    })?;
     let secs = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     for (f, frame) in frames.iter().enumerate() {
