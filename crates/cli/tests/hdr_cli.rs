@@ -177,6 +177,38 @@ fn bad_input_is_a_clear_error() {
 }
 
 #[test]
+fn numeric_flags_are_bounded_before_any_image_is_read() {
+    // `--samples 4000000000` aborted (exit 134) asking for the sample bins.
+    let d = temp_dir("numbers");
+    let out = d.join("rad.exr");
+    let o = out.to_string_lossy().to_string();
+    // The images need not exist: the flags are refused first.
+    let base = ["hdr", "a.png", "b.png", "c.png", "--times", "1", "2", "4", "--out", &o];
+    for (extra, needles) in [
+        (
+            &["--samples", "4000000000"][..],
+            &["--samples 4000000000 exceeds the limit", "--limit samples=N"][..],
+        ),
+        (&["--samples", "0"], &["--samples 0"]),
+        (&["--lambda", "nan"], &["--lambda NaN"]),
+        (&["--lambda", "inf"], &["--lambda inf"]),
+        (&["--lambda=-1"], &["--lambda -1"]),
+        (&["--iterations", "4000000000"], &["--iterations 4000000000"]),
+        (&["--iterations", "0"], &["--iterations 0"]),
+    ] {
+        let mut args = base.to_vec();
+        args.extend(extra);
+        assert_fails(&inlay(&args), needles);
+    }
+    let o2 = d.join("rad2.exr").to_string_lossy().to_string();
+    assert_fails(
+        &inlay(&["hdr", "a.png", "b.png", "--times", "1", "nan", "--out", &o2]),
+        &["--times", "\"nan\""],
+    );
+    assert!(!out.exists());
+}
+
+#[test]
 fn exposures_from_exif_of_real_jpegs() {
     let Some(raw1) = inlay_testkit::shared::find_or_skip("data/scenes/pietka_livingroom_mirrorball/raw1.jpg")
     else {

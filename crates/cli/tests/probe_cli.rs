@@ -98,8 +98,65 @@ fn bad_input_is_a_clear_error() {
     fails_with(&inlay(&["probe", &a, "--out", &out, "--sun-illuminance", "5"]), "needs --lights");
     fails_with(
         &inlay(&["probe", &a, "--out", &out, "--circle", "20,15,10", "--focal-px=-5"]),
-        "focal lengths",
+        "--focal-px -5: must be a positive number",
     );
+}
+
+#[test]
+fn output_width_beyond_the_image_limit_is_refused() {
+    // `--width 4000000000` panicked ("capacity overflow"), `--width 200000` aborted.
+    let d = temp_dir("width");
+    let img = d.join("map.exr");
+    inlay_io::write_rgb(&img, &Image::new(16, 8, Rgb::ONE)).unwrap();
+    let a = img.to_string_lossy().to_string();
+    let out = d.join("o.exr");
+    let o = out.to_string_lossy().to_string();
+    for w in ["4000000000", "200000"] {
+        fails_with(
+            &inlay(&["probe", &a, "--out", &o, "--width", w]),
+            &format!("--width: image width {w} exceeds"),
+        );
+    }
+    fails_with(
+        &inlay(&["probe", &a, "--out", &o, "--width", "40000", "--format", "angular"]),
+        "--limit image-side=N",
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn non_finite_or_absurd_numbers_are_refused_naming_the_flag() {
+    let d = temp_dir("numbers");
+    let img = d.join("ball.exr");
+    inlay_io::write_rgb(&img, &Image::new(40, 30, Rgb::ONE)).unwrap();
+    let a = img.to_string_lossy().to_string();
+    let out = d.join("o.exr");
+    let o = out.to_string_lossy().to_string();
+    let ball = ["--circle", "20,15,10"];
+    for (extra, needle) in [
+        (&["--rotate", "nan"][..], "--rotate NaN"),
+        (&["--rotate", "inf"], "--rotate inf"),
+        (&["--rotate", "1e308"], "--rotate 1e308"),
+        (&["--second", &a, "--second-angle", "nan"], "--second-angle NaN"),
+        (&["--second", &a, "--second-angle=-1e300"], "--second-angle -1e300"),
+        (&["--second", &a, "--second-circle", "20,15,nan"], "--second-circle 20,15,NaN"),
+        (&["--focal-px", "nan"], "--focal-px NaN"),
+        (&["--focal-px", "inf"], "--focal-px inf"),
+        (&["--supersample", "0"], "--supersample 0"),
+        (&["--lights", "l.json", "--sun-illuminance", "nan"], "--sun-illuminance NaN"),
+    ] {
+        let mut args = vec!["probe", &a, "--out", &o];
+        args.extend(ball);
+        args.extend(extra);
+        fails_with(&inlay(&args), needle);
+    }
+    for circle in ["nan,15,10", "20,inf,10", "20,15,-3"] {
+        fails_with(
+            &inlay(&["probe", &a, "--out", &o, "--circle", circle]),
+            &format!("--circle {}", circle.replace("nan", "NaN")),
+        );
+    }
+    assert!(!out.exists());
 }
 
 #[test]

@@ -13,6 +13,9 @@ use inlay_io::{ImageFormat, Layer};
 
 use crate::{bail, Context, Observer, Result};
 
+/// Most Robertson iterations (`--iterations`); it converges in tens.
+pub const MAX_ROBERTSON_ITERATIONS: usize = 10_000;
+
 /// Where the exposure times come from.
 #[derive(Clone, Debug)]
 pub enum Times {
@@ -100,6 +103,20 @@ impl HdrSettings {
             if r >= self.images.len() {
                 bail!("--reference {r}: there are only {} images (indices from 0)", self.images.len());
             }
+        }
+        let o = &self.recovery;
+        if !(o.lambda.is_finite() && o.lambda >= 0.0) {
+            bail!("--lambda {}: must be finite and >= 0", o.lambda);
+        }
+        if o.samples == 0 {
+            bail!("--samples 0: must be at least 1");
+        }
+        // Debevec's sample selection keeps a bin per sample: bounded like any sample count.
+        inlay_core::limits::current()
+            .check_samples("--samples", o.samples as u64)
+            .map_err(|e| crate::Error::Invalid(e.to_string()))?;
+        if !(1..=MAX_ROBERTSON_ITERATIONS).contains(&o.max_iterations) {
+            bail!("--iterations {}: must be in 1..={MAX_ROBERTSON_ITERATIONS}", o.max_iterations);
         }
         Ok(())
     }

@@ -7,12 +7,24 @@ use glam::DMat3;
 use inlay_core::Intrinsics;
 use inlay_core::{Image, PinholeCamera, Rgb};
 use inlay_probe::perspective::{unwrap_ball_oriented, PerspectiveBall};
-use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
+use inlay_probe::resample::{DEFAULT_SUPERSAMPLE, MAX_SUPERSAMPLE};
 use inlay_probe::{
     convert, detect_ball, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping,
 };
 
 use crate::{bail, Context, Observer, Result};
+
+/// Largest angle `--rotate` and `--second-angle` take, degrees (a hundred turns: beyond it a
+/// value is a mistake, and its sine and cosine lose precision).
+pub const MAX_ANGLE_DEG: f64 = 36_000.0;
+
+/// An angle flag: finite and within ±[`MAX_ANGLE_DEG`].
+fn check_angle(flag: &str, deg: f64) -> Result<()> {
+    if !(deg.is_finite() && deg.abs() <= MAX_ANGLE_DEG) {
+        bail!("{flag} {deg:?}: must be a finite angle in degrees, within ±{MAX_ANGLE_DEG}");
+    }
+    Ok(())
+}
 
 /// Where the ball is in a photo.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,6 +42,16 @@ impl Circle {
             return Ok(Self::Auto);
         }
         Ok(Self::Given(text.parse()?))
+    }
+
+    /// Checks a given circle's numbers (finite, radius positive); `flag` names it.
+    fn check(&self, flag: &str) -> Result<()> {
+        if let Self::Given(c) = self {
+            if !(c.cx.is_finite() && c.cy.is_finite() && c.radius.is_finite() && c.radius > 0.0) {
+                bail!("{flag} {},{},{}: CX, CY and R must be finite and R positive", c.cx, c.cy, c.radius);
+            }
+        }
+        Ok(())
     }
 
     fn resolve(&self, photo: &Path) -> Result<BallCircle> {
@@ -118,19 +140,41 @@ impl ProbeSettings {
         if self.second.is_some() && self.circle.is_none() {
             bail!("--second needs --circle (the ball's circle in the first photo)");
         }
-        if !self.rotate_deg.is_finite() {
-            bail!("--rotate {}: must be a finite angle in degrees", self.rotate_deg);
+        check_angle("--rotate", self.rotate_deg)?;
+        if let Some(c) = &self.circle {
+            c.check("--circle")?;
         }
         if let Some(s) = &self.second {
-            if !s.angle_deg.is_finite() {
-                bail!("--second-angle {}: must be a finite angle in degrees", s.angle_deg);
+            check_angle("--second-angle", s.angle_deg)?;
+            if let Some(c) = &s.circle {
+                c.check("--second-circle")?;
             }
+        }
+        if let BallCamera::FocalPx(f) = self.camera {
+            if !(f.is_finite() && f > 0.0) {
+                bail!("--focal-px {f}: must be a positive number of pixels");
+            }
+        }
+        if let Some(e) = self.sun_illuminance {
+            if !(e.is_finite() && e > 0.0) {
+                bail!("--sun-illuminance {e}: must be a positive illuminance");
+            }
+        }
+        if !(1..=MAX_SUPERSAMPLE).contains(&self.supersample) {
+            bail!("--supersample {}: must be in 1..={MAX_SUPERSAMPLE}", self.supersample);
         }
         if self.circle.is_none() && self.rotate_deg != 0.0 {
             bail!("--rotate applies to --circle (ball) input; rotate a map with the scene's rotation_deg");
         }
         let (w, h) = out_size(self.to, self.width);
         self.to.check_size(w, h).context("--width")?;
+        // The map (and the lat-long it may be made from) within the image limits, before any
+        // buffer is made.
+        let limits = inlay_core::limits::current();
+        let pixel = std::mem::size_of::<Rgb>() as u64;
+        limits
+            .check_image(w as u64, h as u64, pixel)
+            .map_err(|e| crate::Error::Invalid(format!("--width: {e}")))?;
         Ok(())
     }
 }
