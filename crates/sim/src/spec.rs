@@ -50,12 +50,6 @@ impl Friction {
 
     fn validate(&self, key: &str) -> Result<(), SimError> {
         let Friction { static_coefficient: s, kinetic_coefficient: k } = *self;
-        if !(s.is_finite() && k.is_finite()) {
-            return Err(SimError::InvalidSpec {
-                key: key.into(),
-                reason: format!("static {s} and kinetic {k} must be finite"),
-            });
-        }
         if !(s >= 0.0 && k >= 0.0 && s.is_finite() && k.is_finite()) || k > s {
             return Err(SimError::InvalidSpec {
                 key: key.into(),
@@ -234,7 +228,7 @@ impl ClothSpec {
             return bad("gravity", format!("{:?} must be finite", self.gravity));
         }
         let g = glam::DVec3::from_array(self.gravity);
-        if g.abs().max_element() > MAX_GRAVITY || g.length() > MAX_GRAVITY {
+        if g.length() > MAX_GRAVITY {
             return bad("gravity", format!("{:?}: at most {MAX_GRAVITY} m/s² in magnitude", self.gravity));
         }
         if !positive(self.frame_rate) || self.frame_rate > MAX_FRAME_RATE {
