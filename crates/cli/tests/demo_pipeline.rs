@@ -149,3 +149,16 @@ fn run_without_a_project_file_is_one_clear_error() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("project.toml"), "{err}");
 }
+
+#[test]
+fn a_demo_too_narrow_to_find_its_board_is_refused_at_once() {
+    // `inlay demo --width 160` rendered the shoot, then failed (the board found as 9x4).
+    let dir = std::env::temp_dir().join(format!("inlay_demo_narrow_{}", std::process::id()));
+    let o = inlay(&["demo", "--width", "160", "--out", &s(&dir)]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.starts_with("error: --width 160: the demo needs photos at least 196 pixels wide"), "{e}");
+    assert!(!dir.join("capture").exists(), "nothing is rendered");
+    let o = inlay(&["demo", "--width", "198", "--out", &s(&dir)]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("multiple of 4 in 196..=4096"));
+}

@@ -25,7 +25,7 @@ pub struct Args {
     /// Samples per pixel of the insertion renders (default 64; 16 with `--video`).
     #[arg(long)]
     pub spp: Option<u32>,
-    /// Width of the photos in pixels (height 3/4 of it).
+    /// Width of the photos in pixels (height 3/4 of it): a multiple of 4 in 196..=4096.
     #[arg(long, default_value_t = 640)]
     pub width: u32,
     /// Seed of every render of the shoot and the pipeline.

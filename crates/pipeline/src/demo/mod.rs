@@ -42,12 +42,27 @@ pub struct DemoSettings {
     pub frames: u32,
 }
 
+/// Narrowest photos the demo works with. Measured over the multiples of 4 (seed 0): below 176
+/// the reference view's squares are too small to find the 9×6 board (a 9×3 or 9×4 grid is
+/// found at 160–172), at 180–192 some corners are lost; 176, every width from 196 to 256, 272
+/// and 320 work, and 196, 200 and 224 with seeds 1 and 2 too.
+pub const MIN_WIDTH: u32 = 196;
+/// Widest photos of the demo.
+pub const MAX_WIDTH: u32 = 4096;
+
 impl DemoSettings {
-    /// Checks the settings: a width that is a multiple of 4 in 160..=4096, at least 1 spp,
-    /// 1..=1024 threads.
+    /// Checks the settings: a width that is a multiple of 4 in
+    /// [`MIN_WIDTH`]..=[`MAX_WIDTH`], at least 1 spp, 1..=1024 threads.
     pub fn validate(&self) -> Result<()> {
-        if self.width < 160 || self.width > 4096 || !self.width.is_multiple_of(4) {
-            bail!("--width {}: must be a multiple of 4 in 160..=4096", self.width);
+        if self.width < MIN_WIDTH {
+            bail!(
+                "--width {}: the demo needs photos at least {MIN_WIDTH} pixels wide (narrower, the \
+                 chessboard's squares are too small to find in the reference view)",
+                self.width
+            );
+        }
+        if self.width > MAX_WIDTH || !self.width.is_multiple_of(4) {
+            bail!("--width {}: must be a multiple of 4 in {MIN_WIDTH}..={MAX_WIDTH}", self.width);
         }
         let render = inlay_scene::RenderOverrides { spp: self.spp, ..Default::default() };
         crate::settings::Overrides::flags(render, self.threads).validate()
@@ -691,4 +706,15 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
         dir.join("report.json").display()
     ));
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    /// The objects the still demo puts in its project fit the (strict) scene schema.
+    #[test]
+    fn the_demo_objects_fit_the_schema() {
+        let objects: Vec<inlay_scene::ObjectSpec> =
+            serde_json::from_value(super::objects()).expect("objects");
+        assert_eq!(objects.len(), 2);
+    }
 }

@@ -546,3 +546,15 @@ fn frame_error(
     }
     Ok((e, count, truth.data.len() as f64))
 }
+
+#[cfg(test)]
+mod tests {
+    /// The scene the video demo writes fits the (strict) scene schema.
+    #[test]
+    fn the_demo_scene_fits_the_schema() {
+        let json = super::scene_json(160, 120, 4, 4, 0);
+        let scene: inlay_scene::SceneFile = serde_json::from_value(json).expect("scene schema");
+        assert_eq!(scene.objects.len(), 3);
+        assert!(scene.sequence.is_some());
+    }
+}
