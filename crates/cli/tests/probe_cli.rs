@@ -125,6 +125,26 @@ fn output_width_beyond_the_image_limit_is_refused() {
 }
 
 #[test]
+fn a_map_holding_nan_is_refused_naming_the_file() {
+    // A PFM with one NaN pixel: the map was refused, but `--lights` failed without a file name.
+    let d = temp_dir("nan");
+    let (w, h) = (16usize, 8usize);
+    let mut bytes = format!("PF\n{w} {h}\n-1.0\n").into_bytes();
+    for i in 0..w * h * 3 {
+        bytes.extend(if i == 30 { f32::NAN } else { 0.5f32 }.to_le_bytes());
+    }
+    let map = d.join("nan.pfm");
+    std::fs::write(&map, bytes).unwrap();
+    let a = map.to_string_lossy().to_string();
+    let out = d.join("o.exr");
+    let o = out.to_string_lossy().to_string();
+    let lights = d.join("l.json").to_string_lossy().to_string();
+    fails_with(&inlay(&["probe", &a, "--out", &o]), "nan.pfm: pixel (10, ");
+    fails_with(&inlay(&["probe", &a, "--out", &o, "--lights", &lights]), "nan.pfm: pixel (10, ");
+    assert!(!out.exists() && !d.join("l.json").exists());
+}
+
+#[test]
 fn non_finite_or_absurd_numbers_are_refused_naming_the_flag() {
     let d = temp_dir("numbers");
     let img = d.join("ball.exr");
