@@ -85,7 +85,7 @@ fn refused(o: &std::process::Output, out: &std::path::Path, needles: &[&str]) {
 fn a_cloth_of_46000_squared_particles_is_refused_before_allocating() {
     // Aborted (exit 134) asking for ~200 GB.
     let (o, out) = cloth("huge", r#"{"resolution": [46000, 46000]}"#, &["--frames", "2"]);
-    refused(&o, &out, &["resolution", "2116000000", "--limit particles=N"]);
+    refused(&o, &out, &["resolution", "2116000000", "INLAY_LIMITS=particles=N"]);
 }
 
 #[test]
@@ -109,7 +109,7 @@ fn unknown_and_out_of_range_spec_keys_are_refused() {
 fn frame_and_substep_counts_are_bounded() {
     let small = r#"{"resolution": [4, 4]}"#;
     let (o, out) = cloth("frames", small, &["--frames", "4000000000"]);
-    refused(&o, &out, &["--frames 4000000000: ", "--limit alloc=N"]);
+    refused(&o, &out, &["--frames 4000000000: ", "INLAY_LIMITS=alloc=N"]);
     let (o, out) = cloth("frames0", small, &["--frames", "0"]);
     refused(&o, &out, &["--frames"]);
     let (o, out) = cloth("substeps", small, &["--substeps", "4000000000"]);

@@ -187,7 +187,7 @@ fn numeric_flags_are_bounded_before_any_image_is_read() {
     for (extra, needles) in [
         (
             &["--samples", "4000000000"][..],
-            &["--samples 4000000000 exceeds the limit", "--limit samples=N"][..],
+            &["--samples 4000000000 exceeds the limit", "INLAY_LIMITS=samples=N"][..],
         ),
         (&["--samples", "0"], &["--samples 0"]),
         (&["--lambda", "nan"], &["--lambda NaN"]),

@@ -119,7 +119,7 @@ fn output_width_beyond_the_image_limit_is_refused() {
     }
     fails_with(
         &inlay(&["probe", &a, "--out", &o, "--width", "40000", "--format", "angular"]),
-        "--limit image-side=N",
+        "INLAY_LIMITS=image-side=N",
     );
     assert!(!out.exists());
 }

@@ -88,7 +88,7 @@ fn obj_mtl_and_gltf_buffers_and_images_go_through_the_bounded_reader() {
     assert!(e.contains("zero.bin") && e.contains("not a regular file"), "{e}");
     // A declared byteLength over the allocation limit is refused before anything is read.
     let e = err(&write("huge_length.gltf", gltf("zero.bin", 1 << 40, 3, "none.png")));
-    assert!(e.contains("byteLength") && e.contains("--limit alloc=N"), "{e}");
+    assert!(e.contains("byteLength") && e.contains("INLAY_LIMITS=alloc=N"), "{e}");
     let e = err(&write("zero_image.gltf", gltf("tri.bin", 36, 3, "zero.png")));
     assert!(e.contains("zero.png") && e.contains("not a regular file"), "{e}");
     // An accessor count the buffer view cannot hold is an error, not a short read.
@@ -121,7 +121,7 @@ fn ply_counts_the_file_cannot_hold_are_refused_before_parsing() {
     let p = d.join("parsed_size.ply");
     std::fs::write(&p, bytes).unwrap();
     let e = err(&p);
-    assert!(e.contains("parsed size") && e.contains("--limit alloc=N"), "{e}");
+    assert!(e.contains("parsed size") && e.contains("INLAY_LIMITS=alloc=N"), "{e}");
 }
 
 #[test]
