@@ -238,3 +238,84 @@ fn long_output_names_work_and_leave_no_temporaries() {
         .collect();
     assert!(left.is_empty(), "{left:?}");
 }
+
+/// Each kind of input path, given `/dev/zero`, a FIFO and a 2 GB sparse file: refused at once
+/// with one line (no hang on the FIFO, no read of the device or the giant).
+#[cfg(unix)]
+#[test]
+fn every_kind_of_input_path_refuses_devices_fifos_and_giants() {
+    let d = tmp("kinds");
+    let fifo = d.join("input.fifo");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let plate = d.join("plate.png");
+    inlay_io::write_rgb8(
+        &plate,
+        &inlay_core::Image { width: 32, height: 24, data: vec![[90u8; 3]; 32 * 24] },
+    )
+    .unwrap();
+    let sc = scene(&d, CAMERA);
+    let out = d.join("out");
+    // (what, command with INPUT where the hostile path goes, the extension the path needs)
+    let cases: [(&str, Vec<&str>, &str); 6] = [
+        ("scene", vec!["render", "INPUT", "--out", "OUT.exr"], "json"),
+        ("plate", vec!["insert", s(&sc), "--background", "INPUT", "--out", "OUT.png"], "png"),
+        (
+            "camera",
+            vec![
+                "track",
+                s(&plate),
+                "--camera",
+                "INPUT",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--out",
+                "OUT.json",
+            ],
+            "json",
+        ),
+        ("cloth spec", vec!["cloth", "INPUT", "--frames", "2", "--out", "OUT"], "json"),
+        ("times file", vec!["hdr", s(&plate), s(&plate), "--times", "INPUT", "--out", "OUT.exr"], "txt"),
+        (
+            "bracket",
+            vec!["hdr", "INPUT", s(&plate), "--times", "0.01", "--times", "0.04", "--out", "OUT.exr"],
+            "jpg",
+        ),
+    ];
+    for (what, args, ext) in cases {
+        let zero = d.join(format!("zero-{}.{ext}", what.replace(' ', "_")));
+        let giant = d.join(format!("giant-{}.{ext}", what.replace(' ', "_")));
+        let pipe = d.join(format!("pipe-{}.{ext}", what.replace(' ', "_")));
+        std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+        std::os::unix::fs::symlink(&fifo, &pipe).unwrap();
+        std::fs::File::create(&giant).unwrap().set_len(9 << 30).unwrap();
+        for (input, why) in
+            [(&zero, "not a regular file"), (&pipe, "not a regular file"), (&giant, "exceeds the limit")]
+        {
+            let o = out.join(what.replace(' ', "_"));
+            let o = o.to_str().unwrap();
+            let args: Vec<String> =
+                args.iter().map(|a| a.replace("INPUT", s(input)).replace("OUT", o)).collect();
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let start = Instant::now();
+            let (code, err) = inlay(&args, &[]);
+            one_error_line(code, &err, &[why]);
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "{what} {input:?}: took {:?}",
+                start.elapsed()
+            );
+        }
+    }
+    // A project folder whose project.toml is each of them.
+    for (target, why) in
+        [(Path::new("/dev/zero"), "not a regular file"), (fifo.as_path(), "not a regular file")]
+    {
+        let p = d.join(format!("project-{}", target.file_name().unwrap().to_string_lossy()));
+        std::fs::create_dir_all(&p).unwrap();
+        std::os::unix::fs::symlink(target, p.join("project.toml")).unwrap();
+        let (code, err) = inlay(&["run", s(&p)], &[]);
+        one_error_line(code, &err, &[why]);
+    }
+}

@@ -591,7 +591,7 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
 
     // Errors.
     let out = dir.join("out");
-    let cal_text = std::fs::read_to_string(out.join("camera.json")).context("out/camera.json")?;
+    let cal_text = inlay_io::read_text(&out.join("camera.json"))?;
     let cal_json: serde_json::Value = serde_json::from_str(&cal_text)?;
     let cal: PinholeCamera =
         serde_json::from_value(cal_json.clone()).context("out/camera.json: not a camera")?;
@@ -613,8 +613,7 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
     let true_exposure = PHOTO_EXPOSURE as f64 * horizontal_irradiance(&sky_map(env.width, env.height))
         / horizontal_irradiance(&env);
     let exposure_path = out.join("final.exposure.json");
-    let exposure_text = std::fs::read_to_string(&exposure_path)
-        .with_context(|| format!("{}: cannot read", exposure_path.display()))?;
+    let exposure_text = inlay_io::read_text(&exposure_path)?;
     let exposure_json: serde_json::Value = serde_json::from_str(&exposure_text)
         .with_context(|| format!("{}: not JSON", exposure_path.display()))?;
     let est_exposure = exposure_json["scale"].as_f64().unwrap_or(f64::NAN);

@@ -279,7 +279,7 @@ type TrackedPose = (u32, String, DVec3, glam::DMat3);
 
 fn tracked_poses(out: &Path, n: u32) -> Result<Vec<TrackedPose>> {
     let path = out.join(format!("cameras_{:04}-{n:04}.json", 1));
-    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = inlay_io::read_text(&path)?;
     let v: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
     let mut poses = Vec::new();
