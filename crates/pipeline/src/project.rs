@@ -227,6 +227,19 @@ impl Project {
             bail!("scene.board_reflectance = {r}: must be in (0, 1]");
         }
         crate::insert::Exposure::parse(&s.exposure, || self.board_spec(Path::new("")), "scene.exposure")?;
+        // The objects against the scene schema now, so that a typo is caught before the
+        // stages before the scene's have run.
+        for (i, object) in s.objects.iter().enumerate() {
+            let parsed: std::result::Result<inlay_scene::ObjectSpec, _> =
+                serde_path_to_error::deserialize(object.clone());
+            if let Err(e) = parsed {
+                let path = e.path().to_string();
+                let msg = e.inner().to_string();
+                let (key, what) = inlay_core::names::unknown_key(&path, &msg).unwrap_or((path, msg));
+                let key = if key == "." { String::new() } else { format!(".{key}") };
+                bail!("scene.objects[{i}]{key}: {what}");
+            }
+        }
         Ok(())
     }
 

@@ -48,4 +48,9 @@ fn readme_project_parses_and_bad_values_name_their_key() {
             .unwrap_err(),
     );
     assert!(e.contains("bogus"), "{e}");
+    // A typo inside an object is caught by the project's validation, before any stage runs.
+    let typo = text.replacen("radius = 0.05", "radius = 0.05, albdo = 1", 1);
+    assert_ne!(typo, text);
+    let e = chain(&Project::parse(&typo, Path::new("README.md")).unwrap_err());
+    assert!(e.contains("scene.objects[0].albdo: unknown key (valid: "), "{e}");
 }
