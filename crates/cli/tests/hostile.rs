@@ -208,7 +208,8 @@ fn every_output_is_checked_before_the_work() {
     std::fs::write(&camera, CAMERA).unwrap();
     let path_out = d.join("path.json");
     let args = ["track", s(&plate), "--camera", s(&camera), "--board", "9x6", "--square", "0.025"];
-    let (code, err) = inlay(&[&args[..], &["--out", s(&path_out), "--report", s(&in_file)]].concat(), &[]);
+    let report = blocker.join("report.json");
+    let (code, err) = inlay(&[&args[..], &["--out", s(&path_out), "--report", s(&report)]].concat(), &[]);
     one_error_line(code, &err, &["it is a file"]);
     assert!(!path_out.exists());
     // insert --passes where a folder cannot be made.
@@ -318,4 +319,36 @@ fn every_kind_of_input_path_refuses_devices_fifos_and_giants() {
         let (code, err) = inlay(&["run", s(&p)], &[]);
         one_error_line(code, &err, &[why]);
     }
+}
+
+/// JSON outputs named as something else are refused before the work (they used to be written
+/// as JSON under a `.png` name).
+#[test]
+fn json_outputs_must_be_named_json() {
+    let d = tmp("json-names");
+    let plate = d.join("plate.png");
+    inlay_io::write_rgb8(
+        &plate,
+        &inlay_core::Image { width: 32, height: 24, data: vec![[90u8; 3]; 32 * 24] },
+    )
+    .unwrap();
+    let camera = d.join("cam.json");
+    std::fs::write(&camera, CAMERA).unwrap();
+    let track = ["track", s(&plate), "--camera", s(&camera), "--board", "9x6", "--square", "0.025"];
+    let png = d.join("path.png");
+    let (code, err) = inlay(&[&track[..], &["--out", s(&png)]].concat(), &[]);
+    one_error_line(code, &err, &["--out", "path.png", "name the file .json"]);
+    let ok = d.join("path.json");
+    let (code, err) = inlay(&[&track[..], &["--out", s(&ok), "--report", s(&png)]].concat(), &[]);
+    one_error_line(code, &err, &["--report", "name the file .json"]);
+    let map = d.join("env.pfm");
+    inlay_io::pfm::write_pfm(
+        &map,
+        &inlay_core::Image { width: 16, height: 8, data: vec![inlay_core::Rgb::splat(1.0); 128] },
+    )
+    .unwrap();
+    let env = d.join("env.exr");
+    let (code, err) = inlay(&["probe", s(&map), "--out", s(&env), "--lights", s(&png)], &[]);
+    one_error_line(code, &err, &["--lights", "name the file .json"]);
+    assert!(!png.exists() && !ok.exists() && !env.exists());
 }

@@ -71,6 +71,14 @@ pub fn check_outputs<'a>(
     Ok(())
 }
 
+/// Checks that an output written as JSON is named `.json` (`flag` names it in the message).
+pub fn check_json_name(path: &Path, flag: &str) -> Result<()> {
+    if !path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) {
+        bail!("{flag} {}: this is written as JSON; name the file .json", path.display());
+    }
+    Ok(())
+}
+
 /// Writes a text file atomically (a temporary file renamed into place).
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
     Ok(inlay_io::write_text(path, text)?)

@@ -55,9 +55,7 @@ pub struct Args {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
-    if !args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) {
-        anyhow::bail!("--out {}: the camera is written as JSON; name the file .json", args.out.display());
-    }
+    inlay_pipeline::check_json_name(&args.out, "--out")?;
     let board = inlay_pipeline::calibrate::parse_board(&args.board, args.square, "--board")?;
     let flags = CalibrationFlags {
         fix_k3: args.fix_k3,

@@ -85,6 +85,10 @@ pub fn run(args: Args) -> Result<()> {
     if !fmt.is_linear() {
         bail!("{}: the environment map must be .exr, .hdr or .pfm (linear)", args.out.display());
     }
+    if let Some(l) = &args.lights {
+        inlay_pipeline::check_json_name(l, "--lights")?;
+    }
+    inlay_pipeline::check_outputs([args.out.as_path()].into_iter().chain(args.lights.as_deref()), None)?;
     let to: Mapping = args.format.parse()?;
     let from: Mapping = args.from.parse()?;
     let camera = match (&args.camera, args.focal_px) {

@@ -57,6 +57,10 @@ pub fn run(a: Args) -> Result<()> {
         board,
         first_frame: a.first_frame,
     };
+    inlay_pipeline::check_json_name(&a.out, "--out")?;
+    if let Some(r) = &a.report {
+        inlay_pipeline::check_json_name(r, "--report")?;
+    }
     inlay_pipeline::check_outputs([a.out.as_path()].into_iter().chain(a.report.as_deref()), None)?;
     let observer = crate::util::Terminal::new();
     let made = inlay_pipeline::track::track(&settings, &observer)?;
