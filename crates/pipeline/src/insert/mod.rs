@@ -17,8 +17,13 @@ pub use settings::{Exposure, InsertSettings, SequenceSettings};
 /// Inserts the objects: one plate, or every frame of `s.sequence`. Returns the summary (what
 /// `--json` prints). A cancelled run returns [`crate::Error::Cancelled`] saying what was kept.
 pub fn run(s: &InsertSettings, observer: &dyn Observer) -> Result<serde_json::Value> {
-    // Every output checked before the work (the frames' folder, the passes' folder).
-    crate::check_outputs([s.out.as_path()], s.passes.as_deref())?;
+    // Every output checked before the work: the final (a sequence's by its frame pattern,
+    // `DIR/frame_%04d.exr` or the pattern given) and the passes' folder.
+    let finals = match &s.sequence {
+        Some(_) => std::path::PathBuf::from(sequence::finals_pattern(&s.out)?),
+        None => s.out.clone(),
+    };
+    crate::check_outputs([finals.as_path()], s.passes.as_deref())?;
     match &s.sequence {
         Some(seq) => sequence::run_sequence(s, seq, observer),
         None => run_single(s, observer),

@@ -456,7 +456,7 @@ fn finish_sequence(
 }
 
 /// The finals' path pattern: OUT/frame_%04d.exr, or OUT itself when it is a pattern.
-fn finals_pattern(out: &Path) -> Result<String> {
+pub(super) fn finals_pattern(out: &Path) -> Result<String> {
     let out_text = out.to_string_lossy().into_owned();
     Ok(if inlay_scene::sequence::has_frame_field(&out_text) {
         out_text
