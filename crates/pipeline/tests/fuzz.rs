@@ -124,7 +124,7 @@ fn scene_json(dir: &Path) -> Vec<u8> {
  "environment": {{"radiance": [0.5, 0.6, 0.7], "rotation_deg": 30, "intensity": 1.5}},
  "ground": {{"size": 4, "albedo": [0.5, 0.5, 0.5], "z": 0}},
  "objects": [{{"type": "sphere", "center": [0, 0, 0.5], "radius": 0.5,
-               "material": {{"type": "diffuse", "reflectance": [0.8, 0.2, 0.1]}}}},
+               "material": {{"type": "diffuse", "albedo": [0.8, 0.2, 0.1]}}}},
              {{"type": "mesh", "path": "tri.obj",
                "transform": {{"translate": [1, 0, 0], "rotate_deg": [0, 0, 45], "scale": [1, 2, 1]}}}}]}}"#
     )
