@@ -590,8 +590,8 @@ fn read_uri(path: &Path, base: &Path, uri: &str, kind: FileKind, what: &str) -> 
         let data = rest.split_once(";base64,").map(|(_, d)| d).ok_or_else(|| {
             IoError::decode(path, format!("{what}: a data URI must be base64 (`data:…;base64,…`)"))
         })?;
-        return base64_decode(data)
-            .ok_or_else(|| IoError::decode(path, format!("{what}: the data URI is not valid base64")));
+        return base64::decode(data)
+            .map_err(|e| IoError::decode(path, format!("{what}: the data URI is not valid base64 ({e})")));
     }
     let file = if let Some(p) = uri.strip_prefix("file://").or_else(|| uri.strip_prefix("file:")) {
         PathBuf::from(p)
@@ -627,34 +627,6 @@ fn percent_decode(s: &str) -> Option<String> {
     String::from_utf8(out).ok()
 }
 
-/// Standard base64 (padding optional, whitespace refused); None when malformed.
-fn base64_decode(s: &str) -> Option<Vec<u8>> {
-    let s = s.trim_end_matches('=');
-    let mut out = Vec::with_capacity(s.len() / 4 * 3 + 3);
-    let (mut acc, mut bits) = (0u32, 0u32);
-    for c in s.bytes() {
-        let v = match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' | b'-' => 62,
-            b'/' | b'_' => 63,
-            _ => return None,
-        } as u32;
-        acc = (acc << 6) | v;
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push((acc >> bits) as u8);
-            acc &= (1 << bits) - 1;
-        }
-    }
-    (bits < 6).then_some(out)
-}
-
-/// Checks that an accessor's data lies inside its buffer views and buffers and that its
-/// element count fits the allocation limit, so that reading it can neither fail silently
-/// (gltf's reader returns fewer items) nor allocate what the file does not hold.
 /// The component types and shapes gltf's reader accepts for one use of an accessor (it
 /// panics on any other); empty: any.
 pub(crate) type AccessorTypes = &'static [(gltf::accessor::DataType, gltf::accessor::Dimensions)];
@@ -679,6 +651,9 @@ pub(crate) mod accessor_types {
         &[(F32, Scalar), (I8, Scalar), (U8, Scalar), (I16, Scalar), (U16, Scalar)];
 }
 
+/// Checks that an accessor's data lies inside its buffer views and buffers and that its
+/// element count fits the allocation limit, so that reading it can neither fail silently
+/// (gltf's reader returns fewer items) nor allocate what the file does not hold.
 pub(crate) fn check_accessor(
     path: &Path,
     src: &GltfSource,

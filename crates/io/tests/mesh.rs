@@ -262,23 +262,6 @@ fn shared_objs() {
 
 // ------------------------------------------------------------------------------------ glTF
 
-fn base64(bytes: &[u8]) -> String {
-    const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut s = String::new();
-    for c in bytes.chunks(3) {
-        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
-        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
-        for k in 0..4 {
-            if k <= c.len() {
-                s.push(A[(n >> (18 - 6 * k) & 63) as usize] as char);
-            } else {
-                s.push('=');
-            }
-        }
-    }
-    s
-}
-
 /// One triangle with normals and uvs, and the glTF JSON describing it: a parent node
 /// translating by (10, 0, 0) with a child scaled by (2, 1, 1) and rotated 90° about +Z.
 fn gltf_fixture(buffer_uri: &str, texture: bool) -> (String, Vec<u8>) {
@@ -346,7 +329,7 @@ fn gltf_embedded_buffer_node_transform_and_texture() {
     let tex = Image::from_vec(1, 2, vec![[128u8, 255, 0], [0, 0, 0]]).unwrap();
     inlay_io::write_rgb8(&d.join("tex.png"), &tex).unwrap();
     let (_, bin) = gltf_fixture("", true);
-    let uri = format!("data:application/octet-stream;base64,{}", base64(&bin));
+    let uri = format!("data:application/octet-stream;base64,{}", base64::encode(&bin));
     let (json, _) = gltf_fixture(&uri, true);
     std::fs::write(d.join("a.gltf"), json).unwrap();
     let meshes = load_mesh(&d.join("a.gltf")).unwrap().meshes;

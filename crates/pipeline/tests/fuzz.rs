@@ -274,19 +274,6 @@ fn read_ply(dir: &Path) -> Result<(), String> {
     inlay_io::load_mesh(&dir.join("a.ply")).map(drop).map_err(err)
 }
 
-fn base64(bytes: &[u8]) -> String {
-    const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut s = String::new();
-    for c in bytes.chunks(3) {
-        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
-        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
-        for k in 0..4 {
-            s.push(if k <= c.len() { A[(n >> (18 - 6 * k) & 63) as usize] as char } else { '=' });
-        }
-    }
-    s
-}
-
 /// A triangle with normals, uvs and indices, an animation (translation, two keys) and a
 /// texture: the buffer's bytes and the JSON (`uri` empty: the GLB chunk; else as given).
 fn gltf_parts(buffer_uri: Option<&str>, image: &str) -> (String, Vec<u8>) {
@@ -327,7 +314,7 @@ fn gltf_parts(buffer_uri: Option<&str>, image: &str) -> (String, Vec<u8>) {
 fn gltf(dir: &Path) -> Vec<u8> {
     tex_png(dir);
     let (_, bin) = gltf_parts(None, "");
-    let uri = format!("data:application/octet-stream;base64,{}", base64(&bin));
+    let uri = format!("data:application/octet-stream;base64,{}", base64::encode(&bin));
     gltf_parts(Some(&uri), r#""uri":"tex.png""#).0.into_bytes()
 }
 
