@@ -8,17 +8,24 @@ use inlay_render::{PassKind, Passes, RenderOptions, RenderScene, Visibility};
 
 use crate::{bail, Context, Observer, Result};
 
-/// The band of tile `i` of `n` (1-based) of a `height`-pixel image: rows aligned to the
-/// renderer's tile grid.
-pub fn tile_region(spec: &str, width: usize, height: usize) -> Result<inlay_render::Region> {
+/// The index and count of a tile spec `I/N`, 1 ≤ I ≤ N.
+pub fn tile_index(spec: &str) -> Result<(u32, u32)> {
     let (i, n) = spec
         .split_once('/')
-        .and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)))
+        .and_then(|(i, n)| Some((i.trim().parse::<u32>().ok()?, n.trim().parse::<u32>().ok()?)))
         .ok_or_else(|| crate::invalid!("--tile {spec:?}: expected I/N, e.g. 2/8"))?;
-    let rows = height.div_ceil(inlay_render::TILE);
     if n == 0 || i == 0 || i > n {
         bail!("--tile {spec:?}: I must be in 1..=N and N at least 1");
     }
+    Ok((i, n))
+}
+
+/// The band of tile `I/N` (1-based) of a `height`-pixel image: rows aligned to the
+/// renderer's tile grid.
+pub fn tile_region(spec: &str, width: usize, height: usize) -> Result<inlay_render::Region> {
+    let (i, n) = tile_index(spec)?;
+    let (i, n) = (i as usize, n as usize);
+    let rows = height.div_ceil(inlay_render::TILE);
     if n > rows {
         bail!("--tile {spec:?}: the image has only {rows} tile rows");
     }
@@ -29,13 +36,6 @@ pub fn tile_region(spec: &str, width: usize, height: usize) -> Result<inlay_rend
         x1: width,
         y1: (r1 * inlay_render::TILE).min(height),
     })
-}
-
-/// The index and count of a tile spec `I/N` (checked by [`tile_region`]).
-pub fn tile_index(spec: &str) -> Result<(u32, u32)> {
-    spec.split_once('/')
-        .and_then(|(i, n)| Some((i.trim().parse::<u32>().ok()?, n.trim().parse::<u32>().ok()?)))
-        .ok_or_else(|| crate::invalid!("--tile {spec:?}: expected I/N, e.g. 2/8"))
 }
 
 /// Parses a `--passes` list (beauty is always included first).
