@@ -16,6 +16,19 @@ pub enum IoErrorKind {
     /// small.
     #[error(transparent)]
     Limit(Box<inlay_core::LimitExceeded>),
+    /// A NaN or an infinity in an image read or to be written: a failed computation or a
+    /// damaged file, never a value.
+    #[error("pixel ({x}, {y}) channel {channel} is {value}")]
+    NonFinite {
+        /// Column.
+        x: usize,
+        /// Row.
+        y: usize,
+        /// Channel index within the pixel.
+        channel: usize,
+        /// The value (NaN, inf or -inf).
+        value: f32,
+    },
     /// The data to write cannot be represented (empty image, wrong sizes, …).
     #[error("invalid data: {0}")]
     Invalid(String),

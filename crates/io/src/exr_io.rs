@@ -230,8 +230,8 @@ fn write_exr(path: &Path, layers: &[InlayLayer], tag: Option<&TileTag>) -> std::
         if (layer.width, layer.height) != (w, h) || layer.data.len() != w * h * n {
             return Err(IoError::invalid(path, format!("layer {} has the wrong size", layer.name)));
         }
-        if let Some(msg) = crate::image_io::non_finite_at(layer.data.iter().copied(), w, n) {
-            return Err(IoError::invalid(path, format!("layer {}: {msg}", layer.name)));
+        if let Some(kind) = crate::image_io::non_finite_at(layer.data.iter().copied(), w, n) {
+            return Err(IoError::invalid(path, format!("layer {}: {kind} (not written)", layer.name)));
         }
         for (c, ch) in layer.channels.iter().enumerate() {
             let name = if layer.name == "beauty" { ch.clone() } else { format!("{}.{ch}", layer.name) };

@@ -7,7 +7,7 @@ use inlay_core::color::{linear_to_srgb8, srgb8_to_linear_table};
 use inlay_core::{Image, NameTable, Rgb};
 
 pub use crate::atomic::write_atomic;
-use crate::error::IoError;
+use crate::error::{IoError, IoErrorKind};
 pub use crate::layer::Layer;
 
 /// The image formats inlay reads and writes.
@@ -95,7 +95,7 @@ pub(crate) fn decode_8bit_bytes(path: &Path, bytes: &[u8]) -> Result<image::Dyna
 }
 
 /// Reads any supported image as linear RGB: 8/16-bit files are sRGB-decoded, HDR formats are
-/// returned as stored.
+/// returned as stored. A NaN or an infinity in the file is refused, naming the pixel.
 pub fn read_rgb(path: &Path) -> Result<Image<Rgb>, IoError> {
     let img = match ImageFormat::from_path(path)? {
         ImageFormat::Exr => crate::exr_io::read_exr_rgb(path)?,
@@ -106,6 +106,7 @@ pub fn read_rgb(path: &Path) -> Result<Image<Rgb>, IoError> {
     if img.width == 0 || img.height == 0 {
         return Err(IoError::decode(path, "image has zero size"));
     }
+    check_finite_rgb(path, &img)?;
     Ok(img)
 }
 
@@ -150,21 +151,21 @@ fn check_size(path: &Path, w: usize, h: usize, n: usize) -> Result<(), IoError> 
 }
 
 /// Where the first NaN or infinity of `values` sits (`channels` interleaved values a pixel,
-/// `width` pixels a row), said for an error: an image holding one is a failed computation.
+/// `width` pixels a row).
 pub(crate) fn non_finite_at(
     values: impl Iterator<Item = f32>,
     width: usize,
     channels: usize,
-) -> Option<String> {
-    let (i, v) = values.enumerate().find(|(_, v)| !v.is_finite())?;
-    let (p, c) = (i / channels.max(1), i % channels.max(1));
-    Some(format!("pixel ({}, {}) channel {c} is {v} (not written)", p % width.max(1), p / width.max(1)))
+) -> Option<IoErrorKind> {
+    let (i, value) = values.enumerate().find(|(_, v)| !v.is_finite())?;
+    let (p, channel) = (i / channels.max(1), i % channels.max(1));
+    Some(IoErrorKind::NonFinite { x: p % width.max(1), y: p / width.max(1), channel, value })
 }
 
-/// Refuses an RGB image holding a non-finite value.
+/// Refuses an RGB image holding a non-finite value (on reading and on writing).
 pub(crate) fn check_finite_rgb(path: &Path, img: &Image<Rgb>) -> Result<(), IoError> {
     match non_finite_at(img.data.iter().flat_map(|p| p.to_array()), img.width, 3) {
-        Some(msg) => Err(IoError::invalid(path, msg)),
+        Some(kind) => Err(IoError::new(path, kind)),
         None => Ok(()),
     }
 }

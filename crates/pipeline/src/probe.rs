@@ -228,16 +228,6 @@ fn intrinsics(camera: &BallCamera, img: &Image<Rgb>) -> Result<Option<(Intrinsic
     }
 }
 
-/// Reads an image whose every pixel must be finite (a NaN or Inf in a map or photo would
-/// spread through the resampling into the map and the lights).
-fn read_finite(path: &Path) -> Result<Image<Rgb>> {
-    let img = inlay_io::read_rgb(path)?;
-    if let Some(i) = img.data.iter().position(|c| !c.is_finite()) {
-        bail!("{}: pixel ({}, {}) is not finite", path.display(), i % img.width, i / img.width);
-    }
-    Ok(img)
-}
-
 /// Makes the environment map.
 pub fn run(s: &ProbeSettings, observer: &dyn Observer) -> Result<ProbeOutput> {
     s.validate()?;
@@ -248,7 +238,7 @@ pub fn run(s: &ProbeSettings, observer: &dyn Observer) -> Result<ProbeOutput> {
         None => None,
     };
     let (w, h) = out_size(to, s.width);
-    let input = read_finite(&s.input)?;
+    let input = inlay_io::read_rgb(&s.input)?;
     observer.progress("probe", 1, 3);
     // Build the lat-long first when lights are wanted (extraction works on lat-long) or two
     // views are merged.
@@ -278,7 +268,7 @@ pub fn run(s: &ProbeSettings, observer: &dyn Observer) -> Result<ProbeOutput> {
     observer.progress("probe", 2, 3);
     let mut registration = None;
     if let (Some(second), Some(c1)) = (&s.second, circle) {
-        let photo2 = read_finite(&second.photo)?;
+        let photo2 = inlay_io::read_rgb(&second.photo)?;
         let c2 = second_circle.unwrap_or(c1);
         let v2 = unwrap_ball(
             &photo2,

@@ -253,9 +253,6 @@ pub(super) fn read_plate(file: &Path, set: &Settings, camera: &inlay_core::Pinho
             ch
         );
     }
-    if image.data.iter().any(|c| !c.is_finite()) {
-        bail!("the plate {} has non-finite pixels", file.display());
-    }
     Ok(Plate { image, linear: plate_format.is_linear() })
 }
 
