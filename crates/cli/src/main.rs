@@ -58,6 +58,8 @@ enum Command {
     Track(cmd::track::Args),
     /// Run the whole pipeline on a project folder (project.toml), skipping unchanged stages.
     Run(cmd::run::Args),
+    /// Write an 8-bit picture of any EXR (exposure, layer).
+    View(cmd::view::Args),
 }
 
 fn main() {
@@ -83,6 +85,7 @@ fn main() {
         Command::Insert(a) => cmd::insert::run(a),
         Command::Track(a) => cmd::track::run(a),
         Command::Run(a) => cmd::run::run(a),
+        Command::View(a) => cmd::view::run(a),
     };
     if let Err(e) = result {
         // A run stopped by Ctrl-C says what it kept and exits 130, as a shell expects.

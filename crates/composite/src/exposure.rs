@@ -71,6 +71,45 @@ pub fn estimate_exposure(
     Ok(ExposureEstimate { scale: *m, pixels: ratios.len() })
 }
 
+/// The ground albedo the plate implies at an exposure `scale`: with `plate ≈ scale · local`
+/// over the modelled ground and `local` rendered with the uniform albedo `albedo`, the real
+/// ground's albedo is `albedo_c · median(plate_c / (scale · local_c))` per channel, over the
+/// pixels `weight` marks as ground (plate pixels at or above `plate_clip` left out). A value
+/// far from `albedo` (or above 1) says the exposure, or the light, does not match the plate.
+/// `None` with too few pixels.
+pub fn implied_albedo(
+    plate: &Image<Rgb>,
+    local: &Image<Rgb>,
+    weight: &Image<f32>,
+    plate_clip: f32,
+    scale: f32,
+    albedo: Rgb,
+) -> Result<Option<Rgb>, CompositeError> {
+    check_same_size("local render", local, "plate", plate)?;
+    check_same_size("local-scene weight", weight, "plate", plate)?;
+    let mut out = [0.0f32; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        let mut ratios: Vec<f32> = plate
+            .data
+            .iter()
+            .zip(&local.data)
+            .zip(&weight.data)
+            .filter(|((p, _), w)| **w >= MIN_WEIGHT && p.max_element() < plate_clip)
+            .filter_map(|((p, l), _)| {
+                let r = p[c] / (scale * l[c]);
+                (l[c] > MIN_LOCAL_LUMINANCE && r.is_finite() && r >= 0.0).then_some(r)
+            })
+            .collect();
+        if ratios.len() < MIN_PIXELS {
+            return Ok(None);
+        }
+        let k = ratios.len() / 2;
+        let (_, m, _) = ratios.select_nth_unstable_by(k, f32::total_cmp);
+        *o = albedo[c] * *m;
+    }
+    Ok(Some(Rgb::from_array(out)))
+}
+
 /// The default reflectance of the board's white squares (matte printer paper).
 pub const DEFAULT_WHITE_REFLECTANCE: f32 = 0.85;
 /// The default part of each square used, as a fraction of its side about its centre (the
@@ -431,6 +470,28 @@ pub fn estimate_board_exposure(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn implied_albedo_recovers_the_real_grounds() {
+        // Rendered with albedo 0.5 under light L; the real ground is 0.3, 0.4, 0.6 and the plate
+        // is at scale 2: the implied albedo is the real one at scale 2, doubled at scale 1.
+        let (w, h) = (16, 16);
+        let irradiance = Rgb::new(1.0, 0.9, 0.8);
+        let local = Image::new(w, h, irradiance * 0.5);
+        let real = Rgb::new(0.3, 0.4, 0.6);
+        let plate = Image::new(w, h, irradiance * real * 2.0);
+        let weight = Image::new(w, h, 1.0);
+        let a =
+            implied_albedo(&plate, &local, &weight, f32::INFINITY, 2.0, Rgb::splat(0.5)).unwrap().unwrap();
+        assert!((a - real).abs().max_element() < 1e-6, "{a}");
+        let b =
+            implied_albedo(&plate, &local, &weight, f32::INFINITY, 1.0, Rgb::splat(0.5)).unwrap().unwrap();
+        assert!((b - real * 2.0).abs().max_element() < 1e-6, "{b}");
+        let none =
+            implied_albedo(&plate, &local, &Image::new(w, h, 0.0), f32::INFINITY, 1.0, Rgb::splat(0.5));
+        assert_eq!(none.unwrap(), None);
+    }
+
     use super::*;
 
     #[test]

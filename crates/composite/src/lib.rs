@@ -16,7 +16,7 @@
 //!    to the plate's lens ([`DistortionWarp`], [`Changes::distort`]): the plate itself is never
 //!    resampled, so plate pixels the objects do not change stay bit-identical;
 //! 4. [`composite`] the changes over the plate;
-//! 5. [`contact_sheet`] for a person to look at.
+//! 5. [`contact_sheet`] for a person to look at, and a [`tone_map`]ped picture of every layer.
 //!
 //! # Conventions
 //! All images are linear Rec. 709 radiance, f32, row-major with row 0 at the top; the camera
@@ -28,8 +28,8 @@ mod differential;
 mod distort;
 mod error;
 mod exposure;
-mod font;
 mod mode;
+mod preview;
 mod sheet;
 mod smooth;
 
@@ -37,10 +37,11 @@ pub use differential::{attenuation, composite, differential, CgLayers, Changes, 
 pub use distort::DistortionWarp;
 pub use error::CompositeError;
 pub use exposure::{
-    estimate_board_exposure, estimate_exposure, BoardExposure, BoardExposureError, BoardExposureOptions,
-    Chessboard, ExposureEstimate, SquareMeasure, SquareRejections, DEFAULT_SQUARE_INTERIOR,
-    DEFAULT_WHITE_REFLECTANCE, MIN_BOARD_CONTRAST, MIN_BOARD_SQUARES,
+    estimate_board_exposure, estimate_exposure, implied_albedo, BoardExposure, BoardExposureError,
+    BoardExposureOptions, Chessboard, ExposureEstimate, SquareMeasure, SquareRejections,
+    DEFAULT_SQUARE_INTERIOR, DEFAULT_WHITE_REFLECTANCE, MIN_BOARD_CONTRAST, MIN_BOARD_SQUARES,
 };
 pub use mode::{CompositeMode, MODE_NAMES};
+pub use preview::{auto_exposure, coverage_preview, tone_map, PreviewExposure, AUTO_KEY};
 pub use sheet::{contact_sheet, difference_preview, SheetTile, SHEET_ORDER};
 pub use smooth::{DEFAULT_CHANGE_SIGMA_PX, MAX_CHANGE_SIGMA_PX, OBJECT_MARGIN_PX};

@@ -3,15 +3,16 @@
 //!
 //! Fixed layout (row-major, three tiles per row, [`SHEET_ORDER`]):
 //! `LOCAL | OBJECTS | MASK` over `DIFFERENCE | PLATE | FINAL`. Radiance tiles are sRGB-encoded
-//! and clipped at 1 (no exposure change); the mask is grey (white = covered); the difference
-//! `objects − local` is shown by [`difference_preview`].
+//! and clipped at 1; the rendered layers (LOCAL, OBJECTS) are first multiplied by the plate's
+//! exposure scale, so every tile is on the plate's scale; the mask is grey (white = covered);
+//! the difference `objects − local` is shown by [`difference_preview`].
 
-use inlay_core::color::{linear_to_srgb8, luminance};
+use inlay_core::color::luminance;
 use inlay_core::{Image, Rgb};
 
 use crate::differential::CgLayers;
 use crate::error::{check_same_size, CompositeError};
-use crate::font::{ink, GLYPH_H, GLYPH_W};
+use inlay_core::draw::{draw_text, text_width, GLYPH_H};
 
 /// Tiles are box-downscaled by the smallest integer factor that makes them at most this wide.
 const MAX_TILE_WIDTH: usize = 320;
@@ -90,17 +91,26 @@ pub fn difference_preview(diff: &Image<Rgb>) -> Image<[u8; 3]> {
     })
 }
 
-/// Builds the contact sheet from the CG layers (render size), the plate and the final image
-/// (both at the plate's size, which equals the render's).
+/// Builds the contact sheet from the CG layers (render size, in the light's units), the plate
+/// and the final image (both at the plate's size, which equals the render's); `exposure` is the
+/// scale from the light's units to the plate's (what the composite multiplied the change by).
 pub fn contact_sheet(
     layers: &CgLayers,
     plate: &Image<Rgb>,
     final_image: &Image<Rgb>,
+    exposure: f32,
 ) -> Result<Image<[u8; 3]>, CompositeError> {
+    if !(exposure.is_finite() && exposure > 0.0) {
+        return Err(CompositeError::InvalidParameter {
+            name: "exposure",
+            requirement: "finite and > 0",
+            value: exposure as f64,
+        });
+    }
     layers.size()?;
     check_same_size("plate", plate, "objects render", &layers.objects)?;
     check_same_size("final image", final_image, "objects render", &layers.objects)?;
-    let tone = |img: &Image<Rgb>| img.map(|c| c.to_array().map(linear_to_srgb8));
+    let tone = |img: &Image<Rgb>, scale: f32| crate::preview::tone_map(img, scale);
     let diff = Image {
         width: layers.objects.width,
         height: layers.objects.height,
@@ -110,12 +120,12 @@ pub fn contact_sheet(
         .iter()
         .map(|t| {
             let img = match t {
-                SheetTile::Local => tone(&layers.local),
-                SheetTile::Objects => tone(&layers.objects),
-                SheetTile::Mask => layers.mask.map(|m| [linear_to_srgb8(*m); 3]),
+                SheetTile::Local => tone(&layers.local, exposure),
+                SheetTile::Objects => tone(&layers.objects, exposure),
+                SheetTile::Mask => crate::preview::coverage_preview(&layers.mask),
                 SheetTile::Difference => difference_preview(&diff),
-                SheetTile::Plate => tone(plate),
-                SheetTile::Final => tone(final_image),
+                SheetTile::Plate => tone(plate, 1.0),
+                SheetTile::Final => tone(final_image, 1.0),
             };
             (*t, img)
         })
@@ -132,7 +142,7 @@ pub fn contact_sheet(
     for (i, (tile, img)) in tiles.iter().enumerate() {
         let ox = GAP + (i % COLUMNS) * (tw + GAP);
         let oy = GAP + (i / COLUMNS) * (LABEL_BAND + th + GAP);
-        draw_label(&mut sheet, ox, oy + (LABEL_BAND - GLYPH_H * FONT_SCALE) / 2, tile.label());
+        draw_label(&mut sheet, ox, oy + (LABEL_BAND - GLYPH_H * FONT_SCALE) / 2, tile.label(), tw);
         let small = downscale(img, factor);
         for y in 0..small.height {
             for x in 0..small.width {
@@ -169,32 +179,17 @@ fn downscale(img: &Image<[u8; 3]>, factor: usize) -> Image<[u8; 3]> {
     out
 }
 
-/// Draws `text` with its top-left corner at (x0, y0), clipped to the sheet.
-fn draw_label(sheet: &mut Image<[u8; 3]>, x0: usize, y0: usize, text: &str) {
-    let advance = (GLYPH_W + 1) * FONT_SCALE;
-    for (i, c) in text.chars().enumerate() {
-        for row in 0..GLYPH_H {
-            for col in 0..GLYPH_W {
-                if !ink(c, col, row) {
-                    continue;
-                }
-                for dy in 0..FONT_SCALE {
-                    for dx in 0..FONT_SCALE {
-                        let x = x0 + i * advance + col * FONT_SCALE + dx;
-                        let y = y0 + row * FONT_SCALE + dy;
-                        if x < sheet.width && y < sheet.height {
-                            *sheet.get_mut(x, y) = INK;
-                        }
-                    }
-                }
-            }
-        }
-    }
+/// Draws a tile's label with its top-left corner at (x0, y0), at half size when it would be
+/// wider than the tile (`width`).
+fn draw_label(sheet: &mut Image<[u8; 3]>, x0: usize, y0: usize, text: &str, width: usize) {
+    let scale = if text_width(text, FONT_SCALE) > width { 1 } else { FONT_SCALE };
+    draw_text(sheet, x0 as i64, y0 as i64, text, scale, INK);
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use inlay_core::color::linear_to_srgb8;
 
     #[test]
     fn sheet_layout_and_tiles() {
@@ -204,7 +199,7 @@ mod tests {
         *objects.get_mut(10, 10) = Rgb::ZERO;
         let layers = CgLayers { objects, local: local.clone(), mask: Image::new(w, h, 1.0) };
         let plate = Image::new(w, h, Rgb::splat(1.0));
-        let sheet = contact_sheet(&layers, &plate, &local).unwrap();
+        let sheet = contact_sheet(&layers, &plate, &local, 1.0).unwrap();
         // 640 wide → factor 2 → 320×240 tiles, three per row, two rows.
         assert_eq!(sheet.width, GAP + 3 * (320 + GAP));
         assert_eq!(sheet.height, GAP + 2 * (LABEL_BAND + 240 + GAP));
@@ -225,7 +220,25 @@ mod tests {
             .filter(|(x, y)| *sheet.get(GAP + x, GAP + y) == INK)
             .count();
         assert!(band_ink > 50, "{band_ink}");
-        let bad = contact_sheet(&layers, &Image::new(3, 3, Rgb::ZERO), &local).unwrap_err();
+        let bad = contact_sheet(&layers, &Image::new(3, 3, Rgb::ZERO), &local, 1.0).unwrap_err();
         assert!(bad.to_string().contains("plate"));
+        assert!(contact_sheet(&layers, &plate, &local, 0.0).is_err());
+    }
+
+    #[test]
+    fn rendered_tiles_are_on_the_plates_scale() {
+        // The light's units are 100× the plate's: at exposure 0.01 the local tile shows what
+        // the plate shows; unscaled it would be white.
+        let (w, h) = (32, 16);
+        let local = Image::new(w, h, Rgb::splat(20.0));
+        let layers = CgLayers { objects: local.clone(), local: local.clone(), mask: Image::new(w, h, 0.0) };
+        let plate = Image::new(w, h, Rgb::splat(0.2));
+        let sheet = contact_sheet(&layers, &plate, &plate, 0.01).unwrap();
+        let px = |i: usize| {
+            *sheet.get(GAP + (i % 3) * (w + GAP) + 5, GAP + (i / 3) * (LABEL_BAND + h + GAP) + LABEL_BAND + 5)
+        };
+        assert_eq!(px(0), [linear_to_srgb8(0.2); 3]);
+        assert_eq!(px(1), [linear_to_srgb8(0.2); 3]);
+        assert_eq!(px(4), [linear_to_srgb8(0.2); 3]);
     }
 }

@@ -13,6 +13,7 @@
 pub mod board;
 pub mod camera;
 pub mod color;
+pub mod draw;
 pub mod image;
 pub mod latlong;
 pub mod limits;

@@ -265,6 +265,13 @@ fn response_json_round_trip_and_plot() {
     let red = plot.data.iter().filter(|p| p[0] > 200 && p[1] < 80).count();
     let blue = plot.data.iter().filter(|p| p[2] > 200 && p[0] < 80).count();
     assert!(red > 200 && blue > 200, "red {red}, blue {blue}");
+    // Axes with numbers and titles: dark ink left of the plot area (code values, the turned
+    // title) and below it (ln X values, the title).
+    let ink = |x0: usize, x1: usize, y0: usize, y1: usize| {
+        (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).filter(|&(x, y)| plot.get(x, y)[0] < 100).count()
+    };
+    let (left, below) = (ink(0, 66, 30, 190), ink(76, 320, 200, 240));
+    assert!(left > 150 && below > 150, "left margin ink {left}, bottom margin ink {below}");
     let mut bad = resp.clone();
     bad.log_exposure[1][7] = f64::NAN;
     assert!(bad.validate().is_err());

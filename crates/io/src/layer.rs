@@ -29,6 +29,11 @@ impl Layer {
         }
     }
 
+    /// The same layer under another name.
+    pub fn named(&self, name: &str) -> Self {
+        Self { name: name.to_string(), ..self.clone() }
+    }
+
     /// A one-channel layer (channel `Y`).
     pub fn scalar(name: &str, img: &Image<f32>) -> Self {
         Self {

@@ -27,7 +27,7 @@ pub mod output;
 pub mod pfm;
 pub mod text;
 
-pub use camera::read_camera;
+pub use camera::{read_camera, CAMERA_FILE_KEYS};
 pub use error::{IoError, IoErrorKind};
 pub use image_io::{
     read_luma8, read_rgb, read_rgb8, write_atomic, write_rgb, write_rgb8, ImageFormat, Layer,

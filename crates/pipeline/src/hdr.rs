@@ -235,8 +235,28 @@ pub fn check_radiance_path(out: &Path) -> Result<ImageFormat> {
 
 /// Writes the radiance map: in an EXR with its flags as the `mask.clipped` / `mask.dark` /
 /// `mask.ghost` channels; as `.hdr`/`.pfm` with a sidecar `<stem>.mask.png` (R clipped, G dark,
-/// B ghost) when any pixel is flagged. Returns the sidecar's path.
-pub fn save(map: &RadianceMap, out: &Path) -> Result<Option<PathBuf>> {
+/// B ghost) when any pixel is flagged. An EXR gets its picture beside it (`<stem>.png`,
+/// automatic exposure, [`crate::preview`]).
+pub fn save(map: &RadianceMap, out: &Path) -> Result<SavedMap> {
+    let mask = save_map(map, out)?;
+    let picture = crate::preview::write_rgb_beside(
+        out,
+        &map.radiance,
+        crate::preview::Look::Radiance(inlay_composite::PreviewExposure::Auto),
+    )?;
+    Ok(SavedMap { mask, picture })
+}
+
+/// The files [`save`] wrote besides the map.
+#[derive(Clone, Debug, Default)]
+pub struct SavedMap {
+    /// The flags' sidecar picture (`.hdr`/`.pfm` with flagged pixels).
+    pub mask: Option<PathBuf>,
+    /// The tone-mapped picture beside an EXR.
+    pub picture: Option<PathBuf>,
+}
+
+fn save_map(map: &RadianceMap, out: &Path) -> Result<Option<PathBuf>> {
     let format = check_radiance_path(out)?;
     let (w, h) = (map.radiance.width, map.radiance.height);
     if format == ImageFormat::Exr {

@@ -20,6 +20,7 @@ mod error;
 pub mod hdr;
 pub mod insert;
 mod observer;
+pub mod preview;
 pub mod probe;
 pub mod project;
 pub mod render;
@@ -57,13 +58,17 @@ impl Written {
     }
 }
 
-/// Checks every output file and folder before the work starts.
+/// Checks every output file and folder before the work starts (an EXR with the picture written
+/// beside it, [`preview::beside`]).
 pub fn check_outputs<'a>(
     files: impl IntoIterator<Item = &'a Path>,
     folders: impl IntoIterator<Item = &'a Path>,
 ) -> Result<()> {
     for f in files {
         inlay_io::check_output_file(f)?;
+        if let Some(png) = preview::beside(f) {
+            inlay_io::check_output_file(&png)?;
+        }
     }
     for d in folders {
         inlay_io::check_output_dir(d)?;

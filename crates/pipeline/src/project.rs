@@ -162,8 +162,18 @@ pub struct StageReport {
 impl Project {
     /// Parses and checks a project file's text; `path` names it in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        let p: Project =
-            toml::from_str(text).with_context(|| format!("{}: not a valid project", path.display()))?;
+        // Path-tracking, so that an unknown key or a bad value names its key (`probe.bogus:
+        // unknown key (valid: …)`) on one line.
+        let p: Project = serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(|e| {
+            let key = e.path().to_string();
+            let inner = e.into_inner();
+            let line = inner.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+            let (key, what) = inlay_core::names::unknown_key(&key, inner.message())
+                .unwrap_or((key, inner.message().to_string()));
+            let at = line.map_or(String::new(), |l| format!(" (line {l})"));
+            let key = if key.is_empty() || key == "." { String::new() } else { format!("{key}: ") };
+            crate::Error::Invalid(format!("{}: {key}{what}{at}", path.display()))
+        })?;
         p.validate().with_context(|| path.display().to_string())?;
         Ok(p)
     }
@@ -521,7 +531,10 @@ fn probe_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Res
             angle_deg: pr.second_angle,
         });
         let made = crate::probe::run(&s, observer)?;
-        Ok(inlay_io::write_rgb(env, &made.env)?)
+        inlay_io::write_rgb(env, &made.env)?;
+        let auto = crate::preview::Look::Radiance(inlay_composite::PreviewExposure::Auto);
+        crate::preview::write_rgb_beside(env, &made.env, auto)?;
+        Ok(())
     })?);
     Ok(())
 }

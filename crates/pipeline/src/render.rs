@@ -70,8 +70,9 @@ pub fn rescale_camera(cam: &mut inlay_core::PinholeCamera, width: u32, height: u
     Ok(())
 }
 
-/// Writes passes to `out` by its extension; returns the files written. A tile (`tag`) is
-/// written as EXR only, with its tag in the header.
+/// Writes passes to `out` by its extension, with the picture beside each EXR
+/// ([`crate::preview`]); returns the files written. A tile (`tag`) is written as EXR only,
+/// with its tag in the header.
 pub fn write_passes(
     out: &Path,
     passes: &Passes,
@@ -95,20 +96,32 @@ pub fn write_passes(
             .collect()
     };
     let mut written = vec![out.to_path_buf()];
+    // The picture beside an EXR shows its first layer (the beauty when written) at exposure 1.
+    let mut picture = |exr: &Path, layers: &[inlay_io::Layer]| -> Result<()> {
+        let exposure = inlay_composite::PreviewExposure::Scale(1.0);
+        written.extend(crate::preview::write_layers_beside(exr, layers, exposure)?);
+        Ok(())
+    };
     if let Some(tag) = tag {
         if fmt != inlay_io::ImageFormat::Exr {
             bail!("{}: a tile is written as EXR (what `inlay merge` reads)", out.display());
         }
-        inlay_io::exr_io::write_exr_tile(out, &layers(kinds), tag)?;
+        let l = layers(kinds);
+        inlay_io::exr_io::write_exr_tile(out, &l, tag)?;
+        picture(out, &l)?;
     } else if fmt == inlay_io::ImageFormat::Exr {
-        inlay_io::exr_io::write_exr_layers(out, &layers(kinds))?;
+        let l = layers(kinds);
+        inlay_io::exr_io::write_exr_layers(out, &l)?;
+        picture(out, &l)?;
     } else {
         inlay_io::write_rgb(out, &passes.beauty_image())?;
         let extra: Vec<PassKind> = kinds.iter().copied().filter(|k| *k != PassKind::Beauty).collect();
         if !extra.is_empty() {
             let p = sibling(out, "passes", "exr");
-            inlay_io::exr_io::write_exr_layers(&p, &layers(&extra))?;
-            written.push(p);
+            let l = layers(&extra);
+            inlay_io::exr_io::write_exr_layers(&p, &l)?;
+            picture(&p, &l)?;
+            written.insert(1, p);
         }
     }
     Ok(written)
@@ -179,6 +192,7 @@ pub struct RenderReport {
 /// `<out>.partial.<ext>` and the report says `complete: false`.
 pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<RenderReport> {
     let fmt = inlay_io::ImageFormat::from_path(&s.out)?;
+    crate::check_outputs([s.out.as_path()], None)?;
     if s.tile.is_some() && fmt != inlay_io::ImageFormat::Exr {
         bail!(
             "--tile: {} must be an .exr (a tile carries its index in the EXR header for `inlay merge`)",

@@ -54,3 +54,21 @@ fn readme_project_parses_and_bad_values_name_their_key() {
     let e = chain(&Project::parse(&typo, Path::new("README.md")).unwrap_err());
     assert!(e.contains("scene.objects[0].albdo: unknown key (valid: "), "{e}");
 }
+
+#[test]
+fn unknown_keys_are_refused_at_every_level_on_one_line() {
+    let text = readme_project();
+    for (after, inserted, want) in [
+        ("out = \"out\"", "plates = 1", "plates: unknown key (valid: out, plate, calibrate, ball, probe, scene)"),
+        ("[calibrate]", "boards = 1", "calibrate.boards: unknown key (valid: images, reference, board"),
+        ("[probe]", "bogus = 1", "probe.bogus: unknown key (valid: circle, rotate, second_angle, width"),
+        ("[scene]", "spp_max = 1", "scene.spp_max: unknown key (valid:"),
+        ("[[ball]]", "time = 1", "ball[0].time: unknown key (valid: images, times"),
+    ] {
+        let bad = text.replacen(after, &format!("{after}\n{inserted}"), 1);
+        assert_ne!(bad, text, "{after}");
+        let e = chain(&Project::parse(&bad, Path::new("project.toml")).unwrap_err());
+        assert!(e.starts_with("project.toml: ") && e.contains(want), "{want:?} not in {e}");
+        assert!(e.contains("(line ") && !e.contains('\n'), "{e}");
+    }
+}

@@ -150,7 +150,13 @@ pub fn run(a: Args) -> Result<()> {
             times.push(secs);
             errs.push(rmse(&img, &reference));
             if let Some(d) = &a.out_dir {
-                inlay_io::write_rgb(&d.join(format!("{name}_seed{seed}.exr")), &img)?;
+                let look =
+                    inlay_pipeline::preview::Look::Radiance(inlay_composite::PreviewExposure::Scale(1.0));
+                inlay_pipeline::preview::write_rgb_and_picture(
+                    &d.join(format!("{name}_seed{seed}.exr")),
+                    &img,
+                    look,
+                )?;
             }
             last = Some(img);
         }

@@ -75,6 +75,7 @@ pub fn run(args: Args) -> Result<()> {
     let t_start = Instant::now();
     // Validate everything cheap before reading images.
     inlay_pipeline::hdr::check_radiance_path(&args.out)?;
+    inlay_pipeline::check_outputs([args.out.as_path()].into_iter().chain(args.plot.as_deref()), None)?;
     let method: ResponseMethod = args.method.parse()?;
     let weighting: MergeWeighting = args.weighting.parse()?;
     let mut s = HdrSettings::new(args.images.clone(), Times::parse(&args.times)?);
@@ -99,7 +100,7 @@ pub fn run(args: Args) -> Result<()> {
 
     let t0 = Instant::now();
     let (w, h) = (map.radiance.width, map.radiance.height);
-    let mask_path = inlay_pipeline::hdr::save(map, &args.out)?;
+    let saved = inlay_pipeline::hdr::save(map, &args.out)?;
     let response_path = if recovered {
         let p = args
             .response_out
@@ -143,7 +144,8 @@ pub fn run(args: Args) -> Result<()> {
             },
             "weighting": args.weighting,
             "stats": map.stats,
-            "mask": mask_path,
+            "mask": saved.mask,
+            "picture": saved.picture,
             "plot": args.plot,
             "timings_ms": {
                 "load": load_ms, "align": align_ms, "response": response_ms, "merge": merge_ms,

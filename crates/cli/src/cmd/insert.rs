@@ -80,11 +80,15 @@ pub struct Args {
     #[arg(long, default_value = "differential")]
     pub mode: String,
     /// Multiplies the rendered radiance to match the plate's exposure: a number, `auto` to
-    /// estimate it from the plate and the local render over the ground (known albedo), or
+    /// estimate it from the plate and the local render over the ground (known albedo),
     /// `board` to measure it on the chessboard's white squares in the reference view
-    /// (`--reference`, `--board`, `--square`, `--reflectance`; recorded in FINAL.exposure.json).
-    #[arg(long, default_value = "1")]
-    pub exposure: String,
+    /// (`--reference`, `--board`, `--square`, `--reflectance`; recorded in FINAL.exposure.json),
+    /// or `exif`: the plate's relative exposure t·ISO/100/N² from its EXIF, which is the scale
+    /// from an HDR merged by `inlay hdr` to a plate decoded through the same `--response`.
+    /// Default: `exif` with --response, else 1. The summary reports the scale used and the
+    /// ground albedo the plate implies at it (far from the scene's: the exposure or light is off).
+    #[arg(long)]
+    pub exposure: Option<String>,
     /// The flags of `--exposure board`.
     #[command(flatten)]
     pub board_exposure: BoardExposureArgs,
@@ -97,6 +101,17 @@ pub struct Args {
     /// or a measured scale), and the 8-bit outputs are encoded through it.
     #[arg(long)]
     pub response: Option<PathBuf>,
+    /// A smaller insertion for a quick try: this width in pixels (the height follows the
+    /// camera's aspect unless --height is given). Camera, plate (box-averaged) and reference
+    /// view are scaled together; the ground polygon stays where it was clicked.
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// A smaller insertion: this height in pixels (see --width).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// A smaller insertion: both sides times this factor in (0, 1], e.g. 0.5.
+    #[arg(long)]
+    pub scale: Option<f64>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
@@ -182,8 +197,12 @@ impl Args {
         s.overrides.validate()?;
         s.passes = self.passes.clone();
         s.mode = CompositeMode::parse(&self.mode)?;
-        s.exposure = Exposure::parse(&self.exposure, || self.board_exposure.spec(), "--exposure")?;
+        s.exposure = match &self.exposure {
+            Some(text) => Exposure::parse(text, || self.board_exposure.spec(), "--exposure")?,
+            None => Exposure::default_for(self.response.is_some()),
+        };
         s.smooth = self.smooth;
+        s.resize = inlay_pipeline::insert::Resize::new(self.width, self.height, self.scale)?;
         if let Some(p) = &self.response {
             s.response = Some(inlay_hdr::PlateResponse::new(&inlay_pipeline::hdr::read_response(p)?));
         }

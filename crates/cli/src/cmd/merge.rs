@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
+use inlay_composite::PreviewExposure;
 use inlay_io::exr_io::TileTag;
 
 /// Sum tile renders (`inlay render --tile I/N`, full-size EXRs that are zero outside their
@@ -25,6 +26,7 @@ pub fn run(a: Args) -> Result<()> {
     if inlay_io::ImageFormat::from_path(&a.out)? != inlay_io::ImageFormat::Exr {
         bail!("{}: merge writes EXR (the tiles' format)", a.out.display());
     }
+    inlay_pipeline::check_outputs([a.out.as_path()], None)?;
     check_tiles(&a.tiles)?;
     let (w, h, mut sum) = inlay_io::exr_io::read_exr_channels(&a.tiles[0])?;
     for t in &a.tiles[1..] {
@@ -86,6 +88,14 @@ pub fn run(a: Args) -> Result<()> {
         l.data = data;
     }
     inlay_io::exr_io::write_exr_layers(&a.out, &layers)?;
+    // Its picture: a render's beauty at exposure 1 (as `inlay render` writes it), an
+    // insertion's layers (light units, not the plate's) at the automatic exposure.
+    let exposure = if layers.first().is_some_and(|l| l.name == "beauty") {
+        PreviewExposure::Scale(1.0)
+    } else {
+        PreviewExposure::Auto
+    };
+    inlay_pipeline::preview::write_layers_beside(&a.out, &layers, exposure)?;
     eprintln!("merged {} tiles into {}", a.tiles.len(), a.out.display());
     Ok(())
 }

@@ -11,3 +11,4 @@ pub mod render;
 pub mod run;
 pub mod track;
 pub mod undistort;
+pub mod view;

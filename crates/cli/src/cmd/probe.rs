@@ -129,6 +129,8 @@ pub fn run(args: Args) -> Result<()> {
         lights_json = Some(serde_json::to_value(lights)?);
     }
     inlay_io::write_rgb(&args.out, env)?;
+    let auto = inlay_pipeline::preview::Look::Radiance(inlay_composite::PreviewExposure::Auto);
+    let picture = inlay_pipeline::preview::write_rgb_beside(&args.out, env, auto)?;
     if args.json {
         let registration =
             made.registration.map(|(a, r)| serde_json::json!({"second_angle_deg": a, "residual_deg": r}));
@@ -142,6 +144,7 @@ pub fn run(args: Args) -> Result<()> {
             "rotate_deg": args.rotate,
             "lights": lights_json,
             "two_view_registration": registration,
+            "picture": picture,
         });
         println!("{summary}");
     } else {

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use inlay_calibrate::undistort::{keep_all_k, st_maps, undistort_image};
 use inlay_calibrate::SIZE_TOLERANCE_PX;
+use inlay_composite::PreviewExposure;
 use inlay_core::{Distortion, PinholeCamera};
+use inlay_pipeline::preview::Look;
 
 /// Undistort a photo with a calibrated camera, or write the lens's ST maps.
 ///
@@ -48,6 +50,7 @@ pub fn run(args: Args) -> Result<()> {
             bail!("--stmap {}: ST maps are float (s, t) written as EXR; name the file .exr", st.display());
         }
     }
+    inlay_pipeline::check_outputs(args.out.iter().chain(&args.stmap).map(|p| p.as_path()), None)?;
     let cam = inlay_io::read_camera(&args.camera)?;
     let new_k = if args.keep_all {
         keep_all_k(&cam).context("the distortion cannot be inverted at the image border; drop --keep-all")?
@@ -67,6 +70,11 @@ pub fn run(args: Args) -> Result<()> {
         }
         let img = undistort_image(&plate, &cam, &new_k);
         inlay_io::write_rgb(out, &img)?;
+        // An EXR's picture: an 8-bit source's radiance as it was (exposure 1), an HDR's at the
+        // automatic exposure.
+        let linear_in = inlay_io::ImageFormat::from_path(&args.image)?.is_linear();
+        let exposure = if linear_in { PreviewExposure::Auto } else { PreviewExposure::Scale(1.0) };
+        inlay_pipeline::preview::write_rgb_beside(out, &img, Look::Radiance(exposure))?;
         let pinhole = PinholeCamera { k: new_k, dist: Distortion::default(), ..cam.clone() };
         let cam_path = out.with_file_name(format!(
             "{}.camera.json",
@@ -93,7 +101,9 @@ pub fn run(args: Args) -> Result<()> {
             height: img.height,
             data: img.data.iter().flat_map(|p| [p[0], p[1], 0.0]).collect(),
         };
-        inlay_io::exr_io::write_exr_layers(path, &[layer("beauty", &und), layer("distort", &dis)])?;
+        let layers = [layer("beauty", &und), layer("distort", &dis)];
+        inlay_io::exr_io::write_exr_layers(path, &layers)?;
+        inlay_pipeline::preview::write_layers_beside(path, &layers, PreviewExposure::Scale(1.0))?;
         println!("{} (RGB: undistort map, layer distort: distort map)", path.display());
     }
     Ok(())

@@ -356,7 +356,11 @@ fn shoot(dir: &Path, a: &DemoSettings) -> Result<Truth> {
         std::fs::create_dir_all(dir.join(sub))
             .with_context(|| format!("{}: cannot create", dir.join(sub).display()))?;
     }
-    inlay_io::write_rgb(&dir.join("truth/sky.exr"), &sky_map(SKY_SIZE.0, SKY_SIZE.1))?;
+    crate::preview::write_rgb_and_picture(
+        &dir.join("truth/sky.exr"),
+        &sky_map(SKY_SIZE.0, SKY_SIZE.1),
+        crate::preview::Look::Radiance(inlay_composite::PreviewExposure::Auto),
+    )?;
     write_text(&dir.join("objects/cube.obj"), &cube_obj())?;
     let table =
         serde_json::json!({"z": 0.0, "size": GROUND_SIZE_M, "albedo": TABLE_ALBEDO, "shadow_catcher": true});

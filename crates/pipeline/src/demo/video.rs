@@ -25,7 +25,9 @@ use super::{
     board_texture, compare_strip, cube_obj, rmse_where, scaled, sky_map, BOARD, FOCAL_PER_WIDTH,
     PHOTO_EXPOSURE, SKY_SIZE, SQUARE_M, TABLE_ALBEDO,
 };
+use crate::preview::{write_rgb_and_picture, Look};
 use crate::write_text;
+use inlay_composite::PreviewExposure;
 
 /// Frames of the sequence by default.
 pub const DEFAULT_FRAMES: u32 = 24;
@@ -325,8 +327,8 @@ pub fn run(a: &super::DemoSettings, observer: &dyn Observer) -> Result<serde_jso
     let t0 = Instant::now();
     let (sky, table) =
         rayon::join(|| sky_map(SKY_SIZE.0, SKY_SIZE.1), || board_texture(TABLE_TEXELS, TABLE_M));
-    inlay_io::write_rgb(&dir.join("sky.exr"), &sky)?;
-    inlay_io::write_rgb(&dir.join("table.exr"), &table)?;
+    write_rgb_and_picture(&dir.join("sky.exr"), &sky, Look::Radiance(PreviewExposure::Auto))?;
+    write_rgb_and_picture(&dir.join("table.exr"), &table, Look::Radiance(PreviewExposure::Scale(1.0)))?;
     write_text(&dir.join("objects/box.obj"), &cube_obj())?;
     let world_s = t0.elapsed().as_secs_f64();
     let (substeps, sim_s) = simulate_cloth(&dir, n)?;
@@ -479,7 +481,11 @@ fn shoot_sequence(
         load_s += shot.load_s;
         render_s += shot.render_s;
         inlay_io::write_rgb(&dir.join(format!("plates/frame_{f:04}.png")), &plate)?;
-        inlay_io::write_rgb(&dir.join(format!("truth/frame_{f:04}.exr")), &truth)?;
+        write_rgb_and_picture(
+            &dir.join(format!("truth/frame_{f:04}.exr")),
+            &truth,
+            Look::Radiance(PreviewExposure::Scale(1.0)),
+        )?;
         masks.push(mask);
         truth_cams.push(cam);
     }

@@ -96,13 +96,15 @@ fn render_layers(
     Ok((full, local, secs, 0.0))
 }
 
-/// Writes the intermediate layers and the contact sheet into `dir`; returns the files.
+/// Writes the intermediate layers, each with its picture (the rendered layers at the plate's
+/// exposure `scale`), and the contact sheet into `dir`; returns the files.
 fn write_pass_dir(
     dir: &Path,
     layers: &CgLayers,
     changes: &Changes,
     plate: &Image<Rgb>,
     fin: &Image<Rgb>,
+    scale: f32,
 ) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let diff = Image {
@@ -119,10 +121,12 @@ fn write_pass_dir(
         ("change", inlay_io::Layer::rgb("beauty", &changes.change)),
     ] {
         let p = dir.join(format!("{name}.exr"));
-        inlay_io::exr_io::write_exr_layers(&p, &[layer])?;
-        written.push(p);
+        inlay_io::exr_io::write_exr_layers(&p, std::slice::from_ref(&layer))?;
+        written.push(p.clone());
+        let exposure = inlay_composite::PreviewExposure::Scale(scale);
+        written.extend(crate::preview::write_layers_beside(&p, &[layer.named(name)], exposure)?);
     }
-    let sheet = contact_sheet(layers, plate, fin)?;
+    let sheet = contact_sheet(layers, plate, fin, scale)?;
     let p = dir.join("contact_sheet.png");
     inlay_io::write_rgb8(&p, &sheet)?;
     written.push(p);
@@ -227,6 +231,8 @@ pub(super) struct Plate {
     pub(super) image: Image<Rgb>,
     /// True for a linear (HDR) file: it does not clip.
     pub(super) linear: bool,
+    /// Its relative exposure from EXIF, read when the exposure comes from it.
+    pub(super) exif_exposure: Option<f32>,
 }
 
 /// Reads a plate (8-bit through sRGB or `--response`), checks its size against `camera` and its
@@ -253,7 +259,59 @@ pub(super) fn read_plate(file: &Path, set: &Settings, camera: &inlay_core::Pinho
             ch
         );
     }
-    Ok(Plate { image, linear: plate_format.is_linear() })
+    let exif_exposure = match set.exposure {
+        Exposure::Exif => {
+            let missing = |why: &str| {
+                crate::Error::Invalid(format!(
+                    "{}: --exposure exif (the default with --response) needs the plate's exposure time in its EXIF \
+                     ({why}); give --exposure H (its relative exposure t·ISO/100/N²) or --exposure auto",
+                    file.display()
+                ))
+            };
+            let e = inlay_io::exif::read_exposure(file).map_err(|e| {
+                let text = e.to_string();
+                missing(text.rsplit(": ").next().unwrap_or(&text))
+            })?;
+            let h = e.relative_exposure().ok_or_else(|| missing("no ExposureTime tag"))?;
+            Some(h as f32)
+        }
+        _ => None,
+    };
+    Ok(Plate { image, linear: plate_format.is_linear(), exif_exposure })
+}
+
+/// A smaller insertion ([`super::settings::Resize`]): the camera rescaled (the field of view
+/// kept, pixel centres to centres) and the plate box-averaged to its size, so every plate
+/// pixel still sees what the camera's pixel sees.
+pub(super) fn resize_frame(
+    set: &Settings,
+    camera: &mut inlay_core::PinholeCamera,
+    plate: &mut Plate,
+    observer: &dyn Observer,
+) -> Result<()> {
+    let Some(resize) = set.resize else { return Ok(()) };
+    let (full_w, full_h) = (camera.width, camera.height);
+    resize_camera(set, camera)?;
+    if (camera.width, camera.height) != (full_w, full_h) {
+        plate.image = plate.image.resample_area(camera.width as usize, camera.height as usize);
+        if !set.in_sequence {
+            observer.note(&format!(
+                "a smaller insertion: {}x{} of the camera's {full_w}x{full_h} ({resize})",
+                camera.width, camera.height
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The camera of a smaller insertion (nothing without one).
+pub(super) fn resize_camera(set: &Settings, camera: &mut inlay_core::PinholeCamera) -> Result<()> {
+    let Some(resize) = set.resize else { return Ok(()) };
+    let (w, h) = resize.size_for(camera.width, camera.height)?;
+    if (w, h) != (camera.width, camera.height) {
+        crate::render::rescale_camera(camera, w, h)?;
+    }
+    Ok(())
 }
 
 /// The local scene's outline (Debevec 1998 §3), validated before any rendering; ground pixels
@@ -316,6 +374,8 @@ pub(super) struct FrameResult {
     pub(super) changes: Changes,
     pub(super) albedo_img: Option<Image<Rgb>>,
     pub(super) scale: f32,
+    /// The ground albedo the plate implies at `scale`.
+    pub(super) implied_albedo: Option<Rgb>,
     pub(super) outside: usize,
     pub(super) unit_s: f64,
     pub(super) objects_s: f64,
@@ -435,30 +495,47 @@ pub(super) fn composite_frame(
     if let Some(poly) = polygon {
         changes.limit_change(&poly.pixel_coverage(&scene.camera))?;
     }
+    // The local render and its ground weight at the plate's geometry, for measuring against
+    // the plate; an 8-bit plate clips at its white (linear 1, or the response's value at code
+    // 255), a linear plate does not clip.
+    let ground_at_plate = || -> Result<(Image<Rgb>, Image<f32>)> {
+        let weight = match polygon {
+            Some(poly) => poly.pixel_coverage(&scene.camera),
+            None => local_alpha.clone(),
+        };
+        let (mut l, mut w) = (layers.local.clone(), weight);
+        if !scene.camera.dist.is_zero() {
+            let warp = DistortionWarp::new(&scene.camera)?;
+            l = warp.warp_rgb(&l, Rgb::ZERO)?;
+            w = warp.warp_scalar(&w, 0.0)?;
+        }
+        Ok((l, w))
+    };
+    let clip = match &set.response {
+        _ if plate.linear => f32::INFINITY,
+        Some(r) => r.white(),
+        None => 1.0,
+    };
     let scale = match &set.exposure {
         Exposure::Given(s) => *s,
         Exposure::Board(spec) => board_exposure_scale(scene, spec, set, observer)?,
+        Exposure::Exif => {
+            let h = plate
+                .exif_exposure
+                .ok_or_else(|| crate::Error::Invalid("the plate's EXIF exposure was not read".into()))?;
+            let msg = format!("exposure: the plate's EXIF relative exposure {h:.5} (t·ISO/100/N²) is the scale from the HDR's units");
+            if set.in_sequence {
+                observer.note(&format!("frame {frame}: {msg}"));
+            } else {
+                observer.note(&msg);
+            }
+            h
+        }
         Exposure::Auto => {
             if plate_albedo {
                 bail!("--exposure auto needs a known ground albedo: with local.albedo = \"plate\" the albedo absorbs the scale");
             }
-            let weight = match polygon {
-                Some(poly) => poly.pixel_coverage(&scene.camera),
-                None => local_alpha,
-            };
-            let (mut l, mut w) = (layers.local.clone(), weight);
-            if !scene.camera.dist.is_zero() {
-                let warp = DistortionWarp::new(&scene.camera)?;
-                l = warp.warp_rgb(&l, Rgb::ZERO)?;
-                w = warp.warp_scalar(&w, 0.0)?;
-            }
-            // An 8-bit plate clips at its white (linear 1, or the response's value at code 255);
-            // a linear plate does not clip.
-            let clip = match &set.response {
-                _ if plate.linear => f32::INFINITY,
-                Some(r) => r.white(),
-                None => 1.0,
-            };
+            let (l, w) = ground_at_plate()?;
             let e = estimate_exposure(&plate.image, &l, &w, clip)?;
             let msg = format!(
                 "exposure: estimated scale {:.4} from {} ground pixels (plate / local render)",
@@ -471,6 +548,26 @@ pub(super) fn composite_frame(
             }
             e.scale
         }
+    };
+    // What the plate says of the ground at this scale (Debevec 1998 §5's albedo, measured):
+    // with a uniform ground albedo, the albedo that would make the local render match the
+    // plate; with the albedo taken from the plate, the mean of what was measured.
+    let implied_albedo = match (&albedo_img, scene.file.ground.as_ref()) {
+        (Some(rho), _) => {
+            let (_, w) = ground_at_plate()?;
+            let (sum, n) = rho
+                .data
+                .iter()
+                .zip(&w.data)
+                .filter(|(_, w)| **w >= 0.999)
+                .fold((inlay_core::glam::DVec3::ZERO, 0usize), |(s, n), (a, _)| (s + a.as_dvec3(), n + 1));
+            (n > 0).then(|| (sum / n as f64).as_vec3())
+        }
+        (None, Some(g)) if g.texture.is_none() && scene.ground_texture.is_none() => {
+            let (l, w) = ground_at_plate()?;
+            inlay_composite::implied_albedo(&plate.image, &l, &w, clip, scale, Rgb::from_array(g.albedo))?
+        }
+        _ => None,
     };
     if scale != 1.0 {
         changes.scale_exposure(scale)?;
@@ -489,6 +586,7 @@ pub(super) fn composite_frame(
         changes,
         albedo_img,
         scale,
+        implied_albedo,
         outside,
         unit_s,
         objects_s,
@@ -512,13 +610,17 @@ pub(super) fn write_frame(
         written.add(&png, write_output(&png, &r.fin, response))?;
     }
     if let Some(dir) = passes {
-        let files = write_pass_dir(dir, &r.layers, &r.changes, &plate.image, &r.fin);
+        let files = write_pass_dir(dir, &r.layers, &r.changes, &plate.image, &r.fin, r.scale);
         let files = written.add(dir, files)?;
         written.0.pop();
         written.0.extend(files);
         if let Some(rho) = &r.albedo_img {
             let p = dir.join("albedo.exr");
             written.add(&p, inlay_io::write_rgb(&p, rho).map_err(Into::into))?;
+            let look = crate::preview::Look::Radiance(inlay_composite::PreviewExposure::Scale(1.0));
+            if let Some(png) = crate::preview::write_rgb_beside(&p, rho, look)? {
+                written.0.push(png);
+            }
         }
     }
     let written = written.0;

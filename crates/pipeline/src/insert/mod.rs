@@ -10,9 +10,9 @@ use std::time::Instant;
 
 use crate::{Observer, Result};
 pub use frame::FrameLayers;
-use frame::{insert_frame, prepare_local, read_plate, write_frame};
+use frame::{board_exposure_scale, insert_frame, prepare_local, read_plate, resize_frame, write_frame};
 use settings::{apply_overrides, plate_path, settings};
-pub use settings::{Exposure, InsertSettings, SequenceSettings};
+pub use settings::{Exposure, InsertSettings, Resize, SequenceSettings};
 
 /// Inserts the objects: one plate, or every frame of `s.sequence`. Returns the summary (what
 /// `--json` prints). A cancelled run returns [`crate::Error::Cancelled`] saying what was kept.
@@ -34,17 +34,25 @@ pub fn run(s: &InsertSettings, observer: &dyn Observer) -> Result<serde_json::Va
 fn run_single(a: &InsertSettings, observer: &dyn Observer) -> Result<serde_json::Value> {
     let t_start = Instant::now();
     inlay_io::ImageFormat::from_path(&a.out)?;
-    let set = settings(a)?;
+    let mut set = settings(a)?;
     let mut scene = inlay_scene::load_scene(&a.scene)?;
     scene.notes.iter().for_each(|n| observer.note(&format!("warning: {n}")));
     apply_overrides(&mut scene, a)?;
 
     // The plate: linear radiance at the camera's size.
     let plate_file = plate_path(a, &scene)?;
-    let plate = read_plate(&plate_file, &set, &scene.camera)?;
-    let (cw, ch) = (scene.camera.width as usize, scene.camera.height as usize);
+    let mut plate = read_plate(&plate_file, &set, &scene.camera)?;
+    // What is given at the plate's full size — the ground polygon's pixels, the reference
+    // view's board — is resolved before a smaller insertion scales camera and plate.
     let polygon = prepare_local(&mut scene, &set)?;
+    if let Exposure::Board(spec) = &set.exposure {
+        let scale = board_exposure_scale(&scene, spec, &set, observer)?;
+        set.exposure = Exposure::Given(scale);
+    }
+    resize_frame(&set, &mut scene.camera, &mut plate, observer)?;
+    let (cw, ch) = (scene.camera.width as usize, scene.camera.height as usize);
     let (spp, seed) = (scene.file.render.spp, scene.file.render.seed);
+    let scene_albedo = scene_ground_albedo(&scene);
     let r = insert_frame(scene, &plate, polygon.as_ref(), &set, 0, observer).map_err(|e| {
         if e.is_cancelled() {
             crate::Error::Cancelled(format!("{e}: nothing written"))
@@ -61,7 +69,8 @@ fn run_single(a: &InsertSettings, observer: &dyn Observer) -> Result<serde_json:
         "scene": a.scene, "plate": plate_file, "mode": set.mode.name(), "out": written,
         "width": cw, "height": ch, "spp": spp, "seed": seed,
         "objects_render_s": r.objects_s, "local_render_s": r.local_s, "composite_s": r.composite_s,
-        "unit_albedo_render_s": r.unit_s, "exposure_scale": r.scale, "smooth_sigma_px": a.smooth, "albedo": if r.albedo_img.is_some() { "plate" } else { "uniform" },
+        "unit_albedo_render_s": r.unit_s, "exposure_scale": r.scale, "exposure_source": a.exposure.source(),
+        "implied_ground_albedo": r.implied_albedo.map(|c| c.to_array()), "smooth_sigma_px": a.smooth, "albedo": if r.albedo_img.is_some() { "plate" } else { "uniform" },
         "ground_polygon": polygon.as_ref().map(|p| p.world_points().iter().map(|v| v.to_array()).collect::<Vec<_>>()),
         "render_and_composite_s": pipeline_s, "total_s": total_s,
         "distortion_outside_px": r.outside,
@@ -86,6 +95,7 @@ fn run_single(a: &InsertSettings, observer: &dyn Observer) -> Result<serde_json:
         total_s,
         names.join(", ")
     ));
+    observer.note(&exposure_line(a.exposure.source(), r.scale, r.implied_albedo, &scene_albedo));
     if r.outside > 0 {
         observer.note(&format!(
             "note: {} plate pixels see beyond the rendered frame through the lens; they keep the plate",
@@ -93,4 +103,36 @@ fn run_single(a: &InsertSettings, observer: &dyn Observer) -> Result<serde_json:
         ));
     }
     Ok(j)
+}
+
+/// The scene's uniform ground albedo, or what stands in for it, for the exposure line.
+fn scene_ground_albedo(scene: &inlay_scene::LoadedScene) -> String {
+    let from_plate = scene.file.local.as_ref().is_some_and(|l| l.albedo == inlay_scene::AlbedoSource::Plate);
+    match scene.file.ground.as_ref() {
+        _ if from_plate => "measured from the plate".into(),
+        Some(g) if g.texture.is_none() => {
+            format!("scene: [{:.3}, {:.3}, {:.3}]", g.albedo[0], g.albedo[1], g.albedo[2])
+        }
+        Some(_) => "scene: a texture".into(),
+        None => "no ground".into(),
+    }
+}
+
+/// One line on the exposure used and the ground albedo it implies.
+pub(crate) fn exposure_line(
+    source: &str,
+    scale: f32,
+    implied: Option<inlay_core::Rgb>,
+    scene_albedo: &str,
+) -> String {
+    match implied {
+        Some(a) => format!(
+            "exposure: scale {scale:.5} ({source}); at it the plate implies a ground albedo of [{:.3}, {:.3}, {:.3}] ({scene_albedo}){}",
+            a.x,
+            a.y,
+            a.z,
+            if a.max_element() > 1.0 { " — above 1: the plate is brighter than the light predicts (exposure or light wrong?)" } else { "" }
+        ),
+        None => format!("exposure: scale {scale:.5} ({source})"),
+    }
 }

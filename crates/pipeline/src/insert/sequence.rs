@@ -8,7 +8,8 @@ use inlay_core::{Image, Rgb};
 
 use super::frame::board_exposure_scale;
 use super::frame::{
-    composite_frame, insert_frame, prepare_local, read_plate, render_frame, write_frame, FrameLayers,
+    composite_frame, insert_frame, prepare_local, read_plate, render_frame, resize_camera, resize_frame,
+    write_frame, FrameLayers,
 };
 use super::settings::{apply_overrides, plate_path, settings, Exposure, InsertSettings, SequenceSettings};
 use crate::track::TrackedFrame;
@@ -165,6 +166,8 @@ struct FrameSummary {
     unit_albedo_render_s: f64,
     composite_s: f64,
     exposure_scale: f32,
+    /// The ground albedo the plate implies at that scale.
+    implied_ground_albedo: Option<[f32; 3]>,
 }
 
 /// True unless the scene file's objects certainly name no per-frame mesh (`%04d` in a mesh
@@ -254,8 +257,9 @@ pub(super) fn run_sequence(
             break;
         }
         let plate_file = plates.path(f)?;
-        let (camera, tracked) = cameras.camera(f, plates.name(f))?;
-        let plate = read_plate(&plate_file, &set, &camera)?;
+        let (mut camera, tracked) = cameras.camera(f, plates.name(f))?;
+        let mut plate = read_plate(&plate_file, &set, &camera)?;
+        resize_frame(&set, &mut camera, &mut plate, observer)?;
         // The scene of this frame (`%04d` in mesh paths: a mesh per frame, e.g. a cloth).
         let (mut frame_scene, frame_polygon) = if f == range.first || !per_frame_meshes {
             (scene.clone(), polygon.clone())
@@ -269,7 +273,15 @@ pub(super) fn run_sequence(
         // Motion blur: the camera over the shutter [f, f + shutter).
         let shutter = frame_scene.file.render.shutter;
         if shutter > 0.0 {
-            frame_scene.camera_keys = cameras.keys(f, shutter, &camera, &plates)?;
+            let mut keys = cameras.keys(f, shutter, &camera, &plates)?;
+            // Keys of a camera path are at the full size; a board-tracked frame's are built
+            // on its (already scaled) camera.
+            for (_, key) in
+                keys.iter_mut().filter(|(_, k)| (k.width, k.height) != (camera.width, camera.height))
+            {
+                resize_camera(&set, key)?;
+            }
+            frame_scene.camera_keys = keys;
         }
         let passes_dir = a.passes.as_ref().map(|d| d.join(format!("frame_{f:04}")));
         let result = if let Some(spec) = &sq.tile {
@@ -312,6 +324,7 @@ pub(super) fn run_sequence(
             unit_albedo_render_s: r.unit_s,
             composite_s: r.composite_s,
             exposure_scale: r.scale,
+            implied_ground_albedo: r.implied_albedo.map(|c| c.to_array()),
         });
         reports.push(tracked);
         observer.progress("frames", summaries.len(), frames.len());
@@ -550,6 +563,13 @@ fn render_tile(
     };
     let layers = render_frame(scene, plate, set, f, observer, Some(region))?;
     layers.write_tile(&tile_out, &tag)?;
+    // Its picture: the objects layer at the plate's exposure when it is given.
+    let exposure = match &set.exposure {
+        super::settings::Exposure::Given(s) => inlay_composite::PreviewExposure::Scale(*s),
+        _ => inlay_composite::PreviewExposure::Auto,
+    };
+    let look = crate::preview::Look::Radiance(exposure);
+    crate::preview::write_rgb_beside(&tile_out, &layers.layers.objects, look)?;
     let render_s = layers.unit_s + layers.objects_s + layers.local_s;
     observer.note(&format!(
         "rendered tile {spec} (rows {}..{}) of frame {f} in {render_s:.2} s: wrote {} (`inlay merge` the \

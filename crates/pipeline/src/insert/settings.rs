@@ -16,6 +16,10 @@ pub enum Exposure {
     Auto,
     /// Measured on the chessboard's white squares in the reference view.
     Board(crate::board::BoardExposureSpec),
+    /// The plate's relative exposure from its EXIF (`t · ISO/100 / N²`): the scale from the
+    /// units of an HDR merged by `inlay hdr` (code value per unit exposure, through the same
+    /// response) to a plate decoded through `--response`. The default with `--response`.
+    Exif,
 }
 
 impl Exposure {
@@ -33,9 +37,105 @@ impl Exposure {
         if t.eq_ignore_ascii_case("board") {
             return Ok(Self::Board(board()?));
         }
+        if t.eq_ignore_ascii_case("exif") {
+            return Ok(Self::Exif);
+        }
         match t.parse::<f32>() {
             Ok(v) if v.is_finite() && v > 0.0 => Ok(Self::Given(v)),
-            _ => bail!("{key} must be a finite number > 0, `auto` or `board`, got {text:?}"),
+            _ => bail!("{key} must be a finite number > 0, `auto`, `board` or `exif`, got {text:?}"),
+        }
+    }
+
+    /// The default: with a plate response (`--response`), the plate's EXIF exposure
+    /// ([`Exposure::Exif`]): the plate decoded through the response the HDR was merged with
+    /// is then on the HDR's scale times that exposure; without one, 1.
+    pub fn default_for(response: bool) -> Self {
+        if response {
+            Self::Exif
+        } else {
+            Self::Given(1.0)
+        }
+    }
+
+    /// The name of how the scale is found, for summaries.
+    pub fn source(&self) -> &'static str {
+        match self {
+            Self::Given(_) => "given",
+            Self::Auto => "auto",
+            Self::Board(_) => "board",
+            Self::Exif => "exif",
+        }
+    }
+}
+
+/// A smaller insertion for a quick try (`--width`, `--height`, `--scale`): the camera, the
+/// plate and the reference view are scaled together; what is given in plate pixels (the
+/// ground polygon) is resolved at the full size first, so it stays where it was clicked.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Resize {
+    /// Width and/or height in pixels; a missing one follows the camera's aspect.
+    Size {
+        /// Width in pixels.
+        width: Option<u32>,
+        /// Height in pixels.
+        height: Option<u32>,
+    },
+    /// A factor in (0, 1] of both sides.
+    Scale(f64),
+}
+
+impl Resize {
+    /// Checks the flags: `--scale` or `--width`/`--height`, not both; `None` for none.
+    pub fn new(width: Option<u32>, height: Option<u32>, scale: Option<f64>) -> Result<Option<Self>> {
+        match (width, height, scale) {
+            (None, None, None) => Ok(None),
+            (_, _, Some(_)) if width.is_some() || height.is_some() => {
+                bail!("give --scale or --width/--height, not both")
+            }
+            (_, _, Some(f)) => {
+                if !(f.is_finite() && f > 0.0 && f <= 1.0) {
+                    bail!("--scale must be in (0, 1] (a smaller insertion), got {f}");
+                }
+                Ok(Some(Self::Scale(f)))
+            }
+            (w, h, None) => {
+                if w == Some(0) || h == Some(0) {
+                    bail!("--width and --height must be at least 1 pixel");
+                }
+                Ok(Some(Self::Size { width: w, height: h }))
+            }
+        }
+    }
+
+    /// The size for a camera of `width × height`: at most that size, at least 1 pixel a side.
+    pub fn size_for(self, width: u32, height: u32) -> Result<(u32, u32)> {
+        let aspect = height as f64 / width as f64;
+        let (w, h) = match self {
+            Self::Scale(f) => ((width as f64 * f).round(), (height as f64 * f).round()),
+            Self::Size { width: Some(w), height: Some(h) } => (w as f64, h as f64),
+            Self::Size { width: Some(w), height: None } => (w as f64, (w as f64 * aspect).round()),
+            Self::Size { width: None, height: Some(h) } => ((h as f64 / aspect).round(), h as f64),
+            Self::Size { width: None, height: None } => (width as f64, height as f64),
+        };
+        let (w, h) = (w.max(1.0) as u32, h.max(1.0) as u32);
+        if w > width || h > height {
+            bail!(
+                "--width/--height {w}x{h} is larger than the camera's {width}x{height}: a quick try renders smaller"
+            );
+        }
+        Ok((w, h))
+    }
+}
+
+impl std::fmt::Display for Resize {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Scale(s) => write!(f, "--scale {s}"),
+            Self::Size { width, height } => {
+                let w = width.map(|w| format!("--width {w}"));
+                let h = height.map(|h| format!("--height {h}"));
+                write!(f, "{}", [w, h].into_iter().flatten().collect::<Vec<_>>().join(" "))
+            }
         }
     }
 }
@@ -78,6 +178,8 @@ pub struct InsertSettings {
     pub response: Option<inlay_hdr::PlateResponse>,
     /// The sequence, if any.
     pub sequence: Option<SequenceSettings>,
+    /// A smaller insertion (camera, plate and reference scaled together).
+    pub resize: Option<Resize>,
 }
 
 impl InsertSettings {
@@ -95,6 +197,7 @@ impl InsertSettings {
             smooth: inlay_composite::DEFAULT_CHANGE_SIGMA_PX,
             response: None,
             sequence: None,
+            resize: None,
         }
     }
 }
@@ -112,6 +215,8 @@ pub(crate) struct Settings {
     pub(super) record_out: PathBuf,
     /// Notes name the frame.
     pub(super) in_sequence: bool,
+    /// A smaller insertion.
+    pub(super) resize: Option<Resize>,
 }
 
 /// Where the plate comes from, for messages.
@@ -146,6 +251,7 @@ pub(super) fn settings(a: &InsertSettings) -> Result<Settings> {
         response: a.response.clone(),
         record_out: a.out.clone(),
         in_sequence: a.sequence.is_some(),
+        resize: a.resize,
     })
 }
 
