@@ -12,7 +12,7 @@ fn main() {
         .map(|p| {
             let img = inlay_io::read_luma8(std::path::Path::new(p)).expect("read");
             let corners = detect_chessboard(&img, size).map_err(|e| e.to_string());
-            ViewInput { image: p.clone(), width: img.width, height: img.height, corners }
+            ViewInput { image: p.clone(), width: img.width, height: img.height, corners, ids: None }
         })
         .collect();
     let t1 = t.elapsed().as_secs_f64();

@@ -46,7 +46,13 @@ fn to_vec(c: &[[f64; 2]]) -> Vec<DVec2> {
 fn run(set: &[(String, Vec<DVec2>)], fix_aspect: bool) -> Calibration {
     let views: Vec<ViewInput> = set
         .iter()
-        .map(|(n, c)| ViewInput { image: n.clone(), width: 640, height: 480, corners: Ok(c.clone()) })
+        .map(|(n, c)| ViewInput {
+            image: n.clone(),
+            width: 640,
+            height: 480,
+            corners: Ok(c.clone()),
+            ids: None,
+        })
         .collect();
     let flags = CalibrationFlags { fix_aspect, ..Default::default() };
     calibrate(&views, Chessboard::of(SIZE, SQUARE), flags, None).expect("calibrate")

@@ -10,6 +10,7 @@ use glam::{DMat3, DVec2, DVec3};
 use inlay_core::{Distortion, PinholeCamera};
 use serde::{Deserialize, Serialize};
 
+use crate::detect::{BoardCorners, DetectError, MIN_PARTIAL_CORNERS};
 use crate::lm::{self, CalibrationFlags, IntrinsicParams, Pose, ViewObservations};
 use crate::zhang;
 
@@ -37,6 +38,27 @@ pub struct ViewInput {
     pub height: usize,
     /// Detected corners (row by row) or the reason there are none.
     pub corners: Result<Vec<DVec2>, String>,
+    /// For a partly visible board ([`BoardCorners::partial`]), the board index `j · cols + i` of
+    /// each corner, relative to an unknown offset; `None` for the whole board, row by row.
+    /// Partial views constrain the intrinsics and distortion only, and cannot be the reference.
+    pub ids: Option<Vec<usize>>,
+}
+
+impl ViewInput {
+    /// A view from the detector's outcome ([`crate::detect_board`]).
+    pub fn detected(
+        image: String,
+        width: usize,
+        height: usize,
+        board: Result<BoardCorners, DetectError>,
+    ) -> Self {
+        let (corners, ids) = match board {
+            Ok(b) if b.partial => (Ok(b.pixels), Some(b.ids)),
+            Ok(b) => (Ok(b.pixels), None),
+            Err(e) => (Err(e.to_string()), None),
+        };
+        Self { image, width, height, corners, ids }
+    }
 }
 
 /// Standard deviations of the intrinsics (`null` when held fixed).
@@ -71,6 +93,14 @@ pub struct ViewReport {
     pub found: bool,
     /// Whether the view took part in the final fit.
     pub used: bool,
+    /// Only part of the board was seen: the view constrains the intrinsics and distortion, and
+    /// its `R`, `t` are those of the frame of its own corner labelling (the board's, shifted by
+    /// an unknown whole number of squares).
+    #[serde(default)]
+    pub partial: bool,
+    /// Corners of this view in the final fit (`null` when it is not used).
+    #[serde(default)]
+    pub corners_used: Option<usize>,
     /// Why the view was not found or not used (`null` when it was used).
     pub reason: Option<String>,
     /// Anything worth knowing about a used view (e.g. a slightly different image size).
@@ -86,6 +116,9 @@ pub struct ViewReport {
     /// Detected corners (pixels), row by row; omitted from JSON.
     #[serde(skip)]
     pub corners: Option<Vec<DVec2>>,
+    /// Board indices of `corners` for a partial view (see [`ViewInput::ids`]); omitted from JSON.
+    #[serde(skip)]
+    pub ids: Option<Vec<usize>>,
 }
 
 /// The calibration artifact. Its `width`, `height`, `K`, `dist`, `R`, `t` keys make it a
@@ -128,6 +161,11 @@ pub enum CalibrationError {
         /// Why.
         reason: String,
     },
+    /// No used view shows the whole board, so none can define the world frame.
+    #[error(
+        "no used view shows the whole board: the reference view defines the world frame and must show all of it"
+    )]
+    NoWholeBoard,
     /// The closed-form initialisation failed.
     #[error("initialisation failed: {0}")]
     Initialisation(String),
@@ -171,15 +209,34 @@ pub fn calibrate(
         if let Some(reason) = reports.get(r).and_then(|v| v.reason.clone()) {
             return Err(CalibrationError::Reference { image: reports[r].image.clone(), reason });
         }
+        // A partial view's corner labels are relative (unknown offset): it cannot define the
+        // world frame.
+        if let Some(v) = reports.get(r).filter(|v| v.partial) {
+            return Err(CalibrationError::Reference {
+                image: v.image.clone(),
+                reason: format!(
+                    "only part of the board is visible ({} of its {n_corners} corners): the reference view \
+                     defines the world frame and must show the whole board",
+                    v.corners.as_ref().map_or(0, |c| c.len())
+                ),
+            });
+        }
     }
+    // Every view's board points, in the order of its corners (a partial view's subset).
     let world = board.world_points();
+    let worlds: Vec<Vec<DVec3>> = views
+        .iter()
+        .map(|v| match &v.ids {
+            Some(ids) => ids.iter().filter_map(|&k| world.get(k).copied()).collect(),
+            None => world.clone(),
+        })
+        .collect();
     let mut used: Vec<usize> = (0..views.len()).filter(|&i| reports[i].used).collect();
     if used.len() < MIN_VIEWS {
         return Err(too_few(&used, &reports));
     }
-    let fit = Fit { views, world: &world, flags };
-    let board2d: Vec<DVec2> = world.iter().map(|p| DVec2::new(p.x, p.y)).collect();
-    let (k0, poses0) = fit.initial_guess(&used, &board2d, (width as f64, height as f64))?;
+    let fit = Fit { views, worlds: &worlds, n_corners, flags };
+    let (k0, poses0) = fit.initial_guess(&used, (width as f64, height as f64))?;
 
     // Levenberg–Marquardt, then outlier rejection and a refit.
     let intr0: IntrinsicParams = [k0[0], k0[1], k0[2], k0[3], 0.0, 0.0, 0.0, 0.0, 0.0];
@@ -194,9 +251,10 @@ pub fn calibrate(
     }
     for (k, &i) in used.iter().enumerate() {
         reports[i].rms_px = Some(solution.view_rms_px[k]);
+        reports[i].corners_used = Some(fit.pixels(i).len());
     }
     let intr = solution.intrinsics;
-    fit.pose_left_out_views(&board2d, n_corners, intr, &mut all_poses, &mut reports);
+    fit.pose_left_out_views(intr, &mut all_poses, &mut reports);
     for (rep, p) in reports.iter_mut().zip(&all_poses) {
         if let (Some(p), true) = (p, rep.found && rep.rms_px.is_some()) {
             rep.r = Some(to_rows(&p.r));
@@ -205,7 +263,10 @@ pub fn calibrate(
     }
     let reference = match reference {
         Some(r) => r,
-        None => (0..views.len()).rev().find(|&i| reports[i].used).unwrap_or(used[used.len() - 1]),
+        None => (0..views.len())
+            .rev()
+            .find(|&i| reports[i].used && !reports[i].partial)
+            .ok_or(CalibrationError::NoWholeBoard)?,
     };
     let ref_pose =
         all_poses.get(reference).copied().flatten().ok_or_else(|| CalibrationError::Reference {
@@ -300,10 +361,11 @@ fn kmat(k: &[f64; 4]) -> DMat3 {
     DMat3::from_cols(DVec3::new(k[0], 0.0, 0.0), DVec3::new(0.0, k[1], 0.0), DVec3::new(k[2], k[3], 1.0))
 }
 
-/// What every fitting step shares: the views, the board's corners and the flags.
+/// What every fitting step shares: the views, each view's board points and the flags.
 struct Fit<'a> {
     views: &'a [ViewInput],
-    world: &'a [DVec3],
+    worlds: &'a [Vec<DVec3>],
+    n_corners: usize,
     flags: CalibrationFlags,
 }
 
@@ -312,17 +374,24 @@ impl Fit<'_> {
         self.views[i].corners.as_ref().map(|c| c.as_slice()).unwrap_or(&[])
     }
 
+    /// The board-plane (X, Y) of view `i`'s corners.
+    fn board2d(&self, i: usize) -> Vec<DVec2> {
+        self.worlds[i].iter().map(|p| DVec2::new(p.x, p.y)).collect()
+    }
+
     /// Closed-form initialisation (Zhang 2000): `[fx, fy, cx, cy]` and a pose per used view.
+    /// A partial view's homography maps its relatively labelled corners: an in-plane shift of
+    /// the board frame leaves the homography's first two columns, which carry Zhang's
+    /// constraints, unchanged.
     fn initial_guess(
         &self,
         used: &[usize],
-        board2d: &[DVec2],
         (w, h): (f64, f64),
     ) -> Result<([f64; 4], Vec<Pose>), CalibrationError> {
         let (views, flags) = (self.views, self.flags);
         let mut hs = Vec::new();
         for &i in used {
-            hs.push(zhang::homography(board2d, self.pixels(i)).ok_or_else(|| {
+            hs.push(zhang::homography(&self.board2d(i), self.pixels(i)).ok_or_else(|| {
                 CalibrationError::Initialisation(format!("degenerate corner layout in {}", views[i].image))
             })?);
         }
@@ -366,7 +435,7 @@ impl Fit<'_> {
         loop {
             let obs: Vec<ViewObservations> = used
                 .iter()
-                .map(|&i| ViewObservations { world: self.world, pixels: self.pixels(i) })
+                .map(|&i| ViewObservations { world: &self.worlds[i], pixels: self.pixels(i) })
                 .collect();
             let init: Vec<Pose> = used.iter().map(|&i| all_poses[i].unwrap_or(fallback_pose)).collect();
             let solution = lm::refine(&obs, intr, init, self.flags).ok_or_else(|| {
@@ -399,26 +468,51 @@ impl Fit<'_> {
     /// Views with a board that were left out: pose with the intrinsics fixed.
     fn pose_left_out_views(
         &self,
-        board2d: &[DVec2],
-        n_corners: usize,
         intr: IntrinsicParams,
         all_poses: &mut [Option<Pose>],
         reports: &mut [ViewReport],
     ) {
         let pose_only = CalibrationFlags { fix_intrinsics: true, ..self.flags };
         for i in 0..self.views.len() {
-            if reports[i].used || !reports[i].found || self.pixels(i).len() != n_corners {
+            if reports[i].used || !reports[i].found || label_problem(&self.views[i], self.n_corners).is_some()
+            {
                 continue;
             }
-            let start = zhang::homography(board2d, self.pixels(i)).and_then(|hm| {
+            let start = zhang::homography(&self.board2d(i), self.pixels(i)).and_then(|hm| {
                 zhang::pose_from_homography(&hm, &kmat(&[intr[0], intr[1], intr[2], intr[3]]))
             });
             if let Some((r, t)) = start {
-                let obs = [ViewObservations { world: self.world, pixels: self.pixels(i) }];
+                let obs = [ViewObservations { world: &self.worlds[i], pixels: self.pixels(i) }];
                 if let Some(s) = lm::refine(&obs, intr, vec![Pose { r, t }], pose_only) {
                     all_poses[i] = Some(s.poses[0]);
                     reports[i].rms_px = Some(s.view_rms_px[0]);
                 }
+            }
+        }
+    }
+}
+
+/// Why a view's corners cannot be matched to board points, if they cannot: a whole board
+/// needs all `n_corners`; a partial one a valid, distinct board index per corner and at least
+/// [`MIN_PARTIAL_CORNERS`] corners.
+fn label_problem(v: &ViewInput, n_corners: usize) -> Option<String> {
+    let c = v.corners.as_ref().ok()?;
+    match &v.ids {
+        None if c.len() != n_corners => Some(format!("{} corners detected, expected {n_corners}", c.len())),
+        None => None,
+        Some(ids) => {
+            let mut seen = vec![false; n_corners];
+            let valid = ids.len() == c.len()
+                && ids.iter().all(|&k| k < n_corners && !std::mem::replace(&mut seen[k], true));
+            if !valid {
+                Some(format!("the corners' board indices do not match its {} corners", c.len()))
+            } else if c.len() < MIN_PARTIAL_CORNERS {
+                Some(format!(
+                    "only {} corners of a partial board, need at least {MIN_PARTIAL_CORNERS}",
+                    c.len()
+                ))
+            } else {
+                None
             }
         }
     }
@@ -430,9 +524,7 @@ fn view_reports(views: &[ViewInput], n_corners: usize, width: usize, height: usi
         .iter()
         .map(|v| {
             let (found, reason) = match &v.corners {
-                Ok(c) if c.len() != n_corners => {
-                    (true, Some(format!("{} corners detected, expected {n_corners}", c.len())))
-                }
+                Ok(_) if label_problem(v, n_corners).is_some() => (true, label_problem(v, n_corners)),
                 Ok(_)
                     if v.width.abs_diff(width) > SIZE_TOLERANCE_PX
                         || v.height.abs_diff(height) > SIZE_TOLERANCE_PX =>
@@ -459,12 +551,15 @@ fn view_reports(views: &[ViewInput], n_corners: usize, width: usize, height: usi
                 image: v.image.clone(),
                 found,
                 used: reason.is_none(),
+                partial: v.ids.is_some(),
+                corners_used: None,
                 reason,
                 note,
                 rms_px: None,
                 r: None,
                 t: None,
                 corners: v.corners.as_ref().ok().cloned(),
+                ids: v.ids.clone(),
             }
         })
         .collect()

@@ -18,6 +18,12 @@
 //!    predicted by quadratic or linear extrapolation along a grid line, or by completing a
 //!    parallelogram, and the nearest candidate within a fraction of the local spacing is
 //!    taken. This follows the board through strong lens distortion and perspective.
+//!    When no grid has the board's size, the largest one is classified: larger than the board
+//!    → another board ([`DetectError::WrongSize`]); a complete rectangle with room for its
+//!    next lattice line inside the image all round and no corners there → a whole board of
+//!    another size (also `WrongSize`); otherwise (cut by the frame, ragged, with holes) a
+//!    **partial board** ([`BoardCorners::partial`]; at least [`MIN_PARTIAL_CORNERS`] corners
+//!    spanning [`MIN_PARTIAL_SPAN`] rows and columns), labelled relative to an unknown offset.
 //! 5. **Ordering** (see the crate's `# Conventions`): rows of `cols` corners; the image-space
 //!    turn from the row direction to the column direction is clockwise (x right, y down);
 //!    the square between corners (0,0), (1,0), (0,1), (1,1) is dark. This reproduces
@@ -81,8 +87,33 @@ const SUBPIX_HALF_MIN: usize = 2;
 const SUBPIX_HALF_MAX: usize = 12;
 /// Gaussian σ (pixels) of the smoothing before the sub-pixel gradients.
 pub const SUBPIX_SIGMA: f32 = 1.0;
+/// Fewest corners of a partly visible board ([`BoardCorners::partial`]) …
+pub const MIN_PARTIAL_CORNERS: usize = 9;
+/// … which must span at least this many columns and rows of the board's lattice.
+pub const MIN_PARTIAL_SPAN: usize = 3;
+/// A grid of another size is a whole board (reported as [`DetectError::WrongSize`]) when the
+/// next lattice line beyond each side is at least this many pixels inside the image, plus
+/// [`GROW_TOLERANCE`] of the spacing (corner candidates are only searched this far in).
+const WHOLE_MARGIN_PX: f64 = 8.0;
 
 pub use inlay_core::BoardSize;
+
+/// A detected board: corner pixels with their board indices.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BoardCorners {
+    /// Corner positions in pixels (centre of the top-left pixel at (0, 0)).
+    pub pixels: Vec<DVec2>,
+    /// Board index `j · cols + i` of each corner (corner (i, j) is at world `(i·s, −j·s, 0)`).
+    pub ids: Vec<usize>,
+    /// Only part of the board was seen (it leaves the frame, or something hides it). The rule:
+    /// a partial board must show at least [`MIN_PARTIAL_CORNERS`] corners in one connected
+    /// grid spanning at least [`MIN_PARTIAL_SPAN`] columns and rows, and no more columns and
+    /// rows than the board has. Its `ids` are relative: the true corner of index (i, j) is
+    /// (i + a, j + b) for one unknown offset (a, b) (and, on a board of equal sides or whose
+    /// colouring is symmetric under a half turn, one unknown turn), so such a view constrains
+    /// the intrinsics and the distortion, never the world frame.
+    pub partial: bool,
+}
 
 /// Why a board was not found in an image.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -111,6 +142,18 @@ pub enum DetectError {
         /// Corners of a complete board.
         total: usize,
     },
+    /// Only part of the board is visible, too little of it to use.
+    #[error(
+        "too little of the {expected} board is visible: the largest grid of corners has {found}; a partly \
+         visible board needs at least {MIN_PARTIAL_CORNERS} corners spanning {MIN_PARTIAL_SPAN} rows and \
+         {MIN_PARTIAL_SPAN} columns"
+    )]
+    TooFewCorners {
+        /// Expected board size.
+        expected: BoardSize,
+        /// Corners in the largest grid found.
+        found: usize,
+    },
     /// A grid was found but not of the expected size.
     #[error("found a {found_cols}x{found_rows} grid of corners ({found} corners), expected {expected} (check --board)")]
     WrongSize {
@@ -137,11 +180,34 @@ struct Candidate {
     response: f32,
 }
 
-/// Detects the inner corners of a `size` chessboard in an 8-bit grey image.
+/// Detects the inner corners of a `size` chessboard in an 8-bit grey image, the whole board
+/// only.
 ///
 /// Returns `cols × rows` corners in pixels (centre of the top-left pixel at (0, 0)), row by
-/// row, in the order described in the module docs.
+/// row, in the order described in the module docs. A board seen only in part is
+/// [`DetectError::Incomplete`]; [`detect_board`] returns its corners.
 pub fn detect_chessboard(img: &Image<u8>, size: BoardSize) -> Result<Vec<DVec2>, DetectError> {
+    let b = detect_board(img, size)?;
+    if b.partial {
+        return Err(DetectError::Incomplete {
+            expected: size,
+            found: b.pixels.len(),
+            total: size.cols * size.rows,
+        });
+    }
+    Ok(b.pixels)
+}
+
+/// Detects a `size` chessboard, whole or in part (leaving the frame, partly hidden).
+///
+/// A whole board gives every corner row by row (`ids` = 0, 1, …). A partly visible one
+/// (see [`BoardCorners::partial`] for the rule) gives the corners found, each with a board
+/// index consistent with the lattice: neighbours on the board are neighbours in the indices,
+/// the turn from rows to columns is clockwise as on a whole board, and where squares are
+/// visible the square at even `i + j` is dark; the offset of the indices from the true board
+/// corners is unknown. A grid of another size that lies whole in the image with room for its
+/// outer squares all round is [`DetectError::WrongSize`], not a partial board.
+pub fn detect_board(img: &Image<u8>, size: BoardSize) -> Result<BoardCorners, DetectError> {
     if size.cols < 3 || size.rows < 3 {
         return Err(DetectError::BoardTooSmall(size));
     }
@@ -150,28 +216,73 @@ pub fn detect_chessboard(img: &Image<u8>, size: BoardSize) -> Result<Vec<DVec2>,
     }
     let g = gray::to_f32(img);
     // Large photos are searched on a half-resolution pyramid level first (faster, and fewer
-    // texture candidates); the full resolution is searched when that fails.
+    // texture candidates); the full resolution is searched when that fails or finds only part
+    // of the board.
     let mut levels = vec![];
     let mut coarse = g.clone();
     while coarse.width.max(coarse.height) > PYRAMID_MAX_DIM {
         coarse = gray::downsample2(&coarse);
         levels.push(coarse.clone());
     }
-    let mut found = None;
+    let mut found: Option<Grid> = None;
     for (k, level) in levels.iter().enumerate().rev() {
-        if let Ok(c) = find_grid(level, size) {
+        if let Ok(mut grid) = find_grid(level, size) {
             // Pixel centre (x, y) of level k is (s·x + (s − 1)/2, …) at full resolution, s = 2^(k+1).
             let s = (1u64 << (k + 1)) as f64;
-            found = Some(c.iter().map(|p| *p * s + DVec2::splat((s - 1.0) / 2.0)).collect::<Vec<_>>());
-            break;
+            for p in &mut grid.corners {
+                *p = *p * s + DVec2::splat((s - 1.0) / 2.0);
+            }
+            let whole = !grid.partial;
+            if found.as_ref().is_none_or(|f| grid.corners.len() > f.corners.len()) {
+                found = Some(grid);
+            }
+            if whole {
+                break;
+            }
         }
     }
-    let mut corners = match found {
-        Some(c) => c,
-        None => find_grid(&g, size)?,
+    let grid = match found {
+        Some(f) if !f.partial => f,
+        coarse => match (find_grid(&g, size), coarse) {
+            (Ok(fine), Some(c)) if fine.partial && fine.corners.len() < c.corners.len() => c,
+            (Ok(fine), _) => fine,
+            (Err(_), Some(c)) => c,
+            (Err(e), None) => return Err(e),
+        },
     };
-    refine_all(&mut corners, size, &g)?;
-    Ok(corners)
+    let refined = refine_all(&grid.corners, &grid.cells, &g);
+    let mut out = BoardCorners { pixels: Vec::new(), ids: Vec::new(), partial: grid.partial };
+    for (k, (p, &(i, j))) in refined.iter().zip(&grid.cells).enumerate() {
+        match p {
+            Some(p) => {
+                out.pixels.push(*p);
+                out.ids.push(j * size.cols + i);
+            }
+            // A whole board needs every corner; a partial one drops those that cannot be refined
+            // (at the image border) and must still meet the minimum.
+            None if !grid.partial => return Err(DetectError::Refinement(k)),
+            None => {}
+        }
+    }
+    if out.partial && !partial_is_enough(&grid.cells, &refined) {
+        return Err(DetectError::TooFewCorners { expected: size, found: out.pixels.len() });
+    }
+    Ok(out)
+}
+
+/// Whether the refined corners of a partial grid still meet the rule of
+/// [`BoardCorners::partial`].
+fn partial_is_enough(cells: &[(usize, usize)], refined: &[Option<DVec2>]) -> bool {
+    let kept: Vec<(usize, usize)> =
+        cells.iter().zip(refined).filter(|(_, p)| p.is_some()).map(|(c, _)| *c).collect();
+    let span = |f: fn(&(usize, usize)) -> usize| {
+        let lo = kept.iter().map(f).min().unwrap_or(0);
+        let hi = kept.iter().map(f).max().unwrap_or(0);
+        hi + 1 - lo
+    };
+    kept.len() >= MIN_PARTIAL_CORNERS
+        && span(|c| c.0) >= MIN_PARTIAL_SPAN
+        && span(|c| c.1) >= MIN_PARTIAL_SPAN
 }
 
 /// Sub-pixel refinement of `p` in `g` on a local patch: smoothing (σ = [`SUBPIX_SIGMA`]) and
@@ -209,8 +320,16 @@ fn refine_local(g: &Gray, p: DVec2, half: usize, dirs: Option<[DVec2; 2]>) -> Op
     .map(|q| q + origin)
 }
 
+/// A grid found on one image (pyramid level): corners (not yet refined) with their board
+/// cells (i, j), row by row; a whole board has all `cols × rows` of them.
+struct Grid {
+    corners: Vec<DVec2>,
+    cells: Vec<(usize, usize)>,
+    partial: bool,
+}
+
 /// Steps 1–5 on one image (pyramid level): the ordered, not yet refined, corners.
-fn find_grid(g: &Gray, size: BoardSize) -> Result<Vec<DVec2>, DetectError> {
+fn find_grid(g: &Gray, size: BoardSize) -> Result<Grid, DetectError> {
     let smooth = gray::gaussian_blur(g, DETECT_SIGMA);
     let cands = find_candidates(&smooth);
     if cands.is_empty() {
@@ -224,49 +343,75 @@ fn find_grid(g: &Gray, size: BoardSize) -> Result<Vec<DVec2>, DetectError> {
         RING_RADII.iter().find_map(|&r| ring_test(&smooth, q, r)).map(|_| q)
     };
     let mut cands = cands;
-    let grid = assemble_grid(&mut cands, size, &verify)?;
-    let corners = order_grid(&grid, &cands, size, &smooth);
-    if corners.len() != size.cols * size.rows {
+    let (grid, partial) = assemble_grid(&mut cands, size, &verify, (g.width, g.height))?;
+    let ordered = order_grid(&grid, &cands, size, &smooth);
+    if ordered.is_empty() || (!partial && ordered.len() != size.cols * size.rows) {
         return Err(DetectError::NoCorners);
     }
-    Ok(corners)
+    let (cells, corners) = ordered.into_iter().unzip();
+    Ok(Grid { corners, cells, partial })
 }
 
-/// Refines every corner with a window scaled to its distance to the nearest grid neighbour.
-fn refine_all(corners: &mut [DVec2], size: BoardSize, g: &Gray) -> Result<(), DetectError> {
-    let original = corners.to_vec();
-    for j in 0..size.rows {
-        for i in 0..size.cols {
-            let k = j * size.cols + i;
+/// Refines every corner with a window scaled to its distance to the nearest grid neighbour;
+/// `None` where the refinement fails. `cells` are the corners' board cells (any subset of the
+/// board for a partial grid).
+fn refine_all(corners: &[DVec2], cells: &[(usize, usize)], g: &Gray) -> Vec<Option<DVec2>> {
+    let index: HashMap<(usize, usize), usize> = cells.iter().enumerate().map(|(k, c)| (*c, k)).collect();
+    let at = |i: i64, j: i64| -> Option<DVec2> {
+        (i >= 0 && j >= 0).then(|| index.get(&(i as usize, j as usize)).map(|&k| corners[k])).flatten()
+    };
+    // The run of consecutive corners through (i, j) along a grid line, and (i, j)'s place in it.
+    let run = |i: i64, j: i64, di: i64, dj: i64| -> (Vec<DVec2>, usize) {
+        let mut lo = 0;
+        while at(i - (lo + 1) * di, j - (lo + 1) * dj).is_some() {
+            lo += 1;
+        }
+        let mut v = Vec::new();
+        let mut k = -lo;
+        while let Some(p) = at(i + k * di, j + k * dj) {
+            v.push(p);
+            k += 1;
+        }
+        (v, lo as usize)
+    };
+    let tangent = |(p, m): (Vec<DVec2>, usize)| match p.len() {
+        0 | 1 => None,
+        2 => Some(p[1] - p[0]),
+        _ => Some(line_tangent(&p, m)),
+    };
+    cells
+        .iter()
+        .enumerate()
+        .map(|(k, &(i, j))| {
+            let (i, j) = (i as i64, j as i64);
             let mut spacing = f64::INFINITY;
+            let mut boundary = false;
             for (di, dj) in [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)] {
-                let (ni, nj) = (i as i64 + di, j as i64 + dj);
-                if ni >= 0 && nj >= 0 && (ni as usize) < size.cols && (nj as usize) < size.rows {
-                    let n = nj as usize * size.cols + ni as usize;
-                    spacing = spacing.min((original[n] - original[k]).length());
+                match at(i + di, j + dj) {
+                    Some(n) => spacing = spacing.min((n - corners[k]).length()),
+                    None => boundary = true,
                 }
+            }
+            if !spacing.is_finite() {
+                return None;
             }
             let half =
                 ((spacing * SUBPIX_WINDOW_FRACTION).round() as usize).clamp(SUBPIX_HALF_MIN, SUBPIX_HALF_MAX);
-            // An inner corner's window stays within its four squares. A corner of the outer
-            // ring sees beyond the outer squares, whose extent in the image is unknown (a
-            // foreshortened outer row, the board's outline, a rim): there only pixels on the
+            // An inner corner's window stays within its four squares. A corner on the edge of
+            // the grid (the board's outer ring, or the edge of the visible part) sees beyond the
+            // outer squares, whose extent in the image is unknown (a foreshortened outer row,
+            // the board's outline, a rim, whatever hides the rest): there only pixels on the
             // two grid lines through the corner count. (Gating the inner corners too costs
             // accuracy on clean views; see BENCHMARKS.md.)
-            let boundary = i == 0 || j == 0 || i + 1 == size.cols || j + 1 == size.rows;
-            let gate = boundary.then(|| {
-                let row: Vec<DVec2> = (0..size.cols).map(|ii| original[j * size.cols + ii]).collect();
-                let col: Vec<DVec2> = (0..size.rows).map(|jj| original[jj * size.cols + i]).collect();
-                [line_tangent(&row, i), line_tangent(&col, j)]
-            });
+            let gate = if boundary {
+                tangent(run(i, j, 1, 0)).zip(tangent(run(i, j, 0, 1))).map(|(a, b)| [a, b])
+            } else {
+                None
+            };
             // Narrower windows are tried when a wide one fails (blur, a nearby edge of the board).
-            corners[k] = (SUBPIX_HALF_MIN..=half)
-                .rev()
-                .find_map(|hw| refine_local(g, original[k], hw, gate))
-                .ok_or(DetectError::Refinement(k))?;
-        }
-    }
-    Ok(())
+            (SUBPIX_HALF_MIN..=half).rev().find_map(|hw| refine_local(g, corners[k], hw, gate))
+        })
+        .collect()
 }
 
 /// Direction of the (lens-curved) grid line through `p[m]`, from a parabola through three
@@ -448,19 +593,21 @@ fn line_angle(v: DVec2, dir: f64) -> f64 {
 
 type Cell = (i64, i64);
 
-/// Step 4: grows grids from seeds and returns the first with the board's size.
 /// Checks a predicted corner: its refined position, or `None` if there is no corner there.
 type Verify<'a> = &'a dyn Fn(DVec2, f64) -> Option<DVec2>;
 
+/// Step 4: grows grids from seeds and returns the first with the board's size; failing that,
+/// the largest grid as a partial board (`true`) when it can be one (see [`classify`]).
 fn assemble_grid(
     cands: &mut Vec<Candidate>,
     size: BoardSize,
     verify: Verify,
-) -> Result<HashMap<Cell, usize>, DetectError> {
+    image: (usize, usize),
+) -> Result<(HashMap<Cell, usize>, bool), DetectError> {
     let mut order: Vec<usize> = (0..cands.len()).collect();
     order.sort_by(|&a, &b| cands[b].response.total_cmp(&cands[a].response));
     let mut visited = vec![false; cands.len()];
-    let mut best: Option<(usize, usize, usize)> = None;
+    let mut best: Option<HashMap<Cell, usize>> = None;
     let mut tried = 0;
     for &seed in &order {
         if visited[seed] {
@@ -474,32 +621,88 @@ fn assemble_grid(
         for &c in grid.values() {
             visited[c] = true;
         }
-        let (w, h) = bbox(&grid);
         if let Some(board) = full_window(&grid, size) {
-            return Ok(board);
+            return Ok((board, false));
         }
         if let Some(board) = fill_holes(&grid, cands, size, verify) {
-            return Ok(board);
+            return Ok((board, false));
         }
-        if best.is_none_or(|b| grid.len() > b.2) {
-            best = Some((w, h, grid.len()));
+        if best.as_ref().is_none_or(|b| grid.len() > b.len()) {
+            best = Some(grid);
         }
     }
     match best {
-        Some((w, h, n)) => {
-            // Report the grid in the user's orientation when it is transposed.
-            let (fc, fr) = if (w < h) == (size.cols < size.rows) { (w, h) } else { (h, w) };
-            if (fc, fr) == (size.cols, size.rows) {
-                return Err(DetectError::Incomplete {
-                    expected: size,
-                    found: n,
-                    total: size.cols * size.rows,
-                });
-            }
-            Err(DetectError::WrongSize { expected: size, found_cols: fc, found_rows: fr, found: n })
-        }
+        Some(grid) => classify(grid, cands, size, verify, image).map(|g| (g, true)),
         None => Err(DetectError::NoCorners),
     }
+}
+
+/// Decides what the largest grid, not a whole `size` board, is:
+/// * larger than the board in either orientation: a board of another size ([`DetectError::WrongSize`]);
+/// * a complete rectangle of corners (at least 3×3) whose next lattice line beyond every side
+///   lies well inside the image (more than [`WHOLE_MARGIN_PX`] + [`GROW_TOLERANCE`] spacings
+///   from the border) and shows no corners there: the board ends there, so it is a whole
+///   smaller board, [`DetectError::WrongSize`] too (a board hidden exactly along a grid line
+///   reads the same way);
+/// * otherwise (it touches the image border, has missing corners or a ragged outline) a part
+///   of the board, usable when it meets the rule of [`BoardCorners::partial`].
+fn classify(
+    grid: HashMap<Cell, usize>,
+    cands: &[Candidate],
+    size: BoardSize,
+    verify: Verify,
+    image: (usize, usize),
+) -> Result<HashMap<Cell, usize>, DetectError> {
+    let (w, h) = bbox(&grid);
+    let n = grid.len();
+    // Report the grid in the user's orientation when it is transposed.
+    let (fc, fr) = if (w < h) == (size.cols < size.rows) { (w, h) } else { (h, w) };
+    let wrong = DetectError::WrongSize { expected: size, found_cols: fc, found_rows: fr, found: n };
+    let fits = (w <= size.cols && h <= size.rows) || (w <= size.rows && h <= size.cols);
+    if !fits || (n == w * h && w >= 3 && h >= 3 && ends_inside(&grid, cands, verify, image)) {
+        return Err(wrong);
+    }
+    if n < MIN_PARTIAL_CORNERS || w.min(h) < MIN_PARTIAL_SPAN {
+        return Err(DetectError::TooFewCorners { expected: size, found: n });
+    }
+    Ok(grid)
+}
+
+/// Whether a complete rectangular grid ends inside the image: every cell of the next lattice
+/// line beyond each side (predicted as in the growth) is well inside the image, and fewer than
+/// a quarter of them pass the corner test (more would mean the board goes on and the growth
+/// stalled).
+fn ends_inside(
+    grid: &HashMap<Cell, usize>,
+    cands: &[Candidate],
+    verify: Verify,
+    (iw, ih): (usize, usize),
+) -> bool {
+    let i0 = grid.keys().map(|c| c.0).min().unwrap_or(0);
+    let j0 = grid.keys().map(|c| c.1).min().unwrap_or(0);
+    let (w, h) = bbox(grid);
+    let (w, h) = (w as i64, h as i64);
+    let mut beyond: Vec<Cell> = Vec::new();
+    for i in 0..w {
+        beyond.push((i0 + i, j0 - 1));
+        beyond.push((i0 + i, j0 + h));
+    }
+    for j in 0..h {
+        beyond.push((i0 - 1, j0 + j));
+        beyond.push((i0 + w, j0 + j));
+    }
+    let mut corners = 0;
+    for &c in &beyond {
+        let Some((p, spacing)) = predict(grid, cands, c) else { return false };
+        let m = WHOLE_MARGIN_PX + GROW_TOLERANCE * spacing;
+        if !(p.x >= m && p.y >= m && p.x <= iw as f64 - 1.0 - m && p.y <= ih as f64 - 1.0 - m) {
+            return false;
+        }
+        if verify(p, spacing).is_some_and(|q| (q - p).length() < GROW_TOLERANCE * spacing) {
+            corners += 1;
+        }
+    }
+    4 * corners < beyond.len()
 }
 
 /// Completes a grid with the board's extent and at most [`MAX_FILLED_CORNERS`] missing
@@ -711,50 +914,91 @@ fn predict(grid: &HashMap<Cell, usize>, cands: &[Candidate], n: Cell) -> Option<
     (count > 0.0).then(|| (sum / count, spacing))
 }
 
-/// Step 5: orders the grid into rows of `cols` corners following the crate's convention.
-fn order_grid(grid: &HashMap<Cell, usize>, cands: &[Candidate], size: BoardSize, l: &Gray) -> Vec<DVec2> {
+/// Step 5: labels the grid's cells (i, j) following the crate's convention and returns the
+/// corners row by row. For a whole board that is every cell; a partial grid is placed in the
+/// board's index range with its bounding box at (0, 0) (or one place further along, to put a
+/// dark square there), with the same rules where they apply (clockwise from rows to columns;
+/// the square at even `i + j` dark when squares are visible).
+fn order_grid(
+    grid: &HashMap<Cell, usize>,
+    cands: &[Candidate],
+    size: BoardSize,
+    l: &Gray,
+) -> Vec<((usize, usize), DVec2)> {
     let i0 = grid.keys().map(|c| c.0).min().unwrap_or(0);
     let j0 = grid.keys().map(|c| c.1).min().unwrap_or(0);
     let (w, h) = bbox(grid);
-    let at = |i: usize, j: usize| {
-        grid.get(&(i0 + i as i64, j0 + j as i64)).map(|&k| cands[k].p).unwrap_or(DVec2::ZERO)
-    };
-    // The eight symmetries of the index rectangle; keep those giving cols × rows.
-    let mut options: Vec<Vec<DVec2>> = Vec::new();
+    let at = |i: i64, j: i64| grid.get(&(i0 + i, j0 + j)).map(|&k| cands[k].p);
+    // Handedness of the grown grid: the image turn from its i to its j direction, voted over
+    // every corner with a neighbour along each.
+    let mut turn = 0.0;
+    // Mean brightness of the squares (all four corners found) at even and at odd i + j.
+    let (mut even, mut odd) = ((0.0, 0), (0.0, 0));
+    for j in 0..h as i64 {
+        for i in 0..w as i64 {
+            let Some(p) = at(i, j) else { continue };
+            for (di, dj) in [(1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                if let (Some(a), Some(b)) = (at(i + di, j), at(i, j + dj)) {
+                    let (u, v) = (a - p, b - p);
+                    turn += (u.x * v.y - u.y * v.x).signum() * (di * dj) as f64;
+                }
+            }
+            if let (Some(a), Some(b), Some(c)) = (at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)) {
+                let m = (p + a + b + c) * 0.25;
+                let v = gray::sample(l, m.x as f32, m.y as f32) as f64;
+                let s = if (i + j) % 2 == 0 { &mut even } else { &mut odd };
+                s.0 += v;
+                s.1 += 1;
+            }
+        }
+    }
+    let even_dark = (even.1 > 0 && odd.1 > 0).then(|| (even.0 / even.1 as f64) < odd.0 / odd.1 as f64);
+    // The eight symmetries of the index rectangle; keep those that fit the board, turn
+    // clockwise and (where colour tells) put a dark square first.
+    let mut options: Vec<Vec<((usize, usize), DVec2)>> = Vec::new();
+    let mut dark_options = Vec::new();
     for transpose in [false, true] {
         let (gw, gh) = if transpose { (h, w) } else { (w, h) };
-        if gw != size.cols || gh != size.rows {
+        if gw > size.cols || gh > size.rows {
             continue;
         }
         for flip_i in [false, true] {
             for flip_j in [false, true] {
-                let mut v = Vec::with_capacity(gw * gh);
-                for j in 0..gh {
-                    for i in 0..gw {
-                        let ii = if flip_i { gw - 1 - i } else { i };
-                        let jj = if flip_j { gh - 1 - j } else { j };
-                        let (si, sj) = if transpose { (jj, ii) } else { (ii, jj) };
-                        v.push(at(si, sj));
+                // Each of transpose, flip_i, flip_j mirrors the labelling.
+                let mirrors = transpose as u8 + flip_i as u8 + flip_j as u8;
+                if (turn > 0.0) != mirrors.is_multiple_of(2) {
+                    continue;
+                }
+                // Square (0, 0) of the new labelling has raw parity gw·flip_i + gh·flip_j.
+                let shift = if flip_i { gw } else { 0 } + if flip_j { gh } else { 0 };
+                let mut dark_first = even_dark.is_some_and(|e| e == shift.is_multiple_of(2));
+                // A grid smaller than the board may sit one place further along instead, which
+                // brings a dark square to (0, 0).
+                let mut at0 = (0, 0);
+                if even_dark.is_some() && !dark_first && (gw < size.cols || gh < size.rows) {
+                    at0 = if gw < size.cols { (1, 0) } else { (0, 1) };
+                    dark_first = true;
+                }
+                let mut v = Vec::with_capacity(grid.len());
+                for jj in 0..gh {
+                    for ii in 0..gw {
+                        let a = if flip_i { gw - 1 - ii } else { ii };
+                        let b = if flip_j { gh - 1 - jj } else { jj };
+                        let (ri, rj) = if transpose { (b, a) } else { (a, b) };
+                        if let Some(p) = at(ri as i64, rj as i64) {
+                            v.push(((ii + at0.0, jj + at0.1), p));
+                        }
                     }
                 }
+                dark_options.push(dark_first);
                 options.push(v);
             }
         }
     }
-    let cols = size.cols;
-    let cross = |v: &[DVec2]| {
-        let a = v[1] - v[0];
-        let b = v[cols] - v[0];
-        a.x * b.y - a.y * b.x
-    };
-    let square_mean = |v: &[DVec2], i: usize| {
-        let c = (v[i] + v[i + 1] + v[cols + i] + v[cols + i + 1]) * 0.25;
-        gray::sample(l, c.x as f32, c.y as f32)
-    };
-    let dark_first = |v: &[DVec2]| square_mean(v, 0) < square_mean(v, 1);
-    options.retain(|v| cross(v) > 0.0);
-    if options.iter().any(|v| dark_first(v)) {
-        options.retain(|v| dark_first(v));
+    if dark_options.iter().any(|&d| d) {
+        options = options.into_iter().zip(&dark_options).filter(|(_, &d)| d).map(|(v, _)| v).collect();
     }
-    options.into_iter().min_by(|a, b| (a[0].x + a[0].y).total_cmp(&(b[0].x + b[0].y))).unwrap_or_default()
+    // Ties (symmetric colouring): the first corner nearest the image's top-left.
+    let first = |v: &[((usize, usize), DVec2)]| v.first().map(|c| c.1.x + c.1.y).unwrap_or(f64::INFINITY);
+    options.into_iter().min_by(|a, b| first(a).total_cmp(&first(b))).unwrap_or_default()
 }

@@ -39,5 +39,5 @@ pub use calibration::{
     calibrate, Calibration, CalibrationError, Chessboard, IntrinsicsStd, ViewInput, ViewReport,
     SIZE_TOLERANCE_PX,
 };
-pub use detect::{detect_chessboard, BoardSize, DetectError};
+pub use detect::{detect_board, detect_chessboard, BoardCorners, BoardSize, DetectError};
 pub use lm::CalibrationFlags;

@@ -23,10 +23,15 @@ pub fn view_camera(cal: &Calibration, index: usize) -> Option<PinholeCamera> {
     Some(PinholeCamera { r: v.r?, t: v.t?, ..cal.camera.clone() })
 }
 
-/// The board corners of view `index` reprojected with the calibrated camera.
+/// The board corners of view `index` reprojected with the calibrated camera (for a partial
+/// view, the corners it shows, in the frame of its own labelling).
 pub fn reprojected_corners(cal: &Calibration, index: usize) -> Option<Vec<DVec2>> {
     let cam = view_camera(cal, index)?;
-    cal.board.world_points().iter().map(|p| cam.project(*p)).collect()
+    let world = cal.board.world_points();
+    match &cal.views[index].ids {
+        Some(ids) => ids.iter().map(|&k| world.get(k).and_then(|p| cam.project(*p))).collect(),
+        None => world.iter().map(|p| cam.project(*p)).collect(),
+    }
 }
 
 fn put(img: &mut Image<[u8; 3]>, x: i64, y: i64, c: [u8; 3]) {

@@ -41,6 +41,7 @@ fn detect_all(paths: &[PathBuf], size: BoardSize) -> Vec<ViewInput> {
                 width: img.width,
                 height: img.height,
                 corners: detect_chessboard(&img, size).map_err(|e| e.to_string()),
+                ids: None,
             }
         })
         .collect()
@@ -165,4 +166,41 @@ fn bouguet_example_all_twenty_views_with_its_13x12_board() {
     let img = inlay_io::read_luma8(&paths[2]).expect("image");
     let e = detect_chessboard(&img, BoardSize { cols: 12, rows: 12 }).expect_err("wrong size");
     assert!(e.to_string().contains("13x12"), "{e}");
+}
+
+fn detect_all_partial(paths: &[PathBuf], size: BoardSize) -> Vec<ViewInput> {
+    paths
+        .par_iter()
+        .map(|p| {
+            let img = inlay_io::read_luma8(p).expect("readable image");
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("?").to_string();
+            ViewInput::detected(name, img.width, img.height, inlay_calibrate::detect_board(&img, size))
+        })
+        .collect()
+}
+
+#[test]
+fn udacity_partial_boards_are_used_for_the_intrinsics() {
+    // calibration1 and calibration5 show the board leaving the frame (46 and 52 of its 54
+    // corners): as partial views they join the fit; the camera stays where the whole-board
+    // views put it.
+    let Some(dir) = data_dir("udacity_carnd_9x6") else { return };
+    let paths = images(&dir, "calibration");
+    let size = BoardSize { cols: 9, rows: 6 };
+    let whole = run(&paths, CalibrationFlags::default());
+    let cal = calibrate(
+        &detect_all_partial(&paths, size),
+        Chessboard::of(size, 0.025),
+        CalibrationFlags::default(),
+        None,
+    )
+    .expect("calibration");
+    println!("whole boards only: {}", summary(&whole));
+    println!("with partial ones: {}", summary(&cal));
+    for v in &cal.views {
+        println!(
+            "  {} found {} used {} partial {} corners {:?} rms {:?} {:?}",
+            v.image, v.found, v.used, v.partial, v.corners_used, v.rms_px, v.reason
+        );
+    }
 }

@@ -57,6 +57,7 @@ fn noise_free_views_recover_intrinsics_within_a_tenth_of_a_percent() {
             width: 800,
             height: 600,
             corners: detect_chessboard(&v.image, board_size()).map_err(|e| e.to_string()),
+            ids: None,
         })
         .collect();
     let cal =
@@ -218,6 +219,7 @@ fn inputs(vs: &[SyntheticView]) -> Vec<ViewInput> {
             width: v.image.width,
             height: v.image.height,
             corners: detect_chessboard(&v.image, board_size()).map_err(|e| e.to_string()),
+            ids: None,
         })
         .collect()
 }
@@ -293,6 +295,7 @@ fn a_view_given_twice_is_refused() {
         width: 640,
         height: 480,
         corners: Ok(v.corners.clone()),
+        ids: None,
     };
     let mut inputs: Vec<ViewInput> =
         vs.iter().enumerate().map(|(i, v)| input(&format!("view{i}"), v)).collect();

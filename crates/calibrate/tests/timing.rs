@@ -33,6 +33,7 @@ fn detect_all(paths: &[PathBuf], size: BoardSize) -> Vec<ViewInput> {
                 width: img.width,
                 height: img.height,
                 corners: detect_chessboard(&img, size).map_err(|e| e.to_string()),
+                ids: None,
             }
         })
         .collect()

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use inlay_calibrate::{
-    calibrate, detect_chessboard, BoardSize, Calibration, CalibrationError, CalibrationFlags, Chessboard,
+    calibrate, detect_board, BoardSize, Calibration, CalibrationError, CalibrationFlags, Chessboard,
     ViewInput,
 };
 use rayon::prelude::*;
@@ -67,13 +67,14 @@ pub fn run(s: &CalibrateSettings, observer: &dyn Observer) -> Result<Calibration
         .par_iter()
         .map(|p| {
             let view = match inlay_io::read_luma8(p) {
+                // Whole boards and partly visible ones (used for the intrinsics only).
                 Ok(img) => (
-                    ViewInput {
-                        image: p.display().to_string(),
-                        width: img.width,
-                        height: img.height,
-                        corners: detect_chessboard(&img, s.board.size()).map_err(|e| e.to_string()),
-                    },
+                    ViewInput::detected(
+                        p.display().to_string(),
+                        img.width,
+                        img.height,
+                        detect_board(&img, s.board.size()),
+                    ),
                     Some(pixel_hash(&img)),
                 ),
                 Err(e) => (
@@ -82,6 +83,7 @@ pub fn run(s: &CalibrateSettings, observer: &dyn Observer) -> Result<Calibration
                         width: 0,
                         height: 0,
                         corners: Err(format!("unreadable: {e}")),
+                        ids: None,
                     },
                     None,
                 ),

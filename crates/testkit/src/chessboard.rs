@@ -243,6 +243,67 @@ pub fn random_cameras(
     out
 }
 
+/// The pixel where board corner `p` is seen by `cam`, when it is inside the image at least
+/// `margin_px` from the border and truly visible there (the pixel's ray, undistorted as the
+/// renderer does, comes back to `p`: beyond a strong barrel lens's fold a point can project
+/// into the image without being seen there).
+pub fn visible_corner(cam: &PinholeCamera, p: DVec3, margin_px: f64) -> Option<DVec2> {
+    let q = cam.project(p)?;
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let inside =
+        q.x >= margin_px && q.y >= margin_px && q.x <= w - 1.0 - margin_px && q.y <= h - 1.0 - margin_px;
+    let back = board_point(cam, q)?;
+    (inside && back.distance(DVec2::new(p.x, p.y)) < 1e-6).then_some(q)
+}
+
+/// `n` cameras like [`random_cameras`] but aimed off the board's centre so that it leaves the
+/// frame: between `visible[0]` and `visible[1]` of its inner corners are visible
+/// ([`visible_corner`] with `range.margin_px`), and at least one is not.
+#[allow(clippy::too_many_arguments)]
+pub fn cropped_cameras(
+    n: usize,
+    size: [u32; 2],
+    k: [f64; 4],
+    dist: Distortion,
+    board: &Chessboard,
+    range: &PoseRange,
+    visible: [usize; 2],
+    seed: u64,
+) -> Vec<PinholeCamera> {
+    let mut rng = Pcg32::new(seed, 11);
+    let mut out = Vec::with_capacity(n);
+    let mut attempts = 0;
+    let total = board.cols * board.rows;
+    let (half_w, half_h) = (board.cols as f64 * board.square / 2.0, board.rows as f64 * board.square / 2.0);
+    while out.len() < n && attempts < 1000 * n.max(1) {
+        attempts += 1;
+        let d = range.distance[0] + (range.distance[1] - range.distance[0]) * rng.next_f64();
+        let tilt = range.max_tilt_deg.to_radians() * rng.next_f64().sqrt();
+        let az = std::f64::consts::TAU * rng.next_f64();
+        let roll = range.max_roll_deg.to_radians() * (2.0 * rng.next_f64() - 1.0);
+        let normal = DVec3::new(tilt.sin() * az.cos(), tilt.sin() * az.sin(), tilt.cos());
+        // Aim at a point between halfway to the board's edge and well beyond it.
+        let off =
+            DVec3::new((2.0 * rng.next_f64() - 1.0) * half_w, (2.0 * rng.next_f64() - 1.0) * half_h, 0.0)
+                * 1.6;
+        let target = board.centre() + off;
+        let eye = target + normal * d;
+        let up = DVec3::new(roll.sin(), roll.cos(), 0.0);
+        let mut cam = PinholeCamera::look_at(size[0], size[1], k[0], eye, target, up);
+        cam.k = [[k[0], 0.0, k[2]], [0.0, k[1], k[3]], [0.0, 0.0, 1.0]];
+        cam.dist = dist;
+        let seen = board
+            .world_points()
+            .iter()
+            .filter(|p| visible_corner(&cam, **p, range.margin_px).is_some())
+            .count();
+        if seen >= visible[0] && seen <= visible[1] && seen < total {
+            out.push(cam);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,7 +13,10 @@ use inlay_pipeline::calibrate::CalibrateSettings;
 /// Detects the board's inner corners in every image (sub-pixel), initialises with Zhang's
 /// closed form and refines intrinsics, distortion [k1 k2 p1 p2 k3] and every view's pose by
 /// Levenberg–Marquardt. Images without a board are listed with the reason and skipped; views
-/// whose error is an outlier are left out of the fit. The world frame is the board of the
+/// whose error is an outlier are left out of the fit. A board that leaves the frame or is
+/// partly hidden still counts, for the intrinsics and distortion only, when at least 9 of its
+/// corners spanning 3 rows and 3 columns are visible; the reference view must show the whole
+/// board. The world frame is the board of the
 /// reference view: origin at its first inner corner, X along the rows, Z out of the board
 /// towards the camera (so the table is Z = 0). The output is a scene `camera` with `rms_px`,
 /// `std` and per-view results added.
@@ -91,8 +94,17 @@ fn print_summary(cal: &Calibration, elapsed: f64, out: &Path) {
     for (i, v) in cal.views.iter().enumerate() {
         let state = match (v.found, v.used) {
             (_, true) => format!(
-                "used      rms {:.3} px{}",
+                "used      rms {:.3} px{}{}",
                 v.rms_px.unwrap_or(f64::NAN),
+                if v.partial {
+                    format!(
+                        "  partial: {} of {} corners (intrinsics only)",
+                        v.corners_used.unwrap_or(0),
+                        cal.board.cols * cal.board.rows
+                    )
+                } else {
+                    String::new()
+                },
                 v.note.as_deref().map(|n| format!("  ({n})")).unwrap_or_default()
             ),
             (true, false) => format!("left out  {}", v.reason.as_deref().unwrap_or("")),
