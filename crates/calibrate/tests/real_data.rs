@@ -182,25 +182,27 @@ fn detect_all_partial(paths: &[PathBuf], size: BoardSize) -> Vec<ViewInput> {
 #[test]
 fn udacity_partial_boards_are_used_for_the_intrinsics() {
     // calibration1 and calibration5 show the board leaving the frame (46 and 52 of its 54
-    // corners): as partial views they join the fit; the camera stays where the whole-board
-    // views put it.
+    // corners): as partial views they join the fit with errors like the others' (a wrong
+    // labelling would give tens of pixels), and the camera stays where the whole views put it.
     let Some(dir) = data_dir("udacity_carnd_9x6") else { return };
     let paths = images(&dir, "calibration");
     let size = BoardSize { cols: 9, rows: 6 };
     let whole = run(&paths, CalibrationFlags::default());
-    let cal = calibrate(
-        &detect_all_partial(&paths, size),
-        Chessboard::of(size, 0.025),
-        CalibrationFlags::default(),
-        None,
-    )
-    .expect("calibration");
+    let views = detect_all_partial(&paths, size);
+    let cal = calibrate(&views, Chessboard::of(size, 0.025), CalibrationFlags::default(), None)
+        .expect("calibration");
     println!("whole boards only: {}", summary(&whole));
     println!("with partial ones: {}", summary(&cal));
-    for v in &cal.views {
-        println!(
-            "  {} found {} used {} partial {} corners {:?} rms {:?} {:?}",
-            v.image, v.found, v.used, v.partial, v.corners_used, v.rms_px, v.reason
-        );
+    for (name, n) in [("calibration1.jpg", 46), ("calibration5.jpg", 52)] {
+        let v = cal.views.iter().find(|v| v.image == name).expect("listed");
+        println!("  {name}: partial {} corners {:?} rms {:?}", v.partial, v.corners_used, v.rms_px);
+        assert!(v.used && v.partial && v.corners_used == Some(n), "{name}: {v:?}");
+        assert!(v.rms_px.is_some_and(|e| e < 1.5), "{name}: {:?}", v.rms_px);
     }
+    assert_eq!(cal.views.iter().filter(|v| v.used).count(), 20);
+    assert_eq!(cal.reference, 19);
+    assert!(cal.rms_px <= 1.0, "rms {}", cal.rms_px);
+    let fx = cal.camera.k[0][0];
+    assert!((fx - 1156.5).abs() / 1156.5 < 0.01, "fx {fx}");
+    assert!((fx - whole.camera.k[0][0]).abs() < 3.0 * whole.std.fx.unwrap_or(0.0), "fx {fx}");
 }

@@ -386,3 +386,85 @@ fn output_names_must_match_the_format_written() {
     refused(&o, &["--stmap", "st.jpg"]);
     assert!(!out.exists());
 }
+
+/// Renders `n` views of `board` whose board leaves the frame (15 to 40 corners visible).
+fn cropped_board_views(dir: &Path, board: &Chessboard, n: usize, seed: u64) -> Vec<PathBuf> {
+    let size = [640, 480];
+    let range = PoseRange { distance: [0.3, 0.45], max_tilt_deg: 35.0, max_roll_deg: 20.0, margin_px: 10.0 };
+    let k = [544.0, 544.0, 320.0, 240.0];
+    let cams = inlay_testkit::chessboard::cropped_cameras(
+        n,
+        size,
+        k,
+        Distortion([-0.1, 0.02, 0.0, 0.0, 0.0]),
+        board,
+        &range,
+        [15, 40],
+        seed,
+    );
+    assert_eq!(cams.len(), n);
+    cams.iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let v = render_view(
+                c,
+                board,
+                &RenderOptions { noise_sigma: 0.01, seed: seed + i as u64, ..Default::default() },
+            );
+            let p = dir.join(format!("cropped{seed}_{i}.png"));
+            write_gray(&p, &v.image);
+            p
+        })
+        .collect()
+}
+
+#[test]
+fn a_smaller_whole_board_names_the_grid_found() {
+    // Photos of a whole 7×5 board given as --board 9x6: one line naming the 7x5 grid.
+    let dir = temp_dir("smallerboard");
+    let small = Chessboard { cols: 7, rows: 5, square: 0.025 };
+    let range = PoseRange { distance: [0.3, 0.4], max_tilt_deg: 30.0, max_roll_deg: 20.0, margin_px: 40.0 };
+    let cams =
+        random_cameras(3, [640, 480], [544.0, 544.0, 320.0, 240.0], Distortion::default(), &small, &range, 9);
+    assert_eq!(cams.len(), 3);
+    let images: Vec<PathBuf> = cams
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let p = dir.join(format!("small{i}.png"));
+            write_gray(&p, &render_view(c, &small, &RenderOptions::default()).image);
+            p
+        })
+        .collect();
+    let o = calibrate(&images, "9x6", &dir.join("camera.json"), &[]);
+    refused(&o, &["small2.png", "found a 7x5 grid", "expected 9x6 (check --board)"]);
+    println!("{}", stderr(&o));
+}
+
+#[test]
+fn boards_leaving_the_frame_are_used_and_reported_partial() {
+    let dir = temp_dir("partial");
+    let mut images = cropped_board_views(&dir, &BOARD, 3, 10);
+    images.extend(board_views(&dir, 4, [640, 480], 11));
+    let out = dir.join("camera.json");
+    let o = calibrate(&images, "9x6", &out, &["--overlay", &dir.join("overlay").display().to_string()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary = String::from_utf8_lossy(&o.stdout).to_string();
+    println!("{summary}");
+    let j = views_json(&out);
+    for (i, v) in j["views"].as_array().expect("views").iter().enumerate() {
+        assert_eq!(v["used"], true, "{v}");
+        assert_eq!(v["partial"], i < 3, "{v}");
+        let n = v["corners_used"].as_u64().unwrap_or(0);
+        assert!(if i < 3 { (15..54).contains(&n) } else { n == 54 }, "{v}");
+    }
+    assert_eq!(
+        summary.lines().filter(|l| l.contains("partial:") && l.contains("of 54 corners")).count(),
+        3,
+        "{summary}"
+    );
+    assert!(dir.join("overlay/cropped10_0.png").is_file());
+    // A partial view as the reference: exit 2, one line naming it.
+    let o = calibrate(&images, "9x6", &dir.join("camera2.json"), &["--reference", "cropped10_1.png"]);
+    refused(&o, &["cropped10_1.png", "must show the whole board"]);
+}
