@@ -142,11 +142,11 @@ pub enum DetectError {
         /// Corners of a complete board.
         total: usize,
     },
-    /// Only part of the board is visible, too little of it to use.
+    /// No whole board, and too few corners in one grid for a partial one.
     #[error(
-        "too little of the {expected} board is visible: the largest grid of corners has {found}; a partly \
-         visible board needs at least {MIN_PARTIAL_CORNERS} corners spanning {MIN_PARTIAL_SPAN} rows and \
-         {MIN_PARTIAL_SPAN} columns"
+        "no usable {expected} board: the largest grid of corners found has {found} (a partly visible board \
+         needs at least {MIN_PARTIAL_CORNERS} corners spanning {MIN_PARTIAL_SPAN} rows and {MIN_PARTIAL_SPAN} \
+         columns)"
     )]
     TooFewCorners {
         /// Expected board size.

@@ -323,3 +323,60 @@ fn a_whole_board_of_another_size_is_wrong_size_not_partial() {
         assert!(b.partial);
     }
 }
+
+#[test]
+fn too_little_of_the_board_is_refused() {
+    // Everything hidden but a plus of two strips, half a square either side of corner row 3
+    // (corners 3..=5 of it) and of corner column 4 (rows 2..=4): 5 corners spanning 3×3, below
+    // the rule (9 corners spanning 3 rows and 3 columns). Growing the strips to three corner
+    // rows and columns (a 3×3 block and its arms) passes.
+    let cams = random_cameras(2, SIZE, K, Distortion::default(), &BOARD, &range(), 61);
+    let s = BOARD.square;
+    for (c, (arm, want)) in cams.iter().zip([(0.5, None), (1.5, Some(21))]) {
+        let v = render_view(c, &BOARD, &RenderOptions::default());
+        let mut img = v.image.clone();
+        for y in 0..img.height {
+            for x in 0..img.width {
+                let b = inlay_testkit::chessboard::board_point(c, DVec2::new(x as f64, y as f64));
+                let shown = b.is_some_and(|b| {
+                    let (i, j) = (b.x / s, -b.y / s);
+                    let row = (j - 3.0).abs() < arm && (i - 4.0).abs() < 1.0 + arm;
+                    let col = (i - 4.0).abs() < arm && (j - 3.0).abs() < 1.0 + arm;
+                    row || col
+                });
+                if !shown {
+                    *img.get_mut(x, y) = 115;
+                }
+            }
+        }
+        match (detect_board(&img, board_size()), want) {
+            (Err(e), None) => {
+                println!("{e}");
+                assert!(matches!(e, DetectError::TooFewCorners { found: 5, .. }), "{e}");
+                assert!(e.to_string().contains("at least 9 corners spanning 3 rows and 3 columns"), "{e}");
+            }
+            (Ok(b), Some(n)) => {
+                println!("arms 1.5 squares: {} corners, partial {}", b.pixels.len(), b.partial);
+                assert!(b.partial && b.pixels.len() == n, "{} corners", b.pixels.len());
+                check_labels(&v, &b);
+            }
+            (r, _) => panic!("arm {arm}: {r:?}"),
+        }
+    }
+}
+
+#[test]
+fn partial_views_with_bad_indices_are_left_out() {
+    let dist = Distortion([-0.1, 0.0, 0.0, 0.0, 0.0]);
+    let mut inp = inputs(&whole_views(3, dist, 71), "view");
+    inp.extend(inputs(&cropped_views(2, dist, 72), "cropped"));
+    // One index given twice, one out of the board.
+    inp[3].ids.as_mut().expect("partial")[1] = inp[3].ids.as_ref().expect("partial")[0];
+    inp[4].ids.as_mut().expect("partial")[0] = 54;
+    let board = Chessboard::of(board_size(), BOARD.square);
+    let cal = calibrate(&inp, board, CalibrationFlags::default(), None).expect("calibration");
+    for v in &cal.views[3..] {
+        assert!(v.found && !v.used, "{v:?}");
+        assert!(v.reason.as_deref().unwrap_or("").contains("board indices do not match"), "{:?}", v.reason);
+    }
+}
