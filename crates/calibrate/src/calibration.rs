@@ -5,6 +5,11 @@
 //! homographies; Levenberg–Marquardt over everything; views whose RMS error is an outlier
 //! are left out and the fit repeated; the poses of views left out are then refined with the
 //! intrinsics fixed so every found view reports `R`, `t`.
+//!
+//! Partial views ([`ViewInput::ids`]: a board leaving the frame or partly hidden) enter every
+//! step with the board points of the corners they show; their labels are relative, so they
+//! constrain the intrinsics and distortion but never the world frame: the reference view must
+//! show the whole board.
 
 use glam::{DMat3, DVec2, DVec3};
 use inlay_core::{Distortion, PinholeCamera};
