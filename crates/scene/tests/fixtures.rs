@@ -16,7 +16,9 @@ fn readme_scene_example_fits_the_schema() {
     let mut de = serde_json::Deserializer::from_str(json);
     let scene: SceneFile = serde_path_to_error::deserialize(&mut de).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(scene.objects.len(), 2);
-    assert_eq!(scene.lights.list().len(), 1);
+    // The lights are a file's (an unresolved path lists none); the local scene a polygon.
+    assert!(scene.lights.list().is_empty());
+    assert_eq!(scene.local.as_ref().and_then(|l| l.ground_pixels.as_ref()).map(Vec::len), Some(4));
 }
 
 #[test]
