@@ -27,6 +27,7 @@
 #![deny(missing_docs)]
 
 pub mod calibration;
+pub mod camera_match;
 pub mod detect;
 pub mod gray;
 pub mod lm;
