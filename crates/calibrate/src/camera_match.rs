@@ -510,7 +510,9 @@ pub fn solve_lines(width: u32, height: u32, lines: &Lines, focal: Focal) -> Resu
     check_points(&flat, "lines")?;
     let length = lines.scale.length_m;
     if !(length > 0.0 && length.is_finite()) {
-        return Err(CameraMatchError::Input(format!("scale length_m {length}: must be a positive length in metres")));
+        return Err(CameraMatchError::Input(format!(
+            "scale length_m {length}: must be a positive length in metres"
+        )));
     }
     // Centred coordinates in image sizes, for well-conditioned cross products.
     let pp = principal_point(width, height);
@@ -582,6 +584,36 @@ pub fn solve_lines(width: u32, height: u32, lines: &Lines, focal: Focal) -> Resu
     let (u, w) = ((d1 + d2).normalize(), (d1 - d2).normalize());
     d1 = (u + w).normalize();
     d2 = (u - w).normalize();
+    // With the focal length known the two vanishing points over-determine the rotation:
+    // refine it by Levenberg–Marquardt on the endpoints' distances from the lines through
+    // each segment's midpoint and the camera's vanishing point (the far, less certain
+    // vanishing point then gives way more than the near one).
+    let endpoint_distances = |d1: DVec3, d2: DVec3| -> Vec<f64> {
+        let mut out = Vec::with_capacity(8);
+        for (pair, d) in [(&lines.x_lines, d1), (&lines.y_lines, d2)] {
+            let vp = DVec3::new(f * d.x, f * d.y, d.z);
+            for seg in pair {
+                let (a, b) = (norm(seg[0]), norm(seg[1]));
+                let l = homog((a + b) / 2.0).cross(vp);
+                let n = l.truncate().length();
+                for p in [a, b] {
+                    out.push(l.dot(homog(p)) / n * size);
+                }
+            }
+        }
+        out
+    };
+    if let Focal::Known(_) = focal {
+        let r0 = DMat3::from_cols(d1, d2, d1.cross(d2));
+        let turn = |x: &[f64]| DMat3::from_quat(DQuat::from_scaled_axis(DVec3::new(x[0], x[1], x[2]))) * r0;
+        let x = levenberg_marquardt(vec![0.0; 3], |x| {
+            let r = turn(x);
+            Some(endpoint_distances(r.x_axis, r.y_axis))
+        })
+        .map_err(CameraMatchError::NoConvergence)?;
+        let r = turn(&x);
+        (d1, d2) = (r.x_axis, r.y_axis);
+    }
     // Z = X × Y must point to the camera's side: the origin's ray must go down to the floor.
     let ray = homog(norm(lines.origin_px) / f);
     let mut nz = d1.cross(d2);
@@ -615,20 +647,7 @@ pub fn solve_lines(width: u32, height: u32, lines: &Lines, focal: Focal) -> Resu
     let t = ray * (length / d);
     let r = DMat3::from_cols(d1, d2, nz);
     let cam = camera(width, height, f * size, r, t);
-    // Residual: each endpoint's distance from the line through its segment's midpoint and the
-    // camera's vanishing point of that direction.
-    let mut sum = 0.0;
-    for (pair, d) in [(&lines.x_lines, d1), (&lines.y_lines, d2)] {
-        let vp = DVec3::new(f * d.x, f * d.y, d.z);
-        for seg in pair {
-            let (a, b) = (norm(seg[0]), norm(seg[1]));
-            let l = homog((a + b) / 2.0).cross(vp);
-            let n = l.truncate().length();
-            for p in [a, b] {
-                sum += (l.dot(homog(p)) / n * size).powi(2);
-            }
-        }
-    }
+    let sum: f64 = endpoint_distances(d1, d2).iter().map(|v| v * v).sum();
     Ok(Solved { camera: cam, rms_px: (sum / 8.0).sqrt() })
 }
 
