@@ -786,6 +786,8 @@ pub const OUTLINE_COLOUR: [u8; 3] = [255, 0, 255];
 /// The grid reaches at most this many camera heights from the camera (farther lines crowd
 /// the horizon).
 const GRID_REACH_HEIGHTS: f64 = 25.0;
+/// … and at most this many grid steps.
+const GRID_REACH_STEPS: f64 = 60.0;
 /// Most grid lines per direction.
 const MAX_GRID_LINES: f64 = 400.0;
 
@@ -797,7 +799,7 @@ pub fn draw_match(img: &mut Image<[u8; 3]>, camera: &PinholeCamera, grid_m: f64,
     let thin = scale.round().max(1.0) as i64;
     let thick = (2.0 * scale).round() as i64;
     let centre = camera.center_world();
-    let reach = GRID_REACH_HEIGHTS * centre.z.abs();
+    let reach = (GRID_REACH_HEIGHTS * centre.z.abs()).min(GRID_REACH_STEPS * grid_m.max(0.0));
     // The visible floor: rays through a lattice of pixels, cut at the reach.
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
     const N: usize = 24;
@@ -886,8 +888,11 @@ pub fn draw_match(img: &mut Image<[u8; 3]>, camera: &PinholeCamera, grid_m: f64,
         draw_line(img, *p - DVec2::new(arm, 0.0), *p + DVec2::new(arm, 0.0), CLICK_COLOUR, thin);
         draw_line(img, *p - DVec2::new(0.0, arm), *p + DVec2::new(0.0, arm), CLICK_COLOUR, thin);
     }
-    for (axis, colour) in [DVec3::X, DVec3::Y, DVec3::Z].iter().zip(AXIS_COLOURS) {
-        let pts: Vec<DVec3> = (0..=64).map(|k| *axis * (axis_m * k as f64 / 64.0)).collect();
+    // Z first, so that the floor axes stay visible where Z projects along one of them.
+    for (axis, colour) in
+        [(DVec3::Z, AXIS_COLOURS[2]), (DVec3::Y, AXIS_COLOURS[1]), (DVec3::X, AXIS_COLOURS[0])]
+    {
+        let pts: Vec<DVec3> = (0..=64).map(|k| axis * (axis_m * k as f64 / 64.0)).collect();
         polyline(img, &pts, colour, thick);
     }
 }

@@ -46,6 +46,8 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Calibrate the camera (intrinsics, distortion, reference pose) from chessboard photos.
     Calibrate(cmd::calibrate::Args),
+    /// Match the plate's camera to a clicked rectangle or floor lines (no chessboard).
+    CameraMatch(cmd::camera_match::Args),
     /// Undistort a photo with a calibrated camera, or write the lens's ST maps.
     Undistort(cmd::undistort::Args),
     /// Merge bracketed exposures into a linear HDR radiance map (response recovery, alignment).
@@ -77,6 +79,7 @@ fn main() {
         Command::Bench(a) => cmd::bench::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),
+        Command::CameraMatch(a) => cmd::camera_match::run(a),
         Command::Undistort(a) => cmd::undistort::run(a),
         Command::Hdr(a) => cmd::hdr::run(a),
         Command::Probe(a) => cmd::probe::run(a),

@@ -61,6 +61,8 @@ pipeline_error!(
     Render(inlay_render::RenderError),
     /// Camera calibration.
     Calibration(inlay_calibrate::CalibrationError),
+    /// A camera matched to clicked points.
+    CameraMatch(inlay_calibrate::camera_match::CameraMatchError),
     /// HDR merging.
     Hdr(inlay_hdr::HdrError),
     /// Light probes.

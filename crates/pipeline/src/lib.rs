@@ -15,6 +15,7 @@
 
 pub mod board;
 pub mod calibrate;
+pub mod camera_match;
 pub mod demo;
 mod error;
 pub mod hdr;

@@ -1,6 +1,7 @@
 //! Subcommands, one module each.
 pub mod bench;
 pub mod calibrate;
+pub mod camera_match;
 pub mod cloth;
 pub mod demo;
 pub mod hdr;
