@@ -786,6 +786,8 @@ pub const OUTLINE_COLOUR: [u8; 3] = [255, 0, 255];
 /// The grid reaches at most this many camera heights from the camera (farther lines crowd
 /// the horizon).
 const GRID_REACH_HEIGHTS: f64 = 25.0;
+/// … where its lines stay at least this many pixels apart …
+const GRID_MIN_GAP_PX: f64 = 4.0;
 /// … and at most this many grid steps.
 const GRID_REACH_STEPS: f64 = 60.0;
 /// Most grid lines per direction.
@@ -799,7 +801,10 @@ pub fn draw_match(img: &mut Image<[u8; 3]>, camera: &PinholeCamera, grid_m: f64,
     let thin = scale.round().max(1.0) as i64;
     let thick = (2.0 * scale).round() as i64;
     let centre = camera.center_world();
-    let reach = (GRID_REACH_HEIGHTS * centre.z.abs()).min(GRID_REACH_STEPS * grid_m.max(0.0));
+    // Lines running away from the camera at distance d are f·g·h/d² pixels apart: stop the
+    // grid where they would crowd closer than GRID_MIN_GAP_PX.
+    let crowd = (camera.k[0][0] * grid_m.max(0.0) * centre.z.abs() / GRID_MIN_GAP_PX).sqrt();
+    let reach = (GRID_REACH_HEIGHTS * centre.z.abs()).min(GRID_REACH_STEPS * grid_m.max(0.0)).min(crowd);
     // The visible floor: rays through a lattice of pixels, cut at the reach.
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
     const N: usize = 24;

@@ -18,6 +18,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::{bail, Context, Observer, Result};
 
+/// A match whose clicked points fit worse than this RMS (pixels) is reported with a warning.
+pub const RMS_WARNING_PX: f64 = 2.0;
+
 /// What was clicked.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Target {
@@ -241,6 +244,14 @@ pub fn run(s: &CameraMatchSettings, observer: &dyn Observer) -> Result<Matched> 
         Target::Lines(l) => (camera_match::match_lines(width, height, l, focal), "lines", l.scale.length_m),
     };
     let m = result.with_context(|| format!("camera match on {}", s.plate.display()))?;
+    if m.solved.rms_px > RMS_WARNING_PX {
+        observer.note(&format!(
+            "warning: the clicked points fit the camera only to {:.1} px RMS: check the {} (corner order, --size, \
+             perpendicular pairs) and the focal length",
+            m.solved.rms_px,
+            if method == "rectangle" { "rectangle" } else { "lines" }
+        ));
+    }
     let camera = m.solved.camera.clone();
     let f = camera.k[0][0];
     let sf = m.sigma.focal_px;
@@ -326,4 +337,56 @@ fn floor_point(cam: &PinholeCamera, px: DVec2) -> Option<DVec3> {
     let c = cam.center_world();
     let d = cam.ray_direction_world(px);
     (d.z < 0.0).then(|| c + d * (-c.z / d.z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn corners_and_size_parse_or_say_what_is_expected() {
+        let c = parse_corners("1,2; 3.5,4;-5,6;7,8", "--rectangle").unwrap();
+        assert_eq!(c, [[1.0, 2.0], [3.5, 4.0], [-5.0, 6.0], [7.0, 8.0]]);
+        for bad in ["1,2;3,4;5,6", "1,2;3,4;5,6;7", "a,b;1,2;3,4;5,6", "1,2;3,4;5,6;7,inf"] {
+            let e = parse_corners(bad, "--rectangle").unwrap_err().to_string();
+            assert!(e.starts_with("--rectangle") && e.contains("four corners"), "{bad}: {e}");
+        }
+        assert_eq!(parse_size("0.297, 0.21", "--size").unwrap(), [0.297, 0.21]);
+        assert!(parse_size("0.3", "--size").unwrap_err().to_string().contains("W,H"));
+        assert!(parse_size("0.3,0", "--size").unwrap_err().to_string().contains("positive"));
+    }
+
+    #[test]
+    fn focal_comes_from_flags_then_exif_then_the_points() {
+        let lens = ExifLens {
+            focal_length_mm: Some(19.8),
+            focal_length_35mm: Some(30.0),
+            focal_plane_x_resolution: Some(6000.0 / 2.35),
+            focal_plane_unit_mm: 10.0,
+            pixel_x_dimension: Some(6000.0),
+        };
+        let (f, src, sensor) = choose_focal(FocalSetting::Auto, Some(&lens), 1500, 1000).unwrap();
+        assert_eq!(f, Focal::Known(19.8 / 23.5 * 1500.0));
+        assert!(src.contains("focal-plane") && sensor == Some(23.5), "{src}");
+        let only35 =
+            ExifLens { focal_length_35mm: Some(30.0), focal_plane_unit_mm: 25.4, ..Default::default() };
+        let (f, src, _) = choose_focal(FocalSetting::Auto, Some(&only35), 1500, 1000).unwrap();
+        assert_eq!(f, Focal::Known(30.0 / 36.0 * 1500.0));
+        assert!(src.contains("35 mm"), "{src}");
+        assert_eq!(choose_focal(FocalSetting::Auto, None, 1500, 1000).unwrap().0, Focal::Solve);
+        assert_eq!(choose_focal(FocalSetting::Solve, Some(&lens), 1500, 1000).unwrap().0, Focal::Solve);
+        // A given focal length with the EXIF sensor; both given; one missing without EXIF.
+        let given = FocalSetting::Lens { focal_mm: Some(35.0), sensor_mm: None };
+        let (f, _, _) = choose_focal(given, Some(&lens), 1500, 1000).unwrap();
+        assert_eq!(f, Focal::Known(35.0 / 23.5 * 1500.0));
+        let both = FocalSetting::Lens { focal_mm: Some(35.0), sensor_mm: Some(36.0) };
+        assert_eq!(choose_focal(both, None, 1500, 1000).unwrap().0, Focal::Known(35.0 / 36.0 * 1500.0));
+        let e = choose_focal(given, None, 1500, 1000).unwrap_err().to_string();
+        assert!(e.contains("--sensor-mm"), "{e}");
+    }
+
+    #[test]
+    fn picture_sits_beside_the_camera() {
+        assert_eq!(picture_path(Path::new("out/camera.json")), Path::new("out/camera.match.png"));
+    }
 }

@@ -6,39 +6,41 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use inlay_pipeline::camera_match::{CameraMatchSettings, FocalSetting, Matched, Target};
 
-/// Match the plate's camera to points clicked on it: no chessboard needed.
-///
-/// Give one of:
-///   --rectangle "x,y;x,y;x,y;x,y" --size W,H   four corners of a real rectangle lying on the
-///       floor or table (a sheet of A4 is 0.297,0.210), in order round it; W is the side from
-///       corner 1 to corner 2, H from corner 2 to corner 3, in metres.
-///   --lines FILE   two pairs of lines parallel on the floor, the pairs perpendicular (tile
-///       joints, a rug's edges), an origin and one floor segment of known length
-///       (fSpy's two-vanishing-point method). FILE is JSON, unknown keys refused:
-///       {"x_lines": [[[x,y],[x,y]], [[x,y],[x,y]]], "y_lines": [[[x,y],[x,y]], [[x,y],[x,y]]],
-///        "origin_px": [x,y], "scale": {"from_px": [x,y], "to_px": [x,y], "length_m": 1.0}}
-///
-/// Pixels: the centre of the top-left pixel is (0, 0). The principal point is the image
-/// centre, pixels square, no lens distortion (match an undistorted plate). The focal length
-/// comes from --focal-mm/--sensor-mm, else the photo's EXIF (FocalLength with the sensor width
-/// from FocalPlaneXResolution, else FocalLengthIn35mmFilm with the standard diagonal crop
-/// factor), else it is solved from the points (refused, saying so, when the view is too
-/// frontal).
-///
-/// World frame (as `inlay calibrate`'s): the floor is Z = 0, +Z up towards the camera, metres,
-/// right-handed. Rectangle: corner 1 is the origin, X runs to corner 2, Y = Z × X (corners
-/// clicked counter-clockwise on screen lie at +Y, clockwise at −Y). Lines: the origin is
-/// `origin_px`, X runs along `x_lines` (the first line's direction from its first point to its
-/// second), Y along `y_lines` with Z = X × Y up.
-///
-/// Writes the camera file of `inlay calibrate` (width, height, K, R, t, dist, rms_px, std; a
-/// scene `camera` as it is) with a `camera_match` report: the focal length's source, the
-/// camera position, tilt/roll/heading and `sigma` (the σ of the focal length in px, of the
-/// rotation about the camera's x, y, z axes in degrees and of the position in metres, from
-/// one pixel of clicking noise on every coordinate). And a picture: the plate with the floor
-/// grid (yellow), the world axes (X red, Y green, Z blue) and the clicked points (cyan).
+/// The command's help after the flags: the two targets, the lines file, conventions, outputs.
+const AFTER_HELP: &str = "\
+Give one of:
+  --rectangle \"x,y;x,y;x,y;x,y\" --size W,H   four corners of a real rectangle lying on the
+      floor or table (a sheet of A4 is 0.297,0.210), in order round it; W is the side from
+      corner 1 to corner 2, H from corner 2 to corner 3, in metres.
+  --lines FILE   two pairs of lines parallel on the floor, the pairs perpendicular (tile
+      joints, a rug's edges), an origin and one floor segment of known length
+      (fSpy's two-vanishing-point method). FILE is JSON, unknown keys refused:
+      {\"x_lines\": [[[x,y],[x,y]], [[x,y],[x,y]]], \"y_lines\": [[[x,y],[x,y]], [[x,y],[x,y]]],
+       \"origin_px\": [x,y], \"scale\": {\"from_px\": [x,y], \"to_px\": [x,y], \"length_m\": 1.0}}
+
+Pixels: the centre of the top-left pixel is (0, 0). The principal point is the image
+centre, pixels square, no lens distortion (match an undistorted plate). The focal length
+comes from --focal-mm/--sensor-mm, else the photo's EXIF (FocalLength with the sensor width
+from FocalPlaneXResolution, else FocalLengthIn35mmFilm with the standard diagonal crop
+factor), else it is solved from the points (refused, saying so, when the view is too
+frontal).
+
+World frame (as `inlay calibrate`'s): the floor is Z = 0, +Z up towards the camera, metres,
+right-handed. Rectangle: corner 1 is the origin, X runs to corner 2, Y = Z × X (corners
+clicked counter-clockwise on screen lie at +Y, clockwise at −Y). Lines: the origin is
+`origin_px`, X runs along `x_lines` (the first line's direction from its first point to its
+second), Y along `y_lines` with Z = X × Y up.
+
+Writes the camera file of `inlay calibrate` (width, height, K, R, t, dist, rms_px, std; a
+scene `camera` as it is) with a `camera_match` report: the focal length's source, the
+camera position, tilt/roll/heading and `sigma` (the σ of the focal length in px, of the
+rotation about the camera's x, y, z axes in degrees and of the position in metres, from
+one pixel of clicking noise on every coordinate). And a picture: the plate with the floor
+grid (yellow), the world axes (X red, Y green, Z blue) and the clicked points (cyan).";
+
+/// Match the plate's camera to points clicked on it: no chessboard needed (see AFTER_HELP).
 #[derive(clap::Args, Debug)]
-#[command(group(clap::ArgGroup::new("target").required(true).args(["rectangle", "lines"])))]
+#[command(group(clap::ArgGroup::new("target").required(true).args(["rectangle", "lines"])), after_help = AFTER_HELP)]
 pub struct Args {
     /// The plate (the photo whose camera is matched).
     pub plate: PathBuf,
@@ -51,7 +53,7 @@ pub struct Args {
     /// The rectangle's sides W,H in metres: corner 1 → 2, then corner 2 → 3.
     #[arg(long, requires = "rectangle")]
     pub size: Option<String>,
-    /// A JSON file of two pairs of floor lines, an origin and a scale segment (see above).
+    /// A JSON file of two pairs of floor lines, an origin and a scale segment (format below).
     #[arg(long)]
     pub lines: Option<PathBuf>,
     /// Focal length in millimetres (overrides EXIF; with --sensor-mm, or the EXIF sensor width).
