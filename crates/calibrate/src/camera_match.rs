@@ -66,7 +66,7 @@ pub enum CameraMatchError {
     DegenerateLines(String),
     /// A pair of lines is parallel in the image, so the focal length cannot be solved.
     #[error(
-        "the two {pair} lines are parallel in the image (their vanishing point is at infinity), so the focal \
+        "the two lines of {pair} are parallel in the image (their vanishing point is at infinity), so the focal \
          length cannot be solved from the lines; click lines that converge, or give the focal length (EXIF, or \
          --focal-mm with --sensor-mm)"
     )]
@@ -323,8 +323,8 @@ fn pose_from_homography(hm: &DMat3, f: f64) -> (DMat3, DVec3) {
 }
 
 /// A small dense Levenberg–Marquardt (Marquardt 1963, diagonal scaling) over `x` with a
-/// forward-difference-free central-difference Jacobian; `residual` returns `None` where the
-/// model is undefined (a point behind the camera), which rejects the step.
+/// central-difference Jacobian; `residual` returns `None` where the model is undefined (a
+/// point behind the camera), which rejects the step.
 fn levenberg_marquardt(
     mut x: Vec<f64>,
     residual: impl Fn(&[f64]) -> Option<Vec<f64>>,
@@ -532,7 +532,7 @@ pub fn solve_lines(width: u32, height: u32, lines: &Lines, focal: Focal) -> Resu
         let v = line(&pair[0], name, 0)?.cross(line(&pair[1], name, 1)?);
         if v.length() < 1e-12 {
             return Err(CameraMatchError::DegenerateLines(format!(
-                "the two {name} are the same line; click two different lines of the pair"
+                "the two lines of {name} are the same line; click two different lines of the pair"
             )));
         }
         Ok(v.normalize())

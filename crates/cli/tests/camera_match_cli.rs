@@ -227,6 +227,7 @@ fn lines_file_end_to_end() {
 fn fails_with(args: &[&str], needle: &str) {
     let o = inlay(args);
     let e = stderr(&o);
+    println!("{}", e.trim());
     assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
     assert_eq!(e.trim().lines().count(), 1, "{e}");
     assert!(e.starts_with("error: ") && e.contains(needle), "{args:?}: {e}");
