@@ -8,8 +8,21 @@ use crate::{read_text, IoError};
 
 /// The keys of a camera file: the camera's own, then those of the report `inlay calibrate`
 /// (and `inlay camera-match`) write beside them. Any other key is refused.
-pub const CAMERA_FILE_KEYS: &[&str] =
-    &["width", "height", "K", "R", "t", "dist", "rms_px", "std", "board", "flags", "reference", "views"];
+pub const CAMERA_FILE_KEYS: &[&str] = &[
+    "width",
+    "height",
+    "K",
+    "R",
+    "t",
+    "dist",
+    "rms_px",
+    "std",
+    "board",
+    "flags",
+    "reference",
+    "views",
+    "camera_match",
+];
 
 /// Reads and validates a camera JSON (`width`, `height`, `K`, `dist`, and `R`, `t` for a pose;
 /// the calibration report's keys, [`CAMERA_FILE_KEYS`], are allowed beside them). An unknown

@@ -59,7 +59,11 @@ fn readme_project_parses_and_bad_values_name_their_key() {
 fn unknown_keys_are_refused_at_every_level_on_one_line() {
     let text = readme_project();
     for (after, inserted, want) in [
-        ("out = \"out\"", "plates = 1", "plates: unknown key (valid: out, plate, calibrate, ball, probe, scene)"),
+        (
+            "out = \"out\"",
+            "plates = 1",
+            "plates: unknown key (valid: out, plate, calibrate, ball, probe, scene)",
+        ),
         ("[calibrate]", "boards = 1", "calibrate.boards: unknown key (valid: images, reference, board"),
         ("[probe]", "bogus = 1", "probe.bogus: unknown key (valid: circle, rotate, second_angle, width"),
         ("[scene]", "spp_max = 1", "scene.spp_max: unknown key (valid:"),
