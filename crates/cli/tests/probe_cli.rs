@@ -251,11 +251,18 @@ fn camera_json_selects_the_perspective_model() {
     std::fs::write(&cam_path, serde_json::to_string(&cam).unwrap()).unwrap();
     let s = |p: &PathBuf| p.to_string_lossy().to_string();
     let out = d.join("env.exr");
+    // A ball under a uniform sky on black shows nothing of a mirror: `auto` refuses it (and
+    // still draws its best guess), so the circle is given.
+    fails_with(
+        &inlay(&["probe", &s(&p), "--circle", "auto", "--out", &s(&out)]),
+        "give the ball's circle with --circle CX,CY,R",
+    );
+    assert!(d.join("circle.png").exists());
     let o = inlay(&[
         "probe",
         &s(&p),
         "--circle",
-        "auto",
+        "79.5,59.5,40",
         "--camera",
         &s(&cam_path),
         "--out",
@@ -270,7 +277,7 @@ fn camera_json_selects_the_perspective_model() {
     let small = PinholeCamera::look_at(80, 60, 200.0, glam::DVec3::X, glam::DVec3::ZERO, glam::DVec3::Z);
     std::fs::write(&cam_path, serde_json::to_string(&small).unwrap()).unwrap();
     fails_with(
-        &inlay(&["probe", &s(&p), "--circle", "auto", "--camera", &s(&cam_path), "--out", &s(&out)]),
+        &inlay(&["probe", &s(&p), "--circle", "79.5,59.5,40", "--camera", &s(&cam_path), "--out", &s(&out)]),
         "80x60",
     );
 }
@@ -434,4 +441,119 @@ fn extracted_sun_renders_like_the_full_map() {
     let drop = ((means[0] - means[2]) / means[0]).max_element();
     println!("without the extracted sun the mean drops by {:.1} %", 100.0 * drop);
     assert!(drop > 0.01 && rel < 0.1 * drop, "drop {drop}, mismatch {rel}");
+}
+
+/// A room (striped walls, a lamp) as a lat-long map, and a 320×240 photo of it taken towards
+/// −X with furniture (boxes) and, when `ball` is set, a chrome ball (60 % reflectance) in it.
+fn room_photo(ball: Option<inlay_probe::BallCircle>) -> Image<Rgb> {
+    use glam::Vec3;
+    use inlay_probe::ball::render_ball_photo;
+    use inlay_probe::{sample, Mapping};
+    let (ew, eh) = (256, 128);
+    let lamp = Vec3::new(0.4, 0.3, 0.85).normalize();
+    let mut env = Image::new(ew, eh, Rgb::ZERO);
+    for row in 0..eh {
+        for col in 0..ew {
+            let d = Mapping::LatLong.direction(col as f32 + 0.5, row as f32 + 0.5, ew, eh).unwrap();
+            let az = d.y.atan2(d.x);
+            let stripe = if ((az * 10.0 / std::f32::consts::PI + 0.37).floor() as i32).rem_euclid(2) == 0 {
+                0.7
+            } else {
+                0.3
+            };
+            let mut v = if d.z > 0.6 { Rgb::splat(0.9) } else { Rgb::new(0.8, 0.7, 0.55) * stripe };
+            if d.dot(lamp) > 0.08f32.cos() {
+                v = Rgb::splat(60.0);
+            }
+            *env.get_mut(col, row) = v;
+        }
+    }
+    let (w, h) = (320usize, 240usize);
+    let mut img = Image::new(w, h, Rgb::ZERO);
+    for y in 0..h {
+        for x in 0..w {
+            let d = Vec3::new(-(w as f32), x as f32 - 159.5, 119.5 - y as f32).normalize();
+            *img.get_mut(x, y) = sample(&env, Mapping::LatLong, d).unwrap();
+        }
+    }
+    let mut rng = inlay_core::rng::Pcg32::new(5, 1);
+    for _ in 0..12 {
+        let (x0, y0) = (rng.next_below(w as u32) as usize, rng.next_below(h as u32) as usize);
+        let (bw, bh) = (5 + rng.next_below(40) as usize, 5 + rng.next_below(40) as usize);
+        let v = Rgb::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 0.7 + Rgb::splat(0.05);
+        for y in y0..(y0 + bh).min(h) {
+            for x in x0..(x0 + bw).min(w) {
+                *img.get_mut(x, y) = v;
+            }
+        }
+    }
+    if let Some(c) = ball {
+        // The renderer's ball is already weighted by its coverage of each pixel.
+        let shot = render_ball_photo(&env, c, w, h, 4);
+        for y in 0..h {
+            for x in 0..w {
+                let r = (x as f64 - c.cx).hypot(y as f64 - c.cy);
+                let cover = (c.radius + 0.5 - r).clamp(0.0, 1.0) as f32;
+                *img.get_mut(x, y) = *img.get(x, y) * (1.0 - cover) + *shot.get(x, y) * 0.6;
+            }
+        }
+    }
+    img
+}
+
+#[test]
+fn circle_png_is_written_the_ball_found_and_a_photo_is_not_a_map() {
+    use inlay_probe::BallCircle;
+    let d = temp_dir("circle");
+    let s = |p: &PathBuf| p.to_string_lossy().to_string();
+    let truth = BallCircle { cx: 190.3, cy: 130.6, radius: 55.2 };
+    let photo = d.join("ball.exr");
+    inlay_io::write_rgb(&photo, &room_photo(Some(truth))).unwrap();
+    let out = d.join("env.exr");
+    let pic = d.join("circle.png");
+    let o = inlay(&["probe", &s(&photo), "--circle", "auto", "--out", &s(&out), "--width", "64", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (cx, cy, r) = (
+        j["circle"]["cx"].as_f64().unwrap(),
+        j["circle"]["cy"].as_f64().unwrap(),
+        j["circle"]["radius"].as_f64().unwrap(),
+    );
+    let conf = j["ball"]["stats"]["confidence"].as_f64().unwrap();
+    println!("found ({cx:.2}, {cy:.2}, r {r:.2}) vs {truth:?}, confidence {conf:.3}");
+    assert!((cx - truth.cx).hypot(cy - truth.cy) < 1.0 && (r - truth.radius).abs() < 1.0);
+    assert!(conf >= 0.5 && j["ball"]["found"] == true, "{j}");
+    assert_eq!(j["circle_pictures"][0].as_str().map(PathBuf::from), Some(pic.clone()));
+    // The picture: the photo (tone-mapped) with the found circle drawn in green.
+    let png = inlay_io::read_rgb8(&pic).unwrap();
+    assert_eq!((png.width, png.height), (320, 240));
+    let on_rim = *png.get((cx + r).round() as usize, cy.round() as usize);
+    assert_eq!(on_rim, [0, 255, 64], "{on_rim:?}");
+    // The printed line names the ball, its confidence and the picture.
+    std::fs::remove_file(&pic).unwrap();
+    let o = inlay(&["probe", &s(&photo), "--circle", "190.3,130.6,55.2", "--out", &s(&out), "--width", "64"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let line = String::from_utf8_lossy(&o.stdout);
+    println!("{line}");
+    assert!(
+        line.contains("ball given (190.3, 130.6) r 55.2, mirror confidence") && line.contains("circle.png")
+    );
+    assert!(pic.exists(), "circle.png is written for a given circle too");
+    // Without a ball the frame is refused (not a wrong circle), and circle.png still shows it.
+    std::fs::remove_file(&pic).unwrap();
+    let empty = d.join("room.exr");
+    inlay_io::write_rgb(&empty, &room_photo(None)).unwrap();
+    fails_with(
+        &inlay(&["probe", &s(&empty), "--circle", "auto", "--out", &s(&out)]),
+        "give the ball's circle with --circle CX,CY,R",
+    );
+    assert!(pic.exists());
+    // A 4:3 photo without --circle is not read as a lat-long map.
+    fails_with(
+        &inlay(&["probe", &s(&photo), "--out", &s(&out)]),
+        "a 320x240 image is not a latlong map (--from latlong, the default, needs a 2:1 image",
+    );
+    fails_with(&inlay(&["probe", &s(&photo), "--out", &s(&out)]), "give --circle CX,CY,R");
+    fails_with(&inlay(&["probe", &s(&photo), "--out", &s(&out), "--from", "cube"]), "6:1 strip");
+    fails_with(&inlay(&["probe", &s(&photo), "--out", &s(&out), "--from", "mirrorball"]), "square");
 }

@@ -1,15 +1,23 @@
 //! The probe stage: a mirror-ball photo (one or two views) or an environment map → an
 //! environment map in the world frame, with bright sources extracted as distant lights.
+//!
+//! With a ball, the circle (given, or found by [`detect_ball`] with a mirror confidence) is drawn
+//! on the photo in [`CIRCLE_PNG`] (and [`SECOND_CIRCLE_PNG`]) in the folder
+//! [`ProbeSettings::picture_dir`], before anything else is done, so that it can be checked
+//! even when the detection is refused. Without a ball, the input's shape must fit its mapping
+//! (a lat-long map is 2:1), so that a photo is not silently read as a map.
 
 use std::path::{Path, PathBuf};
 
 use glam::DMat3;
 use inlay_core::Intrinsics;
 use inlay_core::{Image, PinholeCamera, Rgb};
+use inlay_probe::detect::score_circle;
 use inlay_probe::perspective::{unwrap_ball_oriented, PerspectiveBall};
 use inlay_probe::resample::{DEFAULT_SUPERSAMPLE, MAX_SUPERSAMPLE};
 use inlay_probe::{
     convert, detect_ball, extract_lights, merge_two_views, unwrap_ball, BallCircle, LightOptions, Mapping,
+    MirrorStats, ProbeError,
 };
 
 use crate::{bail, Context, Observer, Result};
@@ -54,15 +62,150 @@ impl Circle {
         Ok(())
     }
 
-    fn resolve(&self, photo: &Path) -> Result<BallCircle> {
+    /// The circle in `img` (the photo at `photo`): given, or found. A refused detection is
+    /// returned as the error, with the best candidate (if any) for the picture.
+    fn resolve(&self, img: &Image<Rgb>) -> std::result::Result<BallReport, ProbeError> {
         match self {
-            Self::Given(c) => Ok(*c),
+            Self::Given(c) => {
+                Ok(BallReport { circle: *c, stats: score_circle(img, *c), found: false, runner_up: None })
+            }
             Self::Auto => {
-                let img = inlay_io::read_rgb(photo)?;
-                Ok(detect_ball(&img).with_context(|| format!("{}: finding the ball", photo.display()))?)
+                let d = detect_ball(img)?;
+                Ok(BallReport {
+                    circle: d.circle,
+                    stats: d.stats,
+                    found: true,
+                    runner_up: Some(d.runner_up_confidence),
+                })
             }
         }
     }
+}
+
+/// The ball's circle in one photo and how much it looks like a mirror ball.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct BallReport {
+    /// The circle.
+    pub circle: BallCircle,
+    /// Its mirror statistics; `stats.confidence` in [0, 1] (informative for a given circle).
+    pub stats: MirrorStats,
+    /// Found by `--circle auto` (false: given).
+    pub found: bool,
+    /// The next best candidate's confidence (found circles).
+    pub runner_up: Option<f64>,
+}
+
+/// File name of the picture of the first photo's circle.
+pub const CIRCLE_PNG: &str = "circle.png";
+/// File name of the picture of the second photo's circle.
+pub const SECOND_CIRCLE_PNG: &str = "circle_second.png";
+/// Colour of an accepted circle in the picture.
+const CIRCLE_COLOUR: [u8; 3] = [0, 255, 64];
+/// Colour of a refused candidate.
+const REFUSED_COLOUR: [u8; 3] = [255, 32, 32];
+/// A linear photo is shown with its median luminance at this value (18 % grey), clipped.
+const PICTURE_MEDIAN: f32 = 0.18;
+
+/// The picture files written for `s` (the second only with a second view), for checking them
+/// up front.
+pub fn circle_pictures(s: &ProbeSettings) -> Vec<PathBuf> {
+    let Some(dir) = &s.picture_dir else { return Vec::new() };
+    if s.circle.is_none() {
+        return Vec::new();
+    }
+    let mut v = vec![dir.join(CIRCLE_PNG)];
+    if s.second.is_some() {
+        v.push(dir.join(SECOND_CIRCLE_PNG));
+    }
+    v
+}
+
+/// The photo as 8-bit sRGB with `circle` drawn in its colour (an outline about 1/300 of the
+/// short side thick, at least 2 px, and a cross at the centre). A linear (HDR) photo is scaled
+/// so that its median luminance shows as 18 % grey, and clipped; an 8-bit photo is shown as it
+/// is.
+pub fn circle_picture(
+    img: &Image<Rgb>,
+    linear: bool,
+    circle: Option<(BallCircle, [u8; 3])>,
+) -> Image<[u8; 3]> {
+    let scale = if linear {
+        let mut lum: Vec<f32> = img.data.iter().map(|p| inlay_core::color::luminance(*p).max(0.0)).collect();
+        let mid = lum.len() / 2;
+        let median = *lum.select_nth_unstable_by(mid, f32::total_cmp).1;
+        if median > 0.0 {
+            PICTURE_MEDIAN / median
+        } else {
+            1.0
+        }
+    } else {
+        1.0
+    };
+    let mut out = img.map(|p| (*p * scale).to_array().map(inlay_core::color::linear_to_srgb8));
+    let Some((circle, colour)) = circle else { return out };
+    let half = (img.width.min(img.height) as f64 / 600.0).max(1.0);
+    let (c, r) = ((circle.cx, circle.cy), circle.radius);
+    let cross = (0.08 * r).clamp(3.0, 20.0);
+    let reach = r + half + 1.0;
+    let (x0, x1) =
+        ((c.0 - reach).floor().max(0.0) as usize, ((c.0 + reach).ceil().max(0.0) as usize).min(img.width));
+    let (y0, y1) =
+        ((c.1 - reach).floor().max(0.0) as usize, ((c.1 + reach).ceil().max(0.0) as usize).min(img.height));
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let (dx, dy) = (x as f64 - c.0, y as f64 - c.1);
+            let on_ring = ((dx * dx + dy * dy).sqrt() - r).abs() <= half;
+            let on_cross = (dx.abs() <= half && dy.abs() <= cross) || (dy.abs() <= half && dx.abs() <= cross);
+            if on_ring || on_cross {
+                *out.get_mut(x, y) = colour;
+            }
+        }
+    }
+    out
+}
+
+/// Resolves the circle of `photo` and writes its picture to `picture` (when set): green when
+/// accepted, the refused best candidate in red (then the error).
+fn resolve_and_draw(
+    circle: &Circle,
+    photo: &Path,
+    picture: Option<&Path>,
+) -> Result<(BallReport, Image<Rgb>)> {
+    let img = inlay_io::read_rgb(photo)?;
+    let linear = inlay_io::ImageFormat::from_path(photo).is_ok_and(|f| f.is_linear());
+    let found = circle.resolve(&img);
+    if let Some(pic) = picture {
+        let drawn = match &found {
+            Ok(r) => Some((r.circle, CIRCLE_COLOUR)),
+            Err(ProbeError::NoBall { best: Some((c, _)) }) => Some((*c, REFUSED_COLOUR)),
+            Err(_) => None,
+        };
+        // With nothing to draw, the photo alone: the picture is always there.
+        inlay_io::write_rgb8(pic, &circle_picture(&img, linear, drawn))?;
+    }
+    let report = found.with_context(|| match picture {
+        Some(p) => format!("{}: finding the ball (see {})", photo.display(), p.display()),
+        None => format!("{}: finding the ball", photo.display()),
+    })?;
+    Ok((report, img))
+}
+
+/// Checks that a map's size fits its mapping `from` (a photo is not a map); `path` names it.
+fn check_map_shape(path: &Path, from: Mapping, w: usize, h: usize) -> Result<()> {
+    let need = match from {
+        Mapping::LatLong if w.abs_diff(2 * h) > 1 || h == 0 => "a 2:1 image (width = 2 × height)",
+        Mapping::Angular | Mapping::MirrorBall if w != h => "a square image",
+        Mapping::Cube if w != 6 * h => "a 6:1 strip of cube faces (width = 6 × height)",
+        _ => return Ok(()),
+    };
+    let default = if from == Mapping::LatLong { ", the default," } else { "" };
+    bail!(
+        "{}: a {w}x{h} image is not a {} map (--from {}{default} needs {need}); for a photo of a \
+         mirror ball give --circle CX,CY,R (or --circle auto)",
+        path.display(),
+        from.name(),
+        from.name()
+    )
 }
 
 /// How the ball photo was taken, for the exact perspective reflection model.
@@ -110,6 +253,9 @@ pub struct ProbeSettings {
     pub supersample: usize,
     /// Extract lights (and with `remove`, take their energy out of the map).
     pub lights: Option<LightOptions>,
+    /// Folder for the picture of the ball's circle ([`CIRCLE_PNG`], [`SECOND_CIRCLE_PNG`]);
+    /// None: no picture.
+    pub picture_dir: Option<PathBuf>,
     /// Rescale the brightest light to this illuminance (map units × sr).
     pub sun_illuminance: Option<f64>,
 }
@@ -128,6 +274,7 @@ impl ProbeSettings {
             rotate_deg: 0.0,
             supersample: DEFAULT_SUPERSAMPLE,
             lights: None,
+            picture_dir: None,
             sun_illuminance: None,
         }
     }
@@ -185,6 +332,12 @@ pub struct ProbeOutput {
     pub env: Image<Rgb>,
     /// The ball's circle in the first photo (ball input).
     pub circle: Option<BallCircle>,
+    /// The first photo's circle with its mirror confidence (ball input).
+    pub ball: Option<BallReport>,
+    /// The second photo's (with a second view).
+    pub second_ball: Option<BallReport>,
+    /// The pictures of the circles written.
+    pub pictures: Vec<PathBuf>,
     /// The extracted lights.
     pub lights: Option<Vec<inlay_probe::ExtractedLight>>,
     /// The two views' registration: refined second angle and residual, degrees.
@@ -232,13 +385,30 @@ fn intrinsics(camera: &BallCamera, img: &Image<Rgb>) -> Result<Option<(Intrinsic
 pub fn run(s: &ProbeSettings, observer: &dyn Observer) -> Result<ProbeOutput> {
     s.validate()?;
     let to = s.to;
-    let circle = s.circle.map(|c| c.resolve(&s.input)).transpose()?;
-    let second_circle = match &s.second {
-        Some(v) => v.circle.map(|c| c.resolve(&v.photo)).transpose()?,
-        None => None,
+    // The circles first (and their pictures), so that a refused detection costs no more.
+    let pictures = circle_pictures(s);
+    let mut ball = None;
+    let input = match &s.circle {
+        Some(c) => {
+            let (report, img) = resolve_and_draw(c, &s.input, pictures.first().map(PathBuf::as_path))?;
+            ball = Some(report);
+            img
+        }
+        None => {
+            let img = inlay_io::read_rgb(&s.input)?;
+            check_map_shape(&s.input, s.from, img.width, img.height)?;
+            img
+        }
     };
+    let circle = ball.map(|b| b.circle);
+    let mut second = None;
+    if let (Some(v), Some(first)) = (&s.second, &ball) {
+        // The second photo's own circle, or the first's (drawn on the second photo to check).
+        let own = v.circle.unwrap_or(Circle::Given(first.circle));
+        second = Some(resolve_and_draw(&own, &v.photo, pictures.get(1).map(PathBuf::as_path))?);
+    }
+    let second_ball = second.as_ref().map(|b| b.0);
     let (w, h) = out_size(to, s.width);
-    let input = inlay_io::read_rgb(&s.input)?;
     observer.progress("probe", 1, 3);
     // Build the lat-long first when lights are wanted (extraction works on lat-long) or two
     // views are merged.
@@ -267,12 +437,10 @@ pub fn run(s: &ProbeSettings, observer: &dyn Observer) -> Result<ProbeOutput> {
     };
     observer.progress("probe", 2, 3);
     let mut registration = None;
-    if let (Some(second), Some(c1)) = (&s.second, circle) {
-        let photo2 = inlay_io::read_rgb(&second.photo)?;
-        let c2 = second_circle.unwrap_or(c1);
+    if let (Some(second), Some((b2, photo2))) = (&s.second, &second) {
         let v2 = unwrap_ball(
-            &photo2,
-            c2,
+            photo2,
+            b2.circle,
             Mapping::LatLong,
             ww,
             wh,
@@ -304,5 +472,5 @@ pub fn run(s: &ProbeSettings, observer: &dyn Observer) -> Result<ProbeOutput> {
         bail!("{}: the environment map has non-finite pixels (is the input finite?)", s.input.display());
     }
     observer.progress("probe", 3, 3);
-    Ok(ProbeOutput { env, circle, lights, registration })
+    Ok(ProbeOutput { env, circle, ball, second_ball, pictures, lights, registration })
 }

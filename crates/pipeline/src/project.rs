@@ -509,11 +509,12 @@ fn probe_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Res
         name: stage.name().into(),
         inputs: balls.to_vec(),
         options: serde_json::to_string(pr)?,
-        artifacts: vec![env.to_path_buf()],
+        artifacts: vec![env.to_path_buf(), out.join(crate::probe::CIRCLE_PNG)],
     };
     reports.push(run_stage(out, run, settings.force, observer, || {
         let circle = crate::probe::Circle::parse(&pr.circle)?;
         let mut s = crate::probe::ProbeSettings::ball(balls[0].clone(), circle, pr.width);
+        s.picture_dir = Some(out.to_path_buf());
         s.rotate_deg = pr.rotate;
         s.second = balls.get(1).map(|b| crate::probe::SecondView {
             photo: b.clone(),

@@ -23,7 +23,7 @@ pub mod resample;
 pub mod twoview;
 
 pub use ball::{unwrap_ball, BallCircle};
-pub use detect::detect_ball;
+pub use detect::{detect_ball, Detection, MirrorStats};
 pub use error::ProbeError;
 pub use lights::{extract_lights, ExtractedLight, LightOptions};
 pub use mapping::Mapping;

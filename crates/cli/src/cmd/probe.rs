@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use inlay_pipeline::probe::{BallCamera, Circle, ProbeSettings, SecondView};
+use inlay_pipeline::probe::{BallCamera, BallReport, Circle, ProbeSettings, SecondView};
 use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
 use inlay_probe::{LightOptions, Mapping};
 
@@ -11,11 +11,16 @@ use inlay_probe::{LightOptions, Mapping};
 ///
 /// With `--circle CX,CY,R` the input is a photo of a mirrored ball (an HDR radiance map from
 /// `inlay hdr`, or any image) and the ball inside that circle is unwrapped (orthographic
-/// mirror-sphere model; pixel centres at integers, top-left pixel (0, 0)). Without it the input
-/// is an environment map in mapping `--from` and is converted. `--rotate DEG` turns the map
-/// about +Z (counter-clockwise seen from above). `--lights FILE` extracts bright sources as
-/// distant lights (the scene's `lights` JSON shape) and removes their energy from the map unless
-/// `--keep-lights`.
+/// mirror-sphere model; pixel centres at integers, top-left pixel (0, 0)); `--circle auto` finds
+/// the ball among other round things by how much each looks like a mirror ball, and refuses
+/// (asking for `--circle CX,CY,R`) when none does with confidence 0.5 or more. Either way the
+/// photo with the circle drawn is written as `circle.png` (`circle_second.png` for --second) in
+/// the output's folder: green when accepted, the refused best candidate in red. Without
+/// --circle the input is an environment map in mapping `--from` and is converted; its shape must
+/// fit (a lat-long map is 2:1), so a photo given without --circle is an error. `--rotate DEG`
+/// turns the map about +Z (counter-clockwise seen from above). `--lights FILE` extracts bright
+/// sources as distant lights (the scene's `lights` JSON shape) and removes their energy from the
+/// map unless `--keep-lights`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Mirror-ball photo (with --circle) or environment map (mapping --from).
@@ -23,7 +28,8 @@ pub struct Args {
     /// Output environment map (.exr, .hdr, .pfm).
     #[arg(long)]
     pub out: PathBuf,
-    /// The ball's circle in the photo: CX,CY,R in pixels, or `auto` to find it.
+    /// The ball's circle in the photo: CX,CY,R in pixels, or `auto` to find it (refused below
+    /// confidence 0.5). Writes circle.png in the output's folder.
     #[arg(long)]
     pub circle: Option<String>,
     /// A second mirror-ball photo taken from about `--second-angle` degrees further round
@@ -88,7 +94,6 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(l) = &args.lights {
         inlay_pipeline::check_json_name(l, "--lights")?;
     }
-    inlay_pipeline::check_outputs([args.out.as_path()].into_iter().chain(args.lights.as_deref()), None)?;
     let to: Mapping = args.format.parse()?;
     let from: Mapping = args.from.parse()?;
     let camera = match (&args.camera, args.focal_px) {
@@ -117,8 +122,24 @@ pub fn run(args: Args) -> Result<()> {
             .lights
             .as_ref()
             .map(|_| LightOptions { remove: !args.keep_lights, ..Default::default() }),
+        // The circle pictures go beside the output map.
+        picture_dir: Some(
+            args.out
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(std::path::Path::new("."))
+                .to_path_buf(),
+        ),
         sun_illuminance: args.sun_illuminance,
     };
+    let pictures = inlay_pipeline::probe::circle_pictures(&s);
+    inlay_pipeline::check_outputs(
+        [args.out.as_path()]
+            .into_iter()
+            .chain(args.lights.as_deref())
+            .chain(pictures.iter().map(PathBuf::as_path)),
+        None,
+    )?;
     let observer = crate::util::Terminal::new();
     let made = inlay_pipeline::probe::run(&s, &observer)?;
     drop(observer);
@@ -139,23 +160,39 @@ pub fn run(args: Args) -> Result<()> {
             "height": env.height,
             "source": if made.circle.is_some() { "mirrorball photo" } else { from.name() },
             "circle": made.circle,
+            "ball": made.ball,
+            "second_ball": made.second_ball,
+            "circle_pictures": made.pictures,
             "rotate_deg": args.rotate,
             "lights": lights_json,
             "two_view_registration": registration,
         });
         println!("{summary}");
     } else {
-        println!(
-            "{}: {} {}x{}{}",
-            args.out.display(),
-            to.name(),
-            env.width,
-            env.height,
-            lights_json
-                .as_ref()
-                .and_then(|l| l.as_array())
-                .map_or(String::new(), |l| format!(", {} lights", l.len()))
-        );
+        let ball = |b: &BallReport| {
+            format!(
+                "{} ({:.1}, {:.1}) r {:.1}, mirror confidence {:.2}",
+                if b.found { "found" } else { "given" },
+                b.circle.cx,
+                b.circle.cy,
+                b.circle.radius,
+                b.stats.confidence
+            )
+        };
+        let mut extra = String::new();
+        if let Some(b) = &made.ball {
+            extra += &format!(", ball {}", ball(b));
+        }
+        if let Some(b) = &made.second_ball {
+            extra += &format!(", second ball {}", ball(b));
+        }
+        if let Some(n) = lights_json.as_ref().and_then(|l| l.as_array()).map(Vec::len) {
+            extra += &format!(", {n} lights");
+        }
+        for p in &made.pictures {
+            extra += &format!("; {}", p.display());
+        }
+        println!("{}: {} {}x{}{extra}", args.out.display(), to.name(), env.width, env.height);
     }
     Ok(())
 }
