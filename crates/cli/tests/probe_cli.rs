@@ -557,3 +557,90 @@ fn circle_png_is_written_the_ball_found_and_a_photo_is_not_a_map() {
     fails_with(&inlay(&["probe", &s(&photo), "--out", &s(&out), "--from", "cube"]), "6:1 strip");
     fails_with(&inlay(&["probe", &s(&photo), "--out", &s(&out), "--from", "mirrorball"]), "square");
 }
+
+/// Four suns of known radiance on a sky of 1: which become lights follows the threshold
+/// (a fraction of the brightest) and the count. The map is kept at its size (`--width 256
+/// --supersample 1`: an exact copy), so each light holds its sun's radiance above the threshold.
+#[test]
+fn lights_threshold_and_max_lights_choose_the_lights() {
+    use inlay_probe::Mapping;
+    let d = temp_dir("lights");
+    let s = |p: &PathBuf| p.to_string_lossy().to_string();
+    let (w, h) = (256usize, 128usize);
+    let suns = [(40usize, 30usize, 1.0e4f32), (100, 50, 5.0e3), (160, 40, 2.0e3), (220, 60, 1.0e3)];
+    let mut env = Image::new(w, h, Rgb::ONE);
+    for &(x, y, l) in &suns {
+        for dy in 0..2 {
+            for dx in 0..2 {
+                *env.get_mut(x + dx, y + dy) = Rgb::splat(l);
+            }
+        }
+    }
+    let map = d.join("suns.exr");
+    inlay_io::write_rgb(&map, &env).unwrap();
+    let lights = d.join("l.json");
+    let run = |extra: &[&str]| -> Vec<serde_json::Value> {
+        let mut args = vec![
+            "probe".to_string(),
+            s(&map),
+            "--out".into(),
+            s(&d.join("rest.exr")),
+            "--lights".into(),
+            s(&lights),
+            "--width".into(),
+            "256".into(),
+            "--supersample".into(),
+            "1".into(),
+        ];
+        args.extend(extra.iter().map(|a| a.to_string()));
+        let o = Command::new(env!("CARGO_BIN_EXE_inlay")).args(&args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&lights).unwrap()).unwrap();
+        v.as_array().unwrap().clone()
+    };
+    let radiance = |l: &serde_json::Value| l["radiance"][0].as_f64().unwrap();
+    // Default threshold 0.05 × 1e4 = 500: all four, each holding its radiance above 500.
+    let all = run(&[]);
+    let got: Vec<f64> = all.iter().map(radiance).collect();
+    println!("default: {got:?}");
+    assert_eq!(got.len(), 4);
+    for (g, want) in got.iter().zip([9500.0, 4500.0, 1500.0, 500.0]) {
+        assert!((g - want).abs() < 1e-3 * want, "{got:?}");
+    }
+    // 0.15 × 1e4 = 1500: the 1000 sun is below it and the others hold less.
+    let three: Vec<f64> = run(&["--lights-threshold", "0.15"]).iter().map(radiance).collect();
+    println!("--lights-threshold 0.15: {three:?}");
+    assert_eq!(three.len(), 3);
+    for (g, want) in three.iter().zip([8500.0, 3500.0, 500.0]) {
+        assert!((g - want).abs() < 1e-3 * want, "{three:?}");
+    }
+    // At most two: the two most energetic, in order.
+    let two = run(&["--max-lights", "2"]);
+    assert_eq!(two.len(), 2);
+    let dir = |l: &serde_json::Value| {
+        glam::Vec3::new(
+            l["direction"][0].as_f64().unwrap() as f32,
+            l["direction"][1].as_f64().unwrap() as f32,
+            l["direction"][2].as_f64().unwrap() as f32,
+        )
+    };
+    for (l, &(x, y, _)) in two.iter().zip(&suns) {
+        let want = Mapping::LatLong.direction(x as f32 + 1.0, y as f32 + 1.0, w, h).unwrap();
+        assert!(dir(l).dot(want) > 0.9999, "{l} vs {want}");
+    }
+    let o = d.join("o.exr");
+    let (m, l) = (s(&map), s(&lights));
+    fails_with(
+        &inlay(&["probe", &m, "--out", &s(&o), "--lights", &l, "--lights-threshold", "0"]),
+        "--lights-threshold 0: must be in (0, 1]",
+    );
+    fails_with(
+        &inlay(&["probe", &m, "--out", &s(&o), "--lights", &l, "--lights-threshold", "1.5"]),
+        "--lights-threshold 1.5",
+    );
+    fails_with(
+        &inlay(&["probe", &m, "--out", &s(&o), "--lights", &l, "--max-lights", "0"]),
+        "--max-lights 0: must be in 1..=64",
+    );
+    fails_with(&inlay(&["probe", &m, "--out", &s(&o), "--max-lights", "2"]), "--lights");
+}

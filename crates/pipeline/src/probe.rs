@@ -13,6 +13,7 @@ use glam::DMat3;
 use inlay_core::Intrinsics;
 use inlay_core::{Image, PinholeCamera, Rgb};
 use inlay_probe::detect::score_circle;
+use inlay_probe::lights::MAX_LIGHTS;
 use inlay_probe::perspective::{unwrap_ball_oriented, PerspectiveBall};
 use inlay_probe::resample::{DEFAULT_SUPERSAMPLE, MAX_SUPERSAMPLE};
 use inlay_probe::{
@@ -283,6 +284,18 @@ impl ProbeSettings {
     pub fn validate(&self) -> Result<()> {
         if self.sun_illuminance.is_some() && self.lights.is_none() {
             bail!("--sun-illuminance needs --lights FILE");
+        }
+        if let Some(l) = &self.lights {
+            let t = l.peak_fraction;
+            if !(t.is_finite() && t > 0.0 && t <= 1.0) {
+                bail!(
+                    "--lights-threshold {t}: must be in (0, 1] (a fraction of the brightest pixel's \
+                     luminance)"
+                );
+            }
+            if !(1..=MAX_LIGHTS).contains(&l.max_lights) {
+                bail!("--max-lights {}: must be in 1..={MAX_LIGHTS}", l.max_lights);
+            }
         }
         if self.second.is_some() && self.circle.is_none() {
             bail!("--second needs --circle (the ball's circle in the first photo)");

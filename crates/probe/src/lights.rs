@@ -14,6 +14,13 @@ use inlay_core::{Image, Rgb};
 
 use crate::error::ProbeError;
 
+/// Default [`LightOptions::peak_fraction`] (`inlay probe --lights-threshold`).
+pub const DEFAULT_PEAK_FRACTION: f32 = 0.05;
+/// Default [`LightOptions::max_lights`] (`inlay probe --max-lights`).
+pub const DEFAULT_MAX_LIGHTS: usize = 4;
+/// Largest [`LightOptions::max_lights`] accepted.
+pub const MAX_LIGHTS: usize = 64;
+
 /// Options of [`extract_lights`].
 #[derive(Clone, Debug)]
 pub struct LightOptions {
@@ -32,10 +39,10 @@ pub struct LightOptions {
 impl Default for LightOptions {
     fn default() -> Self {
         Self {
-            peak_fraction: 0.05,
+            peak_fraction: DEFAULT_PEAK_FRACTION,
             background_factor: 20.0,
             min_energy_fraction: 0.01,
-            max_lights: 4,
+            max_lights: DEFAULT_MAX_LIGHTS,
             remove: true,
         }
     }
@@ -96,6 +103,18 @@ pub fn extract_lights(
     let (w, h) = (env.width, env.height);
     if w == 0 || h == 0 || env.data.len() != w * h {
         return Err(ProbeError::Invalid("empty environment map".into()));
+    }
+    let t = opts.peak_fraction;
+    if !(t.is_finite() && t > 0.0 && t <= 1.0) {
+        return Err(ProbeError::Invalid(format!(
+            "light threshold {t} must be in (0, 1] (a fraction of the peak)"
+        )));
+    }
+    if !(1..=MAX_LIGHTS).contains(&opts.max_lights) {
+        return Err(ProbeError::Invalid(format!(
+            "max lights {} must be in 1..={MAX_LIGHTS}",
+            opts.max_lights
+        )));
     }
     if let Some(i) = env.data.iter().position(|p| !p.is_finite()) {
         return Err(ProbeError::Invalid(format!("pixel ({}, {}) is not finite", i % w, i / w)));

@@ -154,3 +154,55 @@ fn lights_plus_rest_give_the_same_irradiance_as_the_full_map() {
     assert!((k - 2.0).abs() < 1e-9 && (sun.illuminance() / lights[0].illuminance() - 2.0).abs() < 1e-6);
     assert!(sun.rescale_to_illuminance(-1.0).is_err());
 }
+
+/// Four suns of known radiance (10 000, 5 000, 2 000, 1 000) on a sky of 1: the threshold
+/// `peak_fraction × peak` decides which are lights and each light holds exactly its radiance
+/// above the threshold; `max_lights` keeps the most energetic.
+#[test]
+fn threshold_and_count_choose_the_suns_with_known_radiance() {
+    let (w, h) = (256usize, 128usize);
+    let suns = [(40usize, 30usize, 1.0e4f32), (100, 50, 5.0e3), (160, 40, 2.0e3), (220, 60, 1.0e3)];
+    let mut env = Image::new(w, h, Rgb::ONE);
+    for &(x, y, l) in &suns {
+        for dy in 0..3 {
+            for dx in 0..3 {
+                *env.get_mut(x + dx, y + dy) = Rgb::splat(l);
+            }
+        }
+    }
+    let omega = |y: usize| 3.0 * 3.0 * Mapping::LatLong.pixel_solid_angle(0, y + 1, w, h) as f64;
+    for (fraction, max_lights, want) in [
+        (0.05f32, 4usize, vec![0usize, 1, 2, 3]),
+        (0.15, 4, vec![0, 1, 2]),
+        (0.05, 2, vec![0, 1]),
+        (0.5, 4, vec![0]),
+    ] {
+        let opts = LightOptions { peak_fraction: fraction, max_lights, ..Default::default() };
+        let (lights, _) = extract_lights(&env, &opts).unwrap();
+        let t = fraction * 1.0e4;
+        let got: Vec<f32> = lights.iter().map(|l| l.radiance[0]).collect();
+        println!("threshold {fraction} (T = {t}), at most {max_lights}: radiance {got:?}");
+        assert_eq!(lights.len(), want.len(), "{got:?}");
+        for (l, &k) in lights.iter().zip(&want) {
+            let (x, y, sun) = suns[k];
+            assert!((l.radiance[0] - (sun - t)).abs() < 1e-3 * sun, "{got:?}");
+            let d = Mapping::LatLong.direction(x as f32 + 1.5, y as f32 + 1.5, w, h).unwrap().as_dvec3();
+            // The solid-angle-weighted centre of a 3×3 block (1.4° pixels) is within a tenth of
+            // a pixel of its middle pixel's centre.
+            let off = angle_deg(DVec3::from_array(l.direction), d);
+            assert!(off < 0.14, "{off}°");
+            // Its energy: the excess over the threshold across the sun's 3×3 pixels (rows of
+            // nearly equal solid angle).
+            let e = l.energy()[0];
+            assert!((e - (sun - t) as f64 * omega(y)).abs() < 2e-3 * e, "{e}");
+        }
+    }
+    for bad in [
+        LightOptions { peak_fraction: 0.0, ..Default::default() },
+        LightOptions { peak_fraction: f32::NAN, ..Default::default() },
+        LightOptions { peak_fraction: 1.5, ..Default::default() },
+        LightOptions { max_lights: 0, ..Default::default() },
+    ] {
+        assert!(extract_lights(&env, &bad).is_err(), "{bad:?}");
+    }
+}

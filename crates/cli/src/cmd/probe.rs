@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use inlay_pipeline::probe::{BallCamera, BallReport, Circle, ProbeSettings, SecondView};
+use inlay_probe::lights::{DEFAULT_MAX_LIGHTS, DEFAULT_PEAK_FRACTION};
 use inlay_probe::resample::DEFAULT_SUPERSAMPLE;
 use inlay_probe::{LightOptions, Mapping};
 
@@ -20,7 +21,8 @@ use inlay_probe::{LightOptions, Mapping};
 /// fit (a lat-long map is 2:1), so a photo given without --circle is an error. `--rotate DEG`
 /// turns the map about +Z (counter-clockwise seen from above). `--lights FILE` extracts bright
 /// sources as distant lights (the scene's `lights` JSON shape) and removes their energy from the
-/// map unless `--keep-lights`.
+/// map unless `--keep-lights`; `--lights-threshold F` (a fraction of the brightest pixel, default
+/// 0.05) and `--max-lights N` (default 4) choose which bright regions become lights.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Mirror-ball photo (with --circle) or environment map (mapping --from).
@@ -73,6 +75,15 @@ pub struct Args {
     /// Write the extracted lights to this JSON file.
     #[arg(long)]
     pub lights: Option<PathBuf>,
+    /// Light threshold, a fraction of the brightest pixel's luminance in (0, 1]: pixels above
+    /// it (and above 20 × the median) form lights, each holding the energy above the threshold.
+    /// Lower finds dimmer lamps; needs --lights.
+    #[arg(long, default_value_t = DEFAULT_PEAK_FRACTION, requires = "lights")]
+    pub lights_threshold: f32,
+    /// At most this many lights, the most energetic (1..=64; regions holding under 1 % of the
+    /// extracted energy are dropped); needs --lights.
+    #[arg(long, default_value_t = DEFAULT_MAX_LIGHTS, requires = "lights")]
+    pub max_lights: usize,
     /// Rescale the brightest light (a sun clipped in every exposure) to give this illuminance
     /// on a surface facing it (map units × sr); needs --lights.
     #[arg(long)]
@@ -118,10 +129,12 @@ pub fn run(args: Args) -> Result<()> {
         width: args.width,
         rotate_deg: args.rotate,
         supersample: args.supersample,
-        lights: args
-            .lights
-            .as_ref()
-            .map(|_| LightOptions { remove: !args.keep_lights, ..Default::default() }),
+        lights: args.lights.as_ref().map(|_| LightOptions {
+            peak_fraction: args.lights_threshold,
+            max_lights: args.max_lights,
+            remove: !args.keep_lights,
+            ..Default::default()
+        }),
         // The circle pictures go beside the output map.
         picture_dir: Some(
             args.out
