@@ -70,6 +70,7 @@ struct Exposure {
 struct Shapes {
     materials: Vec<Material>,
     one_sided: Vec<bool>,
+    plate_seen: Vec<bool>,
     meshes: Vec<MeshGeom>,
     spheres: Vec<SphereGeom>,
     ground: Option<GroundGeom>,
@@ -77,9 +78,10 @@ struct Shapes {
 
 impl Shapes {
     /// Adds a material; its index.
-    fn material(&mut self, material: Material, two_sided: bool) -> u32 {
+    fn material(&mut self, material: Material, two_sided: bool, plate_seen: bool) -> u32 {
         self.materials.push(material);
         self.one_sided.push(!two_sided);
+        self.plate_seen.push(plate_seen);
         (self.materials.len() - 1) as u32
     }
 
@@ -87,21 +89,28 @@ impl Shapes {
     fn of(scene: &LoadedScene, visibility: Visibility, exposure: Exposure) -> Self {
         let mut shapes = Shapes::default();
         let with_objects = visibility == Visibility::All;
+        let plate_seen = |object: usize| {
+            scene
+                .file
+                .objects
+                .get(object)
+                .is_some_and(|o| o.proxy && o.appearance == inlay_scene::Appearance::Plate)
+        };
         for m in scene.meshes.iter().filter(|m| with_objects || m.proxy) {
             let material = Material::from_spec(&m.material, m.texture.as_ref());
             let emissive = material.emission().max_element() > 0.0;
-            let index = shapes.material(material, m.two_sided);
+            let index = shapes.material(material, m.two_sided, plate_seen(m.object));
             shapes.meshes.push(mesh_geom(m, index, emissive, exposure));
         }
         for s in scene.spheres.iter().filter(|s| with_objects || s.proxy) {
             let material = Material::from_spec(&s.material, None);
             let emissive = material.emission().max_element() > 0.0;
-            let index = shapes.material(material, s.two_sided);
+            let index = shapes.material(material, s.two_sided, plate_seen(s.object));
             shapes.spheres.push(sphere_geom(s, index, emissive, exposure));
         }
         shapes.ground = scene.file.ground.as_ref().map(|g| {
             let spec = MaterialSpec::Diffuse { albedo: g.albedo, texture: None };
-            let material = shapes.material(Material::from_spec(&spec, None), true);
+            let material = shapes.material(Material::from_spec(&spec, None), true, false);
             GroundGeom {
                 z: g.z as f32,
                 half: (g.size / 2.0) as f32,
@@ -386,6 +395,8 @@ impl RenderScene {
             ground: shapes.ground,
             materials: shapes.materials,
             one_sided: shapes.one_sided,
+            plate_seen: shapes.plate_seen,
+            plate: None,
             env: env.or_else(|| env_light(scene)),
             area_lights: AreaLights::default(),
             distant: distant_lights(scene),

@@ -182,6 +182,10 @@ pub struct RenderScene {
     pub(crate) materials: Vec<Material>,
     /// Per material: true when back faces absorb (one-sided, Mitsuba's default).
     pub(crate) one_sided: Vec<bool>,
+    /// Per material: true for a proxy seen in the plate's colours (`"appearance": "plate"`).
+    pub(crate) plate_seen: Vec<bool>,
+    /// The plate that lights those proxies ([`crate::plate`]); None: they keep their material.
+    pub(crate) plate: Option<std::sync::Arc<crate::plate::PlateLookup>>,
     pub(crate) env: Option<EnvLight>,
     pub(crate) area_lights: AreaLights,
     pub(crate) distant: Vec<DistantLight>,

@@ -287,6 +287,14 @@ impl RenderScene {
             };
             let mut hit = self.surface(&ray, t, prim);
             *touched |= hit.object != GROUND_OBJECT;
+            // A proxy seen indirectly in the plate's colours: the photographed light ends the
+            // path (crate::plate).
+            if path.depth > 0 && self.plate_seen[hit.material as usize] {
+                if let Some(le) = self.plate.as_ref().and_then(|p| p.radiance(hit.p)) {
+                    l += path.beta * le;
+                    break;
+                }
+            }
             let material = self.material(hit.material);
             let front = ray.d.dot(hit.ng) < 0.0;
             // Emission (one-sided, front faces).

@@ -26,6 +26,7 @@ mod mem;
 mod motion;
 pub mod passes;
 mod pixels;
+pub mod plate;
 mod prim;
 mod render;
 pub mod sampler;
@@ -36,6 +37,7 @@ pub use adaptive::{render_differential_adaptive, AdaptiveOptions};
 pub use geometry::{DifferentialScene, RenderScene, Visibility};
 pub use integrator::FirstHit;
 pub use passes::{PassKind, Passes, PASS_NAMES};
+pub use plate::{PlateError, PlateLookup};
 pub use render::{render, render_differential, Region, RenderError, RenderOptions, TILE};
 
 /// The largest f32 below 1.

@@ -26,8 +26,8 @@ pub use load::{load_scene, load_scene_frame, load_scene_str};
 pub use loaded::{Deformation, EnvironmentSource, LoadedScene, WorldMesh, WorldSphere};
 pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{
-    AdaptiveSpec, CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField, MaterialSpec,
-    ObjectKind, ObjectSpec, RenderSpec, SceneFile,
+    AdaptiveSpec, Appearance, CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField,
+    MaterialSpec, ObjectKind, ObjectSpec, RenderSpec, SceneFile,
 };
 pub use sequence::{FrameRange, Sequence, SequenceSpec};
 pub use settings::{RenderOverrides, SettingOrigin, MAX_SPLIT};

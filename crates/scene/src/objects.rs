@@ -55,6 +55,12 @@ pub(crate) fn load_objects(
         if let Some(m) = &obj.material {
             validate_material(m).map_err(|msg| ctx.invalid(&format!("{key}.material"), msg))?;
         }
+        if obj.appearance == crate::schema::Appearance::Plate && !obj.proxy {
+            return Err(ctx.invalid(
+                &format!("{key}.appearance"),
+                "\"plate\" is for proxies of real objects (\"proxy\": true): a synthetic object is not in the plate".into(),
+            ));
+        }
         let keyed_motion = keyed_motion(ctx, &key, obj)?;
         match obj.kind {
             ObjectKind::Sphere => spheres.push(load_sphere(ctx, &key, i, obj, keyed_motion)?),

@@ -171,6 +171,12 @@ pub struct ObjectSpec {
     /// synthetic objects behind it, receives and casts shadows), not of the object mask.
     #[serde(default)]
     pub proxy: bool,
+    /// How a proxy looks where the camera does not see it directly (in a synthetic mirror or
+    /// glossy object, in interreflections): `material` (its own material), or `plate`: the
+    /// plate's colours projected from the plate's camera onto it, where that camera sees it
+    /// (elsewhere its material). Only for proxies; needs the plate's exposure before rendering.
+    #[serde(default, skip_serializing_if = "Appearance::is_material")]
+    pub appearance: Appearance,
     /// Optional name.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
@@ -384,6 +390,25 @@ fn default_spp() -> u32 {
 }
 fn default_depth() -> u32 {
     8
+}
+
+/// How a proxy is seen indirectly (the one name table is the serde names).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Appearance {
+    /// Its own material.
+    #[default]
+    Material,
+    /// The plate's radiance, projected from the plate's camera (Debevec 1998 §3: the local
+    /// scene's reflectance taken from the photograph).
+    Plate,
+}
+
+impl Appearance {
+    /// True for the default (serde skips it).
+    pub fn is_material(&self) -> bool {
+        *self == Appearance::Material
+    }
 }
 
 /// Where the local scene's albedo comes from (the one name table is the serde names).

@@ -58,8 +58,12 @@ fn render_layers(
     frame: u32,
     observer: &dyn Observer,
     region: Option<inlay_render::Region>,
+    plate_light: Option<(&Image<Rgb>, f32)>,
 ) -> Result<(Passes, Passes, f64, f64)> {
-    let ds = inlay_render::DifferentialScene::build_frame(scene, frame as i64);
+    let mut ds = inlay_render::DifferentialScene::build_frame(scene, frame as i64);
+    if let Some((plate, scale)) = plate_light {
+        ds = ds.with_plate(&scene.camera, plate, scale).map_err(|e| crate::Error::Invalid(e.to_string()))?;
+    }
     let progress = |done: usize, total: usize| observer.progress("objects + local", done, total);
     let opts = RenderOptions {
         spp: scene.file.render.spp,
@@ -443,7 +447,24 @@ pub(super) fn render_frame(
         unit_s = s;
         albedo_img = Some(rho);
     }
-    let (full, local, objects_s, local_s) = render_layers(scene, set.threads, frame, observer, region)?;
+    // Proxies seen in the plate's colours need the plate on the light's scale now.
+    let wants_plate =
+        scene.file.objects.iter().any(|o| o.proxy && o.appearance == inlay_scene::Appearance::Plate);
+    let plate_light = if wants_plate {
+        let scale = match &set.exposure {
+            Exposure::Given(s) => *s,
+            Exposure::Exif => plate.exif_exposure.ok_or_else(|| crate::Error::Invalid("the plate's EXIF exposure was not read".into()))?,
+            Exposure::Auto | Exposure::Board(_) => bail!(
+                "{}: a proxy with \"appearance\": \"plate\" needs the plate's exposure before rendering: give --exposure N, exif or board",
+                set.scene_path.display()
+            ),
+        };
+        Some((&plate.image, scale))
+    } else {
+        None
+    };
+    let (full, local, objects_s, local_s) =
+        render_layers(scene, set.threads, frame, observer, region, plate_light)?;
     Ok(FrameLayers {
         layers: inlay_io::InsertionLayers {
             objects: full.beauty_image(),
