@@ -70,8 +70,12 @@ impl PlateLookup {
             (0..w * h)
                 .into_par_iter()
                 .map(|i| {
+                    // The plate is the lens's (distorted) image: undistort its pixel first.
                     let px = DVec2::new((i % w) as f64, (i / w) as f64);
-                    let d = camera.ray_direction_world(px).normalize().as_vec3();
+                    let n = camera.normalized_from_pixel(px);
+                    let Some(n) = camera.dist.undistort(n) else { return f32::INFINITY };
+                    let d =
+                        camera.world_from_camera_dir(glam::DVec3::new(n.x, n.y, 1.0)).normalize().as_vec3();
                     let ray = Ray { o: center, d, time };
                     local.intersect(&ray, f32::INFINITY).map_or(f32::INFINITY, |(t, _)| t)
                 })
@@ -83,7 +87,7 @@ impl PlateLookup {
 
     /// The plate's radiance (light units) at world point `p`, when the plate's camera sees it.
     #[inline]
-    pub(crate) fn radiance(&self, p: Vec3) -> Option<Vec3> {
+    pub fn radiance(&self, p: Vec3) -> Option<Vec3> {
         let px = self.camera.project(p.as_dvec3())?;
         let (w, h) = (self.radiance.width, self.radiance.height);
         if !(px.x >= -0.5 && px.y >= -0.5 && px.x < w as f64 - 0.5 && px.y < h as f64 - 0.5) {
