@@ -111,6 +111,35 @@ impl Prepared {
         px.x > -0.5 * w && px.x < 1.5 * w && px.y > -0.5 * h && px.y < 1.5 * h
     }
 
+    /// A radius (px) about the projected centre that holds the projection of the cell
+    /// `[a, b]` (centre `c`, half-diagonal `hd`); `None` when it cannot be bounded (the cell
+    /// reaches behind the camera, or, with a distorting lens, beyond the trusted region).
+    /// Pinhole: a point at offset δ from the centre moves by `f·|δ − n·δz| / (z + δz)`
+    /// ≤ `f·|δ|·(1 + |n|) / (z − |δ|)` (n: the centre's normalised coordinates).
+    fn footprint_radius(&self, c: DVec3, a: DVec3, b: DVec3, hd: f64) -> Option<f64> {
+        if !self.distorted {
+            let pc = self.r * c + self.t;
+            if pc.z <= 1.001 * hd {
+                return None;
+            }
+            let n = DVec2::new(pc.x / pc.z, pc.y / pc.z).length();
+            let f = self.cam.k[0][0].max(self.cam.k[1][1]) + self.cam.k[0][1].abs();
+            return Some(f * hd * (1.0 + n) / (pc.z - hd));
+        }
+        // With distortion: the farthest of the projected corners.
+        let (pc, _) = self.project(c)?;
+        if !self.trusted(pc) {
+            return None;
+        }
+        let mut radius: f64 = 0.0;
+        for o in 0..8 {
+            let p = DVec3::new([a.x, b.x][o & 1], [a.y, b.y][o >> 1 & 1], [a.z, b.z][o >> 2 & 1]);
+            let (q, _) = self.project(p).filter(|(q, _)| self.trusted(*q))?;
+            radius = radius.max(q.distance(pc));
+        }
+        Some(radius)
+    }
+
     /// The signed distance (m, approximately) of `p` to this view's silhouette cone.
     fn field(&self, p: DVec3) -> f64 {
         match self.project(p) {
@@ -209,15 +238,13 @@ pub fn visual_hull(views: &[View], params: &HullParams) -> Result<Hull, HullErro
             boundary: count(Class::Boundary),
         });
         any_inside |= count(Class::In) > 0;
-        let boundary: Vec<[usize; 3]> =
-            current.iter().zip(&classes).filter(|(_, &k)| k == Class::Boundary).map(|(c, _)| *c).collect();
+        let boundary = current.iter().zip(&classes).filter(|(_, &k)| k == Class::Boundary).map(|(c, _)| *c);
         if level == depth {
-            finest = boundary;
+            finest = boundary.collect();
             break;
         }
         let half = span / 2;
         current = boundary
-            .iter()
             .flat_map(|c| {
                 (0..8).filter_map(move |o| {
                     let child = [c[0] + (o & 1) * half, c[1] + (o >> 1 & 1) * half, c[2] + (o >> 2 & 1) * half];
@@ -244,27 +271,20 @@ fn classify(grid: &Grid, bx: &Aabb, views: &[Prepared], c: [usize; 3], span: usi
     }
     let mut all_in = (0..3).all(|k| a[k] > lo[k] && b[k] < hi[k]);
     let centre = (a + b) * 0.5;
-    let corners: [DVec3; 8] =
-        std::array::from_fn(|o| DVec3::new([a.x, b.x][o & 1], [a.y, b.y][o >> 1 & 1], [a.z, b.z][o >> 2 & 1]));
+    let half_diagonal = 0.5 * (b - a).length();
     for v in views {
+        let Some(radius) = v.footprint_radius(centre, a, b, half_diagonal) else {
+            all_in = false;
+            continue;
+        };
         let Some((pc, _)) = v.project(centre) else {
             all_in = false;
             continue;
         };
-        let mut radius: f64 = 0.0;
-        let mut ok = v.trusted(pc);
-        for p in &corners {
-            match v.project(*p) {
-                Some((q, _)) if v.trusted(q) => radius = radius.max(q.distance(pc)),
-                _ => ok = false,
-            }
-        }
-        if !ok {
-            all_in = false;
-            continue;
-        }
-        // The bilinear signed distance changes by at most √2 per pixel; one pixel of margin.
-        let margin = std::f64::consts::SQRT_2 * radius + 1.0;
+        // The signed distance at pixel centres is the distance to the other side's nearest
+        // pixel centre less half a pixel: it changes by at most the distance moved plus one
+        // pixel; the bilinear blend adds at most half a pixel more.
+        let margin = radius + 2.0;
         let s = v.sdt.sample(pc);
         if s < -margin {
             return Class::Out;

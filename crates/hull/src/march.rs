@@ -101,11 +101,45 @@ fn case_loops(case: usize) -> Vec<Vec<u8>> {
     loops
 }
 
-/// The 256 cases' loops.
-fn table() -> &'static [Vec<Vec<u8>>] {
-    static T: OnceLock<Vec<Vec<Vec<u8>>>> = OnceLock::new();
-    T.get_or_init(|| (0..256).map(case_loops).collect())
+/// Whether two cube edges lie on a common face.
+fn share_face(a: usize, b: usize) -> bool {
+    let (a0, a1) = edge_corners(a);
+    let (b0, b1) = edge_corners(b);
+    (0..3).any(|axis| {
+        let bit = |c: usize| c >> axis & 1;
+        let s = bit(a0);
+        bit(a1) == s && bit(b0) == s && bit(b1) == s
+    })
 }
+
+/// A loop ready to triangulate: rotated so that its fan's diagonals never join two vertices
+/// of one face (a neighbour's fan could use the same diagonal: the surface would pinch), or,
+/// when no rotation avoids that, fanned around a vertex added at its centre.
+#[derive(Clone, Debug)]
+struct Loop {
+    edges: Vec<u8>,
+    centre: bool,
+}
+
+fn fan_ready(l: &[u8]) -> Loop {
+    let n = l.len();
+    for start in 0..n {
+        let r: Vec<u8> = (0..n).map(|i| l[(start + i) % n]).collect();
+        if (2..n - 1).all(|i| !share_face(r[0] as usize, r[i] as usize)) {
+            return Loop { edges: r, centre: false };
+        }
+    }
+    Loop { edges: l.to_vec(), centre: true }
+}
+
+/// The 256 cases' loops.
+fn table() -> &'static [Vec<Loop>] {
+    static T: OnceLock<Vec<Vec<Loop>>> = OnceLock::new();
+    T.get_or_init(|| (0..256).map(|c| case_loops(c).iter().map(|l| fan_ready(l)).collect()).collect())
+}
+
+/// Keys at or above this name a loop's centre vertex, not an edge's.
+const CENTRE_KEYS: u64 = 1 << 62;
 
 /// A regular grid of cubic cells: vertex (i, j, k) at `origin + h·(i, j, k)`, `cells` cells a side.
 #[derive(Clone, Copy, Debug)]
@@ -148,10 +182,11 @@ pub fn march(grid: &Grid, cells: &[[usize; 3]], field: &(dyn Fn(DVec3) -> f64 + 
     keys.dedup();
     let values: Vec<f64> = keys.par_iter().map(|&k| field(grid.vertex(grid.unkey(k)))).collect();
     let value = |k: u64| values[keys.binary_search(&k).expect("corner evaluated")];
-    // 2. Triangles as global edge keys (vertex key · 3 + axis).
-    let tris: Vec<[u64; 3]> = cells
+    // 2. Triangles as global edge keys (vertex key · 3 + axis), and the loops that need a
+    // centre vertex (its key, then the loop's edge keys).
+    let (tris, centres): (Vec<Vec<[u64; 3]>>, Vec<Vec<(u64, Vec<u64>)>>) = cells
         .par_iter()
-        .flat_map_iter(|c| {
+        .map(|c| {
             let f: [f64; 8] = std::array::from_fn(|n| value(corner_key(c, n)));
             let case = (0..8).fold(0usize, |acc, n| acc | ((f[n] > 0.0) as usize) << n);
             let ek = |e: u8| {
@@ -159,16 +194,28 @@ pub fn march(grid: &Grid, cells: &[[usize; 3]], field: &(dyn Fn(DVec3) -> f64 + 
                 corner_key(c, a) * 3 + (e as u64 / 4)
             };
             let mut out = Vec::new();
-            for l in &tab[case] {
-                for i in 1..l.len() - 1 {
-                    out.push([ek(l[0]), ek(l[i]), ek(l[i + 1])]);
+            let mut centres = Vec::new();
+            for (li, l) in tab[case].iter().enumerate() {
+                let keys: Vec<u64> = l.edges.iter().map(|&e| ek(e)).collect();
+                if l.centre {
+                    let ck = CENTRE_KEYS + corner_key(c, 0) * 8 + li as u64;
+                    for i in 0..keys.len() {
+                        out.push([ck, keys[i], keys[(i + 1) % keys.len()]]);
+                    }
+                    centres.push((ck, keys));
+                } else {
+                    for i in 1..keys.len() - 1 {
+                        out.push([keys[0], keys[i], keys[i + 1]]);
+                    }
                 }
             }
-            out.into_iter()
+            (out, centres)
         })
-        .collect();
+        .unzip();
+    let tris: Vec<[u64; 3]> = tris.into_iter().flatten().collect();
+    let centres: Vec<(u64, Vec<u64>)> = centres.into_iter().flatten().collect();
     // 3. One vertex per crossed edge, on the field's zero.
-    let mut edges: Vec<u64> = tris.iter().flatten().copied().collect();
+    let mut edges: Vec<u64> = tris.iter().flatten().copied().filter(|&k| k < CENTRE_KEYS).collect();
     edges.par_sort_unstable();
     edges.dedup();
     let positions: Vec<[f64; 3]> = edges
@@ -183,7 +230,22 @@ pub fn march(grid: &Grid, cells: &[[usize; 3]], field: &(dyn Fn(DVec3) -> f64 + 
             crossing(p0, p1, f0, f1, field).to_array()
         })
         .collect();
-    let index = |k: u64| edges.binary_search(&k).expect("edge has a vertex") as u32;
+    // Centre vertices (rare) at the mean of their loop's, after the edges'.
+    let mut positions = positions;
+    let edge_index = |k: u64| edges.binary_search(&k).expect("edge has a vertex");
+    let mut centre_keys: Vec<u64> = Vec::with_capacity(centres.len());
+    for (ck, keys) in &centres {
+        let mean = keys.iter().map(|&k| DVec3::from_array(positions[edge_index(k)])).sum::<DVec3>() / keys.len() as f64;
+        positions.push(mean.to_array());
+        centre_keys.push(*ck);
+    }
+    let index = |k: u64| {
+        if k >= CENTRE_KEYS {
+            (edges.len() + centre_keys.iter().position(|&c| c == k).expect("centre listed")) as u32
+        } else {
+            edge_index(k) as u32
+        }
+    };
     let triangles: Vec<[u32; 3]> = tris
         .iter()
         .map(|t| t.map(index))
@@ -205,7 +267,7 @@ fn crossing(p0: DVec3, p1: DVec3, f0: f64, f1: f64, field: &(dyn Fn(DVec3) -> f6
     };
     let (mut a, mut b, mut fa, mut fb) = (0.0f64, 1.0f64, f0, f1);
     let mut side = 0;
-    for _ in 0..4 {
+    for _ in 0..2 {
         let t = interp(a, b, fa, fb);
         let ft = field(p0 + (p1 - p0) * t);
         if ft == 0.0 {
@@ -243,9 +305,9 @@ mod tests {
                     (case >> a & 1) != (case >> b & 1)
                 })
                 .count();
-            let used: usize = loops.iter().map(|l| l.len()).sum();
+            let used: usize = loops.iter().map(|l| l.edges.len()).sum();
             assert_eq!(used, crossed, "case {case}");
-            assert!(loops.iter().all(|l| l.len() >= 3), "case {case}: {loops:?}");
+            assert!(loops.iter().all(|l| l.edges.len() >= 3), "case {case}: {loops:?}");
         }
     }
 

@@ -61,13 +61,17 @@ impl HullMesh {
     /// True when every edge is shared by exactly two triangles, once in each direction
     /// (closed and consistently oriented).
     pub fn is_closed(&self) -> bool {
+        self.edge_defects() == (0, 0)
+    }
+
+    /// Directed edges used twice, and directed edges whose reverse no triangle uses.
+    pub fn edge_defects(&self) -> (usize, usize) {
         let mut e: Vec<(u32, u32)> =
             self.triangles.iter().flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]).collect();
         e.sort_unstable();
-        if e.windows(2).any(|w| w[0] == w[1]) {
-            return false;
-        }
-        e.iter().all(|&(a, b)| e.binary_search(&(b, a)).is_ok())
+        let twice = e.windows(2).filter(|w| w[0] == w[1]).count();
+        let lone = e.iter().filter(|&&(a, b)| e.binary_search(&(b, a)).is_err()).count();
+        (twice, lone)
     }
 
     /// Writes the mesh as a binary little-endian PLY with vertex normals, atomically.
