@@ -86,14 +86,19 @@ fn cone(cam: &PinholeCamera, bbox: [usize; 4]) -> Vec<Half> {
     // In the camera frame: x − lo.x·z ≥ 0, hi.x·z − x ≥ 0, and the same in y.
     let r = cam.camera_from_world_rotation();
     let t = cam.camera_from_world_translation();
-    [DVec3::new(1.0, 0.0, -lo.x), DVec3::new(-1.0, 0.0, hi.x), DVec3::new(0.0, 1.0, -lo.y), DVec3::new(0.0, -1.0, hi.y)]
-        .into_iter()
-        .map(|nc| {
-            let n = r.transpose() * nc;
-            let len = n.length();
-            Half { n: n / len, d: nc.dot(t) / len }
-        })
-        .collect()
+    [
+        DVec3::new(1.0, 0.0, -lo.x),
+        DVec3::new(-1.0, 0.0, hi.x),
+        DVec3::new(0.0, 1.0, -lo.y),
+        DVec3::new(0.0, -1.0, hi.y),
+    ]
+    .into_iter()
+    .map(|nc| {
+        let n = r.transpose() * nc;
+        let len = n.length();
+        Half { n: n / len, d: nc.dot(t) / len }
+    })
+    .collect()
 }
 
 /// The bounding box of the silhouette cones' intersection with Z ≥ 0 (grown by 2 % of its

@@ -217,9 +217,7 @@ pub fn visual_hull(views: &[View], params: &HullParams) -> Result<Hull, HullErro
     let n = DVec3::new(cells[0] as f64, cells[1] as f64, cells[2] as f64);
     let grid = Grid { origin: (lo + hi) * 0.5 - n * h * 0.5, h, cells };
     let depth = cells.iter().map(|&c| c.next_power_of_two().trailing_zeros()).max().unwrap_or(0) as usize;
-    let field = |p: DVec3| {
-        prepared.iter().fold(start_box.inside_distance(p), |acc, v| acc.min(v.field(p)))
-    };
+    let field = |p: DVec3| prepared.iter().fold(start_box.inside_distance(p), |acc, v| acc.min(v.field(p)));
     // Octree, level by level (children listed in order: the result is the same at any
     // thread count).
     let mut current: Vec<[usize; 3]> = vec![[0, 0, 0]];
@@ -247,7 +245,8 @@ pub fn visual_hull(views: &[View], params: &HullParams) -> Result<Hull, HullErro
         current = boundary
             .flat_map(|c| {
                 (0..8).filter_map(move |o| {
-                    let child = [c[0] + (o & 1) * half, c[1] + (o >> 1 & 1) * half, c[2] + (o >> 2 & 1) * half];
+                    let child =
+                        [c[0] + (o & 1) * half, c[1] + (o >> 1 & 1) * half, c[2] + (o >> 2 & 1) * half];
                     (0..3).all(|a| child[a] < cells[a]).then_some(child)
                 })
             })
@@ -256,7 +255,10 @@ pub fn visual_hull(views: &[View], params: &HullParams) -> Result<Hull, HullErro
     let mesh = march(&grid, &finest, &field);
     if mesh.triangles.is_empty() || mesh.volume() <= 0.0 {
         let why = if any_inside { " (the carved hull is empty)" } else { "" };
-        return Err(HullError::NoIntersection(format!("{why} inside the box {:?}..{:?}", start_box.min, start_box.max)));
+        return Err(HullError::NoIntersection(format!(
+            "{why} inside the box {:?}..{:?}",
+            start_box.min, start_box.max
+        )));
     }
     Ok(Hull { mesh, start_box, box_from_cones, cell_m: h, levels })
 }

@@ -64,20 +64,16 @@ pub fn squared_distance(width: usize, height: usize, feature: &[bool]) -> Vec<f6
         return d;
     }
     // Rows, then columns (the transform separates).
-    d.par_chunks_mut(width).for_each_init(
-        || (Vec::new(), Vec::new(), Vec::new()),
-        |(v, z, o), row| edt_1d(row, v, z, o),
-    );
+    d.par_chunks_mut(width)
+        .for_each_init(|| (Vec::new(), Vec::new(), Vec::new()), |(v, z, o), row| edt_1d(row, v, z, o));
     let mut cols: Vec<f64> = vec![0.0; width * height];
     for y in 0..height {
         for x in 0..width {
             cols[x * height + y] = d[y * width + x];
         }
     }
-    cols.par_chunks_mut(height).for_each_init(
-        || (Vec::new(), Vec::new(), Vec::new()),
-        |(v, z, o), col| edt_1d(col, v, z, o),
-    );
+    cols.par_chunks_mut(height)
+        .for_each_init(|| (Vec::new(), Vec::new(), Vec::new()), |(v, z, o), col| edt_1d(col, v, z, o));
     for y in 0..height {
         for x in 0..width {
             d[y * width + x] = cols[x * height + y];
@@ -108,7 +104,8 @@ impl SignedDistance {
         let (pw, ph) = (width + 2, height + 2);
         let mut pad_in = vec![false; pw * ph];
         for y in 0..height {
-            pad_in[(y + 1) * pw + 1..(y + 1) * pw + 1 + width].copy_from_slice(&inside[y * width..(y + 1) * width]);
+            pad_in[(y + 1) * pw + 1..(y + 1) * pw + 1 + width]
+                .copy_from_slice(&inside[y * width..(y + 1) * width]);
         }
         let pad_out: Vec<bool> = pad_in.iter().map(|&b| !b).collect();
         let to_in = squared_distance(pw, ph, &pad_in);

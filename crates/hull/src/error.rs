@@ -32,7 +32,9 @@ pub enum HullError {
     #[error("the views' silhouette cones do not intersect{0}: check the poses and that every mask shows the same object")]
     NoIntersection(String),
     /// The cones' intersection is not bounded (all views look the same way).
-    #[error("the views' silhouette cones do not bound a volume (views too alike in direction); give --bounds")]
+    #[error(
+        "the views' silhouette cones do not bound a volume (views too alike in direction); give --bounds"
+    )]
     Unbounded,
     /// A parameter out of range.
     #[error("{0}")]

@@ -138,6 +138,9 @@ fn table() -> &'static [Vec<Loop>] {
     T.get_or_init(|| (0..256).map(|c| case_loops(c).iter().map(|l| fan_ready(l)).collect()).collect())
 }
 
+/// A loop fanned around a centre vertex: the centre's key, then the loop's edge keys.
+type CentreLoop = (u64, Vec<u64>);
+
 /// Keys at or above this name a loop's centre vertex, not an edge's.
 const CENTRE_KEYS: u64 = 1 << 62;
 
@@ -175,16 +178,18 @@ impl Grid {
 /// thread count.
 pub fn march(grid: &Grid, cells: &[[usize; 3]], field: &(dyn Fn(DVec3) -> f64 + Sync)) -> HullMesh {
     let tab = table();
-    let corner_key = |c: &[usize; 3], n: usize| grid.key(c[0] + (n & 1), c[1] + (n >> 1 & 1), c[2] + (n >> 2 & 1));
+    let corner_key =
+        |c: &[usize; 3], n: usize| grid.key(c[0] + (n & 1), c[1] + (n >> 1 & 1), c[2] + (n >> 2 & 1));
     // 1. The field at every corner of every cell, once.
-    let mut keys: Vec<u64> = cells.par_iter().flat_map_iter(|c| (0..8).map(move |n| corner_key(c, n))).collect();
+    let mut keys: Vec<u64> =
+        cells.par_iter().flat_map_iter(|c| (0..8).map(move |n| corner_key(c, n))).collect();
     keys.par_sort_unstable();
     keys.dedup();
     let values: Vec<f64> = keys.par_iter().map(|&k| field(grid.vertex(grid.unkey(k)))).collect();
     let value = |k: u64| values[keys.binary_search(&k).expect("corner evaluated")];
     // 2. Triangles as global edge keys (vertex key · 3 + axis), and the loops that need a
     // centre vertex (its key, then the loop's edge keys).
-    let (tris, centres): (Vec<Vec<[u64; 3]>>, Vec<Vec<(u64, Vec<u64>)>>) = cells
+    let (tris, centres): (Vec<Vec<[u64; 3]>>, Vec<Vec<CentreLoop>>) = cells
         .par_iter()
         .map(|c| {
             let f: [f64; 8] = std::array::from_fn(|n| value(corner_key(c, n)));
@@ -213,7 +218,7 @@ pub fn march(grid: &Grid, cells: &[[usize; 3]], field: &(dyn Fn(DVec3) -> f64 + 
         })
         .unzip();
     let tris: Vec<[u64; 3]> = tris.into_iter().flatten().collect();
-    let centres: Vec<(u64, Vec<u64>)> = centres.into_iter().flatten().collect();
+    let centres: Vec<CentreLoop> = centres.into_iter().flatten().collect();
     // 3. One vertex per crossed edge, on the field's zero.
     let mut edges: Vec<u64> = tris.iter().flatten().copied().filter(|&k| k < CENTRE_KEYS).collect();
     edges.par_sort_unstable();
@@ -235,7 +240,8 @@ pub fn march(grid: &Grid, cells: &[[usize; 3]], field: &(dyn Fn(DVec3) -> f64 + 
     let edge_index = |k: u64| edges.binary_search(&k).expect("edge has a vertex");
     let mut centre_keys: Vec<u64> = Vec::with_capacity(centres.len());
     for (ck, keys) in &centres {
-        let mean = keys.iter().map(|&k| DVec3::from_array(positions[edge_index(k)])).sum::<DVec3>() / keys.len() as f64;
+        let mean = keys.iter().map(|&k| DVec3::from_array(positions[edge_index(k)])).sum::<DVec3>()
+            / keys.len() as f64;
         positions.push(mean.to_array());
         centre_keys.push(*ck);
     }
@@ -246,11 +252,8 @@ pub fn march(grid: &Grid, cells: &[[usize; 3]], field: &(dyn Fn(DVec3) -> f64 + 
             edge_index(k) as u32
         }
     };
-    let triangles: Vec<[u32; 3]> = tris
-        .iter()
-        .map(|t| t.map(index))
-        .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
-        .collect();
+    let triangles: Vec<[u32; 3]> =
+        tris.iter().map(|t| t.map(index)).filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]).collect();
     HullMesh::new(positions, triangles)
 }
 
@@ -316,8 +319,7 @@ mod tests {
         let r = 0.7;
         let n = 24;
         let grid = Grid { origin: DVec3::splat(-1.0), h: 2.0 / n as f64, cells: [n; 3] };
-        let cells: Vec<[usize; 3]> =
-            (0..n * n * n).map(|i| [i % n, i / n % n, i / (n * n)]).collect();
+        let cells: Vec<[usize; 3]> = (0..n * n * n).map(|i| [i % n, i / n % n, i / (n * n)]).collect();
         let f = |p: DVec3| r - p.length();
         let m = march(&grid, &cells, &f);
         assert!(m.is_closed(), "open mesh");

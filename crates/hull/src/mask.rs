@@ -40,7 +40,10 @@ impl Mask {
 
     /// Whether (x, y) is inside (false beyond the image).
     pub fn at(&self, x: i64, y: i64) -> bool {
-        x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height
+        x >= 0
+            && y >= 0
+            && (x as usize) < self.width
+            && (y as usize) < self.height
             && self.inside[y as usize * self.width + x as usize]
     }
 
@@ -129,7 +132,8 @@ impl Mask {
     pub fn keep_largest(&self, fraction: f64) -> Self {
         let (label, areas) = self.components();
         let Some(&largest) = areas.iter().max() else { return self.clone() };
-        let keep: Vec<bool> = areas.iter().map(|&a| a == largest || a as f64 >= fraction * largest as f64).collect();
+        let keep: Vec<bool> =
+            areas.iter().map(|&a| a == largest || a as f64 >= fraction * largest as f64).collect();
         Self { inside: label.iter().map(|&l| l > 0 && keep[l as usize - 1]).collect(), ..*self }
     }
 }
@@ -181,8 +185,9 @@ mod tests {
     use super::*;
 
     fn disc(w: usize, h: usize, cx: f64, cy: f64, r: f64) -> Mask {
-        let inside =
-            (0..w * h).map(|i| ((i % w) as f64 - cx).powi(2) + ((i / w) as f64 - cy).powi(2) <= r * r).collect();
+        let inside = (0..w * h)
+            .map(|i| ((i % w) as f64 - cx).powi(2) + ((i / w) as f64 - cy).powi(2) <= r * r)
+            .collect();
         Mask { width: w, height: h, inside }
     }
 

@@ -88,7 +88,8 @@ pub fn compare(view: &str, mask: &Mask, hull: &Mask) -> ViewReprojection {
     let inter = mask.inside.iter().zip(&hull.inside).filter(|(a, b)| **a && **b).count();
     let union = mask.inside.iter().zip(&hull.inside).filter(|(a, b)| **a || **b).count();
     let (cm, ch) = (mask.contour(), hull.contour());
-    let (dm, dh) = (squared_distance(mask.width, mask.height, &cm), squared_distance(hull.width, hull.height, &ch));
+    let (dm, dh) =
+        (squared_distance(mask.width, mask.height, &cm), squared_distance(hull.width, hull.height, &ch));
     let far = (mask.width + mask.height) as f64;
     let mut sum = 0.0;
     let mut max: f64 = 0.0;
@@ -124,8 +125,8 @@ pub fn reproject(mesh: &HullMesh, views: &[View]) -> Vec<(ViewReprojection, Mask
         .collect()
 }
 
-/// The photo (dimmed a little) with the mask's outline in green, the hull's in magenta, and a
-/// caption with the numbers.
+/// The photo (dimmed a little) with the mask's outline in green, the hull's in magenta (white
+/// where they coincide), and a caption with the numbers.
 pub fn overlay(photo: &Image<[u8; 3]>, mask: &Mask, hull: &Mask, r: &ViewReprojection) -> Image<[u8; 3]> {
     let mut img = photo.map(|p| p.map(|c| (c as u16 * 3 / 4) as u8));
     for (i, (&m, &h)) in mask.contour().iter().zip(&hull.contour()).enumerate() {
@@ -143,5 +144,7 @@ pub fn overlay(photo: &Image<[u8; 3]>, mask: &Mask, hull: &Mask, r: &ViewReproje
     inlay_core::draw::draw_text(&mut img, 4, legend_y, "mask", scale, MASK_COLOUR);
     let x = 4 + inlay_core::draw::text_width("mask ", scale) as i64;
     inlay_core::draw::draw_text(&mut img, x, legend_y, "hull", scale, HULL_COLOUR);
+    let x = x + inlay_core::draw::text_width("hull ", scale) as i64;
+    inlay_core::draw::draw_text(&mut img, x, legend_y, "both", scale, [255, 255, 255]);
     img
 }

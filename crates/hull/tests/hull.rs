@@ -42,7 +42,11 @@ fn sphere_mask(cam: &PinholeCamera, c: DVec3, r: f64) -> Mask {
 }
 
 fn views(cams: &[PinholeCamera], masks: Vec<Mask>) -> Vec<View> {
-    cams.iter().zip(masks).enumerate().map(|(i, (c, m))| View { name: format!("view{i}"), camera: c.clone(), mask: m }).collect()
+    cams.iter()
+        .zip(masks)
+        .enumerate()
+        .map(|(i, (c, m))| View { name: format!("view{i}"), camera: c.clone(), mask: m })
+        .collect()
 }
 
 /// Generalised winding number of `p` with respect to the mesh (Van Oosterom & Strackee's
@@ -164,7 +168,10 @@ fn sphere_from_8_views_matches_the_exact_hull() {
     let v = mesh.volume();
     let rel = (v - exact).abs() / exact;
     let sphere_v = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
-    println!("sphere: hull volume {v:.6} m³, exact hull {exact:.6} m³ ({:.2} %), sphere {sphere_v:.6} m³", rel * 100.0);
+    println!(
+        "sphere: hull volume {v:.6} m³, exact hull {exact:.6} m³ ({:.2} %), sphere {sphere_v:.6} m³",
+        rel * 100.0
+    );
     assert!(rel < 0.05, "volume {v} vs exact hull {exact}");
     assert!(v > sphere_v, "the hull is smaller than the sphere");
     // Contains the sphere: every surface sample inside, or within a pixel at its depth.
@@ -180,7 +187,10 @@ fn sphere_from_8_views_matches_the_exact_hull() {
         worst_contour = worst_contour.max(rep.contour_mean_px);
         assert!(rep.contour_mean_px < 1.0 && rep.iou > 0.97, "{rep:?}");
     }
-    println!("sphere: worst mean contour distance {worst_contour:.3} px; {:.2} s", t0.elapsed().as_secs_f64());
+    println!(
+        "sphere: worst mean contour distance {worst_contour:.3} px; {:.2} s",
+        t0.elapsed().as_secs_f64()
+    );
     // The box the cones give contains the sphere.
     let b = hull.start_box;
     assert!(hull.box_from_cones && (0..3).all(|a| b.min[a] <= c[a] - r && b.max[a] >= c[a] + r), "{b:?}");
@@ -199,7 +209,8 @@ fn sphere_from_8_views_matches_the_exact_hull() {
 fn bunny() -> Option<Vec<[DVec3; 3]>> {
     let path = inlay_testkit::shared::find_or_skip("data/meshes/stanford_bunny/bun_zipper_res2.ply")?;
     let m = inlay_io::load_mesh(&path).unwrap().meshes.remove(0);
-    let p: Vec<DVec3> = m.positions.iter().map(|v| DVec3::new(v[0] as f64, -(v[2] as f64), v[1] as f64) * 3.0).collect();
+    let p: Vec<DVec3> =
+        m.positions.iter().map(|v| DVec3::new(v[0] as f64, -(v[2] as f64), v[1] as f64) * 3.0).collect();
     let lo = p.iter().fold(DVec3::splat(f64::INFINITY), |a, b| a.min(*b));
     let hi = p.iter().fold(DVec3::splat(f64::NEG_INFINITY), |a, b| a.max(*b));
     let shift = DVec3::new(-(lo.x + hi.x) / 2.0, -(lo.y + hi.y) / 2.0, -lo.z);
@@ -231,7 +242,8 @@ fn bunny_from_8_views_contains_the_bunny() {
     let rel = (v - exact).abs() / exact;
     println!("bunny: hull volume {v:.6} m³, exact hull of the masks {exact:.6} m³ ({:.2} %)", rel * 100.0);
     assert!(rel < 0.05);
-    let samples: Vec<DVec3> = tris.iter().step_by(tris.len() / 500).map(|t| (t[0] + t[1] + t[2]) / 3.0).collect();
+    let samples: Vec<DVec3> =
+        tris.iter().step_by(tris.len() / 500).map(|t| (t[0] + t[1] + t[2]) / 3.0).collect();
     let worst = worst_outside(mesh, &samples);
     let px_m = 1.8 / FX;
     println!("bunny: worst surface sample outside the hull {worst:.5} m ({:.2} px)", worst / px_m);
@@ -267,7 +279,11 @@ fn photo(cam: &PinholeCamera, sphere: Option<(DVec3, f64)>, seed: u64) -> Image<
                 let (u, v) = ((p.x / 0.08).floor() as i64, (p.y / 0.08).floor() as i64);
                 let base = if (u + v) % 2 == 0 { [170.0, 120.0, 70.0] } else { [90.0, 60.0, 40.0] };
                 let line = (p.x / 0.02).fract().abs() < 0.08;
-                if line { [60.0, 60.0, 60.0] } else { base }
+                if line {
+                    [60.0, 60.0, 60.0]
+                } else {
+                    base
+                }
             } else {
                 [180.0, 200.0, 230.0]
             };
@@ -298,14 +314,21 @@ fn masks_from_clean_plates_recover_the_silhouette() {
         let m = mask_from_clean_plate(&shot, &plate, &CleanPlateParams::default());
         let truth = sphere_mask(cam, c, r);
         let rep = compare("view", &truth, &m);
-        println!("clean plate view {k}: IoU {:.4}, mean outline distance {:.3} px, max {:.2} px", rep.iou, rep.contour_mean_px, rep.contour_max_px);
+        println!(
+            "clean plate view {k}: IoU {:.4}, mean outline distance {:.3} px, max {:.2} px",
+            rep.iou, rep.contour_mean_px, rep.contour_max_px
+        );
         worst = worst.max(rep.contour_mean_px);
         assert!(rep.iou > 0.97 && rep.contour_mean_px < 1.0 && rep.contour_max_px < 3.0, "{rep:?}");
     }
     // Without the clean-up, the noise and the object's ground-coloured pixels would show.
     let shot = photo(&cams[0], Some((c, r)), 0);
     let plate = photo(&cams[0], None, 1);
-    let raw = mask_from_clean_plate(&shot, &plate, &CleanPlateParams { threshold: 5.0, open_px: 0.0, close_px: 0.0, keep_fraction: 0.0 });
+    let raw = mask_from_clean_plate(
+        &shot,
+        &plate,
+        &CleanPlateParams { threshold: 5.0, open_px: 0.0, close_px: 0.0, keep_fraction: 0.0 },
+    );
     let rep = compare("raw", &sphere_mask(&cams[0], c, r), &raw);
     assert!(rep.iou < 0.9, "the raw difference at a low threshold should be noisy: {rep:?}");
     let _ = worst;
@@ -333,10 +356,15 @@ fn bad_input_is_refused_naming_the_view() {
     // Cones that do not meet: two cameras back to back, each seeing a sphere in front of it.
     let apart: Vec<PinholeCamera> = [-1.0, 1.0]
         .iter()
-        .map(|&y| PinholeCamera::look_at(W, H, FX, DVec3::new(0.0, y, 0.5), DVec3::new(0.0, 3.0 * y, 0.4), DVec3::Z))
+        .map(|&y| {
+            PinholeCamera::look_at(W, H, FX, DVec3::new(0.0, y, 0.5), DVec3::new(0.0, 3.0 * y, 0.4), DVec3::Z)
+        })
         .collect();
-    let apart_masks: Vec<Mask> =
-        [-1.0, 1.0].iter().zip(&apart).map(|(&y, cam)| sphere_mask(cam, DVec3::new(0.0, 3.0 * y, 0.4), 0.3)).collect();
+    let apart_masks: Vec<Mask> = [-1.0, 1.0]
+        .iter()
+        .zip(&apart)
+        .map(|(&y, cam)| sphere_mask(cam, DVec3::new(0.0, 3.0 * y, 0.4), 0.3))
+        .collect();
     let e = visual_hull(&views(&apart, apart_masks.clone()), &p).unwrap_err();
     assert!(matches!(e, HullError::NoIntersection(_)), "{e}");
     // The same with a given box.
