@@ -19,6 +19,7 @@ pub mod camera_match;
 pub mod demo;
 mod error;
 pub mod hdr;
+pub mod hull;
 pub mod insert;
 mod observer;
 pub mod preview;
