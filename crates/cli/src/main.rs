@@ -58,6 +58,8 @@ enum Command {
     Insert(cmd::insert::Args),
     /// Track the camera through plates that show a chessboard: per-frame PnP → a camera path.
     Track(cmd::track::Args),
+    /// Carve a visual hull (a proxy mesh) from an object's silhouettes in calibrated views.
+    Hull(cmd::hull::Args),
     /// Run the whole pipeline on a project folder (project.toml), skipping unchanged stages.
     Run(cmd::run::Args),
     /// Write an 8-bit picture of any EXR (exposure, layer).
@@ -87,6 +89,7 @@ fn main() {
         Command::Probe(a) => cmd::probe::run(a),
         Command::Insert(a) => cmd::insert::run(a),
         Command::Track(a) => cmd::track::run(a),
+        Command::Hull(a) => cmd::hull::run(a),
         Command::Run(a) => cmd::run::run(a),
         Command::View(a) => cmd::view::run(a),
     };

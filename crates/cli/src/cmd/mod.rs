@@ -5,6 +5,7 @@ pub mod camera_match;
 pub mod cloth;
 pub mod demo;
 pub mod hdr;
+pub mod hull;
 pub mod insert;
 pub mod merge;
 pub mod probe;
