@@ -87,9 +87,13 @@ struct Prepared {
     t: DVec3,
     focal: f64,
     sdt: SignedDistance,
-    /// The image grown by half its size (footprints outside it are not trusted when the lens
-    /// distorts).
+    /// Whether the lens distorts (footprints beyond the image grown by half its size are then
+    /// not trusted).
     distorted: bool,
+    /// Beyond this normalised radius (1.25 × the image corners') the distortion polynomial is
+    /// not used (it may fold far outside the image): points project as through a pinhole, far
+    /// outside the image.
+    lens_radius: f64,
 }
 
 impl Prepared {
@@ -99,7 +103,7 @@ impl Prepared {
             return None;
         }
         let n = DVec2::new(pc.x / pc.z, pc.y / pc.z);
-        let n = if self.distorted { self.cam.dist.distort(n) } else { n };
+        let n = if self.distorted && n.length() <= self.lens_radius { self.cam.dist.distort(n) } else { n };
         Some((self.cam.pixel_from_normalized(n), pc.z))
     }
 
@@ -147,6 +151,19 @@ impl Prepared {
             None => -1.0,
         }
     }
+}
+
+/// 1.25 × the largest undistorted normalised radius of the image's corners.
+fn lens_radius(cam: &PinholeCamera) -> f64 {
+    let (w, h) = (cam.width as f64 - 0.5, cam.height as f64 - 0.5);
+    let corners = [DVec2::new(-0.5, -0.5), DVec2::new(w, -0.5), DVec2::new(-0.5, h), DVec2::new(w, h)];
+    1.25 * corners
+        .iter()
+        .map(|&c| {
+            let d = cam.normalized_from_pixel(c);
+            cam.dist.undistort(d).unwrap_or(d).length()
+        })
+        .fold(0.0, f64::max)
 }
 
 /// What a cell is.
@@ -206,6 +223,7 @@ pub fn visual_hull(views: &[View], params: &HullParams) -> Result<Hull, HullErro
             focal: 0.5 * (v.camera.k[0][0] + v.camera.k[1][1]),
             sdt: SignedDistance::of_mask(v.mask.width, v.mask.height, &v.mask.inside),
             distorted: !v.camera.dist.is_zero(),
+            lens_radius: lens_radius(&v.camera),
         })
         .collect();
     // The grid: cubic cells, one more than the box needs along each axis, centred on it, so

@@ -378,3 +378,60 @@ fn bad_input_is_refused_naming_the_view() {
     let e = visual_hull(&views(&[up.clone(), up], vec![up_mask.clone(), up_mask]), &p).unwrap_err();
     assert!(matches!(e, HullError::Unbounded), "{e}");
 }
+
+/// The pixels whose centre's ray (through the lens's distortion) meets the sphere.
+fn distorted_sphere_mask(cam: &PinholeCamera, c: DVec3, r: f64) -> Mask {
+    let o = cam.center_world();
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let inside = (0..w * h)
+        .map(|i| {
+            let px = DVec2::new((i % w) as f64, (i / w) as f64);
+            let n = cam.dist.undistort(cam.normalized_from_pixel(px)).expect("invertible lens");
+            let d = cam.world_from_camera_dir(DVec3::new(n.x, n.y, 1.0)).normalize();
+            let t = (c - o).dot(d);
+            t > 0.0 && (o + d * t).distance(c) <= r
+        })
+        .collect();
+    Mask { width: w, height: h, inside }
+}
+
+#[test]
+fn a_distorting_lens_gives_the_same_hull_and_any_thread_count_the_same_mesh() {
+    let (c, r) = (DVec3::new(0.0, 0.04, 0.3), 0.28);
+    let cams: Vec<PinholeCamera> = ring(DVec3::new(0.0, 0.0, 0.3), 2.2)
+        .into_iter()
+        .map(|mut cam| {
+            cam.dist = inlay_core::Distortion([-0.12, 0.03, 0.0005, -0.0003, 0.0]);
+            cam
+        })
+        .collect();
+    let masks: Vec<Mask> = cams.iter().map(|cam| distorted_sphere_mask(cam, c, r)).collect();
+    let vs = views(&cams, masks);
+    let params = HullParams { resolution: 64, bounds: None };
+    let hull = visual_hull(&vs, &params).unwrap();
+    assert!(hull.mesh.is_closed(), "{:?}", hull.mesh.edge_defects());
+    let cones: Vec<(DVec3, DVec3, f64)> = cams
+        .iter()
+        .map(|cam| {
+            let o = cam.center_world();
+            (o, (c - o).normalize(), (r / (c - o).length()).asin().cos())
+        })
+        .collect();
+    let in_cones = |p: DVec3| cones.iter().all(|(o, axis, cos)| (p - *o).normalize().dot(*axis) >= *cos);
+    let exact = sampled_volume(&hull.start_box, 160, &in_cones);
+    let v = hull.mesh.volume();
+    println!(
+        "distorted lens: hull volume {v:.6} m³, exact {exact:.6} m³ ({:.2} %)",
+        (v - exact).abs() / exact * 100.0
+    );
+    assert!((v - exact).abs() / exact < 0.05);
+    for v in &vs {
+        let rep = compare(&v.name, &v.mask, &rasterize(&hull.mesh, &v.camera));
+        assert!(rep.contour_mean_px < 1.0, "{rep:?}");
+    }
+    // One thread gives the same mesh, bit for bit.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let single = pool.install(|| visual_hull(&vs, &params).unwrap());
+    assert_eq!(single.mesh.positions, hull.mesh.positions);
+    assert_eq!(single.mesh.triangles, hull.mesh.triangles);
+}
