@@ -167,6 +167,8 @@ pub fn run(s: &HullSettings, observer: &dyn Observer) -> Result<HullOutcome> {
             };
             let mask = match &s.silhouettes {
                 Silhouettes::Masks(m) => {
+                    let shot = inlay_io::read_rgb8(photo)?;
+                    size("the photo", shot.width, shot.height)?;
                     let img = inlay_io::read_luma8(&m[i])?;
                     size(&format!("the mask {}", m[i].display()), img.width, img.height)?;
                     Mask::from_luma(&img)
