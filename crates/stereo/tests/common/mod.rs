@@ -1,0 +1,202 @@
+//! A stereo fixture rendered by inlay: a table (the ground, a multi-octave noise albedo) with
+//! a textured box and a textured sphere, seen by two cameras 10 cm apart; the depth pass of
+//! the rectified cameras is the truth.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+use inlay_core::{Image, PinholeCamera, Rgb};
+use inlay_render::{render, RenderOptions, RenderScene, Visibility};
+
+/// The box: centre of its footprint (x, y), half sizes, yaw.
+pub const BOX_CENTER: [f64; 2] = [0.11, 0.06];
+/// Half sizes of the box, metres (x, y, z; it stands on Z = 0).
+pub const BOX_HALF: [f64; 3] = [0.06, 0.05, 0.05];
+/// Yaw of the box, degrees.
+pub const BOX_YAW_DEG: f64 = 25.0;
+/// The sphere's centre, metres.
+pub const SPHERE_CENTER: [f64; 3] = [-0.12, 0.1, 0.075];
+/// The sphere's radius, metres.
+pub const SPHERE_RADIUS: f64 = 0.075;
+
+/// SplitMix64.
+fn hash(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Multi-octave value noise (bilinear lattices of 16, 32, … up to `size` cells), in [0.05, 0.95].
+pub fn noise_texture(size: usize, seed: u64) -> Image<Rgb> {
+    let mut acc = vec![0.0f64; size * size];
+    let mut total = 0.0;
+    let mut cells = 16usize;
+    let mut amp = 1.0;
+    let mut octave = 0u64;
+    while cells <= size {
+        let lattice = |i: usize, j: usize| {
+            let h = hash(seed ^ (octave << 40) ^ ((i % cells) as u64) << 20 ^ (j % cells) as u64);
+            (h >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for y in 0..size {
+            for x in 0..size {
+                let fx = x as f64 * cells as f64 / size as f64;
+                let fy = y as f64 * cells as f64 / size as f64;
+                let (i, j) = (fx.floor() as usize, fy.floor() as usize);
+                let (tx, ty) = (fx - i as f64, fy - j as f64);
+                let v = lattice(i, j) * (1.0 - tx) * (1.0 - ty)
+                    + lattice(i + 1, j) * tx * (1.0 - ty)
+                    + lattice(i, j + 1) * (1.0 - tx) * ty
+                    + lattice(i + 1, j + 1) * tx * ty;
+                acc[y * size + x] += amp * v;
+            }
+        }
+        total += amp;
+        amp *= 0.85;
+        cells *= 2;
+        octave += 1;
+    }
+    let data = acc
+        .iter()
+        .map(|v| {
+            let g = (0.05 + 0.9 * ((v / total - 0.5) * 2.2 + 0.5).clamp(0.0, 1.0)) as f32;
+            // A little colour: the channels are the same noise, tinted.
+            Rgb::new(g, g * 0.9 + 0.05, g * 0.8 + 0.08)
+        })
+        .collect();
+    Image { width: size, height: size, data }
+}
+
+/// OBJ text of the box (24 vertices, one UV square per face).
+fn box_obj() -> String {
+    let [hx, hy, hz] = BOX_HALF;
+    let (s, c) = BOX_YAW_DEG.to_radians().sin_cos();
+    let place =
+        |x: f64, y: f64, z: f64| [BOX_CENTER[0] + c * x - s * y, BOX_CENTER[1] + s * x + c * y, z + hz];
+    let mut text = String::new();
+    let mut faces = String::new();
+    // Each face: 4 corners (a, b, c, d) in box coordinates.
+    let f = |a: [f64; 3]| place(a[0], a[1], a[2]);
+    let quads: [[[f64; 3]; 4]; 6] = [
+        [[-hx, -hy, -hz], [hx, -hy, -hz], [hx, -hy, hz], [-hx, -hy, hz]],
+        [[hx, -hy, -hz], [hx, hy, -hz], [hx, hy, hz], [hx, -hy, hz]],
+        [[hx, hy, -hz], [-hx, hy, -hz], [-hx, hy, hz], [hx, hy, hz]],
+        [[-hx, hy, -hz], [-hx, -hy, -hz], [-hx, -hy, hz], [-hx, hy, hz]],
+        [[-hx, -hy, hz], [hx, -hy, hz], [hx, hy, hz], [-hx, hy, hz]],
+        [[-hx, hy, -hz], [hx, hy, -hz], [hx, -hy, -hz], [-hx, -hy, -hz]],
+    ];
+    let uv = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+    for (k, q) in quads.iter().enumerate() {
+        for (p, t) in q.iter().zip(uv) {
+            let v = f(*p);
+            text.push_str(&format!("v {} {} {}\nvt {} {}\n", v[0], v[1], v[2], t[0], t[1]));
+        }
+        let b = 4 * k + 1;
+        faces.push_str(&format!("f {b}/{b} {}/{} {}/{}\n", b + 1, b + 1, b + 2, b + 2));
+        faces.push_str(&format!("f {b}/{b} {}/{} {}/{}\n", b + 2, b + 2, b + 3, b + 3));
+    }
+    text + &faces
+}
+
+/// OBJ text of a UV sphere (`seg` around, `seg / 2` from pole to pole).
+fn sphere_obj(seg: usize) -> String {
+    let rings = seg / 2;
+    let c = DVec3::from_array(SPHERE_CENTER);
+    let mut text = String::new();
+    for j in 0..=rings {
+        let theta = std::f64::consts::PI * j as f64 / rings as f64;
+        for i in 0..=seg {
+            let phi = std::f64::consts::TAU * i as f64 / seg as f64;
+            let n = DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
+            let p = c + n * SPHERE_RADIUS;
+            text.push_str(&format!(
+                "v {} {} {}\nvt {} {}\n",
+                p.x,
+                p.y,
+                p.z,
+                2.0 * i as f64 / seg as f64,
+                j as f64 / rings as f64
+            ));
+        }
+    }
+    let idx = |i: usize, j: usize| j * (seg + 1) + i + 1;
+    for j in 0..rings {
+        for i in 0..seg {
+            let (a, b, c2, d) = (idx(i, j), idx(i + 1, j), idx(i + 1, j + 1), idx(i, j + 1));
+            text.push_str(&format!("f {a}/{a} {c2}/{c2} {b}/{b}\nf {a}/{a} {d}/{d} {c2}/{c2}\n"));
+        }
+    }
+    text
+}
+
+/// The fixture's folder (scene assets) under the target dir.
+pub fn fixture_dir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/test-out/stereo").join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Writes the scene's assets into `dir` (textures and meshes) and returns the scene JSON
+/// without its camera.
+pub fn write_assets(dir: &Path) -> serde_json::Value {
+    inlay_io::write_rgb(&dir.join("ground.png"), &noise_texture(1024, 1)).unwrap();
+    inlay_io::write_rgb(&dir.join("box.png"), &noise_texture(128, 2)).unwrap();
+    inlay_io::write_rgb(&dir.join("sphere.png"), &noise_texture(256, 3)).unwrap();
+    std::fs::write(dir.join("box.obj"), box_obj()).unwrap();
+    std::fs::write(dir.join("sphere.obj"), sphere_obj(96)).unwrap();
+    serde_json::json!({
+        "environment": {"radiance": [1.0, 1.0, 1.0]},
+        "ground": {"z": 0.0, "size": 2.0, "albedo": [0.5, 0.5, 0.5], "texture": "ground.png", "shadow_catcher": false},
+        "objects": [
+            {"type": "mesh", "path": "box.obj", "two_sided": true,
+             "material": {"type": "diffuse", "texture": "box.png"}},
+            {"type": "mesh", "path": "sphere.obj", "two_sided": true,
+             "material": {"type": "diffuse", "texture": "sphere.png"}}
+        ],
+        "render": {"spp": 4, "max_depth": 1, "seed": 0}
+    })
+}
+
+/// The albedo pass (the "photo": noise-free, the surfaces' own texture) and the depth pass of
+/// `camera`.
+pub fn render_view(
+    dir: &Path,
+    scene: &serde_json::Value,
+    camera: &PinholeCamera,
+    spp: u32,
+) -> (Image<Rgb>, Vec<f32>) {
+    let mut s = scene.clone();
+    s["camera"] = serde_json::to_value(camera).unwrap();
+    let loaded = inlay_scene::load_scene_str(&s.to_string(), false, dir).unwrap_or_else(|e| panic!("{e}"));
+    let rs = RenderScene::build(&loaded, Visibility::All);
+    let passes = render(&rs, &RenderOptions { spp, ..Default::default() }).unwrap();
+    let img = Image { width: passes.width, height: passes.height, data: passes.albedo.clone() };
+    (img, passes.depth)
+}
+
+/// The two cameras: `width`×`height`, focal `fx`, 10 cm apart, looking at the table from
+/// about 0.9 m.
+pub fn cameras(width: u32, height: u32, fx: f64) -> (PinholeCamera, PinholeCamera) {
+    let target = DVec3::new(0.0, 0.05, 0.04);
+    let left = PinholeCamera::look_at(width, height, fx, DVec3::new(-0.05, -0.75, 0.5), target, DVec3::Z);
+    let right = PinholeCamera::look_at(width, height, fx, DVec3::new(0.05, -0.74, 0.51), target, DVec3::Z);
+    (left, right)
+}
+
+/// Distance from `p` to the nearest true surface (ground, box, sphere), metres.
+pub fn surface_distance(p: DVec3) -> f64 {
+    let ground = p.z.abs();
+    let sphere = ((p - DVec3::from_array(SPHERE_CENTER)).length() - SPHERE_RADIUS).abs();
+    // The box in its own frame.
+    let (s, c) = BOX_YAW_DEG.to_radians().sin_cos();
+    let (dx, dy) = (p.x - BOX_CENTER[0], p.y - BOX_CENTER[1]);
+    let q = DVec3::new(c * dx + s * dy, -s * dx + c * dy, p.z - BOX_HALF[2]);
+    let h = DVec3::from_array(BOX_HALF);
+    let d = q.abs() - h;
+    let outside = d.max(DVec3::ZERO).length();
+    let inside = d.max_element().min(0.0);
+    let boxd = (outside + inside).abs();
+    ground.min(sphere).min(boxd)
+}
