@@ -58,6 +58,8 @@ enum Command {
     Insert(cmd::insert::Args),
     /// Track the camera through plates that show a chessboard: per-frame PnP → a camera path.
     Track(cmd::track::Args),
+    /// Depth and a point cloud with normals from two calibrated photos (rectification + semi-global matching).
+    Stereo(cmd::stereo::Args),
     /// Run the whole pipeline on a project folder (project.toml), skipping unchanged stages.
     Run(cmd::run::Args),
     /// Write an 8-bit picture of any EXR (exposure, layer).
@@ -87,6 +89,7 @@ fn main() {
         Command::Probe(a) => cmd::probe::run(a),
         Command::Insert(a) => cmd::insert::run(a),
         Command::Track(a) => cmd::track::run(a),
+        Command::Stereo(a) => cmd::stereo::run(a),
         Command::Run(a) => cmd::run::run(a),
         Command::View(a) => cmd::view::run(a),
     };

@@ -27,6 +27,7 @@ pub mod project;
 pub mod render;
 pub mod settings;
 mod stage;
+pub mod stereo;
 pub mod track;
 pub mod video;
 

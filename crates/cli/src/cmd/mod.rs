@@ -10,6 +10,7 @@ pub mod merge;
 pub mod probe;
 pub mod render;
 pub mod run;
+pub mod stereo;
 pub mod track;
 pub mod undistort;
 pub mod view;
