@@ -130,7 +130,7 @@ fn stereo_writes_depth_points_and_pictures() {
     let z = &channels.iter().find(|c| c.0 == "depth.Z").unwrap().1;
     let valid: Vec<f32> = z.iter().copied().filter(|v| *v > 0.0).collect();
     assert!(valid.iter().all(|v| (0.3..4.0).contains(v)), "depths out of range");
-    assert!(z.iter().any(|v| *v == 0.0));
+    assert!(z.contains(&0.0));
 }
 
 #[test]

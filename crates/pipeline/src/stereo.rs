@@ -58,7 +58,7 @@ impl StereoSettings {
         disparities: usize,
     ) -> Result<Self> {
         if !(inlay_stereo::MIN_DISPARITIES..=inlay_stereo::MAX_DISPARITIES).contains(&disparities)
-            || disparities % 8 != 0
+            || !disparities.is_multiple_of(8)
         {
             bail!(
                 "--disparities {disparities}: must be a multiple of 8 from {} to {}",

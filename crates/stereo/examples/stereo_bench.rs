@@ -1,6 +1,7 @@
 //! Times `inlay_stereo::reconstruct` on the rendered 640×480 fixture of the tests (128
-//! disparities), and writes the rectified pair, inlay's depth and the truth depth for the
-//! OpenCV comparison (`benches/stereo_opencv.py`).
+//! disparities), and writes the rectified pair (`rect_left.png`, `rect_right.png`), inlay's
+//! depth and the truth depth (`depth_inlay.f32`, `depth_truth.f32`: raw little-endian f32
+//! rows, 0 = none) and `bench.json` for the OpenCV comparison (`benches/stereo_opencv.py`).
 //!
 //! `cargo run --release -p inlay-stereo --example stereo_bench [-- OUT_DIR [RUNS]]`
 
@@ -44,17 +45,12 @@ fn main() {
     };
     inlay_io::write_rgb8(&out.join("rect_left.png"), &img(&rec.left)).unwrap();
     inlay_io::write_rgb8(&out.join("rect_right.png"), &img(&rec.right)).unwrap();
-    let depth = inlay_core::Image {
-        width: w,
-        height: h,
-        data: rec.depth.iter().map(|z| if z.is_nan() { 0.0 } else { *z }).collect(),
+    // Raw little-endian f32 rows (W×H; 0 = no depth) for the comparison script.
+    let raw = |v: &[f32]| {
+        v.iter().flat_map(|z| if z.is_finite() { *z } else { 0.0 }.to_le_bytes()).collect::<Vec<u8>>()
     };
-    let tz = inlay_core::Image { width: w, height: h, data: truth };
-    inlay_io::exr_io::write_exr_layers(
-        &out.join("depths.exr"),
-        &[inlay_io::Layer::scalar("inlay", &depth), inlay_io::Layer::scalar("truth", &tz)],
-    )
-    .unwrap();
+    std::fs::write(out.join("depth_inlay.f32"), raw(&rec.depth)).unwrap();
+    std::fs::write(out.join("depth_truth.f32"), raw(&truth)).unwrap();
     let json = serde_json::json!({
         "width": w, "height": h, "disparities": params.disparities,
         "focal_px": rec.rect.focal_px, "baseline_m": rec.rect.baseline_m,

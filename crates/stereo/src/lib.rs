@@ -153,7 +153,7 @@ pub fn reconstruct(
     params: &SgmParams,
 ) -> Result<Reconstruction, StereoError> {
     let nd = params.disparities;
-    if !(MIN_DISPARITIES..=MAX_DISPARITIES).contains(&nd) || nd % 8 != 0 {
+    if !(MIN_DISPARITIES..=MAX_DISPARITIES).contains(&nd) || !nd.is_multiple_of(8) {
         return Err(StereoError::Disparities(nd));
     }
     if (left.width, left.height) != (right.width, right.height) {

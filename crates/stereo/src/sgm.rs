@@ -6,8 +6,9 @@
 //! 1. **Census** 9×7 of both rectified grey images: one bit per neighbour darker than the
 //!    centre (62 bits in a `u64`).
 //! 2. **Cost volume** `C(x, y, d)` = Hamming distance of the left census at `x` and the right
-//!    one at `x − d` (popcount), `u8`, `W × H × D`; disparities whose right pixel is outside
-//!    the right photo cost the maximum.
+//!    one at `x − d` (popcount) plus a small absolute grey difference (AD-census, Mei et al.
+//!    2011), `u8`, `W × H × D`; disparities whose right pixel is outside the right photo cost
+//!    the maximum.
 //! 3. **Aggregation** along 8 paths (Hirschmüller eq. 13):
 //!    `L_r(p, d) = C(p, d) + min(L_r(p−r, d), L_r(p−r, d±1) + P1, min_k L_r(p−r, k) + P2)
 //!    − min_k L_r(p−r, k)`, in `u16`, with `P2` lowered across intensity edges
@@ -15,7 +16,9 @@
 //!    from the left, above, above-left and above-right, bottom-to-top for the four opposite
 //!    ones; each keeps one row of path costs, and the two run in parallel. `S = Σ_r L_r`.
 //! 4. **Winner-take-all** on `S`, a uniqueness measure from the best and second-best costs
-//!    (outside ±1 of the best), **sub-pixel** refinement by a parabola through `S(d−1, d, d+1)`.
+//!    (outside ±1 of the best), **sub-pixel** refinement by a parabola through the raw costs
+//!    `C(d−1, d, d+1)` summed over a 7×7 block (near its minimum the aggregated `S` is shaped
+//!    mostly by `P1`, which halved the accuracy when the parabola was fitted to it).
 //! 5. **Left–right check**: the right view's disparity from the same `S` (Hirschmüller §3.4,
 //!    `D_r(x) = argmin_d S(x + d, d)`); a left disparity is kept when the right disparity at
 //!    its match agrees within one pixel.
@@ -33,6 +36,13 @@ pub const CENSUS_W: usize = 9;
 pub const CENSUS_H: usize = 7;
 /// The largest census Hamming distance (window size minus the centre).
 pub const MAX_COST: u8 = (CENSUS_W * CENSUS_H - 1) as u8;
+/// The absolute grey difference added to the census distance is divided by `2^AD_SHIFT`
+/// (AD-census, Mei et al. 2011: the pixel term refines the cost curve for sub-pixel fits)...
+const AD_SHIFT: u32 = 1;
+/// ... and capped at this.
+const MAX_AD: u8 = 32;
+/// Half-size of the block of raw costs the sub-pixel parabola is fitted to.
+const SUBPIXEL_RADIUS: usize = 3;
 
 /// Matching parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -184,14 +194,14 @@ macro_rules! dispatch {
 
 /// One row of the cost volume.
 #[inline(always)]
-fn cost_row_impl(l: &[u64], r: &[u64], v: &[bool], row: &mut [u8], nd: usize) {
+fn cost_row_impl(l: &[u64], r: &[u64], gl: &[u8], gr: &[u8], v: &[bool], row: &mut [u8], nd: usize) {
     for (x, c) in row.chunks_exact_mut(nd).enumerate() {
         let dmax = nd.min(x + 1);
-        let lx = l[x];
+        let (lx, g) = (l[x], gl[x]);
         for (d, cd) in c[..dmax].iter_mut().enumerate() {
             let xr = x - d;
             if v[xr] {
-                *cd = (lx ^ r[xr]).count_ones() as u8;
+                *cd = (lx ^ r[xr]).count_ones() as u8 + (g.abs_diff(gr[xr]) >> AD_SHIFT).min(MAX_AD);
             }
         }
     }
@@ -199,23 +209,27 @@ fn cost_row_impl(l: &[u64], r: &[u64], v: &[bool], row: &mut [u8], nd: usize) {
 
 mod cost_row {
     use super::*;
-    dispatch!(fast, cost_row_impl, (l: &[u64], r: &[u64], v: &[bool], row: &mut [u8], nd: usize) -> ());
+    dispatch!(fast, cost_row_impl, (l: &[u64], r: &[u64], gl: &[u8], gr: &[u8], v: &[bool], row: &mut [u8], nd: usize) -> ());
     pub(super) use dispatch_call as run;
 }
 
 /// The cost volume `C[(y·W + x)·D + d]` (step 2).
+#[allow(clippy::too_many_arguments)]
 fn cost_volume(
     cl: &[u64],
     cr: &[u64],
+    gl: &[u8],
+    gr: &[u8],
     right_valid: &[bool],
     width: usize,
     height: usize,
     nd: usize,
 ) -> Vec<u8> {
-    let mut cost = vec![MAX_COST; width * height * nd];
+    let mut cost = vec![MAX_COST + MAX_AD; width * height * nd];
     cost.par_chunks_mut(width * nd).enumerate().for_each(|(y, row)| {
         let span = y * width..(y + 1) * width;
-        cost_row::run(&cl[span.clone()], &cr[span.clone()], &right_valid[span], row, nd);
+        let (l, r) = (&cl[span.clone()], &cr[span.clone()]);
+        cost_row::run(l, r, &gl[span.clone()], &gr[span.clone()], &right_valid[span], row, nd);
     });
     cost
 }
@@ -406,7 +420,7 @@ pub fn match_pair(
     // 1–2. Census and costs.
     let ((cl, contrast), (cr, _)) =
         rayon::join(|| census(left, width, height), || census(right, width, height));
-    let cost = cost_volume(&cl, &cr, right_valid, width, height, nd);
+    let cost = cost_volume(&cl, &cr, left, right, right_valid, width, height, nd);
     timings.cost_ms = lap();
     // 3. Two sweeps of four paths each, in parallel.
     let lut = p2_table(p);
@@ -417,7 +431,6 @@ pub fn match_pair(
         || sweep::run(&cost, left, width, height, nd, p1, &lut, true, &mut sf),
         || sweep::run(&cost, left, width, height, nd, p1, &lut, false, &mut sb),
     );
-    drop(cost);
     // S = forward + backward, in place.
     sf.par_chunks_mut(nd * width).zip(sb.par_chunks(nd * width)).for_each(|(a, b)| {
         for (x, y) in a.iter_mut().zip(b) {
@@ -487,7 +500,20 @@ pub fn match_pair(
                 - (right_disp[y * width + xr] as f32 - bd as f32).abs() / (2.0 * p.lr_max_px.max(1) as f32);
             let mut d = bd as f32;
             if bd > 0 && bd + 1 < sv.len() {
-                let (a, c, e) = (sv[bd - 1] as f32, sv[bd] as f32, sv[bd + 1] as f32);
+                // Sub-pixel: a parabola through the raw costs at d − 1, d, d + 1 summed over a
+                // block around the pixel (the aggregated costs' curvature near the minimum is
+                // mostly the smoothness penalty P1).
+                let r = SUBPIXEL_RADIUS as isize;
+                let (mut a, mut c, mut e) = (0f32, 0f32, 0f32);
+                for yy in (y as isize - r).max(0)..=(y as isize + r).min(height as isize - 1) {
+                    for xx in (x as isize - r).max(bd as isize + 1)..=(x as isize + r).min(width as isize - 1)
+                    {
+                        let k = (yy as usize * width + xx as usize) * nd + bd;
+                        a += cost[k - 1] as f32;
+                        c += cost[k] as f32;
+                        e += cost[k + 1] as f32;
+                    }
+                }
                 let den = a - 2.0 * c + e;
                 if den > 0.0 {
                     d += (0.5 * (a - e) / den).clamp(-0.5, 0.5);
@@ -497,6 +523,7 @@ pub fn match_pair(
             Px::Ok(d, conf)
         })
         .collect();
+    drop(cost);
     let mut rejected = Rejected::default();
     let mut disparity = vec![f32::NAN; n];
     let mut confidence = vec![0.0f32; n];

@@ -165,8 +165,8 @@ fn depth_and_points_match_the_rendered_truth() {
         d90 * 1e3,
         tilt.len()
     );
-    assert!(dmed < 0.002, "{dmed}");
-    assert!(d90 < 0.006, "{d90}");
+    assert!(dmed < 0.0015, "{dmed}");
+    assert!(d90 < 0.004, "{d90}");
     assert!(tilt.len() > 10_000 && tmed < 5.0, "{tmed}");
 
     // The pictures people look at.
