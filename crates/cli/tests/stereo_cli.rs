@@ -176,3 +176,64 @@ fn bad_pairs_exit_2_with_one_line() {
     ]);
     expect(o, "do not overlap");
 }
+
+#[test]
+fn board_poses_put_the_cloud_in_the_board_frame() {
+    // The two views see a chessboard on the table: each pose from the board (detection +
+    // PnP), the cloud in the board's frame (origin at its first inner corner, Z = 0 on it).
+    let dir = common::fixture_dir("cli_board");
+    let scene = common::write_assets_with_board(&dir);
+    let (lc, rc) = common::cameras(640, 480, 600.0);
+    let (a, _) = common::render_view(&dir, &scene, &lc, 4);
+    let (b, _) = common::render_view(&dir, &scene, &rc, 4);
+    let (left, right, camera) = (dir.join("left.png"), dir.join("right.png"), dir.join("camera.json"));
+    inlay_io::write_rgb(&left, &a).unwrap();
+    inlay_io::write_rgb(&right, &b).unwrap();
+    std::fs::write(&camera, serde_json::to_string(&lc).unwrap()).unwrap();
+    let out = dir.join("out");
+    let bd = common::BOARD;
+    let o = inlay(&[
+        "stereo",
+        s(&left),
+        s(&right),
+        "--camera",
+        s(&camera),
+        "--board",
+        &format!("{}x{}", bd.cols, bd.rows),
+        "--square",
+        &bd.square.to_string(),
+        "--out",
+        s(&out),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for v in report["views"].as_array().unwrap() {
+        assert_eq!(v["source"], "board");
+        assert!(v["board_rms_px"].as_f64().unwrap() < 0.5, "{v}");
+    }
+    // Board frame → the scene's world: a translation by the board's origin.
+    let pts = ply_points(&out.join("points.ply"));
+    let mut d: Vec<f64> = pts
+        .iter()
+        .map(|p| {
+            let w = DVec3::new(p[0] as f64 + bd.origin[0], p[1] as f64 + bd.origin[1], p[2] as f64);
+            common::surface_distance(w)
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    let med = d[d.len() / 2];
+    // Table points (|z| small) have +Z normals: Z is up.
+    let up = pts.iter().filter(|p| p[2].abs() < 0.003).filter(|p| p[5] > 0.9).count() as f64
+        / pts.iter().filter(|p| p[2].abs() < 0.003).count().max(1) as f64;
+    println!(
+        "board: {} points, median surface distance {:.2} mm, table normals up {:.1} %, board rms {} / {} px",
+        pts.len(),
+        med * 1e3,
+        up * 100.0,
+        report["views"][0]["board_rms_px"],
+        report["views"][1]["board_rms_px"]
+    );
+    assert!(med < 0.003, "{med}");
+    assert!(up > 0.8, "{up}");
+}

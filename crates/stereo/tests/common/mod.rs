@@ -200,3 +200,50 @@ pub fn surface_distance(p: DVec3) -> f64 {
     let boxd = (outside + inside).abs();
     ground.min(sphere).min(boxd)
 }
+
+/// A chessboard lying on the table in front of the objects: `cols`×`rows` inner corners,
+/// squares of `square` m, inner corner (0, 0) at world `origin` (x, y), board X along world X
+/// and board Y along world Y (inlay's board convention: corner (i, j) at (i·s, −j·s, 0)), a
+/// one-square white margin.
+#[derive(Clone, Copy, Debug)]
+pub struct TableBoard {
+    /// Inner corners along a row.
+    pub cols: usize,
+    /// Inner corners along a column.
+    pub rows: usize,
+    /// Square side, metres.
+    pub square: f64,
+    /// World (x, y) of inner corner (0, 0).
+    pub origin: [f64; 2],
+}
+
+/// The fixture's board.
+pub const BOARD: TableBoard = TableBoard { cols: 7, rows: 5, square: 0.025, origin: [-0.23, -0.13] };
+
+/// Like [`write_assets`], with [`BOARD`] printed into the table's texture.
+pub fn write_assets_with_board(dir: &Path) -> serde_json::Value {
+    let scene = write_assets(dir);
+    let n = 2048usize;
+    let half = 1.0f64; // the ground is 2 m wide
+    let mut tex = noise_texture(n, 1);
+    let b = BOARD;
+    let s = b.square;
+    for row in 0..n {
+        for col in 0..n {
+            let x = (col as f64 + 0.5) / n as f64 * 2.0 * half - half - b.origin[0];
+            let y = half - (row as f64 + 0.5) / n as f64 * 2.0 * half - b.origin[1];
+            // Board coordinates: squares i = floor(x/s), j = floor(−y/s), −1 ..= cols−1.
+            let (i, j) = ((x / s).floor() as i64, (-y / s).floor() as i64);
+            let on_board = (-1..b.cols as i64).contains(&i) && (-1..b.rows as i64).contains(&j);
+            let on_margin = (-2..=b.cols as i64).contains(&i) && (-2..=b.rows as i64).contains(&j);
+            if on_board {
+                let v = if (i + j).rem_euclid(2) == 0 { 0.08 } else { 0.85 };
+                tex.data[row * n + col] = Rgb::splat(v);
+            } else if on_margin {
+                tex.data[row * n + col] = Rgb::splat(0.85);
+            }
+        }
+    }
+    inlay_io::write_rgb(&dir.join("ground.png"), &tex).unwrap();
+    scene
+}
