@@ -237,3 +237,22 @@ fn views_of_different_places_do_not_overlap() {
     println!("{e}");
     assert!(e.to_string().contains("do not overlap"), "{e}");
 }
+
+#[test]
+fn the_result_does_not_depend_on_the_thread_count() {
+    let dir = common::fixture_dir("threads");
+    let scene = common::write_assets(&dir);
+    let (l, r) = common::cameras(320, 240, 300.0);
+    let (a, _) = common::render_view(&dir, &scene, &l, 1);
+    let (b, _) = common::render_view(&dir, &scene, &r, 1);
+    let p = SgmParams { disparities: 64, ..SgmParams::default() };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| reconstruct(&a, &b, &l, &r, &p).unwrap())
+    };
+    let (one, three) = (run(1), run(3));
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&one.disparity.disparity), bits(&three.disparity.disparity));
+    assert_eq!(bits(&one.disparity.confidence), bits(&three.disparity.confidence));
+    assert_eq!(one.points, three.points);
+}
