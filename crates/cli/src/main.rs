@@ -60,6 +60,8 @@ enum Command {
     Track(cmd::track::Args),
     /// Carve a visual hull (a proxy mesh) from an object's silhouettes in calibrated views.
     Hull(cmd::hull::Args),
+    /// Depth and a point cloud with normals from two calibrated photos (rectification + semi-global matching).
+    Stereo(cmd::stereo::Args),
     /// Run the whole pipeline on a project folder (project.toml), skipping unchanged stages.
     Run(cmd::run::Args),
     /// Write an 8-bit picture of any EXR (exposure, layer).
@@ -90,6 +92,7 @@ fn main() {
         Command::Insert(a) => cmd::insert::run(a),
         Command::Track(a) => cmd::track::run(a),
         Command::Hull(a) => cmd::hull::run(a),
+        Command::Stereo(a) => cmd::stereo::run(a),
         Command::Run(a) => cmd::run::run(a),
         Command::View(a) => cmd::view::run(a),
     };
