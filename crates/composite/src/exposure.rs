@@ -36,6 +36,30 @@ pub struct ExposureEstimate {
     pub pixels: usize,
 }
 
+/// `plate / local` (as `value` picks them from a plate and a local pixel) over the pixels
+/// `weight` marks as modelled ground, leaving out plate pixels at or above `plate_clip`, locals
+/// too dark to say anything, and ratios that are not finite and positive.
+fn ground_ratios(
+    plate: &Image<Rgb>,
+    local: &Image<Rgb>,
+    weight: &Image<f32>,
+    plate_clip: f32,
+    value: impl Fn(Rgb, Rgb) -> (f32, f32),
+) -> Vec<f32> {
+    plate
+        .data
+        .iter()
+        .zip(&local.data)
+        .zip(&weight.data)
+        .filter(|((p, _), w)| **w >= MIN_WEIGHT && p.max_element() < plate_clip)
+        .filter_map(|((p, l), _)| {
+            let (vp, vl) = value(*p, *l);
+            let r = vp / vl;
+            (vl > MIN_LOCAL_LUMINANCE && r.is_finite() && r > 0.0).then_some(r)
+        })
+        .collect()
+}
+
 /// Estimates the scale from the plate to the local render over the pixels `weight` marks as
 /// the local scene (1 = modelled ground). Plate pixels at or above `plate_clip` (the 8-bit
 /// plate's white, for example) are left out.
@@ -47,18 +71,7 @@ pub fn estimate_exposure(
 ) -> Result<ExposureEstimate, CompositeError> {
     check_same_size("local render", local, "plate", plate)?;
     check_same_size("local-scene weight", weight, "plate", plate)?;
-    let mut ratios: Vec<f32> = plate
-        .data
-        .iter()
-        .zip(&local.data)
-        .zip(&weight.data)
-        .filter(|((p, _), w)| **w >= MIN_WEIGHT && p.max_element() < plate_clip)
-        .filter_map(|((p, l), _)| {
-            let yl = luminance(*l);
-            let r = luminance(*p) / yl;
-            (yl > MIN_LOCAL_LUMINANCE && r.is_finite() && r > 0.0).then_some(r)
-        })
-        .collect();
+    let mut ratios = ground_ratios(plate, local, weight, plate_clip, |p, l| (luminance(p), luminance(l)));
     if ratios.len() < MIN_PIXELS {
         return Err(CompositeError::InvalidParameter {
             name: "exposure estimate: pixels of the local scene",
@@ -89,17 +102,7 @@ pub fn implied_albedo(
     check_same_size("local-scene weight", weight, "plate", plate)?;
     let mut out = [0.0f32; 3];
     for (c, o) in out.iter_mut().enumerate() {
-        let mut ratios: Vec<f32> = plate
-            .data
-            .iter()
-            .zip(&local.data)
-            .zip(&weight.data)
-            .filter(|((p, _), w)| **w >= MIN_WEIGHT && p.max_element() < plate_clip)
-            .filter_map(|((p, l), _)| {
-                let r = p[c] / (scale * l[c]);
-                (l[c] > MIN_LOCAL_LUMINANCE && r.is_finite() && r >= 0.0).then_some(r)
-            })
-            .collect();
+        let mut ratios = ground_ratios(plate, local, weight, plate_clip, |p, l| (p[c] / scale, l[c]));
         if ratios.len() < MIN_PIXELS {
             return Ok(None);
         }

@@ -81,9 +81,9 @@ pub fn text_width(text: &str, scale: usize) -> usize {
     text.chars().count() * char_advance(scale)
 }
 
-/// Draws `text` with its top-left corner at (x0, y0), each font pixel a `scale`×`scale` square,
-/// clipped to the image.
-pub fn draw_text(img: &mut Image<[u8; 3]>, x0: i64, y0: i64, text: &str, scale: usize, colour: [u8; 3]) {
+/// Calls `ink_at(u, v)` for every inked image pixel of `text` at `scale`, in text coordinates
+/// (u along the line from its start, v down from its top).
+fn for_each_ink(text: &str, scale: usize, mut ink_at: impl FnMut(i64, i64)) {
     let advance = char_advance(scale) as i64;
     for (i, c) in text.chars().enumerate() {
         for row in 0..GLYPH_H {
@@ -93,14 +93,18 @@ pub fn draw_text(img: &mut Image<[u8; 3]>, x0: i64, y0: i64, text: &str, scale: 
                 }
                 for dy in 0..scale {
                     for dx in 0..scale {
-                        let x = x0 + i as i64 * advance + (col * scale + dx) as i64;
-                        let y = y0 + (row * scale + dy) as i64;
-                        put(img, x, y, colour);
+                        ink_at(i as i64 * advance + (col * scale + dx) as i64, (row * scale + dy) as i64);
                     }
                 }
             }
         }
     }
+}
+
+/// Draws `text` with its top-left corner at (x0, y0), each font pixel a `scale`×`scale` square,
+/// clipped to the image.
+pub fn draw_text(img: &mut Image<[u8; 3]>, x0: i64, y0: i64, text: &str, scale: usize, colour: [u8; 3]) {
+    for_each_ink(text, scale, |u, v| put(img, x0 + u, y0 + v, colour));
 }
 
 /// Draws `text` turned a quarter counter-clockwise (reading bottom to top, as a vertical axis
@@ -114,24 +118,8 @@ pub fn draw_text_vertical(
     scale: usize,
     colour: [u8; 3],
 ) {
-    let advance = char_advance(scale) as i64;
-    for (i, c) in text.chars().enumerate() {
-        for row in 0..GLYPH_H {
-            for col in 0..GLYPH_W {
-                if !ink(c, col, row) {
-                    continue;
-                }
-                for dy in 0..scale {
-                    for dx in 0..scale {
-                        // (u, v) in the unturned text → (x0 + v, y0 − u).
-                        let u = i as i64 * advance + (col * scale + dx) as i64;
-                        let v = (row * scale + dy) as i64;
-                        put(img, x0 + v, y0 - u, colour);
-                    }
-                }
-            }
-        }
-    }
+    // (u, v) in the unturned text → (x0 + v, y0 − u).
+    for_each_ink(text, scale, |u, v| put(img, x0 + v, y0 - u, colour));
 }
 
 /// Sets one pixel, ignoring coordinates outside the image.

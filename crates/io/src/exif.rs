@@ -49,21 +49,28 @@ fn rational(value: &Value) -> Option<f64> {
     }
 }
 
-/// Reads exposure time, f-number and ISO from `path`'s EXIF block. A file without EXIF or with a
-/// corrupt block is an error naming the file; absent tags are `None`. Non-positive or
-/// non-finite values are treated as absent.
-pub fn read_exposure(path: &Path) -> Result<ExifExposure, IoError> {
+/// `path`'s EXIF block (read through the bounded input), as a lookup of a primary-image tag's
+/// first value: `None` when absent, non-positive or non-finite. A file without EXIF or with a
+/// corrupt block is an error naming the file.
+fn read_tags(path: &Path) -> Result<impl Fn(Tag) -> Option<f64>, IoError> {
     let (file, _) = crate::input::open_input(path, inlay_core::FileKind::Image)?;
     let limit = inlay_core::limits::current().file_limit(inlay_core::FileKind::Image);
     let mut reader = std::io::BufReader::new(std::io::Read::take(file, limit));
     let exif = ::exif::Reader::new()
         .read_from_container(&mut reader)
         .map_err(|e| IoError::decode(path, format!("no readable EXIF: {e}")))?;
-    let get = |tag: Tag| {
+    Ok(move |tag: Tag| {
         exif.get_field(tag, In::PRIMARY)
             .and_then(|f| rational(&f.value))
             .filter(|v| v.is_finite() && *v > 0.0)
-    };
+    })
+}
+
+/// Reads exposure time, f-number and ISO from `path`'s EXIF block. A file without EXIF or with a
+/// corrupt block is an error naming the file; absent tags are `None`. Non-positive or
+/// non-finite values are treated as absent.
+pub fn read_exposure(path: &Path) -> Result<ExifExposure, IoError> {
+    let get = read_tags(path)?;
     Ok(ExifExposure {
         exposure_time_s: get(Tag::ExposureTime),
         f_number: get(Tag::FNumber),
@@ -129,17 +136,7 @@ impl ExifLens {
 /// EXIF block. A file without EXIF or with a corrupt block is an error naming the file;
 /// absent tags are `None`.
 pub fn read_lens(path: &Path) -> Result<ExifLens, IoError> {
-    let (file, _) = crate::input::open_input(path, inlay_core::FileKind::Image)?;
-    let limit = inlay_core::limits::current().file_limit(inlay_core::FileKind::Image);
-    let mut reader = std::io::BufReader::new(std::io::Read::take(file, limit));
-    let exif = ::exif::Reader::new()
-        .read_from_container(&mut reader)
-        .map_err(|e| IoError::decode(path, format!("no readable EXIF: {e}")))?;
-    let get = |tag: Tag| {
-        exif.get_field(tag, In::PRIMARY)
-            .and_then(|f| rational(&f.value))
-            .filter(|v| v.is_finite() && *v > 0.0)
-    };
+    let get = read_tags(path)?;
     let unit_mm = match get(Tag::FocalPlaneResolutionUnit).map(|u| u.round() as u32) {
         Some(3) => 10.0,
         Some(4) => 1.0,
