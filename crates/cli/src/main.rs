@@ -54,6 +54,8 @@ enum Command {
     Hdr(cmd::hdr::Args),
     /// Unwrap a mirror-ball probe or convert an environment map; extract lights.
     Probe(cmd::probe::Args),
+    /// Place a known model on measured points (FPFH + RANSAC or a resting search, robust ICP): a proxy entry.
+    Register(cmd::register::Args),
     /// Insert synthetic objects into a photo by differential rendering (objects and local layers in one fused render).
     Insert(cmd::insert::Args),
     /// Track the camera through plates that show a chessboard: per-frame PnP → a camera path.
@@ -85,6 +87,7 @@ fn main() {
         Command::Undistort(a) => cmd::undistort::run(a),
         Command::Hdr(a) => cmd::hdr::run(a),
         Command::Probe(a) => cmd::probe::run(a),
+        Command::Register(a) => cmd::register::run(a),
         Command::Insert(a) => cmd::insert::run(a),
         Command::Track(a) => cmd::track::run(a),
         Command::Run(a) => cmd::run::run(a),

@@ -24,6 +24,7 @@ mod observer;
 pub mod preview;
 pub mod probe;
 pub mod project;
+pub mod register;
 pub mod render;
 pub mod settings;
 mod stage;

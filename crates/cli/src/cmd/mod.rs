@@ -8,6 +8,7 @@ pub mod hdr;
 pub mod insert;
 pub mod merge;
 pub mod probe;
+pub mod register;
 pub mod render;
 pub mod run;
 pub mod track;

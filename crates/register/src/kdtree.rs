@@ -1,0 +1,208 @@
+//! A static 3-D k-d tree (Bentley 1975; Friedman, Bentley & Finkel 1977): median splits on the
+//! widest axis, leaf buckets, nearest-neighbour, k-nearest and radius queries with pruning.
+
+use glam::DVec3;
+
+const LEAF: usize = 12;
+
+#[derive(Clone, Copy, Debug)]
+enum Node {
+    Leaf { start: u32, end: u32 },
+    Split { dim: u8, val: f64, left: u32, right: u32 },
+}
+
+/// A k-d tree over a fixed set of points; queries return indices into that set.
+#[derive(Clone, Debug)]
+pub struct KdTree {
+    pts: Vec<DVec3>,
+    /// The points in leaf order (`sorted[k] = pts[idx[k]]`), read by the queries.
+    sorted: Vec<DVec3>,
+    /// Point indices, permuted so every leaf is a contiguous range.
+    idx: Vec<u32>,
+    nodes: Vec<Node>,
+}
+
+impl KdTree {
+    /// Builds the tree (O(n log n)).
+    pub fn new(points: &[DVec3]) -> Self {
+        let mut tree = Self {
+            pts: points.to_vec(),
+            sorted: Vec::new(),
+            idx: (0..points.len() as u32).collect(),
+            nodes: Vec::new(),
+        };
+        if !points.is_empty() {
+            let n = tree.idx.len();
+            tree.build(0, n);
+        }
+        tree.sorted = tree.idx.iter().map(|&i| tree.pts[i as usize]).collect();
+        tree
+    }
+
+    /// The number of points.
+    pub fn len(&self) -> usize {
+        self.pts.len()
+    }
+
+    /// True when the tree holds no point.
+    pub fn is_empty(&self) -> bool {
+        self.pts.is_empty()
+    }
+
+    /// The points, in their original order.
+    pub fn points(&self) -> &[DVec3] {
+        &self.pts
+    }
+
+    fn build(&mut self, start: usize, end: usize) -> u32 {
+        let id = self.nodes.len() as u32;
+        if end - start <= LEAF {
+            self.nodes.push(Node::Leaf { start: start as u32, end: end as u32 });
+            return id;
+        }
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for &i in &self.idx[start..end] {
+            lo = lo.min(self.pts[i as usize]);
+            hi = hi.max(self.pts[i as usize]);
+        }
+        let ext = hi - lo;
+        let dim = if ext.x >= ext.y && ext.x >= ext.z {
+            0
+        } else if ext.y >= ext.z {
+            1
+        } else {
+            2
+        };
+        let mid = (start + end) / 2;
+        let pts = &self.pts;
+        self.idx[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
+            pts[a as usize][dim].total_cmp(&pts[b as usize][dim])
+        });
+        let val = self.pts[self.idx[mid] as usize][dim];
+        self.nodes.push(Node::Leaf { start: 0, end: 0 });
+        let left = self.build(start, mid);
+        let right = self.build(mid, end);
+        self.nodes[id as usize] = Node::Split { dim: dim as u8, val, left, right };
+        id
+    }
+
+    /// The nearest point within `sqrt(max_d2)` of `q`: its index and squared distance.
+    pub fn nearest(&self, q: DVec3, max_d2: f64) -> Option<(u32, f64)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut best = (u32::MAX, max_d2);
+        self.nearest_in(0, q, &mut best);
+        (best.0 != u32::MAX).then_some(best)
+    }
+
+    fn nearest_in(&self, node: u32, q: DVec3, best: &mut (u32, f64)) {
+        match self.nodes[node as usize] {
+            Node::Leaf { start, end } => {
+                for k in start as usize..end as usize {
+                    let d2 = (self.sorted[k] - q).length_squared();
+                    if d2 < best.1 || (d2 == best.1 && self.idx[k] < best.0) {
+                        *best = (self.idx[k], d2);
+                    }
+                }
+            }
+            Node::Split { dim, val, left, right } => {
+                let d = q[dim as usize] - val;
+                let (near, far) = if d < 0.0 { (left, right) } else { (right, left) };
+                self.nearest_in(near, q, best);
+                if d * d <= best.1 {
+                    self.nearest_in(far, q, best);
+                }
+            }
+        }
+    }
+
+    /// Indices of every point within `r` of `q` (appended to `out`, unordered).
+    pub fn within(&self, q: DVec3, r: f64, out: &mut Vec<u32>) {
+        if !self.nodes.is_empty() {
+            self.within_in(0, q, r * r, out);
+        }
+    }
+
+    fn within_in(&self, node: u32, q: DVec3, r2: f64, out: &mut Vec<u32>) {
+        match self.nodes[node as usize] {
+            Node::Leaf { start, end } => {
+                for k in start as usize..end as usize {
+                    if (self.sorted[k] - q).length_squared() <= r2 {
+                        out.push(self.idx[k]);
+                    }
+                }
+            }
+            Node::Split { dim, val, left, right } => {
+                let d = q[dim as usize] - val;
+                let (near, far) = if d < 0.0 { (left, right) } else { (right, left) };
+                self.within_in(near, q, r2, out);
+                if d * d <= r2 {
+                    self.within_in(far, q, r2, out);
+                }
+            }
+        }
+    }
+
+    /// The `k` nearest points of `q`, nearest first, as (squared distance, index); `out` is
+    /// cleared first.
+    pub fn knn(&self, q: DVec3, k: usize, out: &mut Vec<(f64, u32)>) {
+        out.clear();
+        if !self.nodes.is_empty() && k > 0 {
+            self.knn_in(0, q, k, out);
+        }
+    }
+
+    fn knn_in(&self, node: u32, q: DVec3, k: usize, out: &mut Vec<(f64, u32)>) {
+        match self.nodes[node as usize] {
+            Node::Leaf { start, end } => {
+                for m in start as usize..end as usize {
+                    let (i, d2) = (self.idx[m], (self.sorted[m] - q).length_squared());
+                    if out.len() < k || d2 < out[out.len() - 1].0 {
+                        let pos = out.partition_point(|e| e.0 < d2 || (e.0 == d2 && e.1 < i));
+                        out.insert(pos, (d2, i));
+                        out.truncate(k);
+                    }
+                }
+            }
+            Node::Split { dim, val, left, right } => {
+                let d = q[dim as usize] - val;
+                let (near, far) = if d < 0.0 { (left, right) } else { (right, left) };
+                self.knn_in(near, q, k, out);
+                if out.len() < k || d * d <= out[out.len() - 1].0 {
+                    self.knn_in(far, q, k, out);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn queries_match_brute_force() {
+        let mut rng = Rng::new(7);
+        let pts: Vec<DVec3> = (0..3000).map(|_| DVec3::new(rng.f64(), rng.f64(), rng.f64() * 0.1)).collect();
+        let tree = KdTree::new(&pts);
+        for _ in 0..200 {
+            let q = DVec3::new(rng.f64(), rng.f64(), rng.f64() * 0.1);
+            let brute =
+                (0..pts.len()).min_by(|&a, &b| (pts[a] - q).length().total_cmp(&(pts[b] - q).length()));
+            assert_eq!(tree.nearest(q, f64::INFINITY).map(|b| b.0 as usize), brute);
+            let mut w = Vec::new();
+            tree.within(q, 0.05, &mut w);
+            let n = pts.iter().filter(|p| (**p - q).length() <= 0.05).count();
+            assert_eq!(w.len(), n);
+            let mut k = Vec::new();
+            tree.knn(q, 8, &mut k);
+            let mut d: Vec<f64> = pts.iter().map(|p| (*p - q).length_squared()).collect();
+            d.sort_by(f64::total_cmp);
+            for (j, e) in k.iter().enumerate() {
+                assert_eq!(e.0, d[j]);
+            }
+        }
+    }
+}
