@@ -199,3 +199,96 @@ fn relative_to(path: &Path, dir: &Path) -> String {
     }
     rel.display().to_string()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::{DMat3, DVec3};
+    use inlay_core::PinholeCamera;
+    use inlay_register::{Model, Pose};
+
+    /// The stage end to end on a box OBJ in centimetres: the pose is right, the unit scale is
+    /// in `to_world`, and the proxy entry loads under the strict scene schema.
+    #[test]
+    fn proxy_entry_loads_as_a_scene_object_with_the_right_pose() {
+        let dir = std::env::temp_dir().join(format!("inlay_register_stage_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A 12 × 8 × 6 cm box written in cm.
+        let cm = Model::cuboid(DVec3::new(-6.0, -4.0, -3.0), DVec3::new(6.0, 4.0, 3.0));
+        let mut obj = String::new();
+        for p in &cm.positions {
+            obj.push_str(&format!("v {} {} {}\n", p.x, p.y, p.z));
+        }
+        for t in &cm.triangles {
+            obj.push_str(&format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1));
+        }
+        std::fs::write(dir.join("box.obj"), obj).unwrap();
+        // Its scan at a known pose (metres), from two cameras.
+        let m = Model {
+            positions: cm.positions.iter().map(|p| *p * 0.01).collect(),
+            triangles: cm.triangles.clone(),
+        };
+        let truth = Pose::new(DMat3::from_rotation_z(0.4), DVec3::new(0.05, 0.02, 0.03));
+        let world = m.transformed(&truth);
+        let mut pts = Vec::new();
+        let mut nrm = Vec::new();
+        let mut cams = Vec::new();
+        for (k, eye) in [DVec3::new(0.4, -0.3, 0.35), DVec3::new(-0.3, -0.4, 0.3)].into_iter().enumerate() {
+            let cam = PinholeCamera::look_at(320, 240, 290.0, eye, truth.t, DVec3::Z);
+            let s = inlay_register::raster::simulate_scan(&world, &cam, 0.0005, k as u64);
+            pts.extend(s.points);
+            nrm.extend(s.normals.unwrap());
+            cams.push(cam);
+        }
+        let cloud = inlay_register::PointCloud { points: pts, normals: Some(nrm) };
+        inlay_register::write_ply_points(&dir.join("points.ply"), &cloud).unwrap();
+        std::fs::write(dir.join("camera.json"), serde_json::to_string(&cams[0]).unwrap()).unwrap();
+        inlay_io::write_rgb8(&dir.join("photo.png"), &inlay_core::Image::new(320, 240, [90u8, 90, 90]))
+            .unwrap();
+        let s = RegisterStageSettings::new(
+            dir.join("box.obj"),
+            parse_units("cm").unwrap(),
+            dir.join("points.ply"),
+            dir.join("proxy.json"),
+            inlay_register::RegisterSettings { model_samples: 20_000, ..Default::default() },
+            &[dir.join("camera.json")],
+            &[dir.join("photo.png")],
+        )
+        .unwrap();
+        let (model, cloud) = load(&s).unwrap();
+        let a = run(&s, &model, &cloud).unwrap();
+        save(&a, &s.out).unwrap();
+        let outs = write_overlays(&s, &model, &a).unwrap();
+        assert_eq!(outs, vec![dir.join("proxy_photo.png")]);
+        // The overlay drew the outline: some pixels are the outline colour.
+        let img = inlay_io::read_rgb8(&outs[0]).unwrap();
+        assert!(img.data.iter().filter(|p| **p == [255, 210, 0]).count() > 100);
+        // to_world maps the cm model onto the truth (up to the box's symmetries).
+        let tw = a.object.to_world;
+        let col = |j: usize| DVec3::new(tw[0][j], tw[1][j], tw[2][j]);
+        assert!((col(0).length() - 0.01).abs() < 1e-9, "the unit scale is in to_world");
+        let est = Pose::new(DMat3::from_cols(col(0) * 100.0, col(1) * 100.0, col(2) * 100.0), col(3));
+        let best = [
+            DMat3::IDENTITY,
+            DMat3::from_rotation_z(std::f64::consts::PI),
+            DMat3::from_rotation_x(std::f64::consts::PI),
+            DMat3::from_rotation_y(std::f64::consts::PI),
+        ]
+        .iter()
+        .map(|q| est.distance(&Pose::new(truth.r * *q, truth.t)))
+        .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+        assert!(best.0 < 0.5 && best.1 < 0.002, "{best:?}");
+        // The entry loads under the strict scene schema, from a scene beside proxy.json.
+        let text = std::fs::read_to_string(&s.out).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v["object"]["path"], dir.join("box.obj").display().to_string());
+        let scene = serde_json::json!({
+            "camera": serde_json::to_value(&cams[0]).unwrap(),
+            "objects": [v["object"].clone()],
+        });
+        let loaded = inlay_scene::load_scene_str(&scene.to_string(), false, &dir).unwrap();
+        assert_eq!(loaded.meshes.len(), 1);
+        assert!(loaded.file.objects[0].proxy);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -48,16 +48,23 @@ fn main() {
         let (a, e) = (az.to_radians(), 40f64.to_radians());
         let eye = centre + DVec3::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin()) * 0.5;
         let cam = PinholeCamera::look_at(1480, 1110, 1330.0, eye, centre, DVec3::Z);
-        let s = inlay_register::raster::simulate_scan(&world, &cam, 0.002, k as u64);
+        let s = inlay_register::raster::simulate_scan(
+            &world,
+            &cam,
+            std::env::var("BENCH_NOISE").ok().and_then(|v| v.parse().ok()).unwrap_or(0.002),
+            k as u64,
+        );
         pts.extend(s.points);
         nrm.extend(s.normals.unwrap());
     }
     let target: usize = std::env::var("BENCH_POINTS").ok().and_then(|v| v.parse().ok()).unwrap_or(300_000);
-    let inl = pts.len().min(target * 7 / 10);
+    let outlier_fraction: f64 =
+        std::env::var("BENCH_OUTLIERS").ok().and_then(|v| v.parse().ok()).unwrap_or(0.3);
+    let inl = pts.len().min((target as f64 * (1.0 - outlier_fraction)).round() as usize);
     pts.truncate(inl);
     nrm.truncate(inl);
     let g = (hi - lo) * 0.25;
-    while pts.len() < target {
+    while pts.len() < inl + ((inl as f64) * outlier_fraction / (1.0 - outlier_fraction)).round() as usize {
         pts.push(lo - g + (hi - lo + 2.0 * g) * DVec3::new(rng.f64(), rng.f64(), rng.f64()));
         nrm.push(DVec3::new(rng.normal(), rng.normal(), rng.normal()).normalize_or(DVec3::Z));
     }

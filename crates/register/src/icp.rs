@@ -66,6 +66,9 @@ pub struct IcpOptions {
     pub min_gate_m: f64,
     /// Free parameters.
     pub dof: Dof,
+    /// Tukey's biweight (c = 4.685 σ, redescending: far matches get no weight) instead of
+    /// Huber's loss; for a start already near the optimum.
+    pub tukey: bool,
 }
 
 /// One correspondence: residual along the model normal, distance to the sample, the point in
@@ -143,17 +146,31 @@ pub fn icp(index: &ModelIndex, points: &[DVec3], start: Pose, opt: &IcpOptions) 
             ms.select_nth_unstable_by(keep_n - 1, |a, b| a.d.total_cmp(&b.d));
             ms.truncate(keep_n);
         }
-        // Robust scale from the MAD of the residuals; Huber weights (k = 1.345 σ).
+        // Robust scale from the MAD of the residuals; Huber weights (k = 1.345 σ) or Tukey's
+        // biweight (c = 4.685 σ).
         let mut abs_r: Vec<f64> = ms.iter().map(|m| m.r.abs()).collect();
         let sigma = (1.4826 * median(&mut abs_r)).max(1e-6);
-        let k = 1.345 * sigma;
+        let (k, tc) = (1.345 * sigma, 4.685 * sigma);
+        let tukey = opt.tukey;
         let (h, b) = ms
             .par_chunks(CHUNK)
             .map(|c| {
                 let mut h = Matrix6::<f64>::zeros();
                 let mut b = Vector6::<f64>::zeros();
                 for m in c {
-                    let w = if m.r.abs() <= k { 1.0 } else { k / m.r.abs() };
+                    let a = m.r.abs();
+                    let w = if tukey {
+                        let u = a / tc;
+                        if u < 1.0 {
+                            (1.0 - u * u).powi(2)
+                        } else {
+                            0.0
+                        }
+                    } else if a <= k {
+                        1.0
+                    } else {
+                        k / a
+                    };
                     let j = jacobian(m);
                     h += w * j * j.transpose();
                     b += w * m.r * j;

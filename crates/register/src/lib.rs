@@ -287,7 +287,14 @@ pub fn register(
         )));
     }
     // 5. Robust trimmed point-to-plane ICP from each start; the best explained points win.
-    let opt = IcpOptions { max_iter: 30, keep: s.keep, gate_m: gate0, min_gate_m: min_gate, dof: Dof::Full };
+    let opt = IcpOptions {
+        max_iter: 30,
+        keep: s.keep,
+        gate_m: gate0,
+        min_gate_m: min_gate,
+        dof: Dof::Full,
+        tukey: false,
+    };
     let small: Vec<DVec3> = icp_pts.iter().step_by(icp_pts.len().div_ceil(3000)).copied().collect();
     let starts = if s.resting { starts } else { principal_restarts(&samples, &index, &small, &starts, &opt) };
     let tau = 2.0 * min_gate;
@@ -300,7 +307,12 @@ pub fn register(
         }
     }
     let (_, first) = best.expect("at least one start");
-    let res = icp::icp(&index, &icp_pts, first.pose, &IcpOptions { gate_m: 2.0 * first.gate_m, ..opt });
+    let res = icp::icp(
+        &index,
+        &icp_pts,
+        first.pose,
+        &IcpOptions { gate_m: 2.0 * first.gate_m, tukey: true, ..opt },
+    );
     let res = icp::IcpResult { iterations: first.iterations + res.iterations, ..res };
     // 6. The result on every point near the object, and whether it stands.
     let fit = icp::evaluate(&index, &points, &res.pose, res.gate_m, 0.25 * index.spacing);
@@ -590,10 +602,16 @@ fn resting_search(
     );
     let centre = s.near_xy.map_or(centre, |c| (c + centre) * 0.5);
     let c_model = DVec3::new((lo.x + hi.x) / 2.0, (lo.y + hi.y) / 2.0, lo.z);
-    let stride = points.len().div_ceil(4000);
+    let stride = points.len().div_ceil(1200);
     let sub: Vec<DVec3> = points.iter().step_by(stride).copied().collect();
-    let opt =
-        IcpOptions { max_iter: 20, keep: 0.8, gate_m: size_m / 4.0, min_gate_m: min_gate, dof: Dof::Planar };
+    let opt = IcpOptions {
+        max_iter: 10,
+        keep: 0.8,
+        gate_m: size_m / 4.0,
+        min_gate_m: min_gate,
+        dof: Dof::Planar,
+        tukey: false,
+    };
     let mut scored: Vec<(usize, usize, Pose)> = (0..24)
         .map(|k| {
             let r = DMat3::from_rotation_z((k as f64 * 15.0).to_radians());
