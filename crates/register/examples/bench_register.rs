@@ -88,7 +88,13 @@ fn main() {
         cloud.points.len() - inl,
         rayon::current_num_threads()
     );
-    let s = RegisterSettings::default();
+    let mut s = RegisterSettings::default();
+    if let Some(n) = std::env::var("BENCH_ICP_POINTS").ok().and_then(|v| v.parse().ok()) {
+        s.icp_points = n;
+    }
+    if let Some(k) = std::env::var("BENCH_KEEP").ok().and_then(|v| v.parse().ok()) {
+        s.keep = k;
+    }
     if std::env::var_os("BENCH_CHECK").is_some() {
         let samples = model.sample_surface(40_000, 1);
         let index = inlay_register::icp::ModelIndex::new(&samples, model.area());

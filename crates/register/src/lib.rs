@@ -313,7 +313,21 @@ pub fn register(
         first.pose,
         &IcpOptions { gate_m: 2.0 * first.gate_m, tukey: true, ..opt },
     );
-    let res = icp::IcpResult { iterations: first.iterations + res.iterations, ..res };
+    // A last few Tukey-weighted steps on up to 4 times as many points (the subsample's own
+    // scatter is then no longer the limit).
+    let polish_pts: Vec<DVec3> =
+        points.iter().step_by(points.len().div_ceil(4 * s.icp_points.max(100))).copied().collect();
+    let polish = if polish_pts.len() > icp_pts.len() {
+        icp::icp(
+            &index,
+            &polish_pts,
+            res.pose,
+            &IcpOptions { gate_m: res.gate_m, tukey: true, max_iter: 4, ..opt },
+        )
+    } else {
+        icp::IcpResult { iterations: 0, ..res }
+    };
+    let res = icp::IcpResult { iterations: first.iterations + res.iterations + polish.iterations, ..polish };
     // 6. The result on every point near the object, and whether it stands.
     let fit = icp::evaluate(&index, &points, &res.pose, res.gate_m, 0.25 * index.spacing);
     let g = res.pose.inverse();

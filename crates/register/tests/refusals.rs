@@ -136,3 +136,28 @@ fn uv_sphere(r: f64, nu: u32, nv: u32) -> Model {
     }
     Model { positions, triangles }
 }
+
+#[test]
+fn point_clouds_round_trip_through_ply() {
+    let (_, cloud) = box_scan();
+    let dir = std::env::temp_dir().join(format!("inlay_register_ply_{}", std::process::id()));
+    let path = dir.join("points.ply");
+    inlay_register::write_ply_points(&path, &cloud).unwrap();
+    let back = inlay_register::read_ply_points(&path).unwrap();
+    assert_eq!(back.points.len(), cloud.points.len());
+    let n = back.normals.as_ref().unwrap();
+    for (i, p) in back.points.iter().enumerate() {
+        assert!((*p - cloud.points[i]).length() < 1e-6);
+        assert!((n[i] - cloud.normals.as_ref().unwrap()[i]).length() < 1e-6);
+    }
+    // An ASCII cloud with colours and without normals; a truncated one is refused.
+    let ascii = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n0 0 0 255 0 0\n1 2 3 0 255 0\n";
+    std::fs::write(dir.join("a.ply"), ascii).unwrap();
+    let a = inlay_register::read_ply_points(&dir.join("a.ply")).unwrap();
+    assert_eq!(a.points, vec![DVec3::ZERO, DVec3::new(1.0, 2.0, 3.0)]);
+    assert!(a.normals.is_none());
+    std::fs::write(dir.join("t.ply"), ascii.replace("vertex 2", "vertex 3")).unwrap();
+    let e = inlay_register::read_ply_points(&dir.join("t.ply")).unwrap_err();
+    println!("{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
