@@ -9,6 +9,7 @@ pub mod hull;
 pub mod insert;
 pub mod merge;
 pub mod probe;
+pub mod register;
 pub mod render;
 pub mod run;
 pub mod stereo;
