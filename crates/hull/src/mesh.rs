@@ -2,7 +2,6 @@
 //! writer (`x y z nx ny nz` as float, faces as `uchar int` lists), written atomically through
 //! inlay_io (whose mesh writers write OBJ only) and read back by `inlay_io::load_mesh`.
 
-use std::io::Write;
 use std::path::Path;
 
 use inlay_core::glam::DVec3;
@@ -74,35 +73,23 @@ impl HullMesh {
         (twice, lone)
     }
 
-    /// Writes the mesh as a binary little-endian PLY with vertex normals, atomically.
+    /// Writes the mesh as a binary little-endian PLY with vertex normals, atomically
+    /// ([`inlay_io::write_ply`]).
     pub fn write_ply(&self, path: &Path) -> Result<(), HullError> {
         if self.triangles.is_empty() {
             return Err(HullError::Invalid(format!("{}: the hull has no triangles", path.display())));
         }
-        inlay_io::write_atomic(path, |w| {
-            let os = |e: std::io::Error| inlay_io::IoError::new(path, e);
-            let header = format!(
-                "ply\nformat binary_little_endian 1.0\ncomment visual hull written by inlay\n\
-                 element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
-                 property float nx\nproperty float ny\nproperty float nz\n\
-                 element face {}\nproperty list uchar int vertex_indices\nend_header\n",
-                self.positions.len(),
-                self.triangles.len()
-            );
-            w.write_all(header.as_bytes()).map_err(os)?;
-            for (p, n) in self.positions.iter().zip(&self.normals) {
-                for v in p.iter().chain(n) {
-                    w.write_all(&(*v as f32).to_le_bytes()).map_err(os)?;
-                }
-            }
-            for t in &self.triangles {
-                w.write_all(&[3u8]).map_err(os)?;
-                for &i in t {
-                    w.write_all(&(i as i32).to_le_bytes()).map_err(os)?;
-                }
-            }
-            Ok(())
-        })?;
+        let v = |a: &[f64; 3]| inlay_core::glam::DVec3::from_array(*a);
+        let positions: Vec<_> = self.positions.iter().map(v).collect();
+        let normals: Vec<_> = self.normals.iter().map(v).collect();
+        let ply = inlay_io::PlyOut {
+            comment: "visual hull written by inlay",
+            positions: &positions,
+            normals: Some(&normals),
+            colours: None,
+            triangles: &self.triangles,
+        };
+        inlay_io::write_ply(path, &ply)?;
         Ok(())
     }
 }

@@ -25,6 +25,7 @@ pub mod mesh;
 pub mod mesh_write;
 pub mod output;
 pub mod pfm;
+pub mod points;
 pub mod text;
 
 pub use camera::{read_camera, CAMERA_FILE_KEYS};
@@ -37,4 +38,5 @@ pub use insertion::InsertionLayers;
 pub use json::{check_finite, to_json_pretty};
 pub use mesh::{load_mesh, MeshData, MeshFile, MeshMaterial};
 pub use output::{check_output_dir, check_output_file};
+pub use points::{read_point_cloud, write_ply, write_point_cloud, PlyOut, PointCloud};
 pub use text::{read_text, write_text};

@@ -121,7 +121,7 @@ pub struct RegisterArtifact {
 /// Reads the model and the points.
 pub fn load(s: &RegisterStageSettings) -> Result<(Model, PointCloud)> {
     let model = inlay_register::load_model(&s.model, s.units)?;
-    let cloud = inlay_register::read_ply_points(&s.points)?;
+    let cloud = inlay_io::read_point_cloud(&s.points)?;
     Ok((model, cloud))
 }
 
@@ -240,8 +240,8 @@ mod tests {
             nrm.extend(s.normals.unwrap());
             cams.push(cam);
         }
-        let cloud = inlay_register::PointCloud { points: pts, normals: Some(nrm) };
-        inlay_register::write_ply_points(&dir.join("points.ply"), &cloud).unwrap();
+        let cloud = inlay_register::PointCloud { points: pts, normals: Some(nrm), colours: None };
+        inlay_io::write_point_cloud(&dir.join("points.ply"), &cloud, "").unwrap();
         std::fs::write(dir.join("camera.json"), serde_json::to_string(&cams[0]).unwrap()).unwrap();
         inlay_io::write_rgb8(&dir.join("photo.png"), &inlay_core::Image::new(320, 240, [90u8, 90, 90]))
             .unwrap();

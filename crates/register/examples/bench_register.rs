@@ -68,9 +68,9 @@ fn main() {
         pts.push(lo - g + (hi - lo + 2.0 * g) * DVec3::new(rng.f64(), rng.f64(), rng.f64()));
         nrm.push(DVec3::new(rng.normal(), rng.normal(), rng.normal()).normalize_or(DVec3::Z));
     }
-    let cloud = PointCloud { points: pts, normals: Some(nrm) };
+    let cloud = PointCloud { points: pts, normals: Some(nrm), colours: None };
     std::fs::create_dir_all(&out).unwrap();
-    inlay_register::write_ply_points(&out.join("points.ply"), &cloud).unwrap();
+    inlay_io::write_point_cloud(&out.join("points.ply"), &cloud, "").unwrap();
     let m = truth.matrix().transpose().to_cols_array_2d();
     std::fs::write(
         out.join("truth.json"),
@@ -126,7 +126,7 @@ fn main() {
     }
     times.sort_by(f64::total_cmp);
     let t = Instant::now();
-    let again = inlay_register::read_ply_points(&out.join("points.ply")).unwrap();
+    let again = inlay_io::read_point_cloud(&out.join("points.ply")).unwrap();
     let read_s = t.elapsed().as_secs_f64();
     assert_eq!(again.points.len(), cloud.points.len());
     println!(

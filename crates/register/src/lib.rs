@@ -27,7 +27,7 @@ use inlay_core::NameTable;
 use inlay_io::IoError;
 use serde::Serialize;
 
-pub use cloud::{read_ply_points, write_ply_points, PointCloud};
+pub use cloud::PointCloud;
 pub use model::{Model, Pose, Samples};
 
 use icp::{Dof, IcpOptions, ModelIndex};

@@ -108,7 +108,7 @@ pub fn simulate_scan(model: &Model, camera: &PinholeCamera, noise_m: f64, seed: 
             normals.push(n);
         }
     }
-    PointCloud { points, normals: Some(normals) }
+    PointCloud { points, normals: Some(normals), colours: None }
 }
 
 /// Draws the outline of `model` (world coordinates) seen through `camera` on `img`: the

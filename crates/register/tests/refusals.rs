@@ -54,7 +54,7 @@ fn the_box_registers_and_reports_its_fit() {
 #[test]
 fn too_few_points_are_refused() {
     let (_, cloud) = box_scan();
-    let few = PointCloud { points: cloud.points[..50].to_vec(), normals: None };
+    let few = PointCloud { points: cloud.points[..50].to_vec(), normals: None, colours: None };
     let e = register(&test_box(), &few, &settings()).unwrap_err();
     println!("{e}");
     assert!(matches!(e, RegisterError::TooFewPoints(_)));
@@ -142,8 +142,8 @@ fn point_clouds_round_trip_through_ply() {
     let (_, cloud) = box_scan();
     let dir = std::env::temp_dir().join(format!("inlay_register_ply_{}", std::process::id()));
     let path = dir.join("points.ply");
-    inlay_register::write_ply_points(&path, &cloud).unwrap();
-    let back = inlay_register::read_ply_points(&path).unwrap();
+    inlay_io::write_point_cloud(&path, &cloud, "").unwrap();
+    let back = inlay_io::read_point_cloud(&path).unwrap();
     assert_eq!(back.points.len(), cloud.points.len());
     let n = back.normals.as_ref().unwrap();
     for (i, p) in back.points.iter().enumerate() {
@@ -153,11 +153,11 @@ fn point_clouds_round_trip_through_ply() {
     // An ASCII cloud with colours and without normals; a truncated one is refused.
     let ascii = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n0 0 0 255 0 0\n1 2 3 0 255 0\n";
     std::fs::write(dir.join("a.ply"), ascii).unwrap();
-    let a = inlay_register::read_ply_points(&dir.join("a.ply")).unwrap();
+    let a = inlay_io::read_point_cloud(&dir.join("a.ply")).unwrap();
     assert_eq!(a.points, vec![DVec3::ZERO, DVec3::new(1.0, 2.0, 3.0)]);
     assert!(a.normals.is_none());
     std::fs::write(dir.join("t.ply"), ascii.replace("vertex 2", "vertex 3")).unwrap();
-    let e = inlay_register::read_ply_points(&dir.join("t.ply")).unwrap_err();
+    let e = inlay_io::read_point_cloud(&dir.join("t.ply")).unwrap_err();
     println!("{e}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -6,7 +6,6 @@
 //! camera points in a `(2r+1)²` window whose depth is within a fraction of the centre's (the
 //! plane fit of principal component analysis; Hoppe et al. 1992), turned to face the camera.
 
-use std::io::Write;
 use std::path::Path;
 
 use glam::DVec3;
@@ -149,57 +148,22 @@ pub fn point_cloud(depth: &[f32], rect: &Rectification, colours: &[[u8; 3]]) -> 
         .collect()
 }
 
-/// Writes the cloud as a binary little-endian PLY (`float x y z nx ny nz`, `uchar red green
-/// blue`), atomically.
-pub fn write_ply(path: &Path, points: &[CloudPoint]) -> Result<(), inlay_io::IoError> {
-    if let Some((i, _)) =
-        points.iter().enumerate().find(|(_, p)| p.position.iter().chain(&p.normal).any(|v| !v.is_finite()))
-    {
-        return Err(inlay_io::IoError::invalid(path, format!("point {i} is not finite (not written)")));
+/// The cloud as [`inlay_io::PointCloud`] (positions, normals, colours).
+pub fn to_point_cloud(points: &[CloudPoint]) -> inlay_io::PointCloud {
+    let v = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+    inlay_io::PointCloud {
+        points: points.iter().map(|p| v(p.position)).collect(),
+        normals: Some(points.iter().map(|p| v(p.normal)).collect()),
+        colours: Some(points.iter().map(|p| p.colour).collect()),
     }
-    inlay_io::write_atomic(path, |w| {
-        let os = |e: std::io::Error| inlay_io::IoError::new(path, e);
-        write!(
-            w,
-            "ply\nformat binary_little_endian 1.0\ncomment written by inlay stereo (world frame, metres)\n\
-             element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
-             property float nx\nproperty float ny\nproperty float nz\n\
-             property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n",
-            points.len()
-        )
-        .map_err(os)?;
-        let mut buf = Vec::with_capacity(points.len() * 27);
-        for p in points {
-            for v in p.position.iter().chain(&p.normal) {
-                buf.extend_from_slice(&v.to_le_bytes());
-            }
-            buf.extend_from_slice(&p.colour);
-        }
-        w.write_all(&buf).map_err(os)
-    })
 }
 
-/// Reads a PLY written by [`write_ply`] (for tests and tools): positions, normals, colours.
-pub fn read_ply(bytes: &[u8]) -> Option<Vec<CloudPoint>> {
-    let marker = b"end_header\n";
-    let end = bytes.windows(marker.len()).position(|w| w == marker)? + marker.len();
-    let header = std::str::from_utf8(&bytes[..end]).ok()?;
-    let n: usize = header.lines().find_map(|l| l.strip_prefix("element vertex "))?.trim().parse().ok()?;
-    let body = &bytes[end..];
-    if body.len() != n * 27 {
-        return None;
-    }
-    Some(
-        body.chunks_exact(27)
-            .map(|r| {
-                let f = |k: usize| f32::from_le_bytes([r[4 * k], r[4 * k + 1], r[4 * k + 2], r[4 * k + 3]]);
-                CloudPoint {
-                    position: [f(0), f(1), f(2)],
-                    normal: [f(3), f(4), f(5)],
-                    colour: [r[24], r[25], r[26]],
-                    pixel: [0, 0],
-                }
-            })
-            .collect(),
+/// Writes the cloud as a binary little-endian PLY (`float x y z nx ny nz`, `uchar red green
+/// blue`) through [`inlay_io::write_point_cloud`], atomically.
+pub fn write_ply(path: &Path, points: &[CloudPoint]) -> Result<(), inlay_io::IoError> {
+    inlay_io::write_point_cloud(
+        path,
+        &to_point_cloud(points),
+        "written by inlay stereo (world frame, metres)",
     )
 }

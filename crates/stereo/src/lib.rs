@@ -24,7 +24,7 @@ use inlay_core::color::{linear_to_srgb8, luminance};
 use inlay_core::{Image, PinholeCamera, Rgb};
 use serde::Serialize;
 
-pub use cloud::{point_cloud, read_ply, write_ply, CloudPoint};
+pub use cloud::{point_cloud, to_point_cloud, write_ply, CloudPoint};
 pub use rectify::{Rectification, RectifiedView, RemapTable, View};
 pub use sgm::{match_pair, DisparityMap, MatchTimings, Rejected, SgmParams};
 

@@ -177,9 +177,10 @@ fn depth_and_points_match_the_rendered_truth() {
     inlay_io::write_rgb8(&dir.join("rectified_right.png"), &inlay_stereo::with_row_lines(&rec.right, 40))
         .unwrap();
     inlay_stereo::write_ply(&dir.join("points.ply"), &rec.points).unwrap();
-    let back = inlay_stereo::read_ply(&std::fs::read(dir.join("points.ply")).unwrap()).unwrap();
-    assert_eq!(back.len(), rec.points.len());
-    assert_eq!(back[0].position, rec.points[0].position);
+    let back = inlay_io::read_point_cloud(&dir.join("points.ply")).unwrap();
+    assert_eq!(back.points.len(), rec.points.len());
+    assert_eq!(back.points[0].as_vec3().to_array(), rec.points[0].position);
+    assert_eq!(back.colours.as_ref().map(|c| c[0]), Some(rec.points[0].colour));
 }
 
 fn flat(w: usize, h: usize) -> Image<Rgb> {

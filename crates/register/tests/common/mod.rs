@@ -96,7 +96,7 @@ pub fn scan(model: &Model, truth: &Pose, sc: &Scan, seed: u64) -> PointCloud {
         let n = DVec3::new(rng.normal(), rng.normal(), rng.normal()).normalize_or(DVec3::Z);
         nrm.push(n);
     }
-    PointCloud { points: pts, normals: Some(nrm) }
+    PointCloud { points: pts, normals: Some(nrm), colours: None }
 }
 
 /// Rotation (deg) and translation (m) errors, the best over the model's symmetries.
