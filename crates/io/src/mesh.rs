@@ -277,7 +277,8 @@ const PLY_UV_NAMES: &[(&str, &str)] = &[("u", "v"), ("s", "t"), ("texture_u", "t
 /// Face property names for the index list.
 const PLY_INDEX_NAMES: &[&str] = &["vertex_indices", "vertex_index"];
 
-fn ply_scalar(p: &ply_rs_bw::ply::Property) -> Option<f64> {
+/// A PLY scalar property as f64 (None for a list).
+pub(crate) fn ply_scalar(p: &ply_rs_bw::ply::Property) -> Option<f64> {
     use ply_rs_bw::ply::Property as P;
     Some(match *p {
         P::Char(v) => v as f64,

@@ -25,7 +25,7 @@ pub struct PointCloud {
 /// three are present, `nx ny nz` and `red green blue`; other properties and faces are
 /// ignored. Normals that are zero or not finite anywhere make the cloud's normals absent.
 pub fn read_point_cloud(path: &Path) -> Result<PointCloud, IoError> {
-    use ply_rs_bw::ply::{DefaultElement, Property};
+    use ply_rs_bw::ply::DefaultElement;
     let bytes = crate::read_bytes(path, FileKind::Mesh)?;
     let parser = ply_rs_bw::parser::Parser::<DefaultElement>::new();
     let mut reader = ply_rs_bw::parser::Reader::new(std::io::Cursor::new(&bytes[..]));
@@ -47,19 +47,6 @@ pub fn read_point_cloud(path: &Path) -> Result<PointCloud, IoError> {
             format!("truncated: the header declares {} vertices, found {}", vertex.count, verts.len()),
         ));
     }
-    let scalar = |p: &Property| -> Option<f64> {
-        Some(match *p {
-            Property::Char(v) => v as f64,
-            Property::UChar(v) => v as f64,
-            Property::Short(v) => v as f64,
-            Property::UShort(v) => v as f64,
-            Property::Int(v) => v as f64,
-            Property::UInt(v) => v as f64,
-            Property::Float(v) => v as f64,
-            Property::Double(v) => v,
-            _ => return None,
-        })
-    };
     let has = |k: &str| vertex.properties.contains_key(k);
     let with_normals = has("nx") && has("ny") && has("nz");
     let with_colours = has("red") && has("green") && has("blue");
@@ -69,7 +56,7 @@ pub fn read_point_cloud(path: &Path) -> Result<PointCloud, IoError> {
     for (i, el) in verts.iter().enumerate() {
         let get = |k: &str| -> Result<f64, IoError> {
             el.get(k)
-                .and_then(scalar)
+                .and_then(crate::mesh::ply_scalar)
                 .ok_or_else(|| IoError::decode(path, format!("vertex {i}: no scalar `{k}`")))
         };
         let p = DVec3::new(get("x")?, get("y")?, get("z")?);

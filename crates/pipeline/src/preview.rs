@@ -50,6 +50,19 @@ pub fn beside(path: &Path) -> Option<PathBuf> {
     exr.then(|| path.with_extension("png"))
 }
 
+/// A layer's values (`channels` per pixel, pixel-interleaved) as colours: one channel (or two)
+/// as grey, else the first three.
+fn as_rgb(width: usize, height: usize, channels: usize, data: &[f32]) -> Image<Rgb> {
+    let px = |i: usize| -> Rgb {
+        let v = &data[i * channels..(i + 1) * channels];
+        match channels {
+            1 | 2 => Rgb::splat(v[0]),
+            _ => Rgb::new(v[0], v[1], v[2]),
+        }
+    };
+    Image { width, height, data: (0..width * height).map(px).collect() }
+}
+
 /// A layer's picture: `channels` values per pixel, pixel-interleaved.
 pub fn picture(
     width: usize,
@@ -61,14 +74,7 @@ pub fn picture(
     if channels == 0 || data.len() != width * height * channels {
         bail!("a layer of {width}x{height} with {channels} channels has {} values", data.len());
     }
-    let px = |i: usize| -> Rgb {
-        let v = &data[i * channels..(i + 1) * channels];
-        match channels {
-            1 | 2 => Rgb::splat(v[0]),
-            _ => Rgb::new(v[0], v[1], v[2]),
-        }
-    };
-    let rgb = Image { width, height, data: (0..width * height).map(px).collect() };
+    let rgb = as_rgb(width, height, channels, data);
     Ok(match look {
         Look::Radiance(e) => tone_map(&rgb, e.scale_for(&rgb)),
         Look::Coverage => coverage_preview(&rgb.map(|c| c.x)),
@@ -219,27 +225,16 @@ pub fn view(s: &ViewSettings) -> Result<ViewReport> {
     };
     let n = chans.len().min(3);
     let data: Vec<f32> = (0..w * h).flat_map(|i| chans[..n].iter().map(move |(_, v)| v[i])).collect();
-    let look = Look::for_layer(layer, s.exposure);
-    let pic = picture(w, h, n, &data, look)?;
+    // An automatic exposure is found once, reported and drawn with.
+    let look = match Look::for_layer(layer, s.exposure) {
+        Look::Radiance(e) => Look::Radiance(PreviewExposure::Scale(e.scale_for(&as_rgb(w, h, n, &data)))),
+        other => other,
+    };
     let exposure = match look {
-        Look::Radiance(e) => {
-            let rgb = Image {
-                width: w,
-                height: h,
-                data: (0..w * h)
-                    .map(|i| {
-                        if n >= 3 {
-                            Rgb::new(data[3 * i], data[3 * i + 1], data[3 * i + 2])
-                        } else {
-                            Rgb::splat(data[i * n])
-                        }
-                    })
-                    .collect(),
-            };
-            Some(e.scale_for(&rgb))
-        }
+        Look::Radiance(PreviewExposure::Scale(s)) => Some(s),
         _ => None,
     };
+    let pic = picture(w, h, n, &data, look)?;
     inlay_io::write_rgb8(&s.out, &pic).with_context(|| format!("writing {}", s.out.display()))?;
     Ok(ViewReport {
         layer: layer.clone(),
