@@ -18,6 +18,7 @@ pub mod image;
 pub mod latlong;
 pub mod limits;
 pub mod names;
+pub mod pattern;
 pub mod rng;
 pub mod sobol;
 pub mod transform;

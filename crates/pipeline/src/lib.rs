@@ -4,7 +4,8 @@
 //! around it; so is any program that embeds inlay.
 //!
 //! The stages, in order ([`Stage::ORDER`]): [`calibrate`] (chessboard photos → camera),
-//! [`hdr`] (brackets → radiance maps), [`probe`] (mirror balls → environment), scene (camera,
+//! [`hdr`] (brackets → radiance maps), [`probe`] (mirror balls → environment), [`stereo`] and
+//! [`register`] (a real object's photos → its proxy, for a project's `[[real]]`), scene (camera,
 //! environment, ground and objects → a scene file), [`insert`] (render and composite into the
 //! plate); [`track`] gives a sequence's cameras. [`project::run_project`] runs them on a
 //! project folder and skips a stage whose inputs did not change.

@@ -9,6 +9,10 @@ pub enum Stage {
     Hdr,
     /// The radiance maps of the ball → an environment map in the world frame.
     Probe,
+    /// Each real object's stereo pair → a point cloud in the world frame.
+    Stereo,
+    /// Each real object's known model registered to its points → its proxy.
+    Register,
     /// Camera, environment, ground and objects → the scene file.
     Scene,
     /// The scene rendered and composited into the plate.
@@ -24,6 +28,8 @@ pub const STAGE_NAMES: inlay_core::NameTable<Stage> = inlay_core::NameTable::new
         ("calibrate", Stage::Calibrate),
         ("hdr", Stage::Hdr),
         ("probe", Stage::Probe),
+        ("stereo", Stage::Stereo),
+        ("register", Stage::Register),
         ("scene", Stage::Scene),
         ("insert", Stage::Insert),
         ("track", Stage::Track),
@@ -33,7 +39,15 @@ pub const STAGE_NAMES: inlay_core::NameTable<Stage> = inlay_core::NameTable::new
 
 impl Stage {
     /// The order in which a project runs its stages (track runs for sequences, on its own).
-    pub const ORDER: [Stage; 5] = [Stage::Calibrate, Stage::Hdr, Stage::Probe, Stage::Scene, Stage::Insert];
+    pub const ORDER: [Stage; 7] = [
+        Stage::Calibrate,
+        Stage::Hdr,
+        Stage::Probe,
+        Stage::Stereo,
+        Stage::Register,
+        Stage::Scene,
+        Stage::Insert,
+    ];
 
     /// The stage's name.
     pub fn name(self) -> &'static str {
@@ -57,7 +71,7 @@ mod tests {
             assert_eq!(s.name(), *n);
         }
         let e = Stage::parse("calibrat").unwrap_err().to_string();
-        assert!(e.contains("valid: calibrate, hdr, probe, scene, insert, track"), "{e}");
+        assert!(e.contains("valid: calibrate, hdr, probe, stereo, register, scene, insert, track"), "{e}");
         assert_eq!(Stage::ORDER[0], Stage::Calibrate);
     }
 }

@@ -45,8 +45,15 @@ impl Observer for CancelAfterStage {
 fn demo_shoot_through_the_library_matches_its_truth_and_resumes_after_a_cancel() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("demo_library");
     let _ = std::fs::remove_dir_all(&dir);
-    let settings =
-        DemoSettings { out: dir.clone(), spp: Some(8), width: 240, seed: 1, threads: None, frames: 24 };
+    let settings = DemoSettings {
+        out: dir.clone(),
+        spp: Some(8),
+        width: 240,
+        seed: 1,
+        threads: None,
+        frames: 24,
+        real_box: Default::default(),
+    };
     let report = inlay_pipeline::demo::run(&settings, &Quiet::default()).unwrap();
     let f = |k: &str| report.pointer(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
     let (fin, plate) = (f("/final/rmse"), f("/final/plate_rmse"));

@@ -42,12 +42,24 @@ pub struct Args {
     /// With `--video`: the number of frames.
     #[arg(long, default_value_t = inlay_pipeline::demo::video::DEFAULT_FRAMES)]
     pub frames: u32,
+    /// A real, textured box on the table beside a synthetic mirror ball, and how the pipeline
+    /// knows it: `given` (its proxy with the true pose), `found` (by stereo on two key photos
+    /// and registration of its model: the project's `[[real]]`), `unmodelled` (no proxy), or
+    /// `none` (no box).
+    #[arg(long, default_value = "none")]
+    pub real_box: String,
 }
 
 /// Runs `inlay demo`.
 pub fn run(a: Args) -> Result<()> {
     if !a.video && a.frames != inlay_pipeline::demo::video::DEFAULT_FRAMES {
         bail!("--frames is for the video demo: add --video");
+    }
+    let real_box = inlay_pipeline::demo::REAL_BOX_NAMES
+        .lookup(&a.real_box)
+        .map_err(|e| anyhow::anyhow!("--real-box: {e}"))?;
+    if a.video && real_box != inlay_pipeline::demo::RealBox::None {
+        bail!("--real-box is for the still demo (the video demo has its own real box)");
     }
     let settings = inlay_pipeline::demo::DemoSettings {
         out: a.out.clone(),
@@ -56,6 +68,7 @@ pub fn run(a: Args) -> Result<()> {
         seed: a.seed,
         threads: a.threads,
         frames: a.frames,
+        real_box,
     };
     let observer = crate::util::Terminal::new();
     if a.video {

@@ -11,7 +11,10 @@
 //! light and lens) goes to `DIR/truth/`, and the calibration, probe and final errors to
 //! `DIR/report.json`, with `DIR/compare.png` (plate | final | truth | 4×|final − truth|).
 
+pub mod real;
 pub mod video;
+
+pub use real::{RealBox, REAL_BOX_NAMES};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -40,6 +43,8 @@ pub struct DemoSettings {
     pub threads: Option<usize>,
     /// Frames of the video demo.
     pub frames: u32,
+    /// The still demo's real box and how the pipeline knows it.
+    pub real_box: RealBox,
 }
 
 /// Narrowest photos the demo works with. Measured over the multiples of 4 (seed 0): below 176
@@ -142,15 +147,22 @@ const BALL_TIMES: [f64; 5] = [1.0 / 64.0, 1.0 / 16.0, 0.25, 1.0, 4.0];
 const RESPONSE_A: f64 = 1.6;
 const RESPONSE_K: f64 = 0.35;
 
-/// The synthetic objects (paths relative to the project).
-fn objects() -> serde_json::Value {
-    serde_json::json!([
+/// The synthetic objects (paths relative to the project); with a real box, a mirror ball
+/// beside it too.
+fn objects(real_box: RealBox) -> serde_json::Value {
+    let mut list = serde_json::json!([
         {"type": "sphere", "center": [0.10, -0.07, 0.05], "radius": 0.05,
          "material": {"type": "roughplastic", "albedo": [0.75, 0.18, 0.12], "alpha": 0.1, "ior": 1.5}},
         {"type": "mesh", "path": "objects/cube.obj", "face_normals": true,
          "transform": {"translate": [0.24, -0.15, 0.035], "rotate_deg": [0.0, 0.0, 25.0], "scale": 0.07},
          "material": {"type": "diffuse", "albedo": [0.2, 0.45, 0.8]}}
-    ])
+    ]);
+    if real_box != RealBox::None {
+        if let Some(a) = list.as_array_mut() {
+            a.push(real::mirror_ball());
+        }
+    }
+    list
 }
 
 /// The true distant light: a sky gradient, a soft sun, a bright window and a red wall (so the
@@ -251,10 +263,16 @@ pub fn cube_obj() -> String {
     s
 }
 
-/// The true camera of a view (azimuth°, elevation°, distance, roll°) with the true lens.
+/// The true camera of a view (azimuth°, elevation°, distance, roll°) of the board's middle
+/// with the true lens.
 fn view_camera(w: u32, h: u32, view: (f64, f64, f64, f64)) -> PinholeCamera {
+    view_camera_at(w, h, view, TARGET)
+}
+
+/// The true camera of a view (azimuth°, elevation°, distance, roll°) of `target`.
+fn view_camera_at(w: u32, h: u32, view: (f64, f64, f64, f64), target: [f64; 3]) -> PinholeCamera {
     let (az, el, dist, roll) = (view.0.to_radians(), view.1.to_radians(), view.2, view.3.to_radians());
-    let target = DVec3::from_array(TARGET);
+    let target = DVec3::from_array(target);
     let eye = target + dist * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
     let fwd = (target - eye).normalize();
     let right = fwd.cross(DVec3::Z).normalize();
@@ -364,10 +382,18 @@ fn shoot(dir: &Path, a: &DemoSettings) -> Result<Truth> {
     write_text(&dir.join("objects/cube.obj"), &cube_obj())?;
     let table =
         serde_json::json!({"z": 0.0, "size": GROUND_SIZE_M, "albedo": TABLE_ALBEDO, "shadow_catcher": true});
+    let with_box = a.real_box != RealBox::None;
+    let real_objects = if with_box {
+        real::write_assets(dir)?;
+        serde_json::json!([real::shoot_object()])
+    } else {
+        serde_json::json!([])
+    };
 
-    // Chessboard photos: the reference view last.
+    // Chessboard photos (before the real box is put on the table): the reference view last.
     let mut board_scene = shoot_scene(table.clone(), serde_json::json!([]), dir)?;
-    board_scene.ground_texture = Some(std::sync::Arc::new(board_texture(TEXTURE_TEXELS, GROUND_SIZE_M)));
+    let printed = std::sync::Arc::new(board_texture(TEXTURE_TEXELS, GROUND_SIZE_M));
+    board_scene.ground_texture = Some(printed.clone());
     let mut board_images = Vec::new();
     for (i, v) in BOARD_VIEWS.iter().chain(std::iter::once(&REFERENCE_VIEW)).enumerate() {
         let cam = view_camera(w, h, *v);
@@ -382,8 +408,13 @@ fn shoot(dir: &Path, a: &DemoSettings) -> Result<Truth> {
     }
     let camera = view_camera(w, h, REFERENCE_VIEW);
 
-    // The plate: the reference view, plain table, no object.
-    let mut plate_scene = shoot_scene(table, serde_json::json!([]), dir)?;
+    // The key photos of the real box, with the board still on the table.
+    if with_box {
+        real::shoot_key_photos(dir, a, printed, &table)?;
+    }
+
+    // The plate: the reference view, plain table, no synthetic object (the real box if any).
+    let mut plate_scene = shoot_scene(table, real_objects, dir)?;
     let (plate, _) = photo(&mut plate_scene, &camera, PLATE_SPP, a.seed, a.threads)?;
     inlay_io::write_rgb(&dir.join("capture/plate.png"), &scaled(&plate, PHOTO_EXPOSURE))?;
 
@@ -416,7 +447,13 @@ fn shoot(dir: &Path, a: &DemoSettings) -> Result<Truth> {
 
     // The project, as a value: written for the user, then run as it is.
     let albedo = TABLE_ALBEDO.map(|v| ((v as f64 * 1e6).round() / 1e6) as f32);
-    let objects = match toml::Value::try_from(objects())? {
+    let mut objects = objects(a.real_box);
+    if a.real_box == RealBox::Given {
+        if let Some(list) = objects.as_array_mut() {
+            list.push(real::given_proxy());
+        }
+    }
+    let objects = match toml::Value::try_from(objects)? {
         toml::Value::Array(list) => list,
         other => vec![other],
     };
@@ -449,6 +486,7 @@ fn shoot(dir: &Path, a: &DemoSettings) -> Result<Truth> {
             exposure: "board".into(),
             board_reflectance: BOARD_LIGHT,
         },
+        real: if a.real_box == RealBox::Found { vec![real::real_entry()] } else { Vec::new() },
     };
     project.validate()?;
     let header = format!(
@@ -585,7 +623,11 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
     let t0 = Instant::now();
     let table =
         serde_json::json!({"z": 0.0, "size": GROUND_SIZE_M, "albedo": TABLE_ALBEDO, "shadow_catcher": true});
-    let mut truth_scene = shoot_scene(table, objects(), &dir)?;
+    let mut truth_objects = objects(a.real_box);
+    if let (Some(list), true) = (truth_objects.as_array_mut(), a.real_box != RealBox::None) {
+        list.push(real::shoot_object());
+    }
+    let mut truth_scene = shoot_scene(table, truth_objects, &dir)?;
     let (truth_img, truth_mask) = photo(&mut truth_scene, &truth.camera, PLATE_SPP, a.seed, a.threads)?;
     let truth_img = scaled(&truth_img, PHOTO_EXPOSURE);
     inlay_io::write_rgb(&dir.join("truth/truth.exr"), &truth_img)?;
@@ -642,6 +684,28 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
     let final_rest = rmse_where(&fin, &truth_img, uncovered);
     let plate_rest = rmse_where(&plate, &truth_img, uncovered);
     inlay_io::write_rgb(&dir.join("compare.png"), &compare_strip(&plate, &fin, &truth_img))?;
+    let mut real_report = serde_json::json!({"variant": REAL_BOX_NAMES.name_of(a.real_box)});
+    if a.real_box != RealBox::None {
+        let region = real::region(&truth.camera);
+        let inside = |i: usize| region[i];
+        real_report["region_pixels"] = region.iter().filter(|r| **r).count().into();
+        real_report["rmse_region"] = rmse_where(&fin, &truth_img, inside).into();
+        real_report["plate_rmse_region"] = rmse_where(&plate, &truth_img, inside).into();
+        observer.status(&format!(
+            "demo: around the real box and the mirror ball ({} pixels) final vs truth RMSE {:.5} (plate alone {:.5})",
+            real_report["region_pixels"],
+            real_report["rmse_region"].as_f64().unwrap_or(f64::NAN),
+            real_report["plate_rmse_region"].as_f64().unwrap_or(f64::NAN)
+        ));
+    }
+    if a.real_box == RealBox::Found {
+        real_report["found"] = real::pose_error(&dir)?;
+        observer.status(&format!(
+            "demo: the real box found {:.1} mm and {:.2}° (yaw) from where it stands",
+            real_report["found"]["translation_error_mm"].as_f64().unwrap_or(f64::NAN),
+            real_report["found"]["yaw_error_deg"].as_f64().unwrap_or(f64::NAN)
+        ));
+    }
     let total_s = t_all.elapsed().as_secs_f64();
     let report = serde_json::json!({
         "size": [truth_img.width, truth_img.height],
@@ -670,6 +734,7 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
             "rmse_object_pixels": final_objects, "rmse_non_object_pixels": final_rest,
             "plate_rmse_non_object_pixels": plate_rest,
         },
+        "real_box": real_report,
         "stages": stages,
         "timings_s": {"shoot": shoot_s, "truth": truth_s, "total": total_s},
         "outputs": {
@@ -717,7 +782,12 @@ mod tests {
     #[test]
     fn the_demo_objects_fit_the_schema() {
         let objects: Vec<inlay_scene::ObjectSpec> =
-            serde_json::from_value(super::objects()).expect("objects");
+            serde_json::from_value(super::objects(super::RealBox::None)).expect("objects");
         assert_eq!(objects.len(), 2);
+        let with_box: Vec<inlay_scene::ObjectSpec> =
+            serde_json::from_value(super::objects(super::RealBox::Found)).expect("objects");
+        assert_eq!(with_box.len(), 3);
+        let proxy: inlay_scene::ObjectSpec = serde_json::from_value(super::real::given_proxy()).unwrap();
+        assert!(proxy.proxy);
     }
 }

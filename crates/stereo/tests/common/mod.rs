@@ -20,86 +20,6 @@ pub const SPHERE_CENTER: [f64; 3] = [-0.12, 0.1, 0.075];
 /// The sphere's radius, metres.
 pub const SPHERE_RADIUS: f64 = 0.075;
 
-/// SplitMix64.
-fn hash(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// Multi-octave value noise (bilinear lattices of 16, 32, … up to `size` cells), in [0.05, 0.95].
-pub fn noise_texture(size: usize, seed: u64) -> Image<Rgb> {
-    let mut acc = vec![0.0f64; size * size];
-    let mut total = 0.0;
-    let mut cells = 16usize;
-    let mut amp = 1.0;
-    let mut octave = 0u64;
-    while cells <= size {
-        let lattice = |i: usize, j: usize| {
-            let h = hash(seed ^ (octave << 40) ^ ((i % cells) as u64) << 20 ^ (j % cells) as u64);
-            (h >> 11) as f64 / (1u64 << 53) as f64
-        };
-        for y in 0..size {
-            for x in 0..size {
-                let fx = x as f64 * cells as f64 / size as f64;
-                let fy = y as f64 * cells as f64 / size as f64;
-                let (i, j) = (fx.floor() as usize, fy.floor() as usize);
-                let (tx, ty) = (fx - i as f64, fy - j as f64);
-                let v = lattice(i, j) * (1.0 - tx) * (1.0 - ty)
-                    + lattice(i + 1, j) * tx * (1.0 - ty)
-                    + lattice(i, j + 1) * (1.0 - tx) * ty
-                    + lattice(i + 1, j + 1) * tx * ty;
-                acc[y * size + x] += amp * v;
-            }
-        }
-        total += amp;
-        amp *= 0.85;
-        cells *= 2;
-        octave += 1;
-    }
-    let data = acc
-        .iter()
-        .map(|v| {
-            let g = (0.05 + 0.9 * ((v / total - 0.5) * 2.2 + 0.5).clamp(0.0, 1.0)) as f32;
-            // A little colour: the channels are the same noise, tinted.
-            Rgb::new(g, g * 0.9 + 0.05, g * 0.8 + 0.08)
-        })
-        .collect();
-    Image { width: size, height: size, data }
-}
-
-/// OBJ text of the box (24 vertices, one UV square per face).
-fn box_obj() -> String {
-    let [hx, hy, hz] = BOX_HALF;
-    let (s, c) = BOX_YAW_DEG.to_radians().sin_cos();
-    let place =
-        |x: f64, y: f64, z: f64| [BOX_CENTER[0] + c * x - s * y, BOX_CENTER[1] + s * x + c * y, z + hz];
-    let mut text = String::new();
-    let mut faces = String::new();
-    // Each face: 4 corners (a, b, c, d) in box coordinates.
-    let f = |a: [f64; 3]| place(a[0], a[1], a[2]);
-    let quads: [[[f64; 3]; 4]; 6] = [
-        [[-hx, -hy, -hz], [hx, -hy, -hz], [hx, -hy, hz], [-hx, -hy, hz]],
-        [[hx, -hy, -hz], [hx, hy, -hz], [hx, hy, hz], [hx, -hy, hz]],
-        [[hx, hy, -hz], [-hx, hy, -hz], [-hx, hy, hz], [hx, hy, hz]],
-        [[-hx, hy, -hz], [-hx, -hy, -hz], [-hx, -hy, hz], [-hx, hy, hz]],
-        [[-hx, -hy, hz], [hx, -hy, hz], [hx, hy, hz], [-hx, hy, hz]],
-        [[-hx, hy, -hz], [hx, hy, -hz], [hx, -hy, -hz], [-hx, -hy, -hz]],
-    ];
-    let uv = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
-    for (k, q) in quads.iter().enumerate() {
-        for (p, t) in q.iter().zip(uv) {
-            let v = f(*p);
-            text.push_str(&format!("v {} {} {}\nvt {} {}\n", v[0], v[1], v[2], t[0], t[1]));
-        }
-        let b = 4 * k + 1;
-        faces.push_str(&format!("f {b}/{b} {}/{} {}/{}\n", b + 1, b + 1, b + 2, b + 2));
-        faces.push_str(&format!("f {b}/{b} {}/{} {}/{}\n", b + 2, b + 2, b + 3, b + 3));
-    }
-    text + &faces
-}
-
 /// OBJ text of a UV sphere (`seg` around, `seg / 2` from pole to pole).
 fn sphere_obj(seg: usize) -> String {
     let rings = seg / 2;
@@ -141,16 +61,17 @@ pub fn fixture_dir(name: &str) -> PathBuf {
 /// Writes the scene's assets into `dir` (textures and meshes) and returns the scene JSON
 /// without its camera.
 pub fn write_assets(dir: &Path) -> serde_json::Value {
-    inlay_io::write_rgb(&dir.join("ground.png"), &noise_texture(1024, 1)).unwrap();
-    inlay_io::write_rgb(&dir.join("box.png"), &noise_texture(128, 2)).unwrap();
-    inlay_io::write_rgb(&dir.join("sphere.png"), &noise_texture(256, 3)).unwrap();
-    std::fs::write(dir.join("box.obj"), box_obj()).unwrap();
+    inlay_io::write_rgb(&dir.join("ground.png"), &inlay_core::pattern::noise_texture(1024, 1)).unwrap();
+    inlay_io::write_rgb(&dir.join("box.png"), &inlay_core::pattern::noise_texture(128, 2)).unwrap();
+    inlay_io::write_rgb(&dir.join("sphere.png"), &inlay_core::pattern::noise_texture(256, 3)).unwrap();
+    std::fs::write(dir.join("box.obj"), inlay_core::pattern::box_obj(BOX_HALF)).unwrap();
     std::fs::write(dir.join("sphere.obj"), sphere_obj(96)).unwrap();
     serde_json::json!({
         "environment": {"radiance": [1.0, 1.0, 1.0]},
         "ground": {"z": 0.0, "size": 2.0, "albedo": [0.5, 0.5, 0.5], "texture": "ground.png", "shadow_catcher": false},
         "objects": [
             {"type": "mesh", "path": "box.obj", "two_sided": true,
+             "transform": {"translate": [BOX_CENTER[0], BOX_CENTER[1], 0.0], "rotate_deg": [0.0, 0.0, BOX_YAW_DEG]},
              "material": {"type": "diffuse", "texture": "box.png"}},
             {"type": "mesh", "path": "sphere.obj", "two_sided": true,
              "material": {"type": "diffuse", "texture": "sphere.png"}}
@@ -225,7 +146,7 @@ pub fn write_assets_with_board(dir: &Path) -> serde_json::Value {
     let scene = write_assets(dir);
     let n = 2048usize;
     let half = 1.0f64; // the ground is 2 m wide
-    let mut tex = noise_texture(n, 1);
+    let mut tex = inlay_core::pattern::noise_texture(n, 1);
     let b = BOARD;
     let s = b.square;
     for row in 0..n {

@@ -18,6 +18,9 @@ use serde::Deserialize;
 
 use crate::{bail, Context, Observer, Result, Stage};
 
+mod real;
+pub use real::{validate_all as validate_real, RealCfg};
+
 /// Name of the project file inside a project folder.
 pub const PROJECT_FILE: &str = "project.toml";
 
@@ -38,6 +41,9 @@ pub struct Project {
     pub probe: ProbeCfg,
     /// The scene built around the calibrated camera and the probe.
     pub scene: SceneCfg,
+    /// Real objects of the plate whose proxies are found from photos (stereo, registration).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub real: Vec<RealCfg>,
 }
 
 fn default_out() -> String {
@@ -237,6 +243,7 @@ impl Project {
             bail!("scene.board_reflectance = {r}: must be in (0, 1]");
         }
         crate::insert::Exposure::parse(&s.exposure, || self.board_spec(Path::new("")), "scene.exposure")?;
+        real::validate_all(&self.real)?;
         // The objects against the scene schema now, so that a typo is caught before the
         // stages before the scene's have run.
         for (i, object) in s.objects.iter().enumerate() {
@@ -431,6 +438,8 @@ pub fn run_project_value(
             Stage::Calibrate => calibrate_stage(&ctx, stage, &mut reports)?,
             Stage::Hdr => hdr_stages(&ctx, stage, &mut reports)?,
             Stage::Probe => probe_stage(&ctx, stage, &mut reports)?,
+            Stage::Stereo => real::stereo_stages(&ctx, stage, &mut reports)?,
+            Stage::Register => real::register_stages(&ctx, stage, &mut reports)?,
             Stage::Scene => scene_stage(&ctx, stage, &mut reports)?,
             Stage::Insert => insert_stage(&ctx, stage, &mut reports)?,
             Stage::Track => unreachable!("track is not in a project's order"),
@@ -547,16 +556,30 @@ fn scene_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Res
     let (json, object_files) = scene_json(p, dir);
     let mut inputs = vec![camera.to_path_buf(), env.to_path_buf(), rel(&p.plate)];
     inputs.extend(object_files);
+    for r in &p.real {
+        inputs.push(r.proxy_path(out));
+        inputs.push(rel(&r.model));
+    }
     let run = StageRun {
         stage,
         name: stage.name().into(),
         inputs,
-        options: format!("{}|{}", serde_json::to_string(&p.scene)?, p.plate),
+        options: format!(
+            "{}|{}|{}",
+            serde_json::to_string(&p.scene)?,
+            p.plate,
+            serde_json::to_string(&p.real)?
+        ),
         artifacts: vec![scene.to_path_buf()],
     };
     reports.push(run_stage(out, run, settings.force, observer, || {
         // Built as a value, checked by the scene loader before it is written, so a
-        // bad object is reported by this stage with its key.
+        // bad object is reported by this stage with its key. The registered proxies last.
+        let mut json = json.clone();
+        let up = "../".repeat(Path::new(&p.out).components().count());
+        if let Some(list) = json["objects"].as_array_mut() {
+            list.extend(real::scene_objects(p, out, dir, &up)?);
+        }
         let text = inlay_io::to_json_pretty(&json)?;
         inlay_scene::load_scene_str(&text, false, out)
             .map_err(|e| crate::Error::from(e).context(scene.display().to_string()))?;
@@ -577,6 +600,7 @@ fn insert_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Re
     let mut artifacts = vec![fin.clone(), fin.with_extension("png")];
     let mut inputs = vec![scene.to_path_buf(), camera.to_path_buf(), env.to_path_buf(), rel(&p.plate)];
     inputs.extend(s.objects.iter().filter_map(|o| o.get("path")?.as_str().map(&rel)));
+    inputs.extend(p.real.iter().map(|r| rel(&r.model)));
     if board {
         artifacts.push(crate::board::record_path(&fin));
         inputs.push(rel(&p.calibrate.reference));
