@@ -1,7 +1,8 @@
 //! `inlay demo --real-box`: a real, textured box on the table with a synthetic mirror ball
 //! behind it, half hidden by it and reflecting it. The box's proxy found by `inlay run`'s
-//! stereo and register stages (`[[real]]`) against the same demo with the proxy given exactly,
-//! and with no proxy at all; the new stages in the stage cache; a model in the wrong units.
+//! stereo and register stages (`[[real]]` with a model), or its hull stage (`[[real]]` with
+//! views and masks), against the same demo with the proxy given exactly, and with no proxy at
+//! all; the new stages in the stage cache; a model in the wrong units.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -83,6 +84,8 @@ fn a_box_found_by_stereo_and_registration_inserts_as_well_as_the_given_one() {
     let found_dir = demo(&root, "found");
     let found = report(&found_dir);
     let none = report(&demo(&root, "unmodelled"));
+    let hull_dir = demo(&root, "hull");
+    let hull = report(&hull_dir);
 
     let whole = |r: &serde_json::Value| num(r, "/final/rmse");
     let region = |r: &serde_json::Value| num(r, "/real_box/rmse_region");
@@ -97,6 +100,9 @@ fn a_box_found_by_stereo_and_registration_inserts_as_well_as_the_given_one() {
     );
     assert!(whole(&found) <= FOUND_OVER_GIVEN_MAX * whole(&given), "whole image: found vs given");
     assert!(region(&found) <= FOUND_OVER_GIVEN_MAX * region(&given), "around the box: found vs given");
+    println!("with the visual hull: whole {:.5}, around the box {:.5}", whole(&hull), region(&hull));
+    assert!(whole(&hull) <= FOUND_OVER_GIVEN_MAX * whole(&given), "whole image: hull vs given");
+    assert!(region(&hull) <= FOUND_OVER_GIVEN_MAX * region(&given), "around the box: hull vs given");
     assert!(
         region(&none) >= UNMODELLED_OVER_GIVEN_MIN * region(&given),
         "without a proxy the box's region is not clearly worse ({} vs {})",
@@ -104,7 +110,7 @@ fn a_box_found_by_stereo_and_registration_inserts_as_well_as_the_given_one() {
         region(&given)
     );
     // Every variant is far closer to the truth than the plate alone.
-    for r in [&given, &found, &none] {
+    for r in [&given, &found, &none, &hull] {
         assert!(region(r) < 0.3 * num(r, "/real_box/plate_rmse_region"));
     }
     let (mm, yaw) =
@@ -112,6 +118,12 @@ fn a_box_found_by_stereo_and_registration_inserts_as_well_as_the_given_one() {
     println!("registered box: {mm:.2} mm, {yaw:.2}° from the truth");
     assert!(mm < POSE_MAX_MM && yaw < YAW_MAX_DEG, "{mm} mm, {yaw}°");
     assert!(num(&found, "/real_box/found/tilt_deg") < 1.0);
+    // The hull contains the box (6 views from the board's side leave it deeper than the box).
+    let v = num(&hull, "/real_box/hull/volume_over_box");
+    println!("the hull holds {v:.3} times the box's volume");
+    assert!((1.0..2.0).contains(&v), "{v}");
+    assert!(statuses(&hull_dir).contains(&("hull_box".to_string(), "ran".to_string())));
+    assert!(hull_dir.join("out/real/box/hull_views/key_0.png").is_file());
 
     // The new stages ran, with their pictures; run again, everything is skipped.
     let first = statuses(&found_dir);

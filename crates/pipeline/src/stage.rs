@@ -13,6 +13,8 @@ pub enum Stage {
     Stereo,
     /// Each real object's known model registered to its points → its proxy.
     Register,
+    /// Each real object with no model: its silhouettes → a visual hull as its proxy.
+    Hull,
     /// Camera, environment, ground and objects → the scene file.
     Scene,
     /// The scene rendered and composited into the plate.
@@ -30,6 +32,7 @@ pub const STAGE_NAMES: inlay_core::NameTable<Stage> = inlay_core::NameTable::new
         ("probe", Stage::Probe),
         ("stereo", Stage::Stereo),
         ("register", Stage::Register),
+        ("hull", Stage::Hull),
         ("scene", Stage::Scene),
         ("insert", Stage::Insert),
         ("track", Stage::Track),
@@ -39,12 +42,13 @@ pub const STAGE_NAMES: inlay_core::NameTable<Stage> = inlay_core::NameTable::new
 
 impl Stage {
     /// The order in which a project runs its stages (track runs for sequences, on its own).
-    pub const ORDER: [Stage; 7] = [
+    pub const ORDER: [Stage; 8] = [
         Stage::Calibrate,
         Stage::Hdr,
         Stage::Probe,
         Stage::Stereo,
         Stage::Register,
+        Stage::Hull,
         Stage::Scene,
         Stage::Insert,
     ];
@@ -71,7 +75,10 @@ mod tests {
             assert_eq!(s.name(), *n);
         }
         let e = Stage::parse("calibrat").unwrap_err().to_string();
-        assert!(e.contains("valid: calibrate, hdr, probe, stereo, register, scene, insert, track"), "{e}");
+        assert!(
+            e.contains("valid: calibrate, hdr, probe, stereo, register, hull, scene, insert, track"),
+            "{e}"
+        );
         assert_eq!(Stage::ORDER[0], Stage::Calibrate);
     }
 }

@@ -32,12 +32,23 @@ fn readme_project_parses_and_bad_values_name_their_key() {
     let p = Project::parse(&text, Path::new("README.md")).unwrap();
     assert_eq!(p.calibrate.board, "9x6");
     assert_eq!(p.ball.len(), 1);
+    assert_eq!(p.real.len(), 1);
+    assert_eq!(p.real[0].appearance, inlay_scene::Appearance::Plate);
     for (from, to, key) in [
         ("spp = 64", "spp = 0", "scene.spp"),
         ("board = \"9x6\"", "board = \"2x6\"", "calibrate.board"),
         ("width = 256", "width = 0", "probe.width"),
         ("exposure = \"board\"", "exposure = \"bright\"", "scene.exposure"),
         ("board_reflectance = 0.85", "board_reflectance = 1.5", "scene.board_reflectance"),
+        ("units = \"m\"", "units = \"feet\"", "real[0].units: unknown unit \"feet\" (valid: m, cm, mm)"),
+        ("disparities = 128", "disparities = 100", "real[0].disparities = 100: must be a multiple of 8"),
+        ("name = \"box\"", "name = \"a box\"", "real[0].name"),
+        (
+            "stereo = [\"capture/real/key_0.png\", \"capture/real/key_1.png\"]",
+            "stereo = [\"capture/real/key_0.png\"]",
+            "real[0].stereo: give two photos (left, right), got 1",
+        ),
+        ("appearance = \"plate\"", "appearance = \"photo\"", "real[0].appearance"),
     ] {
         assert!(text.contains(from), "{from}");
         let e = chain(&Project::parse(&text.replacen(from, to, 1), Path::new("README.md")).unwrap_err());
@@ -62,12 +73,13 @@ fn unknown_keys_are_refused_at_every_level_on_one_line() {
         (
             "out = \"out\"",
             "plates = 1",
-            "plates: unknown key (valid: out, plate, calibrate, ball, probe, scene)",
+            "plates: unknown key (valid: out, plate, calibrate, ball, probe, scene, real)",
         ),
         ("[calibrate]", "boards = 1", "calibrate.boards: unknown key (valid: images, reference, board"),
         ("[probe]", "bogus = 1", "probe.bogus: unknown key (valid: circle, rotate, second_angle, width"),
         ("[scene]", "spp_max = 1", "scene.spp_max: unknown key (valid:"),
         ("[[ball]]", "time = 1", "ball[0].time: unknown key (valid: images, times"),
+        ("[[real]]", "modle = 1", "real[0].modle: unknown key (valid: name, model, units, stereo"),
     ] {
         let bad = text.replacen(after, &format!("{after}\n{inserted}"), 1);
         assert_ne!(bad, text, "{after}");

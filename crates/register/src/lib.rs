@@ -78,7 +78,8 @@ pub fn load_model(path: &Path, units: Units) -> Result<Model, IoError> {
 pub struct RegisterSettings {
     /// Only points within the model's size of this ground position (x, y in metres) count.
     pub near_xy: Option<DVec2>,
-    /// The object stands on Z = 0 (its lowest point on the plane): search position and yaw.
+    /// The object stands on Z = 0 (its lowest point on the plane): search and refine only its
+    /// position and yaw (it stays upright).
     pub resting: bool,
     /// Seed of every random choice.
     pub seed: u64,
@@ -292,7 +293,8 @@ pub fn register(
         keep: s.keep,
         gate_m: gate0,
         min_gate_m: min_gate,
-        dof: Dof::Full,
+        // A resting object stays upright on the plane: ICP moves it in x, y and yaw only.
+        dof: if s.resting { Dof::Planar } else { Dof::Full },
         tukey: false,
     };
     let small: Vec<DVec3> = icp_pts.iter().step_by(icp_pts.len().div_ceil(3000)).copied().collect();

@@ -486,7 +486,11 @@ fn shoot(dir: &Path, a: &DemoSettings) -> Result<Truth> {
             exposure: "board".into(),
             board_reflectance: BOARD_LIGHT,
         },
-        real: if a.real_box == RealBox::Found { vec![real::real_entry()] } else { Vec::new() },
+        real: if matches!(a.real_box, RealBox::Found | RealBox::Hull) {
+            vec![real::real_entry(a.real_box)]
+        } else {
+            Vec::new()
+        },
     };
     project.validate()?;
     let header = format!(
@@ -704,6 +708,13 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
             "demo: the real box found {:.1} mm and {:.2}° (yaw) from where it stands",
             real_report["found"]["translation_error_mm"].as_f64().unwrap_or(f64::NAN),
             real_report["found"]["yaw_error_deg"].as_f64().unwrap_or(f64::NAN)
+        ));
+    }
+    if a.real_box == RealBox::Hull {
+        real_report["hull"] = real::hull_error(&dir)?;
+        observer.status(&format!(
+            "demo: the real box's visual hull holds {:.3} times its volume",
+            real_report["hull"]["volume_over_box"].as_f64().unwrap_or(f64::NAN)
         ));
     }
     let total_s = t_all.elapsed().as_secs_f64();

@@ -21,6 +21,8 @@ pub enum RealBox {
     /// The box is there; its proxy is found by stereo on two key photos and registration of
     /// its model.
     Found,
+    /// The box is there; its proxy is its visual hull from its silhouettes in the key photos.
+    Hull,
     /// The box is there; the scene does not know it (no proxy).
     Unmodelled,
 }
@@ -32,6 +34,7 @@ pub const REAL_BOX_NAMES: NameTable<RealBox> = NameTable::new(
         ("none", RealBox::None),
         ("given", RealBox::Given),
         ("found", RealBox::Found),
+        ("hull", RealBox::Hull),
         ("unmodelled", RealBox::Unmodelled),
     ],
 );
@@ -56,8 +59,16 @@ const REGION_MARGIN_PX: f64 = 3.0;
 const BOX_TEXELS: usize = 256;
 const BOX_TEXTURE_SEED: u64 = 11;
 /// The key views of the box (azimuth°, elevation°, distance m, roll°), looking at a point
-/// between the board and the box: 12 cm apart.
-const KEY_VIEWS: [(f64, f64, f64, f64); 2] = [(-72.0, 45.0, 0.75, 0.0), (-62.0, 45.0, 0.75, 0.0)];
+/// between the board and the box, from the board's side so that the box never hides it: the
+/// first two (12 cm apart) are the stereo pair, all of them the visual hull's views.
+const KEY_VIEWS: [(f64, f64, f64, f64); 6] = [
+    (-72.0, 45.0, 0.75, 0.0),
+    (-62.0, 45.0, 0.75, 0.0),
+    (-130.0, 40.0, 0.8, 0.0),
+    (-10.0, 40.0, 0.8, 0.0),
+    (-100.0, 70.0, 0.7, 0.0),
+    (-40.0, 25.0, 0.85, 0.0),
+];
 const KEY_TARGET: [f64; 3] = [0.08, 0.0, 0.03];
 /// Samples per pixel of the key photos.
 const KEY_SPP: u32 = 16;
@@ -65,8 +76,15 @@ const KEY_SPP: u32 = 16;
 /// The box's model file and texture, relative to the project.
 pub const MODEL: &str = "objects/real_box.obj";
 const TEXTURE: &str = "objects/real_box.png";
-/// The key photos, relative to the project.
-pub const KEY_PHOTOS: [&str; 2] = ["capture/real/key_left.png", "capture/real/key_right.png"];
+/// Key photo `k`, relative to the project.
+fn key_photo(k: usize) -> String {
+    format!("capture/real/key_{k}.png")
+}
+
+/// The box's silhouette in key photo `k` (white = box), relative to the project.
+fn key_mask(k: usize) -> String {
+    format!("capture/real/key_{k}.mask.png")
+}
 
 /// The box's true placement.
 fn transform() -> serde_json::Value {
@@ -99,18 +117,28 @@ pub(super) fn mirror_ball() -> serde_json::Value {
 }
 
 /// The project's `[[real]]` entry of the `found` variant.
-pub(super) fn real_entry() -> crate::project::RealCfg {
-    crate::project::RealCfg {
+pub(super) fn real_entry(how: RealBox) -> crate::project::RealCfg {
+    let mut entry = crate::project::RealCfg {
         name: "box".into(),
-        model: MODEL.into(),
+        model: Some(MODEL.into()),
         units: "m".into(),
-        stereo: KEY_PHOTOS.iter().map(|s| s.to_string()).collect(),
+        stereo: vec![key_photo(0), key_photo(1)],
+        views: Vec::new(),
+        masks: Vec::new(),
+        resolution: inlay_hull::carve::DEFAULT_RESOLUTION,
         disparities: inlay_stereo::SgmParams::default().disparities,
         near: None,
         resting: true,
         appearance: inlay_scene::Appearance::Plate,
         material: Some(proxy_material()),
+    };
+    if how == RealBox::Hull {
+        entry.model = None;
+        entry.stereo.clear();
+        entry.views = (0..KEY_VIEWS.len()).map(key_photo).collect();
+        entry.masks = (0..KEY_VIEWS.len()).map(key_mask).collect();
     }
+    entry
 }
 
 /// Writes the box's model and texture into the project.
@@ -123,8 +151,8 @@ pub(super) fn write_assets(dir: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
-/// Renders the two key photos: the table with the board printed on it and the box, through the
-/// true lens at the photos' exposure.
+/// Renders the key photos: the table with the board printed on it and the box, through the true
+/// lens at the photos' exposure, and the box's silhouette in each (as a user would paint it).
 pub(super) fn shoot_key_photos(
     dir: &std::path::Path,
     a: &DemoSettings,
@@ -132,12 +160,17 @@ pub(super) fn shoot_key_photos(
     table: &serde_json::Value,
 ) -> Result<()> {
     std::fs::create_dir_all(dir.join("capture/real"))?;
-    let mut scene = shoot_scene(table.clone(), serde_json::json!([shoot_object()]), dir)?;
+    // Not a proxy here, so that the mask pass is the box's coverage.
+    let mut object = shoot_object();
+    object["proxy"] = false.into();
+    let mut scene = shoot_scene(table.clone(), serde_json::json!([object]), dir)?;
     scene.ground_texture = Some(board_texture);
-    for (k, (view, name)) in KEY_VIEWS.iter().zip(KEY_PHOTOS).enumerate() {
+    for (k, view) in KEY_VIEWS.iter().enumerate() {
         let cam = super::view_camera_at(a.width, a.width * 3 / 4, *view, KEY_TARGET);
-        let (img, _) = photo(&mut scene, &cam, KEY_SPP, a.seed + 200 + k as u64, a.threads)?;
-        inlay_io::write_rgb(&dir.join(name), &scaled(&img, PHOTO_EXPOSURE))?;
+        let (img, mask) = photo(&mut scene, &cam, KEY_SPP, a.seed + 200 + k as u64, a.threads)?;
+        inlay_io::write_rgb(&dir.join(key_photo(k)), &scaled(&img, PHOTO_EXPOSURE))?;
+        let silhouette = mask.map(|m| if m.x >= 0.5 { [255u8; 3] } else { [0u8; 3] });
+        inlay_io::write_rgb8(&dir.join(key_mask(k)), &silhouette)?;
     }
     Ok(())
 }
@@ -199,4 +232,14 @@ pub(super) fn region(camera: &inlay_core::PinholeCamera) -> Vec<bool> {
         }
     }
     keep
+}
+
+/// The visual hull against the box: its volume over the box's, from `out/real/box/hull.json`.
+pub(super) fn hull_error(dir: &std::path::Path) -> Result<serde_json::Value> {
+    let path = dir.join("out/real/box/hull.json");
+    let v: serde_json::Value = serde_json::from_str(&inlay_io::read_text(&path)?)?;
+    let volume = v["volume_m3"].as_f64().unwrap_or(f64::NAN);
+    let truth = 8.0 * BOX_HALF.iter().product::<f64>();
+    Ok(serde_json::json!({"volume_m3": volume, "box_volume_m3": truth, "volume_over_box": volume / truth,
+                          "views": v["views"].clone()}))
 }

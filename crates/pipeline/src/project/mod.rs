@@ -440,6 +440,7 @@ pub fn run_project_value(
             Stage::Probe => probe_stage(&ctx, stage, &mut reports)?,
             Stage::Stereo => real::stereo_stages(&ctx, stage, &mut reports)?,
             Stage::Register => real::register_stages(&ctx, stage, &mut reports)?,
+            Stage::Hull => real::hull_stages(&ctx, stage, &mut reports)?,
             Stage::Scene => scene_stage(&ctx, stage, &mut reports)?,
             Stage::Insert => insert_stage(&ctx, stage, &mut reports)?,
             Stage::Track => unreachable!("track is not in a project's order"),
@@ -557,8 +558,8 @@ fn scene_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Res
     let mut inputs = vec![camera.to_path_buf(), env.to_path_buf(), rel(&p.plate)];
     inputs.extend(object_files);
     for r in &p.real {
-        inputs.push(r.proxy_path(out));
-        inputs.push(rel(&r.model));
+        inputs.push(r.proxy_source(out));
+        inputs.extend(r.source_files(dir));
     }
     let run = StageRun {
         stage,
@@ -600,7 +601,7 @@ fn insert_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Re
     let mut artifacts = vec![fin.clone(), fin.with_extension("png")];
     let mut inputs = vec![scene.to_path_buf(), camera.to_path_buf(), env.to_path_buf(), rel(&p.plate)];
     inputs.extend(s.objects.iter().filter_map(|o| o.get("path")?.as_str().map(&rel)));
-    inputs.extend(p.real.iter().map(|r| rel(&r.model)));
+    inputs.extend(p.real.iter().map(|r| r.mesh_file(dir, out)));
     if board {
         artifacts.push(crate::board::record_path(&fin));
         inputs.push(rel(&p.calibrate.reference));

@@ -1,12 +1,14 @@
 //! A project's real objects (`[[real]]`): the proxy of each found from the photos instead of
-//! typed by hand. A known model is registered (Besl & McKay 1992; [`crate::register`]) to the
-//! points of a stereo pair ([`crate::stereo`]) whose poses come from the chessboard seen in
-//! each photo, where it lay for the reference view, so the points are in the world frame.
+//! typed by hand. Every photo's pose comes from the chessboard seen in it, where it lay for the
+//! reference view, so what is measured is in the world frame.
 //!
-//! Each entry runs two stages: `stereo_<name>` (the pair → `out/real/<name>/stereo/`, the
-//! point cloud among them) and `register_<name>` (the model and the points →
-//! `out/real/<name>/proxy.json`, with the registered outline drawn on the plate). The scene
-//! stage puts the proxy in the scene with the entry's appearance and material.
+//! An object with a known `model` runs two stages: `stereo_<name>` (its stereo pair →
+//! `out/real/<name>/stereo/`, the point cloud among them; [`crate::stereo`]) and
+//! `register_<name>` (the model registered to the points, Besl & McKay 1992 →
+//! `out/real/<name>/proxy.json`, its outline drawn on the plate; [`crate::register`]). One with
+//! no model but `views` and their `masks` runs `hull_<name>`: its visual hull (Laurentini
+//! 1994; [`crate::hull`]) → `out/real/<name>/hull.ply`. The scene stage puts the proxy in the
+//! scene with the entry's appearance and material.
 
 use std::path::{Path, PathBuf};
 
@@ -22,14 +24,26 @@ pub struct RealCfg {
     /// Names its artifacts (`out/real/<name>/`) and its stages (`stereo_<name>`); letters,
     /// digits, `_` and `-`.
     pub name: String,
-    /// The object's known model (OBJ, PLY or glTF), relative to the project.
-    pub model: String,
+    /// The object's known model (OBJ, PLY or glTF), relative to the project; without one the
+    /// proxy is the visual hull of `views`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
     /// The model's length unit (`m`, `cm`, `mm`).
     #[serde(default = "default_units")]
     pub units: String,
     /// Two photos of the object, left then right, each showing the chessboard where it lay
-    /// for the reference view.
+    /// for the reference view (with `model`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub stereo: Vec<String>,
+    /// Photos of the object from around it, each showing the chessboard (without `model`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub views: Vec<String>,
+    /// The object's silhouette in each of `views` (8-bit, white = object), in their order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub masks: Vec<String>,
+    /// Cells along the hull's box's longest side.
+    #[serde(default = "default_resolution")]
+    pub resolution: usize,
     /// Disparities searched (a multiple of 8).
     #[serde(default = "default_disparities")]
     pub disparities: usize,
@@ -49,6 +63,9 @@ pub struct RealCfg {
     pub material: Option<inlay_scene::MaterialSpec>,
 }
 
+fn default_resolution() -> usize {
+    inlay_hull::carve::DEFAULT_RESOLUTION
+}
 fn default_units() -> String {
     "m".into()
 }
@@ -71,15 +88,44 @@ impl RealCfg {
         if !ok_name {
             bail!("{key}.name = {:?}: use 1 to 64 letters, digits, '_' or '-'", self.name);
         }
-        if self.model.is_empty() {
-            bail!("{key}.model: give the object's model file (OBJ, PLY or glTF)");
-        }
         inlay_register::UNITS_NAMES.lookup(&self.units).map_err(|e| crate::invalid!("{key}.units: {e}"))?;
-        if self.stereo.len() != 2 {
-            bail!("{key}.stereo: give two photos (left, right), got {}", self.stereo.len());
-        }
-        if self.stereo[0] == self.stereo[1] {
-            bail!("{key}.stereo: {:?} is given twice; stereo needs two viewpoints", self.stereo[0]);
+        match &self.model {
+            Some(model) => {
+                if model.is_empty() {
+                    bail!("{key}.model: give the object's model file (OBJ, PLY or glTF)");
+                }
+                if !self.views.is_empty() || !self.masks.is_empty() {
+                    bail!("{key}: views and masks make a visual hull of an object with no model; with a model give stereo");
+                }
+                if self.stereo.len() != 2 {
+                    bail!("{key}.stereo: give two photos (left, right), got {}", self.stereo.len());
+                }
+                if self.stereo[0] == self.stereo[1] {
+                    bail!("{key}.stereo: {:?} is given twice; stereo needs two viewpoints", self.stereo[0]);
+                }
+            }
+            None => {
+                if !self.stereo.is_empty() {
+                    bail!("{key}.stereo: stereo points are registered to a model; give model, or views and masks for a visual hull");
+                }
+                if self.views.len() < 2 {
+                    bail!(
+                        "{key}: give model and stereo, or views (at least 2, got {}) and masks for a visual hull",
+                        self.views.len()
+                    );
+                }
+                if self.masks.len() != self.views.len() {
+                    bail!(
+                        "{key}.masks: {} given for {} views; give one per view",
+                        self.masks.len(),
+                        self.views.len()
+                    );
+                }
+                let r = inlay_hull::carve::RESOLUTION_RANGE;
+                if !r.contains(&self.resolution) {
+                    bail!("{key}.resolution = {}: must be {} to {}", self.resolution, r.start(), r.end());
+                }
+            }
         }
         let d = self.disparities;
         if !(inlay_stereo::MIN_DISPARITIES..=inlay_stereo::MAX_DISPARITIES).contains(&d)
@@ -108,6 +154,36 @@ impl RealCfg {
     pub fn proxy_path(&self, out: &Path) -> PathBuf {
         self.dir(out).join("proxy.json")
     }
+
+    /// Where its visual hull goes.
+    pub fn hull_path(&self, out: &Path) -> PathBuf {
+        self.dir(out).join("hull.ply")
+    }
+
+    /// The file the scene stage reads the proxy from: the registration, or the hull.
+    pub fn proxy_source(&self, out: &Path) -> PathBuf {
+        if self.model.is_some() {
+            self.proxy_path(out)
+        } else {
+            self.hull_path(out)
+        }
+    }
+
+    /// The mesh file the scene's proxy reads: the model, or the hull.
+    pub fn mesh_file(&self, dir: &Path, out: &Path) -> PathBuf {
+        match &self.model {
+            Some(m) => dir.join(m),
+            None => self.hull_path(out),
+        }
+    }
+
+    /// The project files the proxy is made from (the model, or the views and masks).
+    pub fn source_files(&self, dir: &Path) -> Vec<PathBuf> {
+        match &self.model {
+            Some(m) => vec![dir.join(m)],
+            None => self.views.iter().chain(&self.masks).map(|f| dir.join(f)).collect(),
+        }
+    }
 }
 
 /// Checks the entries and that their names differ.
@@ -124,7 +200,7 @@ pub fn validate_all(real: &[RealCfg]) -> Result<()> {
 /// Each entry's stereo pair → `out/real/<name>/stereo/` (the points in the world frame).
 pub(super) fn stereo_stages(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Result<()> {
     let Ctx { p, dir, out, camera, settings, observer, .. } = *c;
-    for r in &p.real {
+    for r in p.real.iter().filter(|r| r.model.is_some()) {
         let [left, right] = [0, 1].map(|k| dir.join(&r.stereo[k]));
         let stereo_dir = r.dir(out).join("stereo");
         let outputs = crate::stereo::StereoOutputs::in_dir(&stereo_dir);
@@ -168,8 +244,9 @@ pub(super) fn stereo_stages(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageRe
 /// drawn on the plate.
 pub(super) fn register_stages(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Result<()> {
     let Ctx { p, dir, out, camera, settings, observer, .. } = *c;
-    for r in &p.real {
-        let model = dir.join(&r.model);
+    for r in p.real.iter() {
+        let Some(model) = &r.model else { continue };
+        let model = dir.join(model);
         let points = crate::stereo::StereoOutputs::in_dir(&r.dir(out).join("stereo")).points;
         let proxy = r.proxy_path(out);
         let units =
@@ -224,6 +301,80 @@ pub(super) fn register_stages(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<Stage
     Ok(())
 }
 
+/// Each model-less entry's views and masks → `out/real/<name>/hull.ply` (with `hull.json` and
+/// a picture per view in `hull_views/`), every view's pose from the board in it.
+pub(super) fn hull_stages(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Result<()> {
+    let Ctx { p, dir, out, camera, settings, observer, .. } = *c;
+    for r in p.real.iter().filter(|r| r.model.is_none()) {
+        let views: Vec<PathBuf> = r.views.iter().map(|v| dir.join(v)).collect();
+        let masks: Vec<PathBuf> = r.masks.iter().map(|m| dir.join(m)).collect();
+        let mesh = r.hull_path(out);
+        let report = crate::hull::report_path(&mesh);
+        let pictures = crate::hull::overlay_dir(&mesh);
+        let pose_dir = r.dir(out).join("poses");
+        let poses: Vec<PathBuf> = (0..views.len()).map(|k| pose_dir.join(format!("view_{k}.json"))).collect();
+        let mut inputs = views.clone();
+        inputs.extend(masks.iter().cloned());
+        inputs.push(camera.to_path_buf());
+        let mut artifacts = vec![mesh.clone(), report.clone()];
+        artifacts.extend(poses.iter().cloned());
+        let run = StageRun {
+            stage,
+            name: format!("{}_{}", stage.name(), r.name),
+            inputs,
+            options: format!(
+                "{}|{}|{}|{}|{}",
+                r.resolution,
+                p.calibrate.board,
+                p.calibrate.square,
+                r.views.join("|"),
+                r.masks.join("|")
+            ),
+            artifacts,
+        };
+        reports.push(run_stage(out, run, settings.force, observer, || {
+            let board =
+                crate::calibrate::parse_board(&p.calibrate.board, p.calibrate.square, "calibrate.board")?;
+            let cam = inlay_io::read_camera(camera)?;
+            let intrinsics = inlay_camera_path::Intrinsics::of(&cam);
+            std::fs::create_dir_all(&pose_dir)
+                .with_context(|| format!("{}: cannot create", pose_dir.display()))?;
+            // Each view's pose from its board, written as a camera file for the hull stage.
+            for (view, pose_path) in views.iter().zip(&poses) {
+                let photo = inlay_io::read_rgb(view)?;
+                let pose = crate::track::board_pose(&photo, board, &intrinsics).map_err(|e| {
+                    crate::invalid!("{}: no pose from the {} board: {e}", view.display(), board.size())
+                })?;
+                crate::write_json(pose_path, &intrinsics.camera(pose.r, pose.t))?;
+            }
+            let params = inlay_hull::HullParams { resolution: r.resolution, bounds: None };
+            let s = crate::hull::HullSettings::new(
+                views.clone(),
+                crate::hull::Silhouettes::Masks(masks.clone()),
+                camera.to_path_buf(),
+                poses.clone(),
+                params,
+            )?;
+            let outcome =
+                crate::hull::run(&s, observer).with_context(|| format!("real object {:?}", r.name))?;
+            let rep = crate::hull::report(&outcome, &s, &mesh);
+            observer.note(&format!(
+                "{}: visual hull of {} views, {} triangles, volume {:.6} m³",
+                r.name,
+                views.len(),
+                rep.triangles,
+                rep.volume_m3
+            ));
+            let mut written = crate::Written::default();
+            written.add(&mesh, crate::hull::save_mesh(&outcome, &mesh))?;
+            written.add(&report, crate::write_json(&report, &rep))?;
+            written.add(&pictures, crate::hull::write_overlays(&outcome, &views, &pictures))?;
+            Ok(())
+        })?);
+    }
+    Ok(())
+}
+
 /// The registration artifact's parts the scene needs.
 #[derive(Deserialize)]
 struct ProxyFile {
@@ -245,19 +396,25 @@ pub(super) fn scene_objects(
 ) -> Result<Vec<serde_json::Value>> {
     let mut objects = Vec::new();
     for r in &p.real {
-        let path = r.proxy_path(out);
-        let text = inlay_io::read_text(&path)?;
-        let f: ProxyFile =
-            serde_json::from_str(&text).with_context(|| format!("{}: not a registration", path.display()))?;
-        let model = if Path::new(&r.model).is_relative() {
-            format!("{up}{}", r.model)
-        } else {
-            dir.join(&r.model).to_string_lossy().into_owned()
+        let mut o = match &r.model {
+            Some(model) => {
+                let path = r.proxy_path(out);
+                let text = inlay_io::read_text(&path)?;
+                let f: ProxyFile = serde_json::from_str(&text)
+                    .with_context(|| format!("{}: not a registration", path.display()))?;
+                let model = if Path::new(model).is_relative() {
+                    format!("{up}{model}")
+                } else {
+                    dir.join(model).to_string_lossy().into_owned()
+                };
+                serde_json::json!({"type": "mesh", "path": model, "to_world": f.object.to_world})
+            }
+            // The hull is in the world frame already; its path relative to the scene (in out/).
+            None => serde_json::json!({"type": "mesh", "path": format!("real/{}/hull.ply", r.name)}),
         };
-        let mut o = serde_json::json!({
-            "type": "mesh", "path": model, "proxy": true, "to_world": f.object.to_world,
-            "name": r.name, "appearance": r.appearance,
-        });
+        o["proxy"] = true.into();
+        o["name"] = r.name.clone().into();
+        o["appearance"] = serde_json::to_value(r.appearance)?;
         if let Some(m) = &r.material {
             o["material"] = serde_json::to_value(m)?;
         }
