@@ -257,8 +257,51 @@ fn write_exr(path: &Path, layers: &[InlayLayer], tag: Option<&TileTag>) -> std::
     crate::atomic::write_atomic(path, |out| {
         let mut cursor = std::io::Cursor::new(Vec::new());
         image.write().non_parallel().to_buffered(&mut cursor).map_err(|e| IoError::invalid(path, e))?;
-        std::io::Write::write_all(out, cursor.get_ref()).map_err(|e| IoError::new(path, e))
+        let mut bytes = cursor.into_inner();
+        sort_header_attributes(&mut bytes);
+        std::io::Write::write_all(out, &bytes).map_err(|e| IoError::new(path, e))
     })
+}
+
+/// Puts a single-part EXR's header attributes in name order, so that the same image gives
+/// the same bytes in every process (the exr crate writes its custom attributes, such as the
+/// tile tag's, in a hash map's random order). The header keeps its length, so the offset
+/// table after it stays valid. Anything that does not parse as a single-part header is left
+/// as it is.
+fn sort_header_attributes(bytes: &mut [u8]) {
+    // Magic number, then the version field whose bit 12 marks a multi-part file.
+    if bytes.len() < 8 || bytes[..4] != [0x76, 0x2f, 0x31, 0x01] || bytes[5] & 0x10 != 0 {
+        return;
+    }
+    let cstr_end = |from: usize| bytes[from..].iter().position(|&b| b == 0).map(|n| from + n);
+    // Each attribute: name\0 type\0 size (i32, little-endian) value; a lone \0 ends the header.
+    let mut spans: Vec<(usize, usize, usize)> = Vec::new(); // (start, name end, end)
+    let mut at = 8;
+    loop {
+        if at >= bytes.len() {
+            return;
+        }
+        if bytes[at] == 0 {
+            break;
+        }
+        let Some(name_end) = cstr_end(at) else { return };
+        let Some(type_end) = cstr_end(name_end + 1) else { return };
+        let size_at = type_end + 1;
+        let Some(size) = bytes.get(size_at..size_at + 4) else { return };
+        let size = i32::from_le_bytes([size[0], size[1], size[2], size[3]]);
+        let Ok(size) = usize::try_from(size) else { return };
+        let end = size_at + 4 + size;
+        if end > bytes.len() {
+            return;
+        }
+        spans.push((at, name_end, end));
+        at = end;
+    }
+    let (start, stop) = (8, at);
+    let mut sorted = spans.clone();
+    sorted.sort_by(|a, b| bytes[a.0..a.1].cmp(&bytes[b.0..b.1]));
+    let header: Vec<u8> = sorted.iter().flat_map(|&(a, _, e)| bytes[a..e].iter().copied()).collect();
+    bytes[start..stop].copy_from_slice(&header);
 }
 
 #[cfg(test)]
@@ -288,6 +331,39 @@ mod tests {
         std::fs::write(&p, &bytes).unwrap();
         let e = read_exr_channels(&p).unwrap_err().to_string();
         assert!(e.contains("exceeds the limit") && e.contains("image-side"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The same tile written again (in a new hash map each time) gives the same bytes, its
+    /// header attributes in name order, and reads back with its tag.
+    #[test]
+    fn a_tile_is_written_with_the_same_bytes_every_time() {
+        let dir = std::env::temp_dir().join(format!("inlay_exr_same_{}", std::process::id()));
+        let layer = InlayLayer {
+            name: "objects".into(),
+            channels: vec!["R".into(), "G".into(), "B".into()],
+            width: 5,
+            height: 3,
+            data: (0..45).map(|i| i as f32 * 0.25).collect(),
+        };
+        let tag = TileTag { index: 2, count: 3, frame: 7, width: 5, height: 3, render: "r 0123".into() };
+        let mut first: Option<Vec<u8>> = None;
+        for i in 0..8 {
+            let p = dir.join(format!("t{i}.exr"));
+            write_exr_tile(&p, std::slice::from_ref(&layer), &tag).unwrap();
+            let bytes = std::fs::read(&p).unwrap();
+            match &first {
+                None => first = Some(bytes),
+                Some(f) => assert!(*f == bytes, "write {i} differs from the first"),
+            }
+            assert_eq!(read_tile_tag(&p).unwrap(), Some(tag.clone()));
+            assert_eq!(read_exr_channels(&p).unwrap().2.len(), 3);
+        }
+        let bytes = first.unwrap();
+        let find = |name: &str| bytes.windows(name.len()).position(|w| w == name.as_bytes()).unwrap();
+        let names = ["channels\0", "compression\0", "dataWindow\0", "inlay.frame\0", "inlay.tile.count\0"];
+        let at: Vec<usize> = names.iter().map(|n| find(n)).collect();
+        assert!(at.windows(2).all(|w| w[0] < w[1]), "{at:?}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
