@@ -68,6 +68,8 @@ enum Command {
     Run(cmd::run::Args),
     /// Write an 8-bit picture of any EXR (exposure, layer).
     View(cmd::view::Args),
+    /// Spread a sequence over Slurm or Kubernetes: plan, batch scripts or manifests, one task, the finishing step.
+    Farm(cmd::farm::Args),
 }
 
 fn main() {
@@ -98,6 +100,7 @@ fn main() {
         Command::Stereo(a) => cmd::stereo::run(a),
         Command::Run(a) => cmd::run::run(a),
         Command::View(a) => cmd::view::run(a),
+        Command::Farm(a) => cmd::farm::run(a),
     };
     if let Err(e) = result {
         // A run stopped by Ctrl-C says what it kept and exits 130, as a shell expects.

@@ -18,6 +18,7 @@ pub mod calibrate;
 pub mod camera_match;
 pub mod demo;
 mod error;
+pub mod farm;
 pub mod hdr;
 pub mod hull;
 pub mod insert;

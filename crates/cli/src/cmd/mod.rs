@@ -4,6 +4,7 @@ pub mod calibrate;
 pub mod camera_match;
 pub mod cloth;
 pub mod demo;
+pub mod farm;
 pub mod hdr;
 pub mod hull;
 pub mod insert;
