@@ -189,6 +189,14 @@ fn a_task_run_twice_stops_at_once_and_a_damaged_output_is_redone() {
     assert!(e.contains("the plan has 4 tasks"), "{e}");
     let fin = ok(&inlay(&["farm", "finish", &plan]));
     assert!(fin.contains("composited frame(s) 1, 2"), "{fin}");
+    // The video when ffmpeg is installed, else a note saying why there is none.
+    let ffmpeg = Command::new("ffmpeg").arg("-version").output().is_ok_and(|o| o.status.success());
+    if ffmpeg {
+        assert!(std::fs::metadata(farm.join("frames/final.mp4")).is_ok_and(|m| m.len() > 500), "{fin}");
+    } else {
+        assert!(fin.contains("no final.mp4: ffmpeg is not installed"), "{fin}");
+        assert!(!farm.join("frames/final.mp4").exists());
+    }
     assert_finals_equal(&farm.join("frames"), &reference, 1..=2, "by hand");
     // The finishing step again: nothing to composite; a damaged final is composited again.
     let fin = ok(&inlay(&["farm", "finish", &plan]));
@@ -614,8 +622,8 @@ fn slurm_cluster_renders_a_sequence_and_survives_a_requeue() {
     };
     let d = temp_dir("slurm");
     // A 6-frame sequence; each of its 12 tiles takes a second or so on one thread, so that a
-    // task is caught running.
-    let scene = write_sequence(&d, 6, 160);
+    // task is caught running and stopped in the middle of its render.
+    let scene = write_sequence(&d, 6, 800);
     let reference = d.join("reference");
     ok(&inlay(&["insert", &s(&scene), "--frames", "1-6", "--out", &s(&reference)]));
     stage("one-process reference: inlay insert --frames 1-6");
@@ -677,12 +685,21 @@ fn slurm_cluster_renders_a_sequence_and_survives_a_requeue() {
         std::thread::sleep(Duration::from_millis(50));
     };
     let (preempted, cancelled) = (running[0].clone(), running[1].clone());
+    // Task `A_k` renders frame k / 2 + 1, tile k % 2 + 1.
+    let tile_of = |id: &str| {
+        let k: u32 = id.rsplit('_').next().unwrap().parse().unwrap();
+        farm.join(format!("tiles/frame_{:04}.tile{}.exr", k / 2 + 1, k % 2 + 1))
+    };
     cluster.run("scontrol", &["requeue", &preempted]);
     cluster.run("scancel", &[&cancelled]);
     let t1 = Instant::now();
     while cluster.job(&cancelled).get("JobState").map(String::as_str) != Some("CANCELLED") {
         assert!(t1.elapsed() < Duration::from_secs(30), "{cancelled} was not cancelled");
         std::thread::sleep(Duration::from_millis(100));
+    }
+    // Both were stopped in the middle of their render: no tile written, none half-written.
+    for id in [&preempted, &cancelled] {
+        assert!(!tile_of(id).exists(), "{id} had finished its tile before it was stopped");
     }
     cluster.run("scontrol", &["requeue", &cancelled]);
     // A requeued job waits for its begin time (two minutes); start both at once.
@@ -711,6 +728,9 @@ fn slurm_cluster_renders_a_sequence_and_survives_a_requeue() {
         let j = cluster.job(id);
         assert_eq!(j.get("JobState").map(String::as_str), Some("COMPLETED"), "{id}: {j:?}");
         assert_eq!(j.get("Restarts").map(String::as_str), Some("1"), "{id}: {j:?}");
+    }
+    for id in [&preempted, &cancelled] {
+        assert!(tile_of(id).is_file(), "{id}: no tile after the requeue");
     }
     assert_finals_equal(&frames, &reference, 1..=6, "after the requeues");
     stage("the finals equal the one-process run again");

@@ -200,6 +200,12 @@ impl Plan {
         self.dir.join(PLAN_FILE)
     }
 
+    /// `frames 1-6 of SCENE × 2 tiles = 12 tasks`.
+    pub fn summary(&self) -> String {
+        let tiles = if self.tiles > 1 { format!(" × {} tiles", self.tiles) } else { String::new() };
+        format!("frames {} of {}{tiles} = {} tasks", self.range, self.scene.display(), self.task_count())
+    }
+
     /// The number of tasks: frames × tiles.
     pub fn task_count(&self) -> usize {
         self.frames.len() * self.tiles as usize
@@ -562,12 +568,7 @@ pub struct SlurmFiles {
 pub fn slurm_render_script(plan: &Plan, o: &SlurmOptions) -> String {
     let t = plan.task_count();
     let mut s = String::from("#!/bin/bash\n");
-    s += &format!(
-        "# inlay farm: frames {} of {}{} = {t} tasks; written by `inlay farm slurm`.\n",
-        plan.range,
-        plan.scene.display(),
-        if plan.tiles > 1 { format!(" × {} tiles", plan.tiles) } else { String::new() }
-    );
+    s += &format!("# inlay farm: {}; written by `inlay farm slurm`.\n", plan.summary());
     s += "#SBATCH --job-name=inlay-render\n";
     s += &format!("#SBATCH --array=0-{}\n", t - 1);
     s += &format!("#SBATCH --cpus-per-task={}\n", plan.threads);
@@ -745,12 +746,8 @@ fn k8s_job(plan: &Plan, o: &K8sOptions, name: &str, indexed: bool, command: &str
 /// `inlay farm task plan.json --index $JOB_COMPLETION_INDEX`.
 pub fn k8s_render_manifest(plan: &Plan, o: &K8sOptions) -> Result<String> {
     let cmd = format!("exec inlay farm task {} --index \"$JOB_COMPLETION_INDEX\"", word(&plan.path()));
-    let head = format!(
-        "# inlay farm: frames {} of {} = {} tasks; apply, then k8s-finish.yaml once this Job is complete.\n",
-        plan.range,
-        plan.scene.display(),
-        plan.task_count()
-    );
+    let head =
+        format!("# inlay farm: {}; apply, then k8s-finish.yaml once this Job is complete.\n", plan.summary());
     Ok(head + &k8s_job(plan, o, "inlay-render", true, &cmd)?)
 }
 
