@@ -207,6 +207,37 @@ fn a_task_run_twice_stops_at_once_and_a_damaged_output_is_redone() {
     assert!(fin.contains("composited frame(s) 1") && !fin.contains("frame(s) 1, 2"), "{fin}");
     assert_finals_equal(&farm.join("frames"), &reference, 1..=2, "after a damaged final");
 
+    // The video through a stand-in ffmpeg (INLAY_FFMPEG) that records its calls and writes
+    // its last argument: encoded once, not again when nothing changed.
+    let fake = d.join("fake_ffmpeg.sh");
+    let calls = d.join("ffmpeg_calls.txt");
+    std::fs::write(
+        &fake,
+        format!(
+            "#!/bin/sh\necho \"$*\" >> {}\n[ \"$1\" = -version ] && exit 0\nfor a; do last=$a; done\necho video > \"$last\"\n",
+            s(&calls)
+        ),
+    )
+    .unwrap();
+    assert!(Command::new("chmod").args(["+x", &s(&fake)]).status().unwrap().success());
+    let finish_with_fake = || {
+        let o = Command::new(env!("CARGO_BIN_EXE_inlay"))
+            .args(["farm", "finish", &plan])
+            .env("INLAY_FFMPEG", &fake)
+            .output()
+            .unwrap();
+        ok(&o)
+    };
+    let encodes = || {
+        std::fs::read_to_string(&calls).unwrap_or_default().lines().filter(|l| l.contains("libx264")).count()
+    };
+    let fin = finish_with_fake();
+    assert!(fin.contains("video") && fin.contains("final.mp4"), "{fin}");
+    assert_eq!(bytes(&farm.join("frames/final.mp4")), b"video\n");
+    assert_eq!(encodes(), 1);
+    finish_with_fake();
+    assert_eq!(encodes(), 1, "the video was encoded again though nothing changed");
+
     // A changed scene invalidates the plan: one line saying so.
     let text = String::from_utf8(bytes(&scene)).unwrap();
     std::fs::write(&scene, text.replace("\"spp\":4", "\"spp\":5")).unwrap();

@@ -508,6 +508,8 @@ pub fn finish(plan: &Plan, merge: MergeTiles<'_>, observer: &dyn Observer) -> Re
     // The video of the finals (what `inlay insert --frames` encodes itself in one process).
     let mp4 = plan.frames_dir.join("final.mp4");
     let record = plan.done_dir.join("finish_video.json");
+    // The video's record names the rate too (it changes the video's bytes, not the frames').
+    let video_id = format!("{id} fps {}", plan.fps);
     if !plan.video {
         report.no_video = Some("not asked (--no-video)".into());
     } else if plan.frames.len() < 2 {
@@ -517,11 +519,11 @@ pub fn finish(plan: &Plan, merge: MergeTiles<'_>, observer: &dyn Observer) -> Re
             "ffmpeg is not installed (the frames are {}); install ffmpeg for the video",
             plan.frames_dir.join("frame_NNNN.png").display()
         ));
-    } else if !redone && stale(&record, &id, &pngs, std::slice::from_ref(&mp4)).is_none() {
+    } else if !redone && stale(&record, &video_id, &pngs, std::slice::from_ref(&mp4)).is_none() {
         report.mp4 = Some(mp4);
     } else {
         crate::video::encode_mp4(&pngs, plan.fps, &mp4)?;
-        write_record(&record, &id, "finish video", &pngs, std::slice::from_ref(&mp4))?;
+        write_record(&record, &video_id, "finish video", &pngs, std::slice::from_ref(&mp4))?;
         report.mp4 = Some(mp4);
     }
     if let Some(why) = &report.no_video {
