@@ -19,6 +19,7 @@ pub mod calibrate;
 pub mod camera_match;
 pub mod demo;
 mod error;
+pub mod farm;
 pub mod hdr;
 pub mod hull;
 pub mod insert;
