@@ -70,6 +70,8 @@ enum Command {
     View(cmd::view::Args),
     /// Spread a sequence over Slurm or Kubernetes: plan, batch scripts or manifests, one task, the finishing step.
     Farm(cmd::farm::Args),
+    /// The studio: a local web page to click the local scene on the plate and run the stages.
+    Studio(cmd::studio::Args),
 }
 
 fn main() {
@@ -101,6 +103,7 @@ fn main() {
         Command::Run(a) => cmd::run::run(a),
         Command::View(a) => cmd::view::run(a),
         Command::Farm(a) => cmd::farm::run(a),
+        Command::Studio(a) => cmd::studio::run(a),
     };
     if let Err(e) = result {
         // A run stopped by Ctrl-C says what it kept and exits 130, as a shell expects.

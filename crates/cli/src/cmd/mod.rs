@@ -14,6 +14,7 @@ pub mod register;
 pub mod render;
 pub mod run;
 pub mod stereo;
+pub mod studio;
 pub mod track;
 pub mod undistort;
 pub mod view;

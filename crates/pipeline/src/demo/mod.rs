@@ -485,6 +485,7 @@ fn shoot(dir: &Path, a: &DemoSettings) -> Result<Truth> {
             max_depth: MAX_DEPTH,
             exposure: "board".into(),
             board_reflectance: BOARD_LIGHT,
+            local: None,
         },
         real: if matches!(a.real_box, RealBox::Found | RealBox::Hull) {
             vec![real::real_entry(a.real_box)]

@@ -136,6 +136,10 @@ pub struct SceneCfg {
     /// Reflectance of the board's white squares, for `exposure = "board"`.
     #[serde(default = "default_board_reflectance")]
     pub board_reflectance: f32,
+    /// The local scene (the scene schema's `local`: the ground's outline clicked on the plate
+    /// as `ground_pixels`, or `ground_points`, and where its albedo comes from).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub local: Option<inlay_scene::LocalSpec>,
 }
 
 fn default_ground_size() -> f64 {
@@ -655,5 +659,9 @@ fn scene_json(p: &Project, dir: &Path) -> (serde_json::Value, Vec<PathBuf>) {
         "objects": objects,
         "render": {"spp": s.spp, "max_depth": s.max_depth, "seed": s.seed, "filter": "box"}
     });
+    let mut json = json;
+    if let Some(local) = &s.local {
+        json["local"] = serde_json::to_value(local).unwrap_or(serde_json::Value::Null);
+    }
     (json, object_files)
 }

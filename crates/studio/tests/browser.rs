@@ -1,0 +1,252 @@
+//! The studio in headless Chromium, driven through WebDriver (Debian's `chromium` and
+//! `chromium-driver`; `.ci/run` installs them): four points clicked on the plate are saved to
+//! the pixel, a dragged point moves by the drag, a selected point is deleted with the Delete
+//! key, a reload shows the saved outline, and the metric grid drawn back on the table.
+//! Screenshots go to `target/studio/` for a person to look at.
+
+mod common;
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use inlay_studio::{Studio, StudioSettings};
+use serde_json::{json, Value};
+
+const CHROMIUM: &str = "/usr/bin/chromium";
+const DRIVER: &str = "/usr/bin/chromedriver";
+
+/// A W3C WebDriver session over plain HTTP/1.1.
+struct Driver {
+    child: Child,
+    port: u16,
+    session: String,
+}
+
+impl Driver {
+    fn call(port: u16, method: &str, path: &str, body: Option<&Value>) -> Value {
+        let body = body.map(|b| b.to_string()).unwrap_or_default();
+        let mut s = TcpStream::connect(("127.0.0.1", port)).expect("chromedriver");
+        s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+        let raw = format!(
+            "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            body.len()
+        );
+        s.write_all(raw.as_bytes()).unwrap();
+        // Read the head, then as many body bytes as it announces (the driver keeps the
+        // connection open).
+        let mut buf = Vec::new();
+        let mut chunk = [0u8; 65536];
+        let (head_end, length) = loop {
+            let n = s.read(&mut chunk).expect("reply");
+            assert!(n > 0, "{method} {path}: connection closed");
+            buf.extend_from_slice(&chunk[..n]);
+            if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
+                let head = String::from_utf8_lossy(&buf[..i]).to_ascii_lowercase();
+                let length = head
+                    .lines()
+                    .find_map(|l| {
+                        l.strip_prefix("content-length:").map(|v| v.trim().parse::<usize>().unwrap())
+                    })
+                    .expect("a Content-Length");
+                break (i + 4, length);
+            }
+        };
+        while buf.len() < head_end + length {
+            let n = s.read(&mut chunk).expect("reply body");
+            assert!(n > 0, "{method} {path}: reply cut short");
+            buf.extend_from_slice(&chunk[..n]);
+        }
+        let payload = String::from_utf8_lossy(&buf[head_end..head_end + length]).to_string();
+        let payload = payload.as_str();
+        serde_json::from_str(payload).unwrap_or_else(|e| panic!("{method} {path}: {e}: {payload}"))
+    }
+
+    fn start(profile: &Path) -> Option<Self> {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").ok()?.local_addr().ok()?.port();
+        let child = Command::new(DRIVER)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .ok()?;
+        let t0 = Instant::now();
+        while TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(t0.elapsed() < Duration::from_secs(20), "chromedriver did not start");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let args = [
+            "--headless=new".to_string(),
+            "--no-sandbox".into(),
+            "--disable-gpu".into(),
+            "--disable-quic".into(),
+            "--no-first-run".into(),
+            "--disable-background-networking".into(),
+            "--disable-component-update".into(),
+            "--disable-sync".into(),
+            "--window-size=1200,800".into(),
+            format!("--user-data-dir={}", profile.display()),
+        ];
+        let caps = json!({"capabilities": {"alwaysMatch": {"browserName": "chrome",
+            "goog:chromeOptions": {"binary": CHROMIUM, "args": args}}}});
+        let r = Self::call(port, "POST", "/session", Some(&caps));
+        let session =
+            r["value"]["sessionId"].as_str().unwrap_or_else(|| panic!("no session: {r}")).to_string();
+        Some(Self { child, port, session })
+    }
+
+    fn cmd(&self, method: &str, what: &str, body: Option<Value>) -> Value {
+        let path = format!("/session/{}{what}", self.session);
+        let r = Self::call(self.port, method, &path, body.as_ref());
+        assert!(r["value"].get("error").is_none(), "{what}: {r}");
+        r["value"].clone()
+    }
+
+    fn script(&self, js: &str) -> Value {
+        self.cmd("POST", "/execute/sync", Some(json!({"script": js, "args": []})))
+    }
+
+    fn wait_for(&self, js: &str, what: &str) {
+        let t0 = Instant::now();
+        while self.script(js) != json!(true) {
+            assert!(t0.elapsed() < Duration::from_secs(20), "timed out waiting for {what}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn element(&self, css: &str) -> String {
+        let v = self.cmd("POST", "/element", Some(json!({"using": "css selector", "value": css})));
+        v.as_object().and_then(|o| o.values().next()).and_then(|e| e.as_str()).expect("element").to_string()
+    }
+
+    /// Pointer actions on `element`: each step (dx, dy, press) relative to its centre.
+    fn pointer(&self, element: &str, steps: &[(i64, i64, Option<bool>)]) {
+        let mut actions = Vec::new();
+        for &(x, y, press) in steps {
+            actions.push(json!({"type": "pointerMove", "duration": 0, "x": x, "y": y,
+                                "origin": {"element-6066-11e4-a52e-4f735466cecf": element}}));
+            match press {
+                Some(true) => actions.push(json!({"type": "pointerDown", "button": 0})),
+                Some(false) => actions.push(json!({"type": "pointerUp", "button": 0})),
+                None => {}
+            }
+        }
+        let body = json!({"actions": [{"type": "pointer", "id": "mouse", "parameters": {"pointerType": "mouse"}, "actions": actions}]});
+        self.cmd("POST", "/actions", Some(body));
+        self.cmd("DELETE", "/actions", None);
+    }
+
+    fn key(&self, key: &str) {
+        let body = json!({"actions": [{"type": "key", "id": "keyboard", "actions": [
+            {"type": "keyDown", "value": key}, {"type": "keyUp", "value": key}]}]});
+        self.cmd("POST", "/actions", Some(body));
+    }
+
+    fn screenshot(&self, path: &Path) {
+        let b64 = self.cmd("GET", "/screenshot", None);
+        let png = base64::decode(b64.as_str().unwrap()).unwrap();
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, png).unwrap();
+        println!("screenshot: {}", path.display());
+    }
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = Self::call(self.port, "DELETE", &format!("/session/{}", self.session), None);
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn saved_polygon(dir: &Path) -> Vec<[f64; 2]> {
+    let p = inlay_pipeline::project::Project::load(dir).unwrap();
+    p.scene.local.and_then(|l| l.ground_pixels).unwrap_or_default()
+}
+
+#[test]
+fn clicked_dragged_and_deleted_points_are_saved_to_the_pixel() {
+    if !(Path::new(CHROMIUM).exists() && Path::new(DRIVER).exists()) {
+        println!("skipped: {CHROMIUM} or {DRIVER} is missing (apt-get install chromium chromium-driver)");
+        return;
+    }
+    let dir = common::project("browser");
+    let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();
+    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/studio");
+    let Some(d) = Driver::start(&dir.join("chrome-profile")) else {
+        println!("skipped: chromedriver could not be started");
+        return;
+    };
+    d.cmd("POST", "/url", Some(json!({"url": studio.url})));
+    d.wait_for("return document.body.dataset.ready === '1'", "the plate");
+    let canvas = d.element("#overlay");
+    let (cx, cy) = ((common::W / 2) as i64, (common::H / 2) as i64);
+    // Four clicks at known plate pixels: the pointer at CSS offset (x, y) is plate pixel
+    // (x − 0.5, y − 0.5).
+    let clicks = [(60i64, 200i64), (270, 205), (240, 90), (90, 95)];
+    for &(x, y) in &clicks {
+        d.pointer(&canvas, &[(x - cx, y - cy, Some(true)), (x - cx, y - cy, Some(false))]);
+    }
+    d.cmd("POST", &format!("/element/{}/click", d.element("#save")), Some(json!({})));
+    d.wait_for("return document.getElementById('saved').textContent.startsWith('saved 4')", "the save");
+    // WebDriver places the pointer on whole CSS pixels of the window, the plate may sit at a
+    // fraction of one: the saved points are within half a pixel of the aimed ones.
+    let aimed: Vec<[f64; 2]> = clicks.iter().map(|&(x, y)| [x as f64 - 0.5, y as f64 - 0.5]).collect();
+    let want = saved_polygon(&dir);
+    assert_eq!(want.len(), 4, "{want:?}");
+    for (a, b) in want.iter().zip(&aimed) {
+        assert!((a[0] - b[0]).abs() <= 0.5 && (a[1] - b[1]).abs() <= 0.5, "saved {a:?}, aimed at {b:?}");
+    }
+    println!("saved {want:?} (aimed at {aimed:?})");
+    d.wait_for("return document.getElementById('grid-note').textContent.includes('m²')", "the grid");
+    d.screenshot(&shots.join("polygon.png"));
+
+    // Drag the third point by (+15, −10).
+    let (x, y) = clicks[2];
+    d.pointer(
+        &canvas,
+        &[
+            (x - cx, y - cy, Some(true)),
+            (x - cx + 15, y - cy - 10, None),
+            (x - cx + 15, y - cy - 10, Some(false)),
+        ],
+    );
+    // Select the fourth and delete it with the Delete key.
+    let (x, y) = clicks[3];
+    d.pointer(&canvas, &[(x - cx, y - cy, Some(true)), (x - cx, y - cy, Some(false))]);
+    d.key("\u{E017}");
+    d.cmd("POST", &format!("/element/{}/click", d.element("#save")), Some(json!({})));
+    d.wait_for(
+        "return document.getElementById('saved').textContent.startsWith('saved 3')",
+        "the second save",
+    );
+    let got = saved_polygon(&dir);
+    assert_eq!(
+        got,
+        vec![want[0], want[1], [want[2][0] + 15.0, want[2][1] - 10.0]],
+        "after the drag and the delete"
+    );
+
+    // A reload shows the outline from the project's files; so does an edit by hand.
+    let shown = |d: &Driver| -> Vec<[f64; 2]> {
+        serde_json::from_str(d.script("return document.body.dataset.points").as_str().unwrap()).unwrap()
+    };
+    d.cmd("POST", "/refresh", Some(json!({})));
+    d.wait_for("return document.body.dataset.ready === '1'", "the plate after a reload");
+    assert_eq!(shown(&d), got);
+    let n = d.script("return document.querySelectorAll('#stages tbody tr').length");
+    assert!(n.as_u64().unwrap_or(0) >= 5, "{n}");
+    let mut p = inlay_pipeline::project::Project::load(&dir).unwrap();
+    let edited = vec![[10.5, 230.5], [300.5, 230.5], [160.5, 60.5]];
+    p.scene.local.as_mut().unwrap().ground_pixels = Some(edited.clone());
+    p.save(&dir).unwrap();
+    d.cmd("POST", "/refresh", Some(json!({})));
+    d.wait_for("return document.body.dataset.ready === '1'", "the plate after the edit");
+    assert_eq!(shown(&d), edited);
+    d.wait_for("return document.getElementById('grid-note').textContent.includes('m²')", "the edited grid");
+    d.screenshot(&shots.join("after_edit.png"));
+    drop(d);
+    studio.stop().unwrap();
+}

@@ -1,0 +1,85 @@
+//! A studio project made by code with known truth: a 320×240 plate and a calibrated camera
+//! (with lens distortion) looking at the table; raw HTTP requests to the server.
+#![allow(dead_code)]
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+use inlay_core::PinholeCamera;
+
+/// Plate size.
+pub const W: u32 = 320;
+pub const H: u32 = 240;
+
+/// The project's calibrated camera.
+pub fn camera() -> PinholeCamera {
+    let mut cam =
+        PinholeCamera::look_at(W, H, 300.0, DVec3::new(0.25, -0.9, 0.6), DVec3::new(0.0, 0.0, 0.0), DVec3::Z);
+    cam.dist = inlay_core::Distortion([-0.08, 0.01, 0.0, 0.0, 0.0]);
+    cam
+}
+
+/// Writes a project into a fresh folder under the target dir: `project.toml`, the plate (a
+/// checker of 20-pixel squares, so a person can read positions off the screenshots) and
+/// `out/camera.json`.
+pub fn project(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("studio").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("capture")).unwrap();
+    std::fs::create_dir_all(dir.join("out")).unwrap();
+    let mut plate = inlay_core::Image::new(W as usize, H as usize, [0u8; 3]);
+    for y in 0..H as usize {
+        for x in 0..W as usize {
+            let v = if (x / 20 + y / 20) % 2 == 0 { 150 } else { 110 };
+            *plate.get_mut(x, y) = [v, v - 10, v - 25];
+        }
+    }
+    inlay_io::write_rgb8(&dir.join("capture/plate.png"), &plate).unwrap();
+    std::fs::write(dir.join("out/camera.json"), serde_json::to_string_pretty(&camera()).unwrap()).unwrap();
+    std::fs::write(
+        dir.join("project.toml"),
+        r#"plate = "capture/plate.png"
+
+[calibrate]
+images = ["capture/board/reference.png"]
+reference = "capture/board/reference.png"
+board = "9x6"
+square = 0.04
+
+[[ball]]
+images = ["capture/ball/ev_0.png"]
+times = "capture/ball/times.txt"
+
+[probe]
+circle = "80,80,70"
+
+[scene]
+ground_albedo = [0.5, 0.42, 0.34]
+objects = []
+"#,
+    )
+    .unwrap();
+    dir
+}
+
+/// One HTTP/1.1 request over a fresh connection; returns (status, headers, body).
+pub fn request(port: u16, raw: &[u8]) -> (u16, String, Vec<u8>) {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(std::time::Duration::from_secs(20))).unwrap();
+    s.write_all(raw).unwrap();
+    let mut buf = Vec::new();
+    let _ = s.read_to_end(&mut buf);
+    let text = String::from_utf8_lossy(&buf).to_string();
+    let split = text.find("\r\n\r\n").map(|i| i + 4).unwrap_or(text.len());
+    let head = text[..split].to_string();
+    let status = head.split(' ').nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+    (status, head, buf[split.min(buf.len())..].to_vec())
+}
+
+/// A GET with the given extra header lines.
+pub fn get(port: u16, path: &str, extra: &str) -> (u16, String, Vec<u8>) {
+    let raw = format!("GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n{extra}\r\n");
+    request(port, raw.as_bytes())
+}
