@@ -108,10 +108,12 @@ fn main() {
         );
     }
     let mut times = Vec::new();
+    let mut cpu = Vec::new();
     for _ in 0..std::env::var("BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(5) {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_s());
         let r = register(&model, &cloud, &s).expect("registers");
         times.push(t.elapsed().as_secs_f64());
+        cpu.push(cpu_s() - c);
         let (deg, dt) = r.pose.distance(&truth);
         println!(
             "  {:.3} s: error {:.4}° {:.3} mm; rms {:.3} mm, inliers {:.1} %, σ t {:.3?} mm, σ r {:.4?}°",
@@ -123,16 +125,31 @@ fn main() {
             r.sigma_translation_mm,
             r.sigma_rotation_deg
         );
+        let laps: Vec<String> = r.timings.iter().map(|(n, t)| format!("{n} {:.0}", t * 1000.0)).collect();
+        println!("    ms: {}", laps.join(", "));
     }
     times.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
     let t = Instant::now();
     let again = inlay_io::read_point_cloud(&out.join("points.ply")).unwrap();
     let read_s = t.elapsed().as_secs_f64();
     assert_eq!(again.points.len(), cloud.points.len());
     println!(
-        "register: median {:.3} s, best {:.3} s (model load {load_s:.3} s, PLY read {read_s:.3} s); points in {}",
+        "register: median {:.3} s, best {:.3} s, CPU (user + system, all threads) median {:.3} s (model load {load_s:.3} s, PLY read {read_s:.3} s); points in {}",
         times[times.len() / 2],
         times[0],
+        cpu[cpu.len() / 2],
         out.display()
     );
+}
+
+/// CPU time of the process so far (user + system, every thread; Linux's `/proc/self/stat`,
+/// clock ticks of 10 ms), or 0 elsewhere.
+fn cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };
+    // After the command name (in parentheses) come the state (field 3) … utime (14), stime (15).
+    let rest = stat.rsplit_once(')').map_or("", |r| r.1);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
 }

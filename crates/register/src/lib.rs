@@ -155,6 +155,9 @@ pub struct Registration {
     pub model_size_m: f64,
     /// The points' size: the diagonal of their 1st–99th percentile bounds (m).
     pub points_size_m: f64,
+    /// Wall time of each step (name, seconds), in order.
+    #[serde(skip)]
+    pub timings: Vec<(&'static str, f64)>,
 }
 
 impl Registration {
@@ -210,6 +213,7 @@ pub fn register(
     cloud: &PointCloud,
     s: &RegisterSettings,
 ) -> Result<Registration, RegisterError> {
+    let mut clock = Clock::new();
     let total = cloud.points.len();
     if total < MIN_POINTS {
         return Err(RegisterError::TooFewPoints(format!(
@@ -249,6 +253,7 @@ pub fn register(
     let normals: Option<Vec<DVec3>> = cloud.normals.as_ref().map(|ns| sel.iter().map(|&i| ns[i]).collect());
     sel.clear();
     let points_size = robust_size(&points);
+    clock.lap("select");
     // 2. Units: a model much larger than all the points, or smaller than their spacing.
     let units_msg = |note: String| {
         format!(
@@ -261,6 +266,7 @@ pub fn register(
         return Err(RegisterError::Units(units_msg(String::new())));
     }
     let spacing = median_spacing(&points);
+    clock.lap("spacing");
     if size_m < 8.0 * spacing {
         return Err(RegisterError::Units(units_msg(format!(
             ", less than 8 point spacings of {}",
@@ -270,6 +276,7 @@ pub fn register(
     // 3. The model's surface: area-weighted samples with normals.
     let samples = model.sample_surface(s.model_samples, s.seed ^ 0x5A17);
     let index = ModelIndex::new(&samples, model.area());
+    clock.lap("samples+index");
     let min_gate = (3.0 * index.spacing).max(2.0 * spacing);
     let stride = points.len().div_ceil(s.icp_points.max(100));
     let icp_pts: Vec<DVec3> = points.iter().step_by(stride).copied().collect();
@@ -278,7 +285,11 @@ pub fn register(
         (resting_search(model, &index, &points, min_gate, s), "resting-search", size_m / 8.0)
     } else {
         let voxel = size_m / 25.0;
-        (global_start(&samples, &points, normals.as_deref(), voxel, s), "fpfh-ransac", 3.0 * voxel)
+        (
+            global_start(&samples, &points, normals.as_deref(), voxel, s, &mut clock),
+            "fpfh-ransac",
+            3.0 * voxel,
+        )
     };
     if starts.is_empty() {
         return Err(RegisterError::NoOverlap(format!(
@@ -286,6 +297,7 @@ pub fn register(
             hint_units(size_m, points_size)
         )));
     }
+    clock.lap("global start");
     // 5. Robust trimmed point-to-plane ICP from each start; the best explained points win.
     let opt = IcpOptions {
         max_iter: 30,
@@ -297,6 +309,7 @@ pub fn register(
     };
     let small: Vec<DVec3> = icp_pts.iter().step_by(icp_pts.len().div_ceil(3000)).copied().collect();
     let starts = if s.resting { starts } else { principal_restarts(&samples, &index, &small, &starts, &opt) };
+    clock.lap("principal restarts");
     let tau = 2.0 * min_gate;
     let mut best: Option<(f64, icp::IcpResult)> = None;
     for start in &starts {
@@ -307,12 +320,14 @@ pub fn register(
         }
     }
     let (_, first) = best.expect("at least one start");
+    clock.lap("icp starts");
     let res = icp::icp(
         &index,
         &icp_pts,
         first.pose,
         &IcpOptions { gate_m: 2.0 * first.gate_m, tukey: true, ..opt },
     );
+    clock.lap("icp");
     // A last few Tukey-weighted steps on up to 4 times as many points (the subsample's own
     // scatter is then no longer the limit).
     let polish_pts: Vec<DVec3> =
@@ -328,8 +343,10 @@ pub fn register(
         icp::IcpResult { iterations: 0, ..res }
     };
     let res = icp::IcpResult { iterations: first.iterations + res.iterations + polish.iterations, ..polish };
+    clock.lap("polish");
     // 6. The result on every point near the object, and whether it stands.
     let fit = icp::evaluate(&index, &points, &res.pose, res.gate_m, 0.25 * index.spacing);
+    clock.lap("evaluate");
     let g = res.pose.inverse();
     let margin = DVec3::splat(0.1 * size_m);
     let near = points
@@ -367,6 +384,7 @@ pub fn register(
         )));
     }
     let cov = world_covariance(&fit.twist_cov, res.pose.r);
+    clock.lap("near+covariance");
     Ok(Registration {
         pose: res.pose,
         start: start_kind,
@@ -382,7 +400,26 @@ pub fn register(
         iterations: res.iterations,
         model_size_m: size_m,
         points_size_m: points_size,
+        timings: clock.laps,
     })
+}
+
+/// Wall time per step.
+struct Clock {
+    last: std::time::Instant,
+    laps: Vec<(&'static str, f64)>,
+}
+
+impl Clock {
+    fn new() -> Self {
+        Self { last: std::time::Instant::now(), laps: Vec::new() }
+    }
+
+    fn lap(&mut self, name: &'static str) {
+        let now = std::time::Instant::now();
+        self.laps.push((name, (now - self.last).as_secs_f64()));
+        self.last = now;
+    }
 }
 
 /// Feature matches on nearly flat or symmetric parts often give a pose that is right up to a
@@ -535,10 +572,12 @@ fn global_start(
     normals: Option<&[DVec3]>,
     voxel: f64,
     s: &RegisterSettings,
+    clock: &mut Clock,
 ) -> Vec<Pose> {
     // Scene key points: cells holding at least 15 % of the typical (point-weighted median)
     // cell's count, at least 2.
     let (kp, kn, counts) = cloud::voxel_downsample(points, normals, voxel, 1);
+    clock.lap("gs voxel");
     // The point-weighted median cell count: the count of the cell a typical point falls in.
     let mut sorted = counts.clone();
     sorted.sort_unstable();
@@ -570,14 +609,18 @@ fn global_start(
         DVec3::Z + away.normalize_or_zero() * 0.5
     });
     let sn: Vec<DVec3> = sn.iter().zip(&fitted).map(|(m, f)| m.unwrap_or(*f)).collect();
+    clock.lap("gs normals");
     // Model key points on the same grid.
     let (mp, mn, _) = cloud::voxel_downsample(&samples.points, Some(&samples.normals), voxel, 1);
     let mn: Vec<DVec3> = mn.iter().map(|n| n.unwrap_or(DVec3::Z)).collect();
     let radius = 5.0 * voxel;
     let fm = global::fpfh(&mp, &mn, radius);
     let fs = global::fpfh(&sp, &sn, radius);
+    clock.lap("gs fpfh");
     let corr = global::correspondences(&fm, &fs);
+    clock.lap("gs corr");
     let hyps = global::ransac(&fm.points, &fs.points, &corr, 1.5 * voxel, 3.0 * voxel, 50_000, 0.999, s.seed);
+    clock.lap("gs ransac");
     // Re-score the best hypotheses by their fitness over all key points (scene key points
     // within 1.5 voxels of a model key point), not only over the correspondences.
     let mtree = kdtree::KdTree::new(&fm.points);
