@@ -82,14 +82,32 @@ struct Match {
 }
 
 fn matches(index: &ModelIndex, points: &[DVec3], model_from_world: &Pose, gate: f64) -> Vec<Match> {
+    let mut hints = vec![u32::MAX; points.len()];
+    matches_from(index, points, model_from_world, gate, &mut hints)
+}
+
+/// The matches within `gate`, each point's search started from its sample in `hints` (its
+/// match of the previous iteration, `u32::MAX` for none), which is then updated; the result
+/// does not depend on the hints.
+fn matches_from(
+    index: &ModelIndex,
+    points: &[DVec3],
+    model_from_world: &Pose,
+    gate: f64,
+    hints: &mut [u32],
+) -> Vec<Match> {
     let g2 = gate * gate;
     points
         .par_chunks(CHUNK)
-        .map(|c| {
+        .zip(hints.par_chunks_mut(CHUNK))
+        .map(|(c, h)| {
             c.iter()
-                .filter_map(|&pw| {
+                .zip(h.iter_mut())
+                .filter_map(|(&pw, hint)| {
                     let p = model_from_world.apply(pw);
-                    let (i, d2) = index.tree.nearest(p, g2)?;
+                    let found = index.tree.nearest_from(p, g2, *hint);
+                    *hint = found.map_or(u32::MAX, |f| f.0);
+                    let (i, d2) = found?;
                     let q = index.tree.points()[i as usize];
                     let n = index.normals[i as usize];
                     Some(Match { r: n.dot(p - q), d: d2.sqrt(), p, n })
@@ -134,9 +152,10 @@ pub fn icp(index: &ModelIndex, points: &[DVec3], start: Pose, opt: &IcpOptions) 
     let mut gate = opt.gate_m.max(opt.min_gate_m);
     let mut iterations = 0;
     let mut converged = false;
+    let mut hints = vec![u32::MAX; points.len()];
     while iterations < opt.max_iter {
         iterations += 1;
-        let mut ms = matches(index, points, &g, gate);
+        let mut ms = matches_from(index, points, &g, gate, &mut hints);
         if ms.len() < 12 {
             break;
         }

@@ -20,6 +20,8 @@ pub struct KdTree {
     /// Point indices, permuted so every leaf is a contiguous range.
     idx: Vec<u32>,
     nodes: Vec<Node>,
+    /// Bounds of the points (min, max).
+    bounds: (DVec3, DVec3),
 }
 
 impl KdTree {
@@ -30,6 +32,11 @@ impl KdTree {
             sorted: Vec::new(),
             idx: (0..points.len() as u32).collect(),
             nodes: Vec::new(),
+            bounds: points
+                .iter()
+                .fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(lo, hi), &p| {
+                    (lo.min(p), hi.max(p))
+                }),
         };
         if !points.is_empty() {
             let n = tree.idx.len();
@@ -92,11 +99,45 @@ impl KdTree {
             return None;
         }
         let mut best = (u32::MAX, max_d2);
-        self.nearest_in(0, q, &mut best);
+        self.nearest_root(q, &mut best);
         (best.0 != u32::MAX).then_some(best)
     }
 
-    fn nearest_in(&self, node: u32, q: DVec3, best: &mut (u32, f64)) {
+    /// The search from the root, its cell the points' bounds: per axis the offset of `q` from
+    /// the cell, their squared sum a lower bound of the distance of every point in the cell
+    /// (Arya & Mount 1993's incremental distance), so that cells farther than the best so far
+    /// are skipped whole, not only those beyond one splitting plane.
+    fn nearest_root(&self, q: DVec3, best: &mut (u32, f64)) {
+        let (lo, hi) = self.bounds;
+        let off = (lo - q).max(DVec3::ZERO) - (q - hi).max(DVec3::ZERO);
+        let rd = off.length_squared();
+        if rd <= best.1 * (1.0 + 1e-12) {
+            self.nearest_in(0, q, rd, &mut off.to_array(), best);
+        }
+    }
+
+    /// [`nearest`](Self::nearest) with a guess: `hint`, a point index (`u32::MAX` for none),
+    /// bounds the search by its own distance when that is within the limit, which prunes most
+    /// of the tree when the guess is good (ICP's match of the previous iteration). The answer
+    /// is the same as without the guess (the nearest, the lowest index among equals).
+    pub fn nearest_from(&self, q: DVec3, max_d2: f64, hint: u32) -> Option<(u32, f64)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut best = (u32::MAX, max_d2);
+        if let Some(h) = self.pts.get(hint as usize) {
+            let d2 = (*h - q).length_squared();
+            if d2 <= max_d2 {
+                best = (hint, d2);
+            }
+        }
+        self.nearest_root(q, &mut best);
+        (best.0 != u32::MAX).then_some(best)
+    }
+
+    /// The nearest point of `node`'s cell, `rd` the squared distance of `q` from the cell and
+    /// `off` its offsets per axis.
+    fn nearest_in(&self, node: u32, q: DVec3, rd: f64, off: &mut [f64; 3], best: &mut (u32, f64)) {
         match self.nodes[node as usize] {
             Node::Leaf { start, end } => {
                 for k in start as usize..end as usize {
@@ -107,11 +148,19 @@ impl KdTree {
                 }
             }
             Node::Split { dim, val, left, right } => {
-                let d = q[dim as usize] - val;
+                let dim = dim as usize;
+                let d = q[dim] - val;
                 let (near, far) = if d < 0.0 { (left, right) } else { (right, left) };
-                self.nearest_in(near, q, best);
-                if d * d <= best.1 {
-                    self.nearest_in(far, q, best);
+                self.nearest_in(near, q, rd, off, best);
+                // The far cell: its offset along `dim` becomes the distance to the plane.
+                let old = off[dim];
+                // (A relative slack covers the rounding of the running sum, so no point as
+                // near as the best is ever skipped.)
+                let far_rd = rd - old * old + d * d;
+                if far_rd <= best.1 * (1.0 + 1e-12) {
+                    off[dim] = d;
+                    self.nearest_in(far, q, far_rd, off, best);
+                    off[dim] = old;
                 }
             }
         }
@@ -192,6 +241,9 @@ mod tests {
             let brute =
                 (0..pts.len()).min_by(|&a, &b| (pts[a] - q).length().total_cmp(&(pts[b] - q).length()));
             assert_eq!(tree.nearest(q, f64::INFINITY).map(|b| b.0 as usize), brute);
+            for hint in [0u32, 17, 2999, u32::MAX] {
+                assert_eq!(tree.nearest_from(q, 0.01, hint), tree.nearest(q, 0.01));
+            }
             let mut w = Vec::new();
             tree.within(q, 0.05, &mut w);
             let n = pts.iter().filter(|p| (**p - q).length() <= 0.05).count();
