@@ -253,21 +253,40 @@ pub struct Fit {
 pub fn evaluate(index: &ModelIndex, points: &[DVec3], pose: &Pose, gate: f64, min_sigma: f64) -> Fit {
     let g = pose.inverse();
     let ms = matches(index, points, &g, gate);
-    let mut abs_r: Vec<f64> = ms.iter().map(|m| m.r.abs()).collect();
+    let mut abs_r: Vec<f64> = ms.par_iter().map(|m| m.r.abs()).collect();
     let sigma = (1.4826 * median(&mut abs_r)).max(min_sigma);
-    let inl: Vec<&Match> = ms.iter().filter(|m| m.r.abs() <= 3.0 * sigma).collect();
+    // Sums per chunk of the matches, added in chunk order (the same at any thread count).
+    let sums: Vec<(Matrix6<f64>, f64, DVec3, DVec3, usize)> = ms
+        .par_chunks(CHUNK)
+        .map(|c| {
+            let mut h = Matrix6::<f64>::zeros();
+            let mut ss = 0.0;
+            let mut lo = DVec3::splat(f64::INFINITY);
+            let mut hi = DVec3::splat(f64::NEG_INFINITY);
+            let mut n = 0;
+            for m in c.iter().filter(|m| m.r.abs() <= 3.0 * sigma) {
+                let j = jacobian(m);
+                h += j * j.transpose();
+                ss += m.r * m.r;
+                lo = lo.min(m.p);
+                hi = hi.max(m.p);
+                n += 1;
+            }
+            (h, ss, lo, hi, n)
+        })
+        .collect();
     let mut h = Matrix6::<f64>::zeros();
     let mut ss = 0.0;
     let mut lo = DVec3::splat(f64::INFINITY);
     let mut hi = DVec3::splat(f64::NEG_INFINITY);
-    for m in &inl {
-        let j = jacobian(m);
-        h += j * j.transpose();
-        ss += m.r * m.r;
-        lo = lo.min(m.p);
-        hi = hi.max(m.p);
+    let mut n = 0;
+    for (h2, ss2, lo2, hi2, n2) in sums {
+        h += h2;
+        ss += ss2;
+        lo = lo.min(lo2);
+        hi = hi.max(hi2);
+        n += n2;
     }
-    let n = inl.len();
     let rms = if n > 0 { (ss / n as f64).sqrt() } else { f64::NAN };
     let var = if n > 6 { ss / (n - 6) as f64 } else { f64::NAN };
     let twist_cov = h.try_inverse().map(|hi| hi * var).filter(|c| c.iter().all(|v| v.is_finite()));

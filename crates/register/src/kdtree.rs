@@ -39,8 +39,7 @@ impl KdTree {
                 }),
         };
         if !points.is_empty() {
-            let n = tree.idx.len();
-            tree.build(0, n);
+            tree.nodes = build(&tree.pts, &mut tree.idx, 0);
         }
         tree.sorted = tree.idx.iter().map(|&i| tree.pts[i as usize]).collect();
         tree
@@ -59,38 +58,6 @@ impl KdTree {
     /// The points, in their original order.
     pub fn points(&self) -> &[DVec3] {
         &self.pts
-    }
-
-    fn build(&mut self, start: usize, end: usize) -> u32 {
-        let id = self.nodes.len() as u32;
-        if end - start <= LEAF {
-            self.nodes.push(Node::Leaf { start: start as u32, end: end as u32 });
-            return id;
-        }
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for &i in &self.idx[start..end] {
-            lo = lo.min(self.pts[i as usize]);
-            hi = hi.max(self.pts[i as usize]);
-        }
-        let ext = hi - lo;
-        let dim = if ext.x >= ext.y && ext.x >= ext.z {
-            0
-        } else if ext.y >= ext.z {
-            1
-        } else {
-            2
-        };
-        let mid = (start + end) / 2;
-        let pts = &self.pts;
-        self.idx[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
-            pts[a as usize][dim].total_cmp(&pts[b as usize][dim])
-        });
-        let val = self.pts[self.idx[mid] as usize][dim];
-        self.nodes.push(Node::Leaf { start: 0, end: 0 });
-        let left = self.build(start, mid);
-        let right = self.build(mid, end);
-        self.nodes[id as usize] = Node::Split { dim: dim as u8, val, left, right };
-        id
     }
 
     /// The nearest point within `sqrt(max_d2)` of `q`: its index and squared distance.
@@ -226,10 +193,83 @@ impl KdTree {
     }
 }
 
+/// Points above which the two halves of a cell are built in parallel.
+const PARALLEL_BUILD: usize = 16_384;
+
+/// The nodes of the subtree over `idx` (whose first entry is at `offset` in the whole
+/// permutation), in depth-first order, root first: a median split on the cell's widest axis.
+/// Large cells build their halves in parallel; the tree is the same at any thread count.
+fn build(pts: &[DVec3], idx: &mut [u32], offset: usize) -> Vec<Node> {
+    let mut nodes = Vec::new();
+    build_into(pts, idx, offset, &mut nodes);
+    nodes
+}
+
+/// [`build`], appending to `nodes` (ids are positions in `nodes`).
+fn build_into(pts: &[DVec3], idx: &mut [u32], offset: usize, nodes: &mut Vec<Node>) {
+    let n = idx.len();
+    if n <= LEAF {
+        nodes.push(Node::Leaf { start: offset as u32, end: (offset + n) as u32 });
+        return;
+    }
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for &i in idx.iter() {
+        lo = lo.min(pts[i as usize]);
+        hi = hi.max(pts[i as usize]);
+    }
+    let ext = hi - lo;
+    let dim = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
+    let mid = n / 2;
+    idx.select_nth_unstable_by(mid, |&a, &b| pts[a as usize][dim].total_cmp(&pts[b as usize][dim]));
+    let val = pts[idx[mid] as usize][dim];
+    let id = nodes.len();
+    nodes.push(Node::Leaf { start: 0, end: 0 });
+    let (li, ri) = idx.split_at_mut(mid);
+    let (left, right) = if n > PARALLEL_BUILD {
+        let (a, b) = rayon::join(|| build(pts, li, offset), || build(pts, ri, offset + mid));
+        // Append both subtrees, their child ids shifted to their new positions.
+        let base_l = nodes.len() as u32;
+        let base_r = base_l + a.len() as u32;
+        for (sub, base) in [(a, base_l), (b, base_r)] {
+            nodes.extend(sub.into_iter().map(|nd| match nd {
+                Node::Split { dim, val, left, right } => {
+                    Node::Split { dim, val, left: left + base, right: right + base }
+                }
+                leaf => leaf,
+            }));
+        }
+        (base_l, base_r)
+    } else {
+        let l = nodes.len() as u32;
+        build_into(pts, li, offset, nodes);
+        let r = nodes.len() as u32;
+        build_into(pts, ri, offset + mid, nodes);
+        (l, r)
+    };
+    nodes[id] = Node::Split { dim: dim as u8, val, left, right };
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    #[test]
+    fn the_tree_does_not_depend_on_the_thread_count() {
+        let mut rng = Rng::new(3);
+        let pts: Vec<DVec3> = (0..40_000).map(|_| DVec3::new(rng.f64(), rng.f64(), rng.f64())).collect();
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let a = one.install(|| KdTree::new(&pts));
+        let b = KdTree::new(&pts);
+        assert_eq!(a.idx, b.idx);
+        assert_eq!(format!("{:?}", a.nodes), format!("{:?}", b.nodes));
+    }
 
     #[test]
     fn queries_match_brute_force() {

@@ -25,6 +25,7 @@ use std::path::Path;
 use glam::{DMat3, DVec2, DVec3};
 use inlay_core::NameTable;
 use inlay_io::IoError;
+use rayon::prelude::*;
 use serde::Serialize;
 
 pub use cloud::PointCloud;
@@ -182,16 +183,18 @@ pub fn robust_size(points: &[DVec3]) -> f64 {
     if points.is_empty() {
         return 0.0;
     }
-    let mut d = DVec3::ZERO;
-    for axis in 0..3 {
-        let mut v: Vec<f64> = points.iter().map(|p| p[axis]).collect();
-        let lo = (v.len() as f64 * 0.01) as usize;
-        let hi = ((v.len() as f64 * 0.99) as usize).min(v.len() - 1);
-        let a = *v.select_nth_unstable_by(lo, f64::total_cmp).1;
-        let b = *v.select_nth_unstable_by(hi, f64::total_cmp).1;
-        d[axis] = b - a;
-    }
-    d.length()
+    let d: Vec<f64> = (0..3)
+        .into_par_iter()
+        .map(|axis| {
+            let mut v: Vec<f64> = points.iter().map(|p| p[axis]).collect();
+            let lo = (v.len() as f64 * 0.01) as usize;
+            let hi = ((v.len() as f64 * 0.99) as usize).min(v.len() - 1);
+            let a = *v.select_nth_unstable_by(lo, f64::total_cmp).1;
+            let b = *v.select_nth_unstable_by(hi, f64::total_cmp).1;
+            b - a
+        })
+        .collect();
+    DVec3::new(d[0], d[1], d[2]).length()
 }
 
 fn mm(v: f64) -> String {
@@ -231,6 +234,7 @@ pub fn register(
     //    ground for a resting object.
     let plane_eps = if s.resting { ground_band(&cloud.points, hi.z - lo.z) } else { 0.0 };
     let mut sel: Vec<usize> = (0..total)
+        .into_par_iter()
         .filter(|&i| {
             let p = cloud.points[i];
             s.near_xy.is_none_or(|c| (DVec2::new(p.x, p.y) - c).length() <= size_m)
@@ -311,10 +315,16 @@ pub fn register(
     let starts = if s.resting { starts } else { principal_restarts(&samples, &index, &small, &starts, &opt) };
     clock.lap("principal restarts");
     let tau = 2.0 * min_gate;
+    // (The starts run in parallel; the first of the best scores wins, as in order.)
+    let runs: Vec<(f64, icp::IcpResult)> = starts
+        .par_iter()
+        .map(|start| {
+            let res = icp::icp(&index, &small, *start, &IcpOptions { max_iter: 20, ..opt });
+            (icp::score(&index, &small, &res.pose, tau), res)
+        })
+        .collect();
     let mut best: Option<(f64, icp::IcpResult)> = None;
-    for start in &starts {
-        let res = icp::icp(&index, &small, *start, &IcpOptions { max_iter: 20, ..opt });
-        let sc = icp::score(&index, &small, &res.pose, tau);
+    for (sc, res) in runs {
         if best.as_ref().is_none_or(|b| sc > b.0) {
             best = Some((sc, res));
         }
@@ -350,7 +360,7 @@ pub fn register(
     let g = res.pose.inverse();
     let margin = DVec3::splat(0.1 * size_m);
     let near = points
-        .iter()
+        .par_iter()
         .filter(|&&p| {
             let q = g.apply(p);
             q.cmpge(lo - margin).all() && q.cmple(hi + margin).all()
@@ -433,7 +443,6 @@ fn principal_restarts(
     starts: &[Pose],
     opt: &IcpOptions,
 ) -> Vec<Pose> {
-    use rayon::prelude::*;
     let n = samples.points.len() as f64;
     let c = samples.points.iter().copied().sum::<DVec3>() / n;
     let mut m = nalgebra::Matrix3::<f64>::zeros();
