@@ -97,6 +97,9 @@ impl Default for RegisterSettings {
     }
 }
 
+/// One model sample in this many indexes the search among starts.
+const COARSE_STEP: usize = 4;
+
 /// Fewest measured points registration accepts.
 pub const MIN_POINTS: usize = 200;
 /// Fewest inlier fraction of the points near the placed model for a registration to stand.
@@ -269,24 +272,38 @@ pub fn register(
     if size_m > 2.0 * points_size.max(all_size.min(points_size * 4.0)) {
         return Err(RegisterError::Units(units_msg(String::new())));
     }
-    let spacing = median_spacing(&points);
-    clock.lap("spacing");
+    // 3. The model's surface: area-weighted samples with normals (drawn while the points'
+    //    spacing is measured).
+    let (spacing, (samples, index, coarse)) = rayon::join(
+        || median_spacing(&points),
+        || {
+            let samples = model.sample_surface(s.model_samples, s.seed ^ 0x5A17);
+            let index = ModelIndex::new(&samples, model.area());
+            // A quarter of the samples (every 4th: still area-weighted) for the searches
+            // among starts, where far-off poses make every query's search ball large.
+            let coarse = ModelIndex::new(
+                &Samples {
+                    points: samples.points.iter().step_by(COARSE_STEP).copied().collect(),
+                    normals: samples.normals.iter().step_by(COARSE_STEP).copied().collect(),
+                },
+                model.area(),
+            );
+            (samples, index, coarse)
+        },
+    );
     if size_m < 8.0 * spacing {
         return Err(RegisterError::Units(units_msg(format!(
             ", less than 8 point spacings of {}",
             mm(spacing)
         ))));
     }
-    // 3. The model's surface: area-weighted samples with normals.
-    let samples = model.sample_surface(s.model_samples, s.seed ^ 0x5A17);
-    let index = ModelIndex::new(&samples, model.area());
-    clock.lap("samples+index");
+    clock.lap("spacing, samples, index");
     let min_gate = (3.0 * index.spacing).max(2.0 * spacing);
     let stride = points.len().div_ceil(s.icp_points.max(100));
     let icp_pts: Vec<DVec3> = points.iter().step_by(stride).copied().collect();
     // 4. Global start.
     let (starts, start_kind, gate0) = if s.resting {
-        (resting_search(model, &index, &points, min_gate, s), "resting-search", size_m / 8.0)
+        (resting_search(model, &coarse, &points, min_gate, s), "resting-search", size_m / 8.0)
     } else {
         let voxel = size_m / 25.0;
         (
@@ -312,15 +329,16 @@ pub fn register(
         tukey: false,
     };
     let small: Vec<DVec3> = icp_pts.iter().step_by(icp_pts.len().div_ceil(3000)).copied().collect();
-    let starts = if s.resting { starts } else { principal_restarts(&samples, &index, &small, &starts, &opt) };
+    let starts =
+        if s.resting { starts } else { principal_restarts(&samples, &coarse, &small, &starts, &opt) };
     clock.lap("principal restarts");
     let tau = 2.0 * min_gate;
     // (The starts run in parallel; the first of the best scores wins, as in order.)
     let runs: Vec<(f64, icp::IcpResult)> = starts
         .par_iter()
         .map(|start| {
-            let res = icp::icp(&index, &small, *start, &IcpOptions { max_iter: 20, ..opt });
-            (icp::score(&index, &small, &res.pose, tau), res)
+            let res = icp::icp(&coarse, &small, *start, &IcpOptions { max_iter: 20, ..opt });
+            (icp::score(&coarse, &small, &res.pose, tau), res)
         })
         .collect();
     let mut best: Option<(f64, icp::IcpResult)> = None;
