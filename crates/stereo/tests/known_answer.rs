@@ -89,6 +89,12 @@ fn depth_and_points_match_the_rendered_truth() {
     let fb = rect.focal_px * rect.baseline_m;
     let mut errors = Vec::new();
     let mut eval = 0usize;
+    // The bunny's pixels: the truth's surface point lies on the bunny (within 3 mm, nearer
+    // than the other surfaces).
+    let bunny = common::bunny().map_err(|why| println!("skipped: the bunny's pixels: {why}")).ok();
+    let rcam = rect.rectified_camera(View::Left);
+    let mut bunny_errors = Vec::new();
+    let mut bunny_eval = 0usize;
     for y in 0..h {
         for x in 0..w {
             let i = y * w + x;
@@ -124,6 +130,17 @@ fn depth_and_points_match_the_rendered_truth() {
             if est.is_finite() {
                 errors.push((est - z).abs() / z);
             }
+            if let Some(b) = bunny {
+                let n = rcam.normalized_from_pixel(DVec2::new(x as f64, y as f64));
+                let p = rcam.center_world() + rcam.world_from_camera_dir(DVec3::new(n.x, n.y, 1.0) * z);
+                let bd = b.distance_within(p, 0.003);
+                if bd < 0.003 && bd < common::primitive_distance(p) {
+                    bunny_eval += 1;
+                    if est.is_finite() {
+                        bunny_errors.push((est - z).abs() / z);
+                    }
+                }
+            }
         }
     }
     let coverage = errors.len() as f64 / eval as f64;
@@ -140,6 +157,20 @@ fn depth_and_points_match_the_rendered_truth() {
     assert!(eval > 150_000, "{eval}");
     assert!(coverage >= 0.90, "coverage {coverage}");
     assert!(med <= 0.005, "median relative depth error {med}");
+    if bunny.is_some() {
+        assert!(bunny_eval > 5_000 && !bunny_errors.is_empty(), "{bunny_eval} {}", bunny_errors.len());
+        let cov = bunny_errors.len() as f64 / bunny_eval as f64;
+        let bmed = median(&mut bunny_errors);
+        let b90 = quantile(&mut bunny_errors, 0.9);
+        println!(
+            "depth on the bunny: {bunny_eval} pixels, coverage {:.1} %, median relative error {:.3} %, 90th percentile {:.3} %",
+            cov * 100.0,
+            bmed * 100.0,
+            b90 * 100.0
+        );
+        assert!(cov >= 0.90, "coverage on the bunny {cov}");
+        assert!(bmed <= 0.005, "median relative depth error on the bunny {bmed}");
+    }
 
     // The point cloud against the analytic surfaces (world frame, metres).
     let mut dist: Vec<f64> = rec
@@ -181,6 +212,45 @@ fn depth_and_points_match_the_rendered_truth() {
     assert_eq!(back.points.len(), rec.points.len());
     assert_eq!(back.points[0].as_vec3().to_array(), rec.points[0].position);
     assert_eq!(back.colours.as_ref().map(|c| c[0]), Some(rec.points[0].colour));
+}
+
+#[test]
+fn the_bunny_distance_matches_brute_force() {
+    let Ok(b) = common::bunny().map_err(|why| println!("skipped: the bunny: {why}")) else { return };
+    let mut state = 11u64;
+    let mut rnd = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut worst = 0.0f64;
+    for k in 0..300 {
+        // Near a vertex (up to 2 cm off), or anywhere around the bunny.
+        let v = b.positions[(k * 7919) % b.positions.len()];
+        let p = if k % 3 == 0 {
+            DVec3::new(0.28 + rnd() * 0.4, -0.04 + rnd() * 0.4, 0.07 + rnd() * 0.3)
+        } else {
+            v + DVec3::new(rnd(), rnd(), rnd()) * 0.04
+        };
+        let brute = b
+            .triangles
+            .iter()
+            .map(|t| (common::closest_on_triangle(p, t.map(|i| b.positions[i as usize])) - p).length())
+            .fold(f64::INFINITY, f64::min)
+            .min(common::BUNNY_REACH_M);
+        worst = worst.max((b.distance(p) - brute).abs());
+    }
+    println!(
+        "bunny distance: grid against brute force over {} triangles, worst difference {worst:.2e} m",
+        b.triangles.len()
+    );
+    assert!(worst < 1e-12, "{worst}");
+    // The triangle's own points are at distance 0; a point off a face at its offset.
+    let t = b.triangles[100].map(|i| b.positions[i as usize]);
+    let c = (t[0] + t[1] + t[2]) / 3.0;
+    assert!((common::closest_on_triangle(c, t) - c).length() < 1e-15);
+    let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize();
+    let off = common::closest_on_triangle(c + n * 0.01, t);
+    assert!((off - c).length() < 1e-12, "{off:?} {c:?}");
 }
 
 fn flat(w: usize, h: usize) -> Image<Rgb> {
