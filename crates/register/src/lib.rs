@@ -548,17 +548,84 @@ fn hint_units(size_m: f64, points_size: f64) -> String {
     }
 }
 
-/// The median nearest-neighbour distance of (a subsample of) the points.
+/// The median nearest-neighbour distance of every `step`-th point (about 500 of them) among
+/// all the points. Rather than a tree over all the points, one pass gathers the points that
+/// fall in the cells of a grid around those ~500 (cells of side h = the bounds' largest
+/// extent over ∛n, wider than the spacing of a scanned surface); a neighbour found within h
+/// is then the nearest, and a query without one is answered by brute force.
 fn median_spacing(points: &[DVec3]) -> f64 {
-    let tree = kdtree::KdTree::new(points);
     let step = (points.len() / 500).max(1);
-    let mut nn = Vec::new();
-    let mut d: Vec<f64> = points
-        .iter()
-        .step_by(step)
-        .map(|&p| {
-            tree.knn(p, 2, &mut nn);
-            nn.get(1).map_or(0.0, |e| e.0.sqrt())
+    let queries: Vec<usize> = (0..points.len()).step_by(step).collect();
+    let (lo, hi) =
+        points.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), &p| {
+            (a.min(p), b.max(p))
+        });
+    let h = (hi - lo).max_element() / (points.len() as f64).cbrt();
+    if !(h > 0.0 && h.is_finite()) {
+        return 0.0;
+    }
+    // A dense grid of at most (∛n + 1)³ cells over the bounds.
+    let dims = ((hi - lo) / h).floor().as_i64vec3() + 1;
+    let cell = |p: DVec3| ((p - lo) / h).floor().as_i64vec3().min(dims - 1);
+    let linear = |c: glam::I64Vec3| ((c.z * dims.y + c.y) * dims.x + c.x) as usize;
+    let around = move |c: glam::I64Vec3| {
+        (-1..=1)
+            .flat_map(move |dz| {
+                (-1..=1).flat_map(move |dy| (-1..=1).map(move |dx| c + glam::I64Vec3::new(dx, dy, dz)))
+            })
+            .filter(move |k| k.cmpge(glam::I64Vec3::ZERO).all() && k.cmplt(dims).all())
+    };
+    // The cells around the queries, then the points in them (in point order).
+    let mut slot = vec![u32::MAX; (dims.x * dims.y * dims.z) as usize];
+    let mut cells: Vec<Vec<u32>> = Vec::new();
+    for &q in &queries {
+        for k in around(cell(points[q])) {
+            let s = &mut slot[linear(k)];
+            if *s == u32::MAX {
+                *s = cells.len() as u32;
+                cells.push(Vec::new());
+            }
+        }
+    }
+    let hits: Vec<(u32, u32)> = points
+        .par_iter()
+        .enumerate()
+        .filter_map(|(i, &p)| {
+            let s = slot[linear(cell(p))];
+            (s != u32::MAX).then_some((s, i as u32))
+        })
+        .collect();
+    for (s, i) in hits {
+        cells[s as usize].push(i);
+    }
+    let mut d: Vec<f64> = queries
+        .par_iter()
+        .map(|&qi| {
+            let q = points[qi];
+            // The two smallest squared distances, the query's own 0 among them.
+            let two_nearest = |it: &mut dyn Iterator<Item = DVec3>| {
+                let mut two = [f64::INFINITY; 2];
+                for p in it {
+                    let d2 = (p - q).length_squared();
+                    if d2 < two[0] {
+                        two = [d2, two[0]];
+                    } else if d2 < two[1] {
+                        two[1] = d2;
+                    }
+                }
+                two[1]
+            };
+            let mut near = around(cell(q))
+                .flat_map(|k| cells[slot[linear(k)] as usize].iter().map(|&i| points[i as usize]));
+            let mut d2 = two_nearest(&mut near);
+            if !(d2.sqrt() <= 0.999 * h) {
+                d2 = two_nearest(&mut points.iter().copied());
+            }
+            if d2.is_finite() {
+                d2.sqrt()
+            } else {
+                0.0
+            }
         })
         .collect();
     let m = d.len() / 2;
@@ -718,4 +785,42 @@ fn resting_search(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_median_spacing_is_that_of_a_tree_search() {
+        let mut rng = rng::Rng::new(9);
+        // A noisy plane with a few far points, and a cloud that fills a cube.
+        for cube in [false, true] {
+            let pts: Vec<DVec3> = (0..20_000)
+                .map(|i| {
+                    let z = if cube {
+                        rng.f64()
+                    } else if i % 50 == 0 {
+                        3.0 * rng.f64()
+                    } else {
+                        0.001 * rng.normal()
+                    };
+                    DVec3::new(rng.f64(), rng.f64(), z)
+                })
+                .collect();
+            let tree = kdtree::KdTree::new(&pts);
+            let mut nn = Vec::new();
+            let mut d: Vec<f64> = pts
+                .iter()
+                .step_by(40)
+                .map(|&p| {
+                    tree.knn(p, 2, &mut nn);
+                    nn[1].0.sqrt()
+                })
+                .collect();
+            let m = d.len() / 2;
+            let want = *d.select_nth_unstable_by(m, f64::total_cmp).1;
+            assert_eq!(median_spacing(&pts), want, "cube {cube}");
+        }
+    }
 }
