@@ -125,6 +125,15 @@ fn main() {
             r.sigma_translation_mm,
             r.sigma_rotation_deg
         );
+        if std::env::var_os("BENCH_POSE").is_some() {
+            // Every bit of the pose, to compare runs (thread counts).
+            let m = r.pose.matrix().to_cols_array();
+            let bits: Vec<String> = [0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14]
+                .iter()
+                .map(|&k| format!("{:016x}", m[k].to_bits()))
+                .collect();
+            println!("    pose bits: {}", bits.join(" "));
+        }
         let laps: Vec<String> = r.timings.iter().map(|(n, t)| format!("{n} {:.0}", t * 1000.0)).collect();
         println!("    ms: {}", laps.join(", "));
     }
