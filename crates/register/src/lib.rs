@@ -496,12 +496,33 @@ fn principal_restarts(
         .take(1)
         .flat_map(|h| group.iter().map(move |q| h.compose(&Pose::new(*q, c - *q * c))))
         .collect();
-    let mut scored: Vec<(usize, usize, Pose)> = cands
+    // Successive halving (Jamieson & Talwalkar 2016): every candidate gets 3 iterations, the
+    // best 8 of them the other 5.
+    let tau = 2.0 * opt.min_gate_m;
+    let sc = |p: &Pose| (icp::score(index, &tiny, p, tau) * 1000.0) as usize;
+    let mut first: Vec<(usize, usize, icp::IcpResult)> = cands
         .par_iter()
         .enumerate()
         .map(|(k, p)| {
-            let r = icp::icp(index, &tiny, *p, &quick);
-            ((icp::score(index, &tiny, &r.pose, 2.0 * opt.min_gate_m) * 1000.0) as usize, k, r.pose)
+            let r = icp::icp(index, &tiny, *p, &IcpOptions { max_iter: 3, ..quick });
+            (sc(&r.pose), k, r)
+        })
+        .collect();
+    first.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    first.truncate(8);
+    let mut scored: Vec<(usize, usize, Pose)> = first
+        .par_iter()
+        .map(|&(s0, k, r)| {
+            if r.converged {
+                return (s0, k, r.pose);
+            }
+            let r = icp::icp(
+                index,
+                &tiny,
+                r.pose,
+                &IcpOptions { max_iter: quick.max_iter - 3, gate_m: r.gate_m, ..quick },
+            );
+            (sc(&r.pose), k, r.pose)
         })
         .collect();
     scored.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
