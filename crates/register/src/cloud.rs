@@ -19,7 +19,8 @@ pub fn voxel_downsample(
     min_count: usize,
 ) -> (Vec<DVec3>, Vec<Option<DVec3>>, Vec<usize>) {
     use std::collections::HashMap;
-    let mut cells: HashMap<(i64, i64, i64), usize> = HashMap::with_capacity(points.len() / 4 + 1);
+    let mut cells: HashMap<(i64, i64, i64), usize, std::hash::BuildHasherDefault<CellHasher>> =
+        HashMap::with_capacity_and_hasher(points.len() / 4 + 1, Default::default());
     let mut acc: Vec<(DVec3, DVec3, usize)> = Vec::new();
     for (i, p) in points.iter().enumerate() {
         let key = ((p.x / voxel).floor() as i64, (p.y / voxel).floor() as i64, (p.z / voxel).floor() as i64);
@@ -44,6 +45,32 @@ pub fn voxel_downsample(
         }
     }
     (out_p, out_n, counts)
+}
+
+/// A fast hash of cell keys (multiply and rotate, as rustc's FxHash); no defence against
+/// chosen keys is needed here. Only lookups use it: cells keep their order of first
+/// occurrence.
+#[derive(Default)]
+struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(*b as u64);
+        }
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
 }
 
 /// The unit normal of the plane fitted to the `k` nearest points of each point (PCA: the
