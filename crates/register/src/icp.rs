@@ -82,14 +82,32 @@ struct Match {
 }
 
 fn matches(index: &ModelIndex, points: &[DVec3], model_from_world: &Pose, gate: f64) -> Vec<Match> {
+    let mut hints = vec![u32::MAX; points.len()];
+    matches_from(index, points, model_from_world, gate, &mut hints)
+}
+
+/// The matches within `gate`, each point's search started from its sample in `hints` (its
+/// match of the previous iteration, `u32::MAX` for none), which is then updated; the result
+/// does not depend on the hints.
+fn matches_from(
+    index: &ModelIndex,
+    points: &[DVec3],
+    model_from_world: &Pose,
+    gate: f64,
+    hints: &mut [u32],
+) -> Vec<Match> {
     let g2 = gate * gate;
     points
         .par_chunks(CHUNK)
-        .map(|c| {
+        .zip(hints.par_chunks_mut(CHUNK))
+        .map(|(c, h)| {
             c.iter()
-                .filter_map(|&pw| {
+                .zip(h.iter_mut())
+                .filter_map(|(&pw, hint)| {
                     let p = model_from_world.apply(pw);
-                    let (i, d2) = index.tree.nearest(p, g2)?;
+                    let found = index.tree.nearest_from(p, g2, *hint);
+                    *hint = found.map_or(u32::MAX, |f| f.0);
+                    let (i, d2) = found?;
                     let q = index.tree.points()[i as usize];
                     let n = index.normals[i as usize];
                     Some(Match { r: n.dot(p - q), d: d2.sqrt(), p, n })
@@ -134,9 +152,10 @@ pub fn icp(index: &ModelIndex, points: &[DVec3], start: Pose, opt: &IcpOptions) 
     let mut gate = opt.gate_m.max(opt.min_gate_m);
     let mut iterations = 0;
     let mut converged = false;
+    let mut hints = vec![u32::MAX; points.len()];
     while iterations < opt.max_iter {
         iterations += 1;
-        let mut ms = matches(index, points, &g, gate);
+        let mut ms = matches_from(index, points, &g, gate, &mut hints);
         if ms.len() < 12 {
             break;
         }
@@ -234,21 +253,40 @@ pub struct Fit {
 pub fn evaluate(index: &ModelIndex, points: &[DVec3], pose: &Pose, gate: f64, min_sigma: f64) -> Fit {
     let g = pose.inverse();
     let ms = matches(index, points, &g, gate);
-    let mut abs_r: Vec<f64> = ms.iter().map(|m| m.r.abs()).collect();
+    let mut abs_r: Vec<f64> = ms.par_iter().map(|m| m.r.abs()).collect();
     let sigma = (1.4826 * median(&mut abs_r)).max(min_sigma);
-    let inl: Vec<&Match> = ms.iter().filter(|m| m.r.abs() <= 3.0 * sigma).collect();
+    // Sums per chunk of the matches, added in chunk order (the same at any thread count).
+    let sums: Vec<(Matrix6<f64>, f64, DVec3, DVec3, usize)> = ms
+        .par_chunks(CHUNK)
+        .map(|c| {
+            let mut h = Matrix6::<f64>::zeros();
+            let mut ss = 0.0;
+            let mut lo = DVec3::splat(f64::INFINITY);
+            let mut hi = DVec3::splat(f64::NEG_INFINITY);
+            let mut n = 0;
+            for m in c.iter().filter(|m| m.r.abs() <= 3.0 * sigma) {
+                let j = jacobian(m);
+                h += j * j.transpose();
+                ss += m.r * m.r;
+                lo = lo.min(m.p);
+                hi = hi.max(m.p);
+                n += 1;
+            }
+            (h, ss, lo, hi, n)
+        })
+        .collect();
     let mut h = Matrix6::<f64>::zeros();
     let mut ss = 0.0;
     let mut lo = DVec3::splat(f64::INFINITY);
     let mut hi = DVec3::splat(f64::NEG_INFINITY);
-    for m in &inl {
-        let j = jacobian(m);
-        h += j * j.transpose();
-        ss += m.r * m.r;
-        lo = lo.min(m.p);
-        hi = hi.max(m.p);
+    let mut n = 0;
+    for (h2, ss2, lo2, hi2, n2) in sums {
+        h += h2;
+        ss += ss2;
+        lo = lo.min(lo2);
+        hi = hi.max(hi2);
+        n += n2;
     }
-    let n = inl.len();
     let rms = if n > 0 { (ss / n as f64).sqrt() } else { f64::NAN };
     let var = if n > 6 { ss / (n - 6) as f64 } else { f64::NAN };
     let twist_cov = h.try_inverse().map(|hi| hi * var).filter(|c| c.iter().all(|v| v.is_finite()));

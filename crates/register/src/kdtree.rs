@@ -20,6 +20,8 @@ pub struct KdTree {
     /// Point indices, permuted so every leaf is a contiguous range.
     idx: Vec<u32>,
     nodes: Vec<Node>,
+    /// Bounds of the points (min, max).
+    bounds: (DVec3, DVec3),
 }
 
 impl KdTree {
@@ -30,10 +32,14 @@ impl KdTree {
             sorted: Vec::new(),
             idx: (0..points.len() as u32).collect(),
             nodes: Vec::new(),
+            bounds: points
+                .iter()
+                .fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(lo, hi), &p| {
+                    (lo.min(p), hi.max(p))
+                }),
         };
         if !points.is_empty() {
-            let n = tree.idx.len();
-            tree.build(0, n);
+            tree.nodes = build(&tree.pts, &mut tree.idx, 0);
         }
         tree.sorted = tree.idx.iter().map(|&i| tree.pts[i as usize]).collect();
         tree
@@ -54,49 +60,51 @@ impl KdTree {
         &self.pts
     }
 
-    fn build(&mut self, start: usize, end: usize) -> u32 {
-        let id = self.nodes.len() as u32;
-        if end - start <= LEAF {
-            self.nodes.push(Node::Leaf { start: start as u32, end: end as u32 });
-            return id;
-        }
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for &i in &self.idx[start..end] {
-            lo = lo.min(self.pts[i as usize]);
-            hi = hi.max(self.pts[i as usize]);
-        }
-        let ext = hi - lo;
-        let dim = if ext.x >= ext.y && ext.x >= ext.z {
-            0
-        } else if ext.y >= ext.z {
-            1
-        } else {
-            2
-        };
-        let mid = (start + end) / 2;
-        let pts = &self.pts;
-        self.idx[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
-            pts[a as usize][dim].total_cmp(&pts[b as usize][dim])
-        });
-        let val = self.pts[self.idx[mid] as usize][dim];
-        self.nodes.push(Node::Leaf { start: 0, end: 0 });
-        let left = self.build(start, mid);
-        let right = self.build(mid, end);
-        self.nodes[id as usize] = Node::Split { dim: dim as u8, val, left, right };
-        id
-    }
-
     /// The nearest point within `sqrt(max_d2)` of `q`: its index and squared distance.
     pub fn nearest(&self, q: DVec3, max_d2: f64) -> Option<(u32, f64)> {
         if self.nodes.is_empty() {
             return None;
         }
         let mut best = (u32::MAX, max_d2);
-        self.nearest_in(0, q, &mut best);
+        self.nearest_root(q, &mut best);
         (best.0 != u32::MAX).then_some(best)
     }
 
-    fn nearest_in(&self, node: u32, q: DVec3, best: &mut (u32, f64)) {
+    /// The search from the root, its cell the points' bounds: per axis the offset of `q` from
+    /// the cell, their squared sum a lower bound of the distance of every point in the cell
+    /// (Arya & Mount 1993's incremental distance), so that cells farther than the best so far
+    /// are skipped whole, not only those beyond one splitting plane.
+    fn nearest_root(&self, q: DVec3, best: &mut (u32, f64)) {
+        let (lo, hi) = self.bounds;
+        let off = (lo - q).max(DVec3::ZERO) - (q - hi).max(DVec3::ZERO);
+        let rd = off.length_squared();
+        if rd <= best.1 * (1.0 + 1e-12) {
+            self.nearest_in(0, q, rd, &mut off.to_array(), best);
+        }
+    }
+
+    /// [`nearest`](Self::nearest) with a guess: `hint`, a point index (`u32::MAX` for none),
+    /// bounds the search by its own distance when that is within the limit, which prunes most
+    /// of the tree when the guess is good (ICP's match of the previous iteration). The answer
+    /// is the same as without the guess (the nearest, the lowest index among equals).
+    pub fn nearest_from(&self, q: DVec3, max_d2: f64, hint: u32) -> Option<(u32, f64)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut best = (u32::MAX, max_d2);
+        if let Some(h) = self.pts.get(hint as usize) {
+            let d2 = (*h - q).length_squared();
+            if d2 <= max_d2 {
+                best = (hint, d2);
+            }
+        }
+        self.nearest_root(q, &mut best);
+        (best.0 != u32::MAX).then_some(best)
+    }
+
+    /// The nearest point of `node`'s cell, `rd` the squared distance of `q` from the cell and
+    /// `off` its offsets per axis.
+    fn nearest_in(&self, node: u32, q: DVec3, rd: f64, off: &mut [f64; 3], best: &mut (u32, f64)) {
         match self.nodes[node as usize] {
             Node::Leaf { start, end } => {
                 for k in start as usize..end as usize {
@@ -107,11 +115,19 @@ impl KdTree {
                 }
             }
             Node::Split { dim, val, left, right } => {
-                let d = q[dim as usize] - val;
+                let dim = dim as usize;
+                let d = q[dim] - val;
                 let (near, far) = if d < 0.0 { (left, right) } else { (right, left) };
-                self.nearest_in(near, q, best);
-                if d * d <= best.1 {
-                    self.nearest_in(far, q, best);
+                self.nearest_in(near, q, rd, off, best);
+                // The far cell: its offset along `dim` becomes the distance to the plane.
+                let old = off[dim];
+                // (A relative slack covers the rounding of the running sum, so no point as
+                // near as the best is ever skipped.)
+                let far_rd = rd - old * old + d * d;
+                if far_rd <= best.1 * (1.0 + 1e-12) {
+                    off[dim] = d;
+                    self.nearest_in(far, q, far_rd, off, best);
+                    off[dim] = old;
                 }
             }
         }
@@ -177,10 +193,83 @@ impl KdTree {
     }
 }
 
+/// Points above which the two halves of a cell are built in parallel.
+const PARALLEL_BUILD: usize = 16_384;
+
+/// The nodes of the subtree over `idx` (whose first entry is at `offset` in the whole
+/// permutation), in depth-first order, root first: a median split on the cell's widest axis.
+/// Large cells build their halves in parallel; the tree is the same at any thread count.
+fn build(pts: &[DVec3], idx: &mut [u32], offset: usize) -> Vec<Node> {
+    let mut nodes = Vec::new();
+    build_into(pts, idx, offset, &mut nodes);
+    nodes
+}
+
+/// [`build`], appending to `nodes` (ids are positions in `nodes`).
+fn build_into(pts: &[DVec3], idx: &mut [u32], offset: usize, nodes: &mut Vec<Node>) {
+    let n = idx.len();
+    if n <= LEAF {
+        nodes.push(Node::Leaf { start: offset as u32, end: (offset + n) as u32 });
+        return;
+    }
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for &i in idx.iter() {
+        lo = lo.min(pts[i as usize]);
+        hi = hi.max(pts[i as usize]);
+    }
+    let ext = hi - lo;
+    let dim = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
+    let mid = n / 2;
+    idx.select_nth_unstable_by(mid, |&a, &b| pts[a as usize][dim].total_cmp(&pts[b as usize][dim]));
+    let val = pts[idx[mid] as usize][dim];
+    let id = nodes.len();
+    nodes.push(Node::Leaf { start: 0, end: 0 });
+    let (li, ri) = idx.split_at_mut(mid);
+    let (left, right) = if n > PARALLEL_BUILD {
+        let (a, b) = rayon::join(|| build(pts, li, offset), || build(pts, ri, offset + mid));
+        // Append both subtrees, their child ids shifted to their new positions.
+        let base_l = nodes.len() as u32;
+        let base_r = base_l + a.len() as u32;
+        for (sub, base) in [(a, base_l), (b, base_r)] {
+            nodes.extend(sub.into_iter().map(|nd| match nd {
+                Node::Split { dim, val, left, right } => {
+                    Node::Split { dim, val, left: left + base, right: right + base }
+                }
+                leaf => leaf,
+            }));
+        }
+        (base_l, base_r)
+    } else {
+        let l = nodes.len() as u32;
+        build_into(pts, li, offset, nodes);
+        let r = nodes.len() as u32;
+        build_into(pts, ri, offset + mid, nodes);
+        (l, r)
+    };
+    nodes[id] = Node::Split { dim: dim as u8, val, left, right };
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    #[test]
+    fn the_tree_does_not_depend_on_the_thread_count() {
+        let mut rng = Rng::new(3);
+        let pts: Vec<DVec3> = (0..40_000).map(|_| DVec3::new(rng.f64(), rng.f64(), rng.f64())).collect();
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let a = one.install(|| KdTree::new(&pts));
+        let b = KdTree::new(&pts);
+        assert_eq!(a.idx, b.idx);
+        assert_eq!(format!("{:?}", a.nodes), format!("{:?}", b.nodes));
+    }
 
     #[test]
     fn queries_match_brute_force() {
@@ -192,6 +281,9 @@ mod tests {
             let brute =
                 (0..pts.len()).min_by(|&a, &b| (pts[a] - q).length().total_cmp(&(pts[b] - q).length()));
             assert_eq!(tree.nearest(q, f64::INFINITY).map(|b| b.0 as usize), brute);
+            for hint in [0u32, 17, 2999, u32::MAX] {
+                assert_eq!(tree.nearest_from(q, 0.01, hint), tree.nearest(q, 0.01));
+            }
             let mut w = Vec::new();
             tree.within(q, 0.05, &mut w);
             let n = pts.iter().filter(|p| (**p - q).length() <= 0.05).count();

@@ -25,6 +25,7 @@ use std::path::Path;
 use glam::{DMat3, DVec2, DVec3};
 use inlay_core::NameTable;
 use inlay_io::IoError;
+use rayon::prelude::*;
 use serde::Serialize;
 
 pub use cloud::PointCloud;
@@ -97,6 +98,9 @@ impl Default for RegisterSettings {
     }
 }
 
+/// One model sample in this many indexes the search among starts.
+const COARSE_STEP: usize = 4;
+
 /// Fewest measured points registration accepts.
 pub const MIN_POINTS: usize = 200;
 /// Fewest inlier fraction of the points near the placed model for a registration to stand.
@@ -156,6 +160,9 @@ pub struct Registration {
     pub model_size_m: f64,
     /// The points' size: the diagonal of their 1st–99th percentile bounds (m).
     pub points_size_m: f64,
+    /// Wall time of each step (name, seconds), in order.
+    #[serde(skip)]
+    pub timings: Vec<(&'static str, f64)>,
 }
 
 impl Registration {
@@ -180,16 +187,18 @@ pub fn robust_size(points: &[DVec3]) -> f64 {
     if points.is_empty() {
         return 0.0;
     }
-    let mut d = DVec3::ZERO;
-    for axis in 0..3 {
-        let mut v: Vec<f64> = points.iter().map(|p| p[axis]).collect();
-        let lo = (v.len() as f64 * 0.01) as usize;
-        let hi = ((v.len() as f64 * 0.99) as usize).min(v.len() - 1);
-        let a = *v.select_nth_unstable_by(lo, f64::total_cmp).1;
-        let b = *v.select_nth_unstable_by(hi, f64::total_cmp).1;
-        d[axis] = b - a;
-    }
-    d.length()
+    let d: Vec<f64> = (0..3)
+        .into_par_iter()
+        .map(|axis| {
+            let mut v: Vec<f64> = points.iter().map(|p| p[axis]).collect();
+            let lo = (v.len() as f64 * 0.01) as usize;
+            let hi = ((v.len() as f64 * 0.99) as usize).min(v.len() - 1);
+            let a = *v.select_nth_unstable_by(lo, f64::total_cmp).1;
+            let b = *v.select_nth_unstable_by(hi, f64::total_cmp).1;
+            b - a
+        })
+        .collect();
+    DVec3::new(d[0], d[1], d[2]).length()
 }
 
 fn mm(v: f64) -> String {
@@ -211,6 +220,7 @@ pub fn register(
     cloud: &PointCloud,
     s: &RegisterSettings,
 ) -> Result<Registration, RegisterError> {
+    let mut clock = Clock::new();
     let total = cloud.points.len();
     if total < MIN_POINTS {
         return Err(RegisterError::TooFewPoints(format!(
@@ -228,6 +238,7 @@ pub fn register(
     //    ground for a resting object.
     let plane_eps = if s.resting { ground_band(&cloud.points, hi.z - lo.z) } else { 0.0 };
     let mut sel: Vec<usize> = (0..total)
+        .into_par_iter()
         .filter(|&i| {
             let p = cloud.points[i];
             s.near_xy.is_none_or(|c| (DVec2::new(p.x, p.y) - c).length() <= size_m)
@@ -250,6 +261,7 @@ pub fn register(
     let normals: Option<Vec<DVec3>> = cloud.normals.as_ref().map(|ns| sel.iter().map(|&i| ns[i]).collect());
     sel.clear();
     let points_size = robust_size(&points);
+    clock.lap("select");
     // 2. Units: a model much larger than all the points, or smaller than their spacing.
     let units_msg = |note: String| {
         format!(
@@ -261,25 +273,45 @@ pub fn register(
     if size_m > 2.0 * points_size.max(all_size.min(points_size * 4.0)) {
         return Err(RegisterError::Units(units_msg(String::new())));
     }
-    let spacing = median_spacing(&points);
+    // 3. The model's surface: area-weighted samples with normals (drawn while the points'
+    //    spacing is measured).
+    let (spacing, (samples, index, coarse)) = rayon::join(
+        || median_spacing(&points),
+        || {
+            let samples = model.sample_surface(s.model_samples, s.seed ^ 0x5A17);
+            let index = ModelIndex::new(&samples, model.area());
+            // A quarter of the samples (every 4th: still area-weighted) for the searches
+            // among starts, where far-off poses make every query's search ball large.
+            let coarse = ModelIndex::new(
+                &Samples {
+                    points: samples.points.iter().step_by(COARSE_STEP).copied().collect(),
+                    normals: samples.normals.iter().step_by(COARSE_STEP).copied().collect(),
+                },
+                model.area(),
+            );
+            (samples, index, coarse)
+        },
+    );
     if size_m < 8.0 * spacing {
         return Err(RegisterError::Units(units_msg(format!(
             ", less than 8 point spacings of {}",
             mm(spacing)
         ))));
     }
-    // 3. The model's surface: area-weighted samples with normals.
-    let samples = model.sample_surface(s.model_samples, s.seed ^ 0x5A17);
-    let index = ModelIndex::new(&samples, model.area());
+    clock.lap("spacing, samples, index");
     let min_gate = (3.0 * index.spacing).max(2.0 * spacing);
     let stride = points.len().div_ceil(s.icp_points.max(100));
     let icp_pts: Vec<DVec3> = points.iter().step_by(stride).copied().collect();
     // 4. Global start.
     let (starts, start_kind, gate0) = if s.resting {
-        (resting_search(model, &index, &points, min_gate, s), "resting-search", size_m / 8.0)
+        (resting_search(model, &coarse, &points, min_gate, s), "resting-search", size_m / 8.0)
     } else {
         let voxel = size_m / 25.0;
-        (global_start(&samples, &points, normals.as_deref(), voxel, s), "fpfh-ransac", 3.0 * voxel)
+        (
+            global_start(&samples, &points, normals.as_deref(), voxel, s, &mut clock),
+            "fpfh-ransac",
+            3.0 * voxel,
+        )
     };
     if starts.is_empty() {
         return Err(RegisterError::NoOverlap(format!(
@@ -287,6 +319,7 @@ pub fn register(
             hint_units(size_m, points_size)
         )));
     }
+    clock.lap("global start");
     // 5. Robust trimmed point-to-plane ICP from each start; the best explained points win.
     let opt = IcpOptions {
         max_iter: 30,
@@ -298,23 +331,33 @@ pub fn register(
         tukey: false,
     };
     let small: Vec<DVec3> = icp_pts.iter().step_by(icp_pts.len().div_ceil(3000)).copied().collect();
-    let starts = if s.resting { starts } else { principal_restarts(&samples, &index, &small, &starts, &opt) };
+    let starts =
+        if s.resting { starts } else { principal_restarts(&samples, &coarse, &small, &starts, &opt) };
+    clock.lap("principal restarts");
     let tau = 2.0 * min_gate;
+    // (The starts run in parallel; the first of the best scores wins, as in order.)
+    let runs: Vec<(f64, icp::IcpResult)> = starts
+        .par_iter()
+        .map(|start| {
+            let res = icp::icp(&coarse, &small, *start, &IcpOptions { max_iter: 20, ..opt });
+            (icp::score(&coarse, &small, &res.pose, tau), res)
+        })
+        .collect();
     let mut best: Option<(f64, icp::IcpResult)> = None;
-    for start in &starts {
-        let res = icp::icp(&index, &small, *start, &IcpOptions { max_iter: 20, ..opt });
-        let sc = icp::score(&index, &small, &res.pose, tau);
+    for (sc, res) in runs {
         if best.as_ref().is_none_or(|b| sc > b.0) {
             best = Some((sc, res));
         }
     }
     let (_, first) = best.expect("at least one start");
+    clock.lap("icp starts");
     let res = icp::icp(
         &index,
         &icp_pts,
         first.pose,
         &IcpOptions { gate_m: 2.0 * first.gate_m, tukey: true, ..opt },
     );
+    clock.lap("icp");
     // A last few Tukey-weighted steps on up to 4 times as many points (the subsample's own
     // scatter is then no longer the limit).
     let polish_pts: Vec<DVec3> =
@@ -330,12 +373,14 @@ pub fn register(
         icp::IcpResult { iterations: 0, ..res }
     };
     let res = icp::IcpResult { iterations: first.iterations + res.iterations + polish.iterations, ..polish };
+    clock.lap("polish");
     // 6. The result on every point near the object, and whether it stands.
     let fit = icp::evaluate(&index, &points, &res.pose, res.gate_m, 0.25 * index.spacing);
+    clock.lap("evaluate");
     let g = res.pose.inverse();
     let margin = DVec3::splat(0.1 * size_m);
     let near = points
-        .iter()
+        .par_iter()
         .filter(|&&p| {
             let q = g.apply(p);
             q.cmpge(lo - margin).all() && q.cmple(hi + margin).all()
@@ -369,6 +414,7 @@ pub fn register(
         )));
     }
     let cov = world_covariance(&fit.twist_cov, res.pose.r);
+    clock.lap("near+covariance");
     Ok(Registration {
         pose: res.pose,
         start: start_kind,
@@ -384,7 +430,26 @@ pub fn register(
         iterations: res.iterations,
         model_size_m: size_m,
         points_size_m: points_size,
+        timings: clock.laps,
     })
+}
+
+/// Wall time per step.
+struct Clock {
+    last: std::time::Instant,
+    laps: Vec<(&'static str, f64)>,
+}
+
+impl Clock {
+    fn new() -> Self {
+        Self { last: std::time::Instant::now(), laps: Vec::new() }
+    }
+
+    fn lap(&mut self, name: &'static str) {
+        let now = std::time::Instant::now();
+        self.laps.push((name, (now - self.last).as_secs_f64()));
+        self.last = now;
+    }
 }
 
 /// Feature matches on nearly flat or symmetric parts often give a pose that is right up to a
@@ -398,7 +463,6 @@ fn principal_restarts(
     starts: &[Pose],
     opt: &IcpOptions,
 ) -> Vec<Pose> {
-    use rayon::prelude::*;
     let n = samples.points.len() as f64;
     let c = samples.points.iter().copied().sum::<DVec3>() / n;
     let mut m = nalgebra::Matrix3::<f64>::zeros();
@@ -434,12 +498,33 @@ fn principal_restarts(
         .take(1)
         .flat_map(|h| group.iter().map(move |q| h.compose(&Pose::new(*q, c - *q * c))))
         .collect();
-    let mut scored: Vec<(usize, usize, Pose)> = cands
+    // Successive halving (Jamieson & Talwalkar 2016): every candidate gets 3 iterations, the
+    // best 8 of them the other 5.
+    let tau = 2.0 * opt.min_gate_m;
+    let sc = |p: &Pose| (icp::score(index, &tiny, p, tau) * 1000.0) as usize;
+    let mut first: Vec<(usize, usize, icp::IcpResult)> = cands
         .par_iter()
         .enumerate()
         .map(|(k, p)| {
-            let r = icp::icp(index, &tiny, *p, &quick);
-            ((icp::score(index, &tiny, &r.pose, 2.0 * opt.min_gate_m) * 1000.0) as usize, k, r.pose)
+            let r = icp::icp(index, &tiny, *p, &IcpOptions { max_iter: 3, ..quick });
+            (sc(&r.pose), k, r)
+        })
+        .collect();
+    first.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    first.truncate(8);
+    let mut scored: Vec<(usize, usize, Pose)> = first
+        .par_iter()
+        .map(|&(s0, k, r)| {
+            if r.converged {
+                return (s0, k, r.pose);
+            }
+            let r = icp::icp(
+                index,
+                &tiny,
+                r.pose,
+                &IcpOptions { max_iter: quick.max_iter - 3, gate_m: r.gate_m, ..quick },
+            );
+            (sc(&r.pose), k, r.pose)
         })
         .collect();
     scored.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
@@ -486,17 +571,84 @@ fn hint_units(size_m: f64, points_size: f64) -> String {
     }
 }
 
-/// The median nearest-neighbour distance of (a subsample of) the points.
+/// The median nearest-neighbour distance of every `step`-th point (about 500 of them) among
+/// all the points. Rather than a tree over all the points, one pass gathers the points that
+/// fall in the cells of a grid around those ~500 (cells of side h = the bounds' largest
+/// extent over ∛n, wider than the spacing of a scanned surface); a neighbour found within h
+/// is then the nearest, and a query without one is answered by brute force.
 fn median_spacing(points: &[DVec3]) -> f64 {
-    let tree = kdtree::KdTree::new(points);
     let step = (points.len() / 500).max(1);
-    let mut nn = Vec::new();
-    let mut d: Vec<f64> = points
-        .iter()
-        .step_by(step)
-        .map(|&p| {
-            tree.knn(p, 2, &mut nn);
-            nn.get(1).map_or(0.0, |e| e.0.sqrt())
+    let queries: Vec<usize> = (0..points.len()).step_by(step).collect();
+    let (lo, hi) =
+        points.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), &p| {
+            (a.min(p), b.max(p))
+        });
+    let h = (hi - lo).max_element() / (points.len() as f64).cbrt();
+    if !(h > 0.0 && h.is_finite()) {
+        return 0.0;
+    }
+    // A dense grid of at most (∛n + 1)³ cells over the bounds.
+    let dims = ((hi - lo) / h).floor().as_i64vec3() + 1;
+    let cell = |p: DVec3| ((p - lo) / h).floor().as_i64vec3().min(dims - 1);
+    let linear = |c: glam::I64Vec3| ((c.z * dims.y + c.y) * dims.x + c.x) as usize;
+    let around = move |c: glam::I64Vec3| {
+        (-1..=1)
+            .flat_map(move |dz| {
+                (-1..=1).flat_map(move |dy| (-1..=1).map(move |dx| c + glam::I64Vec3::new(dx, dy, dz)))
+            })
+            .filter(move |k| k.cmpge(glam::I64Vec3::ZERO).all() && k.cmplt(dims).all())
+    };
+    // The cells around the queries, then the points in them (in point order).
+    let mut slot = vec![u32::MAX; (dims.x * dims.y * dims.z) as usize];
+    let mut cells: Vec<Vec<u32>> = Vec::new();
+    for &q in &queries {
+        for k in around(cell(points[q])) {
+            let s = &mut slot[linear(k)];
+            if *s == u32::MAX {
+                *s = cells.len() as u32;
+                cells.push(Vec::new());
+            }
+        }
+    }
+    let hits: Vec<(u32, u32)> = points
+        .par_iter()
+        .enumerate()
+        .filter_map(|(i, &p)| {
+            let s = slot[linear(cell(p))];
+            (s != u32::MAX).then_some((s, i as u32))
+        })
+        .collect();
+    for (s, i) in hits {
+        cells[s as usize].push(i);
+    }
+    let mut d: Vec<f64> = queries
+        .par_iter()
+        .map(|&qi| {
+            let q = points[qi];
+            // The two smallest squared distances, the query's own 0 among them.
+            let two_nearest = |it: &mut dyn Iterator<Item = DVec3>| {
+                let mut two = [f64::INFINITY; 2];
+                for p in it {
+                    let d2 = (p - q).length_squared();
+                    if d2 < two[0] {
+                        two = [d2, two[0]];
+                    } else if d2 < two[1] {
+                        two[1] = d2;
+                    }
+                }
+                two[1]
+            };
+            let mut near = around(cell(q))
+                .flat_map(|k| cells[slot[linear(k)] as usize].iter().map(|&i| points[i as usize]));
+            let mut d2 = two_nearest(&mut near);
+            if !(d2.sqrt() <= 0.999 * h) {
+                d2 = two_nearest(&mut points.iter().copied());
+            }
+            if d2.is_finite() {
+                d2.sqrt()
+            } else {
+                0.0
+            }
         })
         .collect();
     let m = d.len() / 2;
@@ -537,10 +689,12 @@ fn global_start(
     normals: Option<&[DVec3]>,
     voxel: f64,
     s: &RegisterSettings,
+    clock: &mut Clock,
 ) -> Vec<Pose> {
     // Scene key points: cells holding at least 15 % of the typical (point-weighted median)
     // cell's count, at least 2.
     let (kp, kn, counts) = cloud::voxel_downsample(points, normals, voxel, 1);
+    clock.lap("gs voxel");
     // The point-weighted median cell count: the count of the cell a typical point falls in.
     let mut sorted = counts.clone();
     sorted.sort_unstable();
@@ -572,14 +726,18 @@ fn global_start(
         DVec3::Z + away.normalize_or_zero() * 0.5
     });
     let sn: Vec<DVec3> = sn.iter().zip(&fitted).map(|(m, f)| m.unwrap_or(*f)).collect();
+    clock.lap("gs normals");
     // Model key points on the same grid.
     let (mp, mn, _) = cloud::voxel_downsample(&samples.points, Some(&samples.normals), voxel, 1);
     let mn: Vec<DVec3> = mn.iter().map(|n| n.unwrap_or(DVec3::Z)).collect();
     let radius = 5.0 * voxel;
     let fm = global::fpfh(&mp, &mn, radius);
     let fs = global::fpfh(&sp, &sn, radius);
+    clock.lap("gs fpfh");
     let corr = global::correspondences(&fm, &fs);
+    clock.lap("gs corr");
     let hyps = global::ransac(&fm.points, &fs.points, &corr, 1.5 * voxel, 3.0 * voxel, 50_000, 0.999, s.seed);
+    clock.lap("gs ransac");
     // Re-score the best hypotheses by their fitness over all key points (scene key points
     // within 1.5 voxels of a model key point), not only over the correspondences.
     let mtree = kdtree::KdTree::new(&fm.points);
@@ -650,4 +808,42 @@ fn resting_search(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_median_spacing_is_that_of_a_tree_search() {
+        let mut rng = rng::Rng::new(9);
+        // A noisy plane with a few far points, and a cloud that fills a cube.
+        for cube in [false, true] {
+            let pts: Vec<DVec3> = (0..20_000)
+                .map(|i| {
+                    let z = if cube {
+                        rng.f64()
+                    } else if i % 50 == 0 {
+                        3.0 * rng.f64()
+                    } else {
+                        0.001 * rng.normal()
+                    };
+                    DVec3::new(rng.f64(), rng.f64(), z)
+                })
+                .collect();
+            let tree = kdtree::KdTree::new(&pts);
+            let mut nn = Vec::new();
+            let mut d: Vec<f64> = pts
+                .iter()
+                .step_by(40)
+                .map(|&p| {
+                    tree.knn(p, 2, &mut nn);
+                    nn[1].0.sqrt()
+                })
+                .collect();
+            let m = d.len() / 2;
+            let want = *d.select_nth_unstable_by(m, f64::total_cmp).1;
+            assert_eq!(median_spacing(&pts), want, "cube {cube}");
+        }
+    }
 }
