@@ -302,27 +302,38 @@ pub fn ground_from_pixels(
         return Err(PolygonError::TooFewPoints(pixels.len()));
     }
     check_camera_sees_plane(camera, z)?;
-    let center = camera.center_world();
-    let (w, h) = (camera.width as f64, camera.height as f64);
     let mut points = Vec::with_capacity(pixels.len());
-    for (index, &[x, y]) in pixels.iter().enumerate() {
-        if !(x.is_finite() && y.is_finite()) {
-            return Err(PolygonError::NonFinite(index));
-        }
-        if x < -0.5 || y < -0.5 || x > w - 0.5 || y > h - 0.5 {
-            return Err(PolygonError::OffImage { index, x, y, width: camera.width, height: camera.height });
-        }
-        // The clicked pixel is on the real (distorted) image: undistort to the pinhole ray.
-        let n_d = camera.normalized_from_pixel(DVec2::new(x, y));
-        let n = camera.dist.undistort(n_d).ok_or(PolygonError::NonFinite(index))?;
-        let d = camera.world_from_camera_dir(DVec3::new(n.x, n.y, 1.0));
-        let t = (z - center.z) / d.z;
-        if !(d.z < 0.0 && t.is_finite() && t > 0.0) {
-            return Err(PolygonError::AboveHorizon { index, x, y });
-        }
-        points.push((center + d * t).truncate());
+    for (index, &px) in pixels.iter().enumerate() {
+        points.push(ground_point_from_pixel(camera, px, z, index)?);
     }
     GroundPolygon::new(z, points)
+}
+
+/// Where the ray through a pixel of the plate (the lens's distorted image, pixel centres at
+/// integers) meets the plane Z = z: (x, y) in world metres. `index` names the point in errors.
+pub fn ground_point_from_pixel(
+    camera: &PinholeCamera,
+    [x, y]: [f64; 2],
+    z: f64,
+    index: usize,
+) -> Result<DVec2, PolygonError> {
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    if !(x.is_finite() && y.is_finite()) {
+        return Err(PolygonError::NonFinite(index));
+    }
+    if x < -0.5 || y < -0.5 || x > w - 0.5 || y > h - 0.5 {
+        return Err(PolygonError::OffImage { index, x, y, width: camera.width, height: camera.height });
+    }
+    // The clicked pixel is on the real (distorted) image: undistort to the pinhole ray.
+    let center = camera.center_world();
+    let n_d = camera.normalized_from_pixel(DVec2::new(x, y));
+    let n = camera.dist.undistort(n_d).ok_or(PolygonError::NonFinite(index))?;
+    let d = camera.world_from_camera_dir(DVec3::new(n.x, n.y, 1.0));
+    let t = (z - center.z) / d.z;
+    if !(d.z < 0.0 && t.is_finite() && t > 0.0) {
+        return Err(PolygonError::AboveHorizon { index, x, y });
+    }
+    Ok((center + d * t).truncate())
 }
 
 /// A polygon from world points, each of which must lie on the plane Z = z.

@@ -28,6 +28,8 @@ pub(crate) fn router(state: Arc<AppState>) -> Router {
         .route("/api/state", get(project_state))
         .route("/api/polygon", put(save_polygon))
         .route("/api/grid", get(grid))
+        .route("/api/objects", get(list_objects).post(add_object))
+        .route("/api/objects/{index}", put(edit_object))
         .route("/api/run", post(run))
         .route("/api/cancel", post(cancel))
         .route("/api/events", get(events))
@@ -275,4 +277,238 @@ async fn file(State(s): State<Arc<AppState>>, UrlPath(path): UrlPath<String>) ->
     let bytes = inlay_io::read_bytes(&full, inlay_core::FileKind::Image)
         .map_err(|e| Problem(StatusCode::NOT_FOUND, e.to_string()))?;
     Ok(([(header::CONTENT_TYPE, kind)], Body::from(bytes)).into_response())
+}
+
+/// The built-in box's model, written into the project when a box is first added.
+const BOX_MODEL: &str = "objects/studio_box.obj";
+
+/// A scene object's place on the table as the page shows it: its ground position and, through
+/// the lens, its footprint's outline and its vertical axis in pixels.
+#[derive(Serialize)]
+struct ObjectView {
+    index: usize,
+    kind: String,
+    proxy: bool,
+    position_m: [f64; 3],
+    rotate_z_deg: f64,
+    scale: f64,
+    /// What the page's size field edits: a sphere's radius, a mesh's scale (m).
+    size: f64,
+    footprint_px: Vec<[f64; 2]>,
+    axis_px: Vec<[f64; 2]>,
+}
+
+/// Where an object of the project stands: (x, y, z of its base), yaw, scale and footprint
+/// radius; `None` for objects the studio does not place (a mesh with a `to_world` matrix).
+fn placement(o: &toml::Value) -> Option<([f64; 3], f64, f64, f64)> {
+    let num = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    let arr3 = |v: &toml::Value| -> Option<[f64; 3]> {
+        let a = v.as_array()?;
+        Some([num(a.first()?)?, num(a.get(1)?)?, num(a.get(2)?)?])
+    };
+    match o.get("type")?.as_str()? {
+        "sphere" => {
+            let c = arr3(o.get("center")?)?;
+            let r = num(o.get("radius")?)?;
+            Some(([c[0], c[1], c[2] - r], 0.0, 1.0, r))
+        }
+        "mesh" => {
+            let t = o.get("transform");
+            let at = t.and_then(|t| t.get("translate")).and_then(arr3).unwrap_or([0.0; 3]);
+            let yaw = t.and_then(|t| t.get("rotate_deg")).and_then(arr3).map_or(0.0, |r| r[2]);
+            let scale = t.and_then(|t| t.get("scale")).and_then(num).unwrap_or(1.0);
+            if o.get("to_world").is_some() {
+                return None;
+            }
+            Some((at, yaw, scale, 0.5 * scale))
+        }
+        _ => None,
+    }
+}
+
+fn object_views(p: &Project, cam: Option<&inlay_core::PinholeCamera>) -> Vec<ObjectView> {
+    p.scene
+        .objects
+        .iter()
+        .enumerate()
+        .filter_map(|(index, o)| {
+            let (at, yaw, scale, r) = placement(o)?;
+            let project = |q: glam::DVec3| cam.and_then(|c| c.project(q)).map(|v| [v.x, v.y]);
+            let footprint_px = (0..=48)
+                .filter_map(|k| {
+                    let a = k as f64 / 48.0 * std::f64::consts::TAU;
+                    project(glam::DVec3::new(at[0] + r * a.cos(), at[1] + r * a.sin(), at[2]))
+                })
+                .collect();
+            let axis_px = [0.0, 2.0 * r]
+                .iter()
+                .filter_map(|h| project(glam::DVec3::new(at[0], at[1], at[2] + h)))
+                .collect();
+            Some(ObjectView {
+                index,
+                kind: o.get("type").and_then(|t| t.as_str()).unwrap_or("").to_string(),
+                proxy: o.get("proxy").and_then(|v| v.as_bool()).unwrap_or(false),
+                position_m: at,
+                rotate_z_deg: yaw,
+                scale,
+                size: if o.get("type").and_then(|t| t.as_str()) == Some("sphere") { r } else { scale },
+                footprint_px,
+                axis_px,
+            })
+        })
+        .collect()
+}
+
+/// `GET /api/objects`: the scene's objects the studio can place, drawn through the lens.
+async fn list_objects(State(s): State<Arc<AppState>>) -> Result<Json<serde_json::Value>, Problem> {
+    let p = load(&s.root)?;
+    let cam = camera(&s.root, &p);
+    Ok(Json(serde_json::json!({"objects": object_views(&p, cam.as_ref()), "calibrated": cam.is_some()})))
+}
+
+/// `POST /api/objects` body: a built-in object to add at the world origin.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AddBody {
+    kind: String,
+}
+
+fn save_objects(root: &Path, mut p: Project, objects: Vec<toml::Value>) -> Result<(), Problem> {
+    p.scene.objects = objects;
+    p.validate().map_err(|e| bad(e.to_string()))?;
+    p.save(root).map_err(|e| Problem(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))
+}
+
+/// `POST /api/objects`: adds a built-in sphere or box (10 cm, grey diffuse) on the table.
+async fn add_object(
+    State(s): State<Arc<AppState>>,
+    body: Result<Json<AddBody>, axum::extract::rejection::JsonRejection>,
+) -> Result<Json<serde_json::Value>, Problem> {
+    let Json(body) = body.map_err(|e| Problem(e.status(), e.body_text()))?;
+    let p = load(&s.root)?;
+    let grey = serde_json::json!({"type": "diffuse", "albedo": [0.6, 0.6, 0.6]});
+    let object = match body.kind.as_str() {
+        "sphere" => {
+            serde_json::json!({"type": "sphere", "center": [0.0, 0.0, 0.05], "radius": 0.05, "material": grey})
+        }
+        "box" => {
+            let model = s.root.join(BOX_MODEL);
+            if !model.exists() {
+                if let Some(d) = model.parent() {
+                    std::fs::create_dir_all(d)
+                        .map_err(|e| Problem(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+                }
+                let obj = inlay_core::pattern::box_obj([0.5, 0.5, 0.5]);
+                inlay_pipeline::write_text(&model, &obj)
+                    .map_err(|e| Problem(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+            }
+            serde_json::json!({"type": "mesh", "path": BOX_MODEL, "face_normals": true,
+                               "transform": {"translate": [0.0, 0.0, 0.0], "rotate_deg": [0.0, 0.0, 0.0], "scale": 0.1},
+                               "material": grey})
+        }
+        other => return Err(bad(format!("unknown built-in object {other:?} (valid: sphere, box)"))),
+    };
+    let value = toml::Value::try_from(object).map_err(|e| bad(e.to_string()))?;
+    let mut objects = p.scene.objects.clone();
+    objects.push(value);
+    let index = objects.len() - 1;
+    save_objects(&s.root, p, objects)?;
+    Ok(Json(serde_json::json!({"index": index})))
+}
+
+/// `PUT /api/objects/N` body: what to change; each field optional.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EditBody {
+    /// Put the object where the ray through this plate pixel meets the table.
+    #[serde(default)]
+    pixel: Option<[f64; 2]>,
+    /// Turn about +Z, degrees (meshes).
+    #[serde(default)]
+    rotate_z_deg: Option<f64>,
+    /// Uniform scale (meshes) or radius (spheres), metres.
+    #[serde(default)]
+    size: Option<f64>,
+    /// A stand-in of a real object.
+    #[serde(default)]
+    proxy: Option<bool>,
+    /// Its material (the scene schema's).
+    #[serde(default)]
+    material: Option<inlay_scene::MaterialSpec>,
+}
+
+/// `PUT /api/objects/N`: moves, turns, sizes an object, marks it a proxy, sets its material.
+async fn edit_object(
+    State(s): State<Arc<AppState>>,
+    UrlPath(index): UrlPath<usize>,
+    body: Result<Json<EditBody>, axum::extract::rejection::JsonRejection>,
+) -> Result<Json<serde_json::Value>, Problem> {
+    let Json(e) = body.map_err(|e| Problem(e.status(), e.body_text()))?;
+    let p = load(&s.root)?;
+    let mut objects = p.scene.objects.clone();
+    let n = objects.len();
+    let Some(o) = objects.get_mut(index) else {
+        return Err(Problem(StatusCode::NOT_FOUND, format!("object {index}: the scene has {n}")));
+    };
+    let Some((at, _, _, _)) = placement(o) else {
+        return Err(bad(format!("object {index} is not a sphere or a mesh with a transform")));
+    };
+    let is_sphere = o.get("type").and_then(|t| t.as_str()) == Some("sphere");
+    let mut position = at;
+    if let Some(px) = e.pixel {
+        let cam = camera(&s.root, &p).ok_or_else(|| bad("no camera yet: run the calibrate stage"))?;
+        let q =
+            inlay_scene::local::ground_point_from_pixel(&cam, px, 0.0, 0).map_err(|e| bad(e.to_string()))?;
+        position = [q.x, q.y, at[2]];
+    }
+    let to_toml = |v: serde_json::Value| toml::Value::try_from(v).map_err(|e| bad(e.to_string()));
+    let table = o.as_table_mut().ok_or_else(|| bad("not a table"))?;
+    if is_sphere {
+        let r = match e.size {
+            Some(r) if r.is_finite() && r > 0.0 => r,
+            Some(r) => return Err(bad(format!("size {r}: a sphere's radius must be positive"))),
+            None => table.get("radius").and_then(|v| v.as_float()).unwrap_or(0.05),
+        };
+        table.insert("radius".into(), to_toml(r.into())?);
+        table.insert(
+            "center".into(),
+            to_toml(serde_json::json!([position[0], position[1], position[2] + r]))?,
+        );
+    } else {
+        let mut t = table.get("transform").cloned().unwrap_or(toml::Value::Table(Default::default()));
+        let tt = t.as_table_mut().ok_or_else(|| bad("transform is not a table"))?;
+        tt.insert("translate".into(), to_toml(serde_json::json!(position))?);
+        if let Some(yaw) = e.rotate_z_deg {
+            if !yaw.is_finite() {
+                return Err(bad("rotate_z_deg must be finite"));
+            }
+            let mut r = tt.get("rotate_deg").cloned().unwrap_or(to_toml(serde_json::json!([0.0, 0.0, 0.0]))?);
+            if let Some(a) = r.as_array_mut() {
+                if a.len() == 3 {
+                    a[2] = to_toml(yaw.into())?;
+                }
+            }
+            tt.insert("rotate_deg".into(), r);
+        }
+        if let Some(k) = e.size {
+            if !(k.is_finite() && k > 0.0) {
+                return Err(bad(format!("size {k}: a scale must be positive")));
+            }
+            tt.insert("scale".into(), to_toml(k.into())?);
+        }
+        table.insert("transform".into(), t);
+    }
+    if let Some(proxy) = e.proxy {
+        table.insert("proxy".into(), toml::Value::Boolean(proxy));
+    }
+    if let Some(m) = &e.material {
+        let mut v = serde_json::to_value(m).map_err(|e| bad(e.to_string()))?;
+        // TOML has no null: absent optional fields are left out.
+        if let Some(map) = v.as_object_mut() {
+            map.retain(|_, x| !x.is_null());
+        }
+        table.insert("material".into(), to_toml(v)?);
+    }
+    save_objects(&s.root, p, objects)?;
+    Ok(Json(serde_json::json!({"index": index, "position_m": position})))
 }

@@ -250,3 +250,78 @@ fn clicked_dragged_and_deleted_points_are_saved_to_the_pixel() {
     drop(d);
     studio.stop().unwrap();
 }
+
+#[test]
+fn a_dragged_object_lands_where_the_pointer_ray_meets_the_table() {
+    if !(Path::new(CHROMIUM).exists() && Path::new(DRIVER).exists()) {
+        println!("skipped: {CHROMIUM} or {DRIVER} is missing (apt-get install chromium chromium-driver)");
+        return;
+    }
+    let dir = common::project("browser_objects");
+    let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();
+    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/studio");
+    let Some(d) = Driver::start(&dir.join("chrome-profile")) else {
+        println!("skipped: chromedriver could not be started");
+        return;
+    };
+    d.cmd("POST", "/url", Some(json!({"url": studio.url})));
+    d.wait_for("return document.body.dataset.ready === '1'", "the plate");
+    d.cmd(
+        "POST",
+        &format!("/element/{}/click", d.element("input[name=mode][value=objects]")),
+        Some(json!({})),
+    );
+    d.cmd("POST", &format!("/element/{}/click", d.element("#add-sphere")), Some(json!({})));
+    d.wait_for("return document.querySelectorAll('#objects tbody tr').length === 1", "the new sphere");
+    let canvas = d.element("#overlay");
+    let (cx, cy) = ((common::W / 2) as i64, (common::H / 2) as i64);
+    // Press on the plate, drag through two places, let go at (210, 150).
+    d.script("delete document.body.dataset.moved; return true");
+    d.pointer(
+        &canvas,
+        &[
+            (0, 0, Some(true)),
+            (20, 10, None),
+            (210 - cx, 150 - cy, None),
+            (210 - cx, 150 - cy, Some(false)),
+        ],
+    );
+    d.wait_for("return document.body.dataset.moved !== undefined", "the move");
+    let last: [f64; 2] =
+        serde_json::from_str(d.script("return document.body.dataset.lastPixel").as_str().unwrap()).unwrap();
+    assert!((last[0] - 209.5).abs() <= 0.5 && (last[1] - 149.5).abs() <= 0.5, "{last:?}");
+    let p = inlay_pipeline::project::Project::load(&dir).unwrap();
+    let c = p.scene.objects[0].get("center").unwrap().as_array().unwrap();
+    let centre: Vec<f64> = c.iter().map(|v| v.as_float().unwrap()).collect();
+    // The known answer: the ray through the pixel, undistorted, met with Z = 0 …
+    let cam = common::camera();
+    let n = cam.dist.undistort(cam.normalized_from_pixel(glam::DVec2::from_array(last))).unwrap();
+    let dir_w = cam.world_from_camera_dir(glam::DVec3::new(n.x, n.y, 1.0));
+    let o = cam.center_world();
+    let hit = o + dir_w * (-o.z / dir_w.z);
+    let err_mm = 1e3 * ((centre[0] - hit.x).powi(2) + (centre[1] - hit.y).powi(2)).sqrt();
+    println!("sphere at {centre:?}, ray–plane {hit:?}: {err_mm:.4} mm");
+    assert!(err_mm < 1.0, "{err_mm} mm");
+    assert!((centre[2] - 0.05).abs() < 1e-12, "it stays on the table");
+    // … and that point seen through the lens is the pixel under the pointer.
+    let back = cam.project(glam::DVec3::new(centre[0], centre[1], 0.0)).unwrap();
+    assert!((back.x - last[0]).abs() < 1e-3 && (back.y - last[1]).abs() < 1e-3, "{back:?} vs {last:?}");
+    // Turn, size, proxy and material from the panel.
+    d.cmd("POST", &format!("/element/{}/clear", d.element("#obj-size")), Some(json!({})));
+    d.cmd("POST", &format!("/element/{}/value", d.element("#obj-size")), Some(json!({"text": "0.07"})));
+    d.cmd("POST", &format!("/element/{}/click", d.element("#obj-proxy")), Some(json!({})));
+    d.cmd("POST", &format!("/element/{}/click", d.element("#obj-apply")), Some(json!({})));
+    d.wait_for(
+        "return document.querySelector('#objects tbody tr td:last-child').textContent === 'yes'",
+        "the edit",
+    );
+    let p = inlay_pipeline::project::Project::load(&dir).unwrap();
+    let o = &p.scene.objects[0];
+    assert_eq!(o.get("radius").and_then(|v| v.as_float()), Some(0.07));
+    assert_eq!(o.get("proxy").and_then(|v| v.as_bool()), Some(true));
+    let z = o.get("center").unwrap().as_array().unwrap()[2].as_float().unwrap();
+    assert!((z - 0.07).abs() < 1e-12, "{z}");
+    d.screenshot(&shots.join("objects.png"));
+    drop(d);
+    studio.stop().unwrap();
+}

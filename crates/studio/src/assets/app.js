@@ -5,7 +5,10 @@
 const $ = (id) => document.getElementById(id);
 const HIT_PX = 7;
 
-const state = { points: [], selected: -1, dragging: false, grid: null, plateSize: null };
+const state = {
+  points: [], selected: -1, dragging: false, grid: null, plateSize: null,
+  mode: "outline", objects: [], object: -1, moving: false, pending: false, nextPixel: null,
+};
 
 async function api(path, options = {}) {
   const r = await fetch(path, { credentials: "same-origin", ...options });
@@ -42,6 +45,20 @@ function draw() {
     for (const edge of state.grid.outline_px) {
       g.beginPath();
       edge.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
+      g.stroke();
+    }
+  }
+  for (const o of state.objects) {
+    const on = o.index === state.object;
+    g.strokeStyle = on ? "#ff8a65" : "rgba(186, 104, 200, 0.9)";
+    g.lineWidth = on ? 2 : 1.5;
+    g.beginPath();
+    o.footprint_px.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
+    g.stroke();
+    if (o.axis_px.length === 2) {
+      g.beginPath();
+      g.moveTo(...at(o.axis_px[0]));
+      g.lineTo(...at(o.axis_px[1]));
       g.stroke();
     }
   }
@@ -151,13 +168,135 @@ function setUpCanvas() {
   c.style.width = `${img.naturalWidth}px`;
   c.style.height = `${img.naturalHeight}px`;
   img.style.width = `${img.naturalWidth}px`;
+  // The plate on whole CSS pixels: crisp, and a pointer at a whole position is a plate pixel.
+  const area = $("stage-area");
+  area.style.marginLeft = "0px";
+  area.style.marginTop = "0px";
+  const r = area.getBoundingClientRect();
+  area.style.marginLeft = `${Math.ceil(r.left) - r.left}px`;
+  area.style.marginTop = `${Math.ceil(r.top) - r.top}px`;
   draw();
   document.body.dataset.ready = "1";
+}
+
+// Objects: moved where the pointer's ray meets the table (the server intersects it through
+// the calibrated lens), one request at a time, the last position always sent.
+async function moveObject(pixel) {
+  if (state.object < 0) return;
+  if (state.pending) {
+    state.nextPixel = pixel;
+    return;
+  }
+  state.pending = true;
+  document.body.dataset.lastPixel = JSON.stringify(pixel);
+  try {
+    await api(`/api/objects/${state.object}`, {
+      method: "PUT",
+      headers: { "content-type": "application/json" },
+      body: JSON.stringify({ pixel }),
+    });
+    await refreshObjects();
+  } catch (e) {
+    log(`error: ${e.message}`, "error");
+  } finally {
+    state.pending = false;
+  }
+  if (state.nextPixel) {
+    const next = state.nextPixel;
+    state.nextPixel = null;
+    await moveObject(next);
+  } else if (!state.moving) {
+    document.body.dataset.moved = String(Date.now());
+  }
+}
+
+function showObjects() {
+  const body = $("objects").querySelector("tbody");
+  body.replaceChildren();
+  for (const o of state.objects) {
+    const tr = document.createElement("tr");
+    const pick = document.createElement("input");
+    pick.type = "radio";
+    pick.name = "object";
+    pick.id = `object-${o.index}`;
+    pick.checked = o.index === state.object;
+    pick.addEventListener("change", () => selectObject(o.index));
+    const cells = [pick, String(o.index), o.kind, o.position_m.map((v) => v.toFixed(3)).join(", "), o.proxy ? "yes" : ""];
+    for (const c of cells) {
+      const td = document.createElement("td");
+      if (typeof c === "string") td.textContent = c;
+      else td.appendChild(c);
+      tr.appendChild(td);
+    }
+    body.appendChild(tr);
+  }
+}
+
+function selectObject(i) {
+  state.object = i;
+  const o = state.objects.find((x) => x.index === i);
+  if (o) {
+    $("obj-yaw").value = o.rotate_z_deg;
+    $("obj-size").value = o.size;
+    $("obj-proxy").checked = o.proxy;
+  }
+  draw();
+}
+
+async function refreshObjects() {
+  const r = await api("/api/objects");
+  state.objects = r.objects;
+  showObjects();
+  draw();
+}
+
+async function addObject(kind) {
+  try {
+    const r = await api("/api/objects", {
+      method: "POST",
+      headers: { "content-type": "application/json" },
+      body: JSON.stringify({ kind }),
+    });
+    await refreshObjects();
+    selectObject(r.index);
+    showObjects();
+  } catch (e) {
+    log(`error: ${e.message}`, "error");
+  }
+}
+
+async function applyObject() {
+  if (state.object < 0) return;
+  const hex = $("obj-colour").value;
+  const albedo = [1, 3, 5].map((k) => parseInt(hex.slice(k, k + 2), 16) / 255);
+  const type = $("obj-material").value;
+  const material = type === "glass" ? { type, ior: 1.5 } : type === "roughplastic" ? { type, albedo, alpha: 0.1, ior: 1.5 } : { type, albedo };
+  try {
+    await api(`/api/objects/${state.object}`, {
+      method: "PUT",
+      headers: { "content-type": "application/json" },
+      body: JSON.stringify({
+        rotate_z_deg: Number($("obj-yaw").value),
+        size: Number($("obj-size").value),
+        proxy: $("obj-proxy").checked,
+        material,
+      }),
+    });
+    await refreshObjects();
+  } catch (e) {
+    log(`error: ${e.message}`, "error");
+  }
 }
 
 function wireCanvas() {
   const c = $("overlay");
   c.addEventListener("pointerdown", (ev) => {
+    if (state.mode === "objects") {
+      state.moving = true;
+      c.setPointerCapture(ev.pointerId);
+      moveObject(pixelOf(ev));
+      return;
+    }
     const p = pixelOf(ev);
     const i = nearest(p);
     if (i >= 0) {
@@ -172,13 +311,21 @@ function wireCanvas() {
     draw();
   });
   c.addEventListener("pointermove", (ev) => {
+    if (state.mode === "objects") {
+      if (state.moving) moveObject(pixelOf(ev));
+      return;
+    }
     if (!state.dragging || state.selected < 0) return;
     state.points[state.selected] = pixelOf(ev);
     markUnsaved();
     draw();
   });
-  c.addEventListener("pointerup", () => {
+  c.addEventListener("pointerup", (ev) => {
     state.dragging = false;
+    if (state.mode === "objects" && state.moving) {
+      state.moving = false;
+      moveObject(pixelOf(ev));
+    }
   });
   window.addEventListener("keydown", (ev) => {
     if (ev.key === "Delete" || ev.key === "Backspace") deleteSelected();
@@ -225,6 +372,18 @@ async function main() {
     draw();
   });
   $("save").addEventListener("click", save);
+  for (const r of document.querySelectorAll("input[name=mode]")) {
+    r.addEventListener("change", () => {
+      state.mode = r.value;
+      state.selected = -1;
+      $("outline-tools").style.display = state.mode === "outline" ? "" : "none";
+      draw();
+    });
+  }
+  $("add-sphere").addEventListener("click", () => addObject("sphere"));
+  $("add-box").addEventListener("click", () => addObject("box"));
+  $("obj-apply").addEventListener("click", applyObject);
+  await refreshObjects();
   await refreshGrid();
 }
 
