@@ -30,6 +30,7 @@ pub(crate) fn router(state: Arc<AppState>) -> Router {
         .route("/api/grid", get(grid))
         .route("/api/objects", get(list_objects).post(add_object))
         .route("/api/objects/{index}", put(edit_object))
+        .route("/api/camera-match", post(camera_match))
         .route("/api/run", post(run))
         .route("/api/cancel", post(cancel))
         .route("/api/events", get(events))
@@ -53,8 +54,23 @@ fn bad(msg: impl Into<String>) -> Problem {
     Problem(StatusCode::BAD_REQUEST, msg.into())
 }
 
+/// An error and its causes on one line, as the CLI prints them (`outer: inner: …`).
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        let s = c.to_string();
+        if !text.ends_with(&s) {
+            text.push_str(": ");
+            text.push_str(&s);
+        }
+        cur = c.source();
+    }
+    text.replace('\n', " ")
+}
+
 fn load(root: &Path) -> Result<Project, Problem> {
-    Project::load(root).map_err(|e| Problem(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))
+    Project::load(root).map_err(|e| Problem(StatusCode::UNPROCESSABLE_ENTITY, chain(&e)))
 }
 
 /// The calibrated camera (`out/camera.json`), when the calibrate stage has run.
@@ -226,7 +242,7 @@ async fn run(State(s): State<Arc<AppState>>) -> Result<Response, Problem> {
         }
         match result {
             Ok(reports) => obs.send(serde_json::json!({"kind": "done", "stages": reports})),
-            Err(e) => obs.send(serde_json::json!({"kind": "error", "line": format!("error: {e}"),
+            Err(e) => obs.send(serde_json::json!({"kind": "error", "line": format!("error: {}", chain(&e)),
                                                    "cancelled": e.is_cancelled()})),
         }
     });
@@ -511,4 +527,56 @@ async fn edit_object(
     }
     save_objects(&s.root, p, objects)?;
     Ok(Json(serde_json::json!({"index": index, "position_m": position})))
+}
+
+/// Where the page saves a matched camera inside the project (as `inlay camera-match PLATE
+/// --out camera_match.json` would).
+pub(crate) const CAMERA_MATCH_FILE: &str = "camera_match.json";
+
+/// `POST /api/camera-match` body: the rectangle's corners clicked on the plate and its size.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MatchBody {
+    /// Corners in order round the rectangle, plate pixels.
+    corners: [[f64; 2]; 4],
+    /// Sides (m): corner 1 → 2, then 2 → 3.
+    size_m: [f64; 2],
+    /// Write `camera_match.json` (and its picture) into the project.
+    #[serde(default)]
+    save: bool,
+}
+
+/// `POST /api/camera-match`: the plate's camera from a rectangle of known size on the floor
+/// (the camera-match stage, focal length from the EXIF or solved), with the floor grid and
+/// the horizon through that camera for the page to draw.
+async fn camera_match(
+    State(s): State<Arc<AppState>>,
+    body: Result<Json<MatchBody>, axum::extract::rejection::JsonRejection>,
+) -> Result<Json<serde_json::Value>, Problem> {
+    use inlay_pipeline::camera_match as cm;
+    let Json(b) = body.map_err(|e| Problem(e.status(), e.body_text()))?;
+    let p = load(&s.root)?;
+    let rectangle = inlay_calibrate::camera_match::Rectangle { corners_px: b.corners, size_m: b.size_m };
+    let settings = cm::CameraMatchSettings::new(
+        s.root.join(&p.plate),
+        cm::Target::Rectangle(rectangle),
+        cm::FocalSetting::Auto,
+        None,
+    )
+    .map_err(|e| bad(chain(&e)))?;
+    let matched = cm::run(&settings, &inlay_pipeline::Quiet::default()).map_err(|e| bad(chain(&e)))?;
+    let cam = &matched.file.camera;
+    if b.save {
+        let out = s.root.join(CAMERA_MATCH_FILE);
+        cm::save(&matched, &out).map_err(|e| Problem(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+        cm::write_picture(&matched, &cm::picture_path(&out))
+            .map_err(|e| Problem(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    }
+    let floor = crate::geometry::floor_grid(cam, matched.grid_m, 6);
+    let horizon = crate::geometry::horizon(cam);
+    Ok(Json(serde_json::json!({
+        "camera": cam, "rms_px": matched.file.rms_px, "report": matched.file.camera_match,
+        "grid_px": floor, "grid_m": matched.grid_m, "horizon_px": horizon,
+        "saved": b.save.then_some(CAMERA_MATCH_FILE),
+    })))
 }

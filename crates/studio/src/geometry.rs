@@ -92,6 +92,49 @@ pub fn ground_overlay(camera: &PinholeCamera, pixels: &[[f64; 2]], z: f64) -> Re
     })
 }
 
+/// The floor grid through `camera`: lines every `spacing_m` over ±`cells` cells of the origin
+/// on Z = 0, as photo pixels (each line broken where it passes behind the camera).
+pub fn floor_grid(camera: &PinholeCamera, spacing_m: f64, cells: i32) -> Vec<Vec<[f64; 2]>> {
+    let half = spacing_m * cells as f64;
+    let mut lines = Vec::new();
+    for k in -cells..=cells {
+        let c = k as f64 * spacing_m;
+        for (a, b) in
+            [(DVec2::new(c, -half), DVec2::new(c, half)), (DVec2::new(-half, c), DVec2::new(half, c))]
+        {
+            let mut run = Vec::new();
+            for i in 0..=SAMPLES_PER_LINE {
+                let p = a.lerp(b, i as f64 / SAMPLES_PER_LINE as f64);
+                match camera.project(DVec3::new(p.x, p.y, 0.0)) {
+                    Some(q) => run.push([q.x, q.y]),
+                    None if run.len() > 1 => lines.push(std::mem::take(&mut run)),
+                    None => run.clear(),
+                }
+            }
+            if run.len() > 1 {
+                lines.push(run);
+            }
+        }
+    }
+    lines
+}
+
+/// The horizon: the image of the floor's directions at infinity (the vanishing line), as
+/// photo pixels where it is in front of the camera.
+pub fn horizon(camera: &PinholeCamera) -> Vec<[f64; 2]> {
+    let far = 1e6;
+    let c = camera.center_world();
+    (0..=720)
+        .filter_map(|k| {
+            let a = k as f64 / 720.0 * std::f64::consts::TAU;
+            let q = camera.project(DVec3::new(c.x + far * a.cos(), c.y + far * a.sin(), c.z))?;
+            let inside =
+                q.x >= -0.5 && q.y >= -0.5 && q.x <= camera.width as f64 && q.y <= camera.height as f64;
+            inside.then_some([q.x, q.y])
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

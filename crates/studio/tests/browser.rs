@@ -111,7 +111,10 @@ impl Driver {
     fn wait_for(&self, js: &str, what: &str) {
         let t0 = Instant::now();
         while self.script(js) != json!(true) {
-            assert!(t0.elapsed() < Duration::from_secs(20), "timed out waiting for {what}");
+            if t0.elapsed() > Duration::from_secs(20) {
+                let log = self.script("return document.getElementById('log').textContent");
+                panic!("timed out waiting for {what}; the page's log: {log}");
+            }
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -279,12 +282,7 @@ fn a_dragged_object_lands_where_the_pointer_ray_meets_the_table() {
     d.script("delete document.body.dataset.moved; return true");
     d.pointer(
         &canvas,
-        &[
-            (0, 0, Some(true)),
-            (20, 10, None),
-            (210 - cx, 150 - cy, None),
-            (210 - cx, 150 - cy, Some(false)),
-        ],
+        &[(0, 0, Some(true)), (20, 10, None), (210 - cx, 150 - cy, None), (210 - cx, 150 - cy, Some(false))],
     );
     d.wait_for("return document.body.dataset.moved !== undefined", "the move");
     let last: [f64; 2] =
@@ -322,6 +320,117 @@ fn a_dragged_object_lands_where_the_pointer_ray_meets_the_table() {
     let z = o.get("center").unwrap().as_array().unwrap()[2].as_float().unwrap();
     assert!((z - 0.07).abs() < 1e-12, "{z}");
     d.screenshot(&shots.join("objects.png"));
+    drop(d);
+    studio.stop().unwrap();
+}
+
+#[test]
+fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
+    if !(Path::new(CHROMIUM).exists() && Path::new(DRIVER).exists()) {
+        println!("skipped: {CHROMIUM} or {DRIVER} is missing (apt-get install chromium chromium-driver)");
+        return;
+    }
+    let dir = common::project("browser_match");
+    // A 1.2 × 0.9 m rug on the floor seen by a pinhole camera (what camera match assumes),
+    // obliquely enough for the focal length to follow from its corners at 320 pixels.
+    let truth = inlay_core::PinholeCamera::look_at(
+        common::W,
+        common::H,
+        200.0,
+        glam::DVec3::new(0.1, -0.5, 0.55),
+        glam::DVec3::new(0.6, 0.45, 0.0),
+        glam::DVec3::Z,
+    );
+    let sheet = [[0.0, 0.0], [1.2, 0.0], [1.2, 0.9], [0.0, 0.9]];
+    let corners: Vec<[f64; 2]> = sheet
+        .iter()
+        .map(|p| {
+            let q = truth.project(glam::DVec3::new(p[0], p[1], 0.0)).unwrap();
+            [q.x, q.y]
+        })
+        .collect();
+    let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();
+    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/studio");
+    let Some(d) = Driver::start(&dir.join("chrome-profile")) else {
+        println!("skipped: chromedriver could not be started");
+        return;
+    };
+    d.cmd("POST", &format!("/url"), Some(json!({"url": studio.url})));
+    d.wait_for("return document.body.dataset.ready === '1'", "the plate");
+    d.cmd(
+        "POST",
+        &format!("/element/{}/click", d.element("input[name=mode][value=camera]")),
+        Some(json!({})),
+    );
+    for (id, v) in [("#rect-w", "1.2"), ("#rect-h", "0.9")] {
+        d.cmd("POST", &format!("/element/{}/clear", d.element(id)), Some(json!({})));
+        d.cmd("POST", &format!("/element/{}/value", d.element(id)), Some(json!({"text": v})));
+    }
+    let canvas = d.element("#overlay");
+    let (cx, cy) = ((common::W / 2) as i64, (common::H / 2) as i64);
+    // Aim at the nearest whole pointer position of each corner, the first 3 px off, then drag
+    // it onto its place: the grid follows the drag.
+    let aim: Vec<(i64, i64)> =
+        corners.iter().map(|c| ((c[0] + 0.5).round() as i64, (c[1] + 0.5).round() as i64)).collect();
+    d.pointer(
+        &canvas,
+        &[(aim[0].0 - cx - 3, aim[0].1 - cy, Some(true)), (aim[0].0 - cx - 3, aim[0].1 - cy, Some(false))],
+    );
+    for &(x, y) in &aim[1..] {
+        d.pointer(&canvas, &[(x - cx, y - cy, Some(true)), (x - cx, y - cy, Some(false))]);
+    }
+    d.cmd("POST", &format!("/element/{}/click", d.element("#match")), Some(json!({})));
+    d.wait_for("return document.body.dataset.matched !== undefined", "the first match");
+    let first = d.script("return document.body.dataset.matched");
+    d.pointer(
+        &canvas,
+        &[
+            (aim[0].0 - cx - 3, aim[0].1 - cy, Some(true)),
+            (aim[0].0 - cx, aim[0].1 - cy, None),
+            (aim[0].0 - cx, aim[0].1 - cy, Some(false)),
+        ],
+    );
+    d.wait_for(&format!("return document.body.dataset.matched !== {first}"), "the match after the drag");
+    d.cmd("POST", &format!("/element/{}/click", d.element("#match-save")), Some(json!({})));
+    d.wait_for(
+        "return document.getElementById('match-note').textContent.includes('saved')",
+        "the saved camera",
+    );
+    d.screenshot(&shots.join("camera_match.png"));
+    let page: Vec<[f64; 2]> =
+        serde_json::from_str(d.script("return document.body.dataset.corners").as_str().unwrap()).unwrap();
+    for (p, c) in page.iter().zip(&corners) {
+        assert!((p[0] - c[0]).abs() <= 0.5 && (p[1] - c[1]).abs() <= 0.5, "{p:?} vs {c:?}");
+    }
+    // The same points through the command's stage give the same camera file's camera.
+    let saved = inlay_io::read_camera(&dir.join("camera_match.json")).unwrap();
+    use inlay_pipeline::camera_match as cm;
+    let rect = inlay_calibrate::camera_match::Rectangle {
+        corners_px: [page[0], page[1], page[2], page[3]],
+        size_m: [1.2, 0.9],
+    };
+    let s = cm::CameraMatchSettings::new(
+        dir.join("capture/plate.png"),
+        cm::Target::Rectangle(rect),
+        cm::FocalSetting::Auto,
+        None,
+    )
+    .unwrap();
+    let command = cm::run(&s, &inlay_pipeline::Quiet::default()).unwrap();
+    assert_eq!(serde_json::to_value(&saved).unwrap(), serde_json::to_value(&command.file.camera).unwrap());
+    // And it is the true camera, within what half-pixel clicks allow.
+    let cam = &command.file.camera;
+    let f_err = (cam.focal().x - truth.focal().x).abs() / truth.focal().x;
+    let c_err = (cam.center_world() - truth.center_world()).length();
+    println!(
+        "focal {:.2} px (true {:.2}, {:.2} %), centre off by {:.1} mm",
+        cam.focal().x,
+        truth.focal().x,
+        100.0 * f_err,
+        1e3 * c_err
+    );
+    assert!(f_err < 0.03 && c_err < 0.03, "{f_err} {c_err}");
+    assert!(dir.join("camera_match.match.png").is_file());
     drop(d);
     studio.stop().unwrap();
 }

@@ -8,6 +8,7 @@ const HIT_PX = 7;
 const state = {
   points: [], selected: -1, dragging: false, grid: null, plateSize: null,
   mode: "outline", objects: [], object: -1, moving: false, pending: false, nextPixel: null,
+  corners: [], corner: -1, match: null,
 };
 
 async function api(path, options = {}) {
@@ -29,6 +30,7 @@ function log(line, cls) {
 function draw() {
   // The outline as the page holds it, for a test or a person inspecting the page.
   document.body.dataset.points = JSON.stringify(state.points);
+  align();
   const c = $("overlay");
   const g = c.getContext("2d");
   g.clearRect(0, 0, c.width, c.height);
@@ -47,6 +49,37 @@ function draw() {
       edge.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
       g.stroke();
     }
+  }
+  if (state.mode === "camera") {
+    if (state.match) {
+      g.strokeStyle = "rgba(255, 213, 79, 0.6)";
+      g.lineWidth = 1;
+      for (const line of state.match.grid_px) {
+        g.beginPath();
+        line.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
+        g.stroke();
+      }
+      g.strokeStyle = "#ef5350";
+      g.setLineDash([6, 4]);
+      g.beginPath();
+      state.match.horizon_px.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
+      g.stroke();
+      g.setLineDash([]);
+    }
+    g.strokeStyle = "#4dd0e1";
+    g.lineWidth = 1.5;
+    g.beginPath();
+    state.corners.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
+    if (state.corners.length === 4) g.closePath();
+    g.stroke();
+    state.corners.forEach((p, i) => {
+      g.fillStyle = i === state.corner ? "#ff8a65" : "#4dd0e1";
+      g.beginPath();
+      g.arc(...at(p), 4, 0, 2 * Math.PI);
+      g.fill();
+    });
+    document.body.dataset.corners = JSON.stringify(state.corners);
+    return;
   }
   for (const o of state.objects) {
     const on = o.index === state.object;
@@ -160,6 +193,17 @@ async function refreshState(loadPoints) {
   return s;
 }
 
+// The plate on whole CSS pixels: crisp, and a pointer at a whole position is a plate pixel.
+// Again after anything above it changes height.
+function align() {
+  const area = $("stage-area");
+  area.style.marginLeft = "0px";
+  area.style.marginTop = "0px";
+  const r = area.getBoundingClientRect();
+  area.style.marginLeft = `${Math.ceil(r.left) - r.left}px`;
+  area.style.marginTop = `${Math.ceil(r.top) - r.top}px`;
+}
+
 function setUpCanvas() {
   const img = $("plate");
   const c = $("overlay");
@@ -168,13 +212,7 @@ function setUpCanvas() {
   c.style.width = `${img.naturalWidth}px`;
   c.style.height = `${img.naturalHeight}px`;
   img.style.width = `${img.naturalWidth}px`;
-  // The plate on whole CSS pixels: crisp, and a pointer at a whole position is a plate pixel.
-  const area = $("stage-area");
-  area.style.marginLeft = "0px";
-  area.style.marginTop = "0px";
-  const r = area.getBoundingClientRect();
-  area.style.marginLeft = `${Math.ceil(r.left) - r.left}px`;
-  area.style.marginTop = `${Math.ceil(r.top) - r.top}px`;
+  align();
   draw();
   document.body.dataset.ready = "1";
 }
@@ -288,9 +326,49 @@ async function applyObject() {
   }
 }
 
+async function matchCamera(save) {
+  if (state.corners.length !== 4) {
+    $("match-note").textContent = "click four corners first";
+    return;
+  }
+  try {
+    const r = await api("/api/camera-match", {
+      method: "POST",
+      headers: { "content-type": "application/json" },
+      body: JSON.stringify({ corners: state.corners, size_m: [Number($("rect-w").value), Number($("rect-h").value)], save }),
+    });
+    state.match = r;
+    const f = r.camera.K[0][0];
+    $("match-note").textContent = `focal ${f.toFixed(1)} px (${r.report.focal_source}), rms ${r.rms_px.toFixed(2)} px` + (r.saved ? `; saved ${r.saved}` : "");
+    document.body.dataset.matched = String(Date.now());
+  } catch (e) {
+    state.match = null;
+    $("match-note").textContent = "";
+    log(`error: ${e.message}`, "error");
+  }
+  draw();
+}
+
+function cornerDown(p) {
+  const i = state.corners.findIndex((q) => Math.hypot(q[0] - p[0], q[1] - p[1]) <= HIT_PX);
+  if (i >= 0) {
+    state.corner = i;
+    state.dragging = true;
+  } else if (state.corners.length < 4) {
+    state.corners.push(p);
+    state.corner = state.corners.length - 1;
+  }
+  draw();
+}
+
 function wireCanvas() {
   const c = $("overlay");
   c.addEventListener("pointerdown", (ev) => {
+    if (state.mode === "camera") {
+      c.setPointerCapture(ev.pointerId);
+      cornerDown(pixelOf(ev));
+      return;
+    }
     if (state.mode === "objects") {
       state.moving = true;
       c.setPointerCapture(ev.pointerId);
@@ -311,6 +389,13 @@ function wireCanvas() {
     draw();
   });
   c.addEventListener("pointermove", (ev) => {
+    if (state.mode === "camera") {
+      if (state.dragging && state.corner >= 0) {
+        state.corners[state.corner] = pixelOf(ev);
+        draw();
+      }
+      return;
+    }
     if (state.mode === "objects") {
       if (state.moving) moveObject(pixelOf(ev));
       return;
@@ -321,7 +406,10 @@ function wireCanvas() {
     draw();
   });
   c.addEventListener("pointerup", (ev) => {
+    const draggedCorner = state.mode === "camera" && state.dragging;
     state.dragging = false;
+    // The floor grid and the horizon follow a dragged corner.
+    if (draggedCorner && state.corners.length === 4) matchCamera(false);
     if (state.mode === "objects" && state.moving) {
       state.moving = false;
       moveObject(pixelOf(ev));
@@ -377,14 +465,19 @@ async function main() {
       state.mode = r.value;
       state.selected = -1;
       $("outline-tools").style.display = state.mode === "outline" ? "" : "none";
+      $("camera-tools").style.display = state.mode === "camera" ? "" : "none";
+      align();
       draw();
     });
   }
   $("add-sphere").addEventListener("click", () => addObject("sphere"));
   $("add-box").addEventListener("click", () => addObject("box"));
   $("obj-apply").addEventListener("click", applyObject);
+  $("match").addEventListener("click", () => matchCamera(false));
+  $("match-save").addEventListener("click", () => matchCamera(true));
   await refreshObjects();
   await refreshGrid();
 }
 
+window.addEventListener("resize", align);
 main().catch((e) => log(`error: ${e.message}`, "error"));
