@@ -355,7 +355,7 @@ fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
         println!("skipped: chromedriver could not be started");
         return;
     };
-    d.cmd("POST", &format!("/url"), Some(json!({"url": studio.url})));
+    d.cmd("POST", "/url", Some(json!({"url": studio.url})));
     d.wait_for("return document.body.dataset.ready === '1'", "the plate");
     d.cmd(
         "POST",
