@@ -14,13 +14,13 @@ const SEED: &str = "0";
 
 /// The bound: the found proxy's final-vs-truth error within 10 % of the given one's,
 /// over the whole image and around the box and the ball. Measured at this size, spp and seed
-/// (2026-12-21, 2-vCPU AMD EPYC): whole image 0.00886 found, 0.00872 given, 0.01059 with no
-/// proxy; around the box 0.0292, 0.0281, 0.0409.
+/// (2026-12-21, 2-vCPU AMD EPYC): whole image 0.00883 found, 0.00873 hull, 0.00872 given,
+/// 0.01059 with no proxy; around the box 0.0290, 0.0282, 0.0281, 0.0409.
 const FOUND_OVER_GIVEN_MAX: f64 = 1.10;
 /// Without a proxy the error around the box must be clearly larger, or the bound above
 /// would not test anything.
 const UNMODELLED_OVER_GIVEN_MIN: f64 = 1.3;
-/// The registered pose against the truth (measured 3.7 mm, 1.55°).
+/// The registered pose against the truth (measured 2.8 mm, 1.29°; upright).
 const POSE_MAX_MM: f64 = 8.0;
 const YAW_MAX_DEG: f64 = 3.0;
 
