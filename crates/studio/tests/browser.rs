@@ -64,14 +64,14 @@ impl Driver {
         serde_json::from_str(payload).unwrap_or_else(|e| panic!("{method} {path}: {e}: {payload}"))
     }
 
-    fn start(profile: &Path) -> Option<Self> {
-        let port = std::net::TcpListener::bind("127.0.0.1:0").ok()?.local_addr().ok()?.port();
+    fn start(profile: &Path) -> Self {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let child = Command::new(DRIVER)
             .arg(format!("--port={port}"))
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
-            .ok()?;
+            .unwrap_or_else(|e| panic!("{DRIVER}: {e}"));
         let t0 = Instant::now();
         while TcpStream::connect(("127.0.0.1", port)).is_err() {
             assert!(t0.elapsed() < Duration::from_secs(20), "chromedriver did not start");
@@ -94,7 +94,7 @@ impl Driver {
         let r = Self::call(port, "POST", "/session", Some(&caps));
         let session =
             r["value"]["sessionId"].as_str().unwrap_or_else(|| panic!("no session: {r}")).to_string();
-        Some(Self { child, port, session })
+        Self { child, port, session }
     }
 
     fn cmd(&self, method: &str, what: &str, body: Option<Value>) -> Value {
@@ -169,21 +169,30 @@ fn saved_polygon(dir: &Path) -> Vec<[f64; 2]> {
     p.scene.local.and_then(|l| l.ground_pixels).unwrap_or_default()
 }
 
-#[test]
-fn clicked_dragged_and_deleted_points_are_saved_to_the_pixel() {
+/// A studio on a fresh project `name` and a browser on its page with the plate loaded; `None`
+/// (with the reason printed) when Chromium or its driver is not installed.
+fn open(name: &str) -> Option<(Studio, Driver, std::path::PathBuf)> {
     if !(Path::new(CHROMIUM).exists() && Path::new(DRIVER).exists()) {
         println!("skipped: {CHROMIUM} or {DRIVER} is missing (apt-get install chromium chromium-driver)");
-        return;
+        return None;
     }
-    let dir = common::project("browser");
+    let dir = common::project(name);
     let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();
-    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/studio");
-    let Some(d) = Driver::start(&dir.join("chrome-profile")) else {
-        println!("skipped: chromedriver could not be started");
-        return;
-    };
+    let d = Driver::start(&dir.join("chrome-profile"));
     d.cmd("POST", "/url", Some(json!({"url": studio.url})));
     d.wait_for("return document.body.dataset.ready === '1'", "the plate");
+    Some((studio, d, dir))
+}
+
+/// Where the screenshots go.
+fn shots() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/studio")
+}
+
+#[test]
+fn clicked_dragged_and_deleted_points_are_saved_to_the_pixel() {
+    let Some((studio, d, dir)) = open("browser") else { return };
+    let shots = shots();
     let canvas = d.element("#overlay");
     let (cx, cy) = ((common::W / 2) as i64, (common::H / 2) as i64);
     // Four clicks at known plate pixels: the pointer at CSS offset (x, y) is plate pixel
@@ -256,19 +265,8 @@ fn clicked_dragged_and_deleted_points_are_saved_to_the_pixel() {
 
 #[test]
 fn a_dragged_object_lands_where_the_pointer_ray_meets_the_table() {
-    if !(Path::new(CHROMIUM).exists() && Path::new(DRIVER).exists()) {
-        println!("skipped: {CHROMIUM} or {DRIVER} is missing (apt-get install chromium chromium-driver)");
-        return;
-    }
-    let dir = common::project("browser_objects");
-    let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();
-    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/studio");
-    let Some(d) = Driver::start(&dir.join("chrome-profile")) else {
-        println!("skipped: chromedriver could not be started");
-        return;
-    };
-    d.cmd("POST", "/url", Some(json!({"url": studio.url})));
-    d.wait_for("return document.body.dataset.ready === '1'", "the plate");
+    let Some((studio, d, dir)) = open("browser_objects") else { return };
+    let shots = shots();
     d.cmd(
         "POST",
         &format!("/element/{}/click", d.element("input[name=mode][value=objects]")),
@@ -326,11 +324,6 @@ fn a_dragged_object_lands_where_the_pointer_ray_meets_the_table() {
 
 #[test]
 fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
-    if !(Path::new(CHROMIUM).exists() && Path::new(DRIVER).exists()) {
-        println!("skipped: {CHROMIUM} or {DRIVER} is missing (apt-get install chromium chromium-driver)");
-        return;
-    }
-    let dir = common::project("browser_match");
     // A 1.2 × 0.9 m rug on the floor seen by a pinhole camera (what camera match assumes),
     // obliquely enough for the focal length to follow from its corners at 320 pixels.
     let truth = inlay_core::PinholeCamera::look_at(
@@ -349,14 +342,8 @@ fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
             [q.x, q.y]
         })
         .collect();
-    let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();
-    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/studio");
-    let Some(d) = Driver::start(&dir.join("chrome-profile")) else {
-        println!("skipped: chromedriver could not be started");
-        return;
-    };
-    d.cmd("POST", "/url", Some(json!({"url": studio.url})));
-    d.wait_for("return document.body.dataset.ready === '1'", "the plate");
+    let Some((studio, d, dir)) = open("browser_match") else { return };
+    let shots = shots();
     d.cmd(
         "POST",
         &format!("/element/{}/click", d.element("input[name=mode][value=camera]")),
