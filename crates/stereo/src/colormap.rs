@@ -55,8 +55,22 @@ pub fn disparity_picture(disparity: &[f32], width: usize, height: usize, fb: f64
     let white = [255u8; 3];
     let ty = (bar_y + 12) as i64;
     let (a, m, b) = (label(lo), label(0.5 * (lo + hi)), label(hi));
-    draw_text(&mut img, 1, ty, &a, 2, white);
-    draw_text(&mut img, (width as i64 - text_width(&m, 2) as i64) / 2, ty, &m, 2, white);
-    draw_text(&mut img, width as i64 - text_width(&b, 2) as i64 - 1, ty, &b, 2, white);
+    // The largest text that keeps the labels apart on a narrow picture; the middle one goes
+    // when even the smallest does not fit.
+    let fits = |scale: usize, labels: &[&String]| {
+        labels.iter().map(|l| text_width(l, scale)).sum::<usize>() + 8 * (labels.len() - 1) + 2 <= width
+    };
+    let (scale, middle) = if fits(2, &[&a, &m, &b]) {
+        (2, true)
+    } else if fits(1, &[&a, &m, &b]) {
+        (1, true)
+    } else {
+        (1, false)
+    };
+    draw_text(&mut img, 1, ty, &a, scale, white);
+    if middle {
+        draw_text(&mut img, (width as i64 - text_width(&m, scale) as i64) / 2, ty, &m, scale, white);
+    }
+    draw_text(&mut img, width as i64 - text_width(&b, scale) as i64 - 1, ty, &b, scale, white);
     img
 }
