@@ -31,6 +31,7 @@ pub(crate) fn router(state: Arc<AppState>) -> Router {
         .route("/api/objects", get(list_objects).post(add_object))
         .route("/api/objects/{index}", put(edit_object))
         .route("/api/camera-match", post(camera_match))
+        .route("/api/preview", post(preview))
         .route("/api/run", post(run))
         .route("/api/cancel", post(cancel))
         .route("/api/events", get(events))
@@ -579,4 +580,90 @@ async fn camera_match(
         "grid_px": floor, "grid_m": matched.grid_m, "horizon_px": horizon,
         "saved": b.save.then_some(CAMERA_MATCH_FILE),
     })))
+}
+
+/// Width of the preview insertion, pixels.
+pub const PREVIEW_WIDTH: u32 = 320;
+/// Samples per pixel of the preview's refinements: each a whole insertion at that count.
+pub const PREVIEW_SPP: [u32; 3] = [2, 8, 32];
+
+/// An observer that only carries a cancel flag (the preview reports through its own events).
+struct Silent(Arc<AtomicBool>);
+
+impl inlay_pipeline::Observer for Silent {
+    fn progress(&self, _what: &str, _done: usize, _total: usize) {}
+    fn note(&self, _line: &str) {}
+    fn cancel_flag(&self) -> &AtomicBool {
+        &self.0
+    }
+}
+
+/// `POST /api/preview`: a differential insertion at [`PREVIEW_WIDTH`] pixels (the plate's width
+/// when it is narrower), refined at each
+/// of [`PREVIEW_SPP`], every refinement sent to the page (`preview` events) as it is written;
+/// a new preview cancels the one under way. The stages up to the scene run first (skipped
+/// when current), so the preview shows the project's files as they are now.
+async fn preview(State(s): State<Arc<AppState>>) -> Result<Response, Problem> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let mut slot =
+            s.preview.lock().map_err(|_| Problem(StatusCode::INTERNAL_SERVER_ERROR, "state".into()))?;
+        if let Some(previous) = slot.replace(cancel.clone()) {
+            previous.store(true, Ordering::SeqCst);
+        }
+    }
+    let state = s.clone();
+    std::thread::spawn(move || {
+        let t0 = std::time::Instant::now();
+        let send = |v: serde_json::Value| {
+            let _ = state.events.send(v.to_string());
+        };
+        if let Err(e) = preview_levels(&state, &cancel, t0, &send) {
+            if !cancel.load(Ordering::SeqCst) {
+                send(serde_json::json!({"kind": "preview-error", "line": format!("error: {}", chain(&e))}));
+            }
+        }
+    });
+    Ok((StatusCode::ACCEPTED, Json(serde_json::json!({"started": true}))).into_response())
+}
+
+fn preview_levels(
+    s: &AppState,
+    cancel: &Arc<AtomicBool>,
+    t0: std::time::Instant,
+    send: &dyn Fn(serde_json::Value),
+) -> inlay_pipeline::Result<()> {
+    use inlay_pipeline::insert;
+    let obs = Silent(cancel.clone());
+    let p = Project::load(&s.root)?;
+    let until = inlay_pipeline::project::RunSettings {
+        until: Some(inlay_pipeline::Stage::Scene),
+        ..Default::default()
+    };
+    inlay_pipeline::project::run_project_value(&s.root, &p, &until, &obs)?;
+    let out = s.root.join(&p.out);
+    let dir = out.join("preview");
+    let exposure = p.insert_exposure(&s.root)?;
+    for (level, spp) in PREVIEW_SPP.iter().enumerate() {
+        if cancel.load(Ordering::SeqCst) {
+            return Ok(());
+        }
+        let file = dir.join(format!("final_{level}.png"));
+        let mut is = insert::InsertSettings::new(out.join("scene.json"), file.clone());
+        is.overrides.render.spp = Some(*spp);
+        is.overrides.render.seed = Some(p.scene.seed);
+        is.exposure = exposure.clone();
+        // Smaller than the plate, never larger.
+        let wide = camera(&s.root, &p).is_some_and(|c| c.width > PREVIEW_WIDTH);
+        is.resize = if wide { insert::Resize::new(Some(PREVIEW_WIDTH), None, None)? } else { None };
+        is.passes = Some(dir.join(format!("passes_{level}")));
+        insert::run(&is, &obs)?;
+        let rel = |f: &Path| f.strip_prefix(&s.root).unwrap_or(f).to_string_lossy().replace('\\', "/");
+        send(serde_json::json!({
+            "kind": "preview", "level": level, "levels": PREVIEW_SPP.len(), "spp": spp,
+            "final": rel(&file), "passes": rel(&dir.join(format!("passes_{level}"))),
+            "seconds": t0.elapsed().as_secs_f64(),
+        }));
+    }
+    Ok(())
 }

@@ -22,6 +22,8 @@ mod assets;
 pub mod geometry;
 mod security;
 
+pub use api::{PREVIEW_SPP, PREVIEW_WIDTH};
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -90,6 +92,8 @@ pub(crate) struct AppState {
     pub events: broadcast::Sender<String>,
     /// The cancel flag of the run under way.
     pub running: Mutex<Option<Arc<AtomicBool>>>,
+    /// The cancel flag of the preview under way (a new one cancels it).
+    pub preview: Mutex<Option<Arc<AtomicBool>>>,
 }
 
 /// A running studio: its address, and a handle to stop it.
@@ -124,6 +128,7 @@ impl Studio {
             port,
             events,
             running: Mutex::new(None),
+            preview: Mutex::new(None),
         });
         let (stop_tx, stop_rx) = oneshot::channel::<()>();
         let thread = std::thread::Builder::new()

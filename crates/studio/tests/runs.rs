@@ -108,5 +108,55 @@ fn a_run_streams_its_stages_and_can_be_stopped() {
     assert_eq!(post(port, &t, "/api/run"), 202);
     let seen = until_end(&events, Duration::from_secs(120));
     assert_eq!(seen.last().map(|e| e["kind"].clone()), Some("done".into()));
+
+    // The live preview after an object moves: its first picture soon, then its refinements;
+    // the objects' region changes and the table far from them does not.
+    let body = r#"{"pixel": [120.0, 100.0]}"#;
+    let raw = format!(
+        "PUT /api/objects/0 HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nCookie: inlay_token={t}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let t_move = Instant::now();
+    assert_eq!(common::request(port, raw.as_bytes()).0, 200);
+    assert_eq!(post(port, &t, "/api/preview"), 202);
+    let mut previews = Vec::new();
+    while previews.len() < inlay_studio::PREVIEW_SPP.len() && t_move.elapsed() < Duration::from_secs(120) {
+        if let Ok(e) = events.recv_timeout(Duration::from_millis(100)) {
+            assert_ne!(e["kind"], "preview-error", "{e}");
+            if e["kind"] == "preview" {
+                previews.push((t_move.elapsed().as_secs_f64(), e));
+            }
+        }
+    }
+    let times: Vec<String> = previews.iter().map(|(s, e)| format!("{} spp at {s:.2} s", e["spp"])).collect();
+    println!("preview after the move: {}", times.join(", "));
+    assert_eq!(previews.len(), inlay_studio::PREVIEW_SPP.len());
+    let (_, last) = previews.last().unwrap();
+    let fin = inlay_io::read_rgb8(&dir.join(last["final"].as_str().unwrap())).unwrap();
+    let plate = inlay_io::read_rgb8(&dir.join("capture/plate.png")).unwrap();
+    let mask = inlay_io::read_rgb8(&dir.join(last["passes"].as_str().unwrap()).join("mask.png")).unwrap();
+    assert_eq!((fin.width, fin.height), (plate.width, plate.height));
+    let diff =
+        |i: usize| (0..3).map(|c| (fin.data[i][c] as f64 - plate.data[i][c] as f64).abs()).sum::<f64>() / 3.0;
+    let (w, h) = (fin.width, fin.height);
+    let covered: Vec<usize> = (0..w * h).filter(|&i| mask.data[i][0] > 128).collect();
+    // Pixels farther than a fifth of the width from every object pixel.
+    let far: Vec<usize> = (0..w * h)
+        .filter(|&i| {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            let r = (w / 5) as i64;
+            !covered.iter().any(|&j| ((j % w) as i64 - x).abs() <= r && ((j / w) as i64 - y).abs() <= r)
+        })
+        .collect();
+    let mean = |v: &[usize]| v.iter().map(|&i| diff(i)).sum::<f64>() / v.len().max(1) as f64;
+    println!(
+        "objects' pixels {} (mean change {:.1} levels), far pixels {} (mean change {:.2})",
+        covered.len(),
+        mean(&covered),
+        far.len(),
+        mean(&far)
+    );
+    assert!(covered.len() > 100 && mean(&covered) > 10.0);
+    assert!(far.len() > 1000 && mean(&far) < 1.0);
     studio.stop().unwrap();
 }

@@ -36,7 +36,8 @@ pub struct Args {
 
 /// Runs `inlay run`.
 pub fn run(a: Args) -> Result<()> {
-    let settings = inlay_pipeline::project::RunSettings { force: a.force, spp: a.spp, threads: a.threads };
+    let settings =
+        inlay_pipeline::project::RunSettings { force: a.force, spp: a.spp, threads: a.threads, until: None };
     let observer = crate::util::Terminal::new();
     let reports = inlay_pipeline::project::run_project(&a.project, &settings, &observer)?;
     let ran = reports.iter().filter(|r| r.status == "ran").count();

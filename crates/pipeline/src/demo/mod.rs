@@ -621,7 +621,8 @@ pub fn run(a: &DemoSettings, observer: &dyn Observer) -> Result<serde_json::Valu
         dir.join("capture").display()
     ));
 
-    let run_settings = crate::project::RunSettings { force: false, spp: None, threads: a.threads };
+    let run_settings =
+        crate::project::RunSettings { force: false, spp: None, threads: a.threads, until: None };
     let stages = crate::project::run_project_value(&dir, &truth.project, &run_settings, observer)?;
 
     // Ground truth: the objects really there, true light, true lens.

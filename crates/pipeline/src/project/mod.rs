@@ -264,6 +264,12 @@ impl Project {
         Ok(())
     }
 
+    /// The insertion's exposure as the project states it (`scene.exposure`), the board's
+    /// reference view resolved inside `dir`.
+    pub fn insert_exposure(&self, dir: &Path) -> Result<crate::insert::Exposure> {
+        crate::insert::Exposure::parse(&self.scene.exposure, || self.board_spec(dir), "scene.exposure")
+    }
+
     /// The chessboard of the reference view as `--exposure board` needs it.
     fn board_spec(&self, dir: &Path) -> Result<crate::board::BoardExposureSpec> {
         let c = &self.calibrate;
@@ -400,6 +406,8 @@ pub struct RunSettings {
     pub spp: Option<u32>,
     /// Worker threads (None: all cores).
     pub threads: Option<usize>,
+    /// Stop after this stage (a studio's preview needs the scene, not the final insertion).
+    pub until: Option<Stage>,
 }
 
 /// Runs the project's pipeline in [`Stage::ORDER`]; returns one report per stage. A cancelled
@@ -448,6 +456,9 @@ pub fn run_project_value(
             Stage::Scene => scene_stage(&ctx, stage, &mut reports)?,
             Stage::Insert => insert_stage(&ctx, stage, &mut reports)?,
             Stage::Track => unreachable!("track is not in a project's order"),
+        }
+        if settings.until == Some(stage) {
+            break;
         }
     }
     let summary = inlay_io::to_json_pretty(&reports)?;
@@ -600,7 +611,7 @@ fn insert_stage(c: &Ctx<'_>, stage: Stage, reports: &mut Vec<StageReport>) -> Re
     let s = &p.scene;
     let fin = out.join("final.exr");
     let spp = settings.spp.unwrap_or(s.spp);
-    let exposure = crate::insert::Exposure::parse(&s.exposure, || p.board_spec(dir), "scene.exposure")?;
+    let exposure = p.insert_exposure(dir)?;
     let board = matches!(exposure, crate::insert::Exposure::Board(_));
     let mut artifacts = vec![fin.clone(), fin.with_extension("png")];
     let mut inputs = vec![scene.to_path_buf(), camera.to_path_buf(), env.to_path_buf(), rel(&p.plate)];

@@ -8,7 +8,7 @@ const HIT_PX = 7;
 const state = {
   points: [], selected: -1, dragging: false, grid: null, plateSize: null,
   mode: "outline", objects: [], object: -1, moving: false, pending: false, nextPixel: null,
-  corners: [], corner: -1, match: null,
+  corners: [], corner: -1, match: null, preview: null,
 };
 
 async function api(path, options = {}) {
@@ -158,6 +158,7 @@ async function save() {
       body: JSON.stringify({ pixels: state.points }),
     });
     $("saved").textContent = `saved ${r.saved} points`;
+    requestPreview();
     await refreshGrid();
     await refreshState(false);
   } catch (e) {
@@ -245,6 +246,7 @@ async function moveObject(pixel) {
     await moveObject(next);
   } else if (!state.moving) {
     document.body.dataset.moved = String(Date.now());
+    requestPreview();
   }
 }
 
@@ -321,6 +323,7 @@ async function applyObject() {
       }),
     });
     await refreshObjects();
+    requestPreview();
   } catch (e) {
     log(`error: ${e.message}`, "error");
   }
@@ -420,10 +423,41 @@ function wireCanvas() {
   });
 }
 
+// The live preview: a differential insertion at reduced size, refined a few times; each
+// refinement replaces the picture. The slider shows the plate left of it, the preview right.
+function showPreview() {
+  const e = state.preview;
+  if (!e) return;
+  const view = $("preview-view").value;
+  const file = view === "final" ? e.final : `${e.passes}/${view}.png`;
+  const img = $("preview-image");
+  const w = state.plateSize ? state.plateSize[0] : 320;
+  img.style.width = `${w}px`;
+  $("preview-plate").style.width = `${w}px`;
+  img.src = `/files/${file.split("/").map(encodeURIComponent).join("/")}?v=${e.level}-${Date.now()}`;
+  const split = Number($("preview-split").value);
+  img.style.clipPath = `inset(0 0 0 ${split}%)`;
+  $("preview-note").textContent = `${e.spp} spp (${e.level + 1} of ${e.levels}), ${e.seconds.toFixed(2)} s after the request`;
+  document.body.dataset.previewLevel = String(e.level);
+}
+
+function requestPreview() {
+  api("/api/preview", { method: "POST" }).catch((e) => log(`error: ${e.message}`, "error"));
+}
+
 function wireRuns() {
   const events = new EventSource("/api/events");
   events.onmessage = (m) => {
     const e = JSON.parse(m.data);
+    if (e.kind === "preview") {
+      state.preview = e;
+      showPreview();
+      return;
+    }
+    if (e.kind === "preview-error") {
+      $("preview-note").textContent = e.line;
+      return;
+    }
     if (e.kind === "progress") {
       $("progress").max = Math.max(e.total, 1);
       $("progress").value = e.done;
@@ -474,6 +508,12 @@ async function main() {
   $("add-box").addEventListener("click", () => addObject("box"));
   $("obj-apply").addEventListener("click", applyObject);
   $("match").addEventListener("click", () => matchCamera(false));
+  $("preview").addEventListener("click", requestPreview);
+  $("preview-view").addEventListener("change", showPreview);
+  $("preview-split").addEventListener("input", () => {
+    $("preview-image").style.clipPath = `inset(0 0 0 ${$("preview-split").value}%)`;
+  });
+  $("preview-plate").src = img.src;
   $("match-save").addEventListener("click", () => matchCamera(true));
   await refreshObjects();
   await refreshGrid();
