@@ -155,3 +155,13 @@ pub fn parse_threads(s: &str) -> Result<usize, String> {
 
 /// Exit status of a run stopped by Ctrl-C.
 pub const EXIT_INTERRUPTED: i32 = 130;
+
+/// `--checkpoint DIR` / `--no-checkpoint` as the pipeline's setting (default: beside the output).
+pub fn checkpointing(dir: Option<std::path::PathBuf>, off: bool) -> inlay_pipeline::checkpoint::Checkpointing {
+    use inlay_pipeline::checkpoint::Checkpointing;
+    match (dir, off) {
+        (_, true) => Checkpointing::Off,
+        (Some(d), false) => Checkpointing::In(d),
+        (None, false) => Checkpointing::Beside,
+    }
+}

@@ -17,6 +17,7 @@
 pub mod board;
 pub mod calibrate;
 pub mod camera_match;
+pub mod checkpoint;
 pub mod demo;
 mod error;
 pub mod farm;

@@ -165,6 +165,8 @@ pub struct RenderSettings {
     pub frame: u32,
     /// Only band I of N (`I/N`).
     pub tile: Option<String>,
+    /// Where finished tiles are kept as they go, for a rerun to resume.
+    pub checkpoint: crate::checkpoint::Checkpointing,
 }
 
 /// What a render made.
@@ -186,6 +188,8 @@ pub struct RenderReport {
     pub samples_per_s: f64,
     /// False when cancelled: the finished tiles went to `<out>.partial.<ext>`.
     pub complete: bool,
+    /// The checkpoint a cancelled render left (a rerun resumes from it).
+    pub checkpoint: Option<PathBuf>,
 }
 
 /// Renders a scene file and writes its passes; when cancelled, the finished tiles go to
@@ -227,15 +231,35 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
         None => None,
     };
     let region = tile.as_ref().map(|(r, _)| *r);
-    let opts = RenderOptions {
-        spp: render.spp,
-        seed: render.seed,
-        threads: s.overrides.threads,
-        frame: s.frame,
-        region,
-        ..Default::default()
-    };
-    let (passes, secs) = render_observed(&rs, opts, "render", observer)?;
+    // The checkpoint: its fingerprint covers everything the pixels depend on.
+    let ckpt_dir = s.checkpoint.folder(&s.out, "");
+    let mut fp = crate::checkpoint::Fingerprint::new("render");
+    if ckpt_dir.is_some() {
+        let scene_bytes = inlay_io::read_bytes(&s.scene, inlay_core::FileKind::Text)?;
+        fp.bytes("the scene file", &scene_bytes)
+            .bytes("the scene", serde_json::to_string(&scene.file)?.as_bytes())
+            .referenced_files(&serde_json::to_value(&scene.file)?)
+            .bytes("the camera", serde_json::to_string(&scene.camera)?.as_bytes())
+            .setting("spp", render.spp)
+            .setting("seed", render.seed)
+            .setting("max_depth", render.max_depth)
+            .setting("size", format!("{width}x{height}"))
+            .setting("frame", s.frame)
+            .setting("region", format!("{region:?}"))
+            .bytes("the render settings", serde_json::to_string(&render)?.as_bytes());
+    }
+    let (passes, secs) = crate::checkpoint::with_checkpoint(ckpt_dir.as_deref(), &fp, observer, |checkpoint| {
+        let opts = RenderOptions {
+            spp: render.spp,
+            seed: render.seed,
+            threads: s.overrides.threads,
+            frame: s.frame,
+            region,
+            checkpoint,
+            ..Default::default()
+        };
+        render_observed(&rs, opts, "render", observer)
+    })?;
     let out = if passes.complete {
         s.out.clone()
     } else {
@@ -246,6 +270,9 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
     let tag = tile.as_ref().filter(|_| passes.complete).map(|(_, t)| t);
     let written =
         write_passes(&out, &passes, &s.passes, tag).with_context(|| format!("writing {}", out.display()))?;
+    if let (true, Some(d)) = (passes.complete, &ckpt_dir) {
+        crate::checkpoint::remove(d)?;
+    }
     let samples = (passes.width * passes.height) as f64 * passes.spp as f64;
     Ok(RenderReport {
         out: written,
@@ -256,5 +283,6 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
         build_s,
         samples_per_s: samples / secs,
         complete: passes.complete,
+        checkpoint: ckpt_dir.filter(|_| !passes.complete),
     })
 }

@@ -22,6 +22,7 @@ use glam::Vec3;
 use inlay_core::color::luminance;
 use rayon::prelude::*;
 
+use crate::checkpoint::{PixelState, UnitData, WorkUnit};
 use crate::geometry::DifferentialScene;
 use crate::passes::Passes;
 use crate::render::{in_pool, trace_sample, PixelSums, Region, RenderError, RenderOptions};
@@ -66,6 +67,29 @@ impl PixelStats {
         self.d += d;
         self.d2 += d * d;
         self.od += o * d;
+    }
+
+    fn to_state(&self) -> PixelState {
+        PixelState {
+            full: self.full.to_array(),
+            local: self.local.to_array(),
+            n: self.n,
+            moments: [self.o, self.o2, self.d, self.d2, self.od],
+        }
+    }
+
+    fn from_state(s: &PixelState) -> Self {
+        let [o, o2, d, d2, od] = s.moments;
+        Self {
+            full: PixelSums::from_array(&s.full),
+            local: PixelSums::from_array(&s.local),
+            n: s.n,
+            o,
+            o2,
+            d,
+            d2,
+            od,
+        }
     }
 
     /// Per-sample variance of q = m·O + (1 − m)·D with the coverage m seen so far.
@@ -128,6 +152,19 @@ pub fn render_differential_adaptive(
             sample(st, &pixel, x, y, i);
         }
     };
+    // A row of pass `pass` as kept by the checkpoint, or rendered by `fill` (and kept).
+    let row_of = |pass: u8, y: usize, fill: &dyn Fn() -> Vec<PixelStats>| -> Vec<PixelStats> {
+        let unit = WorkUnit::AdaptiveRow { pass, y };
+        let Some(c) = opts.checkpoint else { return fill() };
+        if let Some(UnitData::Row(kept)) = c.restore(&unit) {
+            if kept.len() == ow {
+                return kept.iter().map(PixelStats::from_state).collect();
+            }
+        }
+        let row = fill();
+        c.finished(&unit, &UnitData::Row(row.iter().map(PixelStats::to_state).collect()));
+        row
+    };
     let work = || -> Option<(Vec<PixelStats>, Vec<u32>)> {
         // Pass 1.
         let rows1: Vec<Option<Vec<PixelStats>>> = (outer.y0..outer.y1)
@@ -136,13 +173,15 @@ pub fn render_differential_adaptive(
                 if cancelled() {
                     return None;
                 }
-                let row = (outer.x0..outer.x1)
-                    .map(|x| {
-                        let mut st = PixelStats::default();
-                        samples(&mut st, x, y, 0..min_spp);
-                        st
-                    })
-                    .collect();
+                let row = row_of(1, y, &|| {
+                    (outer.x0..outer.x1)
+                        .map(|x| {
+                            let mut st = PixelStats::default();
+                            samples(&mut st, x, y, 0..min_spp);
+                            st
+                        })
+                        .collect()
+                });
                 tick();
                 Some(row)
             })
@@ -179,15 +218,16 @@ pub fn render_differential_adaptive(
                     return None;
                 }
                 let y = outer.y0 + r;
-                let out = row
-                    .iter()
-                    .enumerate()
-                    .map(|(c, st)| {
-                        let mut st = st.clone();
-                        samples(&mut st, outer.x0 + c, y, min_spp..counts[r * ow + c]);
-                        st
-                    })
-                    .collect();
+                let out = row_of(2, y, &|| {
+                    row.iter()
+                        .enumerate()
+                        .map(|(c, st)| {
+                            let mut st = st.clone();
+                            samples(&mut st, outer.x0 + c, y, min_spp..counts[r * ow + c]);
+                            st
+                        })
+                        .collect()
+                });
                 tick();
                 Some(out)
             })

@@ -16,6 +16,7 @@
 mod adaptive;
 pub mod bsdf;
 mod build;
+pub mod checkpoint;
 pub mod bvh;
 pub mod envlight;
 pub mod geometry;
@@ -34,6 +35,7 @@ pub mod sampling;
 pub mod split;
 
 pub use adaptive::{render_differential_adaptive, AdaptiveOptions};
+pub use checkpoint::{Checkpoint, PixelState, UnitData, WorkUnit};
 pub use geometry::{DifferentialScene, RenderScene, Visibility};
 pub use integrator::FirstHit;
 pub use passes::{PassKind, Passes, PASS_NAMES};

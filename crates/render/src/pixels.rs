@@ -11,7 +11,7 @@ use crate::sampler::PathSampler;
 pub const TILE: usize = 16;
 
 /// A pixel rectangle `[x0, x1) × [y0, y1)`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Region {
     /// First column.
     pub x0: usize,

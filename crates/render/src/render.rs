@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use glam::Vec3;
 use rayon::prelude::*;
 
+use crate::checkpoint::{Checkpoint, UnitData, WorkUnit};
 use crate::geometry::{DifferentialScene, RenderScene};
 use crate::integrator::FirstHit;
 use crate::passes::Passes;
@@ -32,11 +33,22 @@ pub struct RenderOptions<'a> {
     pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
     /// Set to stop early; unfinished tiles stay zero and the result says so.
     pub cancel: Option<&'a AtomicBool>,
+    /// Keeps finished tiles (or adaptive rows) and gives back those of an earlier run.
+    pub checkpoint: Option<&'a dyn Checkpoint>,
 }
 
 impl Default for RenderOptions<'_> {
     fn default() -> Self {
-        Self { spp: 16, seed: 0, frame: 0, threads: None, region: None, progress: None, cancel: None }
+        Self {
+            spp: 16,
+            seed: 0,
+            frame: 0,
+            threads: None,
+            region: None,
+            progress: None,
+            cancel: None,
+            checkpoint: None,
+        }
     }
 }
 
@@ -116,7 +128,18 @@ fn render_layers(
                 if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
                     return None;
                 }
-                let (p, l) = render_tile(scene, diff, opts, *t, &splits);
+                let unit = WorkUnit::Tile(*t);
+                let (p, l) = match opts.checkpoint.and_then(|c| restored_tile(c, &unit, *t, diff.is_some())) {
+                    Some(kept) => kept,
+                    None => {
+                        let (p, l) = render_tile(scene, diff, opts, *t, &splits);
+                        if let Some(c) = opts.checkpoint {
+                            // A tile's passes are small beside its samples: a copy is cheap.
+                            c.finished(&unit, &UnitData::Tile { full: p.clone(), local: l.clone() });
+                        }
+                        (p, l)
+                    }
+                };
                 let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                 if let Some(cb) = opts.progress {
                     cb(n, total);
@@ -145,6 +168,18 @@ fn render_layers(
         l.complete = complete;
     }
     Ok((passes, local))
+}
+
+/// Tile `t` as a checkpoint kept it, when it has the tile's size and layers.
+fn restored_tile(
+    c: &dyn Checkpoint,
+    unit: &WorkUnit,
+    t: Region,
+    differential: bool,
+) -> Option<(Passes, Option<Passes>)> {
+    let UnitData::Tile { full, local } = c.restore(unit)? else { return None };
+    let fits = |p: &Passes| p.width == t.x1 - t.x0 && p.height == t.y1 - t.y0 && p.complete;
+    (fits(&full) && local.as_ref().map_or(!differential, |l| differential && fits(l))).then_some((full, local))
 }
 
 /// Runs `work` on a pool of `threads` workers (None: rayon's global pool, all cores).
@@ -187,6 +222,24 @@ impl PixelSums {
             if first.object {
                 self.mask += 1.0;
             }
+        }
+    }
+
+    /// The sums as plain numbers (radiance, alpha, mask, depth, normal, albedo).
+    pub(crate) fn to_array(&self) -> crate::checkpoint::LayerSums {
+        let (r, n, a) = (self.radiance, self.normal, self.albedo);
+        [r.x, r.y, r.z, self.alpha, self.mask, self.depth, n.x, n.y, n.z, a.x, a.y, a.z]
+    }
+
+    /// The sums from [`Self::to_array`]'s numbers.
+    pub(crate) fn from_array(v: &crate::checkpoint::LayerSums) -> Self {
+        Self {
+            radiance: Vec3::new(v[0], v[1], v[2]),
+            alpha: v[3],
+            mask: v[4],
+            depth: v[5],
+            normal: Vec3::new(v[6], v[7], v[8]),
+            albedo: Vec3::new(v[9], v[10], v[11]),
         }
     }
 

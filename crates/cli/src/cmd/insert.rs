@@ -115,6 +115,15 @@ pub struct Args {
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Keep the checkpoint of the rendered layers (finished tiles, or an adaptive render's rows
+    /// and sums, saved every ~2 s; removed once the frame is written) in DIR instead of beside
+    /// OUT (`OUT.checkpoint/`; a sequence's `DIR/insert.frame_NNNN.checkpoint/`). The same
+    /// command run again after a kill resumes from it, to the same bytes.
+    #[arg(long, value_name = "DIR", conflicts_with = "no_checkpoint")]
+    pub checkpoint: Option<PathBuf>,
+    /// Save no checkpoint.
+    #[arg(long)]
+    pub no_checkpoint: bool,
     /// Sequence flags (`--frames`, `--fps`, `--no-video`).
     #[command(flatten)]
     pub sequence: SequenceArgs,
@@ -202,6 +211,7 @@ impl Args {
             None => Exposure::default_for(self.response.is_some()),
         };
         s.smooth = self.smooth;
+        s.checkpoint = crate::util::checkpointing(self.checkpoint.clone(), self.no_checkpoint);
         s.resize = inlay_pipeline::insert::Resize::new(self.width, self.height, self.scale)?;
         if let Some(p) = &self.response {
             s.response = Some(inlay_hdr::PlateResponse::new(&inlay_pipeline::hdr::read_response(p)?));

@@ -9,7 +9,9 @@ use anyhow::{bail, Result};
 /// The output format follows OUT's extension: `.exr` (float32; all requested passes as layers),
 /// `.hdr`, `.pfm` (linear), `.png`/`.jpg` (sRGB-encoded, clipped). With a non-EXR output, extra
 /// passes go to `<OUT stem>.passes.exr`. Ctrl-C stops the render and writes what is finished to
-/// `<OUT stem>.partial.<ext>`.
+/// `<OUT stem>.partial.<ext>`. Finished tiles are kept in `OUT.checkpoint/` as the render goes:
+/// the same command run again after a kill (SIGKILL included) or Ctrl-C resumes, to the same
+/// bytes; a checkpoint made with other settings is replaced.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Scene file (inlay's schema; the benchmark interchange files load unchanged).
@@ -45,6 +47,14 @@ pub struct Args {
     /// the frame, identical to rendering it whole.
     #[arg(long, value_name = "I/N")]
     pub tile: Option<String>,
+    /// Keep the checkpoint (finished tiles, saved every ~2 s as the render goes; removed once
+    /// OUT is written) in DIR instead of beside OUT (`OUT.checkpoint/`). The same command run
+    /// again after a kill resumes from it, to the same bytes.
+    #[arg(long, value_name = "DIR", conflicts_with = "no_checkpoint")]
+    pub checkpoint: Option<PathBuf>,
+    /// Save no checkpoint.
+    #[arg(long)]
+    pub no_checkpoint: bool,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
@@ -67,6 +77,7 @@ pub fn run(a: Args) -> Result<()> {
         size,
         frame: a.frame,
         tile: a.tile.clone(),
+        checkpoint: crate::util::checkpointing(a.checkpoint.clone(), a.no_checkpoint),
     };
     settings.overrides.validate()?;
     let observer = crate::util::Terminal::new();
@@ -83,8 +94,9 @@ pub fn run(a: Args) -> Result<()> {
     let names: Vec<String> = r.out.iter().map(|p| p.display().to_string()).collect();
     if !r.complete {
         bail!(inlay_pipeline::Error::Cancelled(format!(
-            "interrupted: wrote the finished tiles to {}",
-            names.join(", ")
+            "interrupted: wrote the finished tiles to {}{}",
+            names.join(", "),
+            inlay_pipeline::checkpoint::resume_hint(r.checkpoint.as_deref())
         )));
     }
     eprintln!(

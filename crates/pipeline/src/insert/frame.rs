@@ -52,6 +52,7 @@ fn render_one(
 /// alone, in one fused pass (`inlay_render::render_differential`: a path is traced again
 /// without the objects only when it met one). Returns (objects, local, seconds, 0): the
 /// second time is part of the first.
+#[allow(clippy::too_many_arguments)]
 fn render_layers(
     scene: &inlay_scene::LoadedScene,
     threads: Option<usize>,
@@ -59,28 +60,87 @@ fn render_layers(
     observer: &dyn Observer,
     region: Option<inlay_render::Region>,
     plate_light: Option<(&Image<Rgb>, f32)>,
+    checkpoint: Option<&Path>,
+    scene_path: &Path,
 ) -> Result<(Passes, Passes, f64, f64)> {
     let mut ds = inlay_render::DifferentialScene::build_frame(scene, frame as i64);
     if let Some((plate, scale)) = plate_light {
         ds = ds.with_plate(&scene.camera, plate, scale).map_err(|e| crate::Error::Invalid(e.to_string()))?;
     }
     let progress = |done: usize, total: usize| observer.progress("objects + local", done, total);
-    let opts = RenderOptions {
-        spp: scene.file.render.spp,
-        seed: scene.file.render.seed,
-        threads,
-        frame,
-        progress: Some(&progress),
-        cancel: Some(observer.cancel_flag()),
-        region,
+    let fp = match checkpoint {
+        Some(_) => layers_fingerprint(scene, scene_path, frame, region, plate_light)?,
+        None => crate::checkpoint::Fingerprint::new("insert layers"),
     };
     let t0 = Instant::now();
-    let (full, local) = match &scene.file.render.adaptive {
-        None => inlay_render::render_differential(&ds, &opts)?,
+    let (full, local) = crate::checkpoint::with_checkpoint(checkpoint, &fp, observer, |checkpoint| {
+        let opts = RenderOptions {
+            spp: scene.file.render.spp,
+            seed: scene.file.render.seed,
+            threads,
+            frame,
+            progress: Some(&progress),
+            cancel: Some(observer.cancel_flag()),
+            region,
+            checkpoint,
+        };
+        render_layer_passes(scene, &ds, &opts, observer)
+    })?;
+    let secs = t0.elapsed().as_secs_f64();
+    if !full.complete {
+        return Err(crate::Error::Cancelled(format!(
+            "interrupted while rendering objects + local{}",
+            crate::checkpoint::resume_hint(checkpoint)
+        )));
+    }
+    Ok((full, local, secs, 0.0))
+}
+
+/// What the layers of a frame depend on, for their checkpoint: the scene file and the files
+/// it refers to, the frame's scene and camera (keys included), the render settings, the
+/// region, and the plate when it lights proxies.
+fn layers_fingerprint(
+    scene: &inlay_scene::LoadedScene,
+    scene_path: &Path,
+    frame: u32,
+    region: Option<inlay_render::Region>,
+    plate_light: Option<(&Image<Rgb>, f32)>,
+) -> Result<crate::checkpoint::Fingerprint> {
+    let r = &scene.file.render;
+    let mut fp = crate::checkpoint::Fingerprint::new("insert layers");
+    let scene_bytes = inlay_io::read_bytes(scene_path, inlay_core::FileKind::Text)?;
+    fp.bytes("the scene file", &scene_bytes)
+        .bytes("the scene", serde_json::to_string(&scene.file)?.as_bytes())
+        .referenced_files(&serde_json::to_value(&scene.file)?)
+        .bytes("the camera", serde_json::to_string(&(&scene.camera, &scene.camera_keys))?.as_bytes())
+        .setting("spp", r.spp)
+        .setting("seed", r.seed)
+        .setting("max_depth", r.max_depth)
+        .setting("size", format!("{}x{}", scene.camera.width, scene.camera.height))
+        .setting("frame", frame)
+        .setting("region", format!("{region:?}"))
+        .setting("adaptive", serde_json::to_string(&r.adaptive)?)
+        .bytes("the render settings", serde_json::to_string(r)?.as_bytes());
+    if let Some((plate, scale)) = plate_light {
+        let bytes: Vec<u8> = plate.data.iter().flat_map(|p| p.to_array()).flat_map(f32::to_le_bytes).collect();
+        fp.bytes("the plate", &bytes).setting("plate scale", scale);
+    }
+    Ok(fp)
+}
+
+/// The fused render of both layers, fixed or adaptive.
+fn render_layer_passes(
+    scene: &inlay_scene::LoadedScene,
+    ds: &inlay_render::DifferentialScene,
+    opts: &RenderOptions,
+    observer: &dyn Observer,
+) -> Result<(Passes, Passes)> {
+    Ok(match &scene.file.render.adaptive {
+        None => inlay_render::render_differential(ds, opts)?,
         Some(a) => {
             let adaptive =
                 inlay_render::AdaptiveOptions { min_spp: a.min_spp, threshold: a.threshold as f32 };
-            let (full, local, samples) = inlay_render::render_differential_adaptive(&ds, &opts, &adaptive)?;
+            let (full, local, samples) = inlay_render::render_differential_adaptive(ds, opts, &adaptive)?;
             let taken: Vec<u32> = samples.into_iter().filter(|&n| n > 0).collect();
             let mean = taken.iter().map(|&n| n as f64).sum::<f64>() / taken.len().max(1) as f64;
             let full_spp = taken.iter().filter(|&&n| n == opts.spp).count();
@@ -92,12 +152,7 @@ fn render_layers(
             ));
             (full, local)
         }
-    };
-    let secs = t0.elapsed().as_secs_f64();
-    if !full.complete {
-        return Err(crate::Error::Cancelled("interrupted while rendering objects + local".into()));
-    }
-    Ok((full, local, secs, 0.0))
+    })
 }
 
 /// Writes the intermediate layers, each with its picture (the rendered layers at the plate's
@@ -385,6 +440,8 @@ pub(super) struct FrameResult {
     pub(super) objects_s: f64,
     pub(super) local_s: f64,
     pub(super) composite_s: f64,
+    /// The layers' checkpoint, removed once the frame is written.
+    pub(super) checkpoint: Option<PathBuf>,
 }
 
 /// One frame's rendered layers (full-size; zero outside a tile's band) and what made them.
@@ -399,13 +456,16 @@ pub struct FrameLayers {
     pub objects_s: f64,
     /// Seconds of the local render (part of the fused render: 0).
     pub local_s: f64,
+    /// The checkpoint the layers were rendered with (removed once they are written).
+    pub checkpoint: Option<PathBuf>,
 }
 
 impl FrameLayers {
     /// Writes a tile's layers as one EXR with its tag (what `--tile` writes and `inlay merge`
     /// sums).
     pub fn write_tile(&self, path: &Path, tag: &inlay_io::exr_io::TileTag) -> Result<()> {
-        self.layers.write_tile(path, tag).with_context(|| format!("writing {}", path.display()))
+        self.layers.write_tile(path, tag).with_context(|| format!("writing {}", path.display()))?;
+        self.checkpoint.as_deref().map_or(Ok(()), crate::checkpoint::remove)
     }
 
     /// Reads the layers of a frame merged from its tiles (`inlay merge`), checked against the
@@ -424,7 +484,7 @@ impl FrameLayers {
         }
         let layers = inlay_io::InsertionLayers::read(path, camera.width as usize, camera.height as usize)
             .with_context(|| format!("reading the layers {}", path.display()))?;
-        Ok(Self { layers, albedo_img: None, unit_s: 0.0, objects_s: 0.0, local_s: 0.0 })
+        Ok(Self { layers, albedo_img: None, unit_s: 0.0, objects_s: 0.0, local_s: 0.0, checkpoint: None })
     }
 }
 
@@ -463,8 +523,22 @@ pub(super) fn render_frame(
     } else {
         None
     };
-    let (full, local, objects_s, local_s) =
-        render_layers(scene, set.threads, frame, observer, region, plate_light)?;
+    // The layers' checkpoint: per frame, and per band of a tile.
+    let mut suffix = if set.in_sequence { format!(".frame_{frame:04}") } else { String::new() };
+    if let Some(r) = region {
+        suffix.push_str(&format!(".rows_{}-{}", r.y0, r.y1));
+    }
+    let checkpoint = set.checkpoint.folder(&set.checkpoint_out, &suffix);
+    let (full, local, objects_s, local_s) = render_layers(
+        scene,
+        set.threads,
+        frame,
+        observer,
+        region,
+        plate_light,
+        checkpoint.as_deref(),
+        &set.scene_path,
+    )?;
     Ok(FrameLayers {
         layers: inlay_io::InsertionLayers {
             objects: full.beauty_image(),
@@ -476,6 +550,7 @@ pub(super) fn render_frame(
         unit_s,
         objects_s,
         local_s,
+        checkpoint,
     })
 }
 
@@ -505,7 +580,7 @@ pub(super) fn composite_frame(
     observer: &dyn Observer,
     rendered: FrameLayers,
 ) -> Result<FrameResult> {
-    let FrameLayers { layers, albedo_img, unit_s, objects_s, local_s } = rendered;
+    let FrameLayers { layers, albedo_img, unit_s, objects_s, local_s, checkpoint } = rendered;
     let inlay_io::InsertionLayers { objects, local, mask, local_alpha } = layers;
     let plate_albedo = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default() == AlbedoSource::Plate;
     let t_comp = Instant::now();
@@ -613,6 +688,7 @@ pub(super) fn composite_frame(
         objects_s,
         local_s,
         composite_s,
+        checkpoint,
     })
 }
 
@@ -645,5 +721,8 @@ pub(super) fn write_frame(
         }
     }
     let written = written.0;
+    if let Some(d) = &r.checkpoint {
+        crate::checkpoint::remove(d)?;
+    }
     Ok(written)
 }

@@ -1,7 +1,7 @@
 //! The insertion's settings: what a caller gives ([`InsertSettings`]), checked once into what
 //! every frame of a run shares.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use inlay_composite::CompositeMode;
 
@@ -180,6 +180,8 @@ pub struct InsertSettings {
     pub sequence: Option<SequenceSettings>,
     /// A smaller insertion (camera, plate and reference scaled together).
     pub resize: Option<Resize>,
+    /// Where the rendered layers are kept as they go (per frame), for a rerun to resume.
+    pub checkpoint: crate::checkpoint::Checkpointing,
 }
 
 impl InsertSettings {
@@ -198,6 +200,7 @@ impl InsertSettings {
             response: None,
             sequence: None,
             resize: None,
+            checkpoint: Default::default(),
         }
     }
 }
@@ -217,6 +220,11 @@ pub(crate) struct Settings {
     pub(super) in_sequence: bool,
     /// A smaller insertion.
     pub(super) resize: Option<Resize>,
+    /// Where the layers' checkpoints go.
+    pub(super) checkpoint: crate::checkpoint::Checkpointing,
+    /// The output that names them: the final (`OUT.checkpoint/`), or a sequence's
+    /// `DIR/insert` (`DIR/insert.frame_NNNN.checkpoint/`).
+    pub(super) checkpoint_out: PathBuf,
 }
 
 /// Where the plate comes from, for messages.
@@ -242,7 +250,16 @@ pub(super) fn settings(a: &InsertSettings) -> Result<Settings> {
     if !(a.smooth.is_finite() && a.smooth >= 0.0) {
         bail!("--smooth must be a finite σ ≥ 0 in pixels, got {}", a.smooth);
     }
+    let checkpoint_out = match &a.sequence {
+        Some(_) => {
+            let pattern = PathBuf::from(super::sequence::finals_pattern(&a.out)?);
+            pattern.parent().map(Path::to_path_buf).unwrap_or_default().join("insert")
+        }
+        None => a.out.clone(),
+    };
     Ok(Settings {
+        checkpoint: a.checkpoint.clone(),
+        checkpoint_out,
         scene_path: a.scene.clone(),
         mode: a.mode,
         exposure: a.exposure.clone(),
