@@ -157,7 +157,10 @@ pub fn parse_threads(s: &str) -> Result<usize, String> {
 pub const EXIT_INTERRUPTED: i32 = 130;
 
 /// `--checkpoint DIR` / `--no-checkpoint` as the pipeline's setting (default: beside the output).
-pub fn checkpointing(dir: Option<std::path::PathBuf>, off: bool) -> inlay_pipeline::checkpoint::Checkpointing {
+pub fn checkpointing(
+    dir: Option<std::path::PathBuf>,
+    off: bool,
+) -> inlay_pipeline::checkpoint::Checkpointing {
     use inlay_pipeline::checkpoint::Checkpointing;
     match (dir, off) {
         (_, true) => Checkpointing::Off,

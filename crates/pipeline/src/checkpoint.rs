@@ -69,12 +69,14 @@ const FNV_START: u64 = 0xcbf2_9ce4_8422_2325;
 pub struct Fingerprint {
     hash: u64,
     settings: BTreeMap<String, String>,
+    /// The hashed inputs' names, in order.
+    inputs: Vec<String>,
 }
 
 impl Fingerprint {
     /// A fingerprint of work `kind` (e.g. `render`, `insert layers`) by this program version.
     pub fn new(kind: &str) -> Self {
-        let mut f = Self { hash: FNV_START, settings: BTreeMap::new() };
+        let mut f = Self { hash: FNV_START, settings: BTreeMap::new(), inputs: Vec::new() };
         f.setting("work", kind);
         f.setting("version", env!("CARGO_PKG_VERSION"));
         f
@@ -91,6 +93,7 @@ impl Fingerprint {
     /// Input bytes, hashed (a change is named `label changed` when no setting differs).
     pub fn bytes(&mut self, label: &str, bytes: &[u8]) -> &mut Self {
         let h = fnv(FNV_START, bytes);
+        self.inputs.push(format!("{HASHED}{label}"));
         self.setting(&format!("{HASHED}{label}"), format!("{h:016x}"))
     }
 
@@ -107,6 +110,7 @@ impl Fingerprint {
             h = fnv(h, p.to_string_lossy().as_bytes());
             h = fnv(h, &file_stamp(p).to_le_bytes());
         }
+        self.inputs.push(format!("{HASHED}the files it refers to"));
         self.setting(&format!("{HASHED}the files it refers to"), format!("{h:016x}"))
     }
 
@@ -120,7 +124,8 @@ impl Fingerprint {
         let mut names: Vec<&String> = self.settings.keys().chain(old.keys()).collect();
         names.sort();
         names.dedup();
-        let changed: Vec<&String> = names.into_iter().filter(|n| old.get(*n) != self.settings.get(*n)).collect();
+        let changed: Vec<&String> =
+            names.into_iter().filter(|n| old.get(*n) != self.settings.get(*n)).collect();
         let shown: Vec<String> = changed
             .iter()
             .filter(|n| !n.starts_with(HASHED))
@@ -129,11 +134,13 @@ impl Fingerprint {
                 format!("{n} {} → {}", v(old), v(&self.settings))
             })
             .collect();
-        let hashed: Vec<&str> = changed.iter().filter_map(|n| n.strip_prefix(HASHED)).collect();
-        match (shown.is_empty(), hashed.is_empty()) {
+        // Of the hashed inputs the first that changed, in the order they were given (the
+        // scene file before the scene it loads to).
+        let hashed = self.inputs.iter().find(|n| changed.contains(n)).and_then(|n| n.strip_prefix(HASHED));
+        match (shown.is_empty(), hashed) {
             (false, _) => shown.join(", "),
-            (true, false) => format!("{} changed", hashed.join(" and ")),
-            (true, true) => "its inputs differ".into(),
+            (true, Some(h)) => format!("{h} changed"),
+            (true, None) => "its inputs differ".into(),
         }
     }
 }
@@ -224,7 +231,8 @@ impl Store {
                         next = next.max(n + 1);
                         // A batch that fails its checksum (a disk error) is skipped: its units
                         // are rendered again.
-                        if let Some(units) = std::fs::read(&path).ok().and_then(|b| decode_batch(&b, fp.hash)) {
+                        if let Some(units) = std::fs::read(&path).ok().and_then(|b| decode_batch(&b, fp.hash))
+                        {
                             kept.extend(units);
                         }
                     }
@@ -237,7 +245,8 @@ impl Store {
                 clear(dir).with_context(|| format!("clearing the checkpoint {}", dir.display()))?;
             }
         }
-        let header = Header { format: FORMAT, hash: format!("{:016x}", fp.hash), settings: fp.settings.clone() };
+        let header =
+            Header { format: FORMAT, hash: format!("{:016x}", fp.hash), settings: fp.settings.clone() };
         inlay_io::write_atomic(&header_path, |w| {
             serde_json::to_writer_pretty(&mut *w, &header)
                 .map_err(|e| inlay_io::IoError::invalid(&header_path, e.to_string()))
@@ -271,7 +280,9 @@ impl Store {
         match handle.map(|h| h.join()) {
             Some(Ok(Ok(n))) => Ok(n),
             Some(Ok(Err(e))) => Err(crate::Error::Invalid(format!("checkpoint {}: {e}", self.dir.display()))),
-            Some(Err(_)) => Err(crate::Error::Invalid(format!("checkpoint {}: its writer failed", self.dir.display()))),
+            Some(Err(_)) => {
+                Err(crate::Error::Invalid(format!("checkpoint {}: its writer failed", self.dir.display())))
+            }
             None => Ok(0),
         }
     }
@@ -340,7 +351,12 @@ fn batches(dir: &Path) -> Vec<(u32, PathBuf)> {
 }
 
 /// The writer thread: gathers records, saves a batch every [`FLUSH_INTERVAL`] and at the end.
-fn write_loop(dir: &Path, hash: u64, mut next: u32, rx: mpsc::Receiver<Vec<u8>>) -> std::result::Result<usize, String> {
+fn write_loop(
+    dir: &Path,
+    hash: u64,
+    mut next: u32,
+    rx: mpsc::Receiver<Vec<u8>>,
+) -> std::result::Result<usize, String> {
     let mut pending: Vec<Vec<u8>> = Vec::new();
     let mut saved = 0usize;
     let mut first_error = None;
@@ -479,8 +495,8 @@ impl Reader<'_> {
 }
 
 fn read_passes(r: &mut Reader, w: usize, h: usize, spp: u32) -> Option<Passes> {
-    // 14 floats a pixel: refuse sizes the record cannot hold before allocating.
-    if w.checked_mul(h)?.checked_mul(56)? > r.0.len() {
+    // 12 floats a pixel: refuse sizes the record cannot hold before allocating.
+    if w.checked_mul(h)?.checked_mul(48)? > r.0.len() {
         return None;
     }
     let mut p = Passes::new(w, h, spp);
@@ -564,7 +580,9 @@ pub fn with_checkpoint<T>(
     let (store, opened) = Store::open(dir, fp)?;
     match &opened {
         Opened::Fresh => {}
-        Opened::Resumed(n) => observer.note(&format!("checkpoint {}: resuming with {n} finished units", dir.display())),
+        Opened::Resumed(n) => {
+            observer.note(&format!("checkpoint {}: resuming with {n} finished units", dir.display()))
+        }
         Opened::Replaced(why) => observer.note(&format!(
             "checkpoint {} was made with other settings ({why}); starting afresh",
             dir.display()
@@ -580,7 +598,10 @@ pub fn with_checkpoint<T>(
 /// The line a cancelled render adds: where its finished work is and how to go on.
 pub fn resume_hint(dir: Option<&Path>) -> String {
     match dir {
-        Some(d) => format!("; its finished tiles are kept in {}: run the same command again to resume", d.display()),
+        Some(d) => format!(
+            "; the checkpoint {} keeps the finished work: run the same command again to resume",
+            d.display()
+        ),
         None => String::new(),
     }
 }
@@ -639,6 +660,14 @@ mod tests {
         assert_eq!(opened, Opened::Replaced("spp 16 → 32".into()));
         assert!(s.restore(&unit).is_none());
         drop(s);
+        // The same settings and another scene file: named as such.
+        let mut fp3 = Fingerprint::new("test");
+        fp3.bytes("the scene file", b"{\"spp\": 32}").bytes("the scene", b"a").setting("spp", 32);
+        Store::open(&d, &fp3).unwrap();
+        let mut fp4 = Fingerprint::new("test");
+        fp4.bytes("the scene file", b"{\"spp\": 32 }").bytes("the scene", b"b").setting("spp", 32);
+        let (_, opened) = Store::open(&d, &fp4).unwrap();
+        assert_eq!(opened, Opened::Replaced("the scene file changed".into()));
         remove(&d).unwrap();
         assert!(!d.exists());
     }

@@ -248,18 +248,19 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
             .setting("region", format!("{region:?}"))
             .bytes("the render settings", serde_json::to_string(&render)?.as_bytes());
     }
-    let (passes, secs) = crate::checkpoint::with_checkpoint(ckpt_dir.as_deref(), &fp, observer, |checkpoint| {
-        let opts = RenderOptions {
-            spp: render.spp,
-            seed: render.seed,
-            threads: s.overrides.threads,
-            frame: s.frame,
-            region,
-            checkpoint,
-            ..Default::default()
-        };
-        render_observed(&rs, opts, "render", observer)
-    })?;
+    let (passes, secs) =
+        crate::checkpoint::with_checkpoint(ckpt_dir.as_deref(), &fp, observer, |checkpoint| {
+            let opts = RenderOptions {
+                spp: render.spp,
+                seed: render.seed,
+                threads: s.overrides.threads,
+                frame: s.frame,
+                region,
+                checkpoint,
+                ..Default::default()
+            };
+            render_observed(&rs, opts, "render", observer)
+        })?;
     let out = if passes.complete {
         s.out.clone()
     } else {

@@ -44,6 +44,8 @@ pub struct PixelState {
 }
 
 /// What a finished unit holds.
+// One value lives per unit in flight; boxing the tile's passes would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum UnitData {
     /// A tile's passes: the scene's (or the full scene's) and, in a differential render, the

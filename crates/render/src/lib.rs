@@ -16,8 +16,8 @@
 mod adaptive;
 pub mod bsdf;
 mod build;
-pub mod checkpoint;
 pub mod bvh;
+pub mod checkpoint;
 pub mod envlight;
 pub mod geometry;
 mod integrator;

@@ -179,7 +179,8 @@ fn restored_tile(
 ) -> Option<(Passes, Option<Passes>)> {
     let UnitData::Tile { full, local } = c.restore(unit)? else { return None };
     let fits = |p: &Passes| p.width == t.x1 - t.x0 && p.height == t.y1 - t.y0 && p.complete;
-    (fits(&full) && local.as_ref().map_or(!differential, |l| differential && fits(l))).then_some((full, local))
+    (fits(&full) && local.as_ref().map_or(!differential, |l| differential && fits(l)))
+        .then_some((full, local))
 }
 
 /// Runs `work` on a pool of `threads` workers (None: rayon's global pool, all cores).

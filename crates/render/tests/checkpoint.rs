@@ -10,8 +10,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use inlay_render::{
-    render, render_differential, render_differential_adaptive, AdaptiveOptions, Checkpoint, DifferentialScene,
-    Passes, RenderOptions, RenderScene, UnitData, Visibility, WorkUnit,
+    render, render_differential, render_differential_adaptive, AdaptiveOptions, Checkpoint,
+    DifferentialScene, Passes, RenderOptions, RenderScene, UnitData, Visibility, WorkUnit,
 };
 
 /// A checkpoint in memory that keeps the first `keep` units finished and then stops the render
@@ -80,7 +80,8 @@ fn scene() -> inlay_scene::LoadedScene {
 
 /// Every pass of `a` and `b`, bit for bit.
 fn assert_bitwise(a: &Passes, b: &Passes, what: &str) {
-    let bits3 = |v: &[glam::Vec3]| v.iter().flat_map(|p| p.to_array().map(f32::to_bits)).collect::<Vec<u32>>();
+    let bits3 =
+        |v: &[glam::Vec3]| v.iter().flat_map(|p| p.to_array().map(f32::to_bits)).collect::<Vec<u32>>();
     let bits = |v: &[f32]| v.iter().map(|p| p.to_bits()).collect::<Vec<u32>>();
     assert!(a.complete && b.complete, "{what}: both complete");
     assert_eq!(bits3(&a.beauty), bits3(&b.beauty), "{what}: beauty");
@@ -120,7 +121,11 @@ fn kill_and_resume<T>(
         let opts = RenderOptions { spp: 8, seed: 7, checkpoint: Some(&resume), ..Default::default() };
         let resumed = go(&opts);
         assert_eq!(resume.restored.load(Ordering::Relaxed), keep.min(total), "units restored after {keep}");
-        assert_eq!(resume.finished.load(Ordering::Relaxed), total - keep.min(total), "units rendered after {keep}");
+        assert_eq!(
+            resume.finished.load(Ordering::Relaxed),
+            total - keep.min(total),
+            "units rendered after {keep}"
+        );
         same(&resumed, &format!("killed after {keep} of {total} units"));
     }
 }
@@ -167,7 +172,7 @@ fn an_adaptive_render_killed_in_either_pass_resumes_to_the_same_bits_and_counts(
         render_differential_adaptive(&d, &RenderOptions { spp: 8, seed: 7, ..Default::default() }, &adaptive)
             .unwrap();
     // Adaptive really: some pixels stop early, some take every sample.
-    assert!(rn.iter().any(|&n| n == 8) && rn.iter().any(|&n| n < 8), "sample counts {:?}", &rn[..8]);
+    assert!(rn.contains(&8) && rn.iter().any(|&n| n < 8), "sample counts {:?}", &rn[..8]);
     // 56 rows in each of two passes: killed in pass 1, at its end, and in pass 2.
     kill_and_resume(
         112,

@@ -122,7 +122,8 @@ fn layers_fingerprint(
         .setting("adaptive", serde_json::to_string(&r.adaptive)?)
         .bytes("the render settings", serde_json::to_string(r)?.as_bytes());
     if let Some((plate, scale)) = plate_light {
-        let bytes: Vec<u8> = plate.data.iter().flat_map(|p| p.to_array()).flat_map(f32::to_le_bytes).collect();
+        let bytes: Vec<u8> =
+            plate.data.iter().flat_map(|p| p.to_array()).flat_map(f32::to_le_bytes).collect();
         fp.bytes("the plate", &bytes).setting("plate scale", scale);
     }
     Ok(fp)
