@@ -18,9 +18,8 @@
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
-use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
 
 use glam::Vec3;
 use inlay_render::{Checkpoint, Passes, PixelState, Region, UnitData, WorkUnit};
@@ -145,6 +144,18 @@ impl Fingerprint {
     }
 }
 
+/// A batch's checksum: FNV-1a's step over 64-bit words (eight times FNV's speed on the
+/// megabytes a batch holds), the tail bytewise.
+fn checksum(bytes: &[u8]) -> u64 {
+    let mut words = bytes.chunks_exact(8);
+    let mut h = FNV_START;
+    for w in &mut words {
+        let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+        h = (h ^ v).wrapping_mul(0x100_0000_01b3).rotate_left(29);
+    }
+    fnv(h, words.remainder())
+}
+
 /// Names of hashed inputs start with this (they are named, not shown, when they differ).
 const HASHED: &str = "#";
 
@@ -186,6 +197,27 @@ fn file_stamp(p: &Path) -> u64 {
     h
 }
 
+/// What a run saved into its checkpoint.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Saved {
+    /// Units saved.
+    pub units: usize,
+    /// Batch files written.
+    pub batches: usize,
+    /// Bytes written.
+    pub bytes: u64,
+    /// CPU seconds the writer thread spent (Linux; 0 elsewhere).
+    pub writer_cpu_s: f64,
+}
+
+/// CPU seconds of the calling thread so far (Linux `/proc/thread-self/schedstat`; 0 elsewhere).
+fn thread_cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|t| t.split_whitespace().next()?.parse::<u64>().ok())
+        .map_or(0.0, |ns| ns as f64 * 1e-9)
+}
+
 /// What opening a checkpoint found.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Opened {
@@ -203,8 +235,24 @@ pub struct Store {
     dir: PathBuf,
     hash: u64,
     kept: Mutex<HashMap<WorkUnit, UnitData>>,
-    sender: Mutex<Option<mpsc::Sender<Vec<u8>>>>,
-    writer: Mutex<Option<std::thread::JoinHandle<std::result::Result<usize, String>>>>,
+    /// The units finished since the writer's last batch, and whether to stop.
+    shared: Arc<Shared>,
+    writer: Mutex<Option<std::thread::JoinHandle<std::result::Result<Saved, String>>>>,
+}
+
+/// What the render threads hand the writer: finished units are pushed (no wake-up: the writer
+/// looks every [`FLUSH_INTERVAL`]), the end is signalled.
+#[derive(Default)]
+struct Shared {
+    state: Mutex<Pending>,
+    wake: Condvar,
+}
+
+#[derive(Default)]
+struct Pending {
+    units: Vec<(WorkUnit, UnitData)>,
+    /// None while the render runs; then whether to save what is pending.
+    stop: Option<bool>,
 }
 
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -251,17 +299,18 @@ impl Store {
             serde_json::to_writer_pretty(&mut *w, &header)
                 .map_err(|e| inlay_io::IoError::invalid(&header_path, e.to_string()))
         })?;
-        let (tx, rx) = mpsc::channel::<Vec<u8>>();
         let (wdir, hash) = (dir.to_path_buf(), fp.hash);
+        let shared = Arc::new(Shared::default());
+        let theirs = shared.clone();
         let writer = std::thread::Builder::new()
             .name("checkpoint writer".into())
-            .spawn(move || write_loop(&wdir, hash, next, rx))
+            .spawn(move || write_loop(&wdir, hash, next, &theirs))
             .map_err(|e| crate::Error::Invalid(format!("cannot start the checkpoint writer: {e}")))?;
         let store = Self {
             dir: dir.to_path_buf(),
             hash: fp.hash,
             kept: Mutex::new(kept),
-            sender: Mutex::new(Some(tx)),
+            shared,
             writer: Mutex::new(Some(writer)),
         };
         Ok((store, opened))
@@ -272,10 +321,16 @@ impl Store {
         &self.dir
     }
 
-    /// Saves what is still pending and stops the writer; returns the units saved in this run.
-    /// Called when the render ends (finished, cancelled or failed).
-    pub fn flush(&self) -> Result<usize> {
-        drop(self.sender.lock().unwrap_or_else(|e| e.into_inner()).take());
+    /// Stops the writer once it has saved what is pending (`keep_pending`: a cancelled or
+    /// failed render) or without saving it (a finished render, whose output is written next:
+    /// the last seconds of work are not worth an fsync the run would wait for); returns what
+    /// this run saved.
+    pub fn finish(&self, keep_pending: bool) -> Result<Saved> {
+        {
+            let mut st = self.shared.state.lock().unwrap_or_else(|e| e.into_inner());
+            st.stop.get_or_insert(keep_pending);
+        }
+        self.shared.wake.notify_all();
         let handle = self.writer.lock().unwrap_or_else(|e| e.into_inner()).take();
         match handle.map(|h| h.join()) {
             Some(Ok(Ok(n))) => Ok(n),
@@ -283,7 +338,7 @@ impl Store {
             Some(Err(_)) => {
                 Err(crate::Error::Invalid(format!("checkpoint {}: its writer failed", self.dir.display())))
             }
-            None => Ok(0),
+            None => Ok(Saved::default()),
         }
     }
 
@@ -295,7 +350,7 @@ impl Store {
 
 impl Drop for Store {
     fn drop(&mut self) {
-        let _ = self.flush();
+        let _ = self.finish(true);
     }
 }
 
@@ -304,12 +359,8 @@ impl Checkpoint for Store {
         self.kept.lock().unwrap_or_else(|e| e.into_inner()).remove(unit)
     }
 
-    fn finished(&self, unit: &WorkUnit, data: &UnitData) {
-        let mut rec = Vec::new();
-        encode_unit(&mut rec, unit, data);
-        if let Some(tx) = self.sender.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
-            let _ = tx.send(rec);
-        }
+    fn finished(&self, unit: &WorkUnit, data: UnitData) {
+        self.shared.state.lock().unwrap_or_else(|e| e.into_inner()).units.push((*unit, data));
     }
 }
 
@@ -350,44 +401,37 @@ fn batches(dir: &Path) -> Vec<(u32, PathBuf)> {
     v
 }
 
-/// The writer thread: gathers records, saves a batch every [`FLUSH_INTERVAL`] and at the end.
-fn write_loop(
-    dir: &Path,
-    hash: u64,
-    mut next: u32,
-    rx: mpsc::Receiver<Vec<u8>>,
-) -> std::result::Result<usize, String> {
-    let mut pending: Vec<Vec<u8>> = Vec::new();
-    let mut saved = 0usize;
+/// The writer thread: every [`FLUSH_INTERVAL`] it takes the units finished meanwhile and
+/// saves them as one batch; at the end it saves the rest or drops it, as told.
+fn write_loop(dir: &Path, hash: u64, mut next: u32, shared: &Shared) -> std::result::Result<Saved, String> {
+    let cpu0 = thread_cpu_s();
+    let mut saved = Saved::default();
     let mut first_error = None;
-    let mut last = Instant::now();
     loop {
-        let wait = FLUSH_INTERVAL.saturating_sub(last.elapsed());
-        let (closed, due) = match rx.recv_timeout(wait) {
-            Ok(rec) => {
-                pending.push(rec);
-                (false, last.elapsed() >= FLUSH_INTERVAL)
-            }
-            Err(mpsc::RecvTimeoutError::Timeout) => (false, true),
-            Err(mpsc::RecvTimeoutError::Disconnected) => (true, true),
+        let (units, stop) = {
+            let st = shared.state.lock().unwrap_or_else(|e| e.into_inner());
+            let (mut st, _) = shared
+                .wake
+                .wait_timeout_while(st, FLUSH_INTERVAL, |st| st.stop.is_none())
+                .unwrap_or_else(|e| e.into_inner());
+            (std::mem::take(&mut st.units), st.stop)
         };
-        if due && !pending.is_empty() {
+        if !units.is_empty() && stop != Some(false) {
             let path = dir.join(format!("batch_{next:06}.bin"));
-            match write_batch(&path, hash, &pending) {
-                Ok(()) => {
-                    saved += pending.len();
+            match write_batch(&path, hash, &units) {
+                Ok(bytes) => {
+                    saved.units += units.len();
+                    saved.batches += 1;
+                    saved.bytes += bytes;
                     next += 1;
                 }
                 Err(e) => {
                     first_error.get_or_insert(e.to_string());
                 }
             }
-            pending.clear();
         }
-        if due {
-            last = Instant::now();
-        }
-        if closed {
+        if stop.is_some() {
+            saved.writer_cpu_s = thread_cpu_s() - cpu0;
             return match first_error {
                 Some(e) => Err(e),
                 None => Ok(saved),
@@ -396,18 +440,24 @@ fn write_loop(
     }
 }
 
-fn write_batch(path: &Path, hash: u64, records: &[Vec<u8>]) -> std::result::Result<(), inlay_io::IoError> {
-    let mut bytes = Vec::with_capacity(records.iter().map(Vec::len).sum::<usize>() + 32);
+/// Writes one batch whole; returns its size.
+fn write_batch(
+    path: &Path,
+    hash: u64,
+    units: &[(WorkUnit, UnitData)],
+) -> std::result::Result<u64, inlay_io::IoError> {
+    let mut bytes = Vec::new();
     bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&FORMAT.to_le_bytes());
     bytes.extend_from_slice(&hash.to_le_bytes());
-    bytes.extend_from_slice(&(records.len() as u32).to_le_bytes());
-    for r in records {
-        bytes.extend_from_slice(r);
+    bytes.extend_from_slice(&(units.len() as u32).to_le_bytes());
+    for (unit, data) in units {
+        encode_unit(&mut bytes, unit, data);
     }
-    let sum = fnv(FNV_START, &bytes);
+    let sum = checksum(&bytes);
     bytes.extend_from_slice(&sum.to_le_bytes());
-    inlay_io::write_atomic(path, |w| w.write_all(&bytes).map_err(|e| inlay_io::IoError::new(path, e)))
+    inlay_io::write_atomic(path, |w| w.write_all(&bytes).map_err(|e| inlay_io::IoError::new(path, e)))?;
+    Ok(bytes.len() as u64)
 }
 
 fn put_u32(b: &mut Vec<u8>, v: usize) {
@@ -434,6 +484,7 @@ fn put_passes(b: &mut Vec<u8>, p: &Passes) {
 fn encode_unit(b: &mut Vec<u8>, unit: &WorkUnit, data: &UnitData) {
     match (unit, data) {
         (WorkUnit::Tile(r), UnitData::Tile { full, local }) => {
+            b.reserve(30 + (1 + local.is_some() as usize) * full.width * full.height * 48);
             b.push(0);
             for v in [r.x0, r.y0, r.x1, r.y1, full.width, full.height, full.spp as usize] {
                 put_u32(b, v);
@@ -445,6 +496,7 @@ fn encode_unit(b: &mut Vec<u8>, unit: &WorkUnit, data: &UnitData) {
             }
         }
         (WorkUnit::AdaptiveRow { pass, y }, UnitData::Row(px)) => {
+            b.reserve(10 + px.len() * (24 * 4 + 4 + 40));
             b.push(1);
             b.push(*pass);
             put_u32(b, *y);
@@ -552,7 +604,7 @@ fn decode_unit(r: &mut Reader) -> Option<(WorkUnit, UnitData)> {
 /// A batch's units, or None when it is not whole or not of this fingerprint.
 fn decode_batch(bytes: &[u8], hash: u64) -> Option<Vec<(WorkUnit, UnitData)>> {
     let (body, sum) = bytes.split_at(bytes.len().checked_sub(8)?);
-    if fnv(FNV_START, body).to_le_bytes() != sum {
+    if checksum(body).to_le_bytes() != sum {
         return None;
     }
     let mut r = Reader(body);
@@ -568,13 +620,14 @@ fn decode_batch(bytes: &[u8], hash: u64) -> Option<Vec<(WorkUnit, UnitData)>> {
 }
 
 /// Runs `render` with the checkpoint `dir` for work `fp` (none when `dir` is None), noting
-/// what was found; returns its result and the folder. The pending units are saved before it
-/// returns, whether the render finished, was cancelled or failed.
+/// what was found; returns its result. The pending units are saved before it returns when the
+/// render was cancelled or failed (`complete` says whether it finished).
 pub fn with_checkpoint<T>(
     dir: Option<&Path>,
     fp: &Fingerprint,
     observer: &dyn crate::Observer,
     render: impl FnOnce(Option<&dyn Checkpoint>) -> Result<T>,
+    complete: impl Fn(&T) -> bool,
 ) -> Result<T> {
     let Some(dir) = dir else { return render(None) };
     let (store, opened) = Store::open(dir, fp)?;
@@ -589,7 +642,8 @@ pub fn with_checkpoint<T>(
         )),
     }
     let result = render(Some(&store));
-    if let Err(e) = store.flush() {
+    let finished = result.as_ref().is_ok_and(&complete);
+    if let Err(e) = store.finish(!finished) {
         observer.note(&format!("warning: {e}"));
     }
     result
@@ -639,9 +693,9 @@ mod tests {
         {
             let (s, opened) = Store::open(&d, &fp).unwrap();
             assert_eq!(opened, Opened::Fresh);
-            s.finished(&unit, &tile(0.1));
-            s.finished(&row, &UnitData::Row(vec![st; 2]));
-            assert_eq!(s.flush().unwrap(), 2);
+            s.finished(&unit, tile(0.1));
+            s.finished(&row, UnitData::Row(vec![st; 2]));
+            assert_eq!(s.finish(true).unwrap().units, 2);
         }
         let (s, opened) = Store::open(&d, &fp).unwrap();
         assert_eq!(opened, Opened::Resumed(2));
@@ -680,13 +734,13 @@ mod tests {
         let b = WorkUnit::Tile(Region { x0: 3, y0: 0, x1: 6, y1: 2 });
         {
             let (s, _) = Store::open(&d, &fp).unwrap();
-            s.finished(&a, &tile(1.0));
-            s.flush().unwrap();
+            s.finished(&a, tile(1.0));
+            s.finish(true).unwrap();
         }
         {
             let (s, _) = Store::open(&d, &fp).unwrap();
-            s.finished(&b, &tile(2.0));
-            s.flush().unwrap();
+            s.finished(&b, tile(2.0));
+            s.finish(true).unwrap();
         }
         let second = d.join("batch_000002.bin");
         let mut bytes = std::fs::read(&second).unwrap();

@@ -248,8 +248,11 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
             .setting("region", format!("{region:?}"))
             .bytes("the render settings", serde_json::to_string(&render)?.as_bytes());
     }
-    let (passes, secs) =
-        crate::checkpoint::with_checkpoint(ckpt_dir.as_deref(), &fp, observer, |checkpoint| {
+    let (passes, secs) = crate::checkpoint::with_checkpoint(
+        ckpt_dir.as_deref(),
+        &fp,
+        observer,
+        |checkpoint| {
             let opts = RenderOptions {
                 spp: render.spp,
                 seed: render.seed,
@@ -260,7 +263,9 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
                 ..Default::default()
             };
             render_observed(&rs, opts, "render", observer)
-        })?;
+        },
+        |(p, _)| p.complete,
+    )?;
     let out = if passes.complete {
         s.out.clone()
     } else {

@@ -162,7 +162,7 @@ pub fn render_differential_adaptive(
             }
         }
         let row = fill();
-        c.finished(&unit, &UnitData::Row(row.iter().map(PixelStats::to_state).collect()));
+        c.finished(&unit, UnitData::Row(row.iter().map(PixelStats::to_state).collect()));
         row
     };
     let work = || -> Option<(Vec<PixelStats>, Vec<u32>)> {

@@ -67,5 +67,5 @@ pub trait Checkpoint: Sync {
     /// (rendered again).
     fn restore(&self, unit: &WorkUnit) -> Option<UnitData>;
     /// A unit this run finished (not called for restored units).
-    fn finished(&self, unit: &WorkUnit, data: &UnitData);
+    fn finished(&self, unit: &WorkUnit, data: UnitData);
 }

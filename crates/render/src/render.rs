@@ -135,7 +135,7 @@ fn render_layers(
                         let (p, l) = render_tile(scene, diff, opts, *t, &splits);
                         if let Some(c) = opts.checkpoint {
                             // A tile's passes are small beside its samples: a copy is cheap.
-                            c.finished(&unit, &UnitData::Tile { full: p.clone(), local: l.clone() });
+                            c.finished(&unit, UnitData::Tile { full: p.clone(), local: l.clone() });
                         }
                         (p, l)
                     }

@@ -45,10 +45,10 @@ impl Checkpoint for Killing {
         d
     }
 
-    fn finished(&self, unit: &WorkUnit, data: &UnitData) {
+    fn finished(&self, unit: &WorkUnit, data: UnitData) {
         let n = self.finished.fetch_add(1, Ordering::Relaxed);
         if n < self.keep {
-            self.kept.lock().unwrap().insert(*unit, data.clone());
+            self.kept.lock().unwrap().insert(*unit, data);
         }
         if n + 1 >= self.keep {
             self.cancel.store(true, Ordering::Relaxed);

@@ -24,6 +24,7 @@ fn write_output(path: &Path, img: &Image<Rgb>, response: Option<&inlay_hdr::Plat
 
 /// Renders one visibility of frame `frame` of the scene; [`crate::Error::Cancelled`] if the
 /// observer stopped it.
+#[allow(clippy::too_many_arguments)]
 fn render_one(
     scene: &inlay_scene::LoadedScene,
     visibility: Visibility,
@@ -31,18 +32,36 @@ fn render_one(
     frame: u32,
     observer: &dyn Observer,
     what: &str,
+    checkpoint: Option<&Path>,
+    scene_path: &Path,
 ) -> Result<(Passes, f64)> {
     let rs = RenderScene::build_frame(scene, visibility, frame as i64);
-    let opts = RenderOptions {
-        spp: scene.file.render.spp,
-        seed: scene.file.render.seed,
-        threads,
-        frame,
-        ..Default::default()
+    let fp = match checkpoint {
+        Some(_) => fingerprint(what, scene, scene_path, frame, None, None)?,
+        None => crate::checkpoint::Fingerprint::new(what),
     };
-    let (passes, secs) = crate::render::render_observed(&rs, opts, what, observer)?;
+    let (passes, secs) = crate::checkpoint::with_checkpoint(
+        checkpoint,
+        &fp,
+        observer,
+        |checkpoint| {
+            let opts = RenderOptions {
+                spp: scene.file.render.spp,
+                seed: scene.file.render.seed,
+                threads,
+                frame,
+                checkpoint,
+                ..Default::default()
+            };
+            crate::render::render_observed(&rs, opts, what, observer)
+        },
+        |(p, _)| p.complete,
+    )?;
     if !passes.complete {
-        return Err(crate::Error::Cancelled(format!("interrupted while rendering {what}")));
+        return Err(crate::Error::Cancelled(format!(
+            "interrupted while rendering {what}{}",
+            crate::checkpoint::resume_hint(checkpoint)
+        )));
     }
     Ok((passes, secs))
 }
@@ -69,23 +88,29 @@ fn render_layers(
     }
     let progress = |done: usize, total: usize| observer.progress("objects + local", done, total);
     let fp = match checkpoint {
-        Some(_) => layers_fingerprint(scene, scene_path, frame, region, plate_light)?,
+        Some(_) => fingerprint("insert layers", scene, scene_path, frame, region, plate_light)?,
         None => crate::checkpoint::Fingerprint::new("insert layers"),
     };
     let t0 = Instant::now();
-    let (full, local) = crate::checkpoint::with_checkpoint(checkpoint, &fp, observer, |checkpoint| {
-        let opts = RenderOptions {
-            spp: scene.file.render.spp,
-            seed: scene.file.render.seed,
-            threads,
-            frame,
-            progress: Some(&progress),
-            cancel: Some(observer.cancel_flag()),
-            region,
-            checkpoint,
-        };
-        render_layer_passes(scene, &ds, &opts, observer)
-    })?;
+    let (full, local) = crate::checkpoint::with_checkpoint(
+        checkpoint,
+        &fp,
+        observer,
+        |checkpoint| {
+            let opts = RenderOptions {
+                spp: scene.file.render.spp,
+                seed: scene.file.render.seed,
+                threads,
+                frame,
+                progress: Some(&progress),
+                cancel: Some(observer.cancel_flag()),
+                region,
+                checkpoint,
+            };
+            render_layer_passes(scene, &ds, &opts, observer)
+        },
+        |(full, _)| full.complete,
+    )?;
     let secs = t0.elapsed().as_secs_f64();
     if !full.complete {
         return Err(crate::Error::Cancelled(format!(
@@ -96,10 +121,11 @@ fn render_layers(
     Ok((full, local, secs, 0.0))
 }
 
-/// What the layers of a frame depend on, for their checkpoint: the scene file and the files
+/// What a frame's render (`work`: its layers, the unit-albedo ground) depends on, for its checkpoint: the scene file and the files
 /// it refers to, the frame's scene and camera (keys included), the render settings, the
 /// region, and the plate when it lights proxies.
-fn layers_fingerprint(
+fn fingerprint(
+    work: &str,
     scene: &inlay_scene::LoadedScene,
     scene_path: &Path,
     frame: u32,
@@ -107,7 +133,7 @@ fn layers_fingerprint(
     plate_light: Option<(&Image<Rgb>, f32)>,
 ) -> Result<crate::checkpoint::Fingerprint> {
     let r = &scene.file.render;
-    let mut fp = crate::checkpoint::Fingerprint::new("insert layers");
+    let mut fp = crate::checkpoint::Fingerprint::new(work);
     let scene_bytes = inlay_io::read_bytes(scene_path, inlay_core::FileKind::Text)?;
     fp.bytes("the scene file", &scene_bytes)
         .bytes("the scene", serde_json::to_string(&scene.file)?.as_bytes())
@@ -237,7 +263,7 @@ fn albedo_from_plate(
     set: &Settings,
     frame: u32,
     observer: &dyn Observer,
-) -> Result<(f64, Image<Rgb>)> {
+) -> Result<(f64, Image<Rgb>, Option<PathBuf>)> {
     let Some(g) = scene.file.ground.clone() else {
         bail!(
             "{}: local.albedo = \"plate\" needs the scene's ground (`ground` is null)",
@@ -250,8 +276,18 @@ fn albedo_from_plate(
         ug.texture = None;
     }
     unit.ground_texture = None;
-    let (u, unit_s) =
-        render_one(&unit, Visibility::LocalOnly, set.threads, frame, observer, "unit-albedo local")?;
+    let checkpoint =
+        set.checkpoint.folder(&set.checkpoint_out, &format!("{}.unit_albedo", frame_suffix(set, frame)));
+    let (u, unit_s) = render_one(
+        &unit,
+        Visibility::LocalOnly,
+        set.threads,
+        frame,
+        observer,
+        "unit-albedo local",
+        checkpoint.as_deref(),
+        &set.scene_path,
+    )?;
     let mut u_img = u.beauty_image();
     let mut coverage = Image { width: u.width, height: u.height, data: u.alpha.clone() };
     if !scene.camera.dist.is_zero() {
@@ -283,7 +319,7 @@ fn albedo_from_plate(
     }
     let tex = inlay_scene::local::ground_texture_from_pixels(&scene.camera, &rho, g.z, half, res, fallback);
     scene.ground_texture = Some(std::sync::Arc::new(tex));
-    Ok((unit_s, rho))
+    Ok((unit_s, rho, checkpoint))
 }
 
 /// A plate read as linear radiance, checked against the camera's size.
@@ -441,8 +477,8 @@ pub(super) struct FrameResult {
     pub(super) objects_s: f64,
     pub(super) local_s: f64,
     pub(super) composite_s: f64,
-    /// The layers' checkpoint, removed once the frame is written.
-    pub(super) checkpoint: Option<PathBuf>,
+    /// The renders' checkpoints, removed once the frame is written.
+    pub(super) checkpoints: Vec<PathBuf>,
 }
 
 /// One frame's rendered layers (full-size; zero outside a tile's band) and what made them.
@@ -457,8 +493,8 @@ pub struct FrameLayers {
     pub objects_s: f64,
     /// Seconds of the local render (part of the fused render: 0).
     pub local_s: f64,
-    /// The checkpoint the layers were rendered with (removed once they are written).
-    pub checkpoint: Option<PathBuf>,
+    /// The checkpoints the layers were rendered with (removed once they are written).
+    pub checkpoints: Vec<PathBuf>,
 }
 
 impl FrameLayers {
@@ -466,7 +502,7 @@ impl FrameLayers {
     /// sums).
     pub fn write_tile(&self, path: &Path, tag: &inlay_io::exr_io::TileTag) -> Result<()> {
         self.layers.write_tile(path, tag).with_context(|| format!("writing {}", path.display()))?;
-        self.checkpoint.as_deref().map_or(Ok(()), crate::checkpoint::remove)
+        self.checkpoints.iter().try_for_each(|d| crate::checkpoint::remove(d))
     }
 
     /// Reads the layers of a frame merged from its tiles (`inlay merge`), checked against the
@@ -485,7 +521,14 @@ impl FrameLayers {
         }
         let layers = inlay_io::InsertionLayers::read(path, camera.width as usize, camera.height as usize)
             .with_context(|| format!("reading the layers {}", path.display()))?;
-        Ok(Self { layers, albedo_img: None, unit_s: 0.0, objects_s: 0.0, local_s: 0.0, checkpoint: None })
+        Ok(Self {
+            layers,
+            albedo_img: None,
+            unit_s: 0.0,
+            objects_s: 0.0,
+            local_s: 0.0,
+            checkpoints: Vec::new(),
+        })
     }
 }
 
@@ -503,10 +546,12 @@ pub(super) fn render_frame(
     let albedo_source = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default();
     let mut unit_s = 0.0;
     let mut albedo_img = None;
+    let mut checkpoints = Vec::new();
     if albedo_source == AlbedoSource::Plate {
-        let (s, rho) = albedo_from_plate(scene, &plate.image, set, frame, observer)?;
+        let (s, rho, ckpt) = albedo_from_plate(scene, &plate.image, set, frame, observer)?;
         unit_s = s;
         albedo_img = Some(rho);
+        checkpoints.extend(ckpt);
     }
     // Proxies seen in the plate's colours need the plate on the light's scale now.
     let wants_plate =
@@ -525,7 +570,7 @@ pub(super) fn render_frame(
         None
     };
     // The layers' checkpoint: per frame, and per band of a tile.
-    let mut suffix = if set.in_sequence { format!(".frame_{frame:04}") } else { String::new() };
+    let mut suffix = frame_suffix(set, frame);
     if let Some(r) = region {
         suffix.push_str(&format!(".rows_{}-{}", r.y0, r.y1));
     }
@@ -540,6 +585,7 @@ pub(super) fn render_frame(
         checkpoint.as_deref(),
         &set.scene_path,
     )?;
+    checkpoints.extend(checkpoint);
     Ok(FrameLayers {
         layers: inlay_io::InsertionLayers {
             objects: full.beauty_image(),
@@ -551,8 +597,17 @@ pub(super) fn render_frame(
         unit_s,
         objects_s,
         local_s,
-        checkpoint,
+        checkpoints,
     })
+}
+
+/// A frame's part of its checkpoints' names: `.frame_NNNN` in a sequence, none for a still.
+fn frame_suffix(set: &Settings, frame: u32) -> String {
+    if set.in_sequence {
+        format!(".frame_{frame:04}")
+    } else {
+        String::new()
+    }
 }
 
 /// Inserts the scene's objects into one plate: `scene` carries the frame's camera, `frame`
@@ -581,7 +636,7 @@ pub(super) fn composite_frame(
     observer: &dyn Observer,
     rendered: FrameLayers,
 ) -> Result<FrameResult> {
-    let FrameLayers { layers, albedo_img, unit_s, objects_s, local_s, checkpoint } = rendered;
+    let FrameLayers { layers, albedo_img, unit_s, objects_s, local_s, checkpoints } = rendered;
     let inlay_io::InsertionLayers { objects, local, mask, local_alpha } = layers;
     let plate_albedo = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default() == AlbedoSource::Plate;
     let t_comp = Instant::now();
@@ -689,7 +744,7 @@ pub(super) fn composite_frame(
         objects_s,
         local_s,
         composite_s,
-        checkpoint,
+        checkpoints,
     })
 }
 
@@ -722,7 +777,7 @@ pub(super) fn write_frame(
         }
     }
     let written = written.0;
-    if let Some(d) = &r.checkpoint {
+    for d in &r.checkpoints {
         crate::checkpoint::remove(d)?;
     }
     Ok(written)
