@@ -211,3 +211,67 @@ fn an_adaptive_insertion_killed_resumes_to_the_same_bytes() {
     assert!(!ckpt.exists(), "the checkpoint is removed once the final is written");
     eprintln!("resumed with {kept} of 384 rows");
 }
+
+#[test]
+fn a_sequence_frame_killed_resumes_and_every_frame_equals_the_uninterrupted_run() {
+    let d = temp_dir("sequence");
+    let (w, h) = (256u32, 192u32);
+    let cam = |f: u32| {
+        let a = (f as f64 - 1.0) * 0.08;
+        inlay_core::PinholeCamera::look_at(
+            w,
+            h,
+            230.0,
+            glam::DVec3::new(3.2 * a.sin(), -3.2 * a.cos(), 1.6),
+            glam::DVec3::new(0.0, 0.0, 0.35),
+            glam::DVec3::Z,
+        )
+    };
+    // Two gradient plates and a camera path with keys at both frames.
+    std::fs::create_dir_all(d.join("plates")).unwrap();
+    for f in 1..=2u32 {
+        let data = (0..(w * h) as usize)
+            .map(|i| {
+                let (x, y) = ((i % w as usize) as f32 / w as f32, (i / w as usize) as f32 / h as f32);
+                inlay_core::Rgb::new(0.2 + 0.3 * x, 0.25 + 0.2 * y, 0.3 + 0.05 * f as f32)
+            })
+            .collect();
+        let img = inlay_core::Image { width: w as usize, height: h as usize, data };
+        inlay_io::write_rgb(&d.join(format!("plates/frame_{f:04}.exr")), &img).unwrap();
+    }
+    let key = |f: u32| {
+        let c = cam(f);
+        serde_json::json!({"frame": f, "R": c.r, "t": c.t})
+    };
+    let c1 = cam(1);
+    let path = serde_json::json!({
+        "intrinsics": {"width": w, "height": h, "K": c1.k, "dist": [0, 0, 0, 0, 0]},
+        "keyframes": [key(1), key(2)]
+    });
+    std::fs::write(d.join("path.json"), path.to_string()).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&scene(30000.0, 160)).unwrap();
+    v["camera"] = serde_json::to_value(c1).unwrap();
+    v["sequence"] = serde_json::json!({"frames": "1-2", "plates": "plates/frame_%04d.exr", "cameras": {"path": "path.json"}});
+    let sc = d.join("scene.json");
+    std::fs::write(&sc, v.to_string()).unwrap();
+    let sc = s(&sc);
+    let (reference, out) = (d.join("reference"), d.join("out"));
+    let t0 = Instant::now();
+    ok(&inlay(&["insert", &sc, "--frames", "1-2", "--no-video", "--out", &s(&reference), "--no-checkpoint"]));
+    eprintln!("uninterrupted sequence {:.1} s", t0.elapsed().as_secs_f64());
+    let args = ["insert", &sc, "--frames", "1-2", "--no-video", "--out", &s(&out)];
+    let ckpt = out.join("insert.frame_0001.checkpoint");
+    kill_when(&args, &ckpt, 1);
+    let e = ok(&inlay(&args));
+    let kept = resumed_units(&e);
+    assert!(kept > 0 && kept < 192, "{kept} of frame 1's 192 tiles resumed: {e}");
+    for f in ["frame_0001.exr", "frame_0002.exr"] {
+        assert_eq!(std::fs::read(out.join(f)).unwrap(), std::fs::read(reference.join(f)).unwrap(), "{f}");
+    }
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("checkpoint"))
+        .collect();
+    assert!(left.is_empty(), "checkpoints left: {left:?}");
+}
