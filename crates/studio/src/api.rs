@@ -657,6 +657,8 @@ fn preview_levels(
         let wide = camera(&s.root, &p).is_some_and(|c| c.width > PREVIEW_WIDTH);
         is.resize = if wide { insert::Resize::new(Some(PREVIEW_WIDTH), None, None)? } else { None };
         is.passes = Some(dir.join(format!("passes_{level}")));
+        // A preview is cheap to redo and is replaced by the next edit's.
+        is.checkpoint = inlay_pipeline::checkpoint::Checkpointing::Off;
         insert::run(&is, &obs)?;
         let rel = |f: &Path| f.strip_prefix(&s.root).unwrap_or(f).to_string_lossy().replace('\\', "/");
         send(serde_json::json!({
