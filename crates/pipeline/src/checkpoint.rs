@@ -47,7 +47,19 @@ impl Checkpointing {
     /// The checkpoint folder of output `out` (None when off): `<folder>/<out name><suffix>.checkpoint`.
     pub fn folder(&self, out: &Path, suffix: &str) -> Option<PathBuf> {
         let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-        let name = format!("{name}{suffix}.checkpoint");
+        let mut name = format!("{name}{suffix}.checkpoint");
+        // A name the file system would refuse (most allow 255 bytes): its start and a hash.
+        if name.len() > MAX_FOLDER_NAME {
+            let mut bytes = 0;
+            let start: String = name
+                .chars()
+                .take_while(|c| {
+                    bytes += c.len_utf8();
+                    bytes <= MAX_FOLDER_NAME / 2
+                })
+                .collect();
+            name = format!("{start}-{:016x}.checkpoint", fnv(FNV_START, name.as_bytes()));
+        }
         match self {
             Self::Beside => Some(out.with_file_name(name)),
             Self::In(dir) => Some(dir.join(name)),
@@ -55,6 +67,9 @@ impl Checkpointing {
         }
     }
 }
+
+/// Longest checkpoint folder name written as it is (bytes).
+const MAX_FOLDER_NAME: usize = 200;
 
 /// FNV-1a 64 over `bytes`, continuing from `h`.
 fn fnv(h: u64, bytes: &[u8]) -> u64 {
@@ -646,7 +661,19 @@ pub fn with_checkpoint<T>(
     if let Err(e) = store.finish(!finished) {
         observer.note(&format!("warning: {e}"));
     }
+    // A render refused before it saved anything (a limit, a bad setting) leaves no checkpoint
+    // behind to be reported as stale by the next run.
+    if result.as_ref().is_err_and(|e| !e.is_cancelled()) && !holds_work(dir) {
+        let _ = std::fs::remove_dir_all(dir);
+    }
     result
+}
+
+/// True when a checkpoint folder holds a batch of saved work (more than its header).
+fn holds_work(dir: &Path) -> bool {
+    std::fs::read_dir(dir)
+        .map(|entries| entries.flatten().any(|e| e.file_name() != "header.json"))
+        .unwrap_or(false)
 }
 
 /// The line a cancelled render adds: where its finished work is and how to go on.
@@ -724,6 +751,18 @@ mod tests {
         assert_eq!(opened, Opened::Replaced("the scene file changed".into()));
         remove(&d).unwrap();
         assert!(!d.exists());
+    }
+
+    #[test]
+    fn folder_names_stay_within_what_file_systems_allow() {
+        let long = format!("/tmp/{}é.exr", "n".repeat(250));
+        let a = Checkpointing::Beside.folder(Path::new(&long), "").unwrap();
+        let b = Checkpointing::Beside.folder(Path::new(&long.replace(".exr", "x.exr")), "").unwrap();
+        let name = a.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(name.len() <= 255 && name.ends_with(".checkpoint"), "{name}");
+        assert_ne!(a, b, "two long names keep two folders");
+        let short = Checkpointing::Beside.folder(Path::new("/tmp/out.exr"), ".rows_0-9").unwrap();
+        assert_eq!(short, Path::new("/tmp/out.exr.rows_0-9.checkpoint"));
     }
 
     #[test]
