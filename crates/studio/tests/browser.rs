@@ -91,10 +91,11 @@ impl Driver {
         ];
         let caps = json!({"capabilities": {"alwaysMatch": {"browserName": "chrome",
             "goog:chromeOptions": {"binary": CHROMIUM, "args": args}}}});
+        // Owned before the session is asked for, so that a failure stops the driver too.
+        let mut d = Self { child, port, session: String::new() };
         let r = Self::call(port, "POST", "/session", Some(&caps));
-        let session =
-            r["value"]["sessionId"].as_str().unwrap_or_else(|| panic!("no session: {r}")).to_string();
-        Self { child, port, session }
+        d.session = r["value"]["sessionId"].as_str().unwrap_or_else(|| panic!("no session: {r}")).to_string();
+        d
     }
 
     fn cmd(&self, method: &str, what: &str, body: Option<Value>) -> Value {
@@ -158,7 +159,11 @@ impl Driver {
 
 impl Drop for Driver {
     fn drop(&mut self) {
-        let _ = Self::call(self.port, "DELETE", &format!("/session/{}", self.session), None);
+        // Also while a failed test unwinds: a second panic here would abort the test run.
+        if !self.session.is_empty() {
+            let (port, path) = (self.port, format!("/session/{}", self.session));
+            let _ = std::panic::catch_unwind(move || Self::call(port, "DELETE", &path, None));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
