@@ -110,6 +110,52 @@ fn bytes(p: &Path) -> Vec<u8> {
 }
 
 #[test]
+fn interpolated_frames_report_what_they_rendered_and_bad_flags_are_one_line() {
+    let d = temp_dir("interpolate");
+    let scene = write_sequence(&d);
+    let out = d.join("interp");
+    let o = inlay(&[
+        "insert",
+        &s(&scene),
+        "--frames",
+        "1-8",
+        "--interpolate",
+        "4",
+        "--out",
+        &s(&out),
+        "--json",
+        "--no-video",
+    ]);
+    ok(&o);
+    let json = String::from_utf8_lossy(&o.stdout).into_owned();
+    let summary: serde_json::Value = serde_json::from_str(json.lines().last().unwrap()).unwrap();
+    let frames = summary["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 8);
+    for (i, f) in frames.iter().enumerate() {
+        // In frame order; keys 1 and 5; 2–4 between them, 6–8 from key 5 alone.
+        assert_eq!(f["frame"], i as u64 + 1);
+        let key = i == 0 || i == 4;
+        assert_eq!(f["role"], if key { "key" } else { "interpolated" }, "frame {}", i + 1);
+        let share = f["rendered_share"].as_f64().unwrap();
+        assert!(if key { share == 1.0 } else { share < 0.6 }, "frame {} rendered {share}", i + 1);
+        assert!(out.join(format!("frame_{:04}.exr", i + 1)).is_file());
+    }
+    let err = failed(&inlay(&["insert", &s(&scene), "--interpolate", "4", "--out", &s(&d.join("x.exr"))]));
+    assert!(err.contains("--interpolate makes the frames between key frames"), "{err}");
+    let err = failed(&inlay(&[
+        "insert",
+        &s(&scene),
+        "--frames",
+        "1-8",
+        "--interpolate",
+        "0",
+        "--out",
+        &s(&d.join("y")),
+    ]));
+    assert!(err.contains("--interpolate K must be at least 1"), "{err}");
+}
+
+#[test]
 fn frames_as_separate_processes_equal_one_run() {
     let d = temp_dir("processes");
     let scene = write_sequence(&d);

@@ -30,6 +30,7 @@ mod error;
 mod exposure;
 mod mode;
 mod preview;
+pub mod reproject;
 mod sheet;
 mod smooth;
 

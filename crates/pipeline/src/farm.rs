@@ -313,6 +313,7 @@ impl Plan {
             video: false,
             tile: tile.map(|(i, n)| format!("{i}/{n}")),
             layers,
+            interpolate: None,
         });
         s
     }

@@ -53,6 +53,7 @@ fn demo_shoot_through_the_library_matches_its_truth_and_resumes_after_a_cancel()
         threads: None,
         frames: 24,
         real_box: Default::default(),
+        interpolate: None,
     };
     let report = inlay_pipeline::demo::run(&settings, &Quiet::default()).unwrap();
     let f = |k: &str| report.pointer(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);

@@ -115,10 +115,21 @@ pub fn render_differential_adaptive(
     adaptive: &AdaptiveOptions,
 ) -> Result<(Passes, Passes, Vec<u32>), RenderError> {
     let (w, h) = (scene.full.camera.width as usize, scene.full.camera.height as usize);
-    let region = opts.region.unwrap_or(Region { x0: 0, y0: 0, x1: w, y1: h });
-    if region.x1 > w || region.y1 > h || region.x0 >= region.x1 || region.y0 >= region.y1 {
-        return Err(RenderError::Region(region, w, h));
-    }
+    let region = crate::render::checked_region(opts, w, h)?;
+    // With a pixel selection: the selected pixels of the region, and (for pass 1's
+    // neighbourhoods) those within a pixel of one.
+    let selected = |x: usize, y: usize| {
+        region.x0 <= x
+            && x < region.x1
+            && region.y0 <= y
+            && y < region.y1
+            && opts.pixels.is_none_or(|p| p[y * w + x])
+    };
+    let near_selected = |x: usize, y: usize| {
+        opts.pixels.is_none()
+            || (y.saturating_sub(1)..(y + 2).min(h))
+                .any(|yy| (x.saturating_sub(1)..(x + 2).min(w)).any(|xx| selected(xx, yy)))
+    };
     let min_spp = adaptive.min_spp.clamp(2, opts.spp.max(2));
     // Pass 1 covers the region and a one-pixel margin (for the neighbourhood).
     let outer = Region {
@@ -138,8 +149,14 @@ pub fn render_differential_adaptive(
         }
     };
     let cancelled = || opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
-    let splits =
-        in_pool(opts.threads, || SplitMap::for_scene(&scene.full, opts.seed, opts.frame, opts.spp, outer))?;
+    let near: Option<Vec<bool>> =
+        opts.pixels.map(|_| (0..w * h).map(|i| near_selected(i % w, i / w)).collect());
+    let splits = match opts.splits {
+        Some(m) => m.clone(),
+        None => in_pool(opts.threads, || {
+            SplitMap::for_scene(&scene.full, opts.seed, opts.frame, opts.spp, outer, near.as_deref())
+        })?,
+    };
     let sample = |st: &mut PixelStats, pixel: &PixelSampler, x: usize, y: usize, i: u32| {
         let (l, first, local) = trace_sample(&scene.full, Some(scene), pixel, x, y, i, splits.at(x, y));
         let (ll, lfirst) = local.unwrap_or((l, first));
@@ -177,7 +194,9 @@ pub fn render_differential_adaptive(
                     (outer.x0..outer.x1)
                         .map(|x| {
                             let mut st = PixelStats::default();
-                            samples(&mut st, x, y, 0..min_spp);
+                            if near_selected(x, y) {
+                                samples(&mut st, x, y, 0..min_spp);
+                            }
                             st
                         })
                         .collect()
@@ -202,6 +221,9 @@ pub fn render_differential_adaptive(
                         v = v.max(var[yy * ow + xx]);
                     }
                 }
+                if !selected(outer.x0 + cx, outer.y0 + cy) {
+                    return 0;
+                }
                 let mut n = min_spp;
                 while n < opts.spp && v / n as f64 > target {
                     n = (2 * n).min(opts.spp);
@@ -223,7 +245,10 @@ pub fn render_differential_adaptive(
                         .enumerate()
                         .map(|(c, st)| {
                             let mut st = st.clone();
-                            samples(&mut st, outer.x0 + c, y, min_spp..counts[r * ow + c]);
+                            let n = counts[r * ow + c];
+                            if n > min_spp {
+                                samples(&mut st, outer.x0 + c, y, min_spp..n);
+                            }
                             st
                         })
                         .collect()
@@ -249,7 +274,7 @@ pub fn render_differential_adaptive(
         }
         Some((stats, counts)) => {
             for y in region.y0..region.y1 {
-                for x in region.x0..region.x1 {
+                for x in (region.x0..region.x1).filter(|&x| selected(x, y)) {
                     let k = (y - outer.y0) * ow + (x - outer.x0);
                     let st = &stats[k];
                     let i = y * w + x;

@@ -121,7 +121,7 @@ impl RenderScene {
     /// proportion to its sampling weight × cos θ. Returns the sample and whether diffuse reflection of
     /// its light is estimated by light sampling alone.
     #[inline(always)]
-    fn sample_light(&self, p: Vec3, up_diffuse: bool, u: [f32; 4]) -> Option<(LightSample, bool)> {
+    pub(crate) fn sample_light(&self, p: Vec3, up_diffuse: bool, u: [f32; 4]) -> Option<(LightSample, bool)> {
         let (group, p_sel) = self.pick_group(u[2])?;
         let uv = Vec2::new(u[0], u[1]);
         let mut s = match group {

@@ -30,6 +30,7 @@ mod pixels;
 pub mod plate;
 mod prim;
 mod render;
+pub mod reuse;
 pub mod sampler;
 pub mod sampling;
 pub mod split;

@@ -35,6 +35,13 @@ pub struct RenderOptions<'a> {
     pub cancel: Option<&'a AtomicBool>,
     /// Keeps finished tiles (or adaptive rows) and gives back those of an earlier run.
     pub checkpoint: Option<&'a dyn Checkpoint>,
+    /// Render only the pixels set here (row-major over the whole image; the rest of the passes
+    /// stays zero, and tiles without one are not traced). A pixel rendered so equals the same
+    /// pixel of a whole render.
+    pub pixels: Option<&'a [bool]>,
+    /// The splitting factors to use (None: the scene's `render.split`, or the pilot's choice,
+    /// [`SplitMap::for_scene`]); another frame's, say, whose pilot need not run again.
+    pub splits: Option<&'a SplitMap>,
 }
 
 impl Default for RenderOptions<'_> {
@@ -48,6 +55,8 @@ impl Default for RenderOptions<'_> {
             progress: None,
             cancel: None,
             checkpoint: None,
+            pixels: None,
+            splits: None,
         }
     }
 }
@@ -61,9 +70,32 @@ pub enum RenderError {
     /// The region lies outside the image.
     #[error("region {0:?} is outside the {1}x{2} image")]
     Region(Region, usize, usize),
+    /// The pixel selection does not cover the image.
+    #[error("the pixel selection has {0} entries, but the {1}x{2} image has {3} pixels")]
+    Pixels(usize, usize, usize, usize),
     /// The image or the sample count exceeds a resource limit.
     #[error(transparent)]
     Limit(#[from] inlay_core::LimitExceeded),
+}
+
+/// The region to render (the whole image by default), checked, and the pixel selection
+/// checked against the image.
+pub(crate) fn checked_region(opts: &RenderOptions, w: usize, h: usize) -> Result<Region, RenderError> {
+    let region = opts.region.unwrap_or(Region { x0: 0, y0: 0, x1: w, y1: h });
+    if region.x1 > w || region.y1 > h || region.x0 >= region.x1 || region.y0 >= region.y1 {
+        return Err(RenderError::Region(region, w, h));
+    }
+    if let Some(p) = opts.pixels {
+        if p.len() != w * h {
+            return Err(RenderError::Pixels(p.len(), w, h, w * h));
+        }
+    }
+    Ok(region)
+}
+
+/// Whether any pixel of `t` is selected (every pixel is without a selection).
+pub(crate) fn any_selected(pixels: Option<&[bool]>, w: usize, t: Region) -> bool {
+    pixels.is_none_or(|p| (t.y0..t.y1).any(|y| p[y * w + t.x0..y * w + t.x1].iter().any(|&b| b)))
 }
 
 /// Renders the scene's camera view into passes.
@@ -100,10 +132,7 @@ fn render_layers(
     let layers = if diff.is_some() { 2 } else { 1 };
     limits.check_image(w as u64, h as u64, layers * Passes::BYTES_PER_PIXEL)?;
     limits.check_samples("samples per pixel", opts.spp as u64)?;
-    let region = opts.region.unwrap_or(Region { x0: 0, y0: 0, x1: w, y1: h });
-    if region.x1 > w || region.y1 > h || region.x0 >= region.x1 || region.y0 >= region.y1 {
-        return Err(RenderError::Region(region, w, h));
-    }
+    let region = checked_region(opts, w, h)?;
     let mut tiles = Vec::new();
     // Tiles are aligned to the full image's grid, so a region's tiles are a full run's tiles.
     let (tx0, ty0) = (region.x0 / TILE, region.y0 / TILE);
@@ -114,14 +143,20 @@ fn render_layers(
             let y0 = (ty * TILE).max(region.y0);
             let x1 = ((tx + 1) * TILE).min(region.x1);
             let y1 = ((ty + 1) * TILE).min(region.y1);
-            tiles.push(Region { x0, y0, x1, y1 });
+            let tile = Region { x0, y0, x1, y1 };
+            if any_selected(opts.pixels, w, tile) {
+                tiles.push(tile);
+            }
         }
     }
     let done = AtomicUsize::new(0);
     let total = tiles.len();
     let work = || -> Vec<Option<(Region, Passes, Option<Passes>)>> {
         // How many continuations each block's paths trace (a pilot, unless the scene fixes it).
-        let splits = SplitMap::for_scene(scene, opts.seed, opts.frame, opts.spp, region);
+        let splits = match opts.splits {
+            Some(m) => m.clone(),
+            None => SplitMap::for_scene(scene, opts.seed, opts.frame, opts.spp, region, opts.pixels),
+        };
         tiles
             .par_iter()
             .map(|t| {
@@ -267,8 +302,12 @@ fn render_tile(
     let mut p = Passes::new(tw, th, opts.spp);
     let mut lp = diff.map(|_| Passes::new(tw, th, opts.spp));
     let inv = 1.0 / opts.spp as f32;
+    let w = scene.camera.width as usize;
     for y in t.y0..t.y1 {
         for x in t.x0..t.x1 {
+            if opts.pixels.is_some_and(|p| !p[y * w + x]) {
+                continue;
+            }
             let mut sums = PixelSums::default();
             let mut local_sums = PixelSums::default();
             let split = splits.at(x, y);

@@ -45,6 +45,11 @@ impl SplitMap {
         Self { blocks_x: bx, n: vec![n.clamp(1, 255) as u8; bx * by] }
     }
 
+    /// The factors, one per 16×16 block, row by row.
+    pub fn factors(&self) -> &[u8] {
+        &self.n
+    }
+
     /// The factor at pixel (x, y).
     #[inline]
     pub fn at(&self, x: usize, y: usize) -> u32 {
@@ -52,9 +57,17 @@ impl SplitMap {
     }
 
     /// The scene's fixed `render.split`, or the pilot's choice for the blocks `region`
-    /// touches (others stay 1), for sample streams `seed` / `frame`. The pilot runs on the
-    /// current rayon pool.
-    pub fn for_scene(scene: &RenderScene, seed: u64, frame: u32, spp: u32, region: Region) -> Self {
+    /// touches (others stay 1), for sample streams `seed` / `frame`; with `pixels`, only for
+    /// the blocks holding a selected pixel (each block's choice is the same as without). The
+    /// pilot runs on the current rayon pool.
+    pub fn for_scene(
+        scene: &RenderScene,
+        seed: u64,
+        frame: u32,
+        spp: u32,
+        region: Region,
+        pixels: Option<&[bool]>,
+    ) -> Self {
         let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
         if let Some(n) = scene.split {
             return Self::uniform(w, h, n);
@@ -77,14 +90,43 @@ impl SplitMap {
         // 1997), the high-dimensional continuation as n^-1, so V_I / V_D grows by
         // (spp / 4)^0.5 from the pilot to the render.
         let growth = (spp.max(PILOT_SPP / 2) as f64 / (PILOT_SPP / 2) as f64).sqrt();
+        // The blocks that need a choice, and the blocks their pooling reads.
+        let block = |bx: usize, by: usize| Region {
+            x0: (bx * TILE).max(region.x0),
+            y0: (by * TILE).max(region.y0),
+            x1: ((bx + 1) * TILE).min(region.x1),
+            y1: ((by + 1) * TILE).min(region.y1),
+        };
+        let needed = |bx: usize, by: usize| crate::render::any_selected(pixels, w, block(bx, by));
+        let (rbx0, rby0, rbx1, rby1) =
+            (region.x0 / TILE, region.y0 / TILE, region.x1.div_ceil(TILE), region.y1.div_ceil(TILE));
+        let mut read = vec![pixels.is_none(); gw * (by1 - by0)];
+        if pixels.is_some() {
+            for by in rby0..rby1 {
+                for bx in (rbx0..rbx1).filter(|&bx| needed(bx, by)) {
+                    for ny in by.saturating_sub(POOL).max(by0)..(by + POOL + 1).min(by1) {
+                        for nx in bx.saturating_sub(POOL).max(bx0)..(bx + POOL + 1).min(bx1) {
+                            read[(ny - by0) * gw + (nx - bx0)] = true;
+                        }
+                    }
+                }
+            }
+        }
         let blocks: Vec<(usize, usize)> =
             (by0..by1).flat_map(|by| (bx0..bx1).map(move |bx| (bx, by))).collect();
         let stats: Vec<PilotStats> = blocks
             .par_iter()
-            .map(|&(bx, by)| pilot_block(scene, seed, frame, bx * TILE, by * TILE, w, h))
+            .enumerate()
+            .map(|(k, &(bx, by))| {
+                if read[k] {
+                    pilot_block(scene, seed, frame, bx * TILE, by * TILE, w, h)
+                } else {
+                    PilotStats::default()
+                }
+            })
             .collect();
-        for by in region.y0 / TILE..region.y1.div_ceil(TILE) {
-            for bx in region.x0 / TILE..region.x1.div_ceil(TILE) {
+        for by in rby0..rby1 {
+            for bx in (rbx0..rbx1).filter(|&bx| pixels.is_none() || needed(bx, by)) {
                 let mut pooled = PilotStats::default();
                 for ny in by.saturating_sub(POOL).max(by0)..(by + POOL + 1).min(by1) {
                     for nx in bx.saturating_sub(POOL).max(bx0)..(bx + POOL + 1).min(bx1) {

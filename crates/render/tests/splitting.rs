@@ -92,7 +92,7 @@ fn the_pilot_splits_only_where_continuations_carry_the_noise() {
     let (w, h) = (64usize, 48usize);
     let whole = inlay_render::Region { x0: 0, y0: 0, x1: w, y1: h };
     let counts = |scene: &RenderScene| -> Vec<u32> {
-        let m = SplitMap::for_scene(scene, 0, 0, 64, whole);
+        let m = SplitMap::for_scene(scene, 0, 0, 64, whole, None);
         (0..h)
             .step_by(16)
             .flat_map(|y| (0..w).step_by(16).map(move |x| (x, y)))

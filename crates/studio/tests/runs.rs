@@ -65,6 +65,7 @@ fn a_run_streams_its_stages_and_can_be_stopped() {
         threads: None,
         frames: 24,
         real_box: Default::default(),
+        interpolate: None,
     };
     inlay_pipeline::demo::run(&demo, &inlay_pipeline::Quiet::default()).unwrap();
     let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();

@@ -48,12 +48,23 @@ pub struct Args {
     /// `none` (no box).
     #[arg(long, default_value = "none")]
     pub real_box: String,
+    /// With `--video`: the insertion renders every K-th frame in full and reprojects the
+    /// frames between (`inlay insert --interpolate K`); the report gives the share of pixels
+    /// rendered and the errors, to compare with a run without it.
+    #[arg(long, value_name = "K")]
+    pub interpolate: Option<u32>,
 }
 
 /// Runs `inlay demo`.
 pub fn run(a: Args) -> Result<()> {
     if !a.video && a.frames != inlay_pipeline::demo::video::DEFAULT_FRAMES {
         bail!("--frames is for the video demo: add --video");
+    }
+    if !a.video && a.interpolate.is_some() {
+        bail!("--interpolate is for the video demo: add --video");
+    }
+    if a.interpolate == Some(0) {
+        bail!("--interpolate K must be at least 1 (1: every frame rendered in full)");
     }
     let real_box = inlay_pipeline::demo::REAL_BOX_NAMES
         .lookup(&a.real_box)
@@ -69,6 +80,7 @@ pub fn run(a: Args) -> Result<()> {
         threads: a.threads,
         frames: a.frames,
         real_box,
+        interpolate: a.interpolate,
     };
     let observer = crate::util::Terminal::new();
     if a.video {

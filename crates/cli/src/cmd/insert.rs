@@ -151,6 +151,13 @@ pub struct SequenceArgs {
     /// instead of rendering.
     #[arg(long, value_name = "LAYERS.exr")]
     pub layers: Option<PathBuf>,
+    /// With `--frames`: render every K-th frame of the range in full and make the frames
+    /// between by reprojecting their layers through each frame's camera, rendering only the
+    /// pixels reprojection cannot give (moving objects and where they shadow or reflect,
+    /// glossy and mirror surfaces, disocclusions, edges). Each frame's share of pixels
+    /// rendered is in the summary; `--passes` adds `rendered.png`. 1 = every frame in full.
+    #[arg(long, value_name = "K", conflicts_with_all = ["tile", "layers"])]
+    pub interpolate: Option<u32>,
 }
 
 /// The flags of `--exposure board`.
@@ -222,6 +229,9 @@ impl Args {
                 if q.tile.is_some() || q.layers.is_some() {
                     bail!("--tile and --layers work on one frame of a sequence: give --frames F-F");
                 }
+                if q.interpolate.is_some() {
+                    bail!("--interpolate makes the frames between key frames: give --frames A-B");
+                }
                 inlay_io::ImageFormat::from_path(&self.out)?;
                 None
             }
@@ -230,6 +240,9 @@ impl Args {
                     inlay_scene::FrameRange::parse(text).map_err(|e| anyhow::anyhow!("--frames {e}"))?;
                 if (q.tile.is_some() || q.layers.is_some()) && frames.first != frames.last {
                     bail!("--tile and --layers work on one frame: give --frames F-F (got {frames})");
+                }
+                if q.interpolate == Some(0) {
+                    bail!("--interpolate K must be at least 1 (1: every frame rendered in full)");
                 }
                 let fps = q.fps.unwrap_or(24.0);
                 if !(fps.is_finite() && fps > 0.0) {
@@ -241,6 +254,7 @@ impl Args {
                     video: !q.no_video,
                     tile: q.tile.clone(),
                     layers: q.layers.clone(),
+                    interpolate: q.interpolate,
                 })
             }
         };

@@ -45,6 +45,9 @@ pub struct DemoSettings {
     pub frames: u32,
     /// The still demo's real box and how the pipeline knows it.
     pub real_box: RealBox,
+    /// The video demo's insertion renders every K-th frame and reprojects the rest
+    /// (`insert --interpolate K`); None: every frame in full.
+    pub interpolate: Option<u32>,
 }
 
 /// Narrowest photos the demo works with. Measured over the multiples of 4 (seed 0): below 176

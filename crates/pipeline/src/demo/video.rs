@@ -363,9 +363,17 @@ pub fn run(a: &super::DemoSettings, observer: &dyn Observer) -> Result<serde_jso
         video: true,
         tile: None,
         layers: None,
+        interpolate: a.interpolate,
     });
-    crate::insert::run(&settings, observer).context("demo --video: inlay insert --frames")?;
+    let summary = crate::insert::run(&settings, observer).context("demo --video: inlay insert --frames")?;
     let insert_s = t0.elapsed().as_secs_f64();
+    // What the insertion rendered: seconds, and the share of the sequence's pixels.
+    let insert_render_s = summary["render_s"].as_f64().unwrap_or(f64::NAN);
+    let shares: Vec<f64> = summary["frames"]
+        .as_array()
+        .map(|v| v.iter().filter_map(|f| f["rendered_share"].as_f64()).collect())
+        .unwrap_or_default();
+    let rendered_share = shares.iter().sum::<f64>() / shares.len().max(1) as f64;
 
     // Errors against the truth.
     let t0 = Instant::now();
@@ -426,7 +434,10 @@ pub fn run(a: &super::DemoSettings, observer: &dyn Observer) -> Result<serde_jso
             "changed_pixels_definition": format!("truth object coverage > 0, or |luminance(truth − plate)| averaged over {CHANGED_BOX_PX}x{CHANGED_BOX_PX} pixels > {CHANGED_THRESHOLD}"),
         },
         "per_frame": errors,
-        "timings_s": {"world": world_s, "cloth": sim_s, "shoot": shoot_s, "shoot_loading": load_s,
+        "interpolate": a.interpolate,
+        "rendered_share": rendered_share,
+        "rendered_share_per_frame": shares,
+        "timings_s": {"insert_render": insert_render_s, "world": world_s, "cloth": sim_s, "shoot": shoot_s, "shoot_loading": load_s,
                       "shoot_rendering": render_s, "insert": insert_s,
                       "metrics": metrics_s, "total": total_s},
         "machine": {"cores": std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1),

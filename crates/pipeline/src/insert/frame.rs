@@ -37,7 +37,7 @@ fn render_one(
 ) -> Result<(Passes, f64)> {
     let rs = RenderScene::build_frame(scene, visibility, frame as i64);
     let fp = match checkpoint {
-        Some(_) => fingerprint(what, scene, scene_path, frame, None, None)?,
+        Some(_) => fingerprint(what, scene, scene_path, frame, None, None, None, None)?,
         None => crate::checkpoint::Fingerprint::new(what),
     };
     let (passes, secs) = crate::checkpoint::with_checkpoint(
@@ -81,14 +81,19 @@ fn render_layers(
     plate_light: Option<(&Image<Rgb>, f32)>,
     checkpoint: Option<&Path>,
     scene_path: &Path,
+    reuse: Reuse<'_>,
 ) -> Result<(Passes, Passes, f64, f64)> {
-    let mut ds = inlay_render::DifferentialScene::build_frame(scene, frame as i64);
+    let Reuse { scene: prebuilt, pixels, splits } = reuse;
+    let mut ds =
+        prebuilt.unwrap_or_else(|| inlay_render::DifferentialScene::build_frame(scene, frame as i64));
     if let Some((plate, scale)) = plate_light {
         ds = ds.with_plate(&scene.camera, plate, scale).map_err(|e| crate::Error::Invalid(e.to_string()))?;
     }
     let progress = |done: usize, total: usize| observer.progress("objects + local", done, total);
     let fp = match checkpoint {
-        Some(_) => fingerprint("insert layers", scene, scene_path, frame, region, plate_light)?,
+        Some(_) => {
+            fingerprint("insert layers", scene, scene_path, frame, region, plate_light, pixels, splits)?
+        }
         None => crate::checkpoint::Fingerprint::new("insert layers"),
     };
     let t0 = Instant::now();
@@ -106,6 +111,8 @@ fn render_layers(
                 cancel: Some(observer.cancel_flag()),
                 region,
                 checkpoint,
+                pixels,
+                splits,
             };
             render_layer_passes(scene, &ds, &opts, observer)
         },
@@ -124,6 +131,7 @@ fn render_layers(
 /// What a frame's render (`work`: its layers, the unit-albedo ground) depends on, for its checkpoint: the scene file and the files
 /// it refers to, the frame's scene and camera (keys included), the render settings, the
 /// region, and the plate when it lights proxies.
+#[allow(clippy::too_many_arguments)]
 fn fingerprint(
     work: &str,
     scene: &inlay_scene::LoadedScene,
@@ -131,6 +139,8 @@ fn fingerprint(
     frame: u32,
     region: Option<inlay_render::Region>,
     plate_light: Option<(&Image<Rgb>, f32)>,
+    pixels: Option<&[bool]>,
+    splits: Option<&inlay_render::split::SplitMap>,
 ) -> Result<crate::checkpoint::Fingerprint> {
     let r = &scene.file.render;
     let mut fp = crate::checkpoint::Fingerprint::new(work);
@@ -151,6 +161,13 @@ fn fingerprint(
         let bytes: Vec<u8> =
             plate.data.iter().flat_map(|p| p.to_array()).flat_map(f32::to_le_bytes).collect();
         fp.bytes("the plate", &bytes).setting("plate scale", scale);
+    }
+    if let Some(p) = pixels {
+        let bytes: Vec<u8> = p.iter().map(|&b| b as u8).collect();
+        fp.bytes("the pixels rendered", &bytes);
+    }
+    if let Some(m) = splits {
+        fp.bytes("the splitting factors", m.factors());
     }
     Ok(fp)
 }
@@ -481,6 +498,17 @@ pub(super) struct FrameResult {
     pub(super) checkpoints: Vec<PathBuf>,
 }
 
+/// What an interpolated sequence hands a frame's render.
+#[derive(Default)]
+pub(super) struct Reuse<'a> {
+    /// The frame's scene, already built (for its cheap pass).
+    pub(super) scene: Option<inlay_render::DifferentialScene>,
+    /// Render only these pixels.
+    pub(super) pixels: Option<&'a [bool]>,
+    /// The splitting factors to use (a key's, lent to the frames after it).
+    pub(super) splits: Option<&'a inlay_render::split::SplitMap>,
+}
+
 /// One frame's rendered layers (full-size; zero outside a tile's band) and what made them.
 pub struct FrameLayers {
     /// Objects, local scene, mask, local coverage.
@@ -542,8 +570,13 @@ pub(super) fn render_frame(
     frame: u32,
     observer: &dyn Observer,
     region: Option<inlay_render::Region>,
+    mut reuse: Reuse<'_>,
 ) -> Result<FrameLayers> {
     let albedo_source = scene.file.local.as_ref().map(|l| l.albedo).unwrap_or_default();
+    if albedo_source == AlbedoSource::Plate {
+        // The ground's texture is measured first: a scene built before it is stale.
+        reuse.scene = None;
+    }
     let mut unit_s = 0.0;
     let mut albedo_img = None;
     let mut checkpoints = Vec::new();
@@ -584,6 +617,7 @@ pub(super) fn render_frame(
         plate_light,
         checkpoint.as_deref(),
         &set.scene_path,
+        reuse,
     )?;
     checkpoints.extend(checkpoint);
     Ok(FrameLayers {
@@ -621,7 +655,7 @@ pub(super) fn insert_frame(
     frame: u32,
     observer: &dyn Observer,
 ) -> Result<FrameResult> {
-    let layers = render_frame(&mut scene, plate, set, frame, observer, None)?;
+    let layers = render_frame(&mut scene, plate, set, frame, observer, None, Reuse::default())?;
     composite_frame(&scene, plate, polygon, set, frame, observer, layers)
 }
 

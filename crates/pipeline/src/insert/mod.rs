@@ -3,6 +3,7 @@
 //! a sequence.
 
 mod frame;
+mod interpolate;
 mod sequence;
 mod settings;
 

@@ -9,8 +9,9 @@ use inlay_core::{Image, Rgb};
 use super::frame::board_exposure_scale;
 use super::frame::{
     composite_frame, insert_frame, prepare_local, read_plate, render_frame, resize_camera, resize_frame,
-    write_frame, FrameLayers,
+    write_frame, FrameLayers, Reuse,
 };
+use super::interpolate;
 use super::settings::{apply_overrides, plate_path, settings, Exposure, InsertSettings, SequenceSettings};
 use crate::track::TrackedFrame;
 use crate::{bail, Context, Observer, Result};
@@ -161,6 +162,12 @@ struct FrameSummary {
     plate: PathBuf,
     out: Vec<PathBuf>,
     camera: &'static str,
+    /// `rendered`, `key` (rendered, and lent to the frames between) or `interpolated`.
+    role: &'static str,
+    /// The share of the frame's pixels rendered (1 unless interpolated).
+    rendered_share: f64,
+    /// Seconds of the cheap pass of an interpolation (part of `objects_render_s`).
+    analysis_s: f64,
     objects_render_s: f64,
     local_render_s: f64,
     unit_albedo_render_s: f64,
@@ -170,25 +177,93 @@ struct FrameSummary {
     implied_ground_albedo: Option<[f32; 3]>,
 }
 
-/// True unless the scene file's objects certainly name no per-frame mesh (`%04d` in a mesh
-/// `path`): then one load serves every frame (maps and textures are read once).
-fn has_per_frame_meshes(scene: &Path) -> bool {
-    let Ok(text) = inlay_io::read_text(scene) else { return true };
-    let is_toml = scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
-    let value: Option<serde_json::Value> = if is_toml {
-        toml::from_str::<toml::Value>(&text).ok().and_then(|v| serde_json::to_value(v).ok())
-    } else {
-        serde_json::from_str(&text).ok()
+/// A frame's inputs at the insertion's size.
+struct Prepared {
+    plate: super::frame::Plate,
+    camera: inlay_core::PinholeCamera,
+    tracked: TrackedFrame,
+    scene: inlay_scene::LoadedScene,
+    polygon: Option<inlay_scene::GroundPolygon>,
+    pose: inlay_camera_path::FramePose,
+}
+
+/// What a written frame leaves for the sequence's end.
+struct WrittenFrame {
+    summary: FrameSummary,
+    report: TrackedFrame,
+    pose: inlay_camera_path::FramePose,
+    png: Option<PathBuf>,
+}
+
+/// How a frame of the sequence is made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Role {
+    /// Rendered in full (no interpolation).
+    Full,
+    /// Rendered in full and kept for the frames between it and the next key.
+    Key,
+    /// Reprojected from the keys around it, rendering only what they cannot give.
+    Between { prev: u32, next: Option<u32> },
+}
+
+impl Role {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Full => "rendered",
+            Self::Key => "key",
+            Self::Between { .. } => "interpolated",
+        }
+    }
+}
+
+/// The order frames are made in: each key before the frames between it and the key before
+/// it, which need both (`every`: every K-th frame of `frames` is a key; past the last key the
+/// frames take from it alone).
+fn frame_order(frames: &[u32], every: Option<u32>) -> Vec<(u32, Role)> {
+    let k = match every {
+        Some(k) if k > 1 => k as usize,
+        _ => return frames.iter().map(|&f| (f, Role::Full)).collect(),
     };
-    let Some(value) = value else { return true };
+    let mut order = Vec::with_capacity(frames.len());
+    let key_indices: Vec<usize> = (0..frames.len()).step_by(k).collect();
+    for (n, &ki) in key_indices.iter().enumerate() {
+        order.push((frames[ki], Role::Key));
+        if n > 0 {
+            let pi = key_indices[n - 1];
+            for &f in &frames[pi + 1..ki] {
+                order.push((f, Role::Between { prev: frames[pi], next: Some(frames[ki]) }));
+            }
+        }
+    }
+    if let Some(&last) = key_indices.last() {
+        for &f in &frames[last + 1..] {
+            order.push((f, Role::Between { prev: frames[last], next: None }));
+        }
+    }
+    order
+}
+
+/// Per object of the scene file, whether it names a mesh per frame (`%04d` in its `path`);
+/// None when the file cannot be read as plain data (then any object may).
+fn per_frame_objects(scene: &Path) -> Option<Vec<bool>> {
+    let text = inlay_io::read_text(scene).ok()?;
+    let is_toml = scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    let value: serde_json::Value = if is_toml {
+        serde_json::to_value(toml::from_str::<toml::Value>(&text).ok()?).ok()?
+    } else {
+        serde_json::from_str(&text).ok()?
+    };
     match value.get("objects") {
-        None => false,
-        Some(serde_json::Value::Array(objects)) => objects.iter().any(|o| match o.get("path") {
-            None => false,
-            Some(serde_json::Value::String(p)) => p.contains("%04d"),
-            Some(_) => true,
-        }),
-        Some(_) => true,
+        None => Some(Vec::new()),
+        Some(serde_json::Value::Array(objects)) => objects
+            .iter()
+            .map(|o| match o.get("path") {
+                None => Some(false),
+                Some(serde_json::Value::String(p)) => Some(p.contains("%04d")),
+                Some(_) => None,
+            })
+            .collect(),
+        Some(_) => None,
     }
 }
 
@@ -216,7 +291,10 @@ pub(super) fn run_sequence(
     let mut scene = inlay_scene::load_scene_frame(&a.scene, range.first as i64)?;
     scene.notes.iter().for_each(|n| observer.note(&format!("warning: {n}")));
     apply_overrides(&mut scene, a)?;
-    let per_frame_meshes = has_per_frame_meshes(&a.scene);
+    // A mesh per frame (`%04d` in its path, e.g. a cloth) is loaded again for every frame;
+    // otherwise one load serves every frame (maps and textures are read once).
+    let per_frame = per_frame_objects(&a.scene);
+    let per_frame_meshes = per_frame.as_ref().is_none_or(|v| v.iter().any(|&p| p));
     let sequence = scene.file.sequence.as_ref().map(|s| s.resolve(&a.scene)).transpose()?;
     if let Some(seq) = &sequence {
         if !(seq.frames.spans(range.first) && seq.frames.spans(range.last)) {
@@ -246,16 +324,9 @@ pub(super) fn run_sequence(
         }
     }
     let (spp, seed) = (scene.file.render.spp, scene.file.render.seed);
-    let mut summaries: Vec<FrameSummary> = Vec::new();
-    let mut reports: Vec<TrackedFrame> = Vec::new();
-    let mut poses = Vec::new();
-    let mut pngs = Vec::new();
-    let mut interrupted = None;
-    for &f in &frames {
-        if observer.cancelled() {
-            interrupted = Some(format!("interrupted before frame {f}"));
-            break;
-        }
+    let moving = interpolate::moving_objects(&scene, per_frame.as_deref());
+    // A frame's inputs: its plate and camera (at the insertion's size), its scene.
+    let mut prepare = |f: u32| -> Result<Prepared> {
         let plate_file = plates.path(f)?;
         let (mut camera, tracked) = cameras.camera(f, plates.name(f))?;
         let mut plate = read_plate(&plate_file, &set, &camera)?;
@@ -283,7 +354,24 @@ pub(super) fn run_sequence(
             }
             frame_scene.camera_keys = keys;
         }
+        let pose = cameras.frame_pose(f, &camera);
+        Ok(Prepared { plate, camera, tracked, scene: frame_scene, polygon: frame_polygon, pose })
+    };
+    let order = frame_order(&frames, sq.interpolate);
+    let mut keys: Vec<interpolate::Key> = Vec::new();
+    let mut written: std::collections::BTreeMap<u32, WrittenFrame> = std::collections::BTreeMap::new();
+    let mut interrupted = None;
+    for (f, role) in order {
+        if observer.cancelled() {
+            interrupted = Some(format!("interrupted before frame {f}"));
+            break;
+        }
+        let Prepared { plate, camera, tracked, scene: mut frame_scene, polygon: frame_polygon, pose } =
+            prepare(f)?;
         let passes_dir = a.passes.as_ref().map(|d| d.join(format!("frame_{f:04}")));
+        let mut analysis_s = 0.0;
+        let mut rendered_share = 1.0;
+        let mut rendered_map = None;
         let result = if let Some(spec) = &sq.tile {
             // One band of the frame's layers: written for `inlay merge`, nothing composited.
             match render_tile(a, spec, &mut frame_scene, &plate, &set, f, &out_of(f), observer) {
@@ -295,7 +383,56 @@ pub(super) fn run_sequence(
                 composite_frame(&frame_scene, &plate, frame_polygon.as_ref(), &set, f, observer, layers)
             })
         } else {
-            insert_frame(frame_scene, &plate, frame_polygon.as_ref(), &set, f, observer)
+            match role {
+                Role::Full => insert_frame(frame_scene, &plate, frame_polygon.as_ref(), &set, f, observer),
+                Role::Key => (|| {
+                    let ds = inlay_render::DifferentialScene::build_frame(&frame_scene, f as i64);
+                    let analysis = interpolate::analyse(&ds.full, &moving, seed, f, set.threads, observer)?;
+                    analysis_s = analysis.seconds;
+                    let t_splits = Instant::now();
+                    let splits = interpolate::splits(&ds.full, seed, f, spp, set.threads)?;
+                    analysis_s += t_splits.elapsed().as_secs_f64();
+                    let reuse = Reuse { scene: Some(ds), pixels: None, splits: Some(&splits) };
+                    let mut layers = render_frame(&mut frame_scene, &plate, &set, f, observer, None, reuse)?;
+                    layers.objects_s += analysis_s;
+                    // The frames after this key take from it and the key before.
+                    if keys.len() >= 2 {
+                        keys.remove(0);
+                    }
+                    keys.push(interpolate::Key::new(f, analysis, &layers.layers, splits));
+                    composite_frame(&frame_scene, &plate, frame_polygon.as_ref(), &set, f, observer, layers)
+                })(),
+                Role::Between { prev, next } => (|| {
+                    let ds = inlay_render::DifferentialScene::build_frame(&frame_scene, f as i64);
+                    let mut analysis =
+                        interpolate::analyse(&ds.full, &moving, seed, f, set.threads, observer)?;
+                    let key = |n: u32| keys.iter().find(|k| k.frame() == n);
+                    let prev = key(prev).ok_or_else(|| {
+                        crate::Error::Invalid(format!("frame {f}: key frame {prev} was not rendered"))
+                    })?;
+                    let next = next.and_then(key);
+                    let plan = interpolate::plan(f, &mut analysis, prev, next);
+                    rendered_share = plan.rendered_share();
+                    // The nearer key lends its splitting factors.
+                    let lender = match next {
+                        Some(n) if n.frame() - f < f - prev.frame() => n,
+                        _ => prev,
+                    };
+                    let reuse =
+                        Reuse { scene: Some(ds), pixels: Some(&plan.render), splits: Some(lender.splits()) };
+                    let mut layers = render_frame(&mut frame_scene, &plate, &set, f, observer, None, reuse)?;
+                    let t_fill = Instant::now();
+                    interpolate::fill(&plan, prev, next, &mut layers.layers);
+                    analysis_s = analysis.seconds + t_fill.elapsed().as_secs_f64();
+                    layers.objects_s += analysis_s;
+                    rendered_map = Some(interpolate::rendered_image(
+                        &plan,
+                        camera.width as usize,
+                        camera.height as usize,
+                    ));
+                    composite_frame(&frame_scene, &plate, frame_polygon.as_ref(), &set, f, observer, layers)
+                })(),
+            }
         };
         let r = match result {
             Ok(r) => r,
@@ -306,28 +443,46 @@ pub(super) fn run_sequence(
             Err(e) => return Err(e.context(format!("frame {f}"))),
         };
         let out = out_of(f);
-        let written = write_frame(&out, &r, &plate, passes_dir.as_deref(), set.response.as_ref())?;
-        // The 8-bit final for the video: the final itself, or the PNG beside an EXR.
-        if let Some(png) =
-            written.iter().take(2).find(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
-        {
-            pngs.push(png.clone());
+        let mut files = write_frame(&out, &r, &plate, passes_dir.as_deref(), set.response.as_ref())?;
+        if let (Some(dir), Some(map)) = (&passes_dir, &rendered_map) {
+            let p = dir.join("rendered.png");
+            let data = map.data.iter().map(|&v| [(v * 255.0) as u8; 3]).collect();
+            inlay_io::write_rgb8(&p, &Image { width: map.width, height: map.height, data })?;
+            files.push(p);
         }
-        poses.push(cameras.frame_pose(f, &camera));
-        summaries.push(FrameSummary {
+        // The 8-bit final for the video: the final itself, or the PNG beside an EXR.
+        let png = files
+            .iter()
+            .take(2)
+            .find(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+            .cloned();
+        let summary = FrameSummary {
             frame: f,
             plate: plates.name(f),
-            out: written,
+            out: files,
             camera: tracked.status,
+            role: role.name(),
+            rendered_share,
+            analysis_s,
             objects_render_s: r.objects_s,
             local_render_s: r.local_s,
             unit_albedo_render_s: r.unit_s,
             composite_s: r.composite_s,
             exposure_scale: r.scale,
             implied_ground_albedo: r.implied_albedo.map(|c| c.to_array()),
-        });
-        reports.push(tracked);
-        observer.progress("frames", summaries.len(), frames.len());
+        };
+        written.insert(f, WrittenFrame { summary, report: tracked, pose, png });
+        observer.progress("frames", written.len(), frames.len());
+    }
+    let mut summaries: Vec<FrameSummary> = Vec::new();
+    let mut reports: Vec<TrackedFrame> = Vec::new();
+    let mut poses = Vec::new();
+    let mut pngs = Vec::new();
+    for (_, w) in written {
+        summaries.push(w.summary);
+        reports.push(w.report);
+        poses.push(w.pose);
+        pngs.extend(w.png);
     }
     if summaries.is_empty() {
         if let Some(msg) = interrupted {
@@ -561,7 +716,7 @@ fn render_tile(
             scene.file.render.spp, scene.file.render.seed
         ),
     };
-    let layers = render_frame(scene, plate, set, f, observer, Some(region))?;
+    let layers = render_frame(scene, plate, set, f, observer, Some(region), Default::default())?;
     layers.write_tile(&tile_out, &tag)?;
     // Its picture: the objects layer at the plate's exposure when it is given.
     let exposure = match &set.exposure {

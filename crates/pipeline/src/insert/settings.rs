@@ -153,6 +153,9 @@ pub struct SequenceSettings {
     pub tile: Option<String>,
     /// Composite these merged layers instead of rendering.
     pub layers: Option<PathBuf>,
+    /// Render every K-th frame in full and reproject the frames between (`--interpolate K`;
+    /// None or 1: every frame in full).
+    pub interpolate: Option<u32>,
 }
 
 /// What an insertion needs, validated.

@@ -1,0 +1,271 @@
+//! In-between frames (`insert --frames A-B --interpolate K`): every K-th frame of the range
+//! is rendered in full (a key); a frame between two keys takes its layers (objects, local
+//! scene, mask, local coverage) from them by reverse reprojection (Nehab et al. 2007) through
+//! the per-frame cameras, and renders only the pixels reprojection cannot give:
+//! - where the moving objects (animated, or a mesh per frame) are seen, shadow, reflect or
+//!   hide the sky, by a cheap pass ([`inlay_render::reuse::moving_influence`]);
+//! - view-dependent surfaces (glossy, mirror, glass: only diffuse reflection looks the same
+//!   from another camera);
+//! - pixels at a surface discontinuity (their value mixes surfaces another view mixes
+//!   differently);
+//! - disocclusions: surface points neither key saw, saw on the same surface, or saw at a
+//!   pixel it could reuse (one the moving objects changed at the key's time).
+//!
+//! A rendered pixel is the full render's pixel bit for bit (the same sample streams); a
+//! reprojected one blends the two keys, weighted by their nearness in time.
+
+use std::time::Instant;
+
+use inlay_composite::reproject::{discontinuities, footprints, Footprint, SurfaceView};
+use inlay_core::{Image, Rgb};
+use inlay_render::reuse::{moving_influence, surfaces, InfluenceOptions, Surfaces};
+use inlay_render::split::SplitMap;
+use inlay_render::RenderScene;
+use rayon::prelude::*;
+
+use crate::{Observer, Result};
+
+/// A pixel whose radiance the moving objects change by more than this share (the influence
+/// estimate averaged over [`INFLUENCE_BOX_PX`]²) is rendered. Measured on `demo --video`
+/// (320 px, 24 frames, K = 4): 1 %, 3 %, 5 % and 10 % give the same final-vs-truth error
+/// (0.00960, 0.00957, 0.00956, 0.00955; 0.00961 rendering every frame), since a change this
+/// small is below a 16-spp render's own noise there, and render 49 %, 37 %, 34 % and 31 % of
+/// the sequence's pixels.
+const INFLUENCE_THRESHOLD: f32 = 0.1;
+/// The square the influence estimate is averaged over (it is estimated per 4×4 block).
+const INFLUENCE_BOX_PX: usize = 5;
+
+/// Which of the scene's objects move: an animation, or a mesh per frame (`per_frame`, by
+/// object; None: any mesh may be one).
+pub(super) fn moving_objects(scene: &inlay_scene::LoadedScene, per_frame: Option<&[bool]>) -> Vec<bool> {
+    scene
+        .file
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            o.animation.is_some() || per_frame.map_or(o.path.is_some(), |p| p.get(i).copied().unwrap_or(true))
+        })
+        .collect()
+}
+
+/// What the cheap pass finds of one frame.
+pub(super) struct Analysis {
+    surfaces: Surfaces,
+    /// Pixels that must be rendered in this frame whatever the keys hold (and that a key may
+    /// not lend): changed by the moving objects, view-dependent, or at a discontinuity.
+    own: Vec<bool>,
+    /// Seconds it took.
+    pub(super) seconds: f64,
+}
+
+/// The cheap pass of frame `frame` of `scene` (its render scene, camera and keys set): the
+/// surfaces at the pixel centres and the moving objects' influence.
+pub(super) fn analyse(
+    scene: &RenderScene,
+    moving: &[bool],
+    seed: u64,
+    frame: u32,
+    threads: Option<usize>,
+    observer: &dyn Observer,
+) -> Result<Analysis> {
+    let t0 = Instant::now();
+    let s = surfaces(scene, threads)?;
+    let opts = InfluenceOptions { seed, frame, ..Default::default() };
+    let influence = moving_influence(scene, moving, &s, &opts, threads, Some(observer.cancel_flag()))?
+        .ok_or_else(|| crate::Error::Cancelled(format!("interrupted while analysing frame {frame}")))?;
+    let (w, h) = (s.camera.width as usize, s.camera.height as usize);
+    let smooth = box_mean(&influence, w, h, INFLUENCE_BOX_PX / 2);
+    let edges = discontinuities(&view(&s));
+    let influenced: Vec<bool> =
+        (0..w * h).map(|i| smooth[i] > INFLUENCE_THRESHOLD || influence[i] >= 1.0).collect();
+    // One pixel more around what the moving objects change: motion blur and the pixel filter
+    // reach over it.
+    let grown = dilate(&influenced, w, h);
+    let own = (0..w * h).map(|i| grown[i] || s.view_dependent[i] || edges[i]).collect();
+    Ok(Analysis { surfaces: s, own, seconds: t0.elapsed().as_secs_f64() })
+}
+
+fn view(s: &Surfaces) -> SurfaceView<'_> {
+    SurfaceView { camera: &s.camera, position: &s.position, normal: &s.normal }
+}
+
+/// The pixels within one pixel (3×3) of a set one.
+fn dilate(v: &[bool], w: usize, h: usize) -> Vec<bool> {
+    (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            (y.saturating_sub(1)..(y + 2).min(h))
+                .any(|yy| (x.saturating_sub(1)..(x + 2).min(w)).any(|xx| v[yy * w + xx]))
+        })
+        .collect()
+}
+
+/// The mean over the (2r + 1)² square around each pixel (clipped at the edges).
+fn box_mean(v: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+    let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
+        (0..w * h)
+            .into_par_iter()
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let (c, n) = if horizontal { (x, w) } else { (y, h) };
+                let (lo, hi) = (c.saturating_sub(r), (c + r).min(n - 1));
+                let sum: f32 =
+                    (lo..=hi).map(|k| if horizontal { src[y * w + k] } else { src[k * w + x] }).sum();
+                sum / (hi - lo + 1) as f32
+            })
+            .collect()
+    };
+    pass(&pass(v, true), false)
+}
+
+/// A rendered key frame, kept for the frames between it and the next.
+pub(super) struct Key {
+    frame: u32,
+    analysis: Analysis,
+    /// The pixels a frame may take from it.
+    usable: Vec<bool>,
+    layers: inlay_io::InsertionLayers,
+    /// Its splitting factors (the pilot's choice), lent to the frames near it.
+    splits: SplitMap,
+}
+
+/// The splitting factors of frame `frame`'s render (the pilot's choice over the image, as a
+/// whole render makes it).
+pub(super) fn splits(
+    scene: &RenderScene,
+    seed: u64,
+    frame: u32,
+    spp: u32,
+    threads: Option<usize>,
+) -> Result<SplitMap> {
+    let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
+    let whole = inlay_render::Region { x0: 0, y0: 0, x1: w, y1: h };
+    let pool = threads
+        .map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build())
+        .transpose()
+        .map_err(|e| crate::Error::Invalid(format!("cannot start {threads:?} threads: {e}")))?;
+    let pilot = || SplitMap::for_scene(scene, seed, frame, spp, whole, None);
+    Ok(match pool {
+        Some(p) => p.install(pilot),
+        None => pilot(),
+    })
+}
+
+impl Key {
+    /// Its frame number.
+    pub(super) fn frame(&self) -> u32 {
+        self.frame
+    }
+
+    /// Its splitting factors.
+    pub(super) fn splits(&self) -> &SplitMap {
+        &self.splits
+    }
+
+    /// A key from its analysis, its rendered layers and its splitting factors.
+    pub(super) fn new(
+        frame: u32,
+        analysis: Analysis,
+        layers: &inlay_io::InsertionLayers,
+        splits: SplitMap,
+    ) -> Self {
+        let usable = analysis.own.iter().map(|&o| !o).collect();
+        Self { frame, analysis, usable, layers: layers.clone(), splits }
+    }
+}
+
+/// How an in-between frame is made: the pixels to render, and for the others where the keys
+/// hold them.
+pub(super) struct Plan {
+    /// Pixels to render.
+    pub(super) render: Vec<bool>,
+    sources: Vec<Sources>,
+}
+
+/// Where a reprojected pixel's value comes from: its footprint in the key before and the key
+/// after, each with its weight.
+type Sources = [Option<(Footprint, f32)>; 2];
+
+impl Plan {
+    /// The share of the frame's pixels rendered.
+    pub(super) fn rendered_share(&self) -> f64 {
+        self.render.iter().filter(|&&r| r).count() as f64 / self.render.len().max(1) as f64
+    }
+}
+
+/// Plans frame `frame` from its analysis and the keys around it (`next` is None past the
+/// range's last key); its time is added to the analysis'.
+pub(super) fn plan(frame: u32, analysis: &mut Analysis, prev: &Key, next: Option<&Key>) -> Plan {
+    let t0 = Instant::now();
+    let target = view(&analysis.surfaces);
+    let (w, h) = (analysis.surfaces.camera.width as usize, analysis.surfaces.camera.height as usize);
+    let from = |k: &Key| footprints(&target, &view(&k.analysis.surfaces), &k.usable);
+    let fp_prev = from(prev);
+    let fp_next = next.map(from);
+    // Nearer keys weigh more (linear in time).
+    let (w_prev, w_next) = match next {
+        Some(n) => {
+            let span = (n.frame - prev.frame) as f32;
+            ((n.frame - frame) as f32 / span, (frame - prev.frame) as f32 / span)
+        }
+        None => (1.0, 0.0),
+    };
+    let (render, sources): (Vec<bool>, Vec<Sources>) = (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let a = fp_prev[i].map(|f| (f, w_prev));
+            let b = fp_next.as_ref().and_then(|v| v[i]).map(|f| (f, w_next));
+            let (a, b) = match (a, b) {
+                (Some(a), Some(b)) => (Some(a), Some(b)),
+                // One key alone carries all the weight.
+                (Some(a), None) => (Some((a.0, 1.0)), None),
+                (None, Some(b)) => (None, Some((b.0, 1.0))),
+                (None, None) => (None, None),
+            };
+            (analysis.own[i] || (a.is_none() && b.is_none()), [a, b])
+        })
+        .unzip();
+    analysis.seconds += t0.elapsed().as_secs_f64();
+    Plan { render, sources }
+}
+
+/// The frame's layers: the rendered pixels as rendered, the others reprojected from the keys.
+pub(super) fn fill(plan: &Plan, prev: &Key, next: Option<&Key>, rendered: &mut inlay_io::InsertionLayers) {
+    let keys = [Some(prev), next];
+    let values: Vec<Option<(Rgb, Rgb, f32, f32)>> = plan
+        .sources
+        .par_iter()
+        .zip(&plan.render)
+        .map(|(src, &rendered)| {
+            if rendered {
+                return None;
+            }
+            let (mut o, mut l, mut m, mut a) = (Rgb::ZERO, Rgb::ZERO, 0.0f32, 0.0f32);
+            for (k, s) in keys.iter().zip(src) {
+                if let (Some(k), Some((fp, wgt))) = (k, s) {
+                    o += fp.sample(&k.layers.objects) * *wgt;
+                    l += fp.sample(&k.layers.local) * *wgt;
+                    m += fp.sample(&k.layers.mask) * *wgt;
+                    a += fp.sample(&k.layers.local_alpha) * *wgt;
+                }
+            }
+            Some((o, l, m, a))
+        })
+        .collect();
+    for (i, v) in values.into_iter().enumerate() {
+        if let Some((o, l, m, a)) = v {
+            rendered.objects.data[i] = o;
+            rendered.local.data[i] = l;
+            rendered.mask.data[i] = m;
+            rendered.local_alpha.data[i] = a;
+        }
+    }
+}
+
+/// The image of which pixels were rendered (white) and reprojected (black), for a person to
+/// look at beside the passes.
+pub(super) fn rendered_image(plan: &Plan, w: usize, h: usize) -> Image<f32> {
+    Image { width: w, height: h, data: plan.render.iter().map(|&r| r as u8 as f32).collect() }
+}
