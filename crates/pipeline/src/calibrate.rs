@@ -121,6 +121,13 @@ pub fn run(s: &CalibrateSettings, observer: &dyn Observer) -> Result<Calibration
     }
 }
 
+/// The board's corners in one photo, found by the detector the stage uses (pixels, row by row;
+/// a partly visible board's with their board indices).
+pub fn detect_view(photo: &Path, board: Chessboard) -> Result<inlay_calibrate::BoardCorners> {
+    let img = inlay_io::read_luma8(photo)?;
+    detect_board(&img, board.size()).map_err(|e| crate::invalid!("{}: {e}", photo.display()))
+}
+
 /// A hash of a decoded photo (size and pixels).
 fn pixel_hash(img: &inlay_core::Image<u8>) -> u64 {
     use std::hash::{Hash, Hasher};

@@ -177,6 +177,13 @@ fn exposures(s: &HdrSettings, names: &[String]) -> Result<Vec<f64>> {
     }
 }
 
+/// The exposure time of each of `s.images`, in their order, from `s.times` (as the stage reads
+/// them).
+pub fn exposure_times(s: &HdrSettings) -> Result<Vec<f64>> {
+    let names: Vec<String> = s.images.iter().map(|p| display_name(p)).collect();
+    exposures(s, &names)
+}
+
 /// Merges the bracket.
 pub fn run(s: &HdrSettings, observer: &dyn Observer) -> Result<HdrOutput> {
     s.validate()?;

@@ -191,6 +191,20 @@ fn resolve_and_draw(
     Ok((report, img))
 }
 
+/// The ball's circle in `photo` as the stage takes it: given, or found by [`detect_ball`]
+/// (a refused detection is the error).
+pub fn find_circle(circle: &Circle, photo: &Path) -> Result<BallReport> {
+    let img = inlay_io::read_rgb(photo)?;
+    circle.resolve(&img).with_context(|| format!("{}: finding the ball", photo.display()))
+}
+
+/// The bright sources of a lat-long environment as distant lights (the `--lights` defaults,
+/// the map left as it is), most energetic first.
+pub fn lights_of(env: &Image<Rgb>) -> Result<Vec<inlay_probe::ExtractedLight>> {
+    let opts = LightOptions { remove: false, ..Default::default() };
+    Ok(extract_lights(env, &opts)?.0)
+}
+
 /// Checks that a map's size fits its mapping `from` (a photo is not a map); `path` names it.
 fn check_map_shape(path: &Path, from: Mapping, w: usize, h: usize) -> Result<()> {
     let need = match from {

@@ -264,6 +264,30 @@ impl Project {
         Ok(())
     }
 
+    /// The stage records a run of this project writes, in run order: each stage with its
+    /// record's name (`hdr_1` for the second ball view, `stereo_<name>`, `register_<name>`,
+    /// `hull_<name>` for the real objects), as [`run_project`] names them.
+    pub fn stage_records(&self) -> Vec<(Stage, String)> {
+        let mut names = Vec::new();
+        for stage in Stage::ORDER {
+            let modelled = |yes: bool| {
+                self.real
+                    .iter()
+                    .filter(move |r| r.model.is_some() == yes)
+                    .map(move |r| (stage, format!("{}_{}", stage.name(), r.name)))
+            };
+            match stage {
+                Stage::Hdr => {
+                    names.extend((0..self.ball.len()).map(|i| (stage, format!("{}_{i}", stage.name()))))
+                }
+                Stage::Stereo | Stage::Register => names.extend(modelled(true)),
+                Stage::Hull => names.extend(modelled(false)),
+                other => names.push((other, other.name().to_string())),
+            }
+        }
+        names
+    }
+
     /// The insertion's exposure as the project states it (`scene.exposure`), the board's
     /// reference view resolved inside `dir`.
     pub fn insert_exposure(&self, dir: &Path) -> Result<crate::insert::Exposure> {
@@ -277,6 +301,12 @@ impl Project {
         crate::board::BoardExposureSpec::new(dir.join(&c.reference), board, self.scene.board_reflectance)
             .context("scene.board_reflectance")
     }
+}
+
+/// The file of the stage record `name` (one of [`Project::stage_records`]) in the artifact
+/// folder `out`: there once the stage has finished.
+pub fn record_file(out: &Path, name: &str) -> PathBuf {
+    out.join(format!("{name}.stage.json"))
 }
 
 /// 64-bit FNV-1a, the stage-input hash (stable across runs and platforms).
