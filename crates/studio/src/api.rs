@@ -24,11 +24,18 @@ pub(crate) fn router(state: Arc<AppState>) -> Router {
     Router::new()
         .route("/", get(assets::index))
         .route("/app.js", get(assets::script))
+        .route("/panels.js", get(assets::panels))
         .route("/style.css", get(assets::style))
         .route("/api/state", get(project_state))
         .route("/api/polygon", put(save_polygon))
         .route("/api/grid", get(grid))
         .route("/api/objects", get(list_objects).post(add_object))
+        .route("/api/meshes", get(crate::meshes::list))
+        .route("/api/captures", get(crate::captures::list))
+        .route("/api/captures/board/{index}", get(crate::captures::board_view))
+        .route("/api/light", get(crate::light::light))
+        .route("/api/light/circle", put(crate::light::save_circle))
+        .route("/api/light/rotation", put(crate::light::save_rotation))
         .route("/api/objects/{index}", put(edit_object))
         .route("/api/camera-match", post(camera_match))
         .route("/api/preview", post(preview))
@@ -43,7 +50,7 @@ pub(crate) fn router(state: Arc<AppState>) -> Router {
 }
 
 /// A 4xx or 5xx with a one-line message (the CLI's message for pipeline errors).
-struct Problem(StatusCode, String);
+pub(crate) struct Problem(pub StatusCode, pub String);
 
 impl IntoResponse for Problem {
     fn into_response(self) -> Response {
@@ -51,12 +58,12 @@ impl IntoResponse for Problem {
     }
 }
 
-fn bad(msg: impl Into<String>) -> Problem {
+pub(crate) fn bad(msg: impl Into<String>) -> Problem {
     Problem(StatusCode::BAD_REQUEST, msg.into())
 }
 
 /// An error and its causes on one line, as the CLI prints them (`outer: inner: …`).
-fn chain(e: &dyn std::error::Error) -> String {
+pub(crate) fn chain(e: &dyn std::error::Error) -> String {
     let mut text = e.to_string();
     let mut cur = e.source();
     while let Some(c) = cur {
@@ -70,49 +77,43 @@ fn chain(e: &dyn std::error::Error) -> String {
     text.replace('\n', " ")
 }
 
-fn load(root: &Path) -> Result<Project, Problem> {
+pub(crate) fn load(root: &Path) -> Result<Project, Problem> {
     Project::load(root).map_err(|e| Problem(StatusCode::UNPROCESSABLE_ENTITY, chain(&e)))
 }
 
 /// The calibrated camera (`out/camera.json`), when the calibrate stage has run.
-fn camera(root: &Path, p: &Project) -> Option<inlay_core::PinholeCamera> {
+pub(crate) fn camera(root: &Path, p: &Project) -> Option<inlay_core::PinholeCamera> {
     inlay_io::read_camera(&root.join(&p.out).join("camera.json")).ok()
 }
 
 /// One stage's record in `out/`.
 #[derive(Serialize)]
 struct StageState {
+    /// The record's name (`hdr_1`).
     stage: String,
+    /// The stage it is a run of (`hdr`): what a run up to it names.
+    kind: &'static str,
     status: &'static str,
     seconds: Option<f64>,
 }
 
-/// The stages of the project in order, each done (its record is there) or not.
+/// The stages of the project in order (the pipeline's record names), each done (its record is
+/// there) or not.
 fn stages(root: &Path, p: &Project) -> Vec<StageState> {
     let out = root.join(&p.out);
-    let mut names: Vec<String> = Vec::new();
-    for stage in inlay_pipeline::Stage::ORDER {
-        use inlay_pipeline::Stage as S;
-        match stage {
-            S::Hdr => names.extend((0..p.ball.len()).map(|i| format!("hdr_{i}"))),
-            S::Stereo => names
-                .extend(p.real.iter().filter(|r| r.model.is_some()).map(|r| format!("stereo_{}", r.name))),
-            S::Register => names
-                .extend(p.real.iter().filter(|r| r.model.is_some()).map(|r| format!("register_{}", r.name))),
-            S::Hull => {
-                names.extend(p.real.iter().filter(|r| r.model.is_none()).map(|r| format!("hull_{}", r.name)))
-            }
-            other => names.push(other.name().to_string()),
-        }
-    }
-    names
+    p.stage_records()
         .into_iter()
-        .map(|stage| {
-            let record = std::fs::read_to_string(out.join(format!("{stage}.stage.json")))
+        .map(|(kind, stage)| {
+            let record = std::fs::read_to_string(inlay_pipeline::project::record_file(&out, &stage))
                 .ok()
                 .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
             let seconds = record.as_ref().and_then(|r| r["seconds"].as_f64());
-            StageState { stage, status: if record.is_some() { "done" } else { "to do" }, seconds }
+            StageState {
+                stage,
+                kind: kind.name(),
+                status: if record.is_some() { "done" } else { "to do" },
+                seconds,
+            }
         })
         .collect()
 }
@@ -220,9 +221,28 @@ impl inlay_pipeline::Observer for PageObserver {
     }
 }
 
-/// `POST /api/run`: runs the project's stages (those whose inputs changed) on a thread of its
-/// own; 409 while a run is under way.
-async fn run(State(s): State<Arc<AppState>>) -> Result<Response, Problem> {
+/// `POST /api/run` body (optional): stop after this stage (`{"until": "probe"}`; default: the
+/// whole project).
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RunBody {
+    #[serde(default)]
+    until: Option<String>,
+}
+
+/// `POST /api/run`: runs the project's stages (those whose inputs changed), all of them or up
+/// to `until`, on a thread of its own; 409 while a run is under way.
+async fn run(State(s): State<Arc<AppState>>, body: axum::body::Bytes) -> Result<Response, Problem> {
+    let body: RunBody = if body.iter().all(|b| b.is_ascii_whitespace()) {
+        RunBody::default()
+    } else {
+        serde_json::from_slice(&body).map_err(|e| bad(format!("the run's body: {e}")))?
+    };
+    let until =
+        body.until.as_deref().map(inlay_pipeline::Stage::parse).transpose().map_err(|e| bad(chain(&e)))?;
+    if until == Some(inlay_pipeline::Stage::Track) {
+        return Err(bad("track is not a stage of a project's run"));
+    }
     let cancel = Arc::new(AtomicBool::new(false));
     {
         let mut running =
@@ -235,8 +255,8 @@ async fn run(State(s): State<Arc<AppState>>) -> Result<Response, Problem> {
     let state = s.clone();
     std::thread::spawn(move || {
         let obs = PageObserver { events: state.events.clone(), cancel };
-        obs.send(serde_json::json!({"kind": "started"}));
-        let settings = inlay_pipeline::project::RunSettings::default();
+        obs.send(serde_json::json!({"kind": "started", "until": until.map(|u| u.name())}));
+        let settings = inlay_pipeline::project::RunSettings { until, ..Default::default() };
         let result = inlay_pipeline::project::run_project(&state.root, &settings, &obs);
         if let Ok(mut r) = state.running.lock() {
             *r = None;
@@ -315,9 +335,23 @@ struct ObjectView {
     axis_px: Vec<[f64; 2]>,
 }
 
-/// Where an object of the project stands: (x, y, z of its base), yaw, scale and footprint
-/// radius; `None` for objects the studio does not place (a mesh with a `to_world` matrix).
-fn placement(o: &toml::Value) -> Option<([f64; 3], f64, f64, f64)> {
+/// Where an object of the project stands.
+struct Placement {
+    /// The centre of its footprint on the table (x, y) and the height of its base.
+    at: [f64; 3],
+    /// Turn about +Z, degrees.
+    yaw: f64,
+    scale: f64,
+    /// Its footprint's radius, metres.
+    radius: f64,
+    /// From the mesh's `translate` to `at` (its model's footprint centre, turned and scaled).
+    offset: [f64; 2],
+}
+
+/// Where an object of the project stands; `None` for objects the studio does not place (a
+/// mesh with a `to_world` matrix). A mesh's footprint is its model's (the built-in box's is a
+/// unit square); one that cannot be read is drawn as the built-in box's.
+fn placement(root: &Path, o: &toml::Value) -> Option<Placement> {
     let num = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
     let arr3 = |v: &toml::Value| -> Option<[f64; 3]> {
         let a = v.as_array()?;
@@ -327,29 +361,40 @@ fn placement(o: &toml::Value) -> Option<([f64; 3], f64, f64, f64)> {
         "sphere" => {
             let c = arr3(o.get("center")?)?;
             let r = num(o.get("radius")?)?;
-            Some(([c[0], c[1], c[2] - r], 0.0, 1.0, r))
+            Some(Placement { at: [c[0], c[1], c[2] - r], yaw: 0.0, scale: 1.0, radius: r, offset: [0.0; 2] })
         }
         "mesh" => {
             let t = o.get("transform");
-            let at = t.and_then(|t| t.get("translate")).and_then(arr3).unwrap_or([0.0; 3]);
+            let tr = t.and_then(|t| t.get("translate")).and_then(arr3).unwrap_or([0.0; 3]);
             let yaw = t.and_then(|t| t.get("rotate_deg")).and_then(arr3).map_or(0.0, |r| r[2]);
             let scale = t.and_then(|t| t.get("scale")).and_then(num).unwrap_or(1.0);
             if o.get("to_world").is_some() {
                 return None;
             }
-            Some((at, yaw, scale, 0.5 * scale))
+            let f = o.get("path").and_then(|p| p.as_str()).and_then(|p| crate::meshes::footprint(root, p));
+            let f = f.unwrap_or(crate::meshes::Footprint { centre: [0.0; 2], radius: 0.5 });
+            let (s, c) = yaw.to_radians().sin_cos();
+            let (x, y) = (scale * f.centre[0], scale * f.centre[1]);
+            let offset = [c * x - s * y, s * x + c * y];
+            Some(Placement {
+                at: [tr[0] + offset[0], tr[1] + offset[1], tr[2]],
+                yaw,
+                scale,
+                radius: scale * f.radius,
+                offset,
+            })
         }
         _ => None,
     }
 }
 
-fn object_views(p: &Project, cam: Option<&inlay_core::PinholeCamera>) -> Vec<ObjectView> {
+fn object_views(root: &Path, p: &Project, cam: Option<&inlay_core::PinholeCamera>) -> Vec<ObjectView> {
     p.scene
         .objects
         .iter()
         .enumerate()
         .filter_map(|(index, o)| {
-            let (at, yaw, scale, r) = placement(o)?;
+            let Placement { at, yaw, scale, radius: r, .. } = placement(root, o)?;
             let project = |q: glam::DVec3| cam.and_then(|c| c.project(q)).map(|v| [v.x, v.y]);
             let footprint_px = (0..=48)
                 .filter_map(|k| {
@@ -380,14 +425,19 @@ fn object_views(p: &Project, cam: Option<&inlay_core::PinholeCamera>) -> Vec<Obj
 async fn list_objects(State(s): State<Arc<AppState>>) -> Result<Json<serde_json::Value>, Problem> {
     let p = load(&s.root)?;
     let cam = camera(&s.root, &p);
-    Ok(Json(serde_json::json!({"objects": object_views(&p, cam.as_ref()), "calibrated": cam.is_some()})))
+    Ok(Json(
+        serde_json::json!({"objects": object_views(&s.root, &p, cam.as_ref()), "calibrated": cam.is_some()}),
+    ))
 }
 
-/// `POST /api/objects` body: a built-in object to add at the world origin.
+/// `POST /api/objects` body: a built-in object (`sphere`, `box`) or a mesh of the project
+/// (`mesh` with its `path`) to add at the world origin.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct AddBody {
     kind: String,
+    #[serde(default)]
+    path: Option<String>,
 }
 
 fn save_objects(root: &Path, mut p: Project, objects: Vec<toml::Value>) -> Result<(), Problem> {
@@ -396,7 +446,8 @@ fn save_objects(root: &Path, mut p: Project, objects: Vec<toml::Value>) -> Resul
     p.save(root).map_err(|e| Problem(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))
 }
 
-/// `POST /api/objects`: adds a built-in sphere or box (10 cm, grey diffuse) on the table.
+/// `POST /api/objects`: adds a built-in sphere or box (10 cm, grey diffuse), or a mesh file
+/// from inside the project, on the table.
 async fn add_object(
     State(s): State<Arc<AppState>>,
     body: Result<Json<AddBody>, axum::extract::rejection::JsonRejection>,
@@ -404,7 +455,14 @@ async fn add_object(
     let Json(body) = body.map_err(|e| Problem(e.status(), e.body_text()))?;
     let p = load(&s.root)?;
     let grey = serde_json::json!({"type": "diffuse", "albedo": [0.6, 0.6, 0.6]});
+    if body.path.is_some() && body.kind != "mesh" {
+        return Err(bad(format!("a path is for kind \"mesh\", not {:?}", body.kind)));
+    }
     let object = match body.kind.as_str() {
+        "mesh" => {
+            let rel = body.path.as_deref().ok_or_else(|| bad("a mesh needs its path inside the project"))?;
+            crate::meshes::object(&s.root, rel)?
+        }
         "sphere" => {
             serde_json::json!({"type": "sphere", "center": [0.0, 0.0, 0.05], "radius": 0.05, "material": grey})
         }
@@ -423,7 +481,7 @@ async fn add_object(
                                "transform": {"translate": [0.0, 0.0, 0.0], "rotate_deg": [0.0, 0.0, 0.0], "scale": 0.1},
                                "material": grey})
         }
-        other => return Err(bad(format!("unknown built-in object {other:?} (valid: sphere, box)"))),
+        other => return Err(bad(format!("unknown built-in object {other:?} (valid: sphere, box, mesh)"))),
     };
     let value = toml::Value::try_from(object).map_err(|e| bad(e.to_string()))?;
     let mut objects = p.scene.objects.clone();
@@ -467,7 +525,7 @@ async fn edit_object(
     let Some(o) = objects.get_mut(index) else {
         return Err(Problem(StatusCode::NOT_FOUND, format!("object {index}: the scene has {n}")));
     };
-    let Some((at, _, _, _)) = placement(o) else {
+    let Some(Placement { at, offset, .. }) = placement(&s.root, o) else {
         return Err(bad(format!("object {index} is not a sphere or a mesh with a transform")));
     };
     let is_sphere = o.get("type").and_then(|t| t.as_str()) == Some("sphere");
@@ -494,7 +552,8 @@ async fn edit_object(
     } else {
         let mut t = table.get("transform").cloned().unwrap_or(toml::Value::Table(Default::default()));
         let tt = t.as_table_mut().ok_or_else(|| bad("transform is not a table"))?;
-        tt.insert("translate".into(), to_toml(serde_json::json!(position))?);
+        let translate = [position[0] - offset[0], position[1] - offset[1], position[2]];
+        tt.insert("translate".into(), to_toml(serde_json::json!(translate))?);
         if let Some(yaw) = e.rotate_z_deg {
             if !yaw.is_finite() {
                 return Err(bad("rotate_z_deg must be finite"));

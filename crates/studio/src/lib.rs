@@ -19,7 +19,10 @@
 
 mod api;
 mod assets;
+mod captures;
 pub mod geometry;
+mod light;
+mod meshes;
 mod security;
 
 pub use api::{PREVIEW_SPP, PREVIEW_WIDTH};

@@ -86,6 +86,16 @@ fn a_run_streams_its_stages_and_can_be_stopped() {
     assert!(lines.iter().any(|l| l.starts_with("stage insert: ran")), "{lines:?}");
     assert!(lines.iter().any(|l| l.starts_with("stage probe: skipped")), "{lines:?}");
     assert!(seen.iter().any(|e| e["kind"] == "progress"), "progress events");
+    // The stage records the pipeline says a project has are those its run reports, in order.
+    let reported: Vec<String> = seen.last().unwrap()["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["stage"].as_str().unwrap().to_string())
+        .collect();
+    let project = inlay_pipeline::project::Project::load(&dir).unwrap();
+    let listed: Vec<String> = project.stage_records().into_iter().map(|(_, n)| n).collect();
+    assert_eq!(reported, listed);
     let (_, _, state) = common::get(port, "/api/state", &format!("Cookie: inlay_token={t}\r\n"));
     let state: serde_json::Value = serde_json::from_slice(&state).unwrap();
     assert!(state["stages"].as_array().unwrap().iter().all(|s| s["status"] == "done"), "{}", state["stages"]);

@@ -83,3 +83,52 @@ pub fn get(port: u16, path: &str, extra: &str) -> (u16, String, Vec<u8>) {
     let raw = format!("GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n{extra}\r\n");
     request(port, raw.as_bytes())
 }
+
+/// A request with the token's cookie and a JSON body; returns (status, the reply as JSON or
+/// as a string).
+pub fn send(port: u16, token: &str, method: &str, path: &str, body: &str) -> (u16, serde_json::Value) {
+    let raw = format!(
+        "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nCookie: inlay_token={token}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let (status, _, reply) = request(port, raw.as_bytes());
+    let text = String::from_utf8_lossy(&reply).to_string();
+    (status, serde_json::from_str(&text).unwrap_or(serde_json::Value::String(text)))
+}
+
+/// A demo project (the synthetic shoot at 196 pixels, 4 spp, run through the pipeline once per
+/// test binary) copied into a fresh folder `name`.
+pub fn demo(name: &str) -> PathBuf {
+    static MADE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    let source = MADE.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("studio").join("demo_source");
+        let _ = std::fs::remove_dir_all(&dir);
+        let demo = inlay_pipeline::demo::DemoSettings {
+            out: dir.clone(),
+            spp: Some(4),
+            width: 196,
+            seed: 0,
+            threads: None,
+            frames: 24,
+            real_box: Default::default(),
+        };
+        inlay_pipeline::demo::run(&demo, &inlay_pipeline::Quiet::default()).unwrap();
+        dir
+    });
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("studio").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    copy_tree(source, &dir);
+    dir
+}
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        let (src, dst) = (e.path(), to.join(e.file_name()));
+        if e.file_type().unwrap().is_dir() {
+            copy_tree(&src, &dst);
+        } else {
+            std::fs::copy(&src, &dst).unwrap();
+        }
+    }
+}
