@@ -1,7 +1,11 @@
 //! The studio in headless Chromium, driven through WebDriver (Debian's `chromium` and
 //! `chromium-driver`; `.ci/run` installs them): four points clicked on the plate are saved to
 //! the pixel, a dragged point moves by the drag, a selected point is deleted with the Delete
-//! key, a reload shows the saved outline, and the metric grid drawn back on the table.
+//! key, a reload shows the saved outline, and the metric grid drawn back on the table; the
+//! captures panel draws the board corners where the calibrate stage's detector finds them and
+//! the world axes through each view's pose; a dragged ball circle is saved and used by the
+//! next probe stage; the rotation control saves `probe.rotate` and previews; a mesh of the
+//! project is added as an object.
 //! Screenshots go to `target/studio/` for a person to look at.
 
 mod common;
@@ -181,7 +185,15 @@ fn open(name: &str) -> Option<(Studio, Driver, std::path::PathBuf)> {
         println!("skipped: {CHROMIUM} or {DRIVER} is missing (apt-get install chromium chromium-driver)");
         return None;
     }
-    let dir = common::project(name);
+    open_at(common::project(name))
+}
+
+/// [`open`] on the project folder `dir`.
+fn open_at(dir: std::path::PathBuf) -> Option<(Studio, Driver, std::path::PathBuf)> {
+    if !(Path::new(CHROMIUM).exists() && Path::new(DRIVER).exists()) {
+        println!("skipped: {CHROMIUM} or {DRIVER} is missing (apt-get install chromium chromium-driver)");
+        return None;
+    }
     let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();
     let d = Driver::start(&dir.join("chrome-profile"));
     d.cmd("POST", "/url", Some(json!({"url": studio.url})));
@@ -423,6 +435,310 @@ fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
     );
     assert!(f_err < 0.03 && c_err < 0.03, "{f_err} {c_err}");
     assert!(dir.join("camera_match.match.png").is_file());
+    drop(d);
+    studio.stop().unwrap();
+}
+
+impl Driver {
+    fn click(&self, css: &str) {
+        self.cmd("POST", &format!("/element/{}/click", self.element(css)), Some(json!({})));
+    }
+
+    fn text(&self, js: &str) -> String {
+        self.script(js).as_str().unwrap_or_default().to_string()
+    }
+}
+
+/// The RGBA of canvas `id` at each canvas position, read back from the page.
+fn canvas_pixels(d: &Driver, id: &str, at: &[[f64; 2]]) -> Vec<[u8; 4]> {
+    let js = format!(
+        "const g = document.getElementById('{id}').getContext('2d'); \
+         return {}.map(p => Array.from(g.getImageData(Math.floor(p[0]), Math.floor(p[1]), 1, 1).data));",
+        serde_json::to_string(at).unwrap()
+    );
+    serde_json::from_value(d.script(&js)).unwrap()
+}
+
+/// An error and its causes on one line, as the CLI prints it.
+fn one_line(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        let s = c.to_string();
+        if !text.ends_with(&s) {
+            text.push_str(": ");
+            text.push_str(&s);
+        }
+        cur = c.source();
+    }
+    format!("error: {}", text.replace('\n', " "))
+}
+
+#[test]
+fn the_captures_panel_draws_the_corners_where_the_calibrate_stage_finds_them() {
+    let dir = common::demo("browser_captures");
+    let Some((studio, d, dir)) = open_at(dir) else { return };
+    let shots = shots();
+    let p = inlay_pipeline::project::Project::load(&dir).unwrap();
+    d.click("#tabs button[data-panel=captures]");
+    d.wait_for("return document.body.dataset.boardView !== undefined", "the first board view");
+    let rows = d.script("return Array.from(document.querySelectorAll('#board-views tbody tr')).map(r => r.cells[2].textContent)");
+    assert_eq!(rows, json!(vec!["used"; 7]), "every view used by the calibration");
+    // The brackets with their exposure times from the times file.
+    let times = d.script("return Array.from(document.querySelectorAll('#brackets .bracket:first-child figcaption')).map(f => f.textContent)");
+    assert_eq!(times, json!(["1/64 s", "1/16 s", "1/4 s", "1 s", "4 s", "merged"]));
+
+    let board =
+        inlay_pipeline::calibrate::parse_board(&p.calibrate.board, p.calibrate.square, "board").unwrap();
+    let cal: inlay_calibrate::Calibration =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/camera.json")).unwrap()).unwrap();
+    let mut worst_origin = 0.0f64;
+    for view in [0usize, 3, 6] {
+        d.script("delete document.body.dataset.boardView; return true");
+        d.click(&format!("#board-view-{view}"));
+        d.wait_for(
+            &format!("return document.body.dataset.boardView !== undefined && JSON.parse(document.body.dataset.boardView).index === {view}"),
+            "the board view",
+        );
+        let shown: Value = serde_json::from_str(&d.text("return document.body.dataset.boardView")).unwrap();
+        let k = shown["k"].as_f64().unwrap();
+        let corners: Vec<[f64; 2]> = serde_json::from_value(shown["corners"].clone()).unwrap();
+        // The corners drawn are the stage's detector's (to 1e-9 px: JSON's decimal round trip) …
+        let found =
+            inlay_pipeline::calibrate::detect_view(&dir.join(&p.calibrate.images[view]), board).unwrap();
+        let want: Vec<[f64; 2]> = found.pixels.iter().map(|q| [q.x, q.y]).collect();
+        assert_eq!(corners.len(), 54);
+        for (a, b) in corners.iter().zip(&want) {
+            assert!((a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9, "view {view}: {a:?} vs {b:?}");
+        }
+        // … and on the canvas each one's pixel is the corner's colour: drawn there, to the pixel.
+        let at: Vec<[f64; 2]> = corners.iter().map(|c| [(c[0] + 0.5) * k, (c[1] + 0.5) * k]).collect();
+        for (c, px) in corners.iter().zip(canvas_pixels(&d, "capture-canvas", &at)) {
+            assert_eq!(px, [255, 234, 0, 255], "view {view}: corner {c:?}");
+        }
+        // The axes through the stage's pose of this view: the origin is the board's first
+        // corner (world (0, 0, 0)), each axis drawn in its colour.
+        let axes: Vec<[[f64; 2]; 2]> = serde_json::from_value(shown["axes"].clone()).unwrap();
+        let v = &cal.views[view];
+        let cam = inlay_core::PinholeCamera { r: v.r.unwrap(), t: v.t.unwrap(), ..cal.camera.clone() };
+        let o = cam.project(glam::DVec3::ZERO).unwrap();
+        assert!((axes[0][0][0] - o.x).abs() < 1e-9 && (axes[0][0][1] - o.y).abs() < 1e-9);
+        let off = ((o.x - corners[0][0]).powi(2) + (o.y - corners[0][1]).powi(2)).sqrt();
+        worst_origin = worst_origin.max(off);
+        assert!(off < 0.5, "view {view}: the axes' origin is {off} px from the first corner");
+        let mids: Vec<[f64; 2]> = axes
+            .iter()
+            .map(|s| [(0.5 * (s[0][0] + s[1][0]) + 0.5) * k, (0.5 * (s[0][1] + s[1][1]) + 0.5) * k])
+            .collect();
+        let colours = canvas_pixels(&d, "capture-canvas", &mids);
+        assert_eq!(colours, vec![[255, 23, 68, 255], [0, 230, 118, 255], [41, 121, 255, 255]], "view {view}");
+        if view == 6 {
+            d.screenshot(&shots.join("captures.png"));
+        }
+    }
+    println!(
+        "corners drawn as detected in views 0, 3, 6; axes' origin within {worst_origin:.3} px of corner 0"
+    );
+
+    // A stage run from its button: the calibrate stage's record removed, the views are "to
+    // do"; its "Run to" runs it (and nothing after it), its row then says done.
+    std::fs::remove_file(dir.join("out/calibrate.stage.json")).unwrap();
+    let hdr_record = std::fs::read(dir.join("out/hdr_0.stage.json")).unwrap();
+    d.cmd("POST", "/refresh", Some(json!({})));
+    d.wait_for("return document.body.dataset.ready === '1'", "the page after a reload");
+    d.click("#tabs button[data-panel=captures]");
+    d.wait_for(
+        "return document.querySelector('#board-view-0 td:nth-child(3)')?.textContent === 'to do'",
+        "views to do",
+    );
+    d.click("#stage-calibrate button");
+    d.wait_for(
+        "return document.querySelector('#stage-calibrate td:nth-child(2)').textContent === 'done'",
+        "the calibrate stage",
+    );
+    d.wait_for(
+        "return document.querySelector('#board-view-0 td:nth-child(3)')?.textContent === 'used'",
+        "the views used",
+    );
+    assert_eq!(std::fs::read(dir.join("out/hdr_0.stage.json")).unwrap(), hdr_record, "hdr not run");
+    d.click("#stage-calibrate td.stage-name");
+    let log = d.text("return document.querySelector('#stages tr.stage-log').textContent");
+    assert!(log.contains("stage calibrate: ran in"), "{log}");
+
+    // A failing stage: its row shows the CLI's one line.
+    std::fs::write(dir.join("capture/ball_a/times.txt"), "exp_0.png fast\n").unwrap();
+    let settings = inlay_pipeline::project::RunSettings {
+        until: Some(inlay_pipeline::Stage::Hdr),
+        ..Default::default()
+    };
+    let cli = one_line(
+        &inlay_pipeline::project::run_project(&dir, &settings, &inlay_pipeline::Quiet::default())
+            .unwrap_err(),
+    );
+    d.click("#stage-hdr_0 button");
+    d.wait_for("return document.querySelector('#stages tr.stage-error') !== null", "the error");
+    let shown = d.text("return document.querySelector('#stages tr.stage-error').textContent");
+    println!("the page: {shown}\nthe CLI:  {cli}");
+    assert_eq!(shown, cli);
+    assert!(shown.starts_with("error: stage hdr_0: "), "{shown}");
+    d.screenshot(&shots.join("stage_error.png"));
+    drop(d);
+    studio.stop().unwrap();
+}
+
+#[test]
+fn a_dragged_circle_is_saved_the_probe_stage_uses_it_and_the_rotation_previews() {
+    let dir = common::demo("browser_light");
+    let Some((studio, d, dir)) = open_at(dir) else { return };
+    let shots = shots();
+    d.click("#tabs button[data-panel=light]");
+    d.wait_for("return document.body.dataset.light !== undefined", "the light panel");
+    let shown: Value = serde_json::from_str(&d.text("return document.body.dataset.light")).unwrap();
+    let circle: Vec<f64> = ["cx", "cy", "r"].iter().map(|k| shown["circle"][k].as_f64().unwrap()).collect();
+    assert_eq!(circle, [79.5, 79.5, 72.0]);
+    d.screenshot(&shots.join("light_before.png"));
+    // The photo is 160 px at 3×, so the canvas is 480 CSS px and its centre the circle's.
+    let canvas = d.element("#ball-canvas");
+    let size = d.script("const c = document.getElementById('ball-canvas'); return [c.width, c.height]");
+    assert_eq!(size, json!([480, 480]));
+    // The centre dragged by (+12, −9) CSS px = (+4, −3) photo px.
+    d.pointer(&canvas, &[(0, 0, Some(true)), (6, -4, None), (12, -9, None), (12, -9, Some(false))]);
+    d.wait_for("return document.body.dataset.circleSaved !== undefined", "the saved circle");
+    let p = inlay_pipeline::project::Project::load(&dir).unwrap();
+    assert_eq!(p.probe.circle, "83.5,76.5,72");
+    // The edge (x = (83.5 + 0.5 + 72) · 3 = 468 CSS px) dragged 6 px out: the pointer at
+    // (474, 231) is photo pixel (157.5, 76.5), 74 px from the centre.
+    d.script("delete document.body.dataset.circleSaved; return true");
+    d.pointer(&canvas, &[(228, -9, Some(true)), (231, -9, None), (234, -9, None), (234, -9, Some(false))]);
+    d.wait_for("return document.body.dataset.circleSaved !== undefined", "the resized circle");
+    let p = inlay_pipeline::project::Project::load(&dir).unwrap();
+    let at: [f64; 2] = serde_json::from_str(&d.text("return document.body.dataset.ballPointer")).unwrap();
+    assert_eq!(at, [157.5, 76.5], "the pointer let go at (474, 231) CSS px");
+    assert_eq!(p.probe.circle, "83.5,76.5,74");
+
+    // The probe stage from the panel's button reruns with it: its picture of the circle has
+    // the new ring, not the old one.
+    d.script("delete document.body.dataset.light; return true");
+    d.click("#run-probe");
+    d.wait_for(
+        "return document.getElementById('log').textContent.includes('stage probe: ran')",
+        "the probe stage",
+    );
+    d.wait_for(
+        "return document.querySelector('#stage-probe td:nth-child(2)').textContent === 'done'",
+        "its row",
+    );
+    let pic = inlay_io::read_rgb8(&dir.join("out/circle.png")).unwrap();
+    // Points every 10° round a ring, those farther than 3 px from the other ring only: of
+    // them, how many are drawn green, and how many there are.
+    let ring = |c: [f64; 3], other: [f64; 3]| -> (usize, usize) {
+        let pts: Vec<(usize, usize)> = (0..36)
+            .map(|k| k as f64 * std::f64::consts::TAU / 36.0)
+            .map(|a| (c[0] + c[2] * a.cos(), c[1] + c[2] * a.sin()))
+            .filter(|&(x, y)| ((x - other[0]).hypot(y - other[1]) - other[2]).abs() > 3.0)
+            .map(|(x, y)| (x.round() as usize, y.round() as usize))
+            .filter(|&(x, y)| x < pic.width && y < pic.height)
+            .collect();
+        (pts.iter().filter(|&&(x, y)| *pic.get(x, y) == [0, 255, 64]).count(), pts.len())
+    };
+    let (new_c, old_c) = ([83.5, 76.5, 74.0], [79.5, 79.5, 72.0]);
+    let ((new, n_new), (old, n_old)) = (ring(new_c, old_c), ring(old_c, new_c));
+    println!("circle.png: {new} of {n_new} points of the new ring drawn green, {old} of {n_old} of the old");
+    assert!(n_new >= 12 && new == n_new && n_old >= 12 && old == 0, "{new}/{n_new} {old}/{n_old}");
+
+    // The rotation: typed, saved as probe.rotate, and the live preview starts (its stages
+    // unwrap the probe again with it).
+    d.wait_for("return document.body.dataset.light !== undefined", "the panel after the run");
+    let lights_before = serde_json::from_str::<Value>(&d.text("return document.body.dataset.light")).unwrap()
+        ["lights"]
+        .clone();
+    let env_before = std::fs::read(dir.join("out/env.exr")).unwrap();
+    d.script("delete document.body.dataset.previewLevel; return true");
+    d.cmd("POST", &format!("/element/{}/clear", d.element("#rotate")), Some(json!({})));
+    d.cmd("POST", &format!("/element/{}/value", d.element("#rotate")), Some(json!({"text": "245"})));
+    d.click("#light-side h2");
+    d.wait_for("return document.body.dataset.rotationSaved === '245'", "the saved rotation");
+    assert_eq!(inlay_pipeline::project::Project::load(&dir).unwrap().probe.rotate, 245.0);
+    d.wait_for("return document.body.dataset.previewLevel !== undefined", "the preview");
+    d.wait_for("return document.getElementById('light-preview').naturalWidth > 0", "the preview's picture");
+    assert_ne!(std::fs::read(dir.join("out/env.exr")).unwrap(), env_before, "the probe unwrapped again");
+    d.wait_for(
+        "return JSON.parse(document.body.dataset.light).rotate === 245",
+        "the panel after the preview",
+    );
+    // The lights extracted from the re-unwrapped probe turned with it: 45° further round.
+    let after: Value = serde_json::from_str(&d.text("return document.body.dataset.light")).unwrap();
+    let (a, b) = (&lights_before[0], &after["lights"][0]);
+    let turn = (b["azimuth_deg"].as_f64().unwrap() - a["azimuth_deg"].as_f64().unwrap()).rem_euclid(360.0);
+    println!("the first light: {a} before, {b} after: turned {turn:.2}° for 45°");
+    assert!((turn - 45.0).abs() < 2.0, "{turn}");
+    assert!((a["elevation_deg"].as_f64().unwrap() - b["elevation_deg"].as_f64().unwrap()).abs() < 1.0);
+    d.script("window.scrollTo(0, 0); return true");
+    d.screenshot(&shots.join("light.png"));
+    drop(d);
+    studio.stop().unwrap();
+}
+
+#[test]
+fn a_mesh_of_the_project_is_added_as_an_object() {
+    let dir = common::project("browser_mesh");
+    std::fs::create_dir_all(dir.join("models/props")).unwrap();
+    // An 8 cm crate modelled off its origin: its footprint's centre is (0.14, −0.06).
+    let cube = inlay_core::pattern::box_obj([0.04, 0.04, 0.04]);
+    let shifted: String = cube
+        .lines()
+        .map(|l| match l.strip_prefix("v ") {
+            Some(v) => {
+                let q: Vec<f64> = v.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                format!("v {} {} {}\n", q[0] + 0.14, q[1] - 0.06, q[2])
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(dir.join("models/props/crate.obj"), shifted).unwrap();
+    std::fs::write(dir.join("models/notes.txt"), "not a mesh\n").unwrap();
+    let Some((studio, d, dir)) = open_at(dir) else { return };
+    d.click("input[name=mode][value=objects]");
+    d.wait_for("return document.getElementById('add-mesh').disabled === false", "the project's meshes");
+    let options =
+        d.script("return Array.from(document.querySelectorAll('#mesh-file option')).map(o => o.value)");
+    assert_eq!(options, json!(["models/props/crate.obj"]));
+    d.click("#add-mesh");
+    d.wait_for("return document.querySelectorAll('#objects tbody tr').length === 1", "the mesh object");
+    let p = inlay_pipeline::project::Project::load(&dir).unwrap();
+    let o = &p.scene.objects[0];
+    assert_eq!(o.get("type").and_then(|v| v.as_str()), Some("mesh"));
+    assert_eq!(o.get("path").and_then(|v| v.as_str()), Some("models/props/crate.obj"));
+    let floats = |v: &toml::Value| -> Vec<f64> {
+        v.as_array().unwrap().iter().map(|x| x.as_float().unwrap()).collect()
+    };
+    let t = o.get("transform").unwrap();
+    assert_eq!(t.get("scale").and_then(|v| v.as_float()), Some(1.0), "a table-top size keeps its scale");
+    let tr = floats(t.get("translate").unwrap());
+    assert!((tr[0] + 0.14).abs() < 1e-6 && (tr[1] - 0.06).abs() < 1e-6 && tr[2].abs() < 1e-12, "{tr:?}");
+    // Dragged like a built-in: its footprint's centre lands where the pointer's ray meets the
+    // table.
+    let canvas = d.element("#overlay");
+    d.script("delete document.body.dataset.moved; return true");
+    d.pointer(&canvas, &[(10, 20, Some(true)), (25, 30, None), (25, 30, Some(false))]);
+    d.wait_for("return document.body.dataset.moved !== undefined", "the move");
+    let last: [f64; 2] =
+        serde_json::from_str(d.script("return document.body.dataset.lastPixel").as_str().unwrap()).unwrap();
+    let cam = common::camera();
+    let n = cam.dist.undistort(cam.normalized_from_pixel(glam::DVec2::from_array(last))).unwrap();
+    let ray = cam.world_from_camera_dir(glam::DVec3::new(n.x, n.y, 1.0));
+    let eye = cam.center_world();
+    let hit = eye + ray * (-eye.z / ray.z);
+    let p = inlay_pipeline::project::Project::load(&dir).unwrap();
+    let tr = floats(p.scene.objects[0].get("transform").and_then(|t| t.get("translate")).unwrap());
+    let centre = [tr[0] + 0.14, tr[1] - 0.06];
+    let err_mm = 1e3 * (centre[0] - hit.x).hypot(centre[1] - hit.y);
+    println!(
+        "the crate's footprint centre {centre:?}, the ray meets the table at ({:.4}, {:.4}): {err_mm:.4} mm",
+        hit.x, hit.y
+    );
+    assert!(err_mm < 1.0 && tr[2] == 0.0, "{err_mm} mm, {tr:?}");
+    d.screenshot(&shots().join("mesh.png"));
     drop(d);
     studio.stop().unwrap();
 }

@@ -2,6 +2,8 @@
 // Plate pixels use the project's convention: the centre of the top-left pixel is (0, 0), so a
 // pointer at CSS offset (x, y) over the plate shown at its own size is pixel (x - 0.5, y - 0.5).
 
+import { setUpPanels, refreshCaptures, refreshLight, previewArrived, runEnded } from "/panels.js";
+
 const $ = (id) => document.getElementById(id);
 const HIT_PX = 7;
 
@@ -9,6 +11,8 @@ const state = {
   points: [], selected: -1, dragging: false, grid: null, plateSize: null,
   mode: "outline", objects: [], object: -1, moving: false, pending: false, nextPixel: null,
   corners: [], corner: -1, match: null, preview: null,
+  // The stage records in run order, each one's run state, and which one a run is in.
+  records: [], stageInfo: {}, current: -1, runUntil: null,
 };
 
 async function api(path, options = {}) {
@@ -167,20 +171,85 @@ async function save() {
   }
 }
 
+function info(name) {
+  if (!state.stageInfo[name]) state.stageInfo[name] = { lines: [], progress: null, error: null, open: false };
+  return state.stageInfo[name];
+}
+
 function showStages(stages) {
+  if (stages) state.records = stages;
   const body = $("stages").querySelector("tbody");
   body.replaceChildren();
-  for (const s of stages) {
+  state.records.forEach((s, i) => {
+    const st = info(s.stage);
     const tr = document.createElement("tr");
-    const cells = [s.stage, s.status, s.seconds == null ? "" : s.seconds.toFixed(2)];
-    cells.forEach((t, i) => {
-      const td = document.createElement("td");
-      td.textContent = t;
-      if (i === 1 && s.status === "done") td.className = "done";
-      tr.appendChild(td);
+    tr.id = `stage-${s.stage}`;
+    const name = document.createElement("td");
+    name.textContent = s.stage;
+    name.className = "stage-name";
+    name.title = "show its log";
+    name.addEventListener("click", () => {
+      st.open = !st.open;
+      showStages();
     });
+    tr.appendChild(name);
+    const status = document.createElement("td");
+    if (i === state.current && st.progress) {
+      const bar = document.createElement("progress");
+      bar.max = Math.max(st.progress.total, 1);
+      bar.value = st.progress.done;
+      bar.title = `${st.progress.what}: ${st.progress.done} of ${st.progress.total}`;
+      status.appendChild(bar);
+    } else if (i === state.current) {
+      status.textContent = "running";
+      status.className = "running";
+    } else if (st.error) {
+      status.textContent = "failed";
+      status.className = "failed";
+    } else {
+      status.textContent = s.status;
+      if (s.status === "done") status.className = "done";
+    }
+    tr.appendChild(status);
+    const secs = document.createElement("td");
+    secs.textContent = s.seconds == null ? "" : s.seconds.toFixed(2);
+    tr.appendChild(secs);
+    const act = document.createElement("td");
+    const run = document.createElement("button");
+    run.type = "button";
+    run.textContent = "Run to";
+    run.title = `run the stages up to ${s.kind}`;
+    run.className = "small";
+    run.dataset.until = s.kind;
+    run.addEventListener("click", () => runUntil(s.kind));
+    act.appendChild(run);
+    tr.appendChild(act);
     body.appendChild(tr);
-  }
+    if (st.error) {
+      const er = document.createElement("tr");
+      er.className = "stage-error";
+      const td = document.createElement("td");
+      td.colSpan = 4;
+      td.textContent = st.error;
+      er.appendChild(td);
+      body.appendChild(er);
+    }
+    if (st.open) {
+      const lr = document.createElement("tr");
+      lr.className = "stage-log";
+      const td = document.createElement("td");
+      td.colSpan = 4;
+      td.textContent = st.lines.length ? st.lines.join("\n") : "(nothing logged in this session)";
+      lr.appendChild(td);
+      body.appendChild(lr);
+    }
+  });
+}
+
+function runUntil(until) {
+  const body = until ? JSON.stringify({ until }) : "";
+  const headers = until ? { "content-type": "application/json" } : {};
+  api("/api/run", { method: "POST", headers, body }).catch((e) => log(`error: ${e.message}`, "error"));
 }
 
 async function refreshState(loadPoints) {
@@ -290,12 +359,30 @@ async function refreshObjects() {
   draw();
 }
 
-async function addObject(kind) {
+async function refreshMeshes() {
+  const r = await api("/api/meshes");
+  const sel = $("mesh-file");
+  sel.replaceChildren();
+  for (const m of r.meshes) {
+    const o = document.createElement("option");
+    o.value = m;
+    o.textContent = m;
+    sel.appendChild(o);
+  }
+  $("add-mesh").disabled = r.meshes.length === 0;
+  if (!r.meshes.length) {
+    const o = document.createElement("option");
+    o.textContent = "(no OBJ, PLY or glTF file in the project)";
+    sel.appendChild(o);
+  }
+}
+
+async function addObject(kind, path) {
   try {
     const r = await api("/api/objects", {
       method: "POST",
       headers: { "content-type": "application/json" },
-      body: JSON.stringify({ kind }),
+      body: JSON.stringify(path ? { kind, path } : { kind }),
     });
     await refreshObjects();
     selectObject(r.index);
@@ -439,6 +526,7 @@ function showPreview() {
   img.style.clipPath = `inset(0 0 0 ${split}%)`;
   $("preview-note").textContent = `${e.spp} spp (${e.level + 1} of ${e.levels}), ${e.seconds.toFixed(2)} s after the request`;
   document.body.dataset.previewLevel = String(e.level);
+  previewArrived(e, img.src);
 }
 
 function requestPreview() {
@@ -458,24 +546,57 @@ function wireRuns() {
       $("preview-note").textContent = e.line;
       return;
     }
+    const cur = state.records[state.current];
     if (e.kind === "progress") {
       $("progress").max = Math.max(e.total, 1);
       $("progress").value = e.done;
-      $("progress-what").textContent = `${e.what}: ${e.done} of ${e.total}`;
+      const where = cur && cur.stage !== e.what ? `${cur.stage}: ` : "";
+      $("progress-what").textContent = `${where}${e.what}: ${e.done} of ${e.total}`;
+      if (cur) {
+        info(cur.stage).progress = { what: e.what, done: e.done, total: e.total };
+        showStages();
+      }
     } else if (e.kind === "note" || e.kind === "status") {
       log(e.line);
-      if (e.kind === "status") refreshState(false);
+      // "stage NAME: ran in …" ends that stage; the run goes on with the next record.
+      const m = e.kind === "status" && /^stage ([^:]+):/.exec(e.line);
+      const at = m ? state.records.findIndex((r) => r.stage === m[1]) : -1;
+      if (at >= 0) {
+        info(m[1]).lines.push(e.line);
+        info(m[1]).progress = null;
+        state.current = at + 1;
+        refreshState(false);
+      } else if (cur) {
+        info(cur.stage).lines.push(e.line);
+      }
     } else if (e.kind === "error") {
       log(e.line, "error");
+      // The CLI's one line, on the stage it names (else the one the run was in).
+      const m = /^error: stage ([^:]+):/.exec(e.line);
+      const name = m && state.records.some((r) => r.stage === m[1]) ? m[1] : cur && cur.stage;
+      if (name) {
+        info(name).error = e.line;
+        info(name).lines.push(e.line);
+      }
+      state.current = -1;
       refreshState(false);
+      runEnded();
     } else if (e.kind === "done") {
       log("run finished");
+      state.current = -1;
       refreshState(false).then(refreshGrid);
+      runEnded();
     } else if (e.kind === "started") {
-      log("run started");
+      log(e.until ? `run started (up to ${e.until})` : "run started");
+      for (const r of state.records) {
+        info(r.stage).error = null;
+        info(r.stage).progress = null;
+      }
+      state.current = 0;
+      showStages();
     }
   };
-  $("run").addEventListener("click", () => api("/api/run", { method: "POST" }).catch((e) => log(`error: ${e.message}`, "error")));
+  $("run").addEventListener("click", () => runUntil(null));
   $("stop").addEventListener("click", () => api("/api/cancel", { method: "POST" }));
 }
 
@@ -506,6 +627,11 @@ async function main() {
   }
   $("add-sphere").addEventListener("click", () => addObject("sphere"));
   $("add-box").addEventListener("click", () => addObject("box"));
+  $("add-mesh").addEventListener("click", () => addObject("mesh", $("mesh-file").value));
+  setUpPanels({ api, log, requestPreview, runUntil });
+  for (const b of document.querySelectorAll("#tabs button")) {
+    b.addEventListener("click", () => showPanel(b.dataset.panel));
+  }
   $("obj-apply").addEventListener("click", applyObject);
   $("match").addEventListener("click", () => matchCamera(false));
   $("preview").addEventListener("click", requestPreview);
@@ -517,6 +643,21 @@ async function main() {
   $("match-save").addEventListener("click", () => matchCamera(true));
   await refreshObjects();
   await refreshGrid();
+  await refreshMeshes();
+}
+
+// One panel on show at a time; the captures and light panels read the files when shown.
+function showPanel(name) {
+  for (const b of document.querySelectorAll("#tabs button")) b.classList.toggle("on", b.dataset.panel === name);
+  for (const p of document.querySelectorAll("main > .panel")) p.hidden = p.id !== name;
+  document.body.dataset.panel = name;
+  const fail = (e) => log(`error: ${e.message}`, "error");
+  if (name === "captures") refreshCaptures().catch(fail);
+  if (name === "light") refreshLight().catch(fail);
+  if (name === "view") {
+    align();
+    refreshMeshes().catch(fail);
+  }
 }
 
 window.addEventListener("resize", align);
