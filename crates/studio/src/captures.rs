@@ -141,6 +141,42 @@ pub(crate) async fn list(State(s): State<Arc<AppState>>) -> Result<Json<serde_js
     })))
 }
 
+/// What a detection depends on: the photo (path, modification time, length) and the board.
+type DetectKey = (std::path::PathBuf, Option<std::time::SystemTime>, u64, String);
+
+/// Detections already made (their outcome as the page shows it), kept for the last
+/// [`DETECTIONS_KEPT`] photos asked for.
+type Detections = Vec<(DetectKey, Result<inlay_calibrate::BoardCorners, String>)>;
+
+/// Photos whose detection is kept.
+const DETECTIONS_KEPT: usize = 64;
+
+/// [`inlay_pipeline::calibrate::detect_view`], remembered per version of the photo and board.
+fn detect_cached(
+    photo: &Path,
+    board: inlay_calibrate::Chessboard,
+) -> Result<inlay_calibrate::BoardCorners, String> {
+    static KEPT: std::sync::Mutex<Detections> = std::sync::Mutex::new(Vec::new());
+    let meta = std::fs::metadata(photo).ok();
+    let key: DetectKey = (
+        photo.to_path_buf(),
+        meta.as_ref().and_then(|m| m.modified().ok()),
+        meta.as_ref().map_or(0, |m| m.len()),
+        format!("{board:?}"),
+    );
+    if let Some((_, r)) = KEPT.lock().ok().and_then(|k| k.iter().find(|(k, _)| *k == key).cloned()) {
+        return r;
+    }
+    let r = inlay_pipeline::calibrate::detect_view(photo, board).map_err(|e| format!("error: {}", chain(&e)));
+    if let Ok(mut kept) = KEPT.lock() {
+        if kept.len() >= DETECTIONS_KEPT {
+            drop(kept.remove(0));
+        }
+        kept.push((key, r.clone()));
+    }
+    r
+}
+
 /// A line in plate pixels from `a` to `b`.
 type Segment = [[f64; 2]; 2];
 
@@ -161,13 +197,14 @@ pub(crate) async fn board_view(
             .map_err(|e| bad(chain(&e)))?;
     let photo = s.root.join(rel);
     let root = s.root.clone();
-    // Detection takes a moment on a large photo: off the server's threads.
-    let found = tokio::task::spawn_blocking(move || inlay_pipeline::calibrate::detect_view(&photo, board))
+    // Detection takes a moment on a large photo: off the server's threads, once per version
+    // of the photo and board.
+    let found = tokio::task::spawn_blocking(move || detect_cached(&photo, board))
         .await
         .map_err(|e| Problem(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
     let (corners, ids, partial, why) = match found {
         Ok(b) => (b.pixels.iter().map(|q| [q.x, q.y]).collect::<Vec<_>>(), b.ids, b.partial, None),
-        Err(e) => (Vec::new(), Vec::new(), false, Some(format!("error: {}", chain(&e)))),
+        Err(line) => (Vec::new(), Vec::new(), false, Some(line)),
     };
     let cal = if done(&root, &p, "calibrate") { calibration(&root, &p) } else { None };
     let mut axes: Option<[Segment; 3]> = None;

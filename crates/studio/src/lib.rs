@@ -9,6 +9,16 @@
 //! the outline is saved as `project.toml`'s `[scene.local] ground_pixels`, and a reload, or
 //! an edit of `project.toml` by hand, shows the same state.
 //!
+//! Its Captures panel lists the raw captures with their status: each chessboard view with the
+//! corners the calibrate stage's detector finds in it and the world axes (X red, Y green, Z
+//! blue) through that view's calibrated pose, the ball brackets with their exposure times,
+//! the ball photos, the real objects' photos; every stage has a button that runs the project
+//! up to it, with its progress, its log and its error as the CLI's one line. Its Light panel
+//! shows the first ball photo with the ball's circle (dragged to correct it, saved as
+//! `probe.circle`), the unwrapped probe with the lights extracted from it, and the probe's
+//! turn about +Z (`probe.rotate`) with a live preview. "Add mesh" adds an OBJ, PLY or glTF
+//! file from inside the project folder as an object.
+//!
 //! It is a server, so: it listens on 127.0.0.1 only; every request needs the per-run token
 //! (given in the URL once, a cookie after that); a `Host` that is not a loopback name or an
 //! `Origin` that is not the page's own is refused (DNS rebinding, cross-site requests); files

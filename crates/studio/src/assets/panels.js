@@ -30,9 +30,15 @@ function loadImage(path) {
   });
 }
 
-/// The largest whole zoom at which a `w`-pixel picture fits `room` CSS pixels (at most 4).
+/// The largest whole zoom at which a `w`-pixel picture fits `room` CSS pixels (at most 4); a
+/// picture wider than the room is shown at 1/n, the largest that fits.
 function zoom(w, room) {
+  if (w > room) return 1 / Math.ceil(w / Math.max(room, 1));
   return Math.max(1, Math.min(4, Math.floor(room / w)));
+}
+
+function zoomText(k) {
+  return k >= 1 ? `${k}×` : `1/${Math.round(1 / k)}`;
 }
 
 /// The element on whole CSS pixels of the page, so that a pointer at a whole position is at a
@@ -46,12 +52,13 @@ export function alignBox(el) {
 }
 
 function sizeCanvas(c, img, k) {
-  c.width = img.naturalWidth * k;
-  c.height = img.naturalHeight * k;
+  c.width = Math.round(img.naturalWidth * k);
+  c.height = Math.round(img.naturalHeight * k);
   c.style.width = `${c.width}px`;
   c.style.height = `${c.height}px`;
   const g = c.getContext("2d");
-  g.imageSmoothingEnabled = false;
+  // Photo pixels as squares when enlarged, averaged when reduced.
+  g.imageSmoothingEnabled = k < 1;
   g.drawImage(img, 0, 0, c.width, c.height);
   alignBox(c.parentElement);
   return g;
@@ -156,7 +163,7 @@ async function showPicture(path, title) {
   const k = zoom(img.naturalWidth, $("capture-view").clientWidth);
   sizeCanvas(c, img, k);
   $("capture-title").textContent = title;
-  $("capture-note").textContent = `${img.naturalWidth}×${img.naturalHeight} px, shown at ${k}×.`;
+  $("capture-note").textContent = `${img.naturalWidth}×${img.naturalHeight} px, shown at ${zoomText(k)}.`;
 }
 
 export async function showBoardView(index) {
@@ -213,7 +220,7 @@ export async function showBoardView(index) {
     g.fill();
   }
   $("capture-title").textContent = `${v.picture.path}${v.used === true ? "" : v.used === false ? " (not used by the calibration)" : ""}`;
-  const parts = [`${img.naturalWidth}×${img.naturalHeight} px at ${k}×`];
+  const parts = [`${img.naturalWidth}×${img.naturalHeight} px at ${zoomText(k)}`];
   parts.push(v.detect_error ? v.detect_error : `${v.corners_px.length} corners${v.partial ? " (part of the board)" : ""}`);
   if (v.rms_px != null) parts.push(`reprojection rms ${v.rms_px.toFixed(3)} px`);
   if (v.axes_why) parts.push(v.axes_why);
@@ -266,7 +273,7 @@ export async function refreshLight() {
       cell(tr, light.illuminance.toPrecision(3));
       body.appendChild(tr);
     });
-    $("env-note").textContent = `${l.env.path}, ${l.env.size[0]}×${l.env.size[1]} lat-long at ${k}× (centre: +X, left quarter: +Y, top: zenith); ` +
+    $("env-note").textContent = `${l.env.path}, ${l.env.size[0]}×${l.env.size[1]} lat-long at ${zoomText(k)} (centre: +X, left quarter: +Y, top: zenith); ` +
       (l.lights.length ? `${l.lights.length} bright source(s) found.` : "no bright source stands out.");
   } else {
     c.width = 1;
