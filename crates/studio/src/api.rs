@@ -62,13 +62,14 @@ pub(crate) fn bad(msg: impl Into<String>) -> Problem {
     Problem(StatusCode::BAD_REQUEST, msg.into())
 }
 
-/// An error and its causes on one line, as the CLI prints them (`outer: inner: …`).
+/// An error and its causes on one line, as the CLI prints them (`outer: inner: …`, a cause
+/// already in the line left out).
 pub(crate) fn chain(e: &dyn std::error::Error) -> String {
     let mut text = e.to_string();
     let mut cur = e.source();
     while let Some(c) = cur {
         let s = c.to_string();
-        if !text.ends_with(&s) {
+        if !text.contains(&s) {
             text.push_str(": ");
             text.push_str(&s);
         }

@@ -465,7 +465,7 @@ fn one_line(e: &dyn std::error::Error) -> String {
     let mut cur = e.source();
     while let Some(c) = cur {
         let s = c.to_string();
-        if !text.ends_with(&s) {
+        if !text.contains(&s) {
             text.push_str(": ");
             text.push_str(&s);
         }
