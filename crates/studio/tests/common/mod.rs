@@ -111,6 +111,7 @@ pub fn demo(name: &str) -> PathBuf {
             threads: None,
             frames: 24,
             real_box: Default::default(),
+            interpolate: None,
         };
         inlay_pipeline::demo::run(&demo, &inlay_pipeline::Quiet::default()).unwrap();
         dir
