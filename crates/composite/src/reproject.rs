@@ -67,16 +67,24 @@ const PLANE_TOLERANCE_PX: f64 = 2.0;
 /// differently.
 pub fn discontinuities(view: &SurfaceView) -> Vec<bool> {
     let (w, h) = (view.width(), view.height());
-    let optics = view.optics();
+    let (c, f) = view.optics();
+    let (c, f) = (c.as_vec3(), f as f32);
     (0..w * h)
         .into_par_iter()
         .map(|i| {
             let (x, y) = (i % w, i / w);
-            let tol = PLANE_TOLERANCE_PX * view.footprint(i, optics);
+            let (pi, ni) = (view.position[i], view.normal[i]);
+            let hit = ni != Vec3::ZERO;
+            let tol = PLANE_TOLERANCE_PX as f32 * (pi - c).length() / f;
             (y.saturating_sub(1)..(y + 2).min(h)).any(|yy| {
                 (x.saturating_sub(1)..(x + 2).min(w)).any(|xx| {
                     let j = yy * w + xx;
-                    !view.same_surface(i, view.position[j], view.normal[j], tol)
+                    let nj = view.normal[j];
+                    match (hit, nj != Vec3::ZERO) {
+                        (false, false) => false,
+                        (true, true) => ni.dot(nj) <= 0.8 || ni.dot(view.position[j] - pi).abs() > tol,
+                        _ => true,
+                    }
                 })
             })
         })

@@ -7,7 +7,8 @@
 //! - view-dependent surfaces (glossy, mirror, glass: only diffuse reflection looks the same
 //!   from another camera);
 //! - pixels at a surface discontinuity (their value mixes surfaces another view mixes
-//!   differently);
+//!   differently) where the objects change the plate: elsewhere the change is zero whatever
+//!   the mix;
 //! - disocclusions: surface points neither key saw, saw on the same surface, or saw at a
 //!   pixel it could reuse (one the moving objects changed at the key's time).
 //!
@@ -53,8 +54,11 @@ pub(super) fn moving_objects(scene: &inlay_scene::LoadedScene, per_frame: Option
 pub(super) struct Analysis {
     surfaces: Surfaces,
     /// Pixels that must be rendered in this frame whatever the keys hold (and that a key may
-    /// not lend): changed by the moving objects, view-dependent, or at a discontinuity.
+    /// not lend): changed by the moving objects, or view-dependent.
     own: Vec<bool>,
+    /// Pixels at a surface discontinuity: their value mixes surfaces another view mixes
+    /// differently, which only matters where the objects change the plate.
+    edges: Vec<bool>,
     /// Seconds it took.
     pub(super) seconds: f64,
 }
@@ -82,8 +86,8 @@ pub(super) fn analyse(
     // One pixel more around what the moving objects change: motion blur and the pixel filter
     // reach over it.
     let grown = dilate(&influenced, w, h);
-    let own = (0..w * h).map(|i| grown[i] || s.view_dependent[i] || edges[i]).collect();
-    Ok(Analysis { surfaces: s, own, seconds: t0.elapsed().as_secs_f64() })
+    let own = (0..w * h).map(|i| grown[i] || s.view_dependent[i]).collect();
+    Ok(Analysis { surfaces: s, own, edges, seconds: t0.elapsed().as_secs_f64() })
 }
 
 fn view(s: &Surfaces) -> SurfaceView<'_> {
@@ -171,9 +175,18 @@ impl Key {
         layers: &inlay_io::InsertionLayers,
         splits: SplitMap,
     ) -> Self {
-        let usable = analysis.own.iter().map(|&o| !o).collect();
+        // An edge pixel is lent only where the objects changed nothing (the same value in both
+        // layers, no coverage): there the mix of surfaces is the plate's own.
+        let usable = (0..analysis.own.len())
+            .map(|i| !analysis.own[i] && (!analysis.edges[i] || unchanged(layers, i)))
+            .collect();
         Self { frame, analysis, usable, layers: layers.clone(), splits }
     }
+}
+
+/// Whether the objects changed nothing at pixel `i` of a key's layers.
+fn unchanged(layers: &inlay_io::InsertionLayers, i: usize) -> bool {
+    layers.objects.data[i] == layers.local.data[i] && layers.mask.data[i] == 0.0
 }
 
 /// How an in-between frame is made: the pixels to render, and for the others where the keys
@@ -224,7 +237,15 @@ pub(super) fn plan(frame: u32, analysis: &mut Analysis, prev: &Key, next: Option
                 (None, Some(b)) => (None, Some((b.0, 1.0))),
                 (None, None) => (None, None),
             };
-            (analysis.own[i] || (a.is_none() && b.is_none()), [a, b])
+            // An edge pixel is reprojected only from pixels the objects left unchanged.
+            let keys = [(a, prev), (b, next.unwrap_or(prev))];
+            let edge_ok = !analysis.edges[i]
+                || keys.iter().all(|(src, k)| {
+                    src.is_none_or(|(fp, _)| {
+                        (0..4).all(|t| fp.weights[t] == 0.0 || unchanged(&k.layers, fp.pixels[t] as usize))
+                    })
+                });
+            (analysis.own[i] || (a.is_none() && b.is_none()) || !edge_ok, [a, b])
         })
         .unzip();
     analysis.seconds += t0.elapsed().as_secs_f64();
