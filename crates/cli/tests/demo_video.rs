@@ -88,6 +88,51 @@ fn video_demo_matches_its_truth() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The video demo's report after a run with `extra` flags (12 frames, 8 spp).
+fn video_report(name: &str, extra: &[&str]) -> serde_json::Value {
+    let dir: PathBuf = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut args = vec!["demo", "--video", "--width", WIDTH, "--frames", "12", "--spp", "8", "--seed", SEED];
+    let out = s(&dir);
+    args.extend(["--out", out.as_str()]);
+    args.extend(extra);
+    let o = inlay(&args);
+    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(dir.join("video/report.json")).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    serde_json::from_str(&text).unwrap()
+}
+
+/// `--interpolate 4`: keys 1, 5, 9 rendered in full, the frames between reprojected. The
+/// final-vs-truth error stays within 10 % of the fully rendered sequence's (over the image and
+/// where the objects change it) with at most 40 % of its samples (every rendered pixel takes
+/// the same samples, so that is the share of pixels rendered). Measured at this size
+/// (2026-12-21): 0.01176 against 0.01187, 0.02848 against 0.02862, 32.4 % of the samples.
+#[test]
+fn interpolated_video_keeps_the_error_with_fewer_samples() {
+    let full = video_report("demo_video_full", &[]);
+    let interp = video_report("demo_video_interp", &["--interpolate", "4"]);
+    let f = |r: &serde_json::Value, k: &str| r.pointer(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+    let share = f(&interp, "/rendered_share");
+    let (a, b) = (f(&full, "/final/rmse"), f(&interp, "/final/rmse"));
+    let (ac, bc) = (f(&full, "/final/rmse_changed_pixels"), f(&interp, "/final/rmse_changed_pixels"));
+    println!(
+        "rendered {:.1} % of the pixels; RMSE {b:.5} (full {a:.5}), changed pixels {bc:.5} (full {ac:.5})",
+        100.0 * share
+    );
+    assert_eq!(f(&full, "/rendered_share"), 1.0);
+    assert!(share <= 0.40, "rendered {share} of the sequence's pixels");
+    assert!(share > 0.25, "the keys alone are a quarter: {share}");
+    assert!(b <= 1.1 * a, "final-vs-truth RMSE {b} against {a} rendering every frame");
+    assert!(bc <= 1.1 * ac, "where the objects change the image: {bc} against {ac}");
+    let per_frame = interp["rendered_share_per_frame"].as_array().unwrap();
+    assert_eq!(per_frame.len(), 12);
+    for (i, v) in per_frame.iter().enumerate() {
+        let key = i % 4 == 0;
+        assert_eq!(v.as_f64().unwrap() == 1.0, key, "frame {}: {v}", i + 1);
+    }
+}
+
 #[test]
 fn video_demo_bad_flags_are_one_clear_error() {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("demo_video_bad");
@@ -95,6 +140,8 @@ fn video_demo_bad_flags_are_one_clear_error() {
         (vec!["demo", "--video", "--frames", "1"], "--frames 1"),
         (vec!["demo", "--frames", "6"], "--video"),
         (vec!["demo", "--video", "--width", "250"], "--width 250"),
+        (vec!["demo", "--interpolate", "4"], "--video"),
+        (vec!["demo", "--video", "--interpolate", "0"], "--interpolate K"),
     ] {
         let mut a = args.clone();
         let out = s(&dir);
