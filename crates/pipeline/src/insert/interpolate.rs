@@ -12,8 +12,9 @@
 //! - disocclusions: surface points neither key saw, saw on the same surface, or saw at a
 //!   pixel it could reuse (one the moving objects changed at the key's time).
 //!
-//! A rendered pixel is the full render's pixel bit for bit (the same sample streams); a
-//! reprojected one blends the two keys, weighted by their nearness in time.
+//! A rendered pixel takes the sample streams a full render gives it, with the nearer key's
+//! splitting factors (its pilot need not run again); a reprojected one blends the two keys,
+//! weighted by their nearness in time. The keys are the full renders, byte for byte.
 
 use std::time::Instant;
 

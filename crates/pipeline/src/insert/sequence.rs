@@ -597,7 +597,8 @@ fn finish_sequence(
         "scene": a.scene, "frames": summaries, "mode": set.mode.name(),
         "width": run.width, "height": run.height, "spp": spp, "seed": seed,
         "camera_report": report_path, "mp4": mp4, "render_s": render_s, "composite_s": composite_s,
-        "total_s": total_s, "complete": interrupted.is_none(),
+        "total_s": total_s, "complete": interrupted.is_none(), "interpolate": sq.interpolate,
+        "rendered_share": summaries.iter().map(|s| s.rendered_share).sum::<f64>() / summaries.len().max(1) as f64,
     });
     let done = summaries.len();
     let finals = match (summaries.first(), summaries.last()) {
@@ -617,6 +618,21 @@ fn finish_sequence(
         report_path.display(),
         mp4.as_ref().map(|p| format!(", {}", p.display())).unwrap_or_default()
     ));
+    // The in-between frames: what they rendered.
+    let between: Vec<&FrameSummary> = summaries.iter().filter(|s| s.role == "interpolated").collect();
+    if !between.is_empty() {
+        let shares: Vec<f64> = between.iter().map(|s| s.rendered_share).collect();
+        let keys = summaries.iter().filter(|s| s.role == "key").count();
+        let all = summaries.iter().map(|s| s.rendered_share).sum::<f64>() / summaries.len() as f64;
+        observer.note(&format!(
+            "interpolated {} frame(s) between {keys} key(s): they rendered {:.1} % of their pixels on average ({:.1}–{:.1} %); the sequence {:.1} % of a full render's samples (per frame: `rendered_share`)",
+            between.len(),
+            100.0 * shares.iter().sum::<f64>() / shares.len() as f64,
+            100.0 * shares.iter().cloned().fold(f64::INFINITY, f64::min),
+            100.0 * shares.iter().cloned().fold(0.0, f64::max),
+            100.0 * all
+        ));
+    }
     if let Some(msg) = interrupted {
         return Err(crate::Error::Cancelled(format!("{msg}: frames {first_done}-{last_done} were written")));
     }
