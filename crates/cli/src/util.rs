@@ -5,18 +5,7 @@ use std::sync::Arc;
 
 /// Prints an error chain as one line: `error: outer: inner: …`.
 pub fn report_error(e: &anyhow::Error) {
-    let mut line = String::new();
-    for (i, cause) in e.chain().enumerate() {
-        let s = cause.to_string();
-        if i > 0 {
-            if line.contains(&s) {
-                continue;
-            }
-            line.push_str(": ");
-        }
-        line.push_str(&s);
-    }
-    eprintln!("error: {}", line.replace('\n', " "));
+    eprintln!("error: {}", inlay_pipeline::error_line(e.as_ref()));
 }
 
 /// A flag set when the user presses Ctrl-C (installed once per process).

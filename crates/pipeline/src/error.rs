@@ -149,3 +149,20 @@ macro_rules! invalid {
         $crate::Error::Invalid(format!($($arg)*))
     };
 }
+
+/// An error and its causes on one line, as the CLI prints it and the studio shows it:
+/// `outer: inner: …`, a cause already in the line left out, newlines as spaces (without the
+/// leading `error: `).
+pub fn error_line(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let s = c.to_string();
+        if !line.contains(&s) {
+            line.push_str(": ");
+            line.push_str(&s);
+        }
+        cause = c.source();
+    }
+    line.replace('\n', " ")
+}

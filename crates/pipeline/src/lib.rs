@@ -38,7 +38,7 @@ pub mod video;
 
 use std::path::Path;
 
-pub use error::{Context, Error, Result};
+pub use error::{error_line, Context, Error, Result};
 pub use observer::{check_cancel, Observer, Quiet};
 pub use stage::Stage;
 

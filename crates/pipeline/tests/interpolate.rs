@@ -29,20 +29,20 @@ fn write_scene(d: &Path) -> PathBuf {
     std::fs::create_dir_all(d.join("plates")).unwrap();
     let tex = inlay_core::pattern::noise_texture(256, 7);
     inlay_io::write_rgb(&d.join("table.exr"), &tex).unwrap();
+    // The camera path: its two keys, the frames between interpolated.
+    let c1 = camera_at(1);
     let key = |f: u32| {
         let c = camera_at(f);
-        serde_json::json!({"frame": f, "R": c.r, "t": c.t})
+        inlay_camera_path::KeyFrame::new(
+            f as i64,
+            c.camera_from_world_rotation(),
+            c.camera_from_world_translation(),
+        )
     };
-    let c1 = camera_at(1);
-    std::fs::write(
-        d.join("path.json"),
-        serde_json::json!({
-            "intrinsics": {"width": W, "height": H, "K": c1.k, "dist": [0, 0, 0, 0, 0]},
-            "keyframes": [key(1), key(FRAMES)]
-        })
-        .to_string(),
-    )
-    .unwrap();
+    inlay_camera_path::CameraPath::new(inlay_camera_path::Intrinsics::of(&c1), vec![key(1), key(FRAMES)])
+        .unwrap()
+        .write(&d.join("path.json"))
+        .unwrap();
     let scene = d.join("scene.json");
     std::fs::write(
         &scene,

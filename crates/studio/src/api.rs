@@ -62,20 +62,9 @@ pub(crate) fn bad(msg: impl Into<String>) -> Problem {
     Problem(StatusCode::BAD_REQUEST, msg.into())
 }
 
-/// An error and its causes on one line, as the CLI prints them (`outer: inner: …`, a cause
-/// already in the line left out).
-pub(crate) fn chain(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut cur = e.source();
-    while let Some(c) = cur {
-        let s = c.to_string();
-        if !text.contains(&s) {
-            text.push_str(": ");
-            text.push_str(&s);
-        }
-        cur = c.source();
-    }
-    text.replace('\n', " ")
+/// An error and its causes on one line, as the CLI prints them ([`inlay_pipeline::error_line`]).
+pub(crate) fn chain(e: &(dyn std::error::Error + 'static)) -> String {
+    inlay_pipeline::error_line(e)
 }
 
 pub(crate) fn load(root: &Path) -> Result<Project, Problem> {

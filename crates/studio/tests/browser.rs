@@ -459,21 +459,6 @@ fn canvas_pixels(d: &Driver, id: &str, at: &[[f64; 2]]) -> Vec<[u8; 4]> {
     serde_json::from_value(d.script(&js)).unwrap()
 }
 
-/// An error and its causes on one line, as the CLI prints it.
-fn one_line(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut cur = e.source();
-    while let Some(c) = cur {
-        let s = c.to_string();
-        if !text.contains(&s) {
-            text.push_str(": ");
-            text.push_str(&s);
-        }
-        cur = c.source();
-    }
-    format!("error: {}", text.replace('\n', " "))
-}
-
 #[test]
 fn the_captures_panel_draws_the_corners_where_the_calibrate_stage_finds_them() {
     let dir = common::demo("browser_captures");
@@ -571,10 +556,9 @@ fn the_captures_panel_draws_the_corners_where_the_calibrate_stage_finds_them() {
         until: Some(inlay_pipeline::Stage::Hdr),
         ..Default::default()
     };
-    let cli = one_line(
-        &inlay_pipeline::project::run_project(&dir, &settings, &inlay_pipeline::Quiet::default())
-            .unwrap_err(),
-    );
+    let err =
+        inlay_pipeline::project::run_project(&dir, &settings, &inlay_pipeline::Quiet::default()).unwrap_err();
+    let cli = format!("error: {}", inlay_pipeline::error_line(&err));
     d.click("#stage-hdr_0 button");
     d.wait_for("return document.querySelector('#stages tr.stage-error') !== null", "the error");
     let shown = d.text("return document.querySelector('#stages tr.stage-error').textContent");
