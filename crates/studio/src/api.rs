@@ -583,22 +583,29 @@ async fn edit_object(
 /// --out camera_match.json` would).
 pub(crate) const CAMERA_MATCH_FILE: &str = "camera_match.json";
 
-/// `POST /api/camera-match` body: the rectangle's corners clicked on the plate and its size.
+/// `POST /api/camera-match` body: the rectangle's corners clicked on the plate and its size,
+/// or two pairs of floor lines with an origin and a scale segment (`inlay camera-match
+/// --lines`' file).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct MatchBody {
     /// Corners in order round the rectangle, plate pixels.
-    corners: [[f64; 2]; 4],
+    #[serde(default)]
+    corners: Option<[[f64; 2]; 4]>,
     /// Sides (m): corner 1 → 2, then 2 → 3.
-    size_m: [f64; 2],
+    #[serde(default)]
+    size_m: Option<[f64; 2]>,
+    /// The lines, as the `--lines` file holds them.
+    #[serde(default)]
+    lines: Option<inlay_calibrate::camera_match::Lines>,
     /// Write `camera_match.json` (and its picture) into the project.
     #[serde(default)]
     save: bool,
 }
 
-/// `POST /api/camera-match`: the plate's camera from a rectangle of known size on the floor
-/// (the camera-match stage, focal length from the EXIF or solved), with the floor grid and
-/// the horizon through that camera for the page to draw.
+/// `POST /api/camera-match`: the plate's camera from a rectangle of known size on the floor,
+/// or from two pairs of floor lines (the camera-match stage, focal length from the EXIF or
+/// solved), with the floor grid and the horizon through that camera for the page to draw.
 async fn camera_match(
     State(s): State<Arc<AppState>>,
     body: Result<Json<MatchBody>, axum::extract::rejection::JsonRejection>,
@@ -606,14 +613,15 @@ async fn camera_match(
     use inlay_pipeline::camera_match as cm;
     let Json(b) = body.map_err(|e| Problem(e.status(), e.body_text()))?;
     let p = load(&s.root)?;
-    let rectangle = inlay_calibrate::camera_match::Rectangle { corners_px: b.corners, size_m: b.size_m };
-    let settings = cm::CameraMatchSettings::new(
-        s.root.join(&p.plate),
-        cm::Target::Rectangle(rectangle),
-        cm::FocalSetting::Auto,
-        None,
-    )
-    .map_err(|e| bad(chain(&e)))?;
+    let target = match (b.corners, b.size_m, b.lines) {
+        (Some(corners_px), Some(size_m), None) => {
+            cm::Target::Rectangle(inlay_calibrate::camera_match::Rectangle { corners_px, size_m })
+        }
+        (None, None, Some(lines)) => cm::Target::Lines(lines),
+        _ => return Err(bad("give `corners` and `size_m` (a rectangle), or `lines`")),
+    };
+    let settings = cm::CameraMatchSettings::new(s.root.join(&p.plate), target, cm::FocalSetting::Auto, None)
+        .map_err(|e| bad(chain(&e)))?;
     let matched = cm::run(&settings, &inlay_pipeline::Quiet::default()).map_err(|e| bad(chain(&e)))?;
     let cam = &matched.file.camera;
     if b.save {

@@ -439,6 +439,119 @@ fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
     studio.stop().unwrap();
 }
 
+#[test]
+fn lines_dragged_on_the_page_match_the_camera_as_the_command_does() {
+    // The rug's camera of the rectangle test; two pairs of floor lines, an origin and a scale
+    // segment on it, each point clicked where the camera sees it.
+    let truth = inlay_core::PinholeCamera::look_at(
+        common::W,
+        common::H,
+        200.0,
+        glam::DVec3::new(0.1, -0.5, 0.55),
+        glam::DVec3::new(0.6, 0.45, 0.0),
+        glam::DVec3::Z,
+    );
+    let world = [
+        [0.0, 0.0],
+        [1.2, 0.0],
+        [0.0, 0.9],
+        [1.2, 0.9],
+        [0.3, 0.15],
+        [0.3, 0.75],
+        [0.9, 0.15],
+        [0.9, 0.75],
+        [0.6, 0.45],
+        [0.45, 0.6],
+        [0.75, 0.6],
+    ];
+    let points: Vec<[f64; 2]> = world
+        .iter()
+        .map(|p| {
+            let q = truth.project(glam::DVec3::new(p[0], p[1], 0.0)).unwrap();
+            [q.x, q.y]
+        })
+        .collect();
+    for (i, a) in points.iter().enumerate() {
+        for b in &points[i + 1..] {
+            assert!((a[0] - b[0]).hypot(a[1] - b[1]) > 9.0, "points too close to click apart: {a:?} {b:?}");
+        }
+    }
+    let Some((studio, d, dir)) = open("browser_match_lines") else { return };
+    let shots = shots();
+    d.click("input[name=mode][value=camera]");
+    d.script(
+        "const s = document.getElementById('match-method'); s.value = 'lines'; s.dispatchEvent(new Event('change')); return true",
+    );
+    d.cmd("POST", &format!("/element/{}/clear", d.element("#line-scale")), Some(json!({})));
+    d.cmd("POST", &format!("/element/{}/value", d.element("#line-scale")), Some(json!({"text": "0.3"})));
+    let canvas = d.element("#overlay");
+    let (cx, cy) = ((common::W / 2) as i64, (common::H / 2) as i64);
+    let aim: Vec<(i64, i64)> =
+        points.iter().map(|c| ((c[0] + 0.5).round() as i64, (c[1] + 0.5).round() as i64)).collect();
+    // The origin is placed 4 px off, then dragged onto its place: the grid follows the drag.
+    for (k, &(x, y)) in aim.iter().enumerate() {
+        let dx = if k == 8 { 4 } else { 0 };
+        d.pointer(&canvas, &[(x - cx + dx, y - cy, Some(true)), (x - cx + dx, y - cy, Some(false))]);
+    }
+    let step = d.text("return document.getElementById('match-step').textContent");
+    assert!(step.contains("all placed"), "{step}");
+    d.click("#match");
+    d.wait_for("return document.body.dataset.matched !== undefined", "the first match");
+    let first = d.script("return document.body.dataset.matched");
+    let (ox, oy) = aim[8];
+    d.pointer(
+        &canvas,
+        &[(ox - cx + 4, oy - cy, Some(true)), (ox - cx, oy - cy, None), (ox - cx, oy - cy, Some(false))],
+    );
+    d.wait_for(&format!("return document.body.dataset.matched !== {first}"), "the match after the drag");
+    d.click("#match-save");
+    d.wait_for(
+        "return document.getElementById('match-note').textContent.includes('saved')",
+        "the saved camera",
+    );
+    d.screenshot(&shots.join("camera_match_lines.png"));
+    let page: Vec<[f64; 2]> =
+        serde_json::from_str(d.script("return document.body.dataset.corners").as_str().unwrap()).unwrap();
+    assert_eq!(page.len(), 11);
+    for (p, c) in page.iter().zip(&points) {
+        assert!((p[0] - c[0]).abs() <= 0.5 && (p[1] - c[1]).abs() <= 0.5, "{p:?} vs {c:?}");
+    }
+    // The same points as a `--lines` file through the command's stage: the same camera.
+    use inlay_calibrate::camera_match::{Lines, ScaleSegment};
+    let lines = Lines {
+        x_lines: [[page[0], page[1]], [page[2], page[3]]],
+        y_lines: [[page[4], page[5]], [page[6], page[7]]],
+        origin_px: page[8],
+        scale: ScaleSegment { from_px: page[9], to_px: page[10], length_m: 0.3 },
+    };
+    use inlay_pipeline::camera_match as cm;
+    let s = cm::CameraMatchSettings::new(
+        dir.join("capture/plate.png"),
+        cm::Target::Lines(lines),
+        cm::FocalSetting::Auto,
+        None,
+    )
+    .unwrap();
+    let command = cm::run(&s, &inlay_pipeline::Quiet::default()).unwrap();
+    let saved = inlay_io::read_camera(&dir.join("camera_match.json")).unwrap();
+    assert_eq!(serde_json::to_value(&saved).unwrap(), serde_json::to_value(&command.file.camera).unwrap());
+    // And it is the true camera in the lines' frame (origin at the clicked origin), within
+    // what half-pixel clicks allow.
+    let cam = &command.file.camera;
+    let f_err = (cam.focal().x - truth.focal().x).abs() / truth.focal().x;
+    let c_err = (cam.center_world() - (truth.center_world() - glam::DVec3::new(0.6, 0.45, 0.0))).length();
+    println!(
+        "lines: focal {:.2} px (true {:.2}, {:.2} %), centre off by {:.1} mm",
+        cam.focal().x,
+        truth.focal().x,
+        100.0 * f_err,
+        1e3 * c_err
+    );
+    assert!(f_err < 0.05 && c_err < 0.05, "{f_err} {c_err}");
+    drop(d);
+    studio.stop().unwrap();
+}
+
 impl Driver {
     fn click(&self, css: &str) {
         self.cmd("POST", &format!("/element/{}/click", self.element(css)), Some(json!({})));

@@ -10,7 +10,7 @@ const HIT_PX = 7;
 const state = {
   points: [], selected: -1, dragging: false, grid: null, plateSize: null,
   mode: "outline", objects: [], object: -1, moving: false, pending: false, nextPixel: null,
-  corners: [], corner: -1, match: null, preview: null,
+  corners: [], corner: -1, match: null, preview: null, method: "rectangle",
   // The stage records in run order, each one's run state, and which one a run is in.
   records: [], stageInfo: {}, current: -1, runUntil: null,
 };
@@ -70,18 +70,23 @@ function draw() {
       g.stroke();
       g.setLineDash([]);
     }
-    g.strokeStyle = "#4dd0e1";
-    g.lineWidth = 1.5;
-    g.beginPath();
-    state.corners.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
-    if (state.corners.length === 4) g.closePath();
-    g.stroke();
+    if (state.method === "lines") {
+      drawLines(g, at);
+    } else {
+      g.strokeStyle = "#4dd0e1";
+      g.lineWidth = 1.5;
+      g.beginPath();
+      state.corners.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
+      if (state.corners.length === 4) g.closePath();
+      g.stroke();
+    }
     state.corners.forEach((p, i) => {
-      g.fillStyle = i === state.corner ? "#ff8a65" : "#4dd0e1";
+      g.fillStyle = i === state.corner ? "#ff8a65" : markColour(i);
       g.beginPath();
       g.arc(...at(p), 4, 0, 2 * Math.PI);
       g.fill();
     });
+    $("match-step").textContent = state.corners.length < LINE_STEPS.length ? `next: ${LINE_STEPS[state.corners.length]}` : "all placed: drag a point to move it";
     document.body.dataset.corners = JSON.stringify(state.corners);
     return;
   }
@@ -113,6 +118,52 @@ function draw() {
       g.fill();
     });
   }
+}
+
+// Camera match from two pairs of floor lines (`inlay camera-match --lines`): the points in the
+// order they are clicked.
+const LINE_STEPS = [
+  "the start of an X line", "its end (towards +X)", "the start of the other X line", "its end",
+  "the start of a Y line", "its end", "the start of the other Y line", "its end",
+  "the origin", "the start of the scale segment", "its end",
+];
+
+function needed() {
+  return state.method === "lines" ? LINE_STEPS.length : 4;
+}
+
+// X lines red, Y lines green, the origin white, the scale segment cyan.
+function markColour(i) {
+  if (state.method !== "lines") return "#4dd0e1";
+  return i < 4 ? "#ef5350" : i < 8 ? "#66bb6a" : i === 8 ? "#ffffff" : "#4dd0e1";
+}
+
+function drawLines(g, at) {
+  g.lineWidth = 1.5;
+  for (const [a, b] of [[0, 1], [2, 3], [4, 5], [6, 7], [9, 10]]) {
+    if (state.corners.length <= b) continue;
+    g.strokeStyle = markColour(a);
+    g.beginPath();
+    g.moveTo(...at(state.corners[a]));
+    g.lineTo(...at(state.corners[b]));
+    g.stroke();
+  }
+}
+
+// The match request's target: the rectangle and its sides, or the lines file's content.
+function matchTarget() {
+  const c = state.corners;
+  if (state.method !== "lines") {
+    return { corners: c, size_m: [Number($("rect-w").value), Number($("rect-h").value)] };
+  }
+  return {
+    lines: {
+      x_lines: [[c[0], c[1]], [c[2], c[3]]],
+      y_lines: [[c[4], c[5]], [c[6], c[7]]],
+      origin_px: c[8],
+      scale: { from_px: c[9], to_px: c[10], length_m: Number($("line-scale").value) },
+    },
+  };
 }
 
 function pixelOf(ev) {
@@ -417,15 +468,15 @@ async function applyObject() {
 }
 
 async function matchCamera(save) {
-  if (state.corners.length !== 4) {
-    $("match-note").textContent = "click four corners first";
+  if (state.corners.length !== needed()) {
+    $("match-note").textContent = state.method === "lines" ? "place the lines, the origin and the scale first" : "click four corners first";
     return;
   }
   try {
     const r = await api("/api/camera-match", {
       method: "POST",
       headers: { "content-type": "application/json" },
-      body: JSON.stringify({ corners: state.corners, size_m: [Number($("rect-w").value), Number($("rect-h").value)], save }),
+      body: JSON.stringify({ ...matchTarget(), save }),
     });
     state.match = r;
     const f = r.camera.K[0][0];
@@ -444,7 +495,7 @@ function cornerDown(p) {
   if (i >= 0) {
     state.corner = i;
     state.dragging = true;
-  } else if (state.corners.length < 4) {
+  } else if (state.corners.length < needed()) {
     state.corners.push(p);
     state.corner = state.corners.length - 1;
   }
@@ -499,7 +550,7 @@ function wireCanvas() {
     const draggedCorner = state.mode === "camera" && state.dragging;
     state.dragging = false;
     // The floor grid and the horizon follow a dragged corner.
-    if (draggedCorner && state.corners.length === 4) matchCamera(false);
+    if (draggedCorner && state.corners.length === needed()) matchCamera(false);
     if (state.mode === "objects" && state.moving) {
       state.moving = false;
       moveObject(pixelOf(ev));
@@ -634,6 +685,16 @@ async function main() {
   }
   $("obj-apply").addEventListener("click", applyObject);
   $("match").addEventListener("click", () => matchCamera(false));
+  $("match-method").addEventListener("change", () => {
+    state.method = $("match-method").value;
+    state.corners = [];
+    state.corner = -1;
+    state.match = null;
+    $("rect-tools").style.display = state.method === "lines" ? "none" : "";
+    $("lines-tools").style.display = state.method === "lines" ? "" : "none";
+    $("match-note").textContent = "";
+    draw();
+  });
   $("preview").addEventListener("click", requestPreview);
   $("preview-view").addEventListener("change", showPreview);
   $("preview-split").addEventListener("input", () => {
