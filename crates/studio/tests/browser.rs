@@ -114,9 +114,13 @@ impl Driver {
     }
 
     fn wait_for(&self, js: &str, what: &str) {
+        self.wait_for_within(js, what, Duration::from_secs(20));
+    }
+
+    fn wait_for_within(&self, js: &str, what: &str, limit: Duration) {
         let t0 = Instant::now();
         while self.script(js) != json!(true) {
-            if t0.elapsed() > Duration::from_secs(20) {
+            if t0.elapsed() > limit {
                 let log = self.script("return document.getElementById('log').textContent");
                 panic!("timed out waiting for {what}; the page's log: {log}");
             }
@@ -550,6 +554,45 @@ fn lines_dragged_on_the_page_match_the_camera_as_the_command_does() {
     assert!(f_err < 0.05 && c_err < 0.05, "{f_err} {c_err}");
     drop(d);
     studio.stop().unwrap();
+}
+
+/// The demo project from its raw captures to the final, run from the page: every output is
+/// the one `inlay run` (the same library call) then makes of the same captures in the same
+/// folder, byte for byte.
+#[test]
+fn the_whole_demo_project_run_from_the_page_gives_inlay_runs_outputs() {
+    let dir = common::demo("browser_whole");
+    let outputs = ["out/camera.json", "out/env.exr", "out/scene.json", "out/final.exr", "out/final.png"];
+    // Only the raw captures and project.toml are left.
+    std::fs::remove_dir_all(dir.join("out")).unwrap();
+    let Some((studio, d, dir)) = open_at(dir) else { return };
+    d.wait_for(
+        "return document.querySelector('#stage-insert td:nth-child(2)')?.textContent === 'to do'",
+        "the stages to do",
+    );
+    let t0 = Instant::now();
+    d.click("#run");
+    d.wait_for_within(
+        "return document.getElementById('log').textContent.includes('run finished')",
+        "the run",
+        Duration::from_secs(120),
+    );
+    println!("the demo project ran from the page in {:.1} s", t0.elapsed().as_secs_f64());
+    let by_page: Vec<Vec<u8>> = outputs.iter().map(|p| std::fs::read(dir.join(p)).unwrap()).collect();
+    let states = d.text(
+        "return [...document.querySelectorAll('#stages td:nth-child(2)')].map(t => t.textContent).join(',')",
+    );
+    assert!(states.split(',').all(|s| s == "done"), "{states}");
+    d.screenshot(&shots().join("whole_demo.png"));
+    drop(d);
+    studio.stop().unwrap();
+    // `inlay run` on the same captures.
+    std::fs::remove_dir_all(dir.join("out")).unwrap();
+    let settings = inlay_pipeline::project::RunSettings::default();
+    inlay_pipeline::project::run_project(&dir, &settings, &inlay_pipeline::Quiet::default()).unwrap();
+    for (p, bytes) in outputs.iter().zip(&by_page) {
+        assert!(std::fs::read(dir.join(p)).unwrap() == *bytes, "{p}: the page's differs from inlay run's");
+    }
 }
 
 impl Driver {
