@@ -48,7 +48,15 @@ fn sigint_keeps_finished_stages_and_a_rerun_resumes() {
     for stage in ["calibrate", "hdr_0", "hdr_1", "probe", "scene"] {
         assert!(out.join(format!("{stage}.stage.json")).is_file(), "{stage}'s record was lost");
     }
-    assert!(!out.join("insert.stage.json").exists(), "an interrupted insert left a record");
+    // A record of the insert may stay only if the signal came before the insert began (it
+    // checks for a stop before it removes the old record): then the final on disk is still
+    // the one that record describes. A started insert never leaves one.
+    if out.join("insert.stage.json").exists() {
+        assert!(
+            std::fs::read(out.join("final.exr")).unwrap() == reference,
+            "an interrupted insert left a record beside a final it did not make"
+        );
+    }
     let leftovers: Vec<String> = std::fs::read_dir(&out)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

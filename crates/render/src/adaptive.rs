@@ -131,6 +131,7 @@ pub fn render_differential_adaptive(
                 .any(|yy| (x.saturating_sub(1)..(x + 2).min(w)).any(|xx| selected(xx, yy)))
     };
     let min_spp = adaptive.min_spp.clamp(2, opts.spp.max(2));
+    let first = opts.first_sample;
     // Pass 1 covers the region and a one-pixel margin (for the neighbourhood).
     let outer = Region {
         x0: region.x0.saturating_sub(1),
@@ -195,7 +196,7 @@ pub fn render_differential_adaptive(
                         .map(|x| {
                             let mut st = PixelStats::default();
                             if near_selected(x, y) {
-                                samples(&mut st, x, y, 0..min_spp);
+                                samples(&mut st, x, y, first..first + min_spp);
                             }
                             st
                         })
@@ -247,7 +248,7 @@ pub fn render_differential_adaptive(
                             let mut st = st.clone();
                             let n = counts[r * ow + c];
                             if n > min_spp {
-                                samples(&mut st, outer.x0 + c, y, min_spp..n);
+                                samples(&mut st, outer.x0 + c, y, first + min_spp..first + n);
                             }
                             st
                         })

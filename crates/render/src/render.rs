@@ -42,6 +42,10 @@ pub struct RenderOptions<'a> {
     /// The splitting factors to use (None: the scene's `render.split`, or the pilot's choice,
     /// [`SplitMap::for_scene`]); another frame's, say, whose pilot need not run again.
     pub splits: Option<&'a SplitMap>,
+    /// Index of the first sample: a later pass of a progressive render takes the `spp` samples
+    /// after an earlier pass's, so that the passes' means, weighted by their counts, are the
+    /// mean of one render of all their samples.
+    pub first_sample: u32,
 }
 
 impl Default for RenderOptions<'_> {
@@ -57,6 +61,7 @@ impl Default for RenderOptions<'_> {
             checkpoint: None,
             pixels: None,
             splits: None,
+            first_sample: 0,
         }
     }
 }
@@ -313,7 +318,7 @@ fn render_tile(
             let split = splits.at(x, y);
             let pixel = PixelSampler::new(opts.seed, x as u32, y as u32, opts.frame);
             if diff.is_some() {
-                for i in 0..opts.spp {
+                for i in opts.first_sample..opts.first_sample + opts.spp {
                     let (l, first, local) = trace_sample(scene, diff, &pixel, x, y, i, split);
                     sums.add(l, &first);
                     if let Some((ll, lfirst)) = local {
@@ -321,7 +326,7 @@ fn render_tile(
                     }
                 }
             } else {
-                for i in 0..opts.spp {
+                for i in opts.first_sample..opts.first_sample + opts.spp {
                     let mut sampler = pixel.sample(i);
                     let (px, py, time) = camera_sample(scene, x, y, &mut sampler);
                     let (l, first, _) =

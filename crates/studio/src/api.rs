@@ -641,8 +641,9 @@ async fn camera_match(
 
 /// Width of the preview insertion, pixels.
 pub const PREVIEW_WIDTH: u32 = 320;
-/// Samples per pixel of the preview's refinements: each a whole insertion at that count.
-pub const PREVIEW_SPP: [u32; 3] = [2, 8, 32];
+/// Samples per pixel of the preview's passes: each refinement adds the next pass's samples to
+/// those before (a progressive insertion, 2 spp first, 32 in all).
+pub const PREVIEW_PASSES: [u32; 9] = [2, 2, 4, 4, 4, 4, 4, 4, 4];
 
 /// An observer that only carries a cancel flag (the preview reports through its own events).
 struct Silent(Arc<AtomicBool>);
@@ -655,9 +656,9 @@ impl inlay_pipeline::Observer for Silent {
     }
 }
 
-/// `POST /api/preview`: a differential insertion at [`PREVIEW_WIDTH`] pixels (the plate's width
-/// when it is narrower), refined at each
-/// of [`PREVIEW_SPP`], every refinement sent to the page (`preview` events) as it is written;
+/// `POST /api/preview`: a progressive differential insertion at [`PREVIEW_WIDTH`] pixels (the
+/// plate's width when it is narrower) in the passes of [`PREVIEW_PASSES`], every refinement
+/// sent to the page (`preview` events) as it is written;
 /// a new preview cancels the one under way. The stages up to the scene run first (skipped
 /// when current), so the preview shows the project's files as they are now.
 async fn preview(State(s): State<Arc<AppState>>) -> Result<Response, Problem> {
@@ -701,28 +702,23 @@ fn preview_levels(
     let out = s.root.join(&p.out);
     let dir = out.join("preview");
     let exposure = p.insert_exposure(&s.root)?;
-    for (level, spp) in PREVIEW_SPP.iter().enumerate() {
-        if cancel.load(Ordering::SeqCst) {
-            return Ok(());
-        }
-        let file = dir.join(format!("final_{level}.png"));
-        let mut is = insert::InsertSettings::new(out.join("scene.json"), file.clone());
-        is.overrides.render.spp = Some(*spp);
-        is.overrides.render.seed = Some(p.scene.seed);
-        is.exposure = exposure.clone();
-        // Smaller than the plate, never larger.
-        let wide = camera(&s.root, &p).is_some_and(|c| c.width > PREVIEW_WIDTH);
-        is.resize = if wide { insert::Resize::new(Some(PREVIEW_WIDTH), None, None)? } else { None };
-        is.passes = Some(dir.join(format!("passes_{level}")));
-        // A preview is cheap to redo and is replaced by the next edit's.
-        is.checkpoint = inlay_pipeline::checkpoint::Checkpointing::Off;
-        insert::run(&is, &obs)?;
-        let rel = |f: &Path| f.strip_prefix(&s.root).unwrap_or(f).to_string_lossy().replace('\\', "/");
+    let mut is = insert::InsertSettings::new(out.join("scene.json"), dir.join("final_0.png"));
+    is.overrides.render.seed = Some(p.scene.seed);
+    is.exposure = exposure;
+    // Smaller than the plate, never larger.
+    let wide = camera(&s.root, &p).is_some_and(|c| c.width > PREVIEW_WIDTH);
+    is.resize = if wide { insert::Resize::new(Some(PREVIEW_WIDTH), None, None)? } else { None };
+    // A preview is cheap to redo and is replaced by the next edit's.
+    is.checkpoint = inlay_pipeline::checkpoint::Checkpointing::Off;
+    let rel = |f: &Path| f.strip_prefix(&s.root).unwrap_or(f).to_string_lossy().replace('\\', "/");
+    let final_of = |k: usize| dir.join(format!("final_{k}.png"));
+    let passes_of = |k: usize| Some(dir.join(format!("passes_{k}")));
+    insert::progressive(&is, &PREVIEW_PASSES, &final_of, &passes_of, &obs, &mut |r| {
         send(serde_json::json!({
-            "kind": "preview", "level": level, "levels": PREVIEW_SPP.len(), "spp": spp,
-            "final": rel(&file), "passes": rel(&dir.join(format!("passes_{level}"))),
+            "kind": "preview", "level": r.level, "levels": PREVIEW_PASSES.len(), "spp": r.spp,
+            "final": rel(&final_of(r.level)), "passes": rel(&dir.join(format!("passes_{}", r.level))),
             "seconds": t0.elapsed().as_secs_f64(),
         }));
-    }
+    })?;
     Ok(())
 }

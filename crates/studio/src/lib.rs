@@ -35,7 +35,7 @@ mod light;
 mod meshes;
 mod security;
 
-pub use api::{PREVIEW_SPP, PREVIEW_WIDTH};
+pub use api::{PREVIEW_PASSES, PREVIEW_WIDTH};
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;

@@ -131,7 +131,7 @@ fn a_run_streams_its_stages_and_can_be_stopped() {
     assert_eq!(common::request(port, raw.as_bytes()).0, 200);
     assert_eq!(post(port, &t, "/api/preview"), 202);
     let mut previews = Vec::new();
-    while previews.len() < inlay_studio::PREVIEW_SPP.len() && t_move.elapsed() < Duration::from_secs(120) {
+    while previews.len() < inlay_studio::PREVIEW_PASSES.len() && t_move.elapsed() < Duration::from_secs(120) {
         if let Ok(e) = events.recv_timeout(Duration::from_millis(100)) {
             assert_ne!(e["kind"], "preview-error", "{e}");
             if e["kind"] == "preview" {
@@ -141,8 +141,14 @@ fn a_run_streams_its_stages_and_can_be_stopped() {
     }
     let times: Vec<String> = previews.iter().map(|(s, e)| format!("{} spp at {s:.2} s", e["spp"])).collect();
     println!("preview after the move: {}", times.join(", "));
-    assert_eq!(previews.len(), inlay_studio::PREVIEW_SPP.len());
+    assert_eq!(previews.len(), inlay_studio::PREVIEW_PASSES.len());
     let (_, last) = previews.last().unwrap();
+    // Each refinement holds the samples of the passes so far.
+    let mut sum = 0;
+    for ((_, e), n) in previews.iter().zip(inlay_studio::PREVIEW_PASSES) {
+        sum += n;
+        assert_eq!(e["spp"], sum, "{e}");
+    }
     let fin = inlay_io::read_rgb8(&dir.join(last["final"].as_str().unwrap())).unwrap();
     let plate = inlay_io::read_rgb8(&dir.join("capture/plate.png")).unwrap();
     let mask = inlay_io::read_rgb8(&dir.join(last["passes"].as_str().unwrap()).join("mask.png")).unwrap();

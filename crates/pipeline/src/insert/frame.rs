@@ -83,7 +83,7 @@ fn render_layers(
     scene_path: &Path,
     reuse: Reuse<'_>,
 ) -> Result<(Passes, Passes, f64, f64)> {
-    let Reuse { scene: prebuilt, pixels, splits } = reuse;
+    let Reuse { scene: prebuilt, pixels, splits, first_sample } = reuse;
     let mut ds =
         prebuilt.unwrap_or_else(|| inlay_render::DifferentialScene::build_frame(scene, frame as i64));
     if let Some((plate, scale)) = plate_light {
@@ -113,6 +113,7 @@ fn render_layers(
                 checkpoint,
                 pixels,
                 splits,
+                first_sample,
             };
             render_layer_passes(scene, &ds, &opts, observer)
         },
@@ -507,6 +508,8 @@ pub(super) struct Reuse<'a> {
     pub(super) pixels: Option<&'a [bool]>,
     /// The splitting factors to use (a key's, lent to the frames after it).
     pub(super) splits: Option<&'a inlay_render::split::SplitMap>,
+    /// The first sample's index (a progressive render's later pass).
+    pub(super) first_sample: u32,
 }
 
 /// One frame's rendered layers (full-size; zero outside a tile's band) and what made them.

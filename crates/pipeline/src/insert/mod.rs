@@ -4,6 +4,7 @@
 
 mod frame;
 mod interpolate;
+mod progressive;
 mod sequence;
 mod settings;
 
@@ -12,6 +13,7 @@ use std::time::Instant;
 use crate::{Observer, Result};
 pub use frame::FrameLayers;
 use frame::{board_exposure_scale, insert_frame, prepare_local, read_plate, resize_frame, write_frame};
+pub use progressive::{progressive, Refinement};
 use settings::{apply_overrides, plate_path, settings};
 pub use settings::{Exposure, InsertSettings, Resize, SequenceSettings};
 

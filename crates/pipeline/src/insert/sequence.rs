@@ -392,7 +392,8 @@ pub(super) fn run_sequence(
                     let t_splits = Instant::now();
                     let splits = interpolate::splits(&ds.full, seed, f, spp, set.threads)?;
                     analysis_s += t_splits.elapsed().as_secs_f64();
-                    let reuse = Reuse { scene: Some(ds), pixels: None, splits: Some(&splits) };
+                    let reuse =
+                        Reuse { scene: Some(ds), pixels: None, splits: Some(&splits), first_sample: 0 };
                     let mut layers = render_frame(&mut frame_scene, &plate, &set, f, observer, None, reuse)?;
                     layers.objects_s += analysis_s;
                     // The frames after this key take from it and the key before.
@@ -418,8 +419,12 @@ pub(super) fn run_sequence(
                         Some(n) if n.frame() - f < f - prev.frame() => n,
                         _ => prev,
                     };
-                    let reuse =
-                        Reuse { scene: Some(ds), pixels: Some(&plan.render), splits: Some(lender.splits()) };
+                    let reuse = Reuse {
+                        scene: Some(ds),
+                        pixels: Some(&plan.render),
+                        splits: Some(lender.splits()),
+                        first_sample: 0,
+                    };
                     let mut layers = render_frame(&mut frame_scene, &plate, &set, f, observer, None, reuse)?;
                     let t_fill = Instant::now();
                     interpolate::fill(&plan, prev, next, &mut layers.layers);
