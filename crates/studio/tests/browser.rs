@@ -595,6 +595,66 @@ fn the_whole_demo_project_run_from_the_page_gives_inlay_runs_outputs() {
     }
 }
 
+/// Moving an object on the demo project's plate starts the live preview: its refinements
+/// arrive on the page, and the last one (32 spp) changes the object's region and leaves the
+/// table far from it as the plate.
+#[test]
+fn a_moved_object_previews_its_region_and_leaves_the_rest_as_the_plate() {
+    let dir = common::demo("browser_preview");
+    let Some((studio, d, dir)) = open_at(dir) else { return };
+    d.click("input[name=mode][value=objects]");
+    d.wait_for("return document.querySelectorAll('#objects tbody tr').length >= 1", "the objects");
+    d.click("#object-0");
+    let canvas = d.element("#overlay");
+    let (w, h) = d
+        .script(
+            "return [document.getElementById('overlay').width, document.getElementById('overlay').height]",
+        )
+        .as_array()
+        .map(|v| (v[0].as_i64().unwrap(), v[1].as_i64().unwrap()))
+        .unwrap();
+    let t0 = Instant::now();
+    // Drag it a little way across the table.
+    d.pointer(&canvas, &[(0, 10, Some(true)), (10, 12, None), (18, 14, None), (18, 14, Some(false))]);
+    let last = inlay_studio::PREVIEW_PASSES.len() - 1;
+    d.wait_for_within(
+        &format!("return document.body.dataset.previewLevel === '{last}'"),
+        "the last refinement",
+        Duration::from_secs(60),
+    );
+    let note = d.text("return document.getElementById('preview-note').textContent");
+    println!("the page after {:.2} s: {note}", t0.elapsed().as_secs_f64());
+    d.wait_for("return document.getElementById('preview-image').naturalWidth > 0", "the picture");
+    d.screenshot(&shots().join("preview.png"));
+    let fin = inlay_io::read_rgb8(&dir.join(format!("out/preview/final_{last}.png"))).unwrap();
+    let mask = inlay_io::read_rgb8(&dir.join(format!("out/preview/passes_{last}/mask.png"))).unwrap();
+    let plate = inlay_io::read_rgb8(&dir.join("capture/plate.png")).unwrap();
+    assert_eq!((fin.width as i64, fin.height as i64), (w, h));
+    let diff =
+        |i: usize| (0..3).map(|c| (fin.data[i][c] as f64 - plate.data[i][c] as f64).abs()).sum::<f64>() / 3.0;
+    let (w, h) = (fin.width, fin.height);
+    let covered: Vec<usize> = (0..w * h).filter(|&i| mask.data[i][0] > 128).collect();
+    let far: Vec<usize> = (0..w * h)
+        .filter(|&i| {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            let r = (w / 5) as i64;
+            !covered.iter().any(|&j| ((j % w) as i64 - x).abs() <= r && ((j / w) as i64 - y).abs() <= r)
+        })
+        .collect();
+    let mean = |v: &[usize]| v.iter().map(|&i| diff(i)).sum::<f64>() / v.len().max(1) as f64;
+    println!(
+        "objects' pixels {} (mean change {:.1}), far pixels {} (mean change {:.2})",
+        covered.len(),
+        mean(&covered),
+        far.len(),
+        mean(&far)
+    );
+    assert!(covered.len() > 100 && mean(&covered) > 10.0);
+    assert!(far.len() > 1000 && mean(&far) < 1.0);
+    drop(d);
+    studio.stop().unwrap();
+}
+
 impl Driver {
     fn click(&self, css: &str) {
         self.cmd("POST", &format!("/element/{}/click", self.element(css)), Some(json!({})));
