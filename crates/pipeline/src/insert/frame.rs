@@ -37,7 +37,7 @@ fn render_one(
 ) -> Result<(Passes, f64)> {
     let rs = RenderScene::build_frame(scene, visibility, frame as i64);
     let fp = match checkpoint {
-        Some(_) => fingerprint(what, scene, scene_path, frame, None, None, None, None)?,
+        Some(_) => fingerprint(what, scene, scene_path, frame, None, None, None, None, 0)?,
         None => crate::checkpoint::Fingerprint::new(what),
     };
     let (passes, secs) = crate::checkpoint::with_checkpoint(
@@ -91,9 +91,17 @@ fn render_layers(
     }
     let progress = |done: usize, total: usize| observer.progress("objects + local", done, total);
     let fp = match checkpoint {
-        Some(_) => {
-            fingerprint("insert layers", scene, scene_path, frame, region, plate_light, pixels, splits)?
-        }
+        Some(_) => fingerprint(
+            "insert layers",
+            scene,
+            scene_path,
+            frame,
+            region,
+            plate_light,
+            pixels,
+            splits,
+            first_sample,
+        )?,
         None => crate::checkpoint::Fingerprint::new("insert layers"),
     };
     let t0 = Instant::now();
@@ -131,7 +139,8 @@ fn render_layers(
 
 /// What a frame's render (`work`: its layers, the unit-albedo ground) depends on, for its checkpoint: the scene file and the files
 /// it refers to, the frame's scene and camera (keys included), the render settings, the
-/// region, and the plate when it lights proxies.
+/// region, the pixels rendered, the splitting factors and the first sample's index (a
+/// progressive pass), and the plate when it lights proxies.
 #[allow(clippy::too_many_arguments)]
 fn fingerprint(
     work: &str,
@@ -142,6 +151,7 @@ fn fingerprint(
     plate_light: Option<(&Image<Rgb>, f32)>,
     pixels: Option<&[bool]>,
     splits: Option<&inlay_render::split::SplitMap>,
+    first_sample: u32,
 ) -> Result<crate::checkpoint::Fingerprint> {
     let r = &scene.file.render;
     let mut fp = crate::checkpoint::Fingerprint::new(work);
@@ -156,6 +166,7 @@ fn fingerprint(
         .setting("size", format!("{}x{}", scene.camera.width, scene.camera.height))
         .setting("frame", frame)
         .setting("region", format!("{region:?}"))
+        .setting("first sample", first_sample)
         .setting("adaptive", serde_json::to_string(&r.adaptive)?)
         .bytes("the render settings", serde_json::to_string(r)?.as_bytes());
     if let Some((plate, scale)) = plate_light {
