@@ -56,6 +56,20 @@ impl SplitMap {
         self.n.get((y / TILE) * self.blocks_x + x / TILE).copied().unwrap_or(1) as u32
     }
 
+    /// [`Self::for_scene`] over the whole image, on `threads` workers (None: the current
+    /// pool): the factors a whole render chooses, to lend to other renders.
+    pub fn for_image(
+        scene: &RenderScene,
+        seed: u64,
+        frame: u32,
+        spp: u32,
+        threads: Option<usize>,
+    ) -> Result<Self, crate::RenderError> {
+        let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
+        let whole = Region { x0: 0, y0: 0, x1: w, y1: h };
+        crate::render::in_pool(threads, || Self::for_scene(scene, seed, frame, spp, whole, None))
+    }
+
     /// The scene's fixed `render.split`, or the pilot's choice for the blocks `region`
     /// touches (others stay 1), for sample streams `seed` / `frame`; with `pixels`, only for
     /// the blocks holding a selected pixel (each block's choice is the same as without). The

@@ -145,17 +145,7 @@ pub(super) fn splits(
     spp: u32,
     threads: Option<usize>,
 ) -> Result<SplitMap> {
-    let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
-    let whole = inlay_render::Region { x0: 0, y0: 0, x1: w, y1: h };
-    let pool = threads
-        .map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build())
-        .transpose()
-        .map_err(|e| crate::Error::Invalid(format!("cannot start {threads:?} threads: {e}")))?;
-    let pilot = || SplitMap::for_scene(scene, seed, frame, spp, whole, None);
-    Ok(match pool {
-        Some(p) => p.install(pilot),
-        None => pilot(),
-    })
+    Ok(SplitMap::for_image(scene, seed, frame, spp, threads)?)
 }
 
 impl Key {

@@ -63,11 +63,10 @@ pub fn progressive(
         if observer.cancelled() {
             return Ok(());
         }
-        let mut pass_scene = scene.clone();
-        pass_scene.file.render.spp = n;
+        scene.file.render.spp = n;
         let reuse =
             Reuse { scene: Some(ds.clone()), pixels: None, splits: Some(&splits), first_sample: done };
-        let mut layers = match render_frame(&mut pass_scene, &plate, &set, 0, observer, None, reuse) {
+        let mut layers = match render_frame(&mut scene, &plate, &set, 0, observer, None, reuse) {
             Ok(l) => l,
             Err(e) if e.is_cancelled() => return Ok(()),
             Err(e) => return Err(e),
@@ -88,7 +87,7 @@ pub fn progressive(
         }
         done += n;
         acc = Some(layers.layers.clone());
-        let r = composite_frame(&pass_scene, &plate, polygon.as_ref(), &set, 0, observer, layers)?;
+        let r = composite_frame(&scene, &plate, polygon.as_ref(), &set, 0, observer, layers)?;
         let out = out_of(level);
         let written = write_frame(&out, &r, &plate, passes_of(level).as_deref(), set.response.as_ref())?;
         each(&Refinement { level, spp: done, written, seconds: t0.elapsed().as_secs_f64() });
