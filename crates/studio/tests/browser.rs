@@ -343,26 +343,35 @@ fn a_dragged_object_lands_where_the_pointer_ray_meets_the_table() {
     studio.stop().unwrap();
 }
 
-#[test]
-fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
-    // A 1.2 × 0.9 m rug on the floor seen by a pinhole camera (what camera match assumes),
-    // obliquely enough for the focal length to follow from its corners at 320 pixels.
-    let truth = inlay_core::PinholeCamera::look_at(
+/// The camera of a 1.2 × 0.9 m rug on the floor: a pinhole (what camera match assumes), oblique
+/// enough for the focal length to follow from the rug's corners at 320 pixels.
+fn rug_camera() -> inlay_core::PinholeCamera {
+    inlay_core::PinholeCamera::look_at(
         common::W,
         common::H,
         200.0,
         glam::DVec3::new(0.1, -0.5, 0.55),
         glam::DVec3::new(0.6, 0.45, 0.0),
         glam::DVec3::Z,
-    );
-    let sheet = [[0.0, 0.0], [1.2, 0.0], [1.2, 0.9], [0.0, 0.9]];
-    let corners: Vec<[f64; 2]> = sheet
+    )
+}
+
+/// Where `camera` sees floor points (x, y, 0), pixels.
+fn seen_on_floor(camera: &inlay_core::PinholeCamera, points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    points
         .iter()
         .map(|p| {
-            let q = truth.project(glam::DVec3::new(p[0], p[1], 0.0)).unwrap();
+            let q = camera.project(glam::DVec3::new(p[0], p[1], 0.0)).unwrap();
             [q.x, q.y]
         })
-        .collect();
+        .collect()
+}
+
+#[test]
+fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
+    let truth = rug_camera();
+    let sheet = [[0.0, 0.0], [1.2, 0.0], [1.2, 0.9], [0.0, 0.9]];
+    let corners = seen_on_floor(&truth, &sheet);
     let Some((studio, d, dir)) = open("browser_match") else { return };
     let shots = shots();
     d.cmd(
@@ -445,16 +454,9 @@ fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
 
 #[test]
 fn lines_dragged_on_the_page_match_the_camera_as_the_command_does() {
-    // The rug's camera of the rectangle test; two pairs of floor lines, an origin and a scale
-    // segment on it, each point clicked where the camera sees it.
-    let truth = inlay_core::PinholeCamera::look_at(
-        common::W,
-        common::H,
-        200.0,
-        glam::DVec3::new(0.1, -0.5, 0.55),
-        glam::DVec3::new(0.6, 0.45, 0.0),
-        glam::DVec3::Z,
-    );
+    // Two pairs of floor lines on the rug, an origin and a scale segment, each point clicked
+    // where the camera sees it.
+    let truth = rug_camera();
     let world = [
         [0.0, 0.0],
         [1.2, 0.0],
@@ -468,13 +470,7 @@ fn lines_dragged_on_the_page_match_the_camera_as_the_command_does() {
         [0.45, 0.6],
         [0.75, 0.6],
     ];
-    let points: Vec<[f64; 2]> = world
-        .iter()
-        .map(|p| {
-            let q = truth.project(glam::DVec3::new(p[0], p[1], 0.0)).unwrap();
-            [q.x, q.y]
-        })
-        .collect();
+    let points = seen_on_floor(&truth, &world);
     for (i, a) in points.iter().enumerate() {
         for b in &points[i + 1..] {
             assert!((a[0] - b[0]).hypot(a[1] - b[1]) > 9.0, "points too close to click apart: {a:?} {b:?}");
@@ -626,31 +622,16 @@ fn a_moved_object_previews_its_region_and_leaves_the_rest_as_the_plate() {
     println!("the page after {:.2} s: {note}", t0.elapsed().as_secs_f64());
     d.wait_for("return document.getElementById('preview-image').naturalWidth > 0", "the picture");
     d.screenshot(&shots().join("preview.png"));
-    let fin = inlay_io::read_rgb8(&dir.join(format!("out/preview/final_{last}.png"))).unwrap();
-    let mask = inlay_io::read_rgb8(&dir.join(format!("out/preview/passes_{last}/mask.png"))).unwrap();
-    let plate = inlay_io::read_rgb8(&dir.join("capture/plate.png")).unwrap();
-    assert_eq!((fin.width as i64, fin.height as i64), (w, h));
-    let diff =
-        |i: usize| (0..3).map(|c| (fin.data[i][c] as f64 - plate.data[i][c] as f64).abs()).sum::<f64>() / 3.0;
-    let (w, h) = (fin.width, fin.height);
-    let covered: Vec<usize> = (0..w * h).filter(|&i| mask.data[i][0] > 128).collect();
-    let far: Vec<usize> = (0..w * h)
-        .filter(|&i| {
-            let (x, y) = ((i % w) as i64, (i / w) as i64);
-            let r = (w / 5) as i64;
-            !covered.iter().any(|&j| ((j % w) as i64 - x).abs() <= r && ((j / w) as i64 - y).abs() <= r)
-        })
-        .collect();
-    let mean = |v: &[usize]| v.iter().map(|&i| diff(i)).sum::<f64>() / v.len().max(1) as f64;
-    println!(
-        "objects' pixels {} (mean change {:.1}), far pixels {} (mean change {:.2})",
-        covered.len(),
-        mean(&covered),
-        far.len(),
-        mean(&far)
+    let (covered, on, far, off) = common::preview_change(
+        &dir.join(format!("out/preview/final_{last}.png")),
+        &dir.join(format!("out/preview/passes_{last}/mask.png")),
+        &dir.join("capture/plate.png"),
     );
-    assert!(covered.len() > 100 && mean(&covered) > 10.0);
-    assert!(far.len() > 1000 && mean(&far) < 1.0);
+    let size = inlay_io::read_rgb8(&dir.join(format!("out/preview/final_{last}.png"))).unwrap();
+    assert_eq!((size.width as i64, size.height as i64), (w, h), "the preview is the page's size");
+    println!("objects' pixels {covered} (mean change {on:.1}), far pixels {far} (mean change {off:.2})");
+    assert!(covered > 100 && on > 10.0);
+    assert!(far > 1000 && off < 1.0);
     drop(d);
     studio.stop().unwrap();
 }

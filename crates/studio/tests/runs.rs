@@ -57,16 +57,7 @@ fn until_end(rx: &mpsc::Receiver<serde_json::Value>, timeout: Duration) -> Vec<s
 fn a_run_streams_its_stages_and_can_be_stopped() {
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("studio/runs");
     let _ = std::fs::remove_dir_all(&dir);
-    let demo = inlay_pipeline::demo::DemoSettings {
-        out: dir.clone(),
-        spp: Some(4),
-        width: 196,
-        seed: 0,
-        threads: None,
-        frames: 24,
-        real_box: Default::default(),
-        interpolate: None,
-    };
+    let demo = common::demo_settings(dir.clone());
     inlay_pipeline::demo::run(&demo, &inlay_pipeline::Quiet::default()).unwrap();
     let studio = Studio::start(&StudioSettings::new(dir.clone(), 0).unwrap()).unwrap();
     let (port, t) = (studio.port, studio.token.clone());
@@ -149,31 +140,15 @@ fn a_run_streams_its_stages_and_can_be_stopped() {
         sum += n;
         assert_eq!(e["spp"], sum, "{e}");
     }
-    let fin = inlay_io::read_rgb8(&dir.join(last["final"].as_str().unwrap())).unwrap();
-    let plate = inlay_io::read_rgb8(&dir.join("capture/plate.png")).unwrap();
-    let mask = inlay_io::read_rgb8(&dir.join(last["passes"].as_str().unwrap()).join("mask.png")).unwrap();
-    assert_eq!((fin.width, fin.height), (plate.width, plate.height));
-    let diff =
-        |i: usize| (0..3).map(|c| (fin.data[i][c] as f64 - plate.data[i][c] as f64).abs()).sum::<f64>() / 3.0;
-    let (w, h) = (fin.width, fin.height);
-    let covered: Vec<usize> = (0..w * h).filter(|&i| mask.data[i][0] > 128).collect();
-    // Pixels farther than a fifth of the width from every object pixel.
-    let far: Vec<usize> = (0..w * h)
-        .filter(|&i| {
-            let (x, y) = ((i % w) as i64, (i / w) as i64);
-            let r = (w / 5) as i64;
-            !covered.iter().any(|&j| ((j % w) as i64 - x).abs() <= r && ((j / w) as i64 - y).abs() <= r)
-        })
-        .collect();
-    let mean = |v: &[usize]| v.iter().map(|&i| diff(i)).sum::<f64>() / v.len().max(1) as f64;
-    println!(
-        "objects' pixels {} (mean change {:.1} levels), far pixels {} (mean change {:.2})",
-        covered.len(),
-        mean(&covered),
-        far.len(),
-        mean(&far)
+    let (covered, on, far, off) = common::preview_change(
+        &dir.join(last["final"].as_str().unwrap()),
+        &dir.join(last["passes"].as_str().unwrap()).join("mask.png"),
+        &dir.join("capture/plate.png"),
     );
-    assert!(covered.len() > 100 && mean(&covered) > 10.0);
-    assert!(far.len() > 1000 && mean(&far) < 1.0);
+    println!(
+        "objects' pixels {covered} (mean change {on:.1} levels), far pixels {far} (mean change {off:.2})"
+    );
+    assert!(covered > 100 && on > 10.0);
+    assert!(far > 1000 && off < 1.0);
     studio.stop().unwrap();
 }

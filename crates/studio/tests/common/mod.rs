@@ -103,17 +103,7 @@ pub fn demo(name: &str) -> PathBuf {
     let source = MADE.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("studio").join("demo_source");
         let _ = std::fs::remove_dir_all(&dir);
-        let demo = inlay_pipeline::demo::DemoSettings {
-            out: dir.clone(),
-            spp: Some(4),
-            width: 196,
-            seed: 0,
-            threads: None,
-            frames: 24,
-            real_box: Default::default(),
-            interpolate: None,
-        };
-        inlay_pipeline::demo::run(&demo, &inlay_pipeline::Quiet::default()).unwrap();
+        inlay_pipeline::demo::run(&demo_settings(dir.clone()), &inlay_pipeline::Quiet::default()).unwrap();
         dir
     });
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("studio").join(name);
@@ -132,4 +122,41 @@ fn copy_tree(from: &Path, to: &Path) {
             std::fs::copy(&src, &dst).unwrap();
         }
     }
+}
+
+/// The demo shoot the studio tests use, into `out`: 196 pixels, 4 spp, seed 0.
+pub fn demo_settings(out: PathBuf) -> inlay_pipeline::demo::DemoSettings {
+    inlay_pipeline::demo::DemoSettings {
+        out,
+        spp: Some(4),
+        width: 196,
+        seed: 0,
+        threads: None,
+        frames: 24,
+        real_box: Default::default(),
+        interpolate: None,
+    }
+}
+
+/// How a preview's final (8-bit) differs from the plate, in code values averaged over the
+/// channels: (pixels its mask covers, their mean change, pixels farther than a fifth of the
+/// width from every covered one, their mean change).
+pub fn preview_change(fin: &Path, mask: &Path, plate: &Path) -> (usize, f64, usize, f64) {
+    let fin = inlay_io::read_rgb8(fin).unwrap();
+    let mask = inlay_io::read_rgb8(mask).unwrap();
+    let plate = inlay_io::read_rgb8(plate).unwrap();
+    assert_eq!((fin.width, fin.height), (plate.width, plate.height));
+    let diff =
+        |i: usize| (0..3).map(|c| (fin.data[i][c] as f64 - plate.data[i][c] as f64).abs()).sum::<f64>() / 3.0;
+    let (w, h) = (fin.width, fin.height);
+    let covered: Vec<usize> = (0..w * h).filter(|&i| mask.data[i][0] > 128).collect();
+    let r = (w / 5) as i64;
+    let far: Vec<usize> = (0..w * h)
+        .filter(|&i| {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            !covered.iter().any(|&j| ((j % w) as i64 - x).abs() <= r && ((j / w) as i64 - y).abs() <= r)
+        })
+        .collect();
+    let mean = |v: &[usize]| v.iter().map(|&i| diff(i)).sum::<f64>() / v.len().max(1) as f64;
+    (covered.len(), mean(&covered), far.len(), mean(&far))
 }
