@@ -5,7 +5,7 @@
 //! surface. A pixel whose surface the source did not see (a disocclusion), saw at a
 //! discontinuity, or may not be reused has no footprint and must be rendered.
 
-use inlay_core::glam::{DVec3, Vec3};
+use inlay_core::glam::{DMat3, DVec3, Vec3};
 use inlay_core::{Image, PinholeCamera};
 use rayon::prelude::*;
 
@@ -119,63 +119,104 @@ impl Footprint {
 const MIN_ACCEPTED_WEIGHT: f32 = 0.5;
 
 /// For each pixel of `target`, its footprint in `source` among the source pixels `usable`
-/// selects: the bilinear neighbours of the surface point's projection that saw the same
-/// surface (within [`PLANE_TOLERANCE_PX`] footprints of its tangent plane), renormalised, or
-/// `None` when fewer than half the weight did (the point was hidden, outside the source's
-/// image, or seen only at unusable pixels). Environment pixels reproject by direction.
+/// selects ([`Reprojection::footprint`]).
 pub fn footprints(target: &SurfaceView, source: &SurfaceView, usable: &[bool]) -> Vec<Option<Footprint>> {
-    let (w, h) = (target.width(), target.height());
-    let (sw, sh) = (source.width(), source.height());
-    let src_r = source.camera.camera_from_world_rotation();
-    let (target_optics, (sc, sf)) = (target.optics(), source.optics());
-    (0..w * h)
-        .into_par_iter()
-        .map(|i| {
-            let p = target.position[i].as_dvec3();
-            let q = if target.hit(i) {
-                source.camera.project_pinhole(p)?
-            } else {
-                // A direction: where the source's camera sees it (translation does not matter).
-                let d = src_r * p;
-                if d.z <= 0.0 {
-                    return None;
-                }
-                source.camera.pixel_from_normalized(inlay_core::glam::DVec2::new(d.x / d.z, d.y / d.z))
-            };
-            if !(q.x >= 0.0 && q.y >= 0.0 && q.x <= (sw - 1) as f64 && q.y <= (sh - 1) as f64) {
-                return None;
-            }
-            let (x0, y0) = ((q.x.floor() as usize).min(sw - 1), (q.y.floor() as usize).min(sh - 1));
-            let (x1, y1) = ((x0 + 1).min(sw - 1), (y0 + 1).min(sh - 1));
-            let (fx, fy) = ((q.x - x0 as f64) as f32, (q.y - y0 as f64) as f32);
-            let corners = [
-                (y0 * sw + x0, (1.0 - fx) * (1.0 - fy)),
-                (y0 * sw + x1, fx * (1.0 - fy)),
-                (y1 * sw + x0, (1.0 - fx) * fy),
-                (y1 * sw + x1, fx * fy),
-            ];
-            let tol = if target.hit(i) {
-                PLANE_TOLERANCE_PX * target.footprint(i, target_optics).max((p - sc).length() / sf)
-            } else {
-                0.0
-            };
-            let mut fp = Footprint { pixels: [corners[0].0 as u32; 4], weights: [0.0; 4] };
-            let mut sum = 0.0;
-            for (k, &(j, wgt)) in corners.iter().enumerate() {
-                fp.pixels[k] = j as u32;
-                if wgt > 0.0 && usable[j] && target.same_surface(i, source.position[j], source.normal[j], tol)
-                {
-                    fp.weights[k] = wgt;
-                    sum += wgt;
-                }
-            }
-            if sum < MIN_ACCEPTED_WEIGHT {
-                return None;
-            }
-            fp.weights.iter_mut().for_each(|v| *v /= sum);
-            Some(fp)
+    let r = Reprojection::new(target, source, usable);
+    (0..target.width() * target.height()).into_par_iter().map(|i| r.footprint(i)).collect()
+}
+
+/// The reprojection of a target view's pixels into a source view, its projection taken apart
+/// once.
+pub struct Reprojection<'a> {
+    target: &'a SurfaceView<'a>,
+    source: &'a SurfaceView<'a>,
+    usable: &'a [bool],
+    /// The source's camera_from_world rotation and translation.
+    source_r: DMat3,
+    source_t: DVec3,
+    /// The source's intrinsics.
+    k: [[f64; 3]; 3],
+    target_optics: (DVec3, f64),
+    source_optics: (DVec3, f64),
+}
+
+impl<'a> Reprojection<'a> {
+    /// The reprojection of `target`'s pixels into `source`, which may lend the pixels `usable`
+    /// selects.
+    pub fn new(target: &'a SurfaceView<'a>, source: &'a SurfaceView<'a>, usable: &'a [bool]) -> Self {
+        Self {
+            target,
+            source,
+            usable,
+            source_r: source.camera.camera_from_world_rotation(),
+            source_t: source.camera.camera_from_world_translation(),
+            k: source.camera.k,
+            target_optics: target.optics(),
+            source_optics: source.optics(),
+        }
+    }
+
+    /// Pixel coordinates of a camera-frame point or direction, in front of the camera.
+    #[inline]
+    fn pixel(&self, d: DVec3) -> Option<(f64, f64)> {
+        let k = &self.k;
+        (d.z > 0.0).then(|| {
+            let (nx, ny) = (d.x / d.z, d.y / d.z);
+            (k[0][0] * nx + k[0][1] * ny + k[0][2], k[1][1] * ny + k[1][2])
         })
-        .collect()
+    }
+
+    /// Target pixel `i`'s footprint: the bilinear neighbours of its surface point's projection
+    /// that saw the same surface (within [`PLANE_TOLERANCE_PX`] footprints of its tangent
+    /// plane) and are usable, renormalised, or `None` when fewer than half the weight did (the
+    /// point was hidden, outside the source's image, or seen only at unusable pixels).
+    /// Environment pixels reproject by direction.
+    pub fn footprint(&self, i: usize) -> Option<Footprint> {
+        let (target, source) = (self.target, self.source);
+        let (sw, sh) = (source.width(), source.height());
+        let p = target.position[i].as_dvec3();
+        // A direction reprojects by the rotation alone (translation does not matter).
+        let (qx, qy) = if target.hit(i) {
+            self.pixel(self.source_r * p + self.source_t)?
+        } else {
+            self.pixel(self.source_r * p)?
+        };
+        if !(qx >= 0.0 && qy >= 0.0 && qx <= (sw - 1) as f64 && qy <= (sh - 1) as f64) {
+            return None;
+        }
+        let (x0, y0) = ((qx.floor() as usize).min(sw - 1), (qy.floor() as usize).min(sh - 1));
+        let (x1, y1) = ((x0 + 1).min(sw - 1), (y0 + 1).min(sh - 1));
+        let (fx, fy) = ((qx - x0 as f64) as f32, (qy - y0 as f64) as f32);
+        let corners = [
+            (y0 * sw + x0, (1.0 - fx) * (1.0 - fy)),
+            (y0 * sw + x1, fx * (1.0 - fy)),
+            (y1 * sw + x0, (1.0 - fx) * fy),
+            (y1 * sw + x1, fx * fy),
+        ];
+        let tol = if target.hit(i) {
+            let (sc, sf) = self.source_optics;
+            PLANE_TOLERANCE_PX * target.footprint(i, self.target_optics).max((p - sc).length() / sf)
+        } else {
+            0.0
+        };
+        let mut fp = Footprint { pixels: [corners[0].0 as u32; 4], weights: [0.0; 4] };
+        let mut sum = 0.0;
+        for (k, &(j, wgt)) in corners.iter().enumerate() {
+            fp.pixels[k] = j as u32;
+            if wgt > 0.0
+                && self.usable[j]
+                && target.same_surface(i, source.position[j], source.normal[j], tol)
+            {
+                fp.weights[k] = wgt;
+                sum += wgt;
+            }
+        }
+        if sum < MIN_ACCEPTED_WEIGHT {
+            return None;
+        }
+        fp.weights.iter_mut().for_each(|v| *v /= sum);
+        Some(fp)
+    }
 }
 
 #[cfg(test)]

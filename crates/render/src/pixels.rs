@@ -1,7 +1,7 @@
 //! Pixels: the tile size, pixel regions, and the camera sample and ray of a pixel (shared by
 //! the tile loop and the splitting pilot, below both).
 
-use glam::Vec3;
+use glam::{Mat3, Vec3};
 
 use crate::geometry::RenderScene;
 use crate::math::Ray;
@@ -40,14 +40,32 @@ pub(crate) fn camera_sample(
 /// (where a moving camera is then).
 #[inline(always)]
 pub(crate) fn camera_ray(scene: &RenderScene, px: f64, py: f64, time: f32) -> Ray {
+    camera_ray_posed(scene, camera_pose(scene, time), px, py, time)
+}
+
+/// The camera's rotation (world from camera) and centre at `time`.
+#[inline(always)]
+pub(crate) fn camera_pose(scene: &RenderScene, time: f32) -> (Mat3, Vec3) {
+    match &scene.camera_motion {
+        Some(m) => m.at(time),
+        None => (scene.camera_world_from_camera, scene.camera_center),
+    }
+}
+
+/// [`camera_ray`] with the camera's pose at `time` given ([`camera_pose`]): rays at one time
+/// share it.
+#[inline(always)]
+pub(crate) fn camera_ray_posed(
+    scene: &RenderScene,
+    (world_from_camera, center): (Mat3, Vec3),
+    px: f64,
+    py: f64,
+    time: f32,
+) -> Ray {
     // K⁻¹ applied with the reciprocals precomputed (CameraMotion keeps K fixed).
     let k = &scene.pixel_to_camera;
     let y = (py as f32 - k.cy) * k.inv_fy;
     let x = (px as f32 - k.cx - k.skew * y) * k.inv_fx;
     let local = Vec3::new(x, y, 1.0);
-    let (world_from_camera, center) = match &scene.camera_motion {
-        Some(m) => m.at(time),
-        None => (scene.camera_world_from_camera, scene.camera_center),
-    };
     Ray { o: center, d: (world_from_camera * local).normalize(), time }
 }

@@ -368,8 +368,8 @@ pub(crate) fn trace_sample(
         if touched || d.retrace_all {
             let mut sampler = pixel.sample(i);
             sampler.next_4d();
-            let (ll, lfirst, _) =
-                d.local.li::<2>(camera_ray(&d.local, px, py, time), &mut sampler, None, split);
+            // The local scene has the full scene's camera: the same ray.
+            let (ll, lfirst, _) = d.local.li::<2>(ray, &mut sampler, None, split);
             (ll, lfirst)
         } else {
             (l, first)

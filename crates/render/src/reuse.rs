@@ -7,13 +7,13 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use glam::{Vec2, Vec3};
+use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::envlight::EnvLight;
 use crate::geometry::RenderScene;
 use crate::math::{Frame, Ray};
-use crate::pixels::camera_ray;
+use crate::pixels::{camera_pose, camera_ray_posed};
 use crate::render::{in_pool, RenderError};
 use crate::sampler::PixelSampler;
 use crate::sampling::cosine_hemisphere;
@@ -76,13 +76,14 @@ type CentreHit = (Vec3, Vec3, f32, i32, bool);
 pub fn surfaces(scene: &RenderScene, threads: Option<usize>) -> Result<Surfaces, RenderError> {
     let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
     let time = mid_time(scene);
+    let pose = camera_pose(scene, time);
     let rows: Vec<Vec<CentreHit>> = in_pool(threads, || {
         (0..h)
             .into_par_iter()
             .map(|y| {
                 (0..w)
                     .map(|x| {
-                        let ray = camera_ray(scene, x as f64, y as f64, time);
+                        let ray = camera_ray_posed(scene, pose, x as f64, y as f64, time);
                         match scene.intersect(&ray, f32::INFINITY) {
                             None => (ray.d, Vec3::ZERO, f32::INFINITY, NO_SURFACE, false),
                             Some((t, prim)) => {
@@ -241,7 +242,14 @@ pub fn moving_influence(
             (cosine_hemisphere(Vec2::new(u[0], u[1])), lights.time0 + lights.shutter * u[3])
         })
         .collect();
-    let sets = Sets { bounds, moving, lights: lights_set, hemisphere: hemi_set };
+    let n = opts.camera_rays.max(2);
+    let camera = (0..n)
+        .map(|k| {
+            let time = lights.time0 + lights.shutter * k as f32 / (n - 1) as f32;
+            (camera_pose(lights, time), time)
+        })
+        .collect();
+    let sets = Sets { bounds, moving, lights: lights_set, hemisphere: hemi_set, camera };
     // Shadows and reflections vary slowly: they are estimated at the surface of each
     // block's first pixel (about BLOCKS_ACROSS blocks across the image), where the moving
     // objects are seen at every pixel.
@@ -272,7 +280,7 @@ pub fn moving_influence(
             .into_par_iter()
             .map(|i| {
                 let (x, y) = (i % w, i / w);
-                if seen(lights, at, &sets, opts, x, y) {
+                if seen(lights, at, &sets, x, y) {
                     1.0
                 } else if at.hit(i) {
                     lit[(y / coarse) * bw + x / coarse]
@@ -294,29 +302,22 @@ struct Sets<'a> {
     lights: Vec<(Vec3, f32, f32)>,
     /// Direction about +Z, time.
     hemisphere: Vec<(Vec3, f32)>,
+    /// The camera's pose at each time of [`seen`]'s rays over the exposure.
+    camera: Vec<((Mat3, Vec3), f32)>,
 }
 
 /// Whether a moving object is seen in pixel (x, y): at its centre in the middle of the
 /// exposure (the surfaces pass), or by the centre's rays at the exposure's start and end that
 /// meet one before the surface the centre sees (the caller grows the set by a pixel for what
 /// covers the pixel's edge).
-fn seen(
-    lights: &RenderScene,
-    at: &Surfaces,
-    sets: &Sets,
-    opts: &InfluenceOptions,
-    x: usize,
-    y: usize,
-) -> bool {
+fn seen(lights: &RenderScene, at: &Surfaces, sets: &Sets, x: usize, y: usize) -> bool {
     let i = y * lights.camera.width as usize + x;
     if moves(sets, at.object[i]) {
         return true;
     }
     let t_seen = at.distance[i] * 1.02;
-    let n = opts.camera_rays.max(2);
-    (0..n).any(|k| {
-        let time = lights.time0 + lights.shutter * k as f32 / (n - 1) as f32;
-        let ray = camera_ray(lights, x as f64, y as f64, time);
+    sets.camera.iter().any(|&(pose, time)| {
+        let ray = camera_ray_posed(lights, pose, x as f64, y as f64, time);
         meets_bounds(&sets.bounds, ray.o, ray.d, t_seen) && meets_moving(lights, sets, &ray, t_seen)
     })
 }

@@ -18,7 +18,7 @@
 
 use std::time::Instant;
 
-use inlay_composite::reproject::{discontinuities, footprints, Footprint, SurfaceView};
+use inlay_composite::reproject::{discontinuities, Footprint, Reprojection, SurfaceView};
 use inlay_core::{Image, Rgb};
 use inlay_render::reuse::{moving_influence, surfaces, InfluenceOptions, Surfaces};
 use inlay_render::split::SplitMap;
@@ -29,12 +29,15 @@ use crate::{Observer, Result};
 
 /// A pixel whose radiance the moving objects change by more than this share (the influence
 /// estimate averaged over [`INFLUENCE_BOX_PX`]²) is rendered. Measured on `demo --video`
-/// (320 px, 24 frames, K = 4): 1 %, 3 %, 5 % and 10 % give the same final-vs-truth error
-/// (0.00960, 0.00957, 0.00956, 0.00955; 0.00961 rendering every frame), since a change this
-/// small is below a 16-spp render's own noise there, and render 49 %, 37 %, 34 % and 31 % of
-/// the sequence's pixels.
-const INFLUENCE_THRESHOLD: f32 = 0.1;
-/// The square the influence estimate is averaged over (it is estimated per 4×4 block).
+/// (640 px, 24 frames, K = 4; 2026-12-21): 0.1, 0.2 and 0.3 give a final-vs-truth error of
+/// 0.00948, 0.00954 and 0.00966 (0.00953 rendering every frame; where the objects change the
+/// image 0.02544, 0.02560, 0.02597 against 0.02547), a change this small being below a
+/// 16-spp render's own noise there, and render 6.7 %, 5.1 % and 4.6 % of the in-between
+/// frames' pixels (with a pixel's margin around all of it; with the margin only where the
+/// objects are seen, as below, 0.2 gives 0.00956, 0.02567 and 4.8 %).
+const INFLUENCE_THRESHOLD: f32 = 0.2;
+/// The square the influence estimate is averaged over (shadows and reflections are estimated
+/// per block of about 1/80 of the width).
 const INFLUENCE_BOX_PX: usize = 5;
 
 /// Which of the scene's objects move: an animation, or a mesh per frame (`per_frame`, by
@@ -82,11 +85,10 @@ pub(super) fn analyse(
     let (w, h) = (s.camera.width as usize, s.camera.height as usize);
     let smooth = box_mean(&influence, w, h, INFLUENCE_BOX_PX / 2);
     let edges = discontinuities(&view(&s));
-    let influenced: Vec<bool> =
-        (0..w * h).map(|i| smooth[i] > INFLUENCE_THRESHOLD || influence[i] >= 1.0).collect();
-    // One pixel more around what the moving objects change: motion blur and the pixel filter
-    // reach over it.
-    let grown = dilate(&influenced, w, h);
+    // One pixel more around where the moving objects are seen: motion blur and the pixel
+    // filter reach over it (the smoothed shadows and reflections need no margin).
+    let seen = dilate(&influence.iter().map(|&v| v >= 1.0).collect::<Vec<_>>(), w, h);
+    let grown: Vec<bool> = (0..w * h).map(|i| seen[i] || smooth[i] > INFLUENCE_THRESHOLD).collect();
     let own = (0..w * h).map(|i| grown[i] || s.view_dependent[i]).collect();
     Ok(Analysis { surfaces: s, own, edges, seconds: t0.elapsed().as_secs_f64() })
 }
@@ -205,9 +207,9 @@ pub(super) fn plan(frame: u32, analysis: &mut Analysis, prev: &Key, next: Option
     let t0 = Instant::now();
     let target = view(&analysis.surfaces);
     let (w, h) = (analysis.surfaces.camera.width as usize, analysis.surfaces.camera.height as usize);
-    let from = |k: &Key| footprints(&target, &view(&k.analysis.surfaces), &k.usable);
-    let fp_prev = from(prev);
-    let fp_next = next.map(from);
+    let (prev_view, next_view) = (view(&prev.analysis.surfaces), next.map(|k| view(&k.analysis.surfaces)));
+    let from_prev = Reprojection::new(&target, &prev_view, &prev.usable);
+    let from_next = next.zip(next_view.as_ref()).map(|(k, v)| Reprojection::new(&target, v, &k.usable));
     // Nearer keys weigh more (linear in time).
     let (w_prev, w_next) = match next {
         Some(n) => {
@@ -219,8 +221,12 @@ pub(super) fn plan(frame: u32, analysis: &mut Analysis, prev: &Key, next: Option
     let (render, sources): (Vec<bool>, Vec<Sources>) = (0..w * h)
         .into_par_iter()
         .map(|i| {
-            let a = fp_prev[i].map(|f| (f, w_prev));
-            let b = fp_next.as_ref().and_then(|v| v[i]).map(|f| (f, w_next));
+            // A pixel the frame renders anyway needs no footprint.
+            if analysis.own[i] {
+                return (true, [None, None]);
+            }
+            let a = from_prev.footprint(i).map(|f| (f, w_prev));
+            let b = from_next.as_ref().and_then(|r| r.footprint(i)).map(|f| (f, w_next));
             let (a, b) = match (a, b) {
                 (Some(a), Some(b)) => (Some(a), Some(b)),
                 // One key alone carries all the weight.
@@ -236,7 +242,7 @@ pub(super) fn plan(frame: u32, analysis: &mut Analysis, prev: &Key, next: Option
                         (0..4).all(|t| fp.weights[t] == 0.0 || unchanged(&k.layers, fp.pixels[t] as usize))
                     })
                 });
-            (analysis.own[i] || (a.is_none() && b.is_none()) || !edge_ok, [a, b])
+            ((a.is_none() && b.is_none()) || !edge_ok, [a, b])
         })
         .unzip();
     analysis.seconds += t0.elapsed().as_secs_f64();
