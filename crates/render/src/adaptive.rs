@@ -116,6 +116,9 @@ pub fn render_differential_adaptive(
 ) -> Result<(Passes, Passes, Vec<u32>), RenderError> {
     let (w, h) = (scene.full.camera.width as usize, scene.full.camera.height as usize);
     let region = crate::render::checked_region(opts, w, h)?;
+    if opts.local_pixels.is_some() {
+        return Err(RenderError::AdaptiveLocalPixels);
+    }
     // With a pixel selection: the selected pixels of the region, and (for pass 1's
     // neighbourhoods) those within a pixel of one.
     let selected = |x: usize, y: usize| {

@@ -46,6 +46,12 @@ pub struct RenderOptions<'a> {
     /// after an earlier pass's, so that the passes' means, weighted by their counts, are the
     /// mean of one render of all their samples.
     pub first_sample: u32,
+    /// With a differential render: the pixels whose local layer is rendered too (None: every
+    /// rendered pixel). The others trace the full scene alone (their full layer equals a
+    /// differential render's) and leave their local passes empty, for a caller that has the
+    /// local layer there already. A fixed-count render's option: an adaptive render needs
+    /// both layers to measure its noise and refuses it.
+    pub local_pixels: Option<&'a [bool]>,
 }
 
 impl Default for RenderOptions<'_> {
@@ -62,6 +68,7 @@ impl Default for RenderOptions<'_> {
             pixels: None,
             splits: None,
             first_sample: 0,
+            local_pixels: None,
         }
     }
 }
@@ -78,6 +85,11 @@ pub enum RenderError {
     /// The pixel selection does not cover the image.
     #[error("the pixel selection has {0} entries, but the {1}x{2} image has {3} pixels")]
     Pixels(usize, usize, usize, usize),
+    /// An adaptive render was asked to leave local layers out.
+    #[error(
+        "an adaptive render measures its noise on both layers: it cannot leave a pixel's local layer out"
+    )]
+    AdaptiveLocalPixels,
     /// The image or the sample count exceeds a resource limit.
     #[error(transparent)]
     Limit(#[from] inlay_core::LimitExceeded),
@@ -90,7 +102,7 @@ pub(crate) fn checked_region(opts: &RenderOptions, w: usize, h: usize) -> Result
     if region.x1 > w || region.y1 > h || region.x0 >= region.x1 || region.y0 >= region.y1 {
         return Err(RenderError::Region(region, w, h));
     }
-    if let Some(p) = opts.pixels {
+    for p in [opts.pixels, opts.local_pixels].into_iter().flatten() {
         if p.len() != w * h {
             return Err(RenderError::Pixels(p.len(), w, h, w * h));
         }
@@ -318,6 +330,8 @@ fn render_tile(
             let split = splits.at(x, y);
             let pixel = PixelSampler::new(opts.seed, x as u32, y as u32, opts.frame);
             if diff.is_some() {
+                // The full scene alone where the caller has the local layer.
+                let diff = diff.filter(|_| opts.local_pixels.is_none_or(|p| p[y * w + x]));
                 for i in opts.first_sample..opts.first_sample + opts.spp {
                     let (l, first, local) = trace_sample(scene, diff, &pixel, x, y, i, split);
                     sums.add(l, &first);

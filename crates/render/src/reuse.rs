@@ -72,6 +72,22 @@ fn camera_at(scene: &RenderScene, time: f32) -> inlay_core::PinholeCamera {
 /// view-dependent.
 type CentreHit = (Vec3, Vec3, f32, i32, bool);
 
+/// What the ray through pixel (x, y)'s centre sees, the camera's `pose` at `time` given.
+#[inline]
+fn centre_hit(scene: &RenderScene, pose: (Mat3, Vec3), time: f32, x: usize, y: usize) -> CentreHit {
+    let ray = camera_ray_posed(scene, pose, x as f64, y as f64, time);
+    match scene.intersect(&ray, f32::INFINITY) {
+        None => (ray.d, Vec3::ZERO, f32::INFINITY, NO_SURFACE, false),
+        Some((t, prim)) => {
+            let hit = scene.surface(&ray, t, prim);
+            let m = scene.material(hit.material);
+            let n = if hit.ng.dot(ray.d) > 0.0 { -hit.ng } else { hit.ng };
+            let view = m.has_glossy() || m.is_delta() || m.is_transmissive();
+            (hit.p, n, t, hit.object, view)
+        }
+    }
+}
+
 /// Traces one ray through each pixel's centre at the middle of the exposure.
 pub fn surfaces(scene: &RenderScene, threads: Option<usize>) -> Result<Surfaces, RenderError> {
     let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
@@ -80,23 +96,7 @@ pub fn surfaces(scene: &RenderScene, threads: Option<usize>) -> Result<Surfaces,
     let rows: Vec<Vec<CentreHit>> = in_pool(threads, || {
         (0..h)
             .into_par_iter()
-            .map(|y| {
-                (0..w)
-                    .map(|x| {
-                        let ray = camera_ray_posed(scene, pose, x as f64, y as f64, time);
-                        match scene.intersect(&ray, f32::INFINITY) {
-                            None => (ray.d, Vec3::ZERO, f32::INFINITY, NO_SURFACE, false),
-                            Some((t, prim)) => {
-                                let hit = scene.surface(&ray, t, prim);
-                                let m = scene.material(hit.material);
-                                let n = if hit.ng.dot(ray.d) > 0.0 { -hit.ng } else { hit.ng };
-                                let view = m.has_glossy() || m.is_delta() || m.is_transmissive();
-                                (hit.p, n, t, hit.object, view)
-                            }
-                        }
-                    })
-                    .collect()
-            })
+            .map(|y| (0..w).map(|x| centre_hit(scene, pose, time, x, y)).collect())
             .collect()
     })?;
     let mut s = Surfaces {
@@ -113,6 +113,34 @@ pub fn surfaces(scene: &RenderScene, threads: Option<usize>) -> Result<Surfaces,
         s.distance.push(t);
         s.object.push(o);
         s.view_dependent.push(v);
+    }
+    Ok(s)
+}
+
+/// The surfaces `local` (a differential render's local scene, the full scene without its
+/// synthetic objects) shows at the pixel centres, from the full scene's `full`: the pixels
+/// `cast` selects are traced again in `local`, the others keep `full`'s surface (where the
+/// full scene shows no synthetic object the two agree).
+pub fn local_surfaces(
+    local: &RenderScene,
+    full: &Surfaces,
+    cast: &[bool],
+    threads: Option<usize>,
+) -> Result<Surfaces, RenderError> {
+    let w = local.camera.width as usize;
+    let time = mid_time(local);
+    let pose = camera_pose(local, time);
+    let picked: Vec<usize> = (0..cast.len()).filter(|&i| cast[i]).collect();
+    let hits: Vec<CentreHit> = in_pool(threads, || {
+        picked.par_iter().map(|&i| centre_hit(local, pose, time, i % w, i / w)).collect()
+    })?;
+    let mut s = full.clone();
+    for (&i, (p, n, t, o, v)) in picked.iter().zip(hits) {
+        s.position[i] = p;
+        s.normal[i] = n;
+        s.distance[i] = t;
+        s.object[i] = o;
+        s.view_dependent[i] = v;
     }
     Ok(s)
 }
@@ -135,8 +163,11 @@ pub struct InfluenceOptions {
 }
 
 impl Default for InfluenceOptions {
+    /// 64 light and 64 hemisphere directions: on `demo --video` (640 px, 24 frames, K = 4,
+    /// 2026-12-21) they render the same 4.8 % of the in-between frames' pixels as 128 each, at
+    /// a final-vs-truth error of 0.00957 against 0.00956.
     fn default() -> Self {
-        Self { camera_rays: 2, light_samples: 128, hemisphere_samples: 128, seed: 0, frame: 0 }
+        Self { camera_rays: 2, light_samples: 64, hemisphere_samples: 64, seed: 0, frame: 0 }
     }
 }
 

@@ -5,7 +5,7 @@
 
 mod common;
 
-use inlay_render::reuse::{moving_influence, surfaces, InfluenceOptions};
+use inlay_render::reuse::{local_surfaces, moving_influence, surfaces, InfluenceOptions, NO_SURFACE};
 use inlay_render::{
     render, render_differential, render_differential_adaptive, AdaptiveOptions, DifferentialScene,
     RenderOptions, RenderScene, Visibility,
@@ -75,6 +75,38 @@ fn selected_pixels_equal_a_whole_render_and_the_rest_stay_zero() {
         &adaptive,
     )
     .unwrap();
+    // The local layer left out where the caller has it: the full layer is unchanged, the local
+    // passes are empty there; an adaptive render refuses it.
+    let with_local: Vec<bool> = (0..w * h).map(|i| pixels[i] && (i % w) < 25).collect();
+    let (qf, ql) = render_differential(
+        &ds,
+        &RenderOptions {
+            spp: 8,
+            seed: 5,
+            pixels: Some(&pixels),
+            local_pixels: Some(&with_local),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut left_out = 0;
+    for i in (0..w * h).filter(|&i| pixels[i]) {
+        assert_eq!(qf.beauty[i].to_array(), wf.beauty[i].to_array(), "full layer, pixel {i}");
+        assert_eq!(qf.mask[i], wf.mask[i]);
+        if with_local[i] {
+            assert_eq!(ql.beauty[i].to_array(), wl.beauty[i].to_array(), "local layer, pixel {i}");
+        } else {
+            assert_eq!((ql.beauty[i], ql.alpha[i]), (glam::Vec3::ZERO, 0.0), "local left out, pixel {i}");
+            left_out += (wl.beauty[i] != glam::Vec3::ZERO) as usize;
+        }
+    }
+    assert!(left_out > 100, "pixels whose local layer was left out: {left_out}");
+    let refused = render_differential_adaptive(
+        &ds,
+        &RenderOptions { spp: 16, seed: 5, local_pixels: Some(&with_local), ..Default::default() },
+        &adaptive,
+    );
+    assert!(matches!(refused, Err(inlay_render::RenderError::AdaptiveLocalPixels)));
     let mut nonzero = 0;
     for i in 0..w * h {
         let pairs = [
@@ -119,6 +151,23 @@ fn surfaces_and_the_moving_objects_influence_know_the_answer() {
     assert!(ground.iter().all(|&i| at.position[i].z.abs() < 1e-4 && (at.normal[i].z - 1.0).abs() < 1e-5));
     assert!((0..w * h).any(|i| at.object[i] == 1 && at.view_dependent[i]));
     assert!((0..w * h).all(|i| at.object[i] != 0 || !at.view_dependent[i]));
+    // Without the synthetic objects: where they were seen the ground behind them (or the sky),
+    // elsewhere the same surfaces.
+    let ds = DifferentialScene::build(&s);
+    let on_object: Vec<bool> = at.object.iter().map(|&o| o >= 0).collect();
+    let local = local_surfaces(&ds.local, &at, &on_object, None).unwrap();
+    let behind = (0..w * h).filter(|&i| on_object[i]).collect::<Vec<_>>();
+    assert!(behind.len() > 100, "object pixels {}", behind.len());
+    for &i in &behind {
+        assert!(local.object[i] == NO_SURFACE || local.object[i] == -1, "pixel {i}: {}", local.object[i]);
+        assert!(local.distance[i] > at.distance[i], "pixel {i}: the ground lies behind the object");
+        if local.hit(i) {
+            assert!(local.position[i].z.abs() < 1e-4 && !local.view_dependent[i]);
+        }
+    }
+    for i in (0..w * h).filter(|&i| !on_object[i]) {
+        assert_eq!((local.position[i], local.object[i]), (at.position[i], at.object[i]));
+    }
 
     // Object 1 moves (as far as the estimate is told).
     let moving = [false, true];

@@ -37,7 +37,7 @@ fn render_one(
 ) -> Result<(Passes, f64)> {
     let rs = RenderScene::build_frame(scene, visibility, frame as i64);
     let fp = match checkpoint {
-        Some(_) => fingerprint(what, scene, scene_path, frame, None, None, None, None, 0)?,
+        Some(_) => fingerprint(what, scene, scene_path, frame, None, None, None, None, None, 0)?,
         None => crate::checkpoint::Fingerprint::new(what),
     };
     let (passes, secs) = crate::checkpoint::with_checkpoint(
@@ -83,7 +83,7 @@ fn render_layers(
     scene_path: &Path,
     reuse: Reuse<'_>,
 ) -> Result<(Passes, Passes, f64, f64)> {
-    let Reuse { scene: prebuilt, pixels, splits, first_sample } = reuse;
+    let Reuse { scene: prebuilt, pixels, local_pixels, splits, first_sample } = reuse;
     let mut ds =
         prebuilt.unwrap_or_else(|| inlay_render::DifferentialScene::build_frame(scene, frame as i64));
     if let Some((plate, scale)) = plate_light {
@@ -99,6 +99,7 @@ fn render_layers(
             region,
             plate_light,
             pixels,
+            local_pixels,
             splits,
             first_sample,
         )?,
@@ -120,6 +121,7 @@ fn render_layers(
                 region,
                 checkpoint,
                 pixels,
+                local_pixels,
                 splits,
                 first_sample,
             };
@@ -139,7 +141,8 @@ fn render_layers(
 
 /// What a frame's render (`work`: its layers, the unit-albedo ground) depends on, for its checkpoint: the scene file and the files
 /// it refers to, the frame's scene and camera (keys included), the render settings, the
-/// region, the pixels rendered, the splitting factors and the first sample's index (a
+/// region, the pixels rendered (and those of them with the local layer), the splitting
+/// factors and the first sample's index (a
 /// progressive pass), and the plate when it lights proxies.
 #[allow(clippy::too_many_arguments)]
 fn fingerprint(
@@ -150,6 +153,7 @@ fn fingerprint(
     region: Option<inlay_render::Region>,
     plate_light: Option<(&Image<Rgb>, f32)>,
     pixels: Option<&[bool]>,
+    local_pixels: Option<&[bool]>,
     splits: Option<&inlay_render::split::SplitMap>,
     first_sample: u32,
 ) -> Result<crate::checkpoint::Fingerprint> {
@@ -177,6 +181,10 @@ fn fingerprint(
     if let Some(p) = pixels {
         let bytes: Vec<u8> = p.iter().map(|&b| b as u8).collect();
         fp.bytes("the pixels rendered", &bytes);
+    }
+    if let Some(p) = local_pixels {
+        let bytes: Vec<u8> = p.iter().map(|&b| b as u8).collect();
+        fp.bytes("the pixels whose local layer is rendered", &bytes);
     }
     if let Some(m) = splits {
         fp.bytes("the splitting factors", m.factors());
@@ -517,6 +525,8 @@ pub(super) struct Reuse<'a> {
     pub(super) scene: Option<inlay_render::DifferentialScene>,
     /// Render only these pixels.
     pub(super) pixels: Option<&'a [bool]>,
+    /// Of those, render the local layer only at these (the caller has the others').
+    pub(super) local_pixels: Option<&'a [bool]>,
     /// The splitting factors to use (a key's, lent to the frames after it).
     pub(super) splits: Option<&'a inlay_render::split::SplitMap>,
     /// The first sample's index (a progressive render's later pass).

@@ -14,13 +14,17 @@
 //!
 //! A rendered pixel takes the sample streams a full render gives it, with the nearer key's
 //! splitting factors (its pilot need not run again); a reprojected one blends the two keys,
-//! weighted by their nearness in time. The keys are the full renders, byte for byte.
+//! weighted by their nearness in time. Where a synthetic object covers a rendered pixel (its
+//! centre sees one, away from the object's edges) the composite is the objects' layer: the
+//! render traces the full scene alone there and the local layer (the scene without the
+//! objects, which does not move) is reprojected from the keys through the surface behind the
+//! object, where they saw it. The keys are the full renders, byte for byte.
 
 use std::time::Instant;
 
 use inlay_composite::reproject::{discontinuities, Footprint, Reprojection, SurfaceView};
 use inlay_core::{Image, Rgb};
-use inlay_render::reuse::{moving_influence, surfaces, InfluenceOptions, Surfaces};
+use inlay_render::reuse::{local_surfaces, moving_influence, surfaces, InfluenceOptions, Surfaces};
 use inlay_render::split::SplitMap;
 use inlay_render::RenderScene;
 use rayon::prelude::*;
@@ -63,14 +67,25 @@ pub(super) struct Analysis {
     /// Pixels at a surface discontinuity: their value mixes surfaces another view mixes
     /// differently, which only matters where the objects change the plate.
     edges: Vec<bool>,
+    /// The surfaces the local scene (without the synthetic objects) shows at the pixel
+    /// centres: where the local layer reprojects from.
+    local: Surfaces,
+    /// Pixels whose local layer a key may lend: its local surface is neither view-dependent
+    /// nor at a discontinuity (the local scene does not move: nothing else changes it).
+    local_usable: Vec<bool>,
+    /// Pixels whose centre sees a synthetic object away from its edges: the composite there
+    /// is the objects' layer, so a local layer taken from the keys (not the render's own
+    /// samples) costs it nothing.
+    covered: Vec<bool>,
     /// Seconds it took.
     pub(super) seconds: f64,
 }
 
-/// The cheap pass of frame `frame` of `scene` (its render scene, camera and keys set): the
-/// surfaces at the pixel centres and the moving objects' influence.
+/// The cheap pass of frame `frame` of `ds` (its render scenes, camera and keys set): the
+/// surfaces at the pixel centres, with and without the synthetic objects, and the moving
+/// objects' influence.
 pub(super) fn analyse(
-    scene: &RenderScene,
+    ds: &inlay_render::DifferentialScene,
     moving: &[bool],
     seed: u64,
     frame: u32,
@@ -78,7 +93,11 @@ pub(super) fn analyse(
     observer: &dyn Observer,
 ) -> Result<Analysis> {
     let t0 = Instant::now();
+    let scene = &ds.full;
     let s = surfaces(scene, threads)?;
+    // The local scene differs only where a synthetic object is seen.
+    let on_object: Vec<bool> = s.object.iter().map(|&o| o >= 0).collect();
+    let local = local_surfaces(&ds.local, &s, &on_object, threads)?;
     let opts = InfluenceOptions { seed, frame, ..Default::default() };
     let influence = moving_influence(scene, moving, &s, &opts, threads, Some(observer.cancel_flag()))?
         .ok_or_else(|| crate::Error::Cancelled(format!("interrupted while analysing frame {frame}")))?;
@@ -90,7 +109,18 @@ pub(super) fn analyse(
     let seen = dilate(&influence.iter().map(|&v| v >= 1.0).collect::<Vec<_>>(), w, h);
     let grown: Vec<bool> = (0..w * h).map(|i| seen[i] || smooth[i] > INFLUENCE_THRESHOLD).collect();
     let own = (0..w * h).map(|i| grown[i] || s.view_dependent[i]).collect();
-    Ok(Analysis { surfaces: s, own, edges, seconds: t0.elapsed().as_secs_f64() })
+    let local_edges = discontinuities(&view(&local));
+    let local_usable = (0..w * h).map(|i| !local.view_dependent[i] && !local_edges[i]).collect();
+    let covered = (0..w * h).map(|i| on_object[i] && !edges[i]).collect();
+    Ok(Analysis {
+        surfaces: s,
+        own,
+        edges,
+        local,
+        local_usable,
+        covered,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
 }
 
 fn view(s: &Surfaces) -> SurfaceView<'_> {
@@ -187,7 +217,11 @@ fn unchanged(layers: &inlay_io::InsertionLayers, i: usize) -> bool {
 pub(super) struct Plan {
     /// Pixels to render.
     pub(super) render: Vec<bool>,
+    /// Rendered pixels whose local layer is rendered too (the others take it from the keys).
+    pub(super) render_local: Vec<bool>,
     sources: Vec<Sources>,
+    /// For the rendered pixels that take their local layer from the keys: where it is.
+    local_sources: Vec<(usize, Sources)>,
 }
 
 /// Where a reprojected pixel's value comes from: its footprint in the key before and the key
@@ -202,14 +236,29 @@ impl Plan {
 }
 
 /// Plans frame `frame` from its analysis and the keys around it (`next` is None past the
-/// range's last key); its time is added to the analysis'.
-pub(super) fn plan(frame: u32, analysis: &mut Analysis, prev: &Key, next: Option<&Key>) -> Plan {
+/// range's last key); its time is added to the analysis'. With `reuse_local`, a rendered pixel
+/// that a synthetic object covers takes its local layer from the keys where they hold it.
+pub(super) fn plan(
+    frame: u32,
+    analysis: &mut Analysis,
+    prev: &Key,
+    next: Option<&Key>,
+    reuse_local: bool,
+) -> Plan {
     let t0 = Instant::now();
-    let target = view(&analysis.surfaces);
-    let (w, h) = (analysis.surfaces.camera.width as usize, analysis.surfaces.camera.height as usize);
-    let (prev_view, next_view) = (view(&prev.analysis.surfaces), next.map(|k| view(&k.analysis.surfaces)));
-    let from_prev = Reprojection::new(&target, &prev_view, &prev.usable);
-    let from_next = next.zip(next_view.as_ref()).map(|(k, v)| Reprojection::new(&target, v, &k.usable));
+    let a = &*analysis;
+    let (w, h) = (a.surfaces.camera.width as usize, a.surfaces.camera.height as usize);
+    let (target, target_local) = (view(&a.surfaces), view(&a.local));
+    fn views(k: &Key) -> (SurfaceView<'_>, SurfaceView<'_>) {
+        (view(&k.analysis.surfaces), view(&k.analysis.local))
+    }
+    let (prev_views, next_views) = (views(prev), next.map(views));
+    let from_prev = Reprojection::new(&target, &prev_views.0, &prev.usable);
+    let from_next = next.zip(next_views.as_ref()).map(|(k, v)| Reprojection::new(&target, &v.0, &k.usable));
+    let local_prev = Reprojection::new(&target_local, &prev_views.1, &prev.analysis.local_usable);
+    let local_next = next
+        .zip(next_views.as_ref())
+        .map(|(k, v)| Reprojection::new(&target_local, &v.1, &k.analysis.local_usable));
     // Nearer keys weigh more (linear in time).
     let (w_prev, w_next) = match next {
         Some(n) => {
@@ -218,38 +267,58 @@ pub(super) fn plan(frame: u32, analysis: &mut Analysis, prev: &Key, next: Option
         }
         None => (1.0, 0.0),
     };
+    let blend = |fa: Option<Footprint>, fb: Option<Footprint>| -> Sources {
+        match (fa, fb) {
+            (Some(fa), Some(fb)) => [Some((fa, w_prev)), Some((fb, w_next))],
+            // One key alone carries all the weight.
+            (Some(fa), None) => [Some((fa, 1.0)), None],
+            (None, Some(fb)) => [None, Some((fb, 1.0))],
+            (None, None) => [None, None],
+        }
+    };
     let (render, sources): (Vec<bool>, Vec<Sources>) = (0..w * h)
         .into_par_iter()
         .map(|i| {
             // A pixel the frame renders anyway needs no footprint.
-            if analysis.own[i] {
+            if a.own[i] {
                 return (true, [None, None]);
             }
-            let a = from_prev.footprint(i).map(|f| (f, w_prev));
-            let b = from_next.as_ref().and_then(|r| r.footprint(i)).map(|f| (f, w_next));
-            let (a, b) = match (a, b) {
-                (Some(a), Some(b)) => (Some(a), Some(b)),
-                // One key alone carries all the weight.
-                (Some(a), None) => (Some((a.0, 1.0)), None),
-                (None, Some(b)) => (None, Some((b.0, 1.0))),
-                (None, None) => (None, None),
-            };
+            let src = blend(from_prev.footprint(i), from_next.as_ref().and_then(|r| r.footprint(i)));
             // An edge pixel is reprojected only from pixels the objects left unchanged.
-            let keys = [(a, prev), (b, next.unwrap_or(prev))];
-            let edge_ok = !analysis.edges[i]
-                || keys.iter().all(|(src, k)| {
-                    src.is_none_or(|(fp, _)| {
+            let keys = [prev, next.unwrap_or(prev)];
+            let edge_ok = !a.edges[i]
+                || src.iter().zip(keys).all(|(s, k)| {
+                    s.is_none_or(|(fp, _)| {
                         (0..4).all(|t| fp.weights[t] == 0.0 || unchanged(&k.layers, fp.pixels[t] as usize))
                     })
                 });
-            ((a.is_none() && b.is_none()) || !edge_ok, [a, b])
+            (src.iter().all(Option::is_none) || !edge_ok, src)
         })
         .unzip();
+    // Rendered pixels an object covers take their local layer from the keys where they hold it.
+    let local_sources: Vec<(usize, Sources)> = if reuse_local {
+        (0..w * h)
+            .into_par_iter()
+            .filter(|&i| a.own[i] && a.covered[i] && a.local_usable[i])
+            .filter_map(|i| {
+                let src = blend(local_prev.footprint(i), local_next.as_ref().and_then(|r| r.footprint(i)));
+                src.iter().any(Option::is_some).then_some((i, src))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let mut render_local = render.clone();
+    for (i, _) in &local_sources {
+        render_local[*i] = false;
+    }
+    let plan = Plan { render, render_local, sources, local_sources };
     analysis.seconds += t0.elapsed().as_secs_f64();
-    Plan { render, sources }
+    plan
 }
 
-/// The frame's layers: the rendered pixels as rendered, the others reprojected from the keys.
+/// The frame's layers: the rendered pixels as rendered (their local layer, where the plan
+/// took it from the keys, reprojected), the others reprojected from the keys.
 pub(super) fn fill(plan: &Plan, prev: &Key, next: Option<&Key>, rendered: &mut inlay_io::InsertionLayers) {
     let keys = [Some(prev), next];
     let values: Vec<Option<(Rgb, Rgb, f32, f32)>> = plan
@@ -280,10 +349,32 @@ pub(super) fn fill(plan: &Plan, prev: &Key, next: Option<&Key>, rendered: &mut i
             rendered.local_alpha.data[i] = a;
         }
     }
+    // Rendered pixels without their local layer: the keys' local layer there.
+    for (i, src) in &plan.local_sources {
+        let (mut l, mut a) = (Rgb::ZERO, 0.0f32);
+        for (k, s) in keys.iter().zip(src) {
+            if let (Some(k), Some((fp, wgt))) = (k, s) {
+                l += fp.sample(&k.layers.local) * *wgt;
+                a += fp.sample(&k.layers.local_alpha) * *wgt;
+            }
+        }
+        rendered.local.data[*i] = l;
+        rendered.local_alpha.data[*i] = a;
+    }
 }
 
-/// The image of which pixels were rendered (white) and reprojected (black), for a person to
-/// look at beside the passes.
+/// The image of which pixels were rendered (white; grey: the objects' layer alone, the local
+/// layer from the keys) and reprojected (black), for a person to look at beside the passes.
 pub(super) fn rendered_image(plan: &Plan, w: usize, h: usize) -> Image<f32> {
-    Image { width: w, height: h, data: plan.render.iter().map(|&r| r as u8 as f32).collect() }
+    let data = plan
+        .render
+        .iter()
+        .zip(&plan.render_local)
+        .map(|(&r, &l)| match (r, l) {
+            (true, true) => 1.0,
+            (true, false) => 0.5,
+            _ => 0.0,
+        })
+        .collect();
+    Image { width: w, height: h, data }
 }

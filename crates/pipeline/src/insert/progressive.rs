@@ -64,8 +64,12 @@ pub fn progressive(
             return Ok(());
         }
         scene.file.render.spp = n;
-        let reuse =
-            Reuse { scene: Some(ds.clone()), pixels: None, splits: Some(&splits), first_sample: done };
+        let reuse = Reuse {
+            scene: Some(ds.clone()),
+            splits: Some(&splits),
+            first_sample: done,
+            ..Default::default()
+        };
         let mut layers = match render_frame(&mut scene, &plate, &set, 0, observer, None, reuse) {
             Ok(l) => l,
             Err(e) if e.is_cancelled() => return Ok(()),

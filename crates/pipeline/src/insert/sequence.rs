@@ -387,13 +387,12 @@ pub(super) fn run_sequence(
                 Role::Full => insert_frame(frame_scene, &plate, frame_polygon.as_ref(), &set, f, observer),
                 Role::Key => (|| {
                     let ds = inlay_render::DifferentialScene::build_frame(&frame_scene, f as i64);
-                    let analysis = interpolate::analyse(&ds.full, &moving, seed, f, set.threads, observer)?;
+                    let analysis = interpolate::analyse(&ds, &moving, seed, f, set.threads, observer)?;
                     analysis_s = analysis.seconds;
                     let t_splits = Instant::now();
                     let splits = interpolate::splits(&ds.full, seed, f, spp, set.threads)?;
                     analysis_s += t_splits.elapsed().as_secs_f64();
-                    let reuse =
-                        Reuse { scene: Some(ds), pixels: None, splits: Some(&splits), first_sample: 0 };
+                    let reuse = Reuse { scene: Some(ds), splits: Some(&splits), ..Default::default() };
                     let mut layers = render_frame(&mut frame_scene, &plate, &set, f, observer, None, reuse)?;
                     layers.objects_s += analysis_s;
                     // The frames after this key take from it and the key before.
@@ -405,14 +404,15 @@ pub(super) fn run_sequence(
                 })(),
                 Role::Between { prev, next } => (|| {
                     let ds = inlay_render::DifferentialScene::build_frame(&frame_scene, f as i64);
-                    let mut analysis =
-                        interpolate::analyse(&ds.full, &moving, seed, f, set.threads, observer)?;
+                    let mut analysis = interpolate::analyse(&ds, &moving, seed, f, set.threads, observer)?;
                     let key = |n: u32| keys.iter().find(|k| k.frame() == n);
                     let prev = key(prev).ok_or_else(|| {
                         crate::Error::Invalid(format!("frame {f}: key frame {prev} was not rendered"))
                     })?;
                     let next = next.and_then(key);
-                    let plan = interpolate::plan(f, &mut analysis, prev, next);
+                    // An adaptive render measures its noise on both layers: it renders them both.
+                    let reuse_local = frame_scene.file.render.adaptive.is_none();
+                    let plan = interpolate::plan(f, &mut analysis, prev, next, reuse_local);
                     rendered_share = plan.rendered_share();
                     // The nearer key lends its splitting factors.
                     let lender = match next {
@@ -422,6 +422,7 @@ pub(super) fn run_sequence(
                     let reuse = Reuse {
                         scene: Some(ds),
                         pixels: Some(&plan.render),
+                        local_pixels: Some(&plan.render_local),
                         splits: Some(lender.splits()),
                         first_sample: 0,
                     };
