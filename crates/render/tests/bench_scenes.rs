@@ -1,11 +1,13 @@
 //! Every benchmark scene against its Mitsuba 3 reference (`../shared/bench/refs/`): the image
-//! mean within 1 % and an RMSE bound derived from the variances of both images.
+//! mean within 0.2 % plus the reference's known bias, and an RMSE bound derived from the
+//! variances of both images.
 //!
 //! The bound: E[RMSE²] = V_render + V_ref + B², with V_render measured from two seeds of our
 //! own render, V_ref the mean of the reference's variance image, and B the reference's known
-//! bias floor from `../shared/bench/README.md` (Mitsuba's environment sampling on coarse maps:
-//! `sphere_sun` ≈ +0.7 %, a correct renderer shows an RMSE floor of ≈ 0.002 there). Failing
-//! renders are written under `target/test-failures/` for a person to look at.
+//! bias floor from `../shared/bench/README.md`. `sphere_sun` and `bunny_sky` were re-rendered
+//! with the schema's texel placement (2026-12-20) and have none; `teapot_mirror`'s reference
+//! keeps Mitsuba's −0.15 % on its map. Failing renders are written under
+//! `target/test-failures/` for a person to look at.
 
 mod common;
 
@@ -19,17 +21,20 @@ const SPP: u32 = 16;
 const RMSE2_SLACK: f64 = 1.25;
 
 /// (scene, bias floor of the reference as an RMSE, its relative bias bound, blocks allowed to
-/// fail): the README's +0.7 % / +0.23 % / −0.15 % measured on the ground, with margin. In
-/// `sphere_sun` three 16×16 blocks at the edge of the sun's shadow, right of the sphere
-/// ((27, 16), (28, 16), (28, 17)), are 2–5 % darker than the Mitsuba reference in inlay *and*
-/// in Blender Cycles (256 spp, measured 2026-12-12: 0.1730 / 0.1726 vs 0.1824, 0.2818 /
-/// 0.2818 vs 0.2880, 0.2647 / 0.2647 vs 0.2708): a deviation of the reference, allowed here.
-/// Likewise in `teapot_mirror` four blocks on the mirror ((15, 10), (16, 10), (24, 11),
-/// (29, 11)) are 2–6 % brighter than the reference in both inlay and Cycles (128 spp: 0.2919 /
-/// 0.2904 vs 0.2756, 0.1982 / 0.1991 vs 0.1902, 0.2344 / 0.2362 vs 0.2300, 0.4204 / 0.4224 vs
-/// 0.3991), as the bench README notes for Mitsuba's mirror.
+/// fail). `sphere_sun` and `bunny_sky` allow nothing: against their re-rendered references the
+/// 16-spp test renders' means are +0.003 % and +0.02 % and no block fails (worst 2.5σ and 2.9σ,
+/// 2026-12-21; the first `sphere_sun` reference, 0.7 % too bright, needed 0.0025, 0.9 % and
+/// four blocks at the sun's shadow edge, which its 0.3° sun shift had moved). In
+/// `teapot_mirror` (the README's −0.15 %, with margin) four blocks on the mirror ((15, 10),
+/// (16, 10), (24, 11), (29, 11)) were 2–6 % brighter than the reference in both inlay and
+/// Cycles (128 spp, 2026-12-12: 0.2919 / 0.2904 vs 0.2756, 0.1982 / 0.1991 vs 0.1902, 0.2344 /
+/// 0.2362 vs 0.2300, 0.4204 / 0.4224 vs 0.3991), as the bench README notes for Mitsuba's
+/// mirror: a deviation of the reference, allowed here.
 const SCENES: &[(&str, f64, f64, usize)] =
-    &[("sphere_sun", 0.0025, 0.009, 4), ("bunny_sky", 0.0015, 0.004, 0), ("teapot_mirror", 0.0015, 0.004, 5)];
+    &[("sphere_sun", 0.0, 0.0, 0), ("bunny_sky", 0.0, 0.0, 0), ("teapot_mirror", 0.0015, 0.004, 5)];
+/// The image mean's allowance beyond the reference's relative bias (its noise at 16 spp is
+/// ~0.01 %).
+const MEAN_SLACK: f64 = 0.002;
 /// Block edge of the block z-test.
 const BLOCK: usize = 16;
 /// Overall false-alarm rate of the block z-test (Šidák-corrected per block).
@@ -169,7 +174,7 @@ fn bench_scenes_match_mitsuba_references() {
             v.sqrt()
         );
         println!("{name}: block z-test {failing} of {blocks} {BLOCK}x{BLOCK} blocks fail (worst excess {worst:.2} sigma)");
-        let ok_mean = c.mean_rel_diff.abs() < 0.01;
+        let ok_mean = c.mean_rel_diff.abs() < MEAN_SLACK + bias_rel;
         let ok_rmse = c.rmse * c.rmse <= RMSE2_SLACK * expected;
         let ok_blocks = failing <= allowed;
         if !(ok_mean && ok_rmse && ok_blocks) {
