@@ -367,6 +367,21 @@ fn seen_on_floor(camera: &inlay_core::PinholeCamera, points: &[[f64; 2]]) -> Vec
         .collect()
 }
 
+/// The camera the camera-match stage gives the project's plate for `target`, checked equal to
+/// the one the page saved in `camera_match.json`.
+fn matched_as_the_command_does(
+    dir: &Path,
+    target: inlay_pipeline::camera_match::Target,
+) -> inlay_core::PinholeCamera {
+    use inlay_pipeline::camera_match as cm;
+    let s = cm::CameraMatchSettings::new(dir.join("capture/plate.png"), target, cm::FocalSetting::Auto, None)
+        .unwrap();
+    let command = cm::run(&s, &inlay_pipeline::Quiet::default()).unwrap();
+    let saved = inlay_io::read_camera(&dir.join("camera_match.json")).unwrap();
+    assert_eq!(serde_json::to_value(&saved).unwrap(), serde_json::to_value(&command.file.camera).unwrap());
+    command.file.camera
+}
+
 #[test]
 fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
     let truth = rug_camera();
@@ -420,23 +435,12 @@ fn a_rectangle_clicked_on_the_page_matches_the_camera_as_the_command_does() {
         assert!((p[0] - c[0]).abs() <= 0.5 && (p[1] - c[1]).abs() <= 0.5, "{p:?} vs {c:?}");
     }
     // The same points through the command's stage give the same camera file's camera.
-    let saved = inlay_io::read_camera(&dir.join("camera_match.json")).unwrap();
-    use inlay_pipeline::camera_match as cm;
     let rect = inlay_calibrate::camera_match::Rectangle {
         corners_px: [page[0], page[1], page[2], page[3]],
         size_m: [1.2, 0.9],
     };
-    let s = cm::CameraMatchSettings::new(
-        dir.join("capture/plate.png"),
-        cm::Target::Rectangle(rect),
-        cm::FocalSetting::Auto,
-        None,
-    )
-    .unwrap();
-    let command = cm::run(&s, &inlay_pipeline::Quiet::default()).unwrap();
-    assert_eq!(serde_json::to_value(&saved).unwrap(), serde_json::to_value(&command.file.camera).unwrap());
+    let cam = &matched_as_the_command_does(&dir, inlay_pipeline::camera_match::Target::Rectangle(rect));
     // And it is the true camera, within what half-pixel clicks allow.
-    let cam = &command.file.camera;
     let f_err = (cam.focal().x - truth.focal().x).abs() / truth.focal().x;
     let c_err = (cam.center_world() - truth.center_world()).length();
     println!(
@@ -524,20 +528,9 @@ fn lines_dragged_on_the_page_match_the_camera_as_the_command_does() {
         origin_px: page[8],
         scale: ScaleSegment { from_px: page[9], to_px: page[10], length_m: 0.3 },
     };
-    use inlay_pipeline::camera_match as cm;
-    let s = cm::CameraMatchSettings::new(
-        dir.join("capture/plate.png"),
-        cm::Target::Lines(lines),
-        cm::FocalSetting::Auto,
-        None,
-    )
-    .unwrap();
-    let command = cm::run(&s, &inlay_pipeline::Quiet::default()).unwrap();
-    let saved = inlay_io::read_camera(&dir.join("camera_match.json")).unwrap();
-    assert_eq!(serde_json::to_value(&saved).unwrap(), serde_json::to_value(&command.file.camera).unwrap());
+    let cam = &matched_as_the_command_does(&dir, inlay_pipeline::camera_match::Target::Lines(lines));
     // And it is the true camera in the lines' frame (origin at the clicked origin), within
     // what half-pixel clicks allow.
-    let cam = &command.file.camera;
     let f_err = (cam.focal().x - truth.focal().x).abs() / truth.focal().x;
     let c_err = (cam.center_world() - (truth.center_world() - glam::DVec3::new(0.6, 0.45, 0.0))).length();
     println!(
