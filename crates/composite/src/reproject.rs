@@ -118,15 +118,8 @@ impl Footprint {
 /// Least share of the bilinear weight that must come from source pixels on the same surface.
 const MIN_ACCEPTED_WEIGHT: f32 = 0.5;
 
-/// For each pixel of `target`, its footprint in `source` among the source pixels `usable`
-/// selects ([`Reprojection::footprint`]).
-pub fn footprints(target: &SurfaceView, source: &SurfaceView, usable: &[bool]) -> Vec<Option<Footprint>> {
-    let r = Reprojection::new(target, source, usable);
-    (0..target.width() * target.height()).into_par_iter().map(|i| r.footprint(i)).collect()
-}
-
-/// The reprojection of a target view's pixels into a source view, its projection taken apart
-/// once.
+/// The reprojection of a target view's pixels into a source view (its pixels' footprints,
+/// [`Reprojection::footprint`]), the source's projection taken apart once.
 pub struct Reprojection<'a> {
     target: &'a SurfaceView<'a>,
     source: &'a SurfaceView<'a>,
@@ -283,7 +276,8 @@ mod tests {
         let target = SurfaceView { camera: &ct, position: &pt, normal: &nt };
         let source = SurfaceView { camera: &cs, position: &ps, normal: &ns };
         let usable: Vec<bool> = discontinuities(&source).iter().map(|d| !d).collect();
-        let fps = footprints(&target, &source, &usable);
+        let r = Reprojection::new(&target, &source, &usable);
+        let fps: Vec<Option<Footprint>> = (0..pt.len()).map(|i| r.footprint(i)).collect();
         let img = Image { width: 120, height: 90, data: ps.clone() };
         let (mut found, mut hidden, mut wrong) = (0, 0, 0);
         for (i, fp) in fps.iter().enumerate() {
