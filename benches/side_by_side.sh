@@ -1,28 +1,49 @@
 #!/usr/bin/env bash
 # Side-by-side timing of inlay and Mitsuba 3 (multijitter) on the benchmark scenes, in one
 # sitting, interleaved so that both see the same machine load.
-#   PEERS_PY=/path/to/peers-venv/bin/python bash benches/side_by_side.sh [SPP] [RUNS]
-# Needs ../shared/bench and the peers' venv (../shared/peers/setup.sh). Prints one line per
-# run; `inlay bench --json` and render_mitsuba.py's JSON hold the details.
+#   PEERS_PY=/path/to/peers-venv/bin/python bash benches/side_by_side.sh [SPP] [PAIRS]
+# Needs ../shared/bench and the peers' venv (../shared/peers/setup.sh). Mitsuba reads the map
+# as given (`--envmap-rows as-given`: the schema-placed map costs it 6–12 % variance), so its
+# error is its noise alone, from two seeds: noise = RMS(a − b)/√2. inlay's is measured the same
+# way, beside its RMSE against the reference. Each pair of seeds gives t@0.01 = t·(noise/0.01)²
+# with t the mean render time of the pair.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SPP=${1:-64}
-RUNS=${2:-3}
+PAIRS=${2:-2}
 PY=${PEERS_PY:-../peers-venv/bin/python}
 BENCH=../shared/bench
 INLAY=target/release/inlay
 OUT=${OUT:-target/side_by_side}
 mkdir -p "$OUT"
 cargo build --release -p inlay >/dev/null 2>&1
+noise() { "$PY" - "$1" "$2" "$3" <<'PY'
+import sys, numpy as np, OpenEXR, Imath
+def read(p):
+    f = OpenEXR.InputFile(p); dw = f.header()['dataWindow']
+    w, h = dw.max.x - dw.min.x + 1, dw.max.y - dw.min.y + 1
+    ch = list(f.header()['channels'].keys())
+    names = [c for c in ['R', 'G', 'B'] if c in ch] or [c for c in ch if c.split('.')[-1] in 'RGB'][:3]
+    return np.stack([np.frombuffer(f.channel(c, Imath.PixelType(Imath.PixelType.FLOAT)), np.float32).reshape(h, w) for c in names], -1).astype(np.float64)
+a, b, r = (read(p) for p in sys.argv[1:4])
+print("%.6f %.6f" % (np.sqrt(((a - b) ** 2).mean() / 2), np.sqrt(((0.5 * (a + b) - r) ** 2).mean())))
+PY
+}
 for scene in sphere_sun bunny_sky teapot_mirror; do
-  for seed in $(seq 0 $((RUNS - 1))); do
-    "$INLAY" bench --bench-dir "$BENCH" --scene "$scene" --spp "$SPP" --seed "$seed" --json \
-      | "$PY" -c "import json,sys; r=json.load(sys.stdin)['results'][0]; print('inlay   %-14s seed %d  %6.2f s  RMSE %.5f  t@0.01 %.2f s' % (r['scene'], $seed, r['render_s_median'], r['rmse'], r['time_for_rmse_0_01_s']))"
-    t=$("$PY" ../shared/peers/render_mitsuba.py --scene "$BENCH/scenes/$scene.json" --spp "$SPP" --seed "$seed" \
-      --sampler multijitter --out "$OUT/mitsuba_${scene}_$seed.exr" 2>/dev/null \
-      | "$PY" -c "import json,sys; print(json.loads(sys.stdin.read())['render_s_median'])")
-    e=$("$PY" "$BENCH/tools/score.py" "$OUT/mitsuba_${scene}_$seed.exr" "$BENCH/refs/$scene.exr" \
-      | "$PY" -c "import json,sys; print(json.loads(sys.stdin.read())['rmse'])")
-    "$PY" -c "t=$t; e=$e; print('mitsuba %-14s seed %d  %6.2f s  RMSE %.5f  t@0.01 %.2f s' % ('$scene', $seed, t, e, t*(e/0.01)**2))"
+  for pair in $(seq 0 $((PAIRS - 1))); do
+    ti=(); tm=()
+    for seed in $((2 * pair)) $((2 * pair + 1)); do
+      ti+=($("$INLAY" render "$BENCH/scenes/$scene.json" --spp "$SPP" --seed "$seed" --no-checkpoint --json \
+        --out "$OUT/inlay_${scene}_$seed.exr" 2>/dev/null | "$PY" -c "import json,sys; print(json.load(sys.stdin)['render_s'])"))
+      tm+=($("$PY" ../shared/peers/render_mitsuba.py --scene "$BENCH/scenes/$scene.json" --spp "$SPP" --seed "$seed" \
+        --sampler multijitter --envmap-rows as-given --out "$OUT/mitsuba_${scene}_$seed.exr" 2>/dev/null \
+        | "$PY" -c "import json,sys; print(json.loads(sys.stdin.read())['render_s_median'])"))
+    done
+    s0=$((2 * pair)); s1=$((2 * pair + 1))
+    for who in inlay mitsuba; do
+      if [ $who = inlay ]; then t="${ti[*]}"; else t="${tm[*]}"; fi
+      read -r nz rm <<< "$(noise "$OUT/${who}_${scene}_$s0.exr" "$OUT/${who}_${scene}_$s1.exr" "$BENCH/refs/$scene.exr")"
+      "$PY" -c "t=[float(x) for x in '$t'.split()]; m=sum(t)/2; n=$nz; print('%-7s %-14s seeds %d,%d  %5.2f %5.2f s  noise %.5f  (mean of the pair vs ref: RMSE %.5f)  t@0.01 %.2f s' % ('$who', '$scene', $s0, $s1, t[0], t[1], n, $rm, m*(n/0.01)**2))"
+    done
   done
 done

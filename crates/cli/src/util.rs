@@ -157,3 +157,37 @@ pub fn checkpointing(
         (None, false) => Checkpointing::Beside,
     }
 }
+
+/// How many samples a render takes: by default until the noise target is met.
+#[derive(clap::Args, Debug, Clone)]
+pub struct Sampling {
+    /// Samples per pixel. Alone: a fixed count, every pixel takes N. With --noise: the most a
+    /// pixel takes (default: the scene's `render.spp`).
+    #[arg(long, value_name = "N")]
+    pub spp: Option<u32>,
+    /// Noise target (default: the scene's `render.noise`, else 0.05): a pixel stops once the
+    /// estimated error of its luminance (from two halves of its samples, as Cycles does) is at
+    /// most this fraction of its luminance (of the composite, with `insert`; dark pixels
+    /// against a floor of 5 % of the environment's mean luminance). 0 = a fixed count. In an
+    /// insertion, pixels whose paths never meet an object have no change to estimate and stop
+    /// at --min-spp.
+    #[arg(long, value_name = "E")]
+    pub noise: Option<f64>,
+    /// Samples every pixel takes before the noise is measured (default: the scene's
+    /// `render.min_spp`, else 4).
+    #[arg(long, value_name = "N")]
+    pub min_spp: Option<u32>,
+}
+
+impl Sampling {
+    /// The overrides these flags make (with the seed).
+    pub fn overrides(&self, seed: Option<u64>) -> inlay_scene::RenderOverrides {
+        inlay_scene::RenderOverrides {
+            spp: self.spp,
+            seed,
+            noise: self.noise,
+            min_spp: self.min_spp,
+            ..Default::default()
+        }
+    }
+}

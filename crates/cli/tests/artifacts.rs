@@ -195,7 +195,7 @@ fn every_exr_gets_its_picture_and_the_sheet_is_on_the_plates_scale() {
     for c in a {
         assert!((c.as_f64().unwrap() - 0.5).abs() < 0.02, "{a:?}");
     }
-    // Wrong by 2×: the implied albedo says so.
+    // Wrong by 4× (by 2× the implied albedo would be 1.0, on the line): the implied albedo says so.
     let o2 = inlay(&[
         "insert",
         &s(&scene),
@@ -204,11 +204,11 @@ fn every_exr_gets_its_picture_and_the_sheet_is_on_the_plates_scale() {
         "--out",
         &s(&d.join("f2.png")),
         "--exposure",
-        "0.01",
+        "0.005",
     ]);
     ok(&o2);
     let err = String::from_utf8_lossy(&o2.stderr);
-    assert!(err.contains("ground albedo of [1.0") && err.contains("above 1"), "{err}");
+    assert!(err.contains("ground albedo of [2.0") && err.contains("above 1"), "{err}");
     // merge and undistort --stmap pictures.
     let t1 = d.join("t1.exr");
     let t2 = d.join("t2.exr");

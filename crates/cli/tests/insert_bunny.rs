@@ -70,19 +70,12 @@ struct Run {
     final_image: Image<Rgb>,
     summary: serde_json::Value,
     wall_s: f64,
+    stderr: String,
 }
 
 fn insert(scene: &Path, extra: &[&str], out: &Path) -> Run {
     let t0 = Instant::now();
-    let mut args = vec![
-        "insert".to_string(),
-        s(scene),
-        "--spp".into(),
-        "64".into(),
-        "--out".into(),
-        s(out),
-        "--json".into(),
-    ];
+    let mut args = vec!["insert".to_string(), s(scene), "--out".into(), s(out), "--json".into()];
     args.extend(extra.iter().map(|a| a.to_string()));
     let argv: Vec<&str> = args.iter().map(String::as_str).collect();
     let o = inlay(&argv);
@@ -92,7 +85,7 @@ fn insert(scene: &Path, extra: &[&str], out: &Path) -> Run {
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON summary");
     let final_image = inlay_io::read_rgb(out).expect("final EXR");
     assert!(out.with_extension("png").is_file(), "PNG beside the EXR");
-    Run { final_image, summary, wall_s }
+    Run { final_image, summary, wall_s, stderr: String::from_utf8_lossy(&o.stderr).into_owned() }
 }
 
 #[test]
@@ -111,7 +104,7 @@ fn insert_bunny_beats_the_peers() {
     // 1. Over the linear EXR plate named by the scene.
     let out = d.join("final.exr");
     let passes = d.join("passes");
-    let run = insert(&scene, &["--passes", &s(&passes)], &out);
+    let run = insert(&scene, &["--spp", "64", "--passes", &s(&passes)], &out);
     for f in ["local.exr", "objects.exr", "mask.exr", "difference.exr", "contact_sheet.png"] {
         assert!(passes.join(f).is_file(), "{f} missing from --passes");
     }
@@ -161,7 +154,7 @@ fn insert_bunny_beats_the_peers() {
     let png_plate = shared.join("bench/scenes/insert_bunny/plate.png");
     let codes = inlay_io::read_rgb8(&png_plate).expect("plate.png");
     let png_out = d.join("final_png.exr");
-    let png_run = insert(&scene, &["--background", &s(&png_plate)], &png_out);
+    let png_run = insert(&scene, &["--spp", "64", "--background", &s(&png_plate)], &png_out);
     let unclipped = |i: usize| codes.data[i].iter().all(|c| *c < 255);
     let keep = |i: usize| object.data[i] == 0 && unclipped(i);
     let png_non_object = rmse(&png_run.final_image, &truth, keep);
@@ -180,9 +173,10 @@ fn insert_bunny_beats_the_peers() {
         "PNG plate non-object RMSE {png_non_object} vs EXR {exr_same_pixels}"
     );
 
-    // 3. Adaptive sampling (8 to 64 spp, standard error 0.07): the same bounds.
+    // 3. The default: no sample flags, the noise target (4 to the scene's 64 spp): the same
+    // bounds, and the pixels the bunny does not touch stop at the first pass.
     let ad_out = d.join("final_adaptive.exr");
-    let ad = insert(&scene, &["--adaptive", "0.07", "--min-spp", "8"], &ad_out);
+    let ad = insert(&scene, &[], &ad_out);
     let ad_img = &ad.final_image;
     let ad_all = rmse(ad_img, &truth, |_| true);
     let ad_non_object = rmse(ad_img, &truth, |i| object.data[i] == 0);
@@ -190,8 +184,9 @@ fn insert_bunny_beats_the_peers() {
     let ad_object = rmse(ad_img, &truth, |i| object.data[i] != 0);
     let ad_s = ad.summary["render_and_composite_s"].as_f64().unwrap_or(f64::NAN);
     eprintln!(
-        "insert_bunny adaptive (--adaptive 0.07 --min-spp 8, up to 64 spp): RMSE all {ad_all:.5}, non-object \
-         {ad_non_object:.5}, shadow {ad_shadow:.5}, object {ad_object:.5}; {ad_s:.2} s against {render_s:.2} s at 64 spp"
+        "insert_bunny by default (noise target {}, up to 64 spp): RMSE all {ad_all:.5}, non-object \
+         {ad_non_object:.5}, shadow {ad_shadow:.5}, object {ad_object:.5}; {ad_s:.2} s against {render_s:.2} s at 64 spp",
+        inlay_scene::DEFAULT_NOISE
     );
     assert!(ad_all <= MITSUBA_ALL, "adaptive: RMSE all {ad_all} > Mitsuba's {MITSUBA_ALL}");
     assert!(
@@ -200,6 +195,19 @@ fn insert_bunny_beats_the_peers() {
     );
     assert!(ad_shadow <= MITSUBA_SHADOW.min(BLENDER_SHADOW), "adaptive: shadow {ad_shadow}");
     assert!(ad_object <= MITSUBA_OBJECT, "adaptive: object {ad_object}");
+    // "… 6.9 samples per pixel on average (4 to 64; …)": most pixels stopped at 4.
+    let mean_spp: f64 = ad
+        .stderr
+        .split(" samples per pixel on average")
+        .next()
+        .and_then(|t| t.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no sample count in {}", ad.stderr));
+    // At most 4 where neither the bunny nor its shadow is, 64 where they are.
+    let touched = (0..object.data.len()).filter(|&i| object.data[i] != 0 || shadow.data[i] == 255).count();
+    let bound = 4.0 + 60.0 * touched as f64 / object.data.len() as f64;
+    eprintln!("insert_bunny by default: {mean_spp} samples per pixel on average (bound {bound:.2})");
+    assert!(mean_spp <= bound, "{mean_spp} samples per pixel on average, more than {bound}");
 
     if std::env::var("INLAY_ASSERT_TIMING").is_ok_and(|v| v == "1") {
         assert!(render_s < MITSUBA_TIME_S, "{render_s} s is not under Mitsuba's {MITSUBA_TIME_S} s");

@@ -420,7 +420,7 @@ fn extracted_sun_renders_like_the_full_map() {
             "objects": [{"type": "sphere", "center": [0.0, 0.0, 0.3], "radius": 0.3,
                          "material": {"type": "diffuse", "albedo": [0.7, 0.7, 0.7]}}],
             "lights": lights,
-            "render": {"spp": 64, "max_depth": 3, "seed": 3}
+            "render": {"spp": 64, "noise": 0, "max_depth": 3, "seed": 3}
         })
     };
     std::fs::write(d.join("full.json"), scene(&venice.to_string_lossy(), &serde_json::json!([])).to_string())

@@ -103,7 +103,7 @@ fn scene(sun: f64, spp: u32) -> String {
             "objects": [
               {{"type": "sphere", "center": [-0.45, 0, 0.4], "radius": 0.4, "material": {{"type": "roughplastic", "albedo": [0.7, 0.3, 0.2], "alpha": 0.15}}}},
               {{"type": "sphere", "center": [0.5, 0.1, 0.35], "radius": 0.35, "material": {{"type": "dielectric"}}}}],
-            "render": {{"spp": {spp}, "max_depth": 8, "seed": 3}}}}"#
+            "render": {{"spp": {spp}, "noise": 0, "max_depth": 8, "seed": 3}}}}"#
     )
 }
 
@@ -183,7 +183,7 @@ fn an_adaptive_insertion_killed_resumes_to_the_same_bytes() {
     std::fs::write(&sc, serde_json::to_string(&v).unwrap()).unwrap();
     let sc = s(&sc);
     let reference = d.join("reference.exr");
-    let common = ["--adaptive", "0.002", "--min-spp", "8"];
+    let common = ["--noise", "0.01", "--min-spp", "8"];
     let run = |out: &Path, extra: &[&str]| -> Vec<String> {
         let mut a: Vec<String> = ["insert", &sc, "--out", &s(out)].iter().map(|x| x.to_string()).collect();
         a.extend(common.iter().chain(extra).map(|x| x.to_string()));
@@ -191,7 +191,7 @@ fn an_adaptive_insertion_killed_resumes_to_the_same_bytes() {
     };
     let t0 = Instant::now();
     let e = ok(&inlay(&run(&reference, &["--no-checkpoint"]).iter().map(String::as_str).collect::<Vec<_>>()));
-    assert!(e.contains("adaptive sampling:"), "{e}");
+    assert!(e.contains("adaptive sampling to"), "{e}");
     eprintln!("uninterrupted insertion {:.1} s", t0.elapsed().as_secs_f64());
 
     let out = d.join("out.exr");
@@ -201,15 +201,16 @@ fn an_adaptive_insertion_killed_resumes_to_the_same_bytes() {
     kill_when(&args, &ckpt, 1);
     let e = ok(&inlay(&args));
     let kept = resumed_units(&e);
-    // Rows of two passes over 192 rows and a one-pixel margin (none outside the image here).
-    assert!(kept > 0 && kept < 2 * 192, "{kept} adaptive rows resumed: {e}");
+    // Rows of the six passes (8, 16, …, 256 samples) over 192 rows (the margin is outside the
+    // image here), not all of them kept yet.
+    assert!(kept > 0 && kept < 6 * 192, "{kept} adaptive rows resumed: {e}");
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&reference).unwrap(), "resumed final differs");
     assert_eq!(
         std::fs::read(out.with_extension("png")).unwrap(),
         std::fs::read(reference.with_extension("png")).unwrap()
     );
     assert!(!ckpt.exists(), "the checkpoint is removed once the final is written");
-    eprintln!("resumed with {kept} of 384 rows");
+    eprintln!("resumed with {kept} of at most 1152 rows");
 }
 
 #[test]

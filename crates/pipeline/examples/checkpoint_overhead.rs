@@ -76,7 +76,7 @@ fn main() {
         (
             "insert_bunny (adaptive 0.01)",
             "insert_bunny.json",
-            Some(inlay_render::AdaptiveOptions { min_spp: 16, threshold: 0.01 }),
+            Some(inlay_render::AdaptiveOptions { min_spp: 16, noise: 0.02 }),
             true,
         ),
     ];

@@ -148,6 +148,62 @@ pub fn render_observed(
     Ok((passes, t0.elapsed().as_secs_f64()))
 }
 
+/// [`render_observed`] with the sampling of `adaptive` (None: every pixel takes `opts.spp`);
+/// also returns the samples taken in all.
+pub fn render_observed_sampled(
+    scene: &RenderScene,
+    opts: RenderOptions,
+    adaptive: Option<&inlay_scene::AdaptiveSpec>,
+    what: &str,
+    observer: &dyn Observer,
+) -> Result<(Passes, f64, u64)> {
+    let Some(a) = adaptive else {
+        let n = opts.spp as u64 * region_pixels(scene, &opts);
+        let (passes, secs) = render_observed(scene, opts, what, observer)?;
+        return Ok((passes, secs, n));
+    };
+    let progress = |done: usize, total: usize| observer.progress(what, done, total);
+    let opts = RenderOptions { progress: Some(&progress), cancel: Some(observer.cancel_flag()), ..opts };
+    let t0 = Instant::now();
+    let adaptive = adaptive_options(a);
+    let (passes, samples) = inlay_render::render_adaptive(scene, &opts, &adaptive)?;
+    let secs = t0.elapsed().as_secs_f64();
+    note_adaptive(observer, &samples, &adaptive, opts.spp);
+    Ok((passes, secs, samples.iter().map(|&n| n as u64).sum()))
+}
+
+/// The pixels of `opts`' region (the whole image without one).
+fn region_pixels(scene: &RenderScene, opts: &RenderOptions) -> u64 {
+    match opts.region {
+        Some(r) => ((r.x1 - r.x0) * (r.y1 - r.y0)) as u64,
+        None => scene.camera.width as u64 * scene.camera.height as u64,
+    }
+}
+
+/// The renderer's adaptive options for validated settings.
+pub(crate) fn adaptive_options(a: &inlay_scene::AdaptiveSpec) -> inlay_render::AdaptiveOptions {
+    inlay_render::AdaptiveOptions { min_spp: a.min_spp, noise: a.noise as f32 }
+}
+
+/// Tells how an adaptive render spent its samples (`samples`: per pixel, 0 outside the work).
+pub(crate) fn note_adaptive(
+    observer: &dyn Observer,
+    samples: &[u32],
+    adaptive: &inlay_render::AdaptiveOptions,
+    max_spp: u32,
+) {
+    let taken: Vec<u32> = samples.iter().copied().filter(|&n| n > 0).collect();
+    let mean = taken.iter().map(|&n| n as f64).sum::<f64>() / taken.len().max(1) as f64;
+    let at_max = taken.iter().filter(|&&n| n == max_spp).count();
+    observer.note(&format!(
+        "adaptive sampling to {:.1} % noise: {mean:.1} samples per pixel on average ({} to {max_spp}; \
+         {at_max} of {} pixels at the maximum)",
+        100.0 * adaptive.noise,
+        adaptive.min_spp.clamp(2, max_spp.max(2)),
+        taken.len()
+    ));
+}
+
 /// What `inlay render` needs, validated.
 #[derive(Clone, Debug)]
 pub struct RenderSettings {
@@ -178,8 +234,10 @@ pub struct RenderReport {
     pub width: usize,
     /// Image height.
     pub height: usize,
-    /// Samples per pixel.
+    /// Samples per pixel: the count, or under a noise target the most a pixel took.
     pub spp: u32,
+    /// Samples per pixel on average (below `spp` when the noise target stopped pixels early).
+    pub mean_spp: f64,
     /// Render seconds.
     pub render_s: f64,
     /// Scene build seconds.
@@ -248,7 +306,7 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
             .setting("region", format!("{region:?}"))
             .bytes("the render settings", serde_json::to_string(&render)?.as_bytes());
     }
-    let (passes, secs) = crate::checkpoint::with_checkpoint(
+    let (passes, secs, samples) = crate::checkpoint::with_checkpoint(
         ckpt_dir.as_deref(),
         &fp,
         observer,
@@ -262,9 +320,9 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
                 checkpoint,
                 ..Default::default()
             };
-            render_observed(&rs, opts, "render", observer)
+            render_observed_sampled(&rs, opts, render.adaptive().as_ref(), "render", observer)
         },
-        |(p, _)| p.complete,
+        |(p, _, _)| p.complete,
     )?;
     let out = if passes.complete {
         s.out.clone()
@@ -279,15 +337,16 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
     if let (true, Some(d)) = (passes.complete, &ckpt_dir) {
         crate::checkpoint::remove(d)?;
     }
-    let samples = (passes.width * passes.height) as f64 * passes.spp as f64;
+    let pixels = region.map_or(width * height, |r| (r.x1 - r.x0) * (r.y1 - r.y0));
     Ok(RenderReport {
         out: written,
         width: passes.width,
         height: passes.height,
         spp: passes.spp,
+        mean_spp: samples as f64 / pixels.max(1) as f64,
         render_s: secs,
         build_s,
-        samples_per_s: samples / secs,
+        samples_per_s: samples as f64 / secs,
         complete: passes.complete,
         checkpoint: ckpt_dir.filter(|_| !passes.complete),
     })

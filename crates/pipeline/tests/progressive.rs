@@ -35,7 +35,7 @@ fn the_last_refinement_is_the_insertion_at_all_its_samples() {
                          "material": {"type": "roughplastic", "albedo": [0.7, 0.3, 0.2], "alpha": 0.2}}],
             "lights": [{"type": "distant", "direction": [0.4, -0.3, 0.8], "solid_angle_sr": 6.8e-5,
                         "radiance": [2e4, 1.9e4, 1.8e4]}],
-            "render": {"spp": 8, "max_depth": 4, "seed": 3}
+            "render": {"spp": 8, "noise": 0, "max_depth": 4, "seed": 3}
         })
         .to_string(),
     )

@@ -1,20 +1,31 @@
-//! Adaptive sampling of a differential render: samples go where the composite is noisy.
+//! Adaptive sampling: samples go where the image is noisy, until a noise target is met.
 //!
-//! In a differential composite `m·O + (1 − m)·(plate + O − L)` a pixel's noise is the noise of
-//! `q = m·O + (1 − m)·D`, D = O − L the change. Where no path met a synthetic object D is
-//! exactly zero for every sample, so those pixels need no more samples than it takes to know
-//! that; the object and its shadow need them all. Two passes:
-//! 1. every pixel takes `min_spp` samples; per pixel the sample variance of q (luminance) is
-//!    estimated from running sums of O, O², D, D², O·D;
-//! 2. the variance is dilated over the 3×3 neighbourhood (a pixel whose first samples all
-//!    missed a rare contribution borrows its neighbours' estimate, which keeps the bias of
-//!    stopping early small), and each pixel gets the smallest count `min_spp·2^k ≤ spp` whose
-//!    standard error `sqrt(var / n)` is at most `threshold`, continuing its own sample
-//!    sequence (indices `min_spp..n`, so its Sobol points stay a prefix of the full run's).
+//! The target is relative, as Cycles' noise threshold is: a pixel stops once the estimated
+//! error of its luminance is at most `noise · max(Y, Y_dark)`, Y the full scene's luminance
+//! there and `Y_dark` = [`DARK_FRACTION`] of the distant light's mean luminance (so that black
+//! pixels do not ask for endless samples; [`DARK_FLOOR`] when the scene has no distant light).
 //!
-//! Decisions depend only on pass-1 samples, which depend only on (seed, pixel, index, frame),
-//! so the result is the same at any thread count; a region is rendered with a one-pixel
-//! margin in pass 1, so it equals that region of a full render.
+//! A plain render measures the error of its radiance O. A differential composite
+//! `m·O + (1 − m)·(plate + O − L)` is noisy where O is (the objects) and where the change
+//! D = O − L is (their shadows and reflections); Y is then the brightness the composite shows,
+//! on the render's scale. Where no path met a synthetic object D is exactly zero for every
+//! sample: those pixels stop at the first pass.
+//!
+//! The error is estimated from two halves of a pixel's samples (Cycles; Rousselle, Knaus and
+//! Zwicker 2012, "Adaptive sampling and reconstruction using greedy error minimization"):
+//! the difference of their means sees the convergence of the Sobol points, which a sample
+//! variance (that of independent samples) overstates several times. It is averaged over the
+//! 3×3 neighbourhood (a one-degree-of-freedom estimate alone is too noisy, and a pixel whose
+//! first samples all missed a rare contribution borrows its neighbours'), against the
+//! darkest brightness of that neighbourhood. Passes:
+//! 1. every pixel takes `min_spp` samples;
+//! 2. … each pixel still at the last count whose estimate misses the target doubles its
+//!    samples (up to `spp`), continuing its own sample sequence (indices `n..2n`, so its Sobol
+//!    points stay a prefix of the full run's); its earlier samples become the first half.
+//!
+//! Decisions depend only on samples, which depend only on (seed, pixel, index, frame), so the
+//! result is the same at any thread count; a region is rendered with a margin of a pixel per
+//! decision, so it equals that region of a whole render.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -23,19 +34,32 @@ use inlay_core::color::luminance;
 use rayon::prelude::*;
 
 use crate::checkpoint::{PixelState, UnitData, WorkUnit};
-use crate::geometry::DifferentialScene;
+use crate::geometry::{DifferentialScene, RenderScene};
 use crate::passes::Passes;
 use crate::render::{in_pool, trace_sample, PixelSums, Region, RenderError, RenderOptions};
 use crate::sampler::PixelSampler;
 use crate::split::SplitMap;
 
-/// How an adaptive differential render spends its samples.
+/// The dark floor of the noise target as a fraction of the distant light's mean luminance.
+pub const DARK_FRACTION: f32 = 0.05;
+/// The dark floor (linear radiance) of a scene without a distant light.
+pub const DARK_FLOOR: f32 = 1e-3;
+
+/// How an adaptive render spends its samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdaptiveOptions {
     /// Samples every pixel takes first (a power of two is best for the Sobol points).
     pub min_spp: u32,
-    /// Largest standard error of the composite's luminance a pixel may keep (linear radiance).
-    pub threshold: f32,
+    /// Largest estimated error of a pixel's luminance relative to that luminance (module docs).
+    pub noise: f32,
+}
+
+/// The luminance below which the noise target is absolute (module docs).
+pub fn dark_luminance(scene: &RenderScene) -> f32 {
+    match scene.env.as_ref().map(|e| e.mean_luminance()) {
+        Some(y) if y > 0.0 && y.is_finite() => DARK_FRACTION * y,
+        _ => DARK_FLOOR,
+    }
 }
 
 /// One pixel's sums over the samples taken so far.
@@ -44,17 +68,29 @@ struct PixelStats {
     full: PixelSums,
     local: PixelSums,
     n: u32,
+    /// Σ of the full scene's luminance O.
     o: f64,
-    o2: f64,
-    d: f64,
-    d2: f64,
-    od: f64,
+    /// Σ of the composite's luminance c (O where the sample's first hit is an object, the
+    /// change D = O − L elsewhere; O in a plain render), over all samples and over the first
+    /// `n_half`.
+    c: f64,
+    c_half: f64,
+    n_half: u32,
 }
 
 impl PixelStats {
-    fn add(&mut self, l: Vec3, first: &crate::FirstHit, ll: Vec3, lfirst: &crate::FirstHit) {
+    /// Adds a sample: the full scene's radiance and first hit, and the local scene's where
+    /// that layer is rendered (D = 0 elsewhere).
+    fn add(&mut self, l: Vec3, first: &crate::FirstHit, local: Option<(Vec3, crate::FirstHit)>) {
         self.full.add(l, first);
-        self.local.add(ll, lfirst);
+        let differential = local.is_some();
+        let ll = match local {
+            Some((ll, lfirst)) => {
+                self.local.add(ll, &lfirst);
+                ll
+            }
+            None => l,
+        };
         let (o, d) = if l.is_finite() && ll.is_finite() {
             let o = luminance(l) as f64;
             (o, o - luminance(ll) as f64)
@@ -63,10 +99,33 @@ impl PixelStats {
         };
         self.n += 1;
         self.o += o;
-        self.o2 += o * o;
-        self.d += d;
-        self.d2 += d * d;
-        self.od += o * d;
+        self.c += if differential && !first.object { d } else { o };
+    }
+
+    /// Closes the first half: the samples so far.
+    fn split_half(&mut self) {
+        self.c_half = self.c;
+        self.n_half = self.n;
+    }
+
+    /// Squared error of the mean composite estimated from the two halves' means A and B
+    /// (Cycles' adaptive sampling, after Rousselle et al. 2012's dual buffers): with
+    /// independent halves of n₁ and n₂ samples, E[(A − B)²] = σ²(1/n₁ + 1/n₂) while the mean
+    /// of all n has σ²/n, so its squared error is (A − B)²·n₁n₂/n². Low-discrepancy points
+    /// converge faster than σ²/n: the halves see that, a sample variance does not.
+    fn half_error2(&self) -> f64 {
+        let (n1, n2) = (self.n_half as f64, (self.n - self.n_half) as f64);
+        if n1 < 1.0 || n2 < 1.0 {
+            return f64::INFINITY;
+        }
+        let (a, b) = (self.c_half / n1, (self.c - self.c_half) / n2);
+        let n = n1 + n2;
+        (a - b) * (a - b) * n1 * n2 / (n * n)
+    }
+
+    /// Mean luminance of the full scene.
+    fn brightness(&self) -> f64 {
+        self.o / self.n.max(1) as f64
     }
 
     fn to_state(&self) -> PixelState {
@@ -74,37 +133,32 @@ impl PixelStats {
             full: self.full.to_array(),
             local: self.local.to_array(),
             n: self.n,
-            moments: [self.o, self.o2, self.d, self.d2, self.od],
+            moments: [self.o, self.c, self.c_half, self.n_half as f64],
         }
     }
 
     fn from_state(s: &PixelState) -> Self {
-        let [o, o2, d, d2, od] = s.moments;
+        let [o, c, c_half, n_half] = s.moments;
         Self {
             full: PixelSums::from_array(&s.full),
             local: PixelSums::from_array(&s.local),
             n: s.n,
             o,
-            o2,
-            d,
-            d2,
-            od,
+            c,
+            c_half,
+            n_half: n_half as u32,
         }
     }
+}
 
-    /// Per-sample variance of q = m·O + (1 − m)·D with the coverage m seen so far.
-    fn variance(&self) -> f64 {
-        if self.n < 2 {
-            return f64::INFINITY;
-        }
-        let n = self.n as f64;
-        let m = (self.full.mask as f64 / n).clamp(0.0, 1.0);
-        let cov = |s: f64, s2: f64, t: f64| (s2 - s * t / n) / (n - 1.0);
-        let var_o = cov(self.o, self.o2, self.o).max(0.0);
-        let var_d = cov(self.d, self.d2, self.d).max(0.0);
-        let cov_od = cov(self.o, self.od, self.d);
-        (m * m * var_o + (1.0 - m) * (1.0 - m) * var_d + 2.0 * m * (1.0 - m) * cov_od).max(0.0)
-    }
+/// Renders a scene with adaptive sample counts (module docs): `opts.spp` is the most a pixel
+/// takes. Returns the passes and the samples per pixel.
+pub fn render_adaptive(
+    scene: &RenderScene,
+    opts: &RenderOptions,
+    adaptive: &AdaptiveOptions,
+) -> Result<(Passes, Vec<u32>), RenderError> {
+    adaptive_layers(scene, None, opts, adaptive).map(|(full, _, samples)| (full, samples))
 }
 
 /// Renders both layers of a differential render with adaptive sample counts (module docs):
@@ -114,13 +168,25 @@ pub fn render_differential_adaptive(
     opts: &RenderOptions,
     adaptive: &AdaptiveOptions,
 ) -> Result<(Passes, Passes, Vec<u32>), RenderError> {
-    let (w, h) = (scene.full.camera.width as usize, scene.full.camera.height as usize);
+    adaptive_layers(&scene.full, Some(scene), opts, adaptive)
+}
+
+/// The two passes for a plain render (`diff` None: the local layer is the full one) or a
+/// differential one.
+fn adaptive_layers(
+    full_scene: &RenderScene,
+    diff: Option<&DifferentialScene>,
+    opts: &RenderOptions,
+    adaptive: &AdaptiveOptions,
+) -> Result<(Passes, Passes, Vec<u32>), RenderError> {
+    let (w, h) = (full_scene.camera.width as usize, full_scene.camera.height as usize);
+    // Both layers' passes and a pixel's running sums, before any is allocated.
+    let limits = inlay_core::limits::current();
+    let per_pixel = 2 * Passes::BYTES_PER_PIXEL + std::mem::size_of::<PixelStats>() as u64;
+    limits.check_image(w as u64, h as u64, per_pixel)?;
+    limits.check_samples("samples per pixel", opts.spp as u64)?;
     let region = crate::render::checked_region(opts, w, h)?;
-    if opts.local_pixels.is_some() {
-        return Err(RenderError::AdaptiveLocalPixels);
-    }
-    // With a pixel selection: the selected pixels of the region, and (for pass 1's
-    // neighbourhoods) those within a pixel of one.
+    // The pixels whose result is asked for: the region's, or its selected ones.
     let selected = |x: usize, y: usize| {
         region.x0 <= x
             && x < region.x1
@@ -128,43 +194,94 @@ pub fn render_differential_adaptive(
             && y < region.y1
             && opts.pixels.is_none_or(|p| p[y * w + x])
     };
-    let near_selected = |x: usize, y: usize| {
-        opts.pixels.is_none()
-            || (y.saturating_sub(1)..(y + 2).min(h))
-                .any(|yy| (x.saturating_sub(1)..(x + 2).min(w)).any(|xx| selected(xx, yy)))
-    };
+
     let min_spp = adaptive.min_spp.clamp(2, opts.spp.max(2));
+    let dark = dark_luminance(full_scene) as f64;
     let first = opts.first_sample;
-    // Pass 1 covers the region and a one-pixel margin (for the neighbourhood).
+    // The sample counts a pixel passes through: min_spp, doubling, up to spp.
+    let mut levels = vec![min_spp];
+    while *levels.last().unwrap_or(&min_spp) < opts.spp {
+        levels.push((2 * levels[levels.len() - 1]).min(opts.spp));
+    }
+    // A decision reads the 3×3 neighbourhood, whose samples came from theirs: the work covers
+    // the region and a margin of one pixel per decision, so a region equals that region of a
+    // whole render.
+    let margin = (levels.len() - 1).max(1);
     let outer = Region {
-        x0: region.x0.saturating_sub(1),
-        y0: region.y0.saturating_sub(1),
-        x1: (region.x1 + 1).min(w),
-        y1: (region.y1 + 1).min(h),
+        x0: region.x0.saturating_sub(margin),
+        y0: region.y0.saturating_sub(margin),
+        x1: (region.x1 + margin).min(w),
+        y1: (region.y1 + margin).min(h),
     };
     let ow = outer.x1 - outer.x0;
     let rows = outer.y1 - outer.y0;
     let done = AtomicUsize::new(0);
-    let total = 2 * rows;
+    let total = levels.len() * rows;
     let tick = || {
         let n = done.fetch_add(1, Ordering::Relaxed) + 1;
         if let Some(cb) = opts.progress {
             cb(n, total);
         }
     };
+    // The local layer where it is rendered (`opts.local_pixels`: elsewhere the caller has
+    // it, and the composite is the full scene's, whose noise is measured alone).
+    let local_at = |x: usize, y: usize| diff.filter(|_| opts.local_pixels.is_none_or(|p| p[y * w + x]));
     let cancelled = || opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
-    let near: Option<Vec<bool>> =
-        opts.pixels.map(|_| (0..w * h).map(|i| near_selected(i % w, i / w)).collect());
+    // With a pixel selection: the selected pixels and those within the margin of one.
+    let near: Option<Vec<bool>> = opts.pixels.map(|_| {
+        let mut rows_near = vec![false; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                rows_near[y * w + x] =
+                    (x.saturating_sub(margin)..(x + margin + 1).min(w)).any(|xx| selected(xx, y));
+            }
+        }
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                (y.saturating_sub(margin)..(y + margin + 1).min(h)).any(|yy| rows_near[yy * w + x])
+            })
+            .collect()
+    });
+    let near_selected = |x: usize, y: usize| near.as_ref().is_none_or(|n| n[y * w + x]);
+    // Which pixels (of the work) at `level` samples miss the target: the variance dilated
+    // and the brightness eroded over their 3×3 neighbourhoods (pixels without samples left
+    // out).
+    let noise2 = (adaptive.noise as f64).max(1e-9).powi(2);
+    let needs_more = |stats: &[PixelStats], level: u32| -> Vec<bool> {
+        let err2: Vec<f64> = stats.iter().map(PixelStats::half_error2).collect();
+        let bright: Vec<f64> = stats.iter().map(|s| s.brightness().max(dark)).collect();
+        (0..ow * rows)
+            .into_par_iter()
+            .map(|k| {
+                if stats[k].n != level {
+                    return false;
+                }
+                let (cx, cy) = (k % ow, k / ow);
+                let (mut e2, mut m, mut y) = (0.0f64, 0.0f64, f64::INFINITY);
+                for yy in cy.saturating_sub(1)..(cy + 2).min(rows) {
+                    for xx in cx.saturating_sub(1)..(cx + 2).min(ow) {
+                        let j = yy * ow + xx;
+                        if stats[j].n > 0 {
+                            e2 += err2[j];
+                            m += 1.0;
+                            y = y.min(bright[j]);
+                        }
+                    }
+                }
+                e2 / m > noise2 * y * y
+            })
+            .collect()
+    };
     let splits = match opts.splits {
         Some(m) => m.clone(),
         None => in_pool(opts.threads, || {
-            SplitMap::for_scene(&scene.full, opts.seed, opts.frame, opts.spp, outer, near.as_deref())
+            SplitMap::for_scene(full_scene, opts.seed, opts.frame, opts.spp, outer, near.as_deref())
         })?,
     };
     let sample = |st: &mut PixelStats, pixel: &PixelSampler, x: usize, y: usize, i: u32| {
-        let (l, first, local) = trace_sample(&scene.full, Some(scene), pixel, x, y, i, splits.at(x, y));
-        let (ll, lfirst) = local.unwrap_or((l, first));
-        st.add(l, &first, ll, &lfirst);
+        let (l, first, local) = trace_sample(full_scene, local_at(x, y), pixel, x, y, i, splits.at(x, y));
+        st.add(l, &first, local);
     };
     // A pixel's samples `range`, its streams derived once.
     let samples = |st: &mut PixelStats, x: usize, y: usize, range: std::ops::Range<u32>| {
@@ -173,10 +290,11 @@ pub fn render_differential_adaptive(
             sample(st, &pixel, x, y, i);
         }
     };
-    // A row of pass `pass` as kept by the checkpoint, or rendered by `fill` (and kept).
-    let row_of = |pass: u8, y: usize, fill: &dyn Fn() -> Vec<PixelStats>| -> Vec<PixelStats> {
+    // A row of pass `pass` as kept by the checkpoint, or rendered by `fill` (and kept, unless
+    // `fill` takes no samples: then it costs nothing to redo).
+    let row_of = |pass: u8, y: usize, sampled: bool, fill: &dyn Fn() -> Vec<PixelStats>| -> Vec<PixelStats> {
         let unit = WorkUnit::AdaptiveRow { pass, y };
-        let Some(c) = opts.checkpoint else { return fill() };
+        let Some(c) = opts.checkpoint.filter(|_| sampled) else { return fill() };
         if let Some(UnitData::Row(kept)) = c.restore(&unit) {
             if kept.len() == ow {
                 return kept.iter().map(PixelStats::from_state).collect();
@@ -187,19 +305,22 @@ pub fn render_differential_adaptive(
         row
     };
     let work = || -> Option<(Vec<PixelStats>, Vec<u32>)> {
-        // Pass 1.
+        // Pass 1: every pixel near the work takes the first samples.
         let rows1: Vec<Option<Vec<PixelStats>>> = (outer.y0..outer.y1)
             .into_par_iter()
             .map(|y| {
                 if cancelled() {
                     return None;
                 }
-                let row = row_of(1, y, &|| {
+                let row = row_of(1, y, true, &|| {
                     (outer.x0..outer.x1)
                         .map(|x| {
                             let mut st = PixelStats::default();
                             if near_selected(x, y) {
-                                samples(&mut st, x, y, first..first + min_spp);
+                                let half = first + min_spp / 2;
+                                samples(&mut st, x, y, first..half);
+                                st.split_half();
+                                samples(&mut st, x, y, half..first + min_spp);
                             }
                             st
                         })
@@ -213,59 +334,44 @@ pub fn render_differential_adaptive(
         for r in rows1 {
             stats.extend(r?);
         }
-        // Sample counts from the dilated variance.
-        let var: Vec<f64> = stats.iter().map(PixelStats::variance).collect();
-        let target = (adaptive.threshold as f64).max(1e-12).powi(2);
-        let counts: Vec<u32> = (0..ow * rows)
-            .map(|k| {
-                let (cx, cy) = (k % ow, k / ow);
-                let mut v = 0.0f64;
-                for yy in cy.saturating_sub(1)..(cy + 2).min(rows) {
-                    for xx in cx.saturating_sub(1)..(cx + 2).min(ow) {
-                        v = v.max(var[yy * ow + xx]);
+        // Passes 2…: each pixel still at the last level that misses the target doubles.
+        for (round, pair) in levels.windows(2).enumerate() {
+            let (from, to) = (pair[0], pair[1]);
+            let more = needs_more(&stats, from);
+            let next: Vec<Option<Vec<PixelStats>>> = stats
+                .par_chunks(ow)
+                .enumerate()
+                .map(|(r, row)| {
+                    if cancelled() {
+                        return None;
                     }
-                }
-                if !selected(outer.x0 + cx, outer.y0 + cy) {
-                    return 0;
-                }
-                let mut n = min_spp;
-                while n < opts.spp && v / n as f64 > target {
-                    n = (2 * n).min(opts.spp);
-                }
-                n
-            })
-            .collect();
-        // Pass 2.
-        let rows2: Vec<Option<Vec<PixelStats>>> = stats
-            .par_chunks(ow)
-            .enumerate()
-            .map(|(r, row)| {
-                if cancelled() {
-                    return None;
-                }
-                let y = outer.y0 + r;
-                let out = row_of(2, y, &|| {
-                    row.iter()
-                        .enumerate()
-                        .map(|(c, st)| {
-                            let mut st = st.clone();
-                            let n = counts[r * ow + c];
-                            if n > min_spp {
-                                samples(&mut st, outer.x0 + c, y, first + min_spp..first + n);
-                            }
-                            st
-                        })
-                        .collect()
-                });
-                tick();
-                Some(out)
-            })
-            .collect();
-        let mut finished = Vec::with_capacity(ow * rows);
-        for r in rows2 {
-            finished.extend(r?);
+                    let y = outer.y0 + r;
+                    let sampled = more[r * ow..(r + 1) * ow].contains(&true);
+                    let out = row_of(round as u8 + 2, y, sampled, &|| {
+                        row.iter()
+                            .enumerate()
+                            .map(|(c, st)| {
+                                let mut st = st.clone();
+                                if more[r * ow + c] {
+                                    st.split_half();
+                                    samples(&mut st, outer.x0 + c, y, first + from..first + to);
+                                }
+                                st
+                            })
+                            .collect()
+                    });
+                    tick();
+                    Some(out)
+                })
+                .collect();
+            let mut grown = Vec::with_capacity(ow * rows);
+            for r in next {
+                grown.extend(r?);
+            }
+            stats = grown;
         }
-        Some((finished, counts))
+        let counts = stats.iter().map(|s| s.n).collect();
+        Some((stats, counts))
     };
     let result = in_pool(opts.threads, work)?;
     let mut full = Passes::new(w, h, opts.spp);

@@ -13,6 +13,8 @@ use crate::math::Ray;
 const SAH_BINS: usize = 16;
 /// Leaves never hold more triangles than this.
 const MAX_LEAF: usize = 8;
+/// Subtrees of at least this many triangles have their halves built in parallel.
+const PARALLEL_BUILD: usize = 1 << 15;
 /// Cost of a node traversal relative to one triangle test.
 const TRAVERSAL_COST: f32 = 1.0;
 /// Traversal stack depth (three entries per level of the 4-wide tree at most; the binary
@@ -166,8 +168,7 @@ impl Bvh {
             return bvh;
         }
         // The binary tree, then its 4-wide collapse.
-        let mut nodes = Vec::with_capacity(2 * triangles.len());
-        Self::build_node(&mut nodes, &mut prims, 0);
+        let nodes = Self::build_subtree(&mut prims, 0);
         bvh.tris = prims
             .iter()
             .map(|p| {
@@ -179,6 +180,13 @@ impl Bvh {
         bvh.collapse(&nodes);
         bvh.tris = crate::mem::huge_page_copy(&bvh.tris);
         bvh
+    }
+
+    /// Bytes the tree holds: its nodes, triangles and their build-input indices.
+    pub fn memory_bytes(&self) -> usize {
+        std::mem::size_of_val(self.wide.as_slice())
+            + std::mem::size_of_val(self.tris.as_slice())
+            + std::mem::size_of_val(self.prim_ids.as_slice())
     }
 
     /// Number of nodes of the 4-wide tree.
@@ -261,37 +269,85 @@ impl Bvh {
         index
     }
 
+    /// The binary tree over `prims` (which start at `offset` of the whole list) as its own node
+    /// list, root first. Large halves are built on two threads (rayon::join) and joined: the
+    /// tree is the one the sequential build makes, at any thread count.
+    fn build_subtree(prims: &mut [BuildPrim], offset: usize) -> Vec<Node> {
+        if prims.len() < PARALLEL_BUILD {
+            let mut nodes = Vec::with_capacity(2 * prims.len());
+            Self::build_node(&mut nodes, prims, offset);
+            return nodes;
+        }
+        let (root, mid) = Self::split_node(prims, offset);
+        let Some(mid) = mid else { return vec![root] };
+        let (left, right) = prims.split_at_mut(mid);
+        let (l, r) =
+            rayon::join(|| Self::build_subtree(left, offset), || Self::build_subtree(right, offset + mid));
+        let mut nodes = Vec::with_capacity(1 + l.len() + r.len());
+        let shift = |n: &Node, by: u32| {
+            if n.count == 0 {
+                Node { first: n.first + by, right: n.right + by, ..*n }
+            } else {
+                *n
+            }
+        };
+        nodes.push(Node { count: 0, first: 1, right: 1 + l.len() as u32, ..root });
+        nodes.extend(l.iter().map(|n| shift(n, 1)));
+        nodes.extend(r.iter().map(|n| shift(n, 1 + l.len() as u32)));
+        nodes
+    }
+
     fn build_node(nodes: &mut Vec<Node>, prims: &mut [BuildPrim], offset: usize) -> u32 {
         let index = nodes.len() as u32;
+        let (node, mid) = Self::split_node(prims, offset);
+        nodes.push(node);
+        let Some(mid) = mid else { return index };
+        let (left, right) = prims.split_at_mut(mid);
+        let l = Self::build_node(nodes, left, offset);
+        let r = Self::build_node(nodes, right, offset + mid);
+        let node = &mut nodes[index as usize];
+        node.count = 0;
+        node.first = l;
+        node.right = r;
+        index
+    }
+
+    /// The node over `prims` as a leaf, and where the binned SAH splits them (reordered), if
+    /// it does.
+    fn split_node(prims: &mut [BuildPrim], offset: usize) -> (Node, Option<usize>) {
         let mut bounds = Aabb::EMPTY;
         let mut cbounds = Aabb::EMPTY;
         for p in prims.iter() {
             bounds.union(&p.bounds);
             cbounds.grow(p.centroid);
         }
-        nodes.push(Node {
+        let leaf = Node {
             min: bounds.min,
             max: bounds.max,
             first: offset as u32,
             count: prims.len() as u32,
             right: 0,
-        });
+        };
         if prims.len() <= 2 {
-            return index;
+            return (leaf, None);
         }
         // Binned SAH over the centroid bounds on every axis.
         let extent = cbounds.max - cbounds.min;
         let mut best = (f32::INFINITY, 0usize, 0usize);
-        for axis in 0..3 {
-            if extent[axis] <= 0.0 {
-                continue;
-            }
-            let mut bins = [(Aabb::EMPTY, 0usize); SAH_BINS];
-            let scale = SAH_BINS as f32 / extent[axis];
-            for p in prims.iter() {
-                let b = (((p.centroid[axis] - cbounds.min[axis]) * scale) as usize).min(SAH_BINS - 1);
+        // The bins of all three axes in one pass over the triangles.
+        let mut all_bins = [[(Aabb::EMPTY, 0usize); SAH_BINS]; 3];
+        let scales = Vec3::select(extent.cmpgt(Vec3::ZERO), SAH_BINS as f32 / extent, Vec3::ZERO);
+        for p in prims.iter() {
+            let f = (p.centroid - cbounds.min) * scales;
+            for (axis, bins) in all_bins.iter_mut().enumerate() {
+                let b = (f[axis] as usize).min(SAH_BINS - 1);
                 bins[b].0.union(&p.bounds);
                 bins[b].1 += 1;
+            }
+        }
+        for (axis, bins) in all_bins.iter().enumerate() {
+            if extent[axis] <= 0.0 {
+                continue;
             }
             let mut right_area = [0.0f32; SAH_BINS];
             let mut right_count = [0usize; SAH_BINS];
@@ -338,19 +394,9 @@ impl Bvh {
             // Degenerate centroids: split in the middle of the list.
             prims.len() / 2
         } else {
-            return index;
+            return (leaf, None);
         };
-        if mid == 0 || mid == prims.len() {
-            return index;
-        }
-        let (left, right) = prims.split_at_mut(mid);
-        let l = Self::build_node(nodes, left, offset);
-        let r = Self::build_node(nodes, right, offset + mid);
-        let node = &mut nodes[index as usize];
-        node.count = 0;
-        node.first = l;
-        node.right = r;
-        index
+        (leaf, (mid != 0 && mid != prims.len()).then_some(mid))
     }
 
     #[inline(always)]

@@ -16,9 +16,9 @@ use crate::pixels::Region;
 pub enum WorkUnit {
     /// A tile of the tile loop (its pixels, on the 16×16 grid).
     Tile(Region),
-    /// Row `y` (image coordinates) of pass `pass` (1 or 2) of an adaptive render.
+    /// Row `y` (image coordinates) of pass `pass` of an adaptive render.
     AdaptiveRow {
-        /// The pass: 1 (every pixel's first samples) or 2 (the rest).
+        /// The pass: 1 (every pixel's first samples), 2… (each doubling).
         pass: u8,
         /// The image row.
         y: usize,
@@ -30,7 +30,8 @@ pub enum WorkUnit {
 pub type LayerSums = [f32; 12];
 
 /// One pixel's state in an adaptive render: both layers' sums, the samples taken, and the
-/// luminance moments that estimate its variance (Σo, Σo², Σd, Σd², Σod).
+/// luminance sums that estimate its error (Σo of the full scene; Σc of the composite over all
+/// samples and over the first half, and that half's count).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PixelState {
     /// The full scene's (objects) sums.
@@ -39,8 +40,8 @@ pub struct PixelState {
     pub local: LayerSums,
     /// Samples taken.
     pub n: u32,
-    /// Σo, Σo², Σd, Σd², Σod of the composite's luminance terms.
-    pub moments: [f64; 5],
+    /// Σo, Σc, Σc over the first half, the first half's count.
+    pub moments: [f64; 4],
 }
 
 /// What a finished unit holds.

@@ -71,6 +71,8 @@ pub struct MapLight {
     sphere: Marginal,
     /// The choice of patch row for an upward-facing surface, by weight × cos θ.
     up: Marginal,
+    /// Mean luminance over the sphere (texel centres at q = (y + ½) / H, weighted by sin θ).
+    mean_luminance: f32,
 }
 
 /// A distribution over the patch rows of a [`MapLight`]: row `j` is chosen with probability
@@ -256,7 +258,14 @@ impl MapLight {
             row_up.push(up_row_factor(q0, q1));
         }
         let (s, c) = (rotation_deg.to_radians() as f32).sin_cos();
+        let (mut lum, mut solid) = (0.0f64, 0.0f64);
+        for (y, row) in image.data.chunks(fw.max(1)).enumerate() {
+            let sin_t = (std::f64::consts::PI * (y as f64 + 0.5) / fh as f64).sin();
+            lum += sin_t * row.iter().map(|t| inlay_core::color::luminance(*t) as f64).sum::<f64>();
+            solid += sin_t * fw as f64;
+        }
         Self {
+            mean_luminance: (intensity * lum / solid.max(f64::MIN_POSITIVE)) as f32,
             texels: huge_page_copy(&image.data),
             large: std::mem::size_of_val(image.data.as_slice()) > 4 << 20,
             width: image.width,
@@ -456,6 +465,14 @@ impl MapLight {
 }
 
 impl EnvLight {
+    /// Mean luminance over the sphere of directions.
+    pub fn mean_luminance(&self) -> f32 {
+        match self {
+            EnvLight::Map(m) => m.mean_luminance,
+            EnvLight::Constant(c) => inlay_core::color::luminance(*c),
+        }
+    }
+
     /// Radiance from direction `dir`.
     #[inline]
     pub fn eval(&self, dir: Vec3) -> Vec3 {

@@ -49,8 +49,8 @@ pub struct RenderOptions<'a> {
     /// With a differential render: the pixels whose local layer is rendered too (None: every
     /// rendered pixel). The others trace the full scene alone (their full layer equals a
     /// differential render's) and leave their local passes empty, for a caller that has the
-    /// local layer there already. A fixed-count render's option: an adaptive render needs
-    /// both layers to measure its noise and refuses it.
+    /// local layer there already (an adaptive render measures the full scene's noise alone
+    /// there).
     pub local_pixels: Option<&'a [bool]>,
 }
 
@@ -85,11 +85,6 @@ pub enum RenderError {
     /// The pixel selection does not cover the image.
     #[error("the pixel selection has {0} entries, but the {1}x{2} image has {3} pixels")]
     Pixels(usize, usize, usize, usize),
-    /// An adaptive render was asked to leave local layers out.
-    #[error(
-        "an adaptive render measures its noise on both layers: it cannot leave a pixel's local layer out"
-    )]
-    AdaptiveLocalPixels,
     /// The image or the sample count exceeds a resource limit.
     #[error(transparent)]
     Limit(#[from] inlay_core::LimitExceeded),

@@ -193,3 +193,57 @@ fn bench_scenes_match_mitsuba_references() {
         assert!(ok_blocks, "{name}: {failing} blocks differ beyond noise (worst {worst:.2} sigma)");
     }
 }
+
+/// The default noise target (`render.noise`, up to the scene's 64 spp) against the
+/// references: the mean relative error of the pixels' luminance (against the renderer's dark
+/// floor, `dark_luminance`) is within the target, the image mean stays unbiased, and the
+/// render takes fewer samples than the fixed count.
+#[test]
+fn the_default_noise_target_is_met_against_the_references() {
+    let shared = match shared_dir() {
+        Ok(p) => p,
+        Err(why) => {
+            println!("skipped: {why}");
+            return;
+        }
+    };
+    let noise = inlay_scene::DEFAULT_NOISE;
+    for name in ["sphere_sun", "bunny_sky"] {
+        let scene_path = shared.join("bench/scenes").join(format!("{name}.json"));
+        let ref_path = shared.join("bench/refs").join(format!("{name}.exr"));
+        if !scene_path.is_file() || !ref_path.is_file() {
+            println!("skipped {name}: {} or {} is absent", scene_path.display(), ref_path.display());
+            continue;
+        }
+        let scene = inlay_scene::load_scene(&scene_path).unwrap_or_else(|e| panic!("{e}"));
+        let a = scene.file.render.adaptive().expect("the default is the noise target");
+        assert_eq!(a.noise, noise);
+        let reference = inlay_io::read_rgb(&ref_path).unwrap();
+        let rs = RenderScene::build(&scene, Visibility::All);
+        let opts = RenderOptions { spp: scene.file.render.spp, seed: 0, ..Default::default() };
+        let adaptive = inlay_render::AdaptiveOptions { min_spp: a.min_spp, noise: a.noise as f32 };
+        let (p, n) = inlay_render::render_adaptive(&rs, &opts, &adaptive).unwrap();
+        let img = p.beauty_image();
+        let dark = inlay_render::dark_luminance(&rs);
+        let lum = inlay_core::color::luminance;
+        let rel: Vec<f32> = img
+            .data
+            .iter()
+            .zip(&reference.data)
+            .map(|(o, r)| (lum(*o) - lum(*r)).abs() / lum(*r).max(dark))
+            .collect();
+        let mean_rel = rel.iter().map(|&e| e as f64).sum::<f64>() / rel.len() as f64;
+        let mean_spp = n.iter().map(|&k| k as f64).sum::<f64>() / n.len() as f64;
+        let c = compare(&img, &reference, 0.0, None);
+        println!(
+            "{name} at the noise target {noise}: mean relative error {mean_rel:.4}, RMSE {:.5}, mean {:+.3} %, \
+             {mean_spp:.1} samples per pixel (at most {})",
+            c.rmse,
+            c.mean_rel_diff * 100.0,
+            opts.spp
+        );
+        assert!(mean_rel <= noise, "{name}: mean relative error {mean_rel} over the target {noise}");
+        assert!(c.mean_rel_diff.abs() < MEAN_SLACK, "{name}: image mean {:+.3} %", c.mean_rel_diff * 100.0);
+        assert!(mean_spp < 0.5 * opts.spp as f64, "{name}: {mean_spp} samples per pixel");
+    }
+}

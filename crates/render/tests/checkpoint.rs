@@ -163,20 +163,35 @@ fn a_differential_render_killed_after_n_tiles_resumes_both_layers_to_the_same_bi
     );
 }
 
+fn rs_height(d: &DifferentialScene) -> usize {
+    d.full.camera.height as usize
+}
+
 #[test]
-fn an_adaptive_render_killed_in_either_pass_resumes_to_the_same_bits_and_counts() {
+fn an_adaptive_render_killed_in_any_pass_resumes_to_the_same_bits_and_counts() {
     let s = scene();
     let d = DifferentialScene::build(&s);
-    let adaptive = AdaptiveOptions { min_spp: 2, threshold: 0.01 };
+    let adaptive = AdaptiveOptions { min_spp: 2, noise: 0.01 };
     let (rf, rl, rn) =
         render_differential_adaptive(&d, &RenderOptions { spp: 8, seed: 7, ..Default::default() }, &adaptive)
             .unwrap();
     // Adaptive really: some pixels stop early, some take every sample.
     assert!(rn.contains(&8) && rn.iter().any(|&n| n < 8), "sample counts {:?}", &rn[..8]);
-    // 56 rows in each of two passes: killed in pass 1, at its end, and in pass 2.
+    // The units a whole run keeps: every row of pass 1 (the whole image: its margin falls
+    // outside), and the rows of passes 2 and 3 where some pixel doubled its samples.
+    let counter = Killing::new(usize::MAX, HashMap::new());
+    let counted = RenderOptions { spp: 8, seed: 7, checkpoint: Some(&counter), ..Default::default() };
+    render_differential_adaptive(&d, &counted, &adaptive).unwrap();
+    let total = counter.finished.load(Ordering::Relaxed);
+    let kept = counter.kept.into_inner().unwrap();
+    let rows1 = kept.keys().filter(|u| matches!(u, WorkUnit::AdaptiveRow { pass: 1, .. })).count();
+    let rows3 = kept.keys().filter(|u| matches!(u, WorkUnit::AdaptiveRow { pass: 3, .. })).count();
+    assert_eq!(rows1, rs_height(&d), "pass-1 rows");
+    assert!(rows3 > 0 && total > rows1 + rows3, "{total} units, {rows1} of pass 1, {rows3} of pass 3");
+    // Killed in pass 1, at its end, in pass 2 and in the last.
     kill_and_resume(
-        112,
-        &[3, 40, 56, 57, 100, 111],
+        total,
+        &[3, rows1 - 1, rows1, rows1 + 1, total - rows3 + 1, total - 1],
         |o| render_differential_adaptive(&d, o, &adaptive).unwrap(),
         |(f, l, n), what| {
             assert_bitwise(f, &rf, &format!("{what}, objects"));

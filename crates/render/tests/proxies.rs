@@ -163,7 +163,7 @@ fn adaptive_differential_sampling_spends_samples_where_the_change_is() {
     let scene = scene(true);
     let d = inlay_render::DifferentialScene::build(&scene);
     let opts = RenderOptions { spp: 32, seed: 4, ..Default::default() };
-    let adaptive = inlay_render::AdaptiveOptions { min_spp: 4, threshold: 1e-6 };
+    let adaptive = inlay_render::AdaptiveOptions { min_spp: 4, noise: 1e-6 };
     let (full, local, n) = inlay_render::render_differential_adaptive(&d, &opts, &adaptive).unwrap();
     let (full_fixed, local_fixed) = inlay_render::render_differential(&d, &opts).unwrap();
     let px = n.len();
@@ -183,7 +183,7 @@ fn adaptive_differential_sampling_spends_samples_where_the_change_is() {
         }
     }
     let one = RenderOptions { threads: Some(1), ..RenderOptions { spp: 32, seed: 4, ..Default::default() } };
-    let adaptive = inlay_render::AdaptiveOptions { min_spp: 4, threshold: 0.02 };
+    let adaptive = inlay_render::AdaptiveOptions { min_spp: 4, noise: 0.02 };
     let (a, _, na) = inlay_render::render_differential_adaptive(&d, &one, &adaptive).unwrap();
     let two = RenderOptions { threads: Some(2), ..RenderOptions { spp: 32, seed: 4, ..Default::default() } };
     let (b, _, nb) = inlay_render::render_differential_adaptive(&d, &two, &adaptive).unwrap();

@@ -62,7 +62,7 @@ fn selected_pixels_equal_a_whole_render_and_the_rest_stay_zero() {
         &RenderOptions { spp: 8, seed: 5, pixels: Some(&pixels), ..Default::default() },
     )
     .unwrap();
-    let adaptive = AdaptiveOptions { min_spp: 4, threshold: 0.002 };
+    let adaptive = AdaptiveOptions { min_spp: 4, noise: 0.01 };
     let (af, al, an) = render_differential_adaptive(
         &ds,
         &RenderOptions { spp: 16, seed: 5, ..Default::default() },
@@ -76,7 +76,7 @@ fn selected_pixels_equal_a_whole_render_and_the_rest_stay_zero() {
     )
     .unwrap();
     // The local layer left out where the caller has it: the full layer is unchanged, the local
-    // passes are empty there; an adaptive render refuses it.
+    // passes are empty there.
     let with_local: Vec<bool> = (0..w * h).map(|i| pixels[i] && (i % w) < 25).collect();
     let (qf, ql) = render_differential(
         &ds,
@@ -101,12 +101,37 @@ fn selected_pixels_equal_a_whole_render_and_the_rest_stay_zero() {
         }
     }
     assert!(left_out > 100, "pixels whose local layer was left out: {left_out}");
-    let refused = render_differential_adaptive(
+    // Adaptive, with the local layer left out: there it measures the full layer's noise alone.
+    // Its local passes are empty there, and a pixel that took as many samples as in the
+    // adaptive render of both layers has its full layer bit for bit.
+    let (cf, cl, cn) = render_differential_adaptive(
         &ds,
-        &RenderOptions { spp: 16, seed: 5, local_pixels: Some(&with_local), ..Default::default() },
+        &RenderOptions {
+            spp: 16,
+            seed: 5,
+            pixels: Some(&pixels),
+            local_pixels: Some(&with_local),
+            ..Default::default()
+        },
         &adaptive,
-    );
-    assert!(matches!(refused, Err(inlay_render::RenderError::AdaptiveLocalPixels)));
+    )
+    .unwrap();
+    let mut same_count = 0;
+    for i in (0..w * h).filter(|&i| pixels[i]) {
+        assert!(cn[i] >= 4, "pixel {i}: {} samples", cn[i]);
+        if !with_local[i] {
+            assert_eq!(
+                (cl.beauty[i], cl.alpha[i]),
+                (glam::Vec3::ZERO, 0.0),
+                "adaptive, local left out, pixel {i}"
+            );
+        }
+        if cn[i] == bn[i] {
+            same_count += 1;
+            assert_eq!(cf.beauty[i].to_array(), bf.beauty[i].to_array(), "adaptive full layer, pixel {i}");
+        }
+    }
+    assert!(same_count > 100, "pixels with the same count: {same_count}");
     let mut nonzero = 0;
     for i in 0..w * h {
         let pairs = [

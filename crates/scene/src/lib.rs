@@ -27,7 +27,7 @@ pub use loaded::{Deformation, EnvironmentSource, LoadedScene, WorldMesh, WorldSp
 pub use local::{resolve_local_ground, AlbedoSource, GroundPolygon, LocalSpec, PolygonError};
 pub use schema::{
     AdaptiveSpec, Appearance, CameraSpec, EnvironmentSpec, Filter, GroundSpec, LightSpec, LightsField,
-    MaterialSpec, ObjectKind, ObjectSpec, RenderSpec, SceneFile,
+    MaterialSpec, ObjectKind, ObjectSpec, RenderSpec, SceneFile, DEFAULT_NOISE,
 };
 pub use sequence::{FrameRange, Sequence, SequenceSpec};
 pub use settings::{RenderOverrides, SettingOrigin, MAX_SPLIT};

@@ -336,9 +336,9 @@ mod tests {
             (format!("{{{CAMERA}, \"ground\": {{\"polygon\": []}}}}"), "ground.polygon", vec!["texture"]),
             (format!("{{{CAMERA}, \"render\": {{\"sp\": 4}}}}"), "render.sp", vec!["spp", "max_depth"]),
             (
-                format!("{{{CAMERA}, \"render\": {{\"adaptive\": {{\"threshold\": 0.1, \"min\": 4}}}}}}"),
-                "render.adaptive.min",
-                vec!["min_spp", "threshold"],
+                format!("{{{CAMERA}, \"render\": {{\"nosie\": 0.1}}}}"),
+                "render.nosie",
+                vec!["noise", "min_spp"],
             ),
             (
                 format!("{{{CAMERA}, \"environment\": {{\"radiance\": [1,1,1], \"rotation\": 3}}}}"),

@@ -339,11 +339,15 @@ pub struct RenderSpec {
     /// Frames per second of the sequence (converts glTF animation seconds to frames).
     #[serde(default = "default_fps")]
     pub fps: f64,
-    /// Adaptive sampling of insertions: each pixel takes `min_spp` samples, then as many more
-    /// (doubling, up to `spp`) as it needs for the composite's standard error to fall to
-    /// `threshold`; absent = every pixel takes `spp`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub adaptive: Option<AdaptiveSpec>,
+    /// Noise target of adaptive sampling: a pixel stops once the estimated error of its
+    /// luminance is at most this fraction of that luminance (of the composite, in an
+    /// insertion; dark pixels against a floor, see `inlay_render::adaptive`), taking `min_spp`
+    /// samples first and at most `spp`. 0 = no target: every pixel takes `spp`.
+    #[serde(default = "default_noise")]
+    pub noise: f64,
+    /// Samples every pixel takes before the noise target is measured.
+    #[serde(default = "default_min_spp")]
+    pub min_spp: u32,
     /// Continuations traced from each path's first diffuse or glossy vertex (path
     /// splitting, 1 = none, at most 8); absent = chosen per 16×16 block from a pilot estimate
     /// of the direct and indirect variance and their costs.
@@ -351,19 +355,32 @@ pub struct RenderSpec {
     pub split: Option<u32>,
 }
 
-/// Adaptive sampling settings (`render.adaptive`).
+/// Adaptive sampling as a render uses it (`render.noise` > 0, see [`RenderSpec::adaptive`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct AdaptiveSpec {
     /// Samples every pixel takes first.
-    #[serde(default = "default_min_spp")]
     pub min_spp: u32,
-    /// Standard error of the composite's luminance a pixel may keep (linear radiance).
-    pub threshold: f64,
+    /// Relative standard error of a pixel's luminance at which it stops.
+    pub noise: f64,
+}
+
+/// The noise target when a scene or command sets none: 5 % estimated relative error, which
+/// measures 1.6–1.8 % mean relative error against the bench references (64 spp at most).
+pub const DEFAULT_NOISE: f64 = 0.05;
+
+fn default_noise() -> f64 {
+    DEFAULT_NOISE
 }
 
 fn default_min_spp() -> u32 {
-    16
+    4
+}
+
+impl RenderSpec {
+    /// The adaptive sampling of these settings; None when every pixel takes `spp`.
+    pub fn adaptive(&self) -> Option<AdaptiveSpec> {
+        (self.noise > 0.0).then_some(AdaptiveSpec { min_spp: self.min_spp, noise: self.noise })
+    }
 }
 
 impl Default for RenderSpec {
@@ -375,7 +392,8 @@ impl Default for RenderSpec {
             filter: Filter::Box,
             shutter: 0.0,
             fps: default_fps(),
-            adaptive: None,
+            noise: default_noise(),
+            min_spp: default_min_spp(),
             split: None,
         }
     }

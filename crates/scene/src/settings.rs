@@ -3,7 +3,7 @@
 //! scene's settings.
 
 use crate::error::SceneError;
-use crate::schema::{AdaptiveSpec, RenderSpec};
+use crate::schema::RenderSpec;
 
 /// Most continuations `render.split` may ask for.
 pub const MAX_SPLIT: u32 = 8;
@@ -11,10 +11,10 @@ pub const MAX_SPLIT: u32 = 8;
 /// Where a setting came from, so an error names the key the user wrote.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SettingOrigin {
-    /// Command-line flags: `--spp`, `--seed`, `--max-depth`, `--adaptive` (threshold),
-    /// `--min-spp`, `--split`, `--shutter`, `--fps`.
+    /// Command-line flags: `--spp`, `--seed`, `--max-depth`, `--noise`, `--min-spp`,
+    /// `--split`, `--shutter`, `--fps`.
     Flags,
-    /// A scene file: `render.spp`, `render.adaptive.min_spp`, … as in the file.
+    /// A scene file: `render.spp`, `render.noise`, … as in the file.
     Scene,
     /// A project file: `scene.spp`, `scene.max_depth`, `scene.seed`, others `scene.<name>`.
     Project,
@@ -26,7 +26,7 @@ enum Setting {
     Spp,
     MaxDepth,
     MinSpp,
-    Threshold,
+    Noise,
     Split,
     Shutter,
     Fps,
@@ -40,21 +40,21 @@ impl SettingOrigin {
             (SettingOrigin::Flags, Spp) => "--spp",
             (SettingOrigin::Flags, MaxDepth) => "--max-depth",
             (SettingOrigin::Flags, MinSpp) => "--min-spp",
-            (SettingOrigin::Flags, Threshold) => "--adaptive",
+            (SettingOrigin::Flags, Noise) => "--noise",
             (SettingOrigin::Flags, Split) => "--split",
             (SettingOrigin::Flags, Shutter) => "--shutter",
             (SettingOrigin::Flags, Fps) => "--fps",
             (SettingOrigin::Scene, Spp) => "render.spp",
             (SettingOrigin::Scene, MaxDepth) => "render.max_depth",
-            (SettingOrigin::Scene, MinSpp) => "render.adaptive.min_spp",
-            (SettingOrigin::Scene, Threshold) => "render.adaptive.threshold",
+            (SettingOrigin::Scene, MinSpp) => "render.min_spp",
+            (SettingOrigin::Scene, Noise) => "render.noise",
             (SettingOrigin::Scene, Split) => "render.split",
             (SettingOrigin::Scene, Shutter) => "render.shutter",
             (SettingOrigin::Scene, Fps) => "render.fps",
             (SettingOrigin::Project, Spp) => "scene.spp",
             (SettingOrigin::Project, MaxDepth) => "scene.max_depth",
-            (SettingOrigin::Project, MinSpp) => "scene.adaptive.min_spp",
-            (SettingOrigin::Project, Threshold) => "scene.adaptive.threshold",
+            (SettingOrigin::Project, MinSpp) => "scene.min_spp",
+            (SettingOrigin::Project, Noise) => "scene.noise",
             (SettingOrigin::Project, Split) => "scene.split",
             (SettingOrigin::Project, Shutter) => "scene.shutter",
             (SettingOrigin::Project, Fps) => "scene.fps",
@@ -70,14 +70,17 @@ impl SettingOrigin {
 /// Overrides of a scene's render settings (from flags, a project file or a caller).
 #[derive(Clone, Debug, Default)]
 pub struct RenderOverrides {
-    /// Samples per pixel.
+    /// Samples per pixel: alone, a fixed count (the noise target off); with `noise`, the most
+    /// a pixel takes.
     pub spp: Option<u32>,
     /// Seed of every sample stream.
     pub seed: Option<u64>,
     /// Longest path in segments.
     pub max_depth: Option<u32>,
-    /// Adaptive sampling (replaces the scene's whole `adaptive` setting).
-    pub adaptive: Option<AdaptiveSpec>,
+    /// Noise target of adaptive sampling (0 = off).
+    pub noise: Option<f64>,
+    /// Samples every pixel takes before the noise target is measured.
+    pub min_spp: Option<u32>,
     /// Continuations of path splitting.
     pub split: Option<u32>,
     /// Shutter interval in frame units.
@@ -125,15 +128,19 @@ fn check_split(split: Option<u32>, origin: SettingOrigin) -> Result<(), SceneErr
     }
 }
 
-fn check_adaptive(adaptive: Option<&AdaptiveSpec>, origin: SettingOrigin) -> Result<(), SceneError> {
-    let Some(a) = adaptive else { return Ok(()) };
-    if a.min_spp == 0 {
+fn check_min_spp(min_spp: u32, origin: SettingOrigin) -> Result<(), SceneError> {
+    if min_spp == 0 {
         return Err(origin.invalid(Setting::MinSpp, "must be at least 1".into()));
     }
-    if !(a.threshold.is_finite() && a.threshold > 0.0) {
-        return Err(
-            origin.invalid(Setting::Threshold, format!("must be a positive radiance, got {}", a.threshold))
-        );
+    Ok(())
+}
+
+fn check_noise(noise: f64, origin: SettingOrigin) -> Result<(), SceneError> {
+    if !(noise.is_finite() && (0.0..1.0).contains(&noise)) {
+        return Err(origin.invalid(
+            Setting::Noise,
+            format!("must be a relative standard error in [0, 1) (0 = every pixel takes spp), got {noise}"),
+        ));
     }
     Ok(())
 }
@@ -146,7 +153,8 @@ impl RenderSpec {
         check_shutter(self.shutter, origin)?;
         check_fps(self.fps, origin)?;
         check_split(self.split, origin)?;
-        check_adaptive(self.adaptive.as_ref(), origin)
+        check_min_spp(self.min_spp, origin)?;
+        check_noise(self.noise, origin)
     }
 
     /// A copy with the overrides applied, each overridden value validated and named as at
@@ -160,6 +168,18 @@ impl RenderSpec {
         if let Some(spp) = o.spp {
             check_spp(spp, origin)?;
             spec.spp = spp;
+            // A sample count alone is a fixed count (`--spp N`).
+            if o.noise.is_none() {
+                spec.noise = 0.0;
+            }
+        }
+        if let Some(noise) = o.noise {
+            check_noise(noise, origin)?;
+            spec.noise = noise;
+        }
+        if let Some(min_spp) = o.min_spp {
+            check_min_spp(min_spp, origin)?;
+            spec.min_spp = min_spp;
         }
         if let Some(seed) = o.seed {
             spec.seed = seed;
@@ -167,10 +187,6 @@ impl RenderSpec {
         if let Some(max_depth) = o.max_depth {
             check_max_depth(max_depth, origin)?;
             spec.max_depth = max_depth;
-        }
-        if let Some(adaptive) = o.adaptive {
-            check_adaptive(Some(&adaptive), origin)?;
-            spec.adaptive = Some(adaptive);
         }
         if let Some(split) = o.split {
             check_split(Some(split), origin)?;
@@ -193,14 +209,13 @@ mod tests {
     /// The overrides holding one invalid value each, with the setting named.
     fn invalid_overrides() -> Vec<(Setting, RenderOverrides)> {
         let o = RenderOverrides::default;
-        let adaptive = |min_spp, threshold| Some(AdaptiveSpec { min_spp, threshold });
         vec![
             (Setting::Spp, RenderOverrides { spp: Some(0), ..o() }),
             (Setting::MaxDepth, RenderOverrides { max_depth: Some(0), ..o() }),
-            (Setting::MinSpp, RenderOverrides { adaptive: adaptive(0, 0.01), ..o() }),
-            (Setting::Threshold, RenderOverrides { adaptive: adaptive(16, 0.0), ..o() }),
-            (Setting::Threshold, RenderOverrides { adaptive: adaptive(16, -1.0), ..o() }),
-            (Setting::Threshold, RenderOverrides { adaptive: adaptive(16, f64::NAN), ..o() }),
+            (Setting::MinSpp, RenderOverrides { min_spp: Some(0), ..o() }),
+            (Setting::Noise, RenderOverrides { noise: Some(1.0), ..o() }),
+            (Setting::Noise, RenderOverrides { noise: Some(-0.01), ..o() }),
+            (Setting::Noise, RenderOverrides { noise: Some(f64::NAN), ..o() }),
             (Setting::Split, RenderOverrides { split: Some(0), ..o() }),
             (Setting::Split, RenderOverrides { split: Some(MAX_SPLIT + 1), ..o() }),
             (Setting::Shutter, RenderOverrides { shutter: Some(-0.1), ..o() }),
@@ -222,7 +237,8 @@ mod tests {
                 let applied = RenderSpec {
                     spp: o.spp.unwrap_or(spec.spp),
                     max_depth: o.max_depth.unwrap_or(spec.max_depth),
-                    adaptive: o.adaptive.or(spec.adaptive),
+                    noise: o.noise.unwrap_or(spec.noise),
+                    min_spp: o.min_spp.unwrap_or(spec.min_spp),
                     split: o.split.or(spec.split),
                     shutter: o.shutter.unwrap_or(spec.shutter),
                     ..spec
@@ -237,7 +253,8 @@ mod tests {
     fn keys_are_as_written_at_each_origin() {
         assert_eq!(SettingOrigin::Flags.key(Setting::Spp), "--spp");
         assert_eq!(SettingOrigin::Flags.key(Setting::MaxDepth), "--max-depth");
-        assert_eq!(SettingOrigin::Scene.key(Setting::MinSpp), "render.adaptive.min_spp");
+        assert_eq!(SettingOrigin::Scene.key(Setting::MinSpp), "render.min_spp");
+        assert_eq!(SettingOrigin::Flags.key(Setting::Noise), "--noise");
         assert_eq!(SettingOrigin::Project.key(Setting::MaxDepth), "scene.max_depth");
         let bad_fps = RenderSpec { fps: 0.0, ..RenderSpec::default() };
         assert!(bad_fps.validate(SettingOrigin::Scene).unwrap_err().to_string().starts_with("render.fps: "));
@@ -255,7 +272,27 @@ mod tests {
         };
         let s = base.with_overrides(&o, SettingOrigin::Flags).unwrap();
         assert_eq!((s.spp, s.seed, s.split, s.shutter), (4, 9, Some(MAX_SPLIT), 0.5));
-        assert_eq!((s.max_depth, s.adaptive), (base.max_depth, None));
+        // A sample count alone turns the noise target off.
+        assert_eq!((s.max_depth, s.adaptive()), (base.max_depth, None));
         assert!(s.validate(SettingOrigin::Flags).is_ok());
+    }
+
+    /// The default is the noise target; `--spp N` alone is a fixed count, with `--noise` the
+    /// most a pixel takes; `--noise 0` is fixed at the scene's count.
+    #[test]
+    fn sample_flags_choose_fixed_or_target() {
+        let base = RenderSpec::default();
+        let d = crate::AdaptiveSpec { min_spp: 4, noise: crate::DEFAULT_NOISE };
+        assert_eq!(base.adaptive(), Some(d));
+        let with = |o: RenderOverrides| base.with_overrides(&o, SettingOrigin::Flags).unwrap();
+        let o = RenderOverrides::default;
+        let fixed = with(RenderOverrides { spp: Some(8), ..o() });
+        assert_eq!((fixed.spp, fixed.adaptive()), (8, None));
+        let capped = with(RenderOverrides { spp: Some(256), noise: Some(0.01), ..o() });
+        assert_eq!((capped.spp, capped.adaptive()), (256, Some(crate::AdaptiveSpec { noise: 0.01, ..d })));
+        let off = with(RenderOverrides { noise: Some(0.0), ..o() });
+        assert_eq!((off.spp, off.adaptive()), (base.spp, None));
+        let min = with(RenderOverrides { min_spp: Some(8), ..o() });
+        assert_eq!(min.adaptive(), Some(crate::AdaptiveSpec { min_spp: 8, ..d }));
     }
 }

@@ -53,21 +53,11 @@ pub struct Args {
     /// %04d such as out/shot_%04d.png.
     #[arg(long)]
     pub out: PathBuf,
-    /// Samples per pixel (default: the scene's `render.spp`).
-    #[arg(long)]
-    pub spp: Option<u32>,
+    #[command(flatten)]
+    pub sampling: crate::util::Sampling,
     /// Seed of every sample stream, shared by both renders (default: the scene's `render.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Adaptive sampling (default: the scene's `render.adaptive`, else off): every pixel takes
-    /// `--min-spp` samples, then more (doubling, up to `--spp`) until the composite's standard
-    /// error (luminance, linear radiance) is at most this. Pixels whose paths never meet an
-    /// object have no change to estimate and stop early; the object and its shadow take all.
-    #[arg(long, value_name = "STDERR")]
-    pub adaptive: Option<f64>,
-    /// First-pass samples of `--adaptive`.
-    #[arg(long, default_value_t = 16, requires = "adaptive")]
-    pub min_spp: u32,
     /// Worker threads (default: all cores).
     #[arg(long, value_parser = crate::util::parse_threads)]
     pub threads: Option<usize>,
@@ -199,17 +189,8 @@ impl Args {
     pub fn settings(&self) -> Result<InsertSettings> {
         let mut s = InsertSettings::new(self.scene.clone(), self.out.clone());
         s.background = self.background.clone();
-        s.overrides = inlay_pipeline::settings::Overrides::flags(
-            inlay_scene::RenderOverrides {
-                spp: self.spp,
-                seed: self.seed,
-                adaptive: self
-                    .adaptive
-                    .map(|threshold| inlay_scene::AdaptiveSpec { min_spp: self.min_spp, threshold }),
-                ..Default::default()
-            },
-            self.threads,
-        );
+        s.overrides =
+            inlay_pipeline::settings::Overrides::flags(self.sampling.overrides(self.seed), self.threads);
         s.overrides.validate()?;
         s.passes = self.passes.clone();
         s.mode = CompositeMode::parse(&self.mode)?;

@@ -19,9 +19,8 @@ pub struct Args {
     /// Output image.
     #[arg(long)]
     pub out: PathBuf,
-    /// Samples per pixel (default: the scene's `render.spp`).
-    #[arg(long)]
-    pub spp: Option<u32>,
+    #[command(flatten)]
+    pub sampling: crate::util::Sampling,
     /// Seed of every sample stream (default: the scene's `render.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -70,10 +69,7 @@ pub fn run(a: Args) -> Result<()> {
         scene: a.scene.clone(),
         out: a.out.clone(),
         passes: inlay_pipeline::render::parse_passes(&a.passes)?,
-        overrides: inlay_pipeline::settings::Overrides::flags(
-            inlay_scene::RenderOverrides { spp: a.spp, seed: a.seed, ..Default::default() },
-            a.threads,
-        ),
+        overrides: inlay_pipeline::settings::Overrides::flags(a.sampling.overrides(a.seed), a.threads),
         size,
         frame: a.frame,
         tile: a.tile.clone(),
@@ -86,7 +82,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.json {
         let j = serde_json::json!({
             "scene": a.scene, "out": r.out, "width": r.width, "height": r.height,
-            "spp": r.spp, "render_s": r.render_s, "build_s": r.build_s, "samples_per_s": r.samples_per_s,
+            "spp": r.spp, "mean_spp": r.mean_spp, "render_s": r.render_s, "build_s": r.build_s, "samples_per_s": r.samples_per_s,
             "complete": r.complete,
         });
         println!("{j}");
@@ -99,11 +95,15 @@ pub fn run(a: Args) -> Result<()> {
             inlay_pipeline::checkpoint::resume_hint(r.checkpoint.as_deref())
         )));
     }
+    let spp = if r.mean_spp < r.spp as f64 {
+        format!("{:.1} spp on average (at most {})", r.mean_spp, r.spp)
+    } else {
+        format!("{} spp", r.spp)
+    };
     eprintln!(
-        "rendered {}x{} at {} spp in {:.2} s ({:.2} M samples/s): wrote {}",
+        "rendered {}x{} at {spp} in {:.2} s ({:.2} M samples/s): wrote {}",
         r.width,
         r.height,
-        r.spp,
         r.render_s,
         r.samples_per_s / 1e6,
         names.join(", ")

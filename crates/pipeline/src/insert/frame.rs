@@ -40,7 +40,7 @@ fn render_one(
         Some(_) => fingerprint(what, scene, scene_path, frame, None, None, None, None, None, 0)?,
         None => crate::checkpoint::Fingerprint::new(what),
     };
-    let (passes, secs) = crate::checkpoint::with_checkpoint(
+    let (passes, secs, _) = crate::checkpoint::with_checkpoint(
         checkpoint,
         &fp,
         observer,
@@ -53,9 +53,10 @@ fn render_one(
                 checkpoint,
                 ..Default::default()
             };
-            crate::render::render_observed(&rs, opts, what, observer)
+            let adaptive = scene.file.render.adaptive();
+            crate::render::render_observed_sampled(&rs, opts, adaptive.as_ref(), what, observer)
         },
-        |(p, _)| p.complete,
+        |(p, _, _)| p.complete,
     )?;
     if !passes.complete {
         return Err(crate::Error::Cancelled(format!(
@@ -171,7 +172,7 @@ fn fingerprint(
         .setting("frame", frame)
         .setting("region", format!("{region:?}"))
         .setting("first sample", first_sample)
-        .setting("adaptive", serde_json::to_string(&r.adaptive)?)
+        .setting("adaptive", serde_json::to_string(&r.adaptive())?)
         .bytes("the render settings", serde_json::to_string(r)?.as_bytes());
     if let Some((plate, scale)) = plate_light {
         let bytes: Vec<u8> =
@@ -199,21 +200,12 @@ fn render_layer_passes(
     opts: &RenderOptions,
     observer: &dyn Observer,
 ) -> Result<(Passes, Passes)> {
-    Ok(match &scene.file.render.adaptive {
+    Ok(match scene.file.render.adaptive() {
         None => inlay_render::render_differential(ds, opts)?,
         Some(a) => {
-            let adaptive =
-                inlay_render::AdaptiveOptions { min_spp: a.min_spp, threshold: a.threshold as f32 };
+            let adaptive = crate::render::adaptive_options(&a);
             let (full, local, samples) = inlay_render::render_differential_adaptive(ds, opts, &adaptive)?;
-            let taken: Vec<u32> = samples.into_iter().filter(|&n| n > 0).collect();
-            let mean = taken.iter().map(|&n| n as f64).sum::<f64>() / taken.len().max(1) as f64;
-            let full_spp = taken.iter().filter(|&&n| n == opts.spp).count();
-            observer.note(&format!(
-                "adaptive sampling: {mean:.1} samples per pixel on average ({} to {}; {full_spp} of {} pixels at the maximum)",
-                adaptive.min_spp.min(opts.spp),
-                opts.spp,
-                taken.len()
-            ));
+            crate::render::note_adaptive(observer, &samples, &adaptive, opts.spp);
             (full, local)
         }
     })

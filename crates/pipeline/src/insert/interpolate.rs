@@ -236,15 +236,9 @@ impl Plan {
 }
 
 /// Plans frame `frame` from its analysis and the keys around it (`next` is None past the
-/// range's last key); its time is added to the analysis'. With `reuse_local`, a rendered pixel
-/// that a synthetic object covers takes its local layer from the keys where they hold it.
-pub(super) fn plan(
-    frame: u32,
-    analysis: &mut Analysis,
-    prev: &Key,
-    next: Option<&Key>,
-    reuse_local: bool,
-) -> Plan {
+/// range's last key); its time is added to the analysis'. A rendered pixel that a synthetic
+/// object covers takes its local layer from the keys where they hold it.
+pub(super) fn plan(frame: u32, analysis: &mut Analysis, prev: &Key, next: Option<&Key>) -> Plan {
     let t0 = Instant::now();
     let a = &*analysis;
     let (w, h) = (a.surfaces.camera.width as usize, a.surfaces.camera.height as usize);
@@ -296,18 +290,14 @@ pub(super) fn plan(
         })
         .unzip();
     // Rendered pixels an object covers take their local layer from the keys where they hold it.
-    let local_sources: Vec<(usize, Sources)> = if reuse_local {
-        (0..w * h)
-            .into_par_iter()
-            .filter(|&i| a.own[i] && a.covered[i] && a.local_usable[i])
-            .filter_map(|i| {
-                let src = blend(local_prev.footprint(i), local_next.as_ref().and_then(|r| r.footprint(i)));
-                src.iter().any(Option::is_some).then_some((i, src))
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
+    let local_sources: Vec<(usize, Sources)> = (0..w * h)
+        .into_par_iter()
+        .filter(|&i| a.own[i] && a.covered[i] && a.local_usable[i])
+        .filter_map(|i| {
+            let src = blend(local_prev.footprint(i), local_next.as_ref().and_then(|r| r.footprint(i)));
+            src.iter().any(Option::is_some).then_some((i, src))
+        })
+        .collect();
     let mut render_local = render.clone();
     for (i, _) in &local_sources {
         render_local[*i] = false;

@@ -63,7 +63,9 @@ pub fn progressive(
         if observer.cancelled() {
             return Ok(());
         }
+        // Each refinement takes its count everywhere (its samples continue the last's).
         scene.file.render.spp = n;
+        scene.file.render.noise = 0.0;
         let reuse = Reuse {
             scene: Some(ds.clone()),
             splits: Some(&splits),

@@ -410,9 +410,7 @@ pub(super) fn run_sequence(
                         crate::Error::Invalid(format!("frame {f}: key frame {prev} was not rendered"))
                     })?;
                     let next = next.and_then(key);
-                    // An adaptive render measures its noise on both layers: it renders them both.
-                    let reuse_local = frame_scene.file.render.adaptive.is_none();
-                    let plan = interpolate::plan(f, &mut analysis, prev, next, reuse_local);
+                    let plan = interpolate::plan(f, &mut analysis, prev, next);
                     rendered_share = plan.rendered_share();
                     // The nearer key lends its splitting factors.
                     let lender = match next {
