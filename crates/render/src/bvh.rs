@@ -5,7 +5,7 @@
 //! SIMD Ray Tracing of Incoherent Rays"); near-to-far stack traversal, Möller–Trumbore
 //! intersection (1997).
 
-use glam::{Vec3, Vec4};
+use glam::{Vec3, Vec3A, Vec4};
 
 use crate::math::Ray;
 
@@ -315,12 +315,18 @@ impl Bvh {
     /// The node over `prims` as a leaf, and where the binned SAH splits them (reordered), if
     /// it does.
     fn split_node(prims: &mut [BuildPrim], offset: usize) -> (Node, Option<usize>) {
-        let mut bounds = Aabb::EMPTY;
-        let mut cbounds = Aabb::EMPTY;
+        // Bounds in SIMD lanes (Vec3A) for the passes over the triangles.
+        let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+        let (mut clo, mut chi) = (lo, hi);
         for p in prims.iter() {
-            bounds.union(&p.bounds);
-            cbounds.grow(p.centroid);
+            lo = lo.min(p.bounds.min.into());
+            hi = hi.max(p.bounds.max.into());
+            let c = Vec3A::from(p.centroid);
+            clo = clo.min(c);
+            chi = chi.max(c);
         }
+        let bounds = Aabb { min: lo.into(), max: hi.into() };
+        let cbounds = Aabb { min: clo.into(), max: chi.into() };
         let leaf = Node {
             min: bounds.min,
             max: bounds.max,
@@ -335,16 +341,20 @@ impl Bvh {
         let extent = cbounds.max - cbounds.min;
         let mut best = (f32::INFINITY, 0usize, 0usize);
         // The bins of all three axes in one pass over the triangles.
-        let mut all_bins = [[(Aabb::EMPTY, 0usize); SAH_BINS]; 3];
+        let empty = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY), 0usize);
+        let mut lane_bins = [[empty; SAH_BINS]; 3];
         let scales = Vec3::select(extent.cmpgt(Vec3::ZERO), SAH_BINS as f32 / extent, Vec3::ZERO);
         for p in prims.iter() {
             let f = (p.centroid - cbounds.min) * scales;
-            for (axis, bins) in all_bins.iter_mut().enumerate() {
-                let b = (f[axis] as usize).min(SAH_BINS - 1);
-                bins[b].0.union(&p.bounds);
-                bins[b].1 += 1;
+            let (pl, ph) = (Vec3A::from(p.bounds.min), Vec3A::from(p.bounds.max));
+            for (axis, bins) in lane_bins.iter_mut().enumerate() {
+                let bin = &mut bins[(f[axis] as usize).min(SAH_BINS - 1)];
+                bin.0 = bin.0.min(pl);
+                bin.1 = bin.1.max(ph);
+                bin.2 += 1;
             }
         }
+        let all_bins = lane_bins.map(|bins| bins.map(|(l, h, n)| (Aabb { min: l.into(), max: h.into() }, n)));
         for (axis, bins) in all_bins.iter().enumerate() {
             if extent[axis] <= 0.0 {
                 continue;
