@@ -12,7 +12,7 @@
 //! Batch format (little-endian): `INLAYCKP`, u32 format, u64 fingerprint, u32 records; per
 //! record a u8 kind (0 tile: u32 x0 y0 x1 y1, u32 width height spp, u8 layers, the layers'
 //! passes as f32 — beauty xyz, alpha, mask, depth, normal xyz, albedo xyz per pixel; 1 adaptive
-//! row: u8 pass, u32 y, u32 pixels, per pixel 24 f32 sums, u32 samples, 4 f64 sums); then
+//! row: u8 pass, u32 y, u32 pixels, per pixel 24 f32 sums, u32 samples, 5 f64 sums); then
 //! the FNV-1a 64 hash of everything before it.
 
 use std::collections::{BTreeMap, HashMap};
@@ -29,7 +29,7 @@ use crate::{Context, Result};
 /// How often the background writer saves the units finished since its last save.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(2);
 const MAGIC: &[u8; 8] = b"INLAYCKP";
-const FORMAT: u32 = 2;
+const FORMAT: u32 = 3;
 
 /// Where a command keeps its checkpoint.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -511,7 +511,7 @@ fn encode_unit(b: &mut Vec<u8>, unit: &WorkUnit, data: &UnitData) {
             }
         }
         (WorkUnit::AdaptiveRow { pass, y }, UnitData::Row(px)) => {
-            b.reserve(10 + px.len() * (24 * 4 + 4 + 4 * 8));
+            b.reserve(10 + px.len() * (24 * 4 + 4 + 5 * 8));
             b.push(1);
             b.push(*pass);
             put_u32(b, *y);
@@ -595,7 +595,7 @@ fn decode_unit(r: &mut Reader) -> Option<(WorkUnit, UnitData)> {
             let pass = r.u8()?;
             let y = r.u32()? as usize;
             let n = r.u32()? as usize;
-            if n.checked_mul(24 * 4 + 4 + 4 * 8)? > r.0.len() {
+            if n.checked_mul(24 * 4 + 4 + 5 * 8)? > r.0.len() {
                 return None;
             }
             let mut px = Vec::with_capacity(n);
@@ -716,7 +716,7 @@ mod tests {
         let mut st = PixelState::default();
         st.full[3] = 1.5;
         st.n = 4;
-        st.moments = [1.0, -3.0, 1e-300, 2.0];
+        st.moments = [1.0, -3.0, 1e-300, 2.0, 3.0];
         {
             let (s, opened) = Store::open(&d, &fp).unwrap();
             assert_eq!(opened, Opened::Fresh);

@@ -9,7 +9,9 @@
 //! `m·O + (1 − m)·(plate + O − L)` is noisy where O is (the objects) and where the change
 //! D = O − L is (their shadows and reflections); Y is then the brightness the composite shows,
 //! on the render's scale. Where no path met a synthetic object D is exactly zero for every
-//! sample: those pixels stop at the first pass.
+//! sample: those pixels stop at the first pass. Where every first-pass sample of a pixel's 3×3
+//! neighbourhood saw an object first, the composite is the objects' layer: later passes trace
+//! the full scene alone there, and the local layer keeps its first-pass estimate.
 //!
 //! The error is estimated from two halves of a pixel's samples (Cycles; Rousselle, Knaus and
 //! Zwicker 2012, "Adaptive sampling and reconstruction using greedy error minimization"):
@@ -76,6 +78,8 @@ struct PixelStats {
     c: f64,
     c_half: f64,
     n_half: u32,
+    /// Samples of the local layer (fewer than `n` where it stopped: covered pixels).
+    n_local: u32,
 }
 
 impl PixelStats {
@@ -87,6 +91,7 @@ impl PixelStats {
         let ll = match local {
             Some((ll, lfirst)) => {
                 self.local.add(ll, &lfirst);
+                self.n_local += 1;
                 ll
             }
             None => l,
@@ -133,12 +138,12 @@ impl PixelStats {
             full: self.full.to_array(),
             local: self.local.to_array(),
             n: self.n,
-            moments: [self.o, self.c, self.c_half, self.n_half as f64],
+            moments: [self.o, self.c, self.c_half, self.n_half as f64, self.n_local as f64],
         }
     }
 
     fn from_state(s: &PixelState) -> Self {
-        let [o, c, c_half, n_half] = s.moments;
+        let [o, c, c_half, n_half, n_local] = s.moments;
         Self {
             full: PixelSums::from_array(&s.full),
             local: PixelSums::from_array(&s.local),
@@ -147,6 +152,7 @@ impl PixelStats {
             c,
             c_half,
             n_half: n_half as u32,
+            n_local: n_local as u32,
         }
     }
 }
@@ -279,15 +285,13 @@ fn adaptive_layers(
             SplitMap::for_scene(full_scene, opts.seed, opts.frame, opts.spp, outer, near.as_deref())
         })?,
     };
-    let sample = |st: &mut PixelStats, pixel: &PixelSampler, x: usize, y: usize, i: u32| {
-        let (l, first, local) = trace_sample(full_scene, local_at(x, y), pixel, x, y, i, splits.at(x, y));
-        st.add(l, &first, local);
-    };
-    // A pixel's samples `range`, its streams derived once.
-    let samples = |st: &mut PixelStats, x: usize, y: usize, range: std::ops::Range<u32>| {
+    // A pixel's samples `range`, its streams derived once; the local layer too if `local`.
+    let samples = |st: &mut PixelStats, x: usize, y: usize, range: std::ops::Range<u32>, local: bool| {
         let pixel = PixelSampler::new(opts.seed, x as u32, y as u32, opts.frame);
+        let diff = local_at(x, y).filter(|_| local);
         for i in range {
-            sample(st, &pixel, x, y, i);
+            let (l, first, local) = trace_sample(full_scene, diff, &pixel, x, y, i, splits.at(x, y));
+            st.add(l, &first, local);
         }
     };
     // A row of pass `pass` as kept by the checkpoint, or rendered by `fill` (and kept, unless
@@ -318,9 +322,9 @@ fn adaptive_layers(
                             let mut st = PixelStats::default();
                             if near_selected(x, y) {
                                 let half = first + min_spp / 2;
-                                samples(&mut st, x, y, first..half);
+                                samples(&mut st, x, y, first..half, true);
                                 st.split_half();
-                                samples(&mut st, x, y, half..first + min_spp);
+                                samples(&mut st, x, y, half..first + min_spp, true);
                             }
                             st
                         })
@@ -334,6 +338,19 @@ fn adaptive_layers(
         for r in rows1 {
             stats.extend(r?);
         }
+        // Covered pixels: every first-pass sample of theirs and of their 3×3 neighbourhood saw a
+        // synthetic object first. There the composite is the objects' layer (m = 1) and the
+        // local layer keeps its first-pass samples: later passes trace the full scene alone.
+        let object_only = |st: &PixelStats| st.n > 0 && st.full.mask as u32 == st.n;
+        let covered: Vec<bool> = (0..ow * rows)
+            .map(|k| {
+                let (cx, cy) = (k % ow, k / ow);
+                diff.is_some()
+                    && (cy.saturating_sub(1)..(cy + 2).min(rows)).all(|yy| {
+                        (cx.saturating_sub(1)..(cx + 2).min(ow)).all(|xx| object_only(&stats[yy * ow + xx]))
+                    })
+            })
+            .collect();
         // Passes 2…: each pixel still at the last level that misses the target doubles.
         for (round, pair) in levels.windows(2).enumerate() {
             let (from, to) = (pair[0], pair[1]);
@@ -354,7 +371,8 @@ fn adaptive_layers(
                                 let mut st = st.clone();
                                 if more[r * ow + c] {
                                     st.split_half();
-                                    samples(&mut st, outer.x0 + c, y, first + from..first + to);
+                                    let local = !covered[r * ow + c];
+                                    samples(&mut st, outer.x0 + c, y, first + from..first + to, local);
                                 }
                                 st
                             })
@@ -388,9 +406,8 @@ fn adaptive_layers(
                     let k = (y - outer.y0) * ow + (x - outer.x0);
                     let st = &stats[k];
                     let i = y * w + x;
-                    let inv = 1.0 / st.n.max(1) as f32;
-                    st.full.store(&mut full, i, inv);
-                    st.local.store(&mut local, i, inv);
+                    st.full.store(&mut full, i, 1.0 / st.n.max(1) as f32);
+                    st.local.store(&mut local, i, 1.0 / st.n_local.max(1) as f32);
                     samples[i] = counts[k];
                 }
             }

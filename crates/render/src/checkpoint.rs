@@ -40,8 +40,8 @@ pub struct PixelState {
     pub local: LayerSums,
     /// Samples taken.
     pub n: u32,
-    /// Σo, Σc, Σc over the first half, the first half's count.
-    pub moments: [f64; 4],
+    /// Σo, Σc, Σc over the first half, the first half's count, the local layer's count.
+    pub moments: [f64; 5],
 }
 
 /// What a finished unit holds.

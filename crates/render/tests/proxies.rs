@@ -176,7 +176,16 @@ fn adaptive_differential_sampling_spends_samples_where_the_change_is() {
         }
         if ni == 32 {
             assert_eq!(full.beauty[i], full_fixed.beauty[i], "pixel {i}");
-            assert_eq!(local.beauty[i], local_fixed.beauty[i], "pixel {i}");
+            // The local layer too, unless the pixel was covered (every first-pass sample of its
+            // 3×3 neighbourhood on the object: its local layer keeps those samples). A
+            // neighbour the object never covers rules that out.
+            let (x, y, w, h) = (i % full.width, i / full.width, full.width, full.height);
+            let open = (y.saturating_sub(1)..(y + 2).min(h))
+                .any(|yy| (x.saturating_sub(1)..(x + 2).min(w)).any(|xx| full.mask[yy * w + xx] == 0.0));
+            if open {
+                assert_eq!(local.beauty[i], local_fixed.beauty[i], "pixel {i}");
+            }
+            assert!(local.beauty[i].is_finite(), "pixel {i}");
         } else {
             // Stopped early: no sample saw a change, so the two layers agree.
             assert_eq!(full.beauty[i], local.beauty[i], "pixel {i}");
