@@ -287,6 +287,21 @@ impl PinholeCamera {
         }
     }
 
+    /// The same view at `width` × `height` pixels: K scaled per axis, the field of view kept
+    /// (pixel centres stay centres: c' = (c + ½)·s − ½).
+    pub fn rescaled(&self, width: u32, height: u32) -> Self {
+        let (sx, sy) = (width as f64 / self.width as f64, height as f64 / self.height as f64);
+        let mut c = self.clone();
+        c.k[0][0] *= sx;
+        c.k[0][1] *= sx;
+        c.k[1][1] *= sy;
+        c.k[0][2] = (c.k[0][2] + 0.5) * sx - 0.5;
+        c.k[1][2] = (c.k[1][2] + 0.5) * sy - 0.5;
+        c.width = width;
+        c.height = height;
+        c
+    }
+
     /// Focal lengths (fx, fy) in pixels.
     pub fn focal(&self) -> DVec2 {
         DVec2::new(self.k[0][0], self.k[1][1])

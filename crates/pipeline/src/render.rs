@@ -58,15 +58,7 @@ pub fn rescale_camera(cam: &mut inlay_core::PinholeCamera, width: u32, height: u
     inlay_core::limits::current()
         .check_image(width as u64, height as u64, inlay_render::Passes::BYTES_PER_PIXEL)
         .map_err(|e| crate::Error::Invalid(format!("--width {width} --height {height}: {e}")))?;
-    let sx = width as f64 / cam.width as f64;
-    let sy = height as f64 / cam.height as f64;
-    cam.k[0][0] *= sx;
-    cam.k[0][1] *= sx;
-    cam.k[1][1] *= sy;
-    cam.k[0][2] = (cam.k[0][2] + 0.5) * sx - 0.5;
-    cam.k[1][2] = (cam.k[1][2] + 0.5) * sy - 0.5;
-    cam.width = width;
-    cam.height = height;
+    *cam = cam.rescaled(width, height);
     Ok(())
 }
 

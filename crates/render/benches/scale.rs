@@ -75,14 +75,7 @@ fn main() {
     let Some(path) = inlay_testkit::shared::find_or_skip("bench/scenes/bunny_sky.json") else { return };
     let mut scene = inlay_scene::load_scene(&path).unwrap_or_else(|e| fail(&e.to_string()));
     if let Some((w, h)) = size {
-        let c = &mut scene.camera;
-        let (sx, sy) = (w as f64 / c.width as f64, h as f64 / c.height as f64);
-        c.k[0][0] *= sx;
-        c.k[1][1] *= sy;
-        c.k[0][2] = (c.k[0][2] + 0.5) * sx - 0.5;
-        c.k[1][2] = (c.k[1][2] + 0.5) * sy - 0.5;
-        c.width = w;
-        c.height = h;
+        scene.camera = scene.camera.rescaled(w, h);
     }
     let before_mesh = vm_hwm_bytes();
     if let Some(t) = triangles {
