@@ -262,7 +262,12 @@ impl Accel {
             match &m.motion {
                 None => {
                     tri_refs.extend((0..own.len()).map(|ti| (mi as u32, ti as u32)));
-                    tris.extend(own);
+                    // The first static mesh's list is taken as it is (no second copy).
+                    if tris.is_empty() {
+                        tris = own;
+                    } else {
+                        tris.extend(own);
+                    }
                 }
                 Some(motion) => {
                     let bvh = Bvh::build(&own);

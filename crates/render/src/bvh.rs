@@ -147,8 +147,15 @@ pub struct Bvh {
 
 struct BuildPrim {
     bounds: Aabb,
-    centroid: Vec3,
     id: u32,
+}
+
+impl BuildPrim {
+    /// The centre of its box (what the binning sorts by).
+    #[inline(always)]
+    fn centroid(&self) -> Vec3 {
+        (self.bounds.min + self.bounds.max) * 0.5
+    }
 }
 
 impl Bvh {
@@ -160,25 +167,26 @@ impl Bvh {
             .map(|(i, t)| {
                 let mut b = Aabb::EMPTY;
                 t.iter().for_each(|&p| b.grow(p));
-                BuildPrim { bounds: b, centroid: (b.min + b.max) * 0.5, id: i as u32 }
+                BuildPrim { bounds: b, id: i as u32 }
             })
             .collect();
         let mut bvh = Bvh::default();
         if prims.is_empty() {
             return bvh;
         }
-        // The binary tree, then its 4-wide collapse.
+        // The binary tree, then its 4-wide collapse; the build records go before the
+        // triangles are laid out in tree order (straight into huge-page memory).
         let nodes = Self::build_subtree(&mut prims, 0);
-        bvh.tris = prims
-            .iter()
-            .map(|p| {
-                let t = triangles[p.id as usize];
-                TriAccel { p0: t[0], e1: t[1] - t[0], e2: t[2] - t[0] }
-            })
-            .collect();
         bvh.prim_ids = prims.iter().map(|p| p.id).collect();
+        drop(prims);
+        bvh.tris = crate::mem::huge_page_collect(
+            bvh.prim_ids.len(),
+            bvh.prim_ids.iter().map(|&id| {
+                let t = triangles[id as usize];
+                TriAccel { p0: t[0], e1: t[1] - t[0], e2: t[2] - t[0] }
+            }),
+        );
         bvh.collapse(&nodes);
-        bvh.tris = crate::mem::huge_page_copy(&bvh.tris);
         bvh
     }
 
@@ -281,9 +289,9 @@ impl Bvh {
         let (root, mid) = Self::split_node(prims, offset);
         let Some(mid) = mid else { return vec![root] };
         let (left, right) = prims.split_at_mut(mid);
-        let (l, r) =
+        let (mut nodes, r) =
             rayon::join(|| Self::build_subtree(left, offset), || Self::build_subtree(right, offset + mid));
-        let mut nodes = Vec::with_capacity(1 + l.len() + r.len());
+        // Joined in the left half's list (no third copy of the nodes): root, left, right.
         let shift = |n: &Node, by: u32| {
             if n.count == 0 {
                 Node { first: n.first + by, right: n.right + by, ..*n }
@@ -291,9 +299,11 @@ impl Bvh {
                 *n
             }
         };
-        nodes.push(Node { count: 0, first: 1, right: 1 + l.len() as u32, ..root });
-        nodes.extend(l.iter().map(|n| shift(n, 1)));
-        nodes.extend(r.iter().map(|n| shift(n, 1 + l.len() as u32)));
+        let left_len = nodes.len() as u32;
+        nodes.iter_mut().for_each(|n| *n = shift(n, 1));
+        nodes.reserve_exact(1 + r.len());
+        nodes.insert(0, Node { count: 0, first: 1, right: 1 + left_len, ..root });
+        nodes.extend(r.iter().map(|n| shift(n, 1 + left_len)));
         nodes
     }
 
@@ -321,7 +331,7 @@ impl Bvh {
         for p in prims.iter() {
             lo = lo.min(p.bounds.min.into());
             hi = hi.max(p.bounds.max.into());
-            let c = Vec3A::from(p.centroid);
+            let c = Vec3A::from(p.centroid());
             clo = clo.min(c);
             chi = chi.max(c);
         }
@@ -345,7 +355,7 @@ impl Bvh {
         let mut lane_bins = [[empty; SAH_BINS]; 3];
         let scales = Vec3::select(extent.cmpgt(Vec3::ZERO), SAH_BINS as f32 / extent, Vec3::ZERO);
         for p in prims.iter() {
-            let f = (p.centroid - cbounds.min) * scales;
+            let f = (p.centroid() - cbounds.min) * scales;
             let (pl, ph) = (Vec3A::from(p.bounds.min), Vec3A::from(p.bounds.max));
             for (axis, bins) in lane_bins.iter_mut().enumerate() {
                 let bin = &mut bins[(f[axis] as usize).min(SAH_BINS - 1)];
@@ -391,7 +401,8 @@ impl Bvh {
             let mut i = 0;
             let mut j = prims.len();
             while i < j {
-                let b = (((prims[i].centroid[axis] - cbounds.min[axis]) * scale) as usize).min(SAH_BINS - 1);
+                let b =
+                    (((prims[i].centroid()[axis] - cbounds.min[axis]) * scale) as usize).min(SAH_BINS - 1);
                 if b < split {
                     i += 1;
                 } else {

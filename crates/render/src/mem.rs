@@ -4,9 +4,15 @@
 /// A copy of `src` in memory the kernel is asked to back with transparent huge pages
 /// (`madvise(MADV_HUGEPAGE)` before the pages are first touched); elsewhere a plain copy.
 pub(crate) fn huge_page_copy<T: Copy>(src: &[T]) -> Vec<T> {
+    huge_page_collect(src.len(), src.iter().copied())
+}
+
+/// The `len` items of `items` collected into memory backed by transparent huge pages, as
+/// [`huge_page_copy`] does (without a copy in ordinary memory first).
+pub(crate) fn huge_page_collect<T>(len: usize, items: impl Iterator<Item = T>) -> Vec<T> {
     const HUGE: usize = 2 << 20;
-    let mut v: Vec<T> = Vec::with_capacity(src.len());
-    let bytes = std::mem::size_of_val(src);
+    let mut v: Vec<T> = Vec::with_capacity(len);
+    let bytes = len * std::mem::size_of::<T>();
     #[cfg(target_os = "linux")]
     if bytes >= 2 * HUGE {
         let start = v.as_mut_ptr() as usize;
@@ -21,7 +27,7 @@ pub(crate) fn huge_page_copy<T: Copy>(src: &[T]) -> Vec<T> {
         }
     }
     let _ = (bytes, HUGE);
-    v.extend_from_slice(src);
+    v.extend(items);
     v
 }
 
