@@ -133,11 +133,7 @@ pub fn render_observed(
     what: &str,
     observer: &dyn Observer,
 ) -> Result<(Passes, f64)> {
-    let progress = |done: usize, total: usize| observer.progress(what, done, total);
-    let opts = RenderOptions { progress: Some(&progress), cancel: Some(observer.cancel_flag()), ..opts };
-    let t0 = Instant::now();
-    let passes = inlay_render::render(scene, &opts)?;
-    Ok((passes, t0.elapsed().as_secs_f64()))
+    render_observed_sampled(scene, opts, None, what, observer).map(|(passes, secs, _)| (passes, secs))
 }
 
 /// [`render_observed`] with the sampling of `adaptive` (None: every pixel takes `opts.spp`);
@@ -149,14 +145,15 @@ pub fn render_observed_sampled(
     what: &str,
     observer: &dyn Observer,
 ) -> Result<(Passes, f64, u64)> {
-    let Some(a) = adaptive else {
-        let n = opts.spp as u64 * region_pixels(scene, &opts);
-        let (passes, secs) = render_observed(scene, opts, what, observer)?;
-        return Ok((passes, secs, n));
-    };
     let progress = |done: usize, total: usize| observer.progress(what, done, total);
     let opts = RenderOptions { progress: Some(&progress), cancel: Some(observer.cancel_flag()), ..opts };
     let t0 = Instant::now();
+    let Some(a) = adaptive else {
+        let passes = inlay_render::render(scene, &opts)?;
+        let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
+        let samples = opts.spp as u64 * region_pixels(opts.region, w, h) as u64;
+        return Ok((passes, t0.elapsed().as_secs_f64(), samples));
+    };
     let adaptive = adaptive_options(a);
     let (passes, samples) = inlay_render::render_adaptive(scene, &opts, &adaptive)?;
     let secs = t0.elapsed().as_secs_f64();
@@ -164,12 +161,9 @@ pub fn render_observed_sampled(
     Ok((passes, secs, samples.iter().map(|&n| n as u64).sum()))
 }
 
-/// The pixels of `opts`' region (the whole image without one).
-fn region_pixels(scene: &RenderScene, opts: &RenderOptions) -> u64 {
-    match opts.region {
-        Some(r) => ((r.x1 - r.x0) * (r.y1 - r.y0)) as u64,
-        None => scene.camera.width as u64 * scene.camera.height as u64,
-    }
+/// The pixels of `region` of a `w`×`h` image (all of them without one).
+fn region_pixels(region: Option<inlay_render::Region>, w: usize, h: usize) -> usize {
+    region.map_or(w * h, |r| (r.x1 - r.x0) * (r.y1 - r.y0))
 }
 
 /// The renderer's adaptive options for validated settings.
@@ -329,7 +323,7 @@ pub fn render_file(s: &RenderSettings, observer: &dyn Observer) -> Result<Render
     if let (true, Some(d)) = (passes.complete, &ckpt_dir) {
         crate::checkpoint::remove(d)?;
     }
-    let pixels = region.map_or(width * height, |r| (r.x1 - r.x0) * (r.y1 - r.y0));
+    let pixels = region_pixels(region, width, height);
     Ok(RenderReport {
         out: written,
         width: passes.width,

@@ -2,8 +2,8 @@
 //!
 //! The target is relative, as Cycles' noise threshold is: a pixel stops once the estimated
 //! error of its luminance is at most `noise · max(Y, Y_dark)`, Y the full scene's luminance
-//! there and `Y_dark` = [`DARK_FRACTION`] of the distant light's mean luminance (so that black
-//! pixels do not ask for endless samples; [`DARK_FLOOR`] when the scene has no distant light).
+//! there and `Y_dark` = [`DARK_FRACTION`] of the environment's mean luminance (so that black
+//! pixels do not ask for endless samples; [`DARK_FLOOR`] when the scene has no environment).
 //!
 //! A plain render measures the error of its radiance O. A differential composite
 //! `m·O + (1 − m)·(plate + O − L)` is noisy where O is (the objects) and where the change
@@ -42,9 +42,9 @@ use crate::render::{in_pool, trace_sample, PixelSums, Region, RenderError, Rende
 use crate::sampler::PixelSampler;
 use crate::split::SplitMap;
 
-/// The dark floor of the noise target as a fraction of the distant light's mean luminance.
+/// The dark floor of the noise target as a fraction of the environment's mean luminance.
 pub const DARK_FRACTION: f32 = 0.05;
-/// The dark floor (linear radiance) of a scene without a distant light.
+/// The dark floor (linear radiance) of a scene without an environment.
 pub const DARK_FLOOR: f32 = 1e-3;
 
 /// How an adaptive render spends its samples.
@@ -250,9 +250,9 @@ fn adaptive_layers(
             .collect()
     });
     let near_selected = |x: usize, y: usize| near.as_ref().is_none_or(|n| n[y * w + x]);
-    // Which pixels (of the work) at `level` samples miss the target: the variance dilated
-    // and the brightness eroded over their 3×3 neighbourhoods (pixels without samples left
-    // out).
+    // Which pixels (of the work) at `level` samples miss the target: the two-halves error
+    // averaged and the brightness eroded over their 3×3 neighbourhoods (pixels without
+    // samples left out).
     let noise2 = (adaptive.noise as f64).max(1e-9).powi(2);
     let needs_more = |stats: &[PixelStats], level: u32| -> Vec<bool> {
         let err2: Vec<f64> = stats.iter().map(PixelStats::half_error2).collect();
@@ -308,7 +308,7 @@ fn adaptive_layers(
         c.finished(&unit, UnitData::Row(row.iter().map(PixelStats::to_state).collect()));
         row
     };
-    let work = || -> Option<(Vec<PixelStats>, Vec<u32>)> {
+    let work = || -> Option<Vec<PixelStats>> {
         // Pass 1: every pixel near the work takes the first samples.
         let rows1: Vec<Option<Vec<PixelStats>>> = (outer.y0..outer.y1)
             .into_par_iter()
@@ -388,8 +388,7 @@ fn adaptive_layers(
             }
             stats = grown;
         }
-        let counts = stats.iter().map(|s| s.n).collect();
-        Some((stats, counts))
+        Some(stats)
     };
     let result = in_pool(opts.threads, work)?;
     let mut full = Passes::new(w, h, opts.spp);
@@ -400,7 +399,7 @@ fn adaptive_layers(
             full.complete = false;
             local.complete = false;
         }
-        Some((stats, counts)) => {
+        Some(stats) => {
             for y in region.y0..region.y1 {
                 for x in (region.x0..region.x1).filter(|&x| selected(x, y)) {
                     let k = (y - outer.y0) * ow + (x - outer.x0);
@@ -408,7 +407,7 @@ fn adaptive_layers(
                     let i = y * w + x;
                     st.full.store(&mut full, i, 1.0 / st.n.max(1) as f32);
                     st.local.store(&mut local, i, 1.0 / st.n_local.max(1) as f32);
-                    samples[i] = counts[k];
+                    samples[i] = st.n;
                 }
             }
         }

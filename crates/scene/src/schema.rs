@@ -360,7 +360,7 @@ pub struct RenderSpec {
 pub struct AdaptiveSpec {
     /// Samples every pixel takes first.
     pub min_spp: u32,
-    /// Relative standard error of a pixel's luminance at which it stops.
+    /// Estimated error of a pixel's luminance, relative to it, at which the pixel stops.
     pub noise: f64,
 }
 

@@ -139,7 +139,7 @@ fn check_noise(noise: f64, origin: SettingOrigin) -> Result<(), SceneError> {
     if !(noise.is_finite() && (0.0..1.0).contains(&noise)) {
         return Err(origin.invalid(
             Setting::Noise,
-            format!("must be a relative standard error in [0, 1) (0 = every pixel takes spp), got {noise}"),
+            format!("must be a relative error in [0, 1) (0 = every pixel takes spp), got {noise}"),
         ));
     }
     Ok(())
