@@ -62,7 +62,8 @@ fn camera_at(frame: u32) -> PinholeCamera {
     PinholeCamera::look_at(W, H, 60.0, eye, DVec3::new(0.0, 0.0, 0.3), DVec3::Z)
 }
 
-/// A sequence scene over frames 1–`frames` at `spp`: gradient plates (one per frame), a
+/// A sequence scene over frames 1–`frames` at a fixed `spp` (no noise target, so that a
+/// task takes the time its count says): gradient plates (one per frame), a
 /// camera path with key frames at both ends, a sphere and its shadow on the ground.
 fn write_sequence(d: &Path, frames: u32, spp: u32) -> PathBuf {
     std::fs::create_dir_all(d.join("plates")).unwrap();
@@ -104,7 +105,7 @@ fn write_sequence(d: &Path, frames: u32, spp: u32) -> PathBuf {
                          "material": {"type": "roughplastic", "albedo": [0.7, 0.3, 0.2], "alpha": 0.2}}],
             "lights": [{"type": "distant", "direction": [0.4, -0.3, 0.8], "solid_angle_sr": 6.8e-5,
                         "radiance": [2e4, 1.9e4, 1.8e4]}],
-            "render": {"spp": spp, "max_depth": 3},
+            "render": {"spp": spp, "noise": 0, "max_depth": 3},
             "sequence": {"frames": format!("1-{frames}"), "plates": "plates/frame_%04d.png",
                          "cameras": {"path": "path.json"}}
         })
