@@ -88,8 +88,8 @@ fn main() {
         let centre = (lo + hi) * 0.5;
         let radius = 0.5 * (hi - lo).min_element();
         let (positions, indices) = sphere(centre, radius, t);
-        mesh.positions = positions;
-        mesh.indices = indices;
+        mesh.positions = positions.into();
+        mesh.indices = indices.into();
         mesh.normals = None;
         mesh.uvs = None;
     }

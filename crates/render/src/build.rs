@@ -10,8 +10,8 @@ use crate::bsdf::Material;
 use crate::bvh::{Aabb, Bvh};
 use crate::envlight::{EnvLight, MapLight};
 use crate::geometry::{
-    DeformGeom, DifferentialScene, GroundGeom, Instance, MeshGeom, PixelToCamera, RenderScene, SphereGeom,
-    Visibility, GROUND_OBJECT,
+    static_mesh_of, DeformGeom, DifferentialScene, GroundGeom, Instance, MeshGeom, PixelToCamera,
+    RenderScene, SphereGeom, Visibility, GROUND_OBJECT,
 };
 use crate::lights::{AreaLights, DistantLight, EmitterRef};
 use crate::motion::{CameraMotion, MotionTable};
@@ -174,15 +174,17 @@ fn mesh_geom(m: &WorldMesh, material: u32, emissive: bool, exposure: Exposure) -
             // Placed at the frame's start: world coordinates as for a static mesh.
             let w = mo.world_from_object(time0);
             let nm = glam::DMat3::from_mat4(w).inverse().transpose();
-            positions = positions.iter().map(|p| w.transform_point3(p.as_dvec3()).as_vec3()).collect();
-            normals_in = normals_in
-                .map(|ns| ns.iter().map(|n| (nm * n.as_dvec3()).normalize_or_zero().as_vec3()).collect());
+            positions =
+                Arc::new(positions.iter().map(|p| w.transform_point3(p.as_dvec3()).as_vec3()).collect());
+            normals_in = normals_in.map(|ns| {
+                Arc::new(ns.iter().map(|n| (nm * n.as_dvec3()).normalize_or_zero().as_vec3()).collect())
+            });
         }
     }
     let normals = if m.face_normals {
         None
     } else {
-        Some(normals_in.unwrap_or_else(|| angle_weighted_normals(&positions, &m.indices)))
+        Some(normals_in.unwrap_or_else(|| Arc::new(angle_weighted_normals(&positions, &m.indices))))
     };
     MeshGeom {
         positions,
@@ -218,11 +220,12 @@ fn sphere_geom(s: &WorldSphere, material: u32, emissive: bool, exposure: Exposur
     }
 }
 
-/// The acceleration structures over the meshes: one BVH of the static triangles (with each
-/// triangle's mesh and index), and an instance per moving and per deforming mesh.
+/// The acceleration structures over the meshes: one BVH of the static triangles (numbered
+/// mesh after mesh, read from the meshes without a copy), and an instance per moving and per
+/// deforming mesh.
 struct Accel {
     bvh: Bvh,
-    tri_refs: Vec<(u32, u32)>,
+    static_meshes: Vec<(u32, u32)>,
     instances: Vec<Instance>,
     deforming: Vec<Instance>,
 }
@@ -230,18 +233,18 @@ struct Accel {
 impl Accel {
     fn of(meshes: &[MeshGeom], exposure: Exposure) -> Self {
         let Exposure { time0, shutter } = exposure;
-        let mut tris = Vec::new();
-        let mut tri_refs = Vec::new();
+        let mut static_meshes = Vec::new();
+        let mut static_count = 0usize;
         let mut instances = Vec::new();
         let mut deforming = Vec::new();
+        let triangle = |m: &MeshGeom, i: usize| m.indices[i].map(|v| m.positions[v as usize]);
         for (mi, m) in meshes.iter().enumerate() {
-            let own: Vec<[Vec3; 3]> = m.indices.iter().map(|t| t.map(|i| m.positions[i as usize])).collect();
             if let Some(d) = &m.deform {
                 // Each triangle's box over the shutter: the vertices at its start and end
-                // (linear motion stays inside their hull), as a degenerate triangle.
+                // (linear motion stays inside their hull).
                 let s1 = d.s(time0 as f32 + shutter as f32);
                 let s0 = d.s(time0 as f32);
-                let boxes: Vec<[Vec3; 3]> = m
+                let boxes: Vec<Aabb> = m
                     .indices
                     .iter()
                     .map(|t| {
@@ -251,32 +254,31 @@ impl Accel {
                             b.grow(a.lerp(e, s0));
                             b.grow(a.lerp(e, s1));
                         }
-                        [b.min, b.max, b.min]
+                        b
                     })
                     .collect();
-                let bvh = Bvh::build(&boxes);
+                let bvh = Bvh::build_boxes(&boxes);
                 let bounds = bvh.bounds();
                 deforming.push(Instance { mesh: mi as u32, bvh, bounds });
                 continue;
             }
             match &m.motion {
                 None => {
-                    tri_refs.extend((0..own.len()).map(|ti| (mi as u32, ti as u32)));
-                    // The first static mesh's list is taken as it is (no second copy).
-                    if tris.is_empty() {
-                        tris = own;
-                    } else {
-                        tris.extend(own);
-                    }
+                    static_meshes.push((static_count as u32, mi as u32));
+                    static_count += m.indices.len();
                 }
                 Some(motion) => {
-                    let bvh = Bvh::build(&own);
+                    let bvh = Bvh::build_with(m.indices.len(), |i| triangle(m, i));
                     let bounds = motion.world_bounds(&bvh.bounds());
                     instances.push(Instance { mesh: mi as u32, bvh, bounds });
                 }
             }
         }
-        Self { bvh: Bvh::build(&tris), tri_refs, instances, deforming }
+        let bvh = Bvh::build_with(static_count, |g| {
+            let (first, mesh) = static_mesh_of(&static_meshes, g as u32);
+            triangle(&meshes[mesh as usize], g - first as usize)
+        });
+        Self { bvh, static_meshes, instances, deforming }
     }
 
     /// The scene's extent (at least 1; 1 when empty) for the ray offsets: every shape and the
@@ -382,13 +384,13 @@ impl RenderScene {
         let cam = &scene.camera;
         let camera_center = cam.center_world().as_vec3();
         let scale = accel.ray_offset_scale(&shapes.spheres, exposure.time0 as f32, camera_center);
-        let Accel { bvh, tri_refs, instances, deforming } = accel;
+        let Accel { bvh, static_meshes, instances, deforming } = accel;
         let mut rs = RenderScene {
             camera: cam.clone(),
             camera_world_from_camera: cam.camera_from_world_rotation().transpose().as_mat3(),
             camera_center,
             bvh,
-            tri_refs,
+            static_meshes,
             instances,
             deforming,
             pixel_to_camera: PixelToCamera::of(cam),

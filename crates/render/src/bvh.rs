@@ -2,8 +2,10 @@
 //! Construction of SAH-based Bounding Volume Hierarchies") of a binary tree, collapsed into a
 //! 4-wide tree whose nodes hold their children's boxes side by side, so that one SIMD slab
 //! test checks all four (Dammertz et al. 2008, "Shallow Bounding Volume Hierarchies for Fast
-//! SIMD Ray Tracing of Incoherent Rays"); near-to-far stack traversal, Möller–Trumbore
-//! intersection (1997).
+//! SIMD Ray Tracing of Incoherent Rays"); near-to-far stack traversal. Leaves hold their
+//! triangles four to a SIMD pack and the SAH counts their cost in packs (Wald et al. 2014,
+//! "Embree: A Kernel Framework for Efficient CPU Ray Tracing"); Möller–Trumbore intersection
+//! (1997) of a pack's four triangles at once.
 
 use glam::{Vec3, Vec3A, Vec4};
 
@@ -11,11 +13,13 @@ use crate::math::Ray;
 
 /// Number of SAH bins per axis.
 const SAH_BINS: usize = 16;
+/// Triangles a pack holds side by side (one SIMD intersection test).
+const LANES: usize = 4;
 /// Leaves never hold more triangles than this.
-const MAX_LEAF: usize = 8;
+const MAX_LEAF: usize = 16;
 /// Subtrees of at least this many triangles have their halves built in parallel.
 const PARALLEL_BUILD: usize = 1 << 15;
-/// Cost of a node traversal relative to one triangle test.
+/// Cost of a node traversal relative to one pack's intersection test.
 const TRAVERSAL_COST: f32 = 1.0;
 /// Traversal stack depth (three entries per level of the 4-wide tree at most; the binary
 /// build stops splitting long before 40 levels).
@@ -88,7 +92,7 @@ struct Node {
 
 /// A node of the 4-wide tree: its children's boxes as four lanes per coordinate (empty
 /// lanes hold a box at infinity that no ray meets), and per child either a node index
-/// (`count` 0) or a range of `count` triangles starting at `child`.
+/// (`count` 0) or a leaf of `count` triangles whose packs start at pack `child`.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
 struct Node4 {
@@ -100,6 +104,31 @@ struct Node4 {
     max_z: Vec4,
     child: [u32; 4],
     count: [u32; 4],
+}
+
+/// Four triangles side by side, a vertex and two edges each as four lanes per coordinate
+/// (Embree's "triangle4", Wald et al. 2014), so that one SIMD Möller–Trumbore test checks all
+/// four. An empty lane is all zero: its determinant is 0 and no ray hits it.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct Tri4 {
+    p0: [Vec4; 3],
+    e1: [Vec4; 3],
+    e2: [Vec4; 3],
+}
+
+impl Tri4 {
+    const EMPTY: Tri4 = Tri4 { p0: [Vec4::ZERO; 3], e1: [Vec4::ZERO; 3], e2: [Vec4::ZERO; 3] };
+
+    /// Puts the triangle (a, b, c) in lane `lane`.
+    fn set(&mut self, lane: usize, [a, b, c]: [Vec3; 3]) {
+        let (e1, e2) = (b - a, c - a);
+        for axis in 0..3 {
+            self.p0[axis][lane] = a[axis];
+            self.e1[axis][lane] = e1[axis];
+            self.e2[axis][lane] = e2[axis];
+        }
+    }
 }
 
 /// One triangle prepared for intersection: a vertex and two edges.
@@ -137,11 +166,13 @@ pub struct Bvh {
     /// The 4-wide tree; node 0 is the root.
     wide: Vec<Node4>,
     /// Bounds of everything, and how the root is entered: a node, or (for a tree that is one
-    /// leaf) a triangle range.
+    /// leaf) its first pack and triangle count.
     bounds: Aabb,
     root_leaf: Option<(u32, u32)>,
-    tris: Vec<TriAccel>,
-    /// Build-input index of each reordered triangle.
+    /// The triangles in leaf order, four to a pack, each leaf from a new pack (empty for a
+    /// tree over boxes, whose primitives the caller tests).
+    tris: Vec<Tri4>,
+    /// Build-input index of the triangle in each lane of each pack (`u32::MAX`: empty lane).
     prim_ids: Vec<u32>,
 }
 
@@ -158,35 +189,59 @@ impl BuildPrim {
     }
 }
 
+/// Packs a leaf of `n` triangles takes: the SAH's unit of intersection cost.
+#[inline(always)]
+fn blocks(n: usize) -> f32 {
+    n.div_ceil(LANES) as f32
+}
+
 impl Bvh {
     /// Builds over triangles given by their three vertices.
     pub fn build(triangles: &[[Vec3; 3]]) -> Self {
-        let mut prims: Vec<BuildPrim> = triangles
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                let mut b = Aabb::EMPTY;
-                t.iter().for_each(|&p| b.grow(p));
-                BuildPrim { bounds: b, id: i as u32 }
-            })
-            .collect();
+        Self::build_with(triangles.len(), |i| triangles[i])
+    }
+
+    /// Builds over `count` triangles, triangle `i` given by `triangle(i)` (called twice per
+    /// triangle, from any thread): for meshes, which need no copy of their triangles.
+    pub fn build_with(count: usize, triangle: impl Fn(usize) -> [Vec3; 3] + Sync) -> Self {
+        let mut bvh = Self::build_boxes_with(count, |i| {
+            let mut b = Aabb::EMPTY;
+            triangle(i).iter().for_each(|&p| b.grow(p));
+            b
+        });
+        // The packs in leaf order, straight into huge-page memory.
+        bvh.tris = crate::mem::huge_page_collect(
+            bvh.prim_ids.len() / LANES,
+            bvh.prim_ids.chunks_exact(LANES).map(|ids| {
+                let mut pack = Tri4::EMPTY;
+                for (lane, &id) in ids.iter().enumerate().filter(|(_, &id)| id != u32::MAX) {
+                    pack.set(lane, triangle(id as usize));
+                }
+                pack
+            }),
+        );
+        bvh
+    }
+
+    /// Builds over boxes alone, for primitives the caller tests itself
+    /// ([`Bvh::intersect_prims`], [`Bvh::occluded_prims`]); `intersect` and `occluded` find
+    /// nothing in such a tree.
+    pub(crate) fn build_boxes(boxes: &[Aabb]) -> Self {
+        Self::build_boxes_with(boxes.len(), |i| boxes[i])
+    }
+
+    fn build_boxes_with(count: usize, bounds: impl Fn(usize) -> Aabb + Sync) -> Self {
+        use rayon::prelude::*;
+        let mut prims: Vec<BuildPrim> =
+            (0..count).into_par_iter().map(|i| BuildPrim { bounds: bounds(i), id: i as u32 }).collect();
         let mut bvh = Bvh::default();
         if prims.is_empty() {
             return bvh;
         }
-        // The binary tree, then its 4-wide collapse; the build records go before the
-        // triangles are laid out in tree order (straight into huge-page memory).
+        // The binary tree, then its 4-wide collapse; the build records go before the caller
+        // lays out the triangles.
         let nodes = Self::build_subtree(&mut prims, 0);
-        bvh.prim_ids = prims.iter().map(|p| p.id).collect();
-        drop(prims);
-        bvh.tris = crate::mem::huge_page_collect(
-            bvh.prim_ids.len(),
-            bvh.prim_ids.iter().map(|&id| {
-                let t = triangles[id as usize];
-                TriAccel { p0: t[0], e1: t[1] - t[0], e2: t[2] - t[0] }
-            }),
-        );
-        bvh.collapse(&nodes);
+        bvh.collapse(&nodes, &prims);
         bvh
     }
 
@@ -207,47 +262,78 @@ impl Bvh {
         self.bounds
     }
 
-    /// Turns the binary tree into the 4-wide one: each wide node takes a binary node's two
-    /// children and keeps opening the interior child of largest surface area among them until
-    /// it has four (or only leaves).
-    fn collapse(&mut self, nodes: &[Node]) {
+    /// Turns the binary tree into the 4-wide one (see [`Bvh::wide_kids`]) and lays out the
+    /// leaves' triangle indices in packs of four, each leaf from a new pack.
+    fn collapse(&mut self, nodes: &[Node], prims: &[BuildPrim]) {
         let root = nodes[0];
         self.bounds = Aabb { min: root.min, max: root.max };
+        let packs: usize =
+            nodes.iter().filter(|n| n.count > 0).map(|n| (n.count as usize).div_ceil(LANES)).sum();
+        let mut ids = vec![u32::MAX; packs * LANES];
+        let mut next_pack = 0usize;
+        let mut place = |first: u32, count: u32| -> u32 {
+            let pack = next_pack;
+            for (k, p) in prims[first as usize..(first + count) as usize].iter().enumerate() {
+                ids[pack * LANES + k] = p.id;
+            }
+            next_pack += (count as usize).div_ceil(LANES);
+            pack as u32
+        };
         if root.count > 0 {
-            self.root_leaf = Some((root.first, root.count));
-            return;
+            self.root_leaf = Some((place(root.first, root.count), root.count));
+        } else {
+            let mut wide = crate::mem::huge_page_vec(Self::wide_count(nodes, 0));
+            Self::collapse_node(nodes, 0, &mut wide, &mut place);
+            self.wide = wide;
         }
-        let mut wide = Vec::with_capacity(nodes.len() / 2 + 1);
-        Self::collapse_node(nodes, 0, &mut wide);
-        self.wide = crate::mem::huge_page_copy(&wide);
+        self.prim_ids = ids;
     }
 
-    fn collapse_node(nodes: &[Node], binary: u32, wide: &mut Vec<Node4>) -> u32 {
+    /// The children of the wide node made from binary node `binary`: its two children, then
+    /// opening the interior one of largest surface area among them until there are four (or
+    /// only leaves).
+    fn wide_kids(nodes: &[Node], binary: u32) -> ([u32; 4], usize) {
         let n = &nodes[binary as usize];
-        let mut kids: Vec<u32> = vec![n.first, n.right];
-        while kids.len() < 4 {
-            let open = kids
-                .iter()
-                .enumerate()
-                .filter(|(_, &k)| nodes[k as usize].count == 0)
-                .max_by(|a, b| {
-                    let area = |k: u32| {
-                        let c = &nodes[k as usize];
-                        Aabb { min: c.min, max: c.max }.half_area()
-                    };
-                    area(*a.1).total_cmp(&area(*b.1))
-                })
-                .map(|(i, _)| i);
+        let (mut kids, mut len) = ([n.first, n.right, 0, 0], 2);
+        while len < 4 {
+            let area = |k: u32| {
+                let c = &nodes[k as usize];
+                Aabb { min: c.min, max: c.max }.half_area()
+            };
+            let open = (0..len)
+                .filter(|&i| nodes[kids[i] as usize].count == 0)
+                .max_by(|&a, &b| area(kids[a]).total_cmp(&area(kids[b])));
             let Some(i) = open else { break };
-            let k = kids.swap_remove(i);
-            let c = &nodes[k as usize];
-            kids.push(c.first);
-            kids.push(c.right);
+            let c = nodes[kids[i] as usize];
+            kids[i] = kids[len - 1];
+            kids[len - 1] = c.first;
+            kids[len] = c.right;
+            len += 1;
         }
+        (kids, len)
+    }
+
+    /// Number of wide nodes the subtree of binary node `binary` collapses to.
+    fn wide_count(nodes: &[Node], binary: u32) -> usize {
+        let (kids, len) = Self::wide_kids(nodes, binary);
+        1 + kids[..len]
+            .iter()
+            .filter(|&&k| nodes[k as usize].count == 0)
+            .map(|&k| Self::wide_count(nodes, k))
+            .sum::<usize>()
+    }
+
+    fn collapse_node(
+        nodes: &[Node],
+        binary: u32,
+        wide: &mut Vec<Node4>,
+        place: &mut impl FnMut(u32, u32) -> u32,
+    ) -> u32 {
+        let (kids, len) = Self::wide_kids(nodes, binary);
         let index = wide.len() as u32;
         // An empty lane's box lies at +∞ on every axis: both slab distances share one sign.
         let empty = Vec4::splat(f32::INFINITY);
-        wide.push(Node4 {
+        let mut node = Node4 {
             min_x: empty,
             min_y: empty,
             min_z: empty,
@@ -256,9 +342,9 @@ impl Bvh {
             max_z: empty,
             child: [0; 4],
             count: [0; 4],
-        });
-        let mut node = wide[index as usize];
-        for (lane, &k) in kids.iter().enumerate() {
+        };
+        wide.push(node);
+        for (lane, &k) in kids[..len].iter().enumerate() {
             let c = nodes[k as usize];
             node.min_x[lane] = c.min.x;
             node.min_y[lane] = c.min.y;
@@ -267,10 +353,10 @@ impl Bvh {
             node.max_y[lane] = c.max.y;
             node.max_z[lane] = c.max.z;
             if c.count > 0 {
-                node.child[lane] = c.first;
+                node.child[lane] = place(c.first, c.count);
                 node.count[lane] = c.count;
             } else {
-                node.child[lane] = Self::collapse_node(nodes, k, wide);
+                node.child[lane] = Self::collapse_node(nodes, k, wide, place);
             }
         }
         wide[index as usize] = node;
@@ -282,7 +368,8 @@ impl Bvh {
     /// tree is the one the sequential build makes, at any thread count.
     fn build_subtree(prims: &mut [BuildPrim], offset: usize) -> Vec<Node> {
         if prims.len() < PARALLEL_BUILD {
-            let mut nodes = Vec::with_capacity(2 * prims.len());
+            // Leaves hold at least one pack's worth where they can: about n/2 nodes.
+            let mut nodes = Vec::with_capacity(prims.len() / 2 + 1);
             Self::build_node(&mut nodes, prims, offset);
             return nodes;
         }
@@ -323,7 +410,8 @@ impl Bvh {
     }
 
     /// The node over `prims` as a leaf, and where the binned SAH splits them (reordered), if
-    /// it does.
+    /// it does. Intersection costs count packs of four (a leaf of up to four triangles costs
+    /// one test), as Embree's builder counts blocks.
     fn split_node(prims: &mut [BuildPrim], offset: usize) -> (Node, Option<usize>) {
         // Bounds in SIMD lanes (Vec3A) for the passes over the triangles.
         let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
@@ -344,7 +432,8 @@ impl Bvh {
             count: prims.len() as u32,
             right: 0,
         };
-        if prims.len() <= 2 {
+        // One pack: a split costs a traversal more and still one test per side.
+        if prims.len() <= LANES {
             return (leaf, None);
         }
         // Binned SAH over the centroid bounds on every axis.
@@ -387,13 +476,13 @@ impl Bvh {
                 if n == 0 || right_count[i + 1] == 0 {
                     continue;
                 }
-                let cost = acc.half_area() * n as f32 + right_area[i + 1] * right_count[i + 1] as f32;
+                let cost = acc.half_area() * blocks(n) + right_area[i + 1] * blocks(right_count[i + 1]);
                 if cost < best.0 {
                     best = (cost, axis, i + 1);
                 }
             }
         }
-        let leaf_cost = bounds.half_area() * prims.len() as f32;
+        let leaf_cost = bounds.half_area() * blocks(prims.len());
         let split_cost = TRAVERSAL_COST * bounds.half_area() + best.0;
         let mid = if best.0.is_finite() && (split_cost < leaf_cost || prims.len() > MAX_LEAF) {
             let (axis, split) = (best.1, best.2);
@@ -420,6 +509,7 @@ impl Bvh {
         (leaf, (mid != 0 && mid != prims.len()).then_some(mid))
     }
 
+    /// Möller–Trumbore: `(t, b1, b2)` when `ray` hits `tri` at `0 < t < t_max`.
     #[inline(always)]
     pub(crate) fn intersect_tri(tri: &TriAccel, ray: &Ray, t_max: f32) -> Option<(f32, f32, f32)> {
         let pvec = ray.d.cross(tri.e2);
@@ -444,7 +534,18 @@ impl Bvh {
 
     /// The closest triangle hit with `t < t_max`.
     pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<TriHit> {
-        self.closest_with(ray, t_max, |i, tm| Self::intersect_tri(&self.tris[i], ray, tm))
+        let r = WideRay::new(ray);
+        let hit = self.closest_with(&r, t_max, |first, count, t_max| {
+            let mut best = None;
+            for pack in first as usize..first as usize + (count as usize).div_ceil(LANES) {
+                if let Some((lane, t, b1, b2)) = r.nearest4(&self.tris[pack], *t_max) {
+                    *t_max = t;
+                    best = Some(((pack * LANES + lane) as u32, t, b1, b2));
+                }
+            }
+            best
+        });
+        hit.map(|(slot, t, b1, b2)| TriHit { t, prim: self.prim_ids[slot as usize], b1, b2 })
     }
 
     /// The closest hit with `t < t_max` of primitives tested by `test` (called with the build
@@ -456,7 +557,18 @@ impl Bvh {
         t_max: f32,
         test: impl Fn(u32, f32) -> Option<(f32, f32, f32)>,
     ) -> Option<TriHit> {
-        self.closest_with(ray, t_max, |i, tm| test(self.prim_ids[i], tm))
+        let hit = self.closest_with(&WideRay::new(ray), t_max, |first, count, t_max| {
+            let mut best = None;
+            let start = first as usize * LANES;
+            for slot in start..start + count as usize {
+                if let Some((t, b1, b2)) = test(self.prim_ids[slot], *t_max) {
+                    *t_max = t;
+                    best = Some((slot as u32, t, b1, b2));
+                }
+            }
+            best
+        });
+        hit.map(|(slot, t, b1, b2)| TriHit { t, prim: self.prim_ids[slot as usize], b1, b2 })
     }
 
     /// True when `test` reports a hit with `t < t_max` for any primitive (see
@@ -467,116 +579,149 @@ impl Bvh {
         t_max: f32,
         test: impl Fn(u32, f32) -> Option<(f32, f32, f32)>,
     ) -> bool {
-        self.any_with(ray, t_max, |i, tm| test(self.prim_ids[i], tm).is_some())
+        self.any_with(&WideRay::new(ray), t_max, |first, count| {
+            let start = first as usize * LANES;
+            (start..start + count as usize).any(|slot| test(self.prim_ids[slot], t_max).is_some())
+        })
     }
 
+    /// Near-to-far traversal: `leaf(first_pack, count, &mut t_max)` tests a leaf's primitives
+    /// against the current `t_max`, lowers it to its closest hit and returns that hit
+    /// `(slot, t, b1, b2)`; the closest of all.
     #[inline(always)]
     fn closest_with(
         &self,
-        ray: &Ray,
+        r: &WideRay,
         mut t_max: f32,
-        leaf: impl Fn(usize, f32) -> Option<(f32, f32, f32)>,
-    ) -> Option<TriHit> {
-        let mut best: Option<TriHit> = None;
-        let mut test_range = |first: u32, count: u32, t_max: &mut f32| {
-            for i in first as usize..(first + count) as usize {
-                if let Some((t, b1, b2)) = leaf(i, *t_max) {
-                    *t_max = t;
-                    best = Some(TriHit { t, prim: i as u32, b1, b2 });
-                }
+        mut leaf: impl FnMut(u32, u32, &mut f32) -> Option<(u32, f32, f32, f32)>,
+    ) -> Option<(u32, f32, f32, f32)> {
+        let mut best = None;
+        let mut test_leaf = |first: u32, count: u32, t_max: &mut f32| {
+            if let Some(h) = leaf(first, count, t_max) {
+                best = Some(h);
             }
         };
         if let Some((first, count)) = self.root_leaf {
-            test_range(first, count, &mut t_max);
+            test_leaf(first, count, &mut t_max);
         } else if !self.wide.is_empty() {
-            let r = WideRay::new(ray);
-            // Stack entries: node index and the distance at which the ray enters it.
+            // Stack entries: node index and the distance at which the ray enters it. The
+            // nearest inner child of a node is visited next without a trip through the stack
+            // (as Embree's traversal does).
             let mut stack = [(0u32, 0.0f32); STACK_SIZE];
-            let mut sp = 1;
-            while sp > 0 {
-                sp -= 1;
-                let (index, t_enter) = stack[sp];
-                if t_enter > t_max {
-                    continue;
-                }
+            let mut sp = 0;
+            let mut index = 0u32;
+            loop {
                 let node = &self.wide[index as usize];
-                let (mask, t_near) = r.hit4(node, t_max);
-                if mask == 0 {
-                    continue;
-                }
-                // Leaves now, in lane order; inner children onto the stack far to near.
+                let (mut mask, t_near) = r.hit4(node, t_max);
+                // Leaves now, in lane order; inner children sorted far to near (insertion
+                // sort of at most four).
                 let mut inner = [(0u32, 0.0f32); 4];
-                let mut n_inner = 0;
-                for lane in 0..4 {
-                    if mask & (1 << lane) == 0 {
-                        continue;
-                    }
+                let mut n = 0;
+                while mask != 0 {
+                    let lane = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
                     if node.count[lane] > 0 {
                         if t_near[lane] <= t_max {
-                            test_range(node.child[lane], node.count[lane], &mut t_max);
+                            test_leaf(node.child[lane], node.count[lane], &mut t_max);
                         }
-                    } else {
-                        inner[n_inner] = (node.child[lane], t_near[lane]);
-                        n_inner += 1;
+                        continue;
+                    }
+                    let e = (node.child[lane], t_near[lane]);
+                    let mut k = n;
+                    while k > 0 && inner[k - 1].1 < e.1 {
+                        inner[k] = inner[k - 1];
+                        k -= 1;
+                    }
+                    inner[k] = e;
+                    n += 1;
+                }
+                // A leaf may have brought t_max in front of the nearest inner children.
+                while n > 0 && inner[n - 1].1 > t_max {
+                    n -= 1;
+                }
+                if n > 0 {
+                    for &e in &inner[..n - 1] {
+                        if sp < STACK_SIZE {
+                            stack[sp] = e;
+                            sp += 1;
+                        }
+                    }
+                    index = inner[n - 1].0;
+                    continue;
+                }
+                // The nearest stacked node still in front of the closest hit, if any.
+                loop {
+                    if sp == 0 {
+                        return best;
+                    }
+                    sp -= 1;
+                    if stack[sp].1 <= t_max {
+                        break;
                     }
                 }
-                let inner = &mut inner[..n_inner];
-                inner.sort_unstable_by(|a, b| b.1.total_cmp(&a.1));
-                for &e in inner.iter() {
-                    if sp < STACK_SIZE {
-                        stack[sp] = e;
-                        sp += 1;
-                    }
-                }
+                index = stack[sp].0;
             }
         }
-        best.map(|h| TriHit { prim: self.prim_ids[h.prim as usize], ..h })
+        best
     }
 
     /// True when any triangle is hit with `t < t_max`.
     pub fn occluded(&self, ray: &Ray, t_max: f32) -> bool {
-        self.any_with(ray, t_max, |i, tm| Self::intersect_tri(&self.tris[i], ray, tm).is_some())
+        let r = WideRay::new(ray);
+        self.any_with(&r, t_max, |first, count| {
+            (first as usize..first as usize + (count as usize).div_ceil(LANES))
+                .any(|pack| r.hits4(&self.tris[pack], t_max).0 != 0)
+        })
     }
 
+    /// Any-hit traversal: true as soon as `leaf(first_pack, count)` reports a hit.
     #[inline(always)]
-    fn any_with(&self, ray: &Ray, t_max: f32, leaf: impl Fn(usize, f32) -> bool) -> bool {
-        let test_range =
-            |first: u32, count: u32| (first as usize..(first + count) as usize).any(|i| leaf(i, t_max));
+    fn any_with(&self, r: &WideRay, t_max: f32, leaf: impl Fn(u32, u32) -> bool) -> bool {
         if let Some((first, count)) = self.root_leaf {
-            return test_range(first, count);
+            return leaf(first, count);
         }
         if self.wide.is_empty() {
             return false;
         }
-        let r = WideRay::new(ray);
+        // The first inner child found is visited next, the others stacked.
         let mut stack = [0u32; STACK_SIZE];
-        let mut sp = 1;
-        while sp > 0 {
-            sp -= 1;
-            let node = &self.wide[stack[sp] as usize];
-            let (mask, _) = r.hit4(node, t_max);
-            for lane in 0..4 {
-                if mask & (1 << lane) == 0 {
-                    continue;
-                }
+        let mut sp = 0;
+        let mut index = 0u32;
+        loop {
+            let node = &self.wide[index as usize];
+            let (mut mask, _) = r.hit4(node, t_max);
+            let mut next = None;
+            while mask != 0 {
+                let lane = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
                 if node.count[lane] > 0 {
-                    if test_range(node.child[lane], node.count[lane]) {
+                    if leaf(node.child[lane], node.count[lane]) {
                         return true;
                     }
+                } else if next.is_none() {
+                    next = Some(node.child[lane]);
                 } else if sp < STACK_SIZE {
                     stack[sp] = node.child[lane];
                     sp += 1;
                 }
             }
+            index = match next {
+                Some(i) => i,
+                None if sp > 0 => {
+                    sp -= 1;
+                    stack[sp]
+                }
+                None => return false,
+            };
         }
-        false
     }
 }
 
-/// A ray set up for the four-box slab test: origin and inverse direction per axis, each
-/// broadcast to four lanes.
+/// A ray set up for the four-lane tests: origin, direction and inverse direction per axis,
+/// each broadcast to four lanes.
 struct WideRay {
     o: [Vec4; 3],
+    d: [Vec4; 3],
     inv_d: [Vec4; 3],
 }
 
@@ -586,6 +731,7 @@ impl WideRay {
         let inv = ray.d.recip();
         Self {
             o: [Vec4::splat(ray.o.x), Vec4::splat(ray.o.y), Vec4::splat(ray.o.z)],
+            d: [Vec4::splat(ray.d.x), Vec4::splat(ray.d.y), Vec4::splat(ray.d.z)],
             inv_d: [Vec4::splat(inv.x), Vec4::splat(inv.y), Vec4::splat(inv.z)],
         }
     }
@@ -604,6 +750,60 @@ impl WideRay {
         let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(Vec4::splat(t_max));
         // An empty lane (box at +∞) enters at +∞, which no box of finite geometry does.
         ((near.cmple(far) & near.cmplt(Vec4::splat(f32::INFINITY))).bitmask(), near)
+    }
+
+    /// Möller–Trumbore on the pack's four triangles at once, in the scalar test's operations
+    /// and order ([`Bvh::intersect_tri`], so that both give the same bits): the lanes hit at
+    /// `0 < t < t_max` (bit per lane), and each lane's `t`, `b1`, `b2`.
+    #[inline(always)]
+    fn hits4(&self, tri: &Tri4, t_max: f32) -> (u32, Vec4, Vec4, Vec4) {
+        let [dx, dy, dz] = self.d;
+        let [e1x, e1y, e1z] = tri.e1;
+        let [e2x, e2y, e2z] = tri.e2;
+        // pvec = d × e2; det = e1 · pvec.
+        let px = dy * e2z - e2y * dz;
+        let py = dz * e2x - e2z * dx;
+        let pz = dx * e2y - e2x * dy;
+        let det = e1x * px + e1y * py + e1z * pz;
+        let inv_det = Vec4::ONE / det;
+        // tvec = o − p0; b1 = tvec · pvec / det.
+        let tx = self.o[0] - tri.p0[0];
+        let ty = self.o[1] - tri.p0[1];
+        let tz = self.o[2] - tri.p0[2];
+        let b1 = (tx * px + ty * py + tz * pz) * inv_det;
+        // qvec = tvec × e1; b2 = d · qvec / det; t = e2 · qvec / det.
+        let qx = ty * e1z - e1y * tz;
+        let qy = tz * e1x - e1z * tx;
+        let qz = tx * e1y - e1x * ty;
+        let b2 = (dx * qx + dy * qy + dz * qz) * inv_det;
+        let t = (e2x * qx + e2y * qy + e2z * qz) * inv_det;
+        let hit = det.abs().cmpge(Vec4::splat(1e-12))
+            & b1.cmpge(Vec4::ZERO)
+            & b1.cmple(Vec4::ONE)
+            & b2.cmpge(Vec4::ZERO)
+            & (b1 + b2).cmple(Vec4::ONE)
+            & t.cmpgt(Vec4::ZERO)
+            & t.cmplt(Vec4::splat(t_max));
+        (hit.bitmask(), t, b1, b2)
+    }
+
+    /// The pack's nearest hit at `0 < t < t_max` (the first lane of equals): `(lane, t, b1, b2)`.
+    #[inline(always)]
+    fn nearest4(&self, tri: &Tri4, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+        let (mut mask, t, b1, b2) = self.hits4(tri, t_max);
+        if mask == 0 {
+            return None;
+        }
+        let mut lane = mask.trailing_zeros() as usize;
+        mask &= mask - 1;
+        while mask != 0 {
+            let l = mask.trailing_zeros() as usize;
+            if t[l] < t[lane] {
+                lane = l;
+            }
+            mask &= mask - 1;
+        }
+        Some((lane, t[lane], b1[lane], b2[lane]))
     }
 }
 
@@ -650,6 +850,41 @@ mod tests {
                 assert!(!bvh.occluded(&ray, b.0 * 0.999));
             }
         }
+    }
+
+    /// The four-lane test gives the scalar test's answers bit for bit, lane by lane, and an
+    /// empty lane is never hit.
+    #[test]
+    fn pack_test_matches_the_scalar_test() {
+        let mut rng = Pcg32::new(3, 9);
+        let mut hits = 0;
+        for _ in 0..2000 {
+            let soup = random_soup(3, &mut rng);
+            let mut pack = Tri4::EMPTY;
+            for (lane, t) in soup.iter().enumerate() {
+                pack.set(lane, *t);
+            }
+            let o = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
+            // Aimed at a point of one triangle (some graze past others, some end before).
+            let [a, b, c] = soup[(rng.next_f32() * 3.0) as usize % 3];
+            let (u, v) = (rng.next_f32(), rng.next_f32());
+            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            let target = a + (b - a) * u + (c - a) * v;
+            let ray = Ray { o, d: (target - o).normalize(), time: 0.0 };
+            let t_max = if rng.next_f32() < 0.5 { f32::INFINITY } else { 4.0 * rng.next_f32() };
+            let (mask, t, b1, b2) = WideRay::new(&ray).hits4(&pack, t_max);
+            assert_eq!(mask & 0b1000, 0, "the empty lane");
+            for (lane, tri) in soup.iter().enumerate() {
+                let scalar = Bvh::intersect_tri(&TriAccel::new(tri[0], tri[1], tri[2]), &ray, t_max);
+                let simd = (mask & (1 << lane) != 0).then(|| (t[lane], b1[lane], b2[lane]));
+                assert_eq!(
+                    scalar.map(|h| (h.0.to_bits(), h.1.to_bits(), h.2.to_bits())),
+                    simd.map(|h| (h.0.to_bits(), h.1.to_bits(), h.2.to_bits()))
+                );
+                hits += scalar.is_some() as usize;
+            }
+        }
+        assert!(hits > 1000, "{hits} hits: the rays aim at the triangles");
     }
 
     #[test]

@@ -20,10 +20,11 @@ pub const GROUND_OBJECT: i32 = -1;
 
 #[derive(Clone, Debug)]
 pub(crate) struct MeshGeom {
-    pub positions: Vec<Vec3>,
-    pub normals: Option<Vec<Vec3>>,
-    pub uvs: Option<Vec<Vec2>>,
-    pub indices: Vec<[u32; 3]>,
+    /// The lists of the loaded mesh where they are its own (shared, not copied).
+    pub positions: Arc<Vec<Vec3>>,
+    pub normals: Option<Arc<Vec<Vec3>>>,
+    pub uvs: Option<Arc<Vec<Vec2>>>,
+    pub indices: Arc<Vec<[u32; 3]>>,
     pub material: u32,
     pub object: i32,
     pub texture: Option<Arc<Image<Rgb>>>,
@@ -168,7 +169,8 @@ pub struct RenderScene {
     pub(crate) camera_world_from_camera: Mat3,
     pub(crate) camera_center: Vec3,
     pub(crate) bvh: Bvh,
-    pub(crate) tri_refs: Vec<(u32, u32)>,
+    /// The static meshes in the BVH's triangle numbering: `(first triangle, mesh)`, in order.
+    pub(crate) static_meshes: Vec<(u32, u32)>,
     pub(crate) instances: Vec<Instance>,
     pub(crate) deforming: Vec<Instance>,
     /// Start of the exposure (frame units) and its length (0: no motion blur).
@@ -195,6 +197,13 @@ pub struct RenderScene {
     /// Longest path in segments (Mitsuba's meaning).
     pub max_depth: u32,
     pub(crate) scale: f32,
+}
+
+/// The `(first triangle, mesh)` of the static mesh that holds triangle `g` of the BVH's
+/// numbering (`static_meshes` in order, the first starting at 0).
+#[inline(always)]
+pub(crate) fn static_mesh_of(static_meshes: &[(u32, u32)], g: u32) -> (u32, u32) {
+    static_meshes[static_meshes.partition_point(|&(first, _)| first <= g) - 1]
 }
 
 /// The two scenes of a differential render (Debevec 1998): the full scene and the local scene
@@ -229,9 +238,9 @@ impl RenderScene {
         let mut best: Option<(f32, Prim)> = None;
         let mut t_max = t_max;
         if let Some(h) = self.bvh.intersect(ray, t_max) {
-            let (mesh, tri) = self.tri_refs[h.prim as usize];
+            let (first, mesh) = static_mesh_of(&self.static_meshes, h.prim);
             t_max = h.t;
-            best = Some((h.t, Prim::Triangle { mesh, tri, b1: h.b1, b2: h.b2 }));
+            best = Some((h.t, Prim::Triangle { mesh, tri: h.prim - first, b1: h.b1, b2: h.b2 }));
         }
         for inst in &self.instances {
             if !inst.bounds.hit(ray, t_max) {

@@ -10,9 +10,17 @@ pub(crate) fn huge_page_copy<T: Copy>(src: &[T]) -> Vec<T> {
 /// The `len` items of `items` collected into memory backed by transparent huge pages, as
 /// [`huge_page_copy`] does (without a copy in ordinary memory first).
 pub(crate) fn huge_page_collect<T>(len: usize, items: impl Iterator<Item = T>) -> Vec<T> {
+    let mut v = huge_page_vec(len);
+    v.extend(items);
+    v
+}
+
+/// An empty vector with room for `capacity` items in memory the kernel is asked to back with
+/// transparent huge pages (pushing up to `capacity` items never moves it).
+pub(crate) fn huge_page_vec<T>(capacity: usize) -> Vec<T> {
     const HUGE: usize = 2 << 20;
-    let mut v: Vec<T> = Vec::with_capacity(len);
-    let bytes = len * std::mem::size_of::<T>();
+    let mut v: Vec<T> = Vec::with_capacity(capacity);
+    let bytes = capacity * std::mem::size_of::<T>();
     #[cfg(target_os = "linux")]
     if bytes >= 2 * HUGE {
         let start = v.as_mut_ptr() as usize;
@@ -27,7 +35,6 @@ pub(crate) fn huge_page_collect<T>(len: usize, items: impl Iterator<Item = T>) -
         }
     }
     let _ = (bytes, HUGE);
-    v.extend(items);
     v
 }
 

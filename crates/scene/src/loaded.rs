@@ -15,12 +15,13 @@ use crate::schema::{EnvironmentSpec, MaterialSpec, SceneFile};
 pub struct WorldMesh {
     /// Index of the scene object it belongs to.
     pub object: usize,
-    /// World positions (object positions when `motion` is set).
-    pub positions: Vec<Vec3>,
+    /// World positions (object positions when `motion` is set). The vertex and triangle
+    /// lists are shared (`Arc`), so that the renderer reads them without a copy.
+    pub positions: Arc<Vec<Vec3>>,
     /// World shading normals (unit), when the file has them and `face_normals` is off;
     /// otherwise the renderer computes smooth normals. Object-space normals when `motion` is
     /// set (transform them with the inverse transpose of `world_from_object(t)`).
-    pub normals: Option<Vec<Vec3>>,
+    pub normals: Option<Arc<Vec<Vec3>>>,
     /// True when the object asks for flat shading.
     pub face_normals: bool,
     /// True for a proxy of a real object (part of the local scene).
@@ -28,9 +29,9 @@ pub struct WorldMesh {
     /// True when back faces are shaded like front faces (else they absorb).
     pub two_sided: bool,
     /// Texture coordinates.
-    pub uvs: Option<Vec<Vec2>>,
+    pub uvs: Option<Arc<Vec<Vec2>>>,
     /// Triangles.
-    pub indices: Vec<[u32; 3]>,
+    pub indices: Arc<Vec<[u32; 3]>>,
     /// The material.
     pub material: MaterialSpec,
     /// The albedo texture, if any.

@@ -222,13 +222,13 @@ fn load_mesh_object(
         };
         meshes.push(WorldMesh {
             object,
-            positions,
-            normals,
+            positions: Arc::new(positions),
+            normals: normals.map(Arc::new),
             face_normals: obj.face_normals,
             proxy: obj.proxy,
             two_sided: obj.two_sided.unwrap_or(obj.proxy || double_sided),
-            uvs: part.uvs.map(|uv| uv.into_iter().map(Vec2::from_array).collect()),
-            indices: part.indices,
+            uvs: part.uvs.map(|uv| Arc::new(uv.into_iter().map(Vec2::from_array).collect())),
+            indices: Arc::new(part.indices),
             material,
             texture,
             motion,

@@ -212,12 +212,12 @@ fn animated_mesh_is_in_object_space_and_matches_static_keys() {
         assert!(st.meshes[0].motion.is_none());
         let m = motion.world_from_object(frame);
         let normal_m = glam::DMat3::from_mat4(m).inverse().transpose();
-        for (i, (p, q)) in mesh.positions.iter().zip(&st.meshes[0].positions).enumerate() {
+        for (i, (p, q)) in mesh.positions.iter().zip(st.meshes[0].positions.iter()).enumerate() {
             let w = m.transform_point3(p.as_dvec3());
             assert!((w - q.as_dvec3()).length() < 1e-5, "frame {frame} vertex {i}: {w} vs {q}");
         }
         let (ns, nw) = (mesh.normals.as_ref().unwrap(), st.meshes[0].normals.as_ref().unwrap());
-        for (n, w) in ns.iter().zip(nw) {
+        for (n, w) in ns.iter().zip(nw.iter()) {
             let got = (normal_m * n.as_dvec3()).normalize();
             assert!((got - w.as_dvec3()).length() < 1e-5, "frame {frame}: normal {got} vs {w}");
         }
