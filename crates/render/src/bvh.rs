@@ -613,27 +613,42 @@ impl Bvh {
             loop {
                 let node = &self.wide[index as usize];
                 let (mut mask, t_near) = r.hit4(node, t_max);
-                // Leaves now, in lane order; inner children sorted far to near (insertion
-                // sort of at most four).
+                // Children sorted far to near, leaves apart from inner nodes (insertion sorts
+                // of at most four).
                 let mut inner = [(0u32, 0.0f32); 4];
-                let mut n = 0;
+                let mut leaves = [(0u32, 0u32, 0.0f32); 4];
+                let (mut n, mut n_leaves) = (0, 0);
                 while mask != 0 {
                     let lane = mask.trailing_zeros() as usize;
                     mask &= mask - 1;
+                    let t = t_near[lane];
                     if node.count[lane] > 0 {
-                        if t_near[lane] <= t_max {
-                            test_leaf(node.child[lane], node.count[lane], &mut t_max);
+                        let mut k = n_leaves;
+                        while k > 0 && leaves[k - 1].2 < t {
+                            leaves[k] = leaves[k - 1];
+                            k -= 1;
                         }
-                        continue;
+                        leaves[k] = (node.child[lane], node.count[lane], t);
+                        n_leaves += 1;
+                    } else {
+                        let mut k = n;
+                        while k > 0 && inner[k - 1].1 < t {
+                            inner[k] = inner[k - 1];
+                            k -= 1;
+                        }
+                        inner[k] = (node.child[lane], t);
+                        n += 1;
                     }
-                    let e = (node.child[lane], t_near[lane]);
-                    let mut k = n;
-                    while k > 0 && inner[k - 1].1 < e.1 {
-                        inner[k] = inner[k - 1];
-                        k -= 1;
+                }
+                if n > 0 {
+                    // The next node loads while the leaves are tested.
+                    crate::mem::prefetch_lines(&self.wide[inner[n - 1].0 as usize]);
+                }
+                // The leaves now, nearest first.
+                for &(first, count, t) in leaves[..n_leaves].iter().rev() {
+                    if t <= t_max {
+                        test_leaf(first, count, &mut t_max);
                     }
-                    inner[k] = e;
-                    n += 1;
                 }
                 // A leaf may have brought t_max in front of the nearest inner children.
                 while n > 0 && inner[n - 1].1 > t_max {

@@ -51,3 +51,13 @@ pub(crate) fn prefetch<T>(x: &T) {
     #[cfg(not(target_arch = "x86_64"))]
     let _ = x;
 }
+
+/// [`prefetch`] of every cache line `x` spans.
+#[inline(always)]
+pub(crate) fn prefetch_lines<T>(x: &T) {
+    let base = x as *const T as *const u8;
+    for offset in (0..std::mem::size_of::<T>()).step_by(64) {
+        // SAFETY: the pointer stays inside `x`.
+        prefetch(unsafe { &*base.add(offset) });
+    }
+}
