@@ -762,9 +762,10 @@ impl WideRay {
         let tz0 = (n.min_z - self.o[2]) * self.inv_d[2];
         let tz1 = (n.max_z - self.o[2]) * self.inv_d[2];
         let near = tx0.min(tx1).max(ty0.min(ty1)).max(tz0.min(tz1)).max(Vec4::ZERO);
-        let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(Vec4::splat(t_max));
-        // An empty lane (box at +∞) enters at +∞, which no box of finite geometry does.
-        ((near.cmple(far) & near.cmplt(Vec4::splat(f32::INFINITY))).bitmask(), near)
+        // An empty lane (box at +∞) enters at +∞ or leaves at −∞; capping the far end at the
+        // largest float keeps it out of unbounded rays too.
+        let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(Vec4::splat(t_max.min(f32::MAX)));
+        (near.cmple(far).bitmask(), near)
     }
 
     /// Möller–Trumbore on the pack's four triangles at once, in the scalar test's operations
