@@ -535,16 +535,21 @@ impl Bvh {
     /// The closest triangle hit with `t < t_max`.
     pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<TriHit> {
         let r = WideRay::new(ray);
-        let hit = self.closest_with(&r, t_max, |first, count, t_max| {
-            let mut best = None;
-            for pack in first as usize..first as usize + (count as usize).div_ceil(LANES) {
-                if let Some((lane, t, b1, b2)) = r.nearest4(&self.tris[pack], *t_max) {
-                    *t_max = t;
-                    best = Some(((pack * LANES + lane) as u32, t, b1, b2));
+        let hit = self.closest_with(
+            &r,
+            t_max,
+            #[inline(always)]
+            |first, count, t_max| {
+                let mut best = None;
+                for pack in first as usize..first as usize + (count as usize).div_ceil(LANES) {
+                    if let Some((lane, t, b1, b2)) = r.nearest4(&self.tris[pack], *t_max) {
+                        *t_max = t;
+                        best = Some(((pack * LANES + lane) as u32, t, b1, b2));
+                    }
                 }
-            }
-            best
-        });
+                best
+            },
+        );
         hit.map(|(slot, t, b1, b2)| TriHit { t, prim: self.prim_ids[slot as usize], b1, b2 })
     }
 
