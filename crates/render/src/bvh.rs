@@ -189,6 +189,18 @@ impl BuildPrim {
     }
 }
 
+/// Inserts `e` among the first `*n` entries of `list`, which are sorted far to near by `t`.
+#[inline(always)]
+fn insert_far_to_near<T: Copy>(list: &mut [T; 4], n: &mut usize, e: T, t: impl Fn(&T) -> f32) {
+    let mut k = *n;
+    while k > 0 && t(&list[k - 1]) < t(&e) {
+        list[k] = list[k - 1];
+        k -= 1;
+    }
+    list[k] = e;
+    *n += 1;
+}
+
 /// Packs a leaf of `n` triangles takes: the SAH's unit of intersection cost.
 #[inline(always)]
 fn blocks(n: usize) -> f32 {
@@ -628,21 +640,14 @@ impl Bvh {
                     mask &= mask - 1;
                     let t = t_near[lane];
                     if node.count[lane] > 0 {
-                        let mut k = n_leaves;
-                        while k > 0 && leaves[k - 1].2 < t {
-                            leaves[k] = leaves[k - 1];
-                            k -= 1;
-                        }
-                        leaves[k] = (node.child[lane], node.count[lane], t);
-                        n_leaves += 1;
+                        insert_far_to_near(
+                            &mut leaves,
+                            &mut n_leaves,
+                            (node.child[lane], node.count[lane], t),
+                            |e| e.2,
+                        );
                     } else {
-                        let mut k = n;
-                        while k > 0 && inner[k - 1].1 < t {
-                            inner[k] = inner[k - 1];
-                            k -= 1;
-                        }
-                        inner[k] = (node.child[lane], t);
-                        n += 1;
+                        insert_far_to_near(&mut inner, &mut n, (node.child[lane], t), |e| e.1);
                     }
                 }
                 if n > 0 {
