@@ -284,7 +284,8 @@ fn adaptive_layers(
         None => in_pool(opts.threads, || {
             SplitMap::for_scene(full_scene, opts.seed, opts.frame, opts.spp, outer, near.as_deref())
         })?,
-    };
+    }
+    .for_layers(diff.is_some());
     // A pixel's samples `range`, its streams derived once; the local layer too if `local`.
     let samples = |st: &mut PixelStats, x: usize, y: usize, range: std::ops::Range<u32>, local: bool| {
         let pixel = PixelSampler::new(opts.seed, x as u32, y as u32, opts.frame);

@@ -10,9 +10,12 @@
 //! an HDR probe the power heuristic is about 8× noisier in RMSE than light sampling alone.
 //! Glossy lobes, constant environments and area lights (whose 1/r² sampling a cosine lobe
 //! complements) keep full MIS. The weights of the two strategies sum to one for every
-//! direction and lobe, so the estimator stays unbiased.
+//! direction and lobe, so the estimator stays unbiased. At a path's first scattering vertex
+//! the estimate may average several light samples and several continuations
+//! ([`crate::split`]); each is unbiased with the same weights, so their mean is.
 
 use glam::{Vec2, Vec3};
+use inlay_core::color::luminance;
 
 use crate::bsdf::Material;
 use crate::envlight::{EnvLight, UP_MIN_COS};
@@ -21,6 +24,7 @@ use crate::lights::LightSample;
 use crate::math::{Frame, Ray};
 use crate::sampler::PathSampler;
 use crate::sampling::power_heuristic;
+use crate::split::Split;
 
 /// The copy of the path kernel that the splitting pilot runs (it counts rays).
 const PROBE: u8 = 3;
@@ -76,8 +80,13 @@ pub(crate) struct SplitProbe {
     /// Rays traced for each part.
     pub rays_direct: u32,
     pub rays_indirect: u32,
+    /// Luminance of the difference of two independent light samples at the first scattering
+    /// vertex (throughput included): half its square estimates the variance that more light
+    /// samples there average away.
+    pub nee_diff: f32,
+    /// Whether the path reached a first scattering vertex (took a light sample there).
+    pub reached: bool,
     rays: u32,
-    reached: bool,
 }
 
 /// The lights NEE chooses among, with equal probability.
@@ -218,7 +227,7 @@ impl RenderScene {
         camera_ray: Ray,
         sampler: &mut PathSampler,
         local: Option<&RenderScene>,
-        split: u32,
+        split: Split,
     ) -> (Vec3, FirstHit, bool) {
         let mut touched = false;
         let mut first = FirstHit::default();
@@ -229,7 +238,8 @@ impl RenderScene {
             local,
             &mut first,
             &mut touched,
-            split.max(1),
+            split.paths.max(1),
+            split.lights.max(1),
             &mut probe,
         );
         (l, first, touched)
@@ -245,6 +255,7 @@ impl RenderScene {
             None,
             &mut first,
             &mut touched,
+            1,
             1,
             probe,
         );
@@ -273,6 +284,7 @@ impl RenderScene {
         first: &mut FirstHit,
         touched: &mut bool,
         mut split: u32,
+        lights: u32,
         probe: &mut SplitProbe,
     ) -> Vec3 {
         let mut l = Vec3::ZERO;
@@ -334,45 +346,42 @@ impl RenderScene {
             let wi = frame.to_local(-ray.d);
             // Each 4-D block puts its 2-D direction sample on the block's first two
             // dimensions, whose projection is a (0, 2)-net; discrete choices use the rest.
+            let light_streams = sampler.clone();
             let u_light = sampler.next_4d();
 
-            // Next-event estimation.
+            // Next-event estimation: `lights` samples at the first scattering vertex (each from
+            // the block's stream of sample index·lights + k, so the pixel's light samples are
+            // one stratified set), one elsewhere.
             if !material.is_delta() {
                 let up_diffuse = hit.ns.z >= UP_MIN_COS && !material.has_glossy();
-                if let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, up_diffuse, u_light) {
-                    let wo = frame.to_local(ls.dir);
-                    let (f_diffuse, f_glossy) = material.eval_split(albedo, wi, wo);
-                    if (f_diffuse + f_glossy).max_element() > 0.0 {
-                        let shadow = self.spawn(&hit, ls.dir, ray.time);
-                        // Stop short of the light point, measured from the offset origin.
-                        let t_max = if ls.dist.is_finite() {
-                            (ls.dist - (shadow.o - hit.p).dot(ls.dir)) * (1.0 - 1e-4)
-                        } else {
-                            f32::INFINITY
-                        };
-                        if COPY == PROBE {
-                            probe.rays += 1;
-                        }
-                        let blocked = self.occluded(&shadow, t_max);
-                        if blocked && !*touched {
-                            if let Some(local) = local {
-                                *touched = !local.occluded(&shadow, t_max);
-                            }
-                        }
-                        if !blocked {
-                            let radiance = match (ls.env_st, &self.env) {
-                                (Some(st), Some(EnvLight::Map(m))) => m.radiance_at(st),
-                                _ => ls.radiance,
-                            };
-                            let w = if diffuse_by_light && !material.has_glossy() {
-                                1.0
-                            } else {
-                                power_heuristic(ls.pdf, material.pdf(wi, wo))
-                            };
-                            let w_diffuse = if diffuse_by_light { 1.0 } else { w };
-                            l += path.beta * (f_diffuse * w_diffuse + f_glossy * w) * radiance / ls.pdf;
-                        }
-                    }
+                let n_light = if SPLIT && split > 0 { lights } else { 1 };
+                let mut nee = Vec3::ZERO;
+                for k in 0..n_light {
+                    let u = if n_light == 1 { u_light } else { light_streams.fork(k, n_light).next_4d() };
+                    nee += self.next_event::<COPY>(
+                        material, albedo, &hit, &frame, wi, ray.time, up_diffuse, u, local, touched, probe,
+                    );
+                }
+                l += path.beta * nee / n_light as f32;
+                if COPY == PROBE && SPLIT && split > 0 {
+                    // A second, independent light sample, for the pilot's estimate of the
+                    // light sample's own variance (not counted in its rays or radiance).
+                    let rays = probe.rays;
+                    let other = self.next_event::<COPY>(
+                        material,
+                        albedo,
+                        &hit,
+                        &frame,
+                        wi,
+                        ray.time,
+                        up_diffuse,
+                        light_streams.independent_4d(),
+                        local,
+                        touched,
+                        probe,
+                    );
+                    probe.rays = rays;
+                    probe.nee_diff = luminance(path.beta * (nee - other));
                 }
                 // Splitting: several continuations from the first scattering vertex, where
                 // the camera ray and the light sample are shared. One continues this loop.
@@ -405,6 +414,65 @@ impl RenderScene {
         l
     }
 
+    /// One light sample's contribution at `hit` (without the path's throughput): a light
+    /// chosen and sampled with `u`, its shadow ray traced (and, for a differential render,
+    /// whether the synthetic objects blocked it), weighted against BSDF sampling.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn next_event<const COPY: u8>(
+        &self,
+        material: &Material,
+        albedo: Vec3,
+        hit: &SurfaceHit,
+        frame: &Frame,
+        wi: Vec3,
+        time: f32,
+        up_diffuse: bool,
+        u: [f32; 4],
+        local: Option<&RenderScene>,
+        touched: &mut bool,
+        probe: &mut SplitProbe,
+    ) -> Vec3 {
+        let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, up_diffuse, u) else {
+            return Vec3::ZERO;
+        };
+        let wo = frame.to_local(ls.dir);
+        let (f_diffuse, f_glossy) = material.eval_split(albedo, wi, wo);
+        if (f_diffuse + f_glossy).max_element() <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let shadow = self.spawn(hit, ls.dir, time);
+        // Stop short of the light point, measured from the offset origin.
+        let t_max = if ls.dist.is_finite() {
+            (ls.dist - (shadow.o - hit.p).dot(ls.dir)) * (1.0 - 1e-4)
+        } else {
+            f32::INFINITY
+        };
+        if COPY == PROBE {
+            probe.rays += 1;
+        }
+        let blocked = self.occluded(&shadow, t_max);
+        if blocked && !*touched {
+            if let Some(local) = local {
+                *touched = !local.occluded(&shadow, t_max);
+            }
+        }
+        if blocked {
+            return Vec3::ZERO;
+        }
+        let radiance = match (ls.env_st, &self.env) {
+            (Some(st), Some(EnvLight::Map(m))) => m.radiance_at(st),
+            _ => ls.radiance,
+        };
+        let w = if diffuse_by_light && !material.has_glossy() {
+            1.0
+        } else {
+            power_heuristic(ls.pdf, material.pdf(wi, wo))
+        };
+        let w_diffuse = if diffuse_by_light { 1.0 } else { w };
+        (f_diffuse * w_diffuse + f_glossy * w) * radiance / ls.pdf
+    }
+
     /// One continuation of a split path: the kernel without splitting, kept out of line so
     /// that the unsplit path stays compact.
     #[inline(never)]
@@ -417,7 +485,7 @@ impl RenderScene {
         touched: &mut bool,
         probe: &mut SplitProbe,
     ) -> Vec3 {
-        self.trace::<COPY, false>(path, sampler, local, first, touched, 0, probe)
+        self.trace::<COPY, false>(path, sampler, local, first, touched, 0, 1, probe)
     }
 
     /// Continues `path` at `hit` by BSDF sampling with `u_bsdf` (direction, lobe choice,

@@ -13,7 +13,7 @@ use crate::integrator::FirstHit;
 use crate::passes::Passes;
 use crate::pixels::{camera_ray, camera_sample};
 use crate::sampler::PixelSampler;
-use crate::split::SplitMap;
+use crate::split::{Split, SplitMap};
 
 pub use crate::pixels::{Region, TILE};
 
@@ -168,7 +168,8 @@ fn render_layers(
         let splits = match opts.splits {
             Some(m) => m.clone(),
             None => SplitMap::for_scene(scene, opts.seed, opts.frame, opts.spp, region, opts.pixels),
-        };
+        }
+        .for_layers(diff.is_some());
         tiles
             .par_iter()
             .map(|t| {
@@ -364,7 +365,7 @@ pub(crate) fn trace_sample(
     x: usize,
     y: usize,
     i: u32,
-    split: u32,
+    split: Split,
 ) -> (Vec3, FirstHit, Option<(Vec3, FirstHit)>) {
     // Paths are re-traced in the local scene only when they met an object, unless the two
     // scenes choose lights differently (a synthetic emitter), when every path is.

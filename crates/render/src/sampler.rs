@@ -63,6 +63,14 @@ impl PathSampler<'_> {
         Self { pixel: self.pixel, index: self.index.wrapping_mul(n).wrapping_add(k), block: self.block }
     }
 
+    /// The four dimensions the next [`Self::next_4d`] gives, from an independent scramble of
+    /// the same points (without drawing them): a second estimate beside the first, as
+    /// stratified over the pixel's samples and independent of it.
+    pub fn independent_4d(&self) -> [f32; 4] {
+        let seed = block_seed(self.pixel.pixel_seed ^ 0x2545_f491, self.block);
+        inlay_core::sobol::owen_sobol_4d(self.index, seed)
+    }
+
     /// The next four dimensions: Owen-scrambled Sobol for the first [`STRATIFIED_BLOCKS`]
     /// blocks (the camera sample and the first bounces, where stratification pays), hashed
     /// independent numbers after that.

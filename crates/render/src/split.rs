@@ -1,5 +1,5 @@
-//! Path splitting: several continuations from a path's first diffuse or glossy vertex, where
-//! the camera ray and the light sample are shared, and how many to trace.
+//! Path splitting: several continuations and several light samples at a path's first diffuse
+//! or glossy vertex, where the camera ray is shared, and how many to take.
 //!
 //! A sample's radiance is D + I: D what the path gathers up to and at its first scattering
 //! vertex (emission, next-event estimation), I what its continuation brings back. Averaging n
@@ -7,10 +7,13 @@
 //! at n* = √((V_I / V_D) · (C_D / C_I)) (the efficiency-optimal splitting factor, as in
 //! Vorba & Křivánek 2016, "Adjoint-Driven Russian Roulette and Splitting", §3, without the
 //! adjoint). Caustics through mirrors, which next-event estimation cannot see, make V_I large;
-//! a sunlit ground makes V_D large. A pilot estimates the four quantities per 16×16 block
-//! from a few samples of a few pixels (variances of stratified batch means, costs in rays
-//! traced), with the sample streams of the render itself, so the choice is deterministic and
-//! a tile rendered alone makes the same one.
+//! a sunlit ground makes V_D large. Most of V_D is often the light sample's own (a shadow's
+//! visibility: the ground beside an object under a sun or a sky), which m light samples at
+//! the vertex divide by m at m − 1 more shadow rays; the choice of (n, m) minimises the product
+//! over both (see `PilotStats::choose`). A pilot estimates the quantities per 16×16 block
+//! from a few samples of a few pixels (per-sample variances, what stratified batches gain,
+//! pairs of independent light samples, costs in rays traced), with the sample streams of the
+//! render itself, so the choice is deterministic and a tile rendered alone makes the same one.
 
 use glam::Vec3;
 use inlay_core::color::luminance;
@@ -23,6 +26,16 @@ use crate::sampler::PixelSampler;
 
 /// Most continuations the automatic choice makes.
 const MAX_AUTO_SPLIT: u32 = 4;
+/// Most light samples per first vertex the automatic choice takes.
+const MAX_AUTO_LIGHTS: u32 = 4;
+/// What one more light sample at a first vertex costs, in rays: its shadow ray and the light
+/// sampling, choice and lookup around it, which on `sphere_sun` cost as much again (a second
+/// light sample there made a 64-spp render 45 % slower, where its samples trace about three
+/// rays each).
+const LIGHT_SAMPLE_COST: f64 = 2.0;
+/// What a sample costs besides its rays, in rays: its camera sample, sample streams and
+/// pixel sums.
+const SAMPLE_COST: f64 = 1.0;
 /// The pilot's statistics are pooled over blocks within this many blocks (a 5×5 patch).
 const POOL: usize = 2;
 /// Pilot pixels per block edge (a 4×4 grid) and samples per pilot pixel: two batches of
@@ -31,18 +44,29 @@ const POOL: usize = 2;
 const PILOT_GRID: usize = 4;
 const PILOT_SPP: u32 = 8;
 
-/// Continuations per 16×16 block of the image (blocks on the render's tile grid).
+/// What a path does at its first scattering vertex.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Split {
+    /// Continuations traced from it (averaged).
+    pub paths: u32,
+    /// Light samples taken there (averaged).
+    pub lights: u32,
+}
+
+/// Continuations and light samples per 16×16 block of the image (blocks on the render's tile
+/// grid).
 #[derive(Clone, Debug)]
 pub struct SplitMap {
     blocks_x: usize,
     n: Vec<u8>,
+    lights: Vec<u8>,
 }
 
 impl SplitMap {
     /// The same factor everywhere.
     pub fn uniform(width: usize, height: usize, n: u32) -> Self {
         let (bx, by) = (width.div_ceil(TILE), height.div_ceil(TILE));
-        Self { blocks_x: bx, n: vec![n.clamp(1, 255) as u8; bx * by] }
+        Self { blocks_x: bx, n: vec![n.clamp(1, 255) as u8; bx * by], lights: vec![1; bx * by] }
     }
 
     /// The factors, one per 16×16 block, row by row.
@@ -50,10 +74,35 @@ impl SplitMap {
         &self.n
     }
 
-    /// The factor at pixel (x, y).
+    /// The same choice everywhere.
+    pub fn uniform_with(width: usize, height: usize, split: Split) -> Self {
+        let mut m = Self::uniform(width, height, split.paths);
+        m.lights.fill(split.lights.clamp(1, 255) as u8);
+        m
+    }
+
+    /// The choice a render of one or both layers takes: a differential render takes one
+    /// light sample per vertex, because the pilot measures the full scene's light-sample
+    /// variance, which the change layer (objects − local, both with the same light samples)
+    /// mostly cancels.
+    pub fn for_layers(mut self, differential: bool) -> Self {
+        if differential {
+            self.lights.fill(1);
+        }
+        self
+    }
+
+    /// The light samples per first vertex, one per 16×16 block, row by row.
+    pub fn light_factors(&self) -> &[u8] {
+        &self.lights
+    }
+
+    /// The choice at pixel (x, y).
     #[inline]
-    pub fn at(&self, x: usize, y: usize) -> u32 {
-        self.n.get((y / TILE) * self.blocks_x + x / TILE).copied().unwrap_or(1) as u32
+    pub fn at(&self, x: usize, y: usize) -> Split {
+        let b = (y / TILE) * self.blocks_x + x / TILE;
+        let get = |v: &[u8]| v.get(b).copied().unwrap_or(1) as u32;
+        Split { paths: get(&self.n), lights: get(&self.lights) }
     }
 
     /// [`Self::for_scene`] over the whole image, on `threads` workers (None: the current
@@ -87,8 +136,8 @@ impl SplitMap {
             return Self::uniform(w, h, n);
         }
         let mut map = Self::uniform(w, h, 1);
-        if scene.max_depth <= 2 {
-            // No continuation carries light.
+        if scene.max_depth <= 1 {
+            // No light sample is taken.
             return map;
         }
         // Pilot statistics of the region's blocks and their neighbours within POOL blocks,
@@ -99,11 +148,6 @@ impl SplitMap {
         let (bx1, by1) =
             ((region.x1.div_ceil(TILE) + POOL).min(bw), (region.y1.div_ceil(TILE) + POOL).min(bh));
         let gw = bx1 - bx0;
-        // The pilot's batches hold four samples; the render's estimate holds `spp`. The
-        // direct part (a 2-D integrand over a stratified set) converges as n^-1.5 (Owen
-        // 1997), the high-dimensional continuation as n^-1, so V_I / V_D grows by
-        // (spp / 4)^0.5 from the pilot to the render.
-        let growth = (spp.max(PILOT_SPP / 2) as f64 / (PILOT_SPP / 2) as f64).sqrt();
         // The blocks that need a choice, and the blocks their pooling reads.
         let block = |bx: usize, by: usize| Region {
             x0: (bx * TILE).max(region.x0),
@@ -147,42 +191,87 @@ impl SplitMap {
                         pooled.add(&stats[(ny - by0) * gw + (nx - bx0)]);
                     }
                 }
-                map.n[by * map.blocks_x + bx] = pooled.split(growth) as u8;
+                let choice = pooled.choose(spp);
+                map.n[by * map.blocks_x + bx] = choice.paths as u8;
+                map.lights[by * map.blocks_x + bx] = choice.lights as u8;
             }
         }
         map
     }
 }
 
-/// A block's pilot sums: variances of D and I (summed over its pilot pixels) and the rays
-/// each part traced.
+/// A block's pilot sums, over its pilot pixels: the variances of D and I between the two
+/// stratified batches and per sample, the light sample's own variance at the first vertex,
+/// and the rays each part traced.
 #[derive(Clone, Copy, Debug, Default)]
 struct PilotStats {
+    /// Variances of the batch means of D and I.
     v_d: f64,
     v_i: f64,
+    /// Per-sample variances of D and I.
+    s_d: f64,
+    s_i: f64,
+    /// The per-sample variance of the first vertex's light sample given the vertex
+    /// (E[Var(N | x)], from pairs of independent light samples).
+    v_light: f64,
     c_d: u64,
     c_i: u64,
+    /// Pilot samples that took a light sample at a first scattering vertex.
+    reached: u64,
+    samples: u64,
 }
 
 impl PilotStats {
     fn add(&mut self, o: &PilotStats) {
         self.v_d += o.v_d;
         self.v_i += o.v_i;
+        self.s_d += o.s_d;
+        self.s_i += o.s_i;
+        self.v_light += o.v_light;
         self.c_d += o.c_d;
         self.c_i += o.c_i;
+        self.reached += o.reached;
+        self.samples += o.samples;
     }
 
-    /// n* = √(growth · (V_I / V_D) · (C_D / C_I)), rounded, 1 ..= [`MAX_AUTO_SPLIT`].
-    fn split(&self, growth: f64) -> u32 {
-        if self.v_i <= 0.0 || self.c_i == 0 {
-            return 1;
-        }
-        let ratio = if self.v_d > 0.0 {
-            growth * (self.v_i / self.v_d) * (self.c_d.max(1) as f64 / self.c_i as f64)
-        } else {
-            f64::INFINITY
+    /// The (continuations n, light samples m) of least variance × cost for an estimate of
+    /// `spp` samples, over 1 ..= [`MAX_AUTO_SPLIT`] and 1 ..= [`MAX_AUTO_LIGHTS`].
+    ///
+    /// Each part's variance at `spp` samples is extrapolated from its batches of four: a batch
+    /// gains k = per-sample variance / (4 × batch variance) over independent samples, taken in
+    /// [1, 2] (1: none, as for a high-dimensional continuation; 2: the n^-1.5 of a smooth 2-D
+    /// integrand over a net, Owen 1997), and n samples gain n^(α − 1) = k^(log₄ n), so
+    /// V(spp) = V(4) · (4 / spp) / k^(log₄ spp − 1). With a share f of D's per-sample variance
+    /// that is the light sample's own, V = V_D·(1 − f + f/m) + V_I/n at cost
+    /// C_D + (m − 1)·C_L + n·C_I + C_0, in rays ([`LIGHT_SAMPLE_COST`] per sample that reached
+    /// a first vertex, [`SAMPLE_COST`] per sample). With m = 1 the best n is
+    /// √((V_I / V_D) · (C_D + C_0) / C_I) (the module's formula), taken at the nearer integer
+    /// of the product.
+    fn choose(&self, spp: u32) -> Split {
+        let batch = (PILOT_SPP / 2) as f64;
+        let spp = spp.max(1) as f64;
+        let extrapolated = |s: f64, v: f64| {
+            let k = if s > 0.0 && v > 0.0 { (s / (batch * v)).clamp(1.0, 2.0) } else { 1.0 };
+            v * (batch / spp) / k.powf(spp.ln() / batch.ln() - 1.0)
         };
-        (ratio.sqrt().round().min(MAX_AUTO_SPLIT as f64) as u32).max(1)
+        let v_d = extrapolated(self.s_d, self.v_d);
+        let v_i = if self.c_i == 0 { 0.0 } else { extrapolated(self.s_i, self.v_i) };
+        let share = if self.s_d > 0.0 { (self.v_light / self.s_d).clamp(0.0, 1.0) } else { 0.0 };
+        let c_light = LIGHT_SAMPLE_COST * self.reached as f64;
+        let (c_d, c_i) = (self.c_d as f64 + SAMPLE_COST * self.samples as f64, self.c_i as f64);
+        let mut best = (Split { paths: 1, lights: 1 }, f64::INFINITY);
+        for lights in 1..=MAX_AUTO_LIGHTS {
+            for paths in 1..=MAX_AUTO_SPLIT {
+                let (m, n) = (lights as f64, paths as f64);
+                let v = v_d * (1.0 - share + share / m) + v_i / n;
+                let c = c_d.max(1.0) + (m - 1.0) * c_light + n * c_i;
+                // Ties keep the fewer rays.
+                if v * c < best.1 * (1.0 - 1e-9) {
+                    best = (Split { paths, lights }, v * c);
+                }
+            }
+        }
+        best.0
     }
 }
 
@@ -196,7 +285,7 @@ fn pilot_block(
     w: usize,
     h: usize,
 ) -> PilotStats {
-    let (mut v_d, mut v_i, mut c_d, mut c_i) = (0.0f64, 0.0f64, 0u64, 0u64);
+    let mut stats = PilotStats::default();
     let step = TILE / PILOT_GRID;
     for gy in 0..PILOT_GRID {
         for gx in 0..PILOT_GRID {
@@ -204,8 +293,11 @@ fn pilot_block(
             if x >= w || y >= h {
                 continue;
             }
-            // Means of D and I over two stratified batches of the pixel's samples.
+            // Means of D and I over two stratified batches of the pixel's samples; D's sum of
+            // squares and the light samples' squared differences.
             let mut batch = [[0.0f64; 2]; 2];
+            let (mut d2, mut i2) = (0.0f64, 0.0f64);
+            let mut light2 = 0.0f64;
             let pixel = PixelSampler::new(seed, x as u32, y as u32, frame);
             for i in 0..PILOT_SPP {
                 let mut sampler = pixel.sample(i);
@@ -221,14 +313,30 @@ fn pilot_block(
                     }
                 };
                 let b = (i / (PILOT_SPP / 2)) as usize;
-                batch[b][0] += lum(probe.direct) / (PILOT_SPP / 2) as f64;
-                batch[b][1] += lum(probe.indirect) / (PILOT_SPP / 2) as f64;
-                c_d += probe.rays_direct as u64;
-                c_i += probe.rays_indirect as u64;
+                let d = lum(probe.direct);
+                batch[b][0] += d / (PILOT_SPP / 2) as f64;
+                let ind = lum(probe.indirect);
+                batch[b][1] += ind / (PILOT_SPP / 2) as f64;
+                d2 += d * d;
+                i2 += ind * ind;
+                let nee_diff = probe.nee_diff as f64;
+                if nee_diff.is_finite() {
+                    light2 += 0.5 * nee_diff * nee_diff;
+                }
+                stats.c_d += probe.rays_direct as u64;
+                stats.c_i += probe.rays_indirect as u64;
+                stats.reached += probe.reached as u64;
+                stats.samples += 1;
             }
-            v_d += 0.5 * (batch[0][0] - batch[1][0]).powi(2);
-            v_i += 0.5 * (batch[0][1] - batch[1][1]).powi(2);
+            stats.v_d += 0.5 * (batch[0][0] - batch[1][0]).powi(2);
+            stats.v_i += 0.5 * (batch[0][1] - batch[1][1]).powi(2);
+            // Per-sample variances (unbiased sample variances over the eight samples).
+            let n = PILOT_SPP as f64;
+            let sample_variance = |sq: f64, mean: f64| ((sq - n * mean * mean) / (n - 1.0)).max(0.0);
+            stats.s_d += sample_variance(d2, 0.5 * (batch[0][0] + batch[1][0]));
+            stats.s_i += sample_variance(i2, 0.5 * (batch[0][1] + batch[1][1]));
+            stats.v_light += light2 / n;
         }
     }
-    PilotStats { v_d, v_i, c_d, c_i }
+    stats
 }

@@ -5,7 +5,7 @@
 mod common;
 
 use glam::Vec3;
-use inlay_render::split::SplitMap;
+use inlay_render::split::{Split, SplitMap};
 use inlay_render::{render, RenderOptions, RenderScene, Visibility};
 
 /// A dim sky with a small bright window toward +Y, 35° high (what makes caustics through a
@@ -96,7 +96,7 @@ fn the_pilot_splits_only_where_continuations_carry_the_noise() {
         (0..h)
             .step_by(16)
             .flat_map(|y| (0..w).step_by(16).map(move |x| (x, y)))
-            .map(|(x, y)| m.at(x, y))
+            .map(|(x, y)| m.at(x, y).paths)
             .collect()
     };
     // The sun's caustic through the mirror: some block asks for more than one continuation.
@@ -127,4 +127,45 @@ fn a_split_render_is_the_same_at_any_thread_count_and_by_region() {
             assert_eq!(part.beauty[y * 64 + x], one.beauty[y * 64 + x], "pixel ({x}, {y})");
         }
     }
+}
+
+const DIFFUSE_BALL: &str = r#"{"type": "sphere", "center": [0, 0, 0.35], "radius": 0.35,
+                              "material": {"type": "diffuse", "albedo": [0.6, 0.6, 0.6]}}"#;
+
+#[test]
+fn light_samples_keep_the_mean_and_lower_shadow_noise() {
+    // A diffuse ball's shadow on the ground under a map's bright window and dim sky: the light
+    // sample's visibility carries the noise, which four light samples per first vertex average.
+    let map = window_map(&common::out_dir("splitting"), "lights");
+    let scene = caustic_scene(&map, DIFFUSE_BALL, r#", "split": 1"#);
+    let (w, h) = (64, 48);
+    let with = |lights| SplitMap::uniform_with(w, h, Split { paths: 1, lights });
+    let (one, four) = (with(1), with(4));
+    let opts = |spp, seed, splits| RenderOptions { spp, seed, splits: Some(splits), ..Default::default() };
+    let reference = render(&scene, &opts(4096, 7, &one)).unwrap();
+    let plain = render(&scene, &opts(64, 1, &one)).unwrap();
+    let lit = render(&scene, &opts(64, 1, &four)).unwrap();
+    let (m_ref, m_lit) = (mean(&reference.beauty), mean(&lit.beauty));
+    assert!((m_lit - m_ref).abs() < 0.005 * m_ref, "mean {m_lit} with 4 light samples, {m_ref} with one");
+    let (e_plain, e_lit) = (rmse(&plain.beauty, &reference.beauty), rmse(&lit.beauty, &reference.beauty));
+    assert!(e_lit < 0.7 * e_plain, "RMSE {e_lit} with 4 light samples, {e_plain} with one");
+}
+
+#[test]
+fn the_pilot_takes_more_light_samples_where_shadows_carry_the_noise() {
+    let (w, h) = (64usize, 48usize);
+    let whole = inlay_render::Region { x0: 0, y0: 0, x1: w, y1: h };
+    let lights = |scene: &RenderScene| -> Vec<u32> {
+        let m = SplitMap::for_scene(scene, 0, 0, 64, whole, None);
+        (0..h)
+            .step_by(16)
+            .flat_map(|y| (0..w).step_by(16).map(move |x| (x, y)))
+            .map(|(x, y)| m.at(x, y).lights)
+            .collect()
+    };
+    let chosen = lights(&sun_scene(DIFFUSE_BALL, ""));
+    assert!(chosen.iter().any(|&m| m > 1), "{chosen:?}");
+    // A fixed `render.split` takes one light sample.
+    let fixed = lights(&sun_scene(DIFFUSE_BALL, r#", "split": 2"#));
+    assert!(fixed.iter().all(|&m| m == 1), "{fixed:?}");
 }

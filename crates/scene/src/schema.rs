@@ -349,8 +349,9 @@ pub struct RenderSpec {
     #[serde(default = "default_min_spp")]
     pub min_spp: u32,
     /// Continuations traced from each path's first diffuse or glossy vertex (path
-    /// splitting, 1 = none, at most 8); absent = chosen per 16×16 block from a pilot estimate
-    /// of the direct and indirect variance and their costs.
+    /// splitting, 1 = none, at most 8; one light sample there); absent = chosen per 16×16
+    /// block from a pilot estimate of the direct and indirect variance and their costs, with
+    /// the light samples taken there (1–4).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub split: Option<u32>,
 }

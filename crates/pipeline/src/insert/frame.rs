@@ -188,7 +188,7 @@ fn fingerprint(
         fp.bytes("the pixels whose local layer is rendered", &bytes);
     }
     if let Some(m) = splits {
-        fp.bytes("the splitting factors", m.factors());
+        fp.bytes("the splitting factors", m.factors()).bytes("the light samples", m.light_factors());
     }
     Ok(fp)
 }
