@@ -201,10 +201,19 @@ pub fn owen_sobol_4d_seeded(index: u32, seeds: &Sobol4dSeeds) -> [f32; 4] {
         // low 16 bits; the tables turn it straight into reversed Sobol coordinates.
         let r = laine_karras_permutation(index.reverse_bits() >> 16, index_seed) & 0xffff;
         let (lo, hi) = ((r & 0xff) as usize, (r >> 8) as usize);
-        for (dim, o) in out.iter_mut().enumerate() {
-            let x_rev = REVERSED[dim][0][lo] ^ REVERSED[dim][1][hi];
-            let x = laine_karras_permutation(x_rev, seeds.dims[dim]).reverse_bits();
-            *o = (x as f32 * TO_UNIT).min(ONE_MINUS_EPSILON);
+        // The four dimensions lane by lane, each step over all four, so that the compiler
+        // keeps them in one SIMD register (the same operations as one at a time).
+        let mut x: [u32; 4] = std::array::from_fn(|dim| REVERSED[dim][0][lo] ^ REVERSED[dim][1][hi]);
+        for (v, s) in x.iter_mut().zip(seeds.dims) {
+            *v = v.wrapping_add(s);
+        }
+        for k in [0x6c50_b47c_u32, 0xb82f_1e52, 0xc7af_e638, 0x8d22_f6e6] {
+            for v in &mut x {
+                *v ^= v.wrapping_mul(k);
+            }
+        }
+        for (o, v) in out.iter_mut().zip(x) {
+            *o = (v.reverse_bits() as f32 * TO_UNIT).min(ONE_MINUS_EPSILON);
         }
     } else {
         let shuffled = nested_uniform_scramble(index, index_seed);

@@ -174,9 +174,17 @@ const MAX_SAMPLING_WIDTH: usize = 1024;
 fn search_guided(cdf: &[f32], guide: &[u32], u: f32) -> (usize, f32, f32) {
     let n = cdf.len() - 1;
     let b = ((u * guide.len() as f32) as usize).min(guide.len() - 1);
-    let mut i = guide[b] as usize;
-    while i + 1 < n && cdf[i + 1] <= u {
-        i += 1;
+    // The cell lies between this bucket's first cell and the next bucket's (the CDF is
+    // monotone): a binary search there, the forward scan's answer without its long runs
+    // over cells of little weight.
+    let (mut i, mut last) = (guide[b] as usize, guide.get(b + 1).map_or(n - 1, |&g| g as usize));
+    while i < last {
+        let mid = (i + last) / 2;
+        if cdf[mid + 1] <= u {
+            i = mid + 1;
+        } else {
+            last = mid;
+        }
     }
     let width = cdf[i + 1] - cdf[i];
     let off = if width > 0.0 { ((u - cdf[i]) / width).clamp(0.0, crate::ONE_MINUS_EPSILON) } else { 0.5 };
