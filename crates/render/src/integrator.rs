@@ -86,6 +86,8 @@ pub(crate) struct SplitProbe {
     pub nee_diff: f32,
     /// Whether the path reached a first scattering vertex (took a light sample there).
     pub reached: bool,
+    /// Whether the camera ray hit a synthetic object first.
+    pub object: bool,
     rays: u32,
 }
 
@@ -265,6 +267,7 @@ impl RenderScene {
         }
         probe.indirect = l - probe.direct;
         probe.rays_indirect = probe.rays - probe.rays_direct;
+        probe.object = first.object;
     }
 
     /// Radiance carried back along the path `path` (its throughput included), continued

@@ -60,13 +60,19 @@ pub struct SplitMap {
     blocks_x: usize,
     n: Vec<u8>,
     lights: Vec<u8>,
+    /// The continuations and light samples a differential render takes (see
+    /// [`Self::for_layers`]).
+    n_differential: Vec<u8>,
+    lights_differential: Vec<u8>,
 }
 
 impl SplitMap {
     /// The same factor everywhere.
     pub fn uniform(width: usize, height: usize, n: u32) -> Self {
         let (bx, by) = (width.div_ceil(TILE), height.div_ceil(TILE));
-        Self { blocks_x: bx, n: vec![n.clamp(1, 255) as u8; bx * by], lights: vec![1; bx * by] }
+        let n = vec![n.clamp(1, 255) as u8; bx * by];
+        let lights = vec![1; bx * by];
+        Self { blocks_x: bx, n_differential: n.clone(), n, lights_differential: lights.clone(), lights }
     }
 
     /// The factors, one per 16×16 block, row by row.
@@ -78,16 +84,23 @@ impl SplitMap {
     pub fn uniform_with(width: usize, height: usize, split: Split) -> Self {
         let mut m = Self::uniform(width, height, split.paths);
         m.lights.fill(split.lights.clamp(1, 255) as u8);
+        m.lights_differential.clone_from(&m.lights);
         m
     }
 
-    /// The choice a render of one or both layers takes: a differential render takes one
-    /// light sample per vertex, because the pilot measures the full scene's light-sample
-    /// variance, which the change layer (objects − local, both with the same light samples)
-    /// mostly cancels.
+    /// The choice a render of one or both layers takes. Where the objects do not cover a
+    /// block, a differential render's error there is its change layer's (objects − local,
+    /// both with the same samples), which the pilot does not measure: it takes one light
+    /// sample per vertex (the layers share the light samples' noise, which the difference
+    /// mostly cancels) and the continuations of the rule measured on insertions,
+    /// n = √(√(spp / 4) · (V_I / V_D) · (C_D / C_I)) from the batch variances (on
+    /// `insert_bunny` the full scene's choice took 10–15 % longer for the same errors). Where
+    /// the objects cover most of the pilot's samples, the composite shows the objects layer
+    /// and the full scene's choice stands.
     pub fn for_layers(mut self, differential: bool) -> Self {
         if differential {
-            self.lights.fill(1);
+            self.lights.clone_from(&self.lights_differential);
+            self.n.clone_from(&self.n_differential);
         }
         self
     }
@@ -192,8 +205,18 @@ impl SplitMap {
                     }
                 }
                 let choice = pooled.choose(spp);
-                map.n[by * map.blocks_x + bx] = choice.paths as u8;
-                map.lights[by * map.blocks_x + bx] = choice.lights as u8;
+                let b = by * map.blocks_x + bx;
+                map.n[b] = choice.paths as u8;
+                map.lights[b] = choice.lights as u8;
+                // A block the objects mostly cover shows the objects layer itself in an
+                // insertion (the composite's mask), whose error the full scene's choice fits.
+                if 2 * pooled.objects < pooled.samples {
+                    map.n_differential[b] = pooled.differential_split(spp) as u8;
+                    map.lights_differential[b] = 1;
+                } else {
+                    map.n_differential[b] = choice.paths as u8;
+                    map.lights_differential[b] = choice.lights as u8;
+                }
             }
         }
         map
@@ -219,6 +242,8 @@ struct PilotStats {
     /// Pilot samples that took a light sample at a first scattering vertex.
     reached: u64,
     samples: u64,
+    /// Pilot samples whose camera ray hit a synthetic object first.
+    objects: u64,
 }
 
 impl PilotStats {
@@ -232,6 +257,23 @@ impl PilotStats {
         self.c_i += o.c_i;
         self.reached += o.reached;
         self.samples += o.samples;
+        self.objects += o.objects;
+    }
+
+    /// The continuations of a differential render ([`SplitMap::for_layers`]): the direct part
+    /// taken to converge as n^-1.5, the continuation as n^-1, so V_I / V_D grows by
+    /// (spp / 4)^0.5 from the pilot's batches to the render; rounded, 1 ..= [`MAX_AUTO_SPLIT`].
+    fn differential_split(&self, spp: u32) -> u32 {
+        if self.v_i <= 0.0 || self.c_i == 0 {
+            return 1;
+        }
+        let growth = (spp.max(PILOT_SPP / 2) as f64 / (PILOT_SPP / 2) as f64).sqrt();
+        let ratio = if self.v_d > 0.0 {
+            growth * (self.v_i / self.v_d) * (self.c_d.max(1) as f64 / self.c_i as f64)
+        } else {
+            f64::INFINITY
+        };
+        (ratio.sqrt().round().min(MAX_AUTO_SPLIT as f64) as u32).max(1)
     }
 
     /// The (continuations n, light samples m) of least variance × cost for an estimate of
@@ -327,6 +369,7 @@ fn pilot_block(
                 stats.c_i += probe.rays_indirect as u64;
                 stats.reached += probe.reached as u64;
                 stats.samples += 1;
+                stats.objects += probe.object as u64;
             }
             stats.v_d += 0.5 * (batch[0][0] - batch[1][0]).powi(2);
             stats.v_i += 0.5 * (batch[0][1] - batch[1][1]).powi(2);
