@@ -15,7 +15,6 @@
 //! pairs of independent light samples, costs in rays traced), with the sample streams of the
 //! render itself, so the choice is deterministic and a tile rendered alone makes the same one.
 
-use glam::Vec3;
 use inlay_core::color::luminance;
 use rayon::prelude::*;
 
@@ -346,25 +345,15 @@ fn pilot_block(
                 let (px, py, time) = camera_sample(scene, x, y, &mut sampler);
                 let mut probe = SplitProbe::default();
                 scene.li_probe(camera_ray(scene, px, py, time), &mut sampler, &mut probe);
-                let lum = |v: Vec3| {
-                    let l = luminance(v) as f64;
-                    if l.is_finite() {
-                        l
-                    } else {
-                        0.0
-                    }
-                };
+                let finite = |l: f32| if l.is_finite() { l as f64 } else { 0.0 };
                 let b = (i / (PILOT_SPP / 2)) as usize;
-                let d = lum(probe.direct);
+                let d = finite(luminance(probe.direct));
                 batch[b][0] += d / (PILOT_SPP / 2) as f64;
-                let ind = lum(probe.indirect);
+                let ind = finite(luminance(probe.indirect));
                 batch[b][1] += ind / (PILOT_SPP / 2) as f64;
                 d2 += d * d;
                 i2 += ind * ind;
-                let nee_diff = probe.nee_diff as f64;
-                if nee_diff.is_finite() {
-                    light2 += 0.5 * nee_diff * nee_diff;
-                }
+                light2 += 0.5 * finite(probe.nee_diff).powi(2);
                 stats.c_d += probe.rays_direct as u64;
                 stats.c_i += probe.rays_indirect as u64;
                 stats.reached += probe.reached as u64;

@@ -87,18 +87,21 @@ fn sun_scene(objects: &str, split: &str) -> RenderScene {
     )
 }
 
-#[test]
-fn the_pilot_splits_only_where_continuations_carry_the_noise() {
+/// The pilot's choice for each 16×16 block of a [`ball_scene`] (64 spp, seed 0).
+fn block_choices(scene: &RenderScene) -> Vec<Split> {
     let (w, h) = (64usize, 48usize);
     let whole = inlay_render::Region { x0: 0, y0: 0, x1: w, y1: h };
-    let counts = |scene: &RenderScene| -> Vec<u32> {
-        let m = SplitMap::for_scene(scene, 0, 0, 64, whole, None);
-        (0..h)
-            .step_by(16)
-            .flat_map(|y| (0..w).step_by(16).map(move |x| (x, y)))
-            .map(|(x, y)| m.at(x, y).paths)
-            .collect()
-    };
+    let m = SplitMap::for_scene(scene, 0, 0, 64, whole, None);
+    (0..h)
+        .step_by(16)
+        .flat_map(|y| (0..w).step_by(16).map(move |x| (x, y)))
+        .map(|(x, y)| m.at(x, y))
+        .collect()
+}
+
+#[test]
+fn the_pilot_splits_only_where_continuations_carry_the_noise() {
+    let counts = |scene: &RenderScene| -> Vec<u32> { block_choices(scene).iter().map(|c| c.paths).collect() };
     // The sun's caustic through the mirror: some block asks for more than one continuation.
     let with_ball = counts(&sun_scene(BALL, ""));
     assert!(with_ball.iter().any(|&n| n > 1), "{with_ball:?}");
@@ -153,16 +156,8 @@ fn light_samples_keep_the_mean_and_lower_shadow_noise() {
 
 #[test]
 fn the_pilot_takes_more_light_samples_where_shadows_carry_the_noise() {
-    let (w, h) = (64usize, 48usize);
-    let whole = inlay_render::Region { x0: 0, y0: 0, x1: w, y1: h };
-    let lights = |scene: &RenderScene| -> Vec<u32> {
-        let m = SplitMap::for_scene(scene, 0, 0, 64, whole, None);
-        (0..h)
-            .step_by(16)
-            .flat_map(|y| (0..w).step_by(16).map(move |x| (x, y)))
-            .map(|(x, y)| m.at(x, y).lights)
-            .collect()
-    };
+    let lights =
+        |scene: &RenderScene| -> Vec<u32> { block_choices(scene).iter().map(|c| c.lights).collect() };
     let chosen = lights(&sun_scene(DIFFUSE_BALL, ""));
     assert!(chosen.iter().any(|&m| m > 1), "{chosen:?}");
     // A fixed `render.split` takes one light sample.

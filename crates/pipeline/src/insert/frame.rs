@@ -188,6 +188,8 @@ fn fingerprint(
         fp.bytes("the pixels whose local layer is rendered", &bytes);
     }
     if let Some(m) = splits {
+        // What the differential render takes from the map.
+        let m = m.clone().for_layers(true);
         fp.bytes("the splitting factors", m.factors()).bytes("the light samples", m.light_factors());
     }
     Ok(fp)
