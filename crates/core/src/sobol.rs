@@ -192,8 +192,29 @@ impl Sobol4dSeeds {
 }
 
 /// [`owen_sobol_4d`] with its seeds derived beforehand.
+///
+/// On x86-64 CPUs with AVX2 the same integer steps run compiled for it (four-lane 32-bit
+/// multiplies and byte shuffles for the bit reversals, where baseline SSE2 emulates both):
+/// the same bits, chosen once per process.
 #[inline]
 pub fn owen_sobol_4d_seeded(index: u32, seeds: &Sobol4dSeeds) -> [f32; 4] {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has the features `owen_sobol_4d_avx2` is compiled for.
+        return unsafe { owen_sobol_4d_avx2(index, seeds) };
+    }
+    owen_sobol_4d_impl(index, seeds)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn owen_sobol_4d_avx2(index: u32, seeds: &Sobol4dSeeds) -> [f32; 4] {
+    owen_sobol_4d_impl(index, seeds)
+}
+
+/// The steps of [`owen_sobol_4d_seeded`], compiled into each of its variants.
+#[inline(always)]
+fn owen_sobol_4d_impl(index: u32, seeds: &Sobol4dSeeds) -> [f32; 4] {
     let index_seed = seeds.index;
     let mut out = [0.0; 4];
     if index < 1 << 16 {
@@ -278,6 +299,27 @@ mod tests {
                     let x = nested_uniform_scramble(sobol_u32(shuffled, dim), dim_seed);
                     assert_eq!(*g, (x as f32 * TO_UNIT).min(ONE_MINUS_EPSILON), "index {index} dim {dim}");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_avx2_variant_gives_the_baseline_bits() {
+        let mut r = crate::rng::Pcg32::new(3, 5);
+        for _ in 0..20_000 {
+            let seeds = Sobol4dSeeds::new(r.next_u32());
+            let index = r.next_u32() >> (r.next_u32() % 32);
+            let base = owen_sobol_4d_impl(index, &seeds);
+            assert_eq!(
+                owen_sobol_4d_seeded(index, &seeds).map(f32::to_bits),
+                base.map(f32::to_bits),
+                "index {index}"
+            );
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2.
+                let fast = unsafe { owen_sobol_4d_avx2(index, &seeds) };
+                assert_eq!(fast.map(f32::to_bits), base.map(f32::to_bits), "index {index}");
             }
         }
     }
