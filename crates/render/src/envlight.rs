@@ -1,7 +1,8 @@
 //! The environment light: a lat-long radiance map (CONVENTIONS.md) looked up bilinearly, turned
 //! about +Z and scaled, importance-sampled by a piecewise-constant 2-D distribution over its
 //! bilinear patches that includes the sin θ of the mapping (and, for upward-facing surfaces,
-//! the cosine to +Z); or a constant radiance sampled uniformly over the sphere.
+//! the cosine to +Z; for surfaces facing elsewhere, a bound on the cosine per cell of a coarse
+//! grid); or a constant radiance sampled uniformly over the sphere.
 
 use std::f32::consts::PI;
 use std::sync::Arc;
@@ -71,6 +72,8 @@ pub struct MapLight {
     sphere: Marginal,
     /// The choice of patch row for an upward-facing surface, by weight × cos θ.
     up: Marginal,
+    /// Distributions for surfaces facing other directions (see [`MapLight::sample_facing`]).
+    facing: Facing,
     /// Mean luminance over the sphere (texel centres at q = (y + ½) / H, weighted by sin θ).
     mean_luminance: f32,
 }
@@ -100,6 +103,202 @@ impl Marginal {
         let mut guide = Vec::with_capacity(weights.len());
         build_guide(&cdf, weights.len(), &mut guide);
         Self { cdf, guide, row_factor, inv_total: if total > 0.0 { (1.0 / total) as f32 } else { 0.0 } }
+    }
+}
+
+/// Cube-map cells per face edge of the normal directions [`Facing`] keeps a distribution for
+/// (6 · 8² = 384 directions, each within 7.1° of the normals it serves).
+const FACING_FACE_CELLS: usize = 8;
+/// The coarse grid (columns × rows of cells of patches) whose cells [`Facing`] weights.
+const FACING_COLS: usize = 32;
+const FACING_ROWS: usize = 16;
+
+/// Distributions over the map for surfaces facing a given way: the map's own distribution
+/// restricted to the cells of a coarse grid over its patches, each cell reweighted by a bound
+/// on the cosine that a normal of one cube-map cell of directions makes with it — the most that
+/// cos(ω, n) reaches over ω in the cell and n in the cube cell — so that directions well below
+/// a normal's horizon are not drawn, and none above it is left out. (A tabulated form of
+/// product sampling with the cosine, cf. Clarberg et al. 2005; the cells' own densities are the
+/// map's, so a density is the map's times one ratio per cell.)
+#[derive(Clone, Debug, Default)]
+struct Facing {
+    /// Coarse grid size.
+    cols: usize,
+    rows: usize,
+    /// The first patch column of each grid column (`cols` + 1 bounds).
+    col_start: Vec<u32>,
+    /// The first patch row of each grid row (`rows` + 1 bounds).
+    row_start: Vec<u32>,
+    /// Grid column of each patch column, grid row of each patch row.
+    col_cell: Vec<u16>,
+    row_cell: Vec<u16>,
+    /// Per grid column, per grid row: the CDF over the cell's patch rows of their weight in
+    /// the cell (entries from `c · (H + 1 + rows) + row_start[r] + r`).
+    cell_rows: Vec<f32>,
+    /// Per normal direction: the CDF over the grid's rows (`rows` + 1 values), then per grid
+    /// row the conditional CDF over its cells (`cols` + 1 values each): a cell is drawn with
+    /// one uniform per axis, as the map's own distribution draws a patch, so neither loses
+    /// more than a few of its 24 bits to the cell's choice.
+    cdf: Vec<f32>,
+    /// Per normal direction and cell: its probability / the map distribution's (0 where
+    /// neither draws).
+    ratio: Vec<f32>,
+}
+
+/// The cube-map cell of direction `n` (need not be unit): its face (major axis and sign) and
+/// the gnomonic coordinates of the other two components, in the order [`facing_axes`] gives.
+#[inline]
+fn facing_cell(n: Vec3) -> usize {
+    let a = n.abs();
+    let (face, major, u, v) = if a.x >= a.y && a.x >= a.z {
+        (0, n.x, n.y, n.z)
+    } else if a.y >= a.z {
+        (2, n.y, n.z, n.x)
+    } else {
+        (4, n.z, n.x, n.y)
+    };
+    let face = face + (major < 0.0) as usize;
+    let inv = if major != 0.0 { 1.0 / major.abs() } else { 0.0 };
+    let cell =
+        |x: f32| (((x * inv + 1.0) * 0.5 * FACING_FACE_CELLS as f32) as usize).min(FACING_FACE_CELLS - 1);
+    (face * FACING_FACE_CELLS + cell(v)) * FACING_FACE_CELLS + cell(u)
+}
+
+/// The direction of face `face` at gnomonic coordinates (u, v): the inverse of [`facing_cell`].
+fn facing_direction(face: usize, u: f64, v: f64) -> glam::DVec3 {
+    let sign = if face % 2 == 1 { -1.0 } else { 1.0 };
+    let d = match face / 2 {
+        0 => glam::DVec3::new(sign, u, v),
+        1 => glam::DVec3::new(v, sign, u),
+        _ => glam::DVec3::new(u, v, sign),
+    };
+    d.normalize()
+}
+
+impl Facing {
+    /// The tables of a map whose patch rows have weight sums `row_weight` (see [`Marginal`]),
+    /// sin θ factors `row_sin`, conditional CDFs `row_cdf` (W + 1 values a row) and total
+    /// inverse `inv_total`.
+    fn new(w: usize, h: usize, row_weight: &[f32], row_sin: &[f32], row_cdf: &[f32], inv_total: f32) -> Self {
+        use glam::DVec3;
+        let (cols, rows) = (FACING_COLS.min(w), FACING_ROWS.min(h + 1));
+        let col_start: Vec<u32> = (0..=cols).map(|c| (c * w / cols) as u32).collect();
+        let row_start: Vec<u32> = (0..=rows).map(|r| (r * (h + 1) / rows) as u32).collect();
+        let mut col_cell = vec![0u16; w];
+        let mut row_cell = vec![0u16; h + 1];
+        for c in 0..cols {
+            col_cell[col_start[c] as usize..col_start[c + 1] as usize].fill(c as u16);
+        }
+        for r in 0..rows {
+            row_cell[row_start[r] as usize..row_start[r + 1] as usize].fill(r as u16);
+        }
+        // Each cell's patch-row CDF and its share of the map distribution.
+        let cells = cols * rows;
+        let mut mass = vec![0.0f64; cells];
+        let mut cell_rows = Vec::with_capacity(cols * (h + 1 + rows));
+        let mut weights = Vec::new();
+        for c in 0..cols {
+            let (a, b) = (col_start[c] as usize, col_start[c + 1] as usize);
+            for r in 0..rows {
+                weights.clear();
+                for j in row_start[r] as usize..row_start[r + 1] as usize {
+                    let cdf = &row_cdf[j * (w + 1)..(j + 1) * (w + 1)];
+                    weights.push(row_weight[j] * row_sin[j] * (cdf[b] - cdf[a]));
+                }
+                mass[r * cols + c] = build_cdf(&weights, &mut cell_rows) * inv_total as f64;
+            }
+        }
+        // The cells' centres and angular radii (in the map's frame), from their corners and
+        // edge midpoints (a lat-long cell is farthest from its centre there), with a margin.
+        let (wf, hf) = (w as f64, h as f64);
+        let s_at = |i: u32| (i as f64 + 0.5) / wf;
+        let q_at = |j: u32| {
+            if j == 0 {
+                0.0
+            } else if j as usize == h + 1 {
+                1.0
+            } else {
+                ((j as f64 - 0.5) / hf).min(1.0)
+            }
+        };
+        let dir = |s: f64, q: f64| {
+            let (phi, theta) = (std::f64::consts::PI * (1.0 - 2.0 * s), std::f64::consts::PI * q);
+            DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos())
+        };
+        let mut centre = Vec::with_capacity(cells);
+        let mut radius = Vec::with_capacity(cells);
+        for r in 0..rows {
+            let (q0, q1) = (q_at(row_start[r]), q_at(row_start[r + 1]));
+            for c in 0..cols {
+                let (s0, s1) = (s_at(col_start[c]), s_at(col_start[c + 1]));
+                let m = dir(0.5 * (s0 + s1), 0.5 * (q0 + q1));
+                let mut rad = 0.0f64;
+                for (s, q) in [
+                    (s0, q0),
+                    (s1, q0),
+                    (s0, q1),
+                    (s1, q1),
+                    (0.5 * (s0 + s1), q0),
+                    (0.5 * (s0 + s1), q1),
+                    (s0, 0.5 * (q0 + q1)),
+                    (s1, 0.5 * (q0 + q1)),
+                ] {
+                    rad = rad.max(m.dot(dir(s, q)).clamp(-1.0, 1.0).acos());
+                }
+                centre.push(m);
+                radius.push(rad + 1e-3);
+            }
+        }
+        // Per cube cell of normals: its centre direction and angular radius, then the cells'
+        // probabilities ∝ mass × the cosine bound.
+        let n = FACING_FACE_CELLS;
+        let mut cdf = Vec::with_capacity(6 * n * n * (rows + 1 + rows * (cols + 1)));
+        let mut ratio = Vec::with_capacity(6 * n * n * cells);
+        let mut weight = vec![0.0f32; cells];
+        let at = |k: usize| -1.0 + 2.0 * k as f64 / n as f64;
+        for face in 0..6 {
+            for iv in 0..n {
+                for iu in 0..n {
+                    let d = facing_direction(face, 0.5 * (at(iu) + at(iu + 1)), 0.5 * (at(iv) + at(iv + 1)));
+                    let mut spread = 0.0f64;
+                    for (u, v) in [(iu, iv), (iu + 1, iv), (iu, iv + 1), (iu + 1, iv + 1)] {
+                        spread =
+                            spread.max(d.dot(facing_direction(face, at(u), at(v))).clamp(-1.0, 1.0).acos());
+                    }
+                    spread += 1e-3;
+                    for (k, wt) in weight.iter_mut().enumerate() {
+                        let angle = d.dot(centre[k]).clamp(-1.0, 1.0).acos() - radius[k] - spread;
+                        let bound = if angle <= 0.0 { 1.0 } else { angle.cos().max(0.0) };
+                        *wt = (mass[k] * bound) as f32;
+                    }
+                    let start = cdf.len();
+                    let row_sums: Vec<f32> = weight
+                        .chunks(cols)
+                        .map(|r| r.iter().map(|&x| x as f64).sum::<f64>() as f32)
+                        .collect();
+                    let total = build_cdf(&row_sums, &mut cdf);
+                    for r in 0..rows {
+                        let p_row = (cdf[start + r + 1] - cdf[start + r]) as f64;
+                        let row_start = cdf.len();
+                        build_cdf(&weight[r * cols..(r + 1) * cols], &mut cdf);
+                        for c in 0..cols {
+                            let k = r * cols + c;
+                            let p = p_row * (cdf[row_start + c + 1] - cdf[row_start + c]) as f64;
+                            ratio.push(if total > 0.0 && mass[k] > 0.0 && weight[k] > 0.0 {
+                                (p / mass[k]) as f32
+                            } else {
+                                0.0
+                            });
+                        }
+                    }
+                    if total <= 0.0 {
+                        // Nothing above this normal's horizon: no cell may be drawn.
+                        cdf[start..].fill(0.0);
+                    }
+                }
+            }
+        }
+        Self { cols, rows, col_start, row_start, col_cell, row_cell, cell_rows, cdf, ratio }
     }
 }
 
@@ -139,6 +338,13 @@ fn sample_linear(u: f32, a: f32, b: f32) -> f32 {
 /// probability. The reference for [`search_guided`].
 #[cfg(test)]
 fn search_cdf(cdf: &[f32], u: f32) -> (usize, f32, f32) {
+    search_range(cdf, u)
+}
+
+/// [`search_cdf`] over any stretch of a CDF with `cdf[0] <= u`: the cell, the offset of u in
+/// it and its width.
+#[inline]
+fn search_range(cdf: &[f32], u: f32) -> (usize, f32, f32) {
     let n = cdf.len() - 1;
     let mut lo = 0usize;
     let mut size = n;
@@ -265,6 +471,7 @@ impl MapLight {
             row_sin.push(sin_c);
             row_up.push(up_row_factor(q0, q1));
         }
+        let sphere = Marginal::new(&row_weight, row_sin.clone());
         let (s, c) = (rotation_deg.to_radians() as f32).sin_cos();
         let (mut lum, mut solid) = (0.0f64, 0.0f64);
         for (y, row) in image.data.chunks(fw.max(1)).enumerate() {
@@ -286,7 +493,8 @@ impl MapLight {
             scale: intensity as f32,
             cos_rot: c,
             sin_rot: s,
-            sphere: Marginal::new(&row_weight, row_sin),
+            facing: Facing::new(w, h, &row_weight, &row_sin, &row_cdf, sphere.inv_total),
+            sphere,
             up: Marginal::new(&row_weight, row_up),
         }
     }
@@ -441,15 +649,82 @@ impl MapLight {
         self.sample_with(&self.up, u)
     }
 
+    /// Samples a direction for a surface whose (shading) normal is `n`, reflecting only: with
+    /// density ∝ the map's weight × a bound on the cosine to normals near `n` (see
+    /// [`Facing`]), positive over the whole hemisphere about `n` and zero well below it. A
+    /// point turned away from the map's brightest light then spends its samples on what it
+    /// sees; sampling by weight alone would send most of them below its horizon.
     #[inline(always)]
-    fn sample_with(&self, marginal: &Marginal, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
+    pub fn sample_facing(&self, n: Vec3, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
+        let f = &self.facing;
         let (w, h) = (self.grid_w, self.grid_h);
-        let (j, uy, pj) = search_guided(&marginal.cdf, &marginal.guide, u.y);
+        let k = facing_cell(map_from_world(n, self.cos_rot, self.sin_rot));
+        let (cols, rows) = (f.cols, f.rows);
+        // The cell (its grid row, then its column in that row), then a patch row in it, then a
+        // patch in that row (the map's own conditional restricted to the cell's columns), then
+        // a point in the patch.
+        let tables = &f.cdf[k * (rows + 1 + rows * (cols + 1))..(k + 1) * (rows + 1 + rows * (cols + 1))];
+        let (r, uy, p_row) = search_range(&tables[..rows + 1], u.y);
+        let cond = &tables[rows + 1 + r * (cols + 1)..rows + 1 + (r + 1) * (cols + 1)];
+        let (c, ux, p_col) = search_range(cond, u.x);
+        if p_row <= 0.0 || p_col <= 0.0 {
+            return None;
+        }
+        let cell = r * cols + c;
+        let (j0, j1) = (f.row_start[r] as usize, f.row_start[r + 1] as usize);
+        let base = c * (h + 1 + rows) + j0 + r;
+        let (dj, uy, pj) = search_range(&f.cell_rows[base..=base + (j1 - j0)], uy);
+        let j = j0 + dj;
+        let (a, b) = (f.col_start[c] as usize, f.col_start[c + 1] as usize);
         let row = &self.row_cdf[j * (w + 1)..(j + 1) * (w + 1)];
-        let (i, ux, pi) = search_guided(row, &self.guide[j * w..(j + 1) * w], u.x);
+        let ux = row[a] + ux * (row[b] - row[a]);
+        let (di, ux, pi) = search_range(&row[a..=b], ux);
         if pj <= 0.0 || pi <= 0.0 {
             return None;
         }
+        let i = a + di;
+        let (dir, pdf, st) =
+            self.sample_in_patch(i, j, ux, uy, self.sphere.row_factor[j] * self.sphere.inv_total)?;
+        // A point rounded onto its patch's edge belongs to the patch beyond it (as `locate`
+        // sees it), perhaps in another cell: its density is then the one `pdf_facing` gives
+        // (none where that cell is never drawn), so that a sample's density is always the one
+        // its direction has.
+        let (i1, j1, _, _) = self.locate(st);
+        let pdf =
+            if (i1, j1) == (i, j) { pdf * f.ratio[k * cols * rows + cell] } else { self.pdf_facing(n, dir) };
+        (pdf > 0.0).then_some((dir, pdf, st))
+    }
+
+    /// Density of [`MapLight::sample_facing`] for normal `n` in solid angle.
+    #[inline]
+    pub fn pdf_facing(&self, n: Vec3, dir: Vec3) -> f32 {
+        let f = &self.facing;
+        let d = map_from_world(dir, self.cos_rot, self.sin_rot);
+        let (i, j, fu, fv) = self.locate(st_from_direction(d));
+        // sin θ from the horizontal part: exact near the poles, where 1 − cos² θ cancels.
+        let sin_theta = (d.x * d.x + d.y * d.y).sqrt() / d.length();
+        if !(sin_theta > 0.0) {
+            return 0.0;
+        }
+        let k = facing_cell(map_from_world(n, self.cos_rot, self.sin_rot));
+        let cell = f.row_cell[j] as usize * f.cols + f.col_cell[i] as usize;
+        let pdf_st = self.patch_weight(i, j, fu, fv) * self.sphere.row_factor[j] * self.sphere.inv_total;
+        pdf_st * f.ratio[k * f.cols * f.rows + cell] / (2.0 * PI * PI * sin_theta)
+    }
+
+    /// A point of patch (i, j) from its bilinear density with (`ux`, `uy`), as direction,
+    /// density in solid angle (the patch drawn with probability ∝ its weight × `factor`, the
+    /// distribution's density in (s, q) being the bilinear weight × `factor`) and (s, q).
+    #[inline(always)]
+    fn sample_in_patch(
+        &self,
+        i: usize,
+        j: usize,
+        ux: f32,
+        uy: f32,
+        factor: f32,
+    ) -> Option<(Vec3, f32, Vec2)> {
+        let (w, h) = (self.grid_w, self.grid_h);
         let t = self.patch_texels(i, j);
         let c = t.map(|k| self.grid_weight[k]);
         // Marginal in v, then conditional in u, both linear.
@@ -462,13 +737,24 @@ impl MapLight {
         }
         let q = q0 + fv * (q1 - q0);
         let sin_theta = (PI * q).sin();
-        let weight = self.patch_weight(i, j, fu, fv);
-        let pdf_st = weight * marginal.row_factor[j] * marginal.inv_total;
+        let pdf_st = self.patch_weight(i, j, fu, fv) * factor;
         if !(pdf_st > 0.0) || sin_theta <= 0.0 {
             return None;
         }
         let dir = world_from_map(direction_from_st(s, q), self.cos_rot, self.sin_rot);
         Some((dir, pdf_st / (2.0 * PI * PI * sin_theta), Vec2::new(s, q)))
+    }
+
+    #[inline(always)]
+    fn sample_with(&self, marginal: &Marginal, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
+        let w = self.grid_w;
+        let (j, uy, pj) = search_guided(&marginal.cdf, &marginal.guide, u.y);
+        let row = &self.row_cdf[j * (w + 1)..(j + 1) * (w + 1)];
+        let (i, ux, pi) = search_guided(row, &self.guide[j * w..(j + 1) * w], u.x);
+        if pj <= 0.0 || pi <= 0.0 {
+            return None;
+        }
+        self.sample_in_patch(i, j, ux, uy, marginal.row_factor[j] * marginal.inv_total)
     }
 }
 

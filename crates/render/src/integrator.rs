@@ -18,7 +18,7 @@ use glam::{Vec2, Vec3};
 use inlay_core::color::luminance;
 
 use crate::bsdf::Material;
-use crate::envlight::{EnvLight, UP_MIN_COS};
+use crate::envlight::{EnvLight, MapLight, UP_MIN_COS};
 use crate::geometry::{RenderScene, SurfaceHit, GROUND_OBJECT};
 use crate::lights::LightSample;
 use crate::math::{Frame, Ray};
@@ -99,6 +99,27 @@ enum LightGroup {
     Distant(usize),
 }
 
+/// The normal a vertex's light samples draw the map by: its shading normal when its BSDF is
+/// diffuse alone, whose light from a map is estimated by light sampling alone (no BSDF sample
+/// is weighed against the light samples' density). A glossy lobe keeps the map's own
+/// distribution: with the cosine bound its MIS gained nothing on bunny_sky or insert_bunny.
+#[inline(always)]
+fn light_normal(material: &Material, hit: &SurfaceHit) -> Option<Vec3> {
+    (!material.has_glossy() && !material.is_transmissive()).then_some(hit.ns)
+}
+
+/// A direction from the map for a vertex with light-sampling normal `normal`: in proportion to
+/// the map's weight × cos θ for a normal facing +Z (within [`UP_MIN_COS`]; exact), × a bound on
+/// the cosine per cell of the map for any other, by the weight alone without a normal.
+#[inline(always)]
+fn map_sample(m: &MapLight, normal: Option<Vec3>, u: Vec2) -> Option<(Vec3, f32, Vec2)> {
+    match normal {
+        Some(n) if n.z >= UP_MIN_COS => m.sample_up(u),
+        Some(n) => m.sample_facing(n, u),
+        None => m.sample_direction(u),
+    }
+}
+
 impl RenderScene {
     fn light_groups(&self) -> usize {
         self.env.is_some() as usize + (!self.area_lights.is_empty()) as usize + self.distant.len()
@@ -126,19 +147,23 @@ impl RenderScene {
         Some((LightGroup::Distant(k), p))
     }
 
-    /// Samples a light for a shading point at `p`; `up_diffuse` when the point's BSDF is
-    /// diffuse alone and its shading normal faces +Z (within [`UP_MIN_COS`]), so that a map
-    /// (whose diffuse light is estimated by light sampling alone) may be sampled in
-    /// proportion to its sampling weight × cos θ. Returns the sample and whether diffuse reflection of
-    /// its light is estimated by light sampling alone.
+    /// Samples a light for a shading point at `p`; `normal` is the shading normal when the
+    /// point's BSDF is diffuse alone ([`light_normal`]), so that a map may be sampled in
+    /// proportion to its sampling weight × the cosine (see [`map_sample`]). Returns the sample and whether diffuse
+    /// reflection of its light is estimated by light sampling alone.
     #[inline(always)]
-    pub(crate) fn sample_light(&self, p: Vec3, up_diffuse: bool, u: [f32; 4]) -> Option<(LightSample, bool)> {
+    pub(crate) fn sample_light(
+        &self,
+        p: Vec3,
+        normal: Option<Vec3>,
+        u: [f32; 4],
+    ) -> Option<(LightSample, bool)> {
         let (group, p_sel) = self.pick_group(u[2])?;
         let uv = Vec2::new(u[0], u[1]);
         let mut s = match group {
             LightGroup::Env => match self.env.as_ref()? {
                 EnvLight::Map(m) => {
-                    let (dir, pdf, st) = if up_diffuse { m.sample_up(uv)? } else { m.sample_direction(uv)? };
+                    let (dir, pdf, st) = map_sample(m, normal, uv)?;
                     // The radiance is read after the shadow ray: start its load now.
                     m.prefetch(st);
                     LightSample { dir, dist: f32::INFINITY, radiance: Vec3::ZERO, pdf, env_st: Some(st) }
@@ -356,13 +381,13 @@ impl RenderScene {
             // the block's stream of sample index·lights + k, so the pixel's light samples are
             // one stratified set), one elsewhere.
             if !material.is_delta() {
-                let up_diffuse = hit.ns.z >= UP_MIN_COS && !material.has_glossy();
+                let normal = light_normal(material, &hit);
                 let n_light = if SPLIT && split > 0 { lights } else { 1 };
                 let mut nee = Vec3::ZERO;
                 for k in 0..n_light {
                     let u = if n_light == 1 { u_light } else { light_streams.fork(k, n_light).next_4d() };
                     nee += self.next_event::<COPY>(
-                        material, albedo, &hit, &frame, wi, ray.time, up_diffuse, u, local, touched, probe,
+                        material, albedo, &hit, &frame, wi, ray.time, normal, u, local, touched, probe,
                     );
                 }
                 l += path.beta * nee / n_light as f32;
@@ -377,7 +402,7 @@ impl RenderScene {
                         &frame,
                         wi,
                         ray.time,
-                        up_diffuse,
+                        normal,
                         light_streams.independent_4d(),
                         local,
                         touched,
@@ -430,13 +455,13 @@ impl RenderScene {
         frame: &Frame,
         wi: Vec3,
         time: f32,
-        up_diffuse: bool,
+        normal: Option<Vec3>,
         u: [f32; 4],
         local: Option<&RenderScene>,
         touched: &mut bool,
         probe: &mut SplitProbe,
     ) -> Vec3 {
-        let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, up_diffuse, u) else {
+        let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, normal, u) else {
             return Vec3::ZERO;
         };
         let wo = frame.to_local(ls.dir);

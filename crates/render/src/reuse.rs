@@ -255,7 +255,7 @@ pub fn moving_influence(
             let u = stream.sample(i).next_4d();
             // Lights at infinity (the environment, distant lights) are the same direction
             // from every point; an area light's share is left to the hemisphere's.
-            let (ls, _) = lights.sample_light(Vec3::ZERO, false, u)?;
+            let (ls, _) = lights.sample_light(Vec3::ZERO, None, u)?;
             if ls.dist.is_finite() {
                 return None;
             }

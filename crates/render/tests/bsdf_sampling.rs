@@ -257,3 +257,122 @@ fn upward_sampling_estimates_irradiance_with_less_variance() {
     let (v_plain, v_up) = (var(stats[0]), var(stats[1]));
     assert!(v_up < 0.25 * v_plain, "variance {v_up} (upward) vs {v_plain} (plain)");
 }
+
+/// Normals of every kind: the poles, the horizon, cube-face edges and corners, generic.
+fn facing_normals() -> Vec<Vec3> {
+    vec![
+        Vec3::Z,
+        -Vec3::Z,
+        Vec3::new(0.3, -0.8, 0.1).normalize(),
+        Vec3::new(1.0, 1.0, 1.0).normalize(),
+        Vec3::new(-0.7, 0.2, -0.5).normalize(),
+        Vec3::new(0.0, 1.0, 1e-4).normalize(),
+    ]
+}
+
+/// The facing densities step at the edges of their coarse cells (to nothing, beyond a
+/// normal's horizon); the harness integrates each bin at 10 × 10 midpoints, which misses a
+/// step a hair's breadth inside a bin (a 2100 × 1050 map puts one 0.0005 in cos θ inside a
+/// bin edge, where 70 of 400,000 samples fall). The sizes here keep their cell edges at least
+/// 0.003 in cos θ from a bin edge, or on one.
+#[test]
+fn facing_environment_sampling_passes_chi_square() {
+    let cases = [(0.0, 64, 32), (-60.0, 301, 151), (30.0, 2000, 1000)];
+    let normals = facing_normals();
+    for (rot, w, h) in cases {
+        let m = MapLight::new(test_map_sized(w, h), rot, 0.7);
+        for &n in &normals {
+            let r =
+                chi2_test(SAMPLES, 7, &|u| m.sample_facing(n, Vec2::new(u[1], u[2])).map(|s| s.0), &|d| {
+                    m.pdf_facing(n, d) as f64
+                });
+            assert!(
+                r.p_value > sidak(0.01, cases.len() * normals.len()),
+                "{w}x{h} rotation {rot} n {n}: {r:?}"
+            );
+            assert!((r.pdf_integral - 1.0).abs() < 0.01, "n {n}: pdf integrates to {}", r.pdf_integral);
+        }
+    }
+}
+
+/// Every direction above a normal's horizon has a positive density for it (normals drawn over
+/// the whole sphere, so every cube cell's bound is tried), directions far below it have none,
+/// and each sample's density is what `pdf_facing` says.
+#[test]
+fn facing_environment_sampling_covers_the_hemisphere() {
+    let m = MapLight::new(test_map_sized(64, 33), 40.0, 1.0);
+    let mut rng = inlay_core::rng::Pcg32::new(5, 19);
+    let mut below = 0usize;
+    for _ in 0..4000 {
+        let n = inlay_render::sampling::uniform_sphere(Vec2::new(rng.next_f32(), rng.next_f32()));
+        for _ in 0..20 {
+            let d = inlay_render::sampling::uniform_sphere(Vec2::new(rng.next_f32(), rng.next_f32()));
+            if d.dot(n) > 0.0 {
+                assert!(m.pdf_facing(n, d) > 0.0, "n {n}: no density at {d:?}");
+            }
+            let Some((dir, pdf, _)) = m.sample_facing(n, Vec2::new(rng.next_f32(), rng.next_f32())) else {
+                panic!("n {n}: no sample")
+            };
+            assert!(dir.dot(n) > -0.75, "n {n}: sampled {dir:?}, far below the horizon");
+            below += (dir.dot(n) < 0.0) as usize;
+            assert!((pdf - m.pdf_facing(n, dir)).abs() <= 2e-3 * pdf, "{pdf} vs {}", m.pdf_facing(n, dir));
+        }
+    }
+    eprintln!("{below} of 80000 samples below their normal's horizon");
+}
+
+/// Irradiance of a surface facing away from the sun: the estimate from the facing distribution
+/// agrees with the plain one (and with a fine quadrature of the map over the hemisphere) with
+/// a fraction of its variance.
+#[test]
+fn facing_sampling_estimates_irradiance_with_less_variance() {
+    let m = MapLight::new(test_map_sized(128, 64), 75.0, 1.0);
+    // The sun's direction (the brightest texel), and a normal turned 100° from it.
+    let sun = (0..20_000)
+        .filter_map(|k| m.sample_direction(Vec2::new((k % 141) as f32 / 141.0, (k / 141) as f32 / 142.0)))
+        .max_by(|a, b| m.eval(a.0).x.total_cmp(&m.eval(b.0).x))
+        .unwrap()
+        .0;
+    let side = sun.cross(Vec3::Z).normalize();
+    let t = 100f32.to_radians();
+    let n = (sun * t.cos() + side.cross(sun) * t.sin()).normalize();
+    let frame = inlay_render::math::Frame::from_normal(n);
+    let (nt, np) = (1024usize, 2048usize);
+    let mut acc = glam::DVec3::ZERO;
+    for i in 0..nt {
+        let th = (i as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
+        let mut row = glam::DVec3::ZERO;
+        for k in 0..np {
+            let ph = (k as f64 + 0.5) / np as f64 * std::f64::consts::TAU;
+            let d = glam::DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()).as_vec3();
+            row += m.eval(frame.to_world(d)).as_dvec3();
+        }
+        acc += row * th.cos() * th.sin();
+    }
+    let quad =
+        (acc * (std::f64::consts::FRAC_PI_2 / nt as f64 * std::f64::consts::TAU / np as f64)).as_vec3();
+    let mut rng = inlay_core::rng::Pcg32::new(11, 3);
+    let count = 200_000;
+    let mut stats = [(Vec3::ZERO, Vec3::ZERO); 2];
+    for _ in 0..count {
+        let u = Vec2::new(rng.next_f32(), rng.next_f32());
+        for (k, s) in [m.sample_direction(u), m.sample_facing(n, u)].into_iter().enumerate() {
+            let x = s.map_or(Vec3::ZERO, |(d, pdf, _)| m.eval(d) * d.dot(n).max(0.0) / pdf);
+            stats[k].0 += x;
+            stats[k].1 += x * x;
+        }
+    }
+    let var = |(s, s2): (Vec3, Vec3)| (s2 / count as f32 - (s / count as f32).powf(2.0)).element_sum();
+    for (k, st) in stats.iter().enumerate() {
+        let mean = st.0 / count as f32;
+        let se = (var(*st) / count as f32).sqrt();
+        eprintln!("estimator {k}: {mean} ± {se} vs quadrature {quad}");
+        assert!(
+            (mean - quad).abs().max_element() < 4.0 * se + 3e-4 * quad.max_element(),
+            "{k}: {mean} vs {quad}"
+        );
+    }
+    let (v_plain, v_facing) = (var(stats[0]), var(stats[1]));
+    eprintln!("variance {v_facing} (facing) vs {v_plain} (plain)");
+    assert!(v_facing < 0.25 * v_plain, "variance {v_facing} (facing) vs {v_plain} (plain)");
+}
