@@ -218,7 +218,19 @@ fn upward_environment_sampling_covers_the_upper_hemisphere() {
 #[test]
 fn upward_sampling_estimates_irradiance_with_less_variance() {
     let m = MapLight::new(test_map_sized(128, 64), 75.0, 1.0);
-    // Reference: midpoint quadrature of the bilinear map over the upper hemisphere.
+    let (v_plain, v_up) = irradiance_variances(&m, Vec3::Z, &|u| m.sample_up(u));
+    assert!(v_up < 0.25 * v_plain, "variance {v_up} (upward) vs {v_plain} (plain)");
+}
+
+/// Irradiance at a surface of normal `n` under map `m`, estimated from the map's plain
+/// distribution and from `sample`: both agree with a fine midpoint quadrature over the
+/// hemisphere (within four standard errors); returns their variances (plain, `sample`).
+fn irradiance_variances(
+    m: &MapLight,
+    n: Vec3,
+    sample: &dyn Fn(Vec2) -> Option<(Vec3, f32, Vec2)>,
+) -> (f32, f32) {
+    let frame = inlay_render::math::Frame::from_normal(n);
     let (nt, np) = (1024usize, 2048usize);
     let mut acc = glam::DVec3::ZERO;
     for i in 0..nt {
@@ -226,36 +238,35 @@ fn upward_sampling_estimates_irradiance_with_less_variance() {
         let mut row = glam::DVec3::ZERO;
         for k in 0..np {
             let ph = (k as f64 + 0.5) / np as f64 * std::f64::consts::TAU;
-            let d = glam::DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
-            row += m.eval(d.as_vec3()).as_dvec3();
+            let d = glam::DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()).as_vec3();
+            row += m.eval(frame.to_world(d)).as_dvec3();
         }
         acc += row * th.cos() * th.sin();
     }
     let quad =
         (acc * (std::f64::consts::FRAC_PI_2 / nt as f64 * std::f64::consts::TAU / np as f64)).as_vec3();
     let mut rng = inlay_core::rng::Pcg32::new(11, 3);
-    let n = 200_000;
+    let count = 200_000;
     let mut stats = [(Vec3::ZERO, Vec3::ZERO); 2];
-    for _ in 0..n {
+    for _ in 0..count {
         let u = Vec2::new(rng.next_f32(), rng.next_f32());
-        for (k, s) in [m.sample_direction(u), m.sample_up(u)].into_iter().enumerate() {
-            let x = s.map_or(Vec3::ZERO, |(d, pdf, _)| m.eval(d) * d.z.max(0.0) / pdf);
+        for (k, s) in [m.sample_direction(u), sample(u)].into_iter().enumerate() {
+            let x = s.map_or(Vec3::ZERO, |(d, pdf, _)| m.eval(d) * d.dot(n).max(0.0) / pdf);
             stats[k].0 += x;
             stats[k].1 += x * x;
         }
     }
-    let var = |(s, s2): (Vec3, Vec3)| (s2 / n as f32 - (s / n as f32).powf(2.0)).element_sum();
+    let var = |(s, s2): (Vec3, Vec3)| (s2 / count as f32 - (s / count as f32).powf(2.0)).element_sum();
     for (k, st) in stats.iter().enumerate() {
-        let mean = st.0 / n as f32;
-        let se = (var(*st) / n as f32).sqrt();
+        let mean = st.0 / count as f32;
+        let se = (var(*st) / count as f32).sqrt();
         eprintln!("estimator {k}: {mean} ± {se} vs quadrature {quad}");
         assert!(
             (mean - quad).abs().max_element() < 4.0 * se + 3e-4 * quad.max_element(),
             "{k}: {mean} vs {quad}"
         );
     }
-    let (v_plain, v_up) = (var(stats[0]), var(stats[1]));
-    assert!(v_up < 0.25 * v_plain, "variance {v_up} (upward) vs {v_plain} (plain)");
+    (var(stats[0]), var(stats[1]))
 }
 
 /// Normals of every kind: the poles, the horizon, cube-face edges and corners, generic.
@@ -336,43 +347,7 @@ fn facing_sampling_estimates_irradiance_with_less_variance() {
     let side = sun.cross(Vec3::Z).normalize();
     let t = 100f32.to_radians();
     let n = (sun * t.cos() + side.cross(sun) * t.sin()).normalize();
-    let frame = inlay_render::math::Frame::from_normal(n);
-    let (nt, np) = (1024usize, 2048usize);
-    let mut acc = glam::DVec3::ZERO;
-    for i in 0..nt {
-        let th = (i as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
-        let mut row = glam::DVec3::ZERO;
-        for k in 0..np {
-            let ph = (k as f64 + 0.5) / np as f64 * std::f64::consts::TAU;
-            let d = glam::DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()).as_vec3();
-            row += m.eval(frame.to_world(d)).as_dvec3();
-        }
-        acc += row * th.cos() * th.sin();
-    }
-    let quad =
-        (acc * (std::f64::consts::FRAC_PI_2 / nt as f64 * std::f64::consts::TAU / np as f64)).as_vec3();
-    let mut rng = inlay_core::rng::Pcg32::new(11, 3);
-    let count = 200_000;
-    let mut stats = [(Vec3::ZERO, Vec3::ZERO); 2];
-    for _ in 0..count {
-        let u = Vec2::new(rng.next_f32(), rng.next_f32());
-        for (k, s) in [m.sample_direction(u), m.sample_facing(n, u)].into_iter().enumerate() {
-            let x = s.map_or(Vec3::ZERO, |(d, pdf, _)| m.eval(d) * d.dot(n).max(0.0) / pdf);
-            stats[k].0 += x;
-            stats[k].1 += x * x;
-        }
-    }
-    let var = |(s, s2): (Vec3, Vec3)| (s2 / count as f32 - (s / count as f32).powf(2.0)).element_sum();
-    for (k, st) in stats.iter().enumerate() {
-        let mean = st.0 / count as f32;
-        let se = (var(*st) / count as f32).sqrt();
-        eprintln!("estimator {k}: {mean} ± {se} vs quadrature {quad}");
-        assert!(
-            (mean - quad).abs().max_element() < 4.0 * se + 3e-4 * quad.max_element(),
-            "{k}: {mean} vs {quad}"
-        );
-    }
-    let (v_plain, v_facing) = (var(stats[0]), var(stats[1]));
+    let (v_plain, v_facing) = irradiance_variances(&m, n, &|u| m.sample_facing(n, u));
     eprintln!("variance {v_facing} (facing) vs {v_plain} (plain)");
     assert!(v_facing < 0.25 * v_plain, "variance {v_facing} (facing) vs {v_plain} (plain)");
 }
