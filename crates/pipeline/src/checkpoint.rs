@@ -12,7 +12,8 @@
 //! Batch format (little-endian): `INLAYCKP`, u32 format, u64 fingerprint, u32 records; per
 //! record a u8 kind (0 tile: u32 x0 y0 x1 y1, u32 width height spp, u8 layers, the layers'
 //! passes as f32 — beauty xyz, alpha, mask, depth, normal xyz, albedo xyz per pixel; 1 adaptive
-//! row: u8 pass, u32 y, u32 pixels, per pixel 24 f32 sums, u32 samples, 5 f64 sums); then
+//! row: u8 pass, u32 y, u32 pixels (the row's in pass 1, those the pass sampled after it), per
+//! pixel 24 f32 sums, u32 samples, 5 f64 sums); then
 //! the FNV-1a 64 hash of everything before it.
 
 use std::collections::{BTreeMap, HashMap};

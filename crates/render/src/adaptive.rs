@@ -296,17 +296,42 @@ fn adaptive_layers(
         }
     };
     // A row of pass `pass` as kept by the checkpoint, or rendered by `fill` (and kept, unless
-    // `fill` takes no samples: then it costs nothing to redo).
-    let row_of = |pass: u8, y: usize, sampled: bool, fill: &dyn Fn() -> Vec<PixelStats>| -> Vec<PixelStats> {
+    // `fill` takes no samples: then it costs nothing to redo). A later pass (`later`: the
+    // previous pass's row and which of its pixels this pass samples) keeps only the pixels it
+    // samples; the others are the previous pass's.
+    let row_of = |pass: u8,
+                  y: usize,
+                  later: Option<(&[PixelStats], &[bool])>,
+                  fill: &dyn Fn() -> Vec<PixelStats>|
+     -> Vec<PixelStats> {
         let unit = WorkUnit::AdaptiveRow { pass, y };
-        let Some(c) = opts.checkpoint.filter(|_| sampled) else { return fill() };
+        let kept_count = later.map_or(ow, |(_, more)| more.iter().filter(|&&m| m).count());
+        let Some(c) = opts.checkpoint.filter(|_| kept_count > 0) else { return fill() };
         if let Some(UnitData::Row(kept)) = c.restore(&unit) {
-            if kept.len() == ow {
-                return kept.iter().map(PixelStats::from_state).collect();
+            if kept.len() == kept_count {
+                return match later {
+                    None => kept.iter().map(PixelStats::from_state).collect(),
+                    Some((prev, more)) => {
+                        let mut kept = kept.iter();
+                        prev.iter()
+                            .zip(more)
+                            .map(|(st, &m)| match m {
+                                true => kept.next().map_or_else(|| st.clone(), PixelStats::from_state),
+                                false => st.clone(),
+                            })
+                            .collect()
+                    }
+                };
             }
         }
         let row = fill();
-        c.finished(&unit, UnitData::Row(row.iter().map(PixelStats::to_state).collect()));
+        let states = match later {
+            None => row.iter().map(PixelStats::to_state).collect(),
+            Some((_, more)) => {
+                row.iter().zip(more).filter(|(_, &m)| m).map(|(st, _)| st.to_state()).collect()
+            }
+        };
+        c.finished(&unit, UnitData::Row(states));
         row
     };
     let work = || -> Option<Vec<PixelStats>> {
@@ -317,7 +342,7 @@ fn adaptive_layers(
                 if cancelled() {
                     return None;
                 }
-                let row = row_of(1, y, true, &|| {
+                let row = row_of(1, y, None, &|| {
                     (outer.x0..outer.x1)
                         .map(|x| {
                             let mut st = PixelStats::default();
@@ -364,8 +389,8 @@ fn adaptive_layers(
                         return None;
                     }
                     let y = outer.y0 + r;
-                    let sampled = more[r * ow..(r + 1) * ow].contains(&true);
-                    let out = row_of(round as u8 + 2, y, sampled, &|| {
+                    let row_more = &more[r * ow..(r + 1) * ow];
+                    let out = row_of(round as u8 + 2, y, Some((row, row_more)), &|| {
                         row.iter()
                             .enumerate()
                             .map(|(c, st)| {

@@ -57,7 +57,9 @@ pub enum UnitData {
         /// The local scene's passes (differential renders).
         local: Option<Passes>,
     },
-    /// An adaptive row: each pixel's state, left to right over the row's span.
+    /// An adaptive row: each pixel's state, left to right over the row's span (pass 1), or
+    /// the states of the pixels the pass sampled, left to right (later passes: the others
+    /// keep the previous pass's).
     Row(Vec<PixelState>),
 }
 

@@ -188,6 +188,19 @@ fn an_adaptive_render_killed_in_any_pass_resumes_to_the_same_bits_and_counts() {
     let rows3 = kept.keys().filter(|u| matches!(u, WorkUnit::AdaptiveRow { pass: 3, .. })).count();
     assert_eq!(rows1, rs_height(&d), "pass-1 rows");
     assert!(rows3 > 0 && total > rows1 + rows3, "{total} units, {rows1} of pass 1, {rows3} of pass 3");
+    // A pass-1 row keeps every pixel; a later one only the pixels it sampled (fewer, in some
+    // row, than the row's pixels, which they are in pass 1).
+    let width = |u: &WorkUnit| match kept.get(u) {
+        Some(UnitData::Row(px)) => px.len(),
+        _ => 0,
+    };
+    let row_len = kept.keys().filter(|u| matches!(u, WorkUnit::AdaptiveRow { pass: 1, .. })).map(width).max();
+    let later = kept.keys().filter(|u| matches!(u, WorkUnit::AdaptiveRow { pass: 2.., .. }));
+    assert!(
+        later.clone().all(|u| Some(width(u)) <= row_len && width(u) > 0),
+        "later rows hold at most a row"
+    );
+    assert!(later.map(width).min() < row_len, "every later row kept whole");
     // Killed in pass 1, at its end, in pass 2 and in the last.
     kill_and_resume(
         total,
