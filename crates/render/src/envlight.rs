@@ -120,7 +120,7 @@ const FACING_ROWS: usize = 16;
 /// a normal's horizon are not drawn, and none above it is left out. (A tabulated form of
 /// product sampling with the cosine, cf. Clarberg et al. 2005; the cells' own densities are the
 /// map's, so a density is the map's times one ratio per cell.)
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 struct Facing {
     /// Coarse grid size.
     cols: usize,

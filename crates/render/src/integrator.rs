@@ -99,6 +99,16 @@ enum LightGroup {
     Distant(usize),
 }
 
+/// A scattering vertex: its material, albedo, hit and shading frame, and the direction the
+/// path arrived from in that frame.
+struct Vertex<'a> {
+    material: &'a Material,
+    albedo: Vec3,
+    hit: &'a SurfaceHit,
+    frame: &'a Frame,
+    wi: Vec3,
+}
+
 /// The normal a vertex's light samples draw the map by: its shading normal when its BSDF is
 /// diffuse alone, whose light from a map is estimated by light sampling alone (no BSDF sample
 /// is weighed against the light samples' density). A glossy lobe keeps the map's own
@@ -149,8 +159,8 @@ impl RenderScene {
 
     /// Samples a light for a shading point at `p`; `normal` is the shading normal when the
     /// point's BSDF is diffuse alone ([`light_normal`]), so that a map may be sampled in
-    /// proportion to its sampling weight × the cosine (see [`map_sample`]). Returns the sample and whether diffuse
-    /// reflection of its light is estimated by light sampling alone.
+    /// proportion to its sampling weight × the cosine (see [`map_sample`]). Returns the sample
+    /// and whether diffuse reflection of its light is estimated by light sampling alone.
     #[inline(always)]
     pub(crate) fn sample_light(
         &self,
@@ -371,7 +381,7 @@ impl RenderScene {
                 break;
             }
             let frame = Frame::from_normal(hit.ns);
-            let wi = frame.to_local(-ray.d);
+            let v = Vertex { material, albedo, hit: &hit, frame: &frame, wi: frame.to_local(-ray.d) };
             // Each 4-D block puts its 2-D direction sample on the block's first two
             // dimensions, whose projection is a (0, 2)-net; discrete choices use the rest.
             let light_streams = sampler.clone();
@@ -381,14 +391,11 @@ impl RenderScene {
             // the block's stream of sample index·lights + k, so the pixel's light samples are
             // one stratified set), one elsewhere.
             if !material.is_delta() {
-                let normal = light_normal(material, &hit);
                 let n_light = if SPLIT && split > 0 { lights } else { 1 };
                 let mut nee = Vec3::ZERO;
                 for k in 0..n_light {
                     let u = if n_light == 1 { u_light } else { light_streams.fork(k, n_light).next_4d() };
-                    nee += self.next_event::<COPY>(
-                        material, albedo, &hit, &frame, wi, ray.time, normal, u, local, touched, probe,
-                    );
+                    nee += self.next_event::<COPY>(&v, ray.time, u, local, touched, probe);
                 }
                 l += path.beta * nee / n_light as f32;
                 if COPY == PROBE && SPLIT && split > 0 {
@@ -396,13 +403,8 @@ impl RenderScene {
                     // light sample's own variance (not counted in its rays or radiance).
                     let rays = probe.rays;
                     let other = self.next_event::<COPY>(
-                        material,
-                        albedo,
-                        &hit,
-                        &frame,
-                        wi,
+                        &v,
                         ray.time,
-                        normal,
                         light_streams.independent_4d(),
                         local,
                         touched,
@@ -424,7 +426,7 @@ impl RenderScene {
                         for k in 0..split {
                             let mut fork = sampler.fork(k, split);
                             let mut next = path;
-                            if self.scatter(material, albedo, &hit, &frame, wi, fork.next_4d(), &mut next) {
+                            if self.scatter(&v, fork.next_4d(), &mut next) {
                                 sum +=
                                     self.continuation::<COPY>(next, &mut fork, local, first, touched, probe);
                             }
@@ -435,7 +437,7 @@ impl RenderScene {
                     split = 0;
                 }
             }
-            if !self.scatter(material, albedo, &hit, &frame, wi, sampler.next_4d(), &mut path) {
+            if !self.scatter(&v, sampler.next_4d(), &mut path) {
                 break;
             }
         }
@@ -445,23 +447,18 @@ impl RenderScene {
     /// One light sample's contribution at `hit` (without the path's throughput): a light
     /// chosen and sampled with `u`, its shadow ray traced (and, for a differential render,
     /// whether the synthetic objects blocked it), weighted against BSDF sampling.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn next_event<const COPY: u8>(
         &self,
-        material: &Material,
-        albedo: Vec3,
-        hit: &SurfaceHit,
-        frame: &Frame,
-        wi: Vec3,
+        v: &Vertex,
         time: f32,
-        normal: Option<Vec3>,
         u: [f32; 4],
         local: Option<&RenderScene>,
         touched: &mut bool,
         probe: &mut SplitProbe,
     ) -> Vec3 {
-        let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, normal, u) else {
+        let &Vertex { material, albedo, hit, frame, wi } = v;
+        let Some((ls, diffuse_by_light)) = self.sample_light(hit.p, light_normal(material, hit), u) else {
             return Vec3::ZERO;
         };
         let wo = frame.to_local(ls.dir);
@@ -518,18 +515,9 @@ impl RenderScene {
 
     /// Continues `path` at `hit` by BSDF sampling with `u_bsdf` (direction, lobe choice,
     /// Russian roulette); false when the path ends.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn scatter(
-        &self,
-        material: &Material,
-        albedo: Vec3,
-        hit: &SurfaceHit,
-        frame: &Frame,
-        wi: Vec3,
-        u_bsdf: [f32; 4],
-        path: &mut PathState,
-    ) -> bool {
+    fn scatter(&self, v: &Vertex, u_bsdf: [f32; 4], path: &mut PathState) -> bool {
+        let &Vertex { material, albedo, hit, frame, wi } = v;
         let Some(bs) = material.sample(albedo, wi, u_bsdf[2], Vec2::new(u_bsdf[0], u_bsdf[1])) else {
             return false;
         };
