@@ -568,6 +568,12 @@ fn the_whole_demo_project_run_from_the_page_gives_inlay_runs_outputs() {
     );
     println!("the demo project ran from the page in {:.1} s", t0.elapsed().as_secs_f64());
     let by_page: Vec<Vec<u8>> = outputs.iter().map(|p| std::fs::read(dir.join(p)).unwrap()).collect();
+    // The stage table is redrawn from the project's state after the log's last line: a read
+    // in between sees a row without its state.
+    d.wait_for(
+        "return [...document.querySelectorAll('#stages td:nth-child(2)')].every(t => t.textContent === 'done')",
+        "every stage done",
+    );
     let states = d.text(
         "return [...document.querySelectorAll('#stages td:nth-child(2)')].map(t => t.textContent).join(',')",
     );
