@@ -1,11 +1,14 @@
 //! A bounding volume hierarchy over triangles: binned SAH build (Wald 2007, "On fast
-//! Construction of SAH-based Bounding Volume Hierarchies") of a binary tree, collapsed into a
-//! 4-wide tree whose nodes hold their children's boxes side by side, so that one SIMD slab
-//! test checks all four (Dammertz et al. 2008, "Shallow Bounding Volume Hierarchies for Fast
-//! SIMD Ray Tracing of Incoherent Rays"); near-to-far stack traversal. Leaves hold their
-//! triangles four to a SIMD pack and the SAH counts their cost in packs (Wald et al. 2014,
-//! "Embree: A Kernel Framework for Efficient CPU Ray Tracing"); Möller–Trumbore intersection
-//! (1997) of a pack's four triangles at once.
+//! Construction of SAH-based Bounding Volume Hierarchies") of a binary tree, collapsed into an
+//! 8-wide tree whose nodes hold their children's boxes side by side, so that one SIMD slab
+//! test checks all eight (Dammertz et al. 2008, "Shallow Bounding Volume Hierarchies for Fast
+//! SIMD Ray Tracing of Incoherent Rays"; eight wide as Embree's AVX kernels, Wald et al. 2014):
+//! one AVX2 test where the CPU has it, two four-lane halves otherwise, the same bits either way;
+//! near-to-far stack traversal. Leaves hold their triangles four to a SIMD pack and the SAH
+//! counts their cost in packs (Wald et al. 2014, "Embree: A Kernel Framework for Efficient CPU
+//! Ray Tracing"); Möller–Trumbore intersection (1997) of a pack's four triangles at once.
+
+use std::mem::MaybeUninit;
 
 use glam::{Vec3, Vec3A, Vec4};
 
@@ -21,9 +24,11 @@ const MAX_LEAF: usize = 16;
 const PARALLEL_BUILD: usize = 1 << 15;
 /// Cost of a node traversal relative to one pack's intersection test.
 const TRAVERSAL_COST: f32 = 1.0;
-/// Traversal stack depth (three entries per level of the 4-wide tree at most; the binary
-/// build stops splitting long before 40 levels).
-const STACK_SIZE: usize = 64;
+/// Children of a node of the wide tree.
+const WIDTH: usize = 8;
+/// Traversal stack depth (seven entries per level of the wide tree at most; the binary build
+/// stops splitting long before 40 levels, so the wide tree is far shallower than 20).
+const STACK_SIZE: usize = 128;
 
 /// An axis-aligned box.
 #[derive(Clone, Copy, Debug)]
@@ -78,7 +83,7 @@ impl Aabb {
     }
 }
 
-/// A node of the binary tree the build makes (and [`Bvh::collapse`] turns 4-wide).
+/// A node of the binary tree the build makes (and [`Bvh::collapse`] turns 8-wide).
 #[derive(Clone, Copy, Debug)]
 struct Node {
     min: Vec3,
@@ -90,20 +95,16 @@ struct Node {
     right: u32,
 }
 
-/// A node of the 4-wide tree: its children's boxes as four lanes per coordinate (empty
-/// lanes hold a box at infinity that no ray meets), and per child either a node index
-/// (`count` 0) or a leaf of `count` triangles whose packs start at pack `child`.
+/// A node of the wide tree: its children's boxes as eight lanes per coordinate (min x, y, z,
+/// max x, y, z; empty lanes hold a box at infinity that no ray meets), and per child either a
+/// node index (`count` 0) or a leaf of `count` triangles whose packs start at pack `child`.
+/// 256 bytes, four cache lines; each row of lanes is 32-byte aligned for one AVX load.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
-struct Node4 {
-    min_x: Vec4,
-    min_y: Vec4,
-    min_z: Vec4,
-    max_x: Vec4,
-    max_y: Vec4,
-    max_z: Vec4,
-    child: [u32; 4],
-    count: [u32; 4],
+struct Node8 {
+    bounds: [[Vec4; 2]; 6],
+    child: [u32; WIDTH],
+    count: [u32; WIDTH],
 }
 
 /// Four triangles side by side, a vertex and two edges each as four lanes per coordinate
@@ -163,8 +164,8 @@ pub struct TriHit {
 /// The triangle BVH.
 #[derive(Clone, Debug, Default)]
 pub struct Bvh {
-    /// The 4-wide tree; node 0 is the root.
-    wide: Vec<Node4>,
+    /// The wide tree; node 0 is the root.
+    wide: Vec<Node8>,
     /// Bounds of everything, and how the root is entered: a node, or (for a tree that is one
     /// leaf) its first pack and triangle count.
     bounds: Aabb,
@@ -191,7 +192,7 @@ impl BuildPrim {
 
 /// Inserts `e` among the first `*n` entries of `list`, which are sorted far to near by `t`.
 #[inline(always)]
-fn insert_far_to_near<T: Copy>(list: &mut [T; 4], n: &mut usize, e: T, t: impl Fn(&T) -> f32) {
+fn insert_far_to_near<T: Copy>(list: &mut [T; WIDTH], n: &mut usize, e: T, t: impl Fn(&T) -> f32) {
     let mut k = *n;
     while k > 0 && t(&list[k - 1]) < t(&e) {
         list[k] = list[k - 1];
@@ -250,7 +251,7 @@ impl Bvh {
         if prims.is_empty() {
             return bvh;
         }
-        // The binary tree, then its 4-wide collapse; the build records go before the caller
+        // The binary tree, then its 8-wide collapse; the build records go before the caller
         // lays out the triangles.
         let nodes = Self::build_subtree(&mut prims, 0);
         bvh.collapse(&nodes, &prims);
@@ -264,7 +265,7 @@ impl Bvh {
             + std::mem::size_of_val(self.prim_ids.as_slice())
     }
 
-    /// Number of nodes of the 4-wide tree.
+    /// Number of nodes of the wide tree.
     pub fn node_count(&self) -> usize {
         self.wide.len()
     }
@@ -274,7 +275,7 @@ impl Bvh {
         self.bounds
     }
 
-    /// Turns the binary tree into the 4-wide one (see [`Bvh::wide_kids`]) and lays out the
+    /// Turns the binary tree into the wide one (see [`Bvh::wide_kids`]) and lays out the
     /// leaves' triangle indices in packs of four, each leaf from a new pack.
     fn collapse(&mut self, nodes: &[Node], prims: &[BuildPrim]) {
         let root = nodes[0];
@@ -302,12 +303,14 @@ impl Bvh {
     }
 
     /// The children of the wide node made from binary node `binary`: its two children, then
-    /// opening the interior one of largest surface area among them until there are four (or
+    /// opening the interior one of largest surface area among them until there are eight (or
     /// only leaves).
-    fn wide_kids(nodes: &[Node], binary: u32) -> ([u32; 4], usize) {
+    fn wide_kids(nodes: &[Node], binary: u32) -> ([u32; WIDTH], usize) {
         let n = &nodes[binary as usize];
-        let (mut kids, mut len) = ([n.first, n.right, 0, 0], 2);
-        while len < 4 {
+        let mut kids = [0; WIDTH];
+        (kids[0], kids[1]) = (n.first, n.right);
+        let mut len = 2;
+        while len < WIDTH {
             let area = |k: u32| {
                 let c = &nodes[k as usize];
                 Aabb { min: c.min, max: c.max }.half_area()
@@ -338,32 +341,20 @@ impl Bvh {
     fn collapse_node(
         nodes: &[Node],
         binary: u32,
-        wide: &mut Vec<Node4>,
+        wide: &mut Vec<Node8>,
         place: &mut impl FnMut(u32, u32) -> u32,
     ) -> u32 {
         let (kids, len) = Self::wide_kids(nodes, binary);
         let index = wide.len() as u32;
         // An empty lane's box lies at +∞ on every axis: both slab distances share one sign.
-        let empty = Vec4::splat(f32::INFINITY);
-        let mut node = Node4 {
-            min_x: empty,
-            min_y: empty,
-            min_z: empty,
-            max_x: empty,
-            max_y: empty,
-            max_z: empty,
-            child: [0; 4],
-            count: [0; 4],
-        };
+        let mut node =
+            Node8 { bounds: [[Vec4::splat(f32::INFINITY); 2]; 6], child: [0; WIDTH], count: [0; WIDTH] };
         wide.push(node);
         for (lane, &k) in kids[..len].iter().enumerate() {
             let c = nodes[k as usize];
-            node.min_x[lane] = c.min.x;
-            node.min_y[lane] = c.min.y;
-            node.min_z[lane] = c.min.z;
-            node.max_x[lane] = c.max.x;
-            node.max_y[lane] = c.max.y;
-            node.max_z[lane] = c.max.z;
+            for (row, v) in [c.min.x, c.min.y, c.min.z, c.max.x, c.max.y, c.max.z].into_iter().enumerate() {
+                node.bounds[row][lane / 4][lane % 4] = v;
+            }
             if c.count > 0 {
                 node.child[lane] = place(c.first, c.count);
                 node.count[lane] = c.count;
@@ -546,8 +537,25 @@ impl Bvh {
 
     /// The closest triangle hit with `t < t_max`.
     pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<TriHit> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has the features `intersect_avx2` is compiled for.
+            return unsafe { self.intersect_avx2(ray, t_max) };
+        }
+        self.intersect_in::<Lanes4>(ray, t_max)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn intersect_avx2(&self, ray: &Ray, t_max: f32) -> Option<TriHit> {
+        self.intersect_in::<Lanes8>(ray, t_max)
+    }
+
+    /// [`Bvh::intersect`] with the slab test `S`.
+    #[inline(always)]
+    fn intersect_in<S: SlabTest>(&self, ray: &Ray, t_max: f32) -> Option<TriHit> {
         let r = WideRay::new(ray);
-        let hit = self.closest_with(
+        let hit = self.closest_with::<S>(
             &r,
             t_max,
             #[inline(always)]
@@ -574,7 +582,7 @@ impl Bvh {
         t_max: f32,
         test: impl Fn(u32, f32) -> Option<(f32, f32, f32)>,
     ) -> Option<TriHit> {
-        let hit = self.closest_with(&WideRay::new(ray), t_max, |first, count, t_max| {
+        let hit = self.closest_with::<Lanes4>(&WideRay::new(ray), t_max, |first, count, t_max| {
             let mut best = None;
             let start = first as usize * LANES;
             for slot in start..start + count as usize {
@@ -596,7 +604,7 @@ impl Bvh {
         t_max: f32,
         test: impl Fn(u32, f32) -> Option<(f32, f32, f32)>,
     ) -> bool {
-        self.any_with(&WideRay::new(ray), t_max, |first, count| {
+        self.any_with::<Lanes4>(&WideRay::new(ray), t_max, |first, count| {
             let start = first as usize * LANES;
             (start..start + count as usize).any(|slot| test(self.prim_ids[slot], t_max).is_some())
         })
@@ -606,7 +614,7 @@ impl Bvh {
     /// against the current `t_max`, lowers it to its closest hit and returns that hit
     /// `(slot, t, b1, b2)`; the closest of all.
     #[inline(always)]
-    fn closest_with(
+    fn closest_with<S: SlabTest>(
         &self,
         r: &WideRay,
         mut t_max: f32,
@@ -621,19 +629,20 @@ impl Bvh {
         if let Some((first, count)) = self.root_leaf {
             test_leaf(first, count, &mut t_max);
         } else if !self.wide.is_empty() {
-            // Stack entries: node index and the distance at which the ray enters it. The
+            // Stack entries: node index and the distance at which the ray enters it (left
+            // unwritten until pushed: clearing a stack per ray costs as much as a node test). The
             // nearest inner child of a node is visited next without a trip through the stack
             // (as Embree's traversal does).
-            let mut stack = [(0u32, 0.0f32); STACK_SIZE];
+            let mut stack = [MaybeUninit::<(u32, f32)>::uninit(); STACK_SIZE];
             let mut sp = 0;
             let mut index = 0u32;
             loop {
                 let node = &self.wide[index as usize];
-                let (mut mask, t_near) = r.hit4(node, t_max);
+                let (mut mask, t_near) = S::hit8(r, node, t_max);
                 // Children sorted far to near, leaves apart from inner nodes (insertion sorts
-                // of at most four).
-                let mut inner = [(0u32, 0.0f32); 4];
-                let mut leaves = [(0u32, 0u32, 0.0f32); 4];
+                // of at most eight).
+                let mut inner = [(0u32, 0.0f32); WIDTH];
+                let mut leaves = [(0u32, 0u32, 0.0f32); WIDTH];
                 let (mut n, mut n_leaves) = (0, 0);
                 while mask != 0 {
                     let lane = mask.trailing_zeros() as usize;
@@ -667,7 +676,7 @@ impl Bvh {
                 if n > 0 {
                     for &e in &inner[..n - 1] {
                         if sp < STACK_SIZE {
-                            stack[sp] = e;
+                            stack[sp] = MaybeUninit::new(e);
                             sp += 1;
                         }
                     }
@@ -680,11 +689,13 @@ impl Bvh {
                         return best;
                     }
                     sp -= 1;
-                    if stack[sp].1 <= t_max {
+                    // SAFETY: entries below `sp` were written.
+                    if unsafe { stack[sp].assume_init() }.1 <= t_max {
                         break;
                     }
                 }
-                index = stack[sp].0;
+                // SAFETY: as above.
+                index = unsafe { stack[sp].assume_init() }.0;
             }
         }
         best
@@ -692,8 +703,25 @@ impl Bvh {
 
     /// True when any triangle is hit with `t < t_max`.
     pub fn occluded(&self, ray: &Ray, t_max: f32) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has the features `occluded_avx2` is compiled for.
+            return unsafe { self.occluded_avx2(ray, t_max) };
+        }
+        self.occluded_in::<Lanes4>(ray, t_max)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn occluded_avx2(&self, ray: &Ray, t_max: f32) -> bool {
+        self.occluded_in::<Lanes8>(ray, t_max)
+    }
+
+    /// [`Bvh::occluded`] with the slab test `S`.
+    #[inline(always)]
+    fn occluded_in<S: SlabTest>(&self, ray: &Ray, t_max: f32) -> bool {
         let r = WideRay::new(ray);
-        self.any_with(&r, t_max, |first, count| {
+        self.any_with::<S>(&r, t_max, |first, count| {
             (first as usize..first as usize + (count as usize).div_ceil(LANES))
                 .any(|pack| r.hits4(&self.tris[pack], t_max).0 != 0)
         })
@@ -701,7 +729,7 @@ impl Bvh {
 
     /// Any-hit traversal: true as soon as `leaf(first_pack, count)` reports a hit.
     #[inline(always)]
-    fn any_with(&self, r: &WideRay, t_max: f32, leaf: impl Fn(u32, u32) -> bool) -> bool {
+    fn any_with<S: SlabTest>(&self, r: &WideRay, t_max: f32, leaf: impl Fn(u32, u32) -> bool) -> bool {
         if let Some((first, count)) = self.root_leaf {
             return leaf(first, count);
         }
@@ -709,12 +737,12 @@ impl Bvh {
             return false;
         }
         // The first inner child found is visited next, the others stacked.
-        let mut stack = [0u32; STACK_SIZE];
+        let mut stack = [MaybeUninit::<u32>::uninit(); STACK_SIZE];
         let mut sp = 0;
         let mut index = 0u32;
         loop {
             let node = &self.wide[index as usize];
-            let (mut mask, _) = r.hit4(node, t_max);
+            let (mut mask, _) = S::hit8(r, node, t_max);
             let mut next = None;
             while mask != 0 {
                 let lane = mask.trailing_zeros() as usize;
@@ -726,7 +754,7 @@ impl Bvh {
                 } else if next.is_none() {
                     next = Some(node.child[lane]);
                 } else if sp < STACK_SIZE {
-                    stack[sp] = node.child[lane];
+                    stack[sp] = MaybeUninit::new(node.child[lane]);
                     sp += 1;
                 }
             }
@@ -734,7 +762,8 @@ impl Bvh {
                 Some(i) => i,
                 None if sp > 0 => {
                     sp -= 1;
-                    stack[sp]
+                    // SAFETY: entries below `sp` were written.
+                    unsafe { stack[sp].assume_init() }
                 }
                 None => return false,
             };
@@ -761,16 +790,16 @@ impl WideRay {
         }
     }
 
-    /// Which of the node's four boxes the ray meets within [0, t_max] (bit per lane), and
-    /// where it enters each.
+    /// Which of four boxes (rows of lanes min x, y, z, max x, y, z) the ray meets within
+    /// [0, t_max] (bit per lane), and where it enters each.
     #[inline(always)]
-    fn hit4(&self, n: &Node4, t_max: f32) -> (u32, Vec4) {
-        let tx0 = (n.min_x - self.o[0]) * self.inv_d[0];
-        let tx1 = (n.max_x - self.o[0]) * self.inv_d[0];
-        let ty0 = (n.min_y - self.o[1]) * self.inv_d[1];
-        let ty1 = (n.max_y - self.o[1]) * self.inv_d[1];
-        let tz0 = (n.min_z - self.o[2]) * self.inv_d[2];
-        let tz1 = (n.max_z - self.o[2]) * self.inv_d[2];
+    fn hit4(&self, b: [Vec4; 6], t_max: f32) -> (u32, Vec4) {
+        let tx0 = (b[0] - self.o[0]) * self.inv_d[0];
+        let tx1 = (b[3] - self.o[0]) * self.inv_d[0];
+        let ty0 = (b[1] - self.o[1]) * self.inv_d[1];
+        let ty1 = (b[4] - self.o[1]) * self.inv_d[1];
+        let tz0 = (b[2] - self.o[2]) * self.inv_d[2];
+        let tz1 = (b[5] - self.o[2]) * self.inv_d[2];
         let near = tx0.min(tx1).max(ty0.min(ty1)).max(tz0.min(tz1)).max(Vec4::ZERO);
         // An empty lane (box at +∞) enters at +∞ or leaves at −∞; capping the far end at the
         // largest float keeps it out of unbounded rays too.
@@ -830,6 +859,72 @@ impl WideRay {
             mask &= mask - 1;
         }
         Some((lane, t[lane], b1[lane], b2[lane]))
+    }
+}
+
+/// The slab test of a node's eight boxes: which the ray meets within [0, t_max] (bit per
+/// lane) and where it enters each.
+trait SlabTest {
+    fn hit8(r: &WideRay, n: &Node8, t_max: f32) -> (u32, [f32; WIDTH]);
+}
+
+/// The test as two four-lane halves (SSE).
+struct Lanes4;
+
+impl SlabTest for Lanes4 {
+    #[inline(always)]
+    fn hit8(r: &WideRay, n: &Node8, t_max: f32) -> (u32, [f32; WIDTH]) {
+        let half = |h: usize| r.hit4(n.bounds.map(|row| row[h]), t_max);
+        let ((m0, n0), (m1, n1)) = (half(0), half(1));
+        let mut near = [0.0; WIDTH];
+        near[..4].copy_from_slice(&n0.to_array());
+        near[4..].copy_from_slice(&n1.to_array());
+        (m0 | (m1 << 4), near)
+    }
+}
+
+/// The test in one eight-lane pass (AVX), in [`WideRay::hit4`]'s operations and order, so
+/// that both give the same bits. Used only inside functions compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+struct Lanes8;
+
+#[cfg(target_arch = "x86_64")]
+impl SlabTest for Lanes8 {
+    #[inline(always)]
+    fn hit8(r: &WideRay, n: &Node8, t_max: f32) -> (u32, [f32; WIDTH]) {
+        use std::arch::x86_64::*;
+        // SAFETY: only reached from functions compiled with AVX2 on a CPU that has it (the
+        // dispatch in `intersect` and `occluded`); each row of lanes is 32 bytes, 32-aligned.
+        unsafe {
+            let row = |k: usize| _mm256_load_ps(n.bounds[k].as_ptr() as *const f32);
+            let splat = |v: Vec4| _mm256_set1_ps(v.x);
+            let (ox, oy, oz) = (splat(r.o[0]), splat(r.o[1]), splat(r.o[2]));
+            let (ix, iy, iz) = (splat(r.inv_d[0]), splat(r.inv_d[1]), splat(r.inv_d[2]));
+            let tx0 = _mm256_mul_ps(_mm256_sub_ps(row(0), ox), ix);
+            let tx1 = _mm256_mul_ps(_mm256_sub_ps(row(3), ox), ix);
+            let ty0 = _mm256_mul_ps(_mm256_sub_ps(row(1), oy), iy);
+            let ty1 = _mm256_mul_ps(_mm256_sub_ps(row(4), oy), iy);
+            let tz0 = _mm256_mul_ps(_mm256_sub_ps(row(2), oz), iz);
+            let tz1 = _mm256_mul_ps(_mm256_sub_ps(row(5), oz), iz);
+            let near = _mm256_max_ps(
+                _mm256_max_ps(
+                    _mm256_max_ps(_mm256_min_ps(tx0, tx1), _mm256_min_ps(ty0, ty1)),
+                    _mm256_min_ps(tz0, tz1),
+                ),
+                _mm256_setzero_ps(),
+            );
+            let far = _mm256_min_ps(
+                _mm256_min_ps(
+                    _mm256_min_ps(_mm256_max_ps(tx0, tx1), _mm256_max_ps(ty0, ty1)),
+                    _mm256_max_ps(tz0, tz1),
+                ),
+                _mm256_set1_ps(t_max.min(f32::MAX)),
+            );
+            let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(near, far)) as u32;
+            let mut out = [0.0f32; WIDTH];
+            _mm256_storeu_ps(out.as_mut_ptr(), near);
+            (mask, out)
+        }
     }
 }
 
@@ -913,6 +1008,54 @@ mod tests {
         assert!(hits > 1000, "{hits} hits: the rays aim at the triangles");
     }
 
+    /// The eight-lane slab test gives the two halves' answers bit for bit: the lanes met and
+    /// where the ray enters each, for boxes the ray meets, misses, starts in, and empty lanes
+    /// (rays along an axis included, whose slabs give infinities and NaNs).
+    #[test]
+    fn the_eight_lane_slab_test_gives_the_halves_bits() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                println!("skipped: this CPU has no AVX2");
+                return;
+            }
+            #[target_feature(enable = "avx2")]
+            fn wide(r: &WideRay, n: &Node8, t_max: f32) -> (u32, [f32; WIDTH]) {
+                Lanes8::hit8(r, n, t_max)
+            }
+            let mut rng = Pcg32::new(7, 2);
+            let mut met = 0;
+            for i in 0..20_000 {
+                let mut node =
+                    Node8 { bounds: [[Vec4::splat(f32::INFINITY); 2]; 6], child: [0; 8], count: [0; 8] };
+                for lane in 0..WIDTH - (i % 3) {
+                    let c = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
+                    let e = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+                    for (row, v) in [c.x, c.y, c.z, c.x + e.x, c.y + e.y, c.z + e.z].into_iter().enumerate() {
+                        node.bounds[row][lane / 4][lane % 4] = v;
+                    }
+                }
+                let o = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
+                // Aimed at the first box's centre (the others met by chance), or along an axis.
+                let b = |row: usize| node.bounds[row][0][0];
+                let centre = Vec3::new(b(0) + b(3), b(1) + b(4), b(2) + b(5)) * 0.5;
+                let mut d = (centre - o).normalize();
+                if i % 7 == 0 {
+                    d = [Vec3::X, Vec3::NEG_Y, Vec3::Z][i % 3];
+                }
+                let r = WideRay::new(&Ray { o, d, time: 0.0 });
+                let t_max = if i % 2 == 0 { f32::INFINITY } else { 3.0 * rng.next_f32() };
+                let (m4, n4) = Lanes4::hit8(&r, &node, t_max);
+                // SAFETY: the CPU has AVX2 (checked above).
+                let (m8, n8) = unsafe { wide(&r, &node, t_max) };
+                assert_eq!(m4, m8, "ray {i}");
+                assert_eq!(n4.map(f32::to_bits), n8.map(f32::to_bits), "ray {i}");
+                met += m4.count_ones();
+            }
+            assert!(met > 10_000, "{met} boxes met: the rays reach the boxes");
+        }
+    }
+
     #[test]
     fn matches_brute_force() {
         let mut rng = Pcg32::new(5, 1);
@@ -920,7 +1063,7 @@ mod tests {
         check_against_brute_force(&tris, 2000, &mut rng);
     }
 
-    /// Trees that are a single leaf, and 4-wide nodes with empty lanes.
+    /// Trees that are a single leaf, and wide nodes with empty lanes.
     #[test]
     fn small_trees_match_brute_force() {
         let mut rng = Pcg32::new(11, 3);
