@@ -8,7 +8,8 @@
 # as given (`--envmap-rows as-given`: the schema-placed map costs it 6–12 % variance), so its
 # error is its noise alone, from two seeds: noise = RMS(a − b)/√2. inlay's is measured the same
 # way, beside its RMSE against the reference. Each pair of seeds gives t@0.01 = t·(noise/0.01)²
-# with t the mean render time of the pair.
+# with t the mean render time of the pair. Mitsuba runs through benches/mitsuba_peer.py: the peer
+# script with the schema's dielectric added.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SPP=${1:-64}
@@ -41,7 +42,7 @@ for file in $SCENES; do
     for seed in $((2 * pair)) $((2 * pair + 1)); do
       ti+=($("$INLAY" render "$file" --spp "$SPP" --seed "$seed" --no-checkpoint --json \
         --out "$OUT/inlay_${scene}_$seed.exr" 2>/dev/null | "$PY" -c "import json,sys; print(json.load(sys.stdin)['render_s'])"))
-      tm+=($("$PY" ../shared/peers/render_mitsuba.py --scene "$file" --spp "$SPP" --seed "$seed" \
+      tm+=($("$PY" benches/mitsuba_peer.py --scene "$file" --spp "$SPP" --seed "$seed" \
         --sampler multijitter --envmap-rows as-given --out "$OUT/mitsuba_${scene}_$seed.exr" 2>/dev/null \
         | "$PY" -c "import json,sys; print(json.loads(sys.stdin.read())['render_s_median'])"))
     done

@@ -4,10 +4,14 @@
 # by the peers' own generators):
 #   stress_lowsun_glossy  800×600, the principal point off centre (520, 190), a sun 8° above
 #                         the horizon, a glossy sphere (roughplastic, α 0.08) and a diffuse one;
-#   stress_1m_mesh        a 1M-triangle torus (roughplastic) under bunny_sky's studio probe.
-# Glass is left out: the Mitsuba peer script has no dielectric (diffuse, roughplastic, mirror).
+#   stress_1m_mesh        a 1M-triangle torus (roughplastic) under bunny_sky's studio probe;
+#   stress_glass          a glass sphere (η 1.5) beside a diffuse one on the ground under the
+#                         studio probe: caustics through glass, which only BSDF sampling finds.
+# The peer script has no dielectric: benches/mitsuba_peer.py (which side_by_side.sh runs) adds
+# Mitsuba's own to its materials.
 # Usage: PEERS_PY=../peers-venv/bin/python bash benches/stress_scenes.sh
-#        then SCENES="target/stress/stress_lowsun_glossy.json target/stress/stress_1m_mesh.json" \
+#        then SCENES="target/stress/stress_lowsun_glossy.json target/stress/stress_1m_mesh.json
+#             target/stress/stress_glass.json" \
 #             PEERS_PY=… bash benches/side_by_side.sh 64 2
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -62,7 +66,20 @@ mesh = {
                  "material": {"type": "roughplastic", "albedo": [0.75, 0.62, 0.45], "alpha": 0.15, "ior": 1.5}}],
     "render": {"spp": 64, "max_depth": 8, "seed": 0, "filter": "box"},
 }
-for name, s in [("stress_lowsun_glossy", lowsun), ("stress_1m_mesh", mesh)]:
+glass = {
+    "version": 1,
+    "camera": look_at([0.9, -2.2, 1.0], [0.0, 0.0, 0.3], 640, 480, 800.0, 319.5, 239.5),
+    "environment": {"path": probe, "rotation_deg": 150.0, "intensity": 0.2},
+    "ground": ground,
+    "objects": [
+        {"type": "sphere", "center": [-0.2, 0.0, 0.3], "radius": 0.3,
+         "material": {"type": "dielectric", "ior": 1.5, "tint": [1.0, 1.0, 1.0]}},
+        {"type": "sphere", "center": [0.45, 0.35, 0.2], "radius": 0.2,
+         "material": {"type": "diffuse", "albedo": [0.7, 0.3, 0.2]}},
+    ],
+    "render": {"spp": 64, "max_depth": 8, "seed": 0, "filter": "box"},
+}
+for name, s in [("stress_lowsun_glossy", lowsun), ("stress_1m_mesh", mesh), ("stress_glass", glass)]:
     json.dump(s, open(os.path.join(out, name + ".json"), "w"), indent=1)
     print(os.path.join(out, name + ".json"))
 PY
