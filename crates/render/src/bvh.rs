@@ -1011,49 +1011,47 @@ mod tests {
     /// The eight-lane slab test gives the two halves' answers bit for bit: the lanes met and
     /// where the ray enters each, for boxes the ray meets, misses, starts in, and empty lanes
     /// (rays along an axis included, whose slabs give infinities and NaNs).
+    #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_eight_lane_slab_test_gives_the_halves_bits() {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if !std::arch::is_x86_feature_detected!("avx2") {
-                println!("skipped: this CPU has no AVX2");
-                return;
-            }
-            #[target_feature(enable = "avx2")]
-            fn wide(r: &WideRay, n: &Node8, t_max: f32) -> (u32, [f32; WIDTH]) {
-                Lanes8::hit8(r, n, t_max)
-            }
-            let mut rng = Pcg32::new(7, 2);
-            let mut met = 0;
-            for i in 0..20_000 {
-                let mut node =
-                    Node8 { bounds: [[Vec4::splat(f32::INFINITY); 2]; 6], child: [0; 8], count: [0; 8] };
-                for lane in 0..WIDTH - (i % 3) {
-                    let c = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
-                    let e = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
-                    for (row, v) in [c.x, c.y, c.z, c.x + e.x, c.y + e.y, c.z + e.z].into_iter().enumerate() {
-                        node.bounds[row][lane / 4][lane % 4] = v;
-                    }
-                }
-                let o = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
-                // Aimed at the first box's centre (the others met by chance), or along an axis.
-                let b = |row: usize| node.bounds[row][0][0];
-                let centre = Vec3::new(b(0) + b(3), b(1) + b(4), b(2) + b(5)) * 0.5;
-                let mut d = (centre - o).normalize();
-                if i % 7 == 0 {
-                    d = [Vec3::X, Vec3::NEG_Y, Vec3::Z][i % 3];
-                }
-                let r = WideRay::new(&Ray { o, d, time: 0.0 });
-                let t_max = if i % 2 == 0 { f32::INFINITY } else { 3.0 * rng.next_f32() };
-                let (m4, n4) = Lanes4::hit8(&r, &node, t_max);
-                // SAFETY: the CPU has AVX2 (checked above).
-                let (m8, n8) = unsafe { wide(&r, &node, t_max) };
-                assert_eq!(m4, m8, "ray {i}");
-                assert_eq!(n4.map(f32::to_bits), n8.map(f32::to_bits), "ray {i}");
-                met += m4.count_ones();
-            }
-            assert!(met > 10_000, "{met} boxes met: the rays reach the boxes");
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            println!("skipped: this CPU has no AVX2");
+            return;
         }
+        #[target_feature(enable = "avx2")]
+        fn wide(r: &WideRay, n: &Node8, t_max: f32) -> (u32, [f32; WIDTH]) {
+            Lanes8::hit8(r, n, t_max)
+        }
+        let mut rng = Pcg32::new(7, 2);
+        let mut met = 0;
+        for i in 0..20_000 {
+            let mut node =
+                Node8 { bounds: [[Vec4::splat(f32::INFINITY); 2]; 6], child: [0; 8], count: [0; 8] };
+            for lane in 0..WIDTH - (i % 3) {
+                let c = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
+                let e = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+                for (row, v) in [c.x, c.y, c.z, c.x + e.x, c.y + e.y, c.z + e.z].into_iter().enumerate() {
+                    node.bounds[row][lane / 4][lane % 4] = v;
+                }
+            }
+            let o = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
+            // Aimed at the first box's centre (the others met by chance), or along an axis.
+            let b = |row: usize| node.bounds[row][0][0];
+            let centre = Vec3::new(b(0) + b(3), b(1) + b(4), b(2) + b(5)) * 0.5;
+            let mut d = (centre - o).normalize();
+            if i % 7 == 0 {
+                d = [Vec3::X, Vec3::NEG_Y, Vec3::Z][i % 3];
+            }
+            let r = WideRay::new(&Ray { o, d, time: 0.0 });
+            let t_max = if i % 2 == 0 { f32::INFINITY } else { 3.0 * rng.next_f32() };
+            let (m4, n4) = Lanes4::hit8(&r, &node, t_max);
+            // SAFETY: the CPU has AVX2 (checked above).
+            let (m8, n8) = unsafe { wide(&r, &node, t_max) };
+            assert_eq!(m4, m8, "ray {i}");
+            assert_eq!(n4.map(f32::to_bits), n8.map(f32::to_bits), "ray {i}");
+            met += m4.count_ones();
+        }
+        assert!(met > 10_000, "{met} boxes met: the rays reach the boxes");
     }
 
     #[test]
