@@ -25,6 +25,7 @@ pub mod mesh;
 pub mod mesh_write;
 pub mod output;
 pub mod pfm;
+mod ply_ascii;
 pub mod points;
 pub mod text;
 

@@ -273,9 +273,9 @@ fn check_mtl(text: &[u8]) -> Result<(), String> {
 // ---------------------------------------------------------------------------------------------
 
 /// Vertex property names for texture coordinates PLY writers use, in order of preference.
-const PLY_UV_NAMES: &[(&str, &str)] = &[("u", "v"), ("s", "t"), ("texture_u", "texture_v")];
+pub(crate) const PLY_UV_NAMES: &[(&str, &str)] = &[("u", "v"), ("s", "t"), ("texture_u", "texture_v")];
 /// Face property names for the index list.
-const PLY_INDEX_NAMES: &[&str] = &["vertex_indices", "vertex_index"];
+pub(crate) const PLY_INDEX_NAMES: &[&str] = &["vertex_indices", "vertex_index"];
 
 /// A PLY scalar property as f64 (None for a list).
 pub(crate) fn ply_scalar(p: &ply_rs_bw::ply::Property) -> Option<f64> {
@@ -358,14 +358,34 @@ fn check_ply_header(path: &Path, header: &ply_rs_bw::ply::Header, payload_len: u
 }
 
 fn load_ply(path: &Path) -> Result<MeshData, IoError> {
-    use ply_rs_bw::ply::DefaultElement;
+    use ply_rs_bw::ply::{DefaultElement, Encoding};
     let bytes = read_bytes(path, FileKind::Mesh)?;
     let parser = ply_rs_bw::parser::Parser::<DefaultElement>::new();
     let mut reader = ply_rs_bw::parser::Reader::new(std::io::Cursor::new(&bytes[..]));
     let header = parser.read_header(&mut reader).map_err(|e| IoError::decode(path, e))?;
-    let payload_len = (bytes.len() as u64).saturating_sub(reader.get_ref().position());
+    let start = (reader.get_ref().position() as usize).min(bytes.len());
+    let payload_len = (bytes.len() - start) as u64;
     check_ply_header(path, &header, payload_len)?;
-    let payload = parser.read_payload(&mut reader, &header).map_err(|e| IoError::decode(path, e))?;
+    let tables = match header.encoding {
+        Encoding::Ascii => {
+            crate::ply_ascii::read_tables(path, &header, &bytes[start..], PLY_UV_NAMES, PLY_INDEX_NAMES)?
+        }
+        _ => ply_tables(
+            path,
+            &header,
+            &parser.read_payload(&mut reader, &header).map_err(|e| IoError::decode(path, e))?,
+        )?,
+    };
+    mesh_from_ply_tables(path, tables)
+}
+
+/// The mesh tables of a payload ply-rs parsed (binary PLYs; [`crate::ply_ascii`] reads ASCII).
+pub(crate) fn ply_tables(
+    path: &Path,
+    header: &ply_rs_bw::ply::Header,
+    payload: &ply_rs_bw::ply::Payload<ply_rs_bw::ply::DefaultElement>,
+) -> Result<crate::ply_ascii::PlyTables, IoError> {
+    use ply_rs_bw::ply::DefaultElement;
     // The parser reads as many elements as the header declares; check the counts anyway so a
     // short payload is always reported as truncation.
     for el in header.elements.values() {
@@ -393,17 +413,20 @@ fn load_ply(path: &Path) -> Result<MeshData, IoError> {
     let has_normals = has("nx") && has("ny") && has("nz");
     let uv_names = PLY_UV_NAMES.iter().find(|(u, v)| has(u) && has(v)).copied();
 
-    let mut positions = Vec::with_capacity(vertices.len());
-    let mut normals = has_normals.then(|| Vec::with_capacity(vertices.len()));
-    let mut uvs = uv_names.map(|_| Vec::with_capacity(vertices.len()));
+    let mut t = crate::ply_ascii::PlyTables {
+        positions: Vec::with_capacity(vertices.len()),
+        normals: has_normals.then(|| Vec::with_capacity(vertices.len())),
+        uvs: uv_names.map(|_| Vec::with_capacity(vertices.len())),
+        ..Default::default()
+    };
     for (i, el) in vertices.iter().enumerate() {
         let mut p = [0.0f32; 3];
         for (c, key) in ["x", "y", "z"].iter().enumerate() {
             p[c] = scalar(el, i, key)?
                 .ok_or_else(|| IoError::decode(path, format!("vertex {i} has no `{key}` property")))?;
         }
-        positions.push(p);
-        if let Some(normals) = normals.as_mut() {
+        t.positions.push(p);
+        if let Some(normals) = t.normals.as_mut() {
             let mut n = [0.0f32; 3];
             for (c, key) in ["nx", "ny", "nz"].iter().enumerate() {
                 n[c] = scalar(el, i, key)?
@@ -411,7 +434,7 @@ fn load_ply(path: &Path) -> Result<MeshData, IoError> {
             }
             normals.push(n);
         }
-        if let (Some(uvs), Some((ku, kv))) = (uvs.as_mut(), uv_names) {
+        if let (Some(uvs), Some((ku, kv))) = (t.uvs.as_mut(), uv_names) {
             let u = scalar(el, i, ku)?
                 .ok_or_else(|| IoError::decode(path, format!("vertex {i} has no `{ku}`")))?;
             let v = scalar(el, i, kv)?
@@ -419,9 +442,6 @@ fn load_ply(path: &Path) -> Result<MeshData, IoError> {
             uvs.push([u, v]);
         }
     }
-
-    let n = positions.len() as i64;
-    let mut indices = Vec::with_capacity(faces.len() * 2);
     for (f, el) in faces.iter().enumerate() {
         let list = PLY_INDEX_NAMES.iter().find_map(|k| el.get(*k)).ok_or_else(|| {
             IoError::decode(
@@ -432,6 +452,21 @@ fn load_ply(path: &Path) -> Result<MeshData, IoError> {
         let list = ply_index_list(list).ok_or_else(|| {
             IoError::decode(path, format!("face {f}: the index list is not of an integer type"))
         })?;
+        t.face_indices.extend(list);
+        t.face_ends.push(t.face_indices.len());
+    }
+    Ok(t)
+}
+
+/// The mesh of a PLY's tables: every face checked (at least three vertices, indices in range)
+/// and fan-triangulated.
+fn mesh_from_ply_tables(path: &Path, t: crate::ply_ascii::PlyTables) -> Result<MeshData, IoError> {
+    let n = t.positions.len() as i64;
+    let mut indices = Vec::with_capacity(t.face_ends.len() * 2);
+    let mut start = 0;
+    for (f, &end) in t.face_ends.iter().enumerate() {
+        let list = &t.face_indices[start..end];
+        start = end;
         if list.len() < 3 {
             return Err(IoError::invalid(
                 path,
@@ -449,7 +484,14 @@ fn load_ply(path: &Path) -> Result<MeshData, IoError> {
             indices.push([list[0] as u32, list[k] as u32, list[k + 1] as u32]);
         }
     }
-    Ok(MeshData { positions, normals, uvs, indices, material: None, name: None })
+    Ok(MeshData {
+        positions: t.positions,
+        normals: t.normals,
+        uvs: t.uvs,
+        indices,
+        material: None,
+        name: None,
+    })
 }
 
 // ---------------------------------------------------------------------------------------------
