@@ -381,8 +381,10 @@ fn adaptive_layers(
         for (round, pair) in levels.windows(2).enumerate() {
             let (from, to) = (pair[0], pair[1]);
             let more = needs_more(&stats, from);
-            let next: Vec<Option<Vec<PixelStats>>> = stats
-                .par_chunks(ow)
+            // Rows none of whose pixels take more samples stay as they are (no copy, nothing
+            // to keep); the others are rendered (or restored) and written back in place.
+            stats
+                .par_chunks_mut(ow)
                 .enumerate()
                 .map(|(r, row)| {
                     if cancelled() {
@@ -390,29 +392,30 @@ fn adaptive_layers(
                     }
                     let y = outer.y0 + r;
                     let row_more = &more[r * ow..(r + 1) * ow];
-                    let out = row_of(round as u8 + 2, y, Some((row, row_more)), &|| {
-                        row.iter()
-                            .enumerate()
-                            .map(|(c, st)| {
-                                let mut st = st.clone();
-                                if more[r * ow + c] {
-                                    st.split_half();
-                                    let local = !covered[r * ow + c];
-                                    samples(&mut st, outer.x0 + c, y, first + from..first + to, local);
-                                }
-                                st
-                            })
-                            .collect()
-                    });
+                    if row_more.iter().any(|&m| m) {
+                        let prev: &[PixelStats] = row;
+                        let out = row_of(round as u8 + 2, y, Some((prev, row_more)), &|| {
+                            prev.iter()
+                                .enumerate()
+                                .map(|(c, st)| {
+                                    let mut st = st.clone();
+                                    if row_more[c] {
+                                        st.split_half();
+                                        let local = !covered[r * ow + c];
+                                        samples(&mut st, outer.x0 + c, y, first + from..first + to, local);
+                                    }
+                                    st
+                                })
+                                .collect()
+                        });
+                        for (dst, src) in row.iter_mut().zip(out) {
+                            *dst = src;
+                        }
+                    }
                     tick();
-                    Some(out)
+                    Some(())
                 })
-                .collect();
-            let mut grown = Vec::with_capacity(ow * rows);
-            for r in next {
-                grown.extend(r?);
-            }
-            stats = grown;
+                .collect::<Option<()>>()?;
         }
         Some(stats)
     };
