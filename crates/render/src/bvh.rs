@@ -26,9 +26,17 @@ const PARALLEL_BUILD: usize = 1 << 15;
 const TRAVERSAL_COST: f32 = 1.0;
 /// Children of a node of the wide tree.
 const WIDTH: usize = 8;
-/// Traversal stack depth (seven entries per level of the wide tree at most; the binary build
-/// stops splitting long before 40 levels, so the wide tree is far shallower than 20).
-const STACK_SIZE: usize = 128;
+/// Below this depth of the binary tree a node that splits does so at its centroids' median on
+/// its widest axis instead of where the SAH says, so that no tree is deeper than this plus
+/// log₂(triangles / 4) levels, [`MAX_DEPTH`] (the SAH alone peels a geometric series of sizes
+/// off one at a time). Meshes' trees are far shallower than this, and unchanged by it.
+const SAH_DEPTH: u32 = 32;
+/// Deepest a binary tree gets: [`SAH_DEPTH`] levels, then halving down to packs of four for up
+/// to 2³⁴ triangles.
+const MAX_DEPTH: usize = SAH_DEPTH as usize + 32;
+/// Traversal stack depth: a wide node pushes at most seven children, and the wide tree is no
+/// deeper than the binary one, so the stack never overflows.
+const STACK_SIZE: usize = (WIDTH - 1) * MAX_DEPTH;
 
 /// An axis-aligned box.
 #[derive(Clone, Copy, Debug)]
@@ -253,7 +261,7 @@ impl Bvh {
         }
         // The binary tree, then its 8-wide collapse; the build records go before the caller
         // lays out the triangles.
-        let nodes = Self::build_subtree(&mut prims, 0);
+        let nodes = Self::build_subtree(&mut prims, 0, 0);
         bvh.collapse(&nodes, &prims);
         bvh
     }
@@ -369,18 +377,20 @@ impl Bvh {
     /// The binary tree over `prims` (which start at `offset` of the whole list) as its own node
     /// list, root first. Large halves are built on two threads (rayon::join) and joined: the
     /// tree is the one the sequential build makes, at any thread count.
-    fn build_subtree(prims: &mut [BuildPrim], offset: usize) -> Vec<Node> {
+    fn build_subtree(prims: &mut [BuildPrim], offset: usize, depth: u32) -> Vec<Node> {
         if prims.len() < PARALLEL_BUILD {
             // Leaves hold at least one pack's worth where they can: about n/2 nodes.
             let mut nodes = Vec::with_capacity(prims.len() / 2 + 1);
-            Self::build_node(&mut nodes, prims, offset);
+            Self::build_node(&mut nodes, prims, offset, depth);
             return nodes;
         }
-        let (root, mid) = Self::split_node(prims, offset);
+        let (root, mid) = Self::split_node(prims, offset, depth);
         let Some(mid) = mid else { return vec![root] };
         let (left, right) = prims.split_at_mut(mid);
-        let (mut nodes, r) =
-            rayon::join(|| Self::build_subtree(left, offset), || Self::build_subtree(right, offset + mid));
+        let (mut nodes, r) = rayon::join(
+            || Self::build_subtree(left, offset, depth + 1),
+            || Self::build_subtree(right, offset + mid, depth + 1),
+        );
         // Joined in the left half's list (no third copy of the nodes): root, left, right.
         let shift = |n: &Node, by: u32| {
             if n.count == 0 {
@@ -397,14 +407,14 @@ impl Bvh {
         nodes
     }
 
-    fn build_node(nodes: &mut Vec<Node>, prims: &mut [BuildPrim], offset: usize) -> u32 {
+    fn build_node(nodes: &mut Vec<Node>, prims: &mut [BuildPrim], offset: usize, depth: u32) -> u32 {
         let index = nodes.len() as u32;
-        let (node, mid) = Self::split_node(prims, offset);
+        let (node, mid) = Self::split_node(prims, offset, depth);
         nodes.push(node);
         let Some(mid) = mid else { return index };
         let (left, right) = prims.split_at_mut(mid);
-        let l = Self::build_node(nodes, left, offset);
-        let r = Self::build_node(nodes, right, offset + mid);
+        let l = Self::build_node(nodes, left, offset, depth + 1);
+        let r = Self::build_node(nodes, right, offset + mid, depth + 1);
         let node = &mut nodes[index as usize];
         node.count = 0;
         node.first = l;
@@ -415,7 +425,7 @@ impl Bvh {
     /// The node over `prims` as a leaf, and where the binned SAH splits them (reordered), if
     /// it does. Intersection costs count packs of four (a leaf of up to four triangles costs
     /// one test), as Embree's builder counts blocks.
-    fn split_node(prims: &mut [BuildPrim], offset: usize) -> (Node, Option<usize>) {
+    fn split_node(prims: &mut [BuildPrim], offset: usize, depth: u32) -> (Node, Option<usize>) {
         // Bounds in SIMD lanes (Vec3A) for the passes over the triangles.
         let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
         let (mut clo, mut chi) = (lo, hi);
@@ -487,7 +497,20 @@ impl Bvh {
         }
         let leaf_cost = bounds.half_area() * blocks(prims.len());
         let split_cost = TRAVERSAL_COST * bounds.half_area() + best.0;
-        let mid = if best.0.is_finite() && (split_cost < leaf_cost || prims.len() > MAX_LEAF) {
+        let splits = best.0.is_finite() && (split_cost < leaf_cost || prims.len() > MAX_LEAF);
+        let mid = if splits && depth >= SAH_DEPTH {
+            // Deep in the tree: halve at the centroids' median on the widest axis.
+            let axis = if extent.x >= extent.y && extent.x >= extent.z {
+                0
+            } else if extent.y >= extent.z {
+                1
+            } else {
+                2
+            };
+            let mid = prims.len() / 2;
+            prims.select_nth_unstable_by(mid, |a, b| a.centroid()[axis].total_cmp(&b.centroid()[axis]));
+            mid
+        } else if splits {
             let (axis, split) = (best.1, best.2);
             let scale = SAH_BINS as f32 / extent[axis];
             let mut i = 0;
@@ -675,10 +698,8 @@ impl Bvh {
                 }
                 if n > 0 {
                     for &e in &inner[..n - 1] {
-                        if sp < STACK_SIZE {
-                            stack[sp] = MaybeUninit::new(e);
-                            sp += 1;
-                        }
+                        stack[sp] = MaybeUninit::new(e);
+                        sp += 1;
                     }
                     index = inner[n - 1].0;
                     continue;
@@ -753,7 +774,7 @@ impl Bvh {
                     }
                 } else if next.is_none() {
                     next = Some(node.child[lane]);
-                } else if sp < STACK_SIZE {
+                } else {
                     stack[sp] = MaybeUninit::new(node.child[lane]);
                     sp += 1;
                 }
@@ -1052,6 +1073,43 @@ mod tests {
             met += m4.count_ones();
         }
         assert!(met > 10_000, "{met} boxes met: the rays reach the boxes");
+    }
+
+    /// Triangles whose sizes and positions form a geometric series, which the SAH peels off a
+    /// few at a time (37 levels deep without the limit): the tree goes below [`SAH_DEPTH`], so
+    /// the median splits run, stays within [`MAX_DEPTH`], and answers as testing every
+    /// triangle does.
+    #[test]
+    fn a_geometric_series_stays_shallow_and_matches_brute_force() {
+        let mut rng = Pcg32::new(2, 8);
+        let tris: Vec<[Vec3; 3]> = (0..380)
+            .map(|k| {
+                let s = 0.8f32.powi(k);
+                let c = Vec3::new(s, 0.5 * s, 0.25 * s);
+                [c, c + Vec3::new(0.3 * s, 0.0, 0.0), c + Vec3::new(0.0, 0.3 * s, 0.1 * s)]
+            })
+            .collect();
+        let mut prims: Vec<BuildPrim> = tris
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let mut b = Aabb::EMPTY;
+                t.iter().for_each(|&p| b.grow(p));
+                BuildPrim { bounds: b, id: i as u32 }
+            })
+            .collect();
+        let nodes = Bvh::build_subtree(&mut prims, 0, 0);
+        fn depth(nodes: &[Node], i: u32) -> usize {
+            let n = &nodes[i as usize];
+            if n.count > 0 {
+                1
+            } else {
+                1 + depth(nodes, n.first).max(depth(nodes, n.right))
+            }
+        }
+        let d = depth(&nodes, 0);
+        assert!(d > SAH_DEPTH as usize && d <= MAX_DEPTH, "depth {d}");
+        check_against_brute_force(&tris, 2000, &mut rng);
     }
 
     #[test]
