@@ -40,7 +40,7 @@ use crate::geometry::{DifferentialScene, RenderScene};
 use crate::passes::Passes;
 use crate::render::{in_pool, trace_sample, PixelSums, Region, RenderError, RenderOptions};
 use crate::sampler::PixelSampler;
-use crate::split::SplitMap;
+use crate::split::{SplitMap, SplitUse};
 
 /// The dark floor of the noise target as a fraction of the environment's mean luminance.
 pub const DARK_FRACTION: f32 = 0.05;
@@ -285,7 +285,10 @@ fn adaptive_layers(
             SplitMap::for_scene(full_scene, opts.seed, opts.frame, opts.spp, outer, near.as_deref())
         })?,
     }
-    .for_layers(diff.is_some());
+    .for_layers(match diff {
+        Some(_) => SplitUse::AdaptiveDifferential,
+        None => SplitUse::Plain,
+    });
     // A pixel's samples `range`, its streams derived once; the local layer too if `local`.
     let samples = |st: &mut PixelStats, x: usize, y: usize, range: std::ops::Range<u32>, local: bool| {
         let pixel = PixelSampler::new(opts.seed, x as u32, y as u32, opts.frame);

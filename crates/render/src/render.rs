@@ -13,7 +13,7 @@ use crate::integrator::FirstHit;
 use crate::passes::Passes;
 use crate::pixels::{camera_ray, camera_sample};
 use crate::sampler::PixelSampler;
-use crate::split::{Split, SplitMap};
+use crate::split::{Split, SplitMap, SplitUse};
 
 pub use crate::pixels::{Region, TILE};
 
@@ -169,7 +169,10 @@ fn render_layers(
             Some(m) => m.clone(),
             None => SplitMap::for_scene(scene, opts.seed, opts.frame, opts.spp, region, opts.pixels),
         }
-        .for_layers(diff.is_some());
+        .for_layers(match diff {
+            Some(_) => SplitUse::Differential,
+            None => SplitUse::Plain,
+        });
         tiles
             .par_iter()
             .map(|t| {

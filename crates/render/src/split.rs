@@ -63,6 +63,19 @@ pub struct SplitMap {
     /// [`Self::for_layers`]).
     n_differential: Vec<u8>,
     lights_differential: Vec<u8>,
+    /// The continuations an adaptive differential render takes.
+    n_adaptive: Vec<u8>,
+}
+
+/// The render a [`SplitMap`]'s choice is taken for ([`SplitMap::for_layers`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SplitUse {
+    /// One layer: the full scene's radiance.
+    Plain,
+    /// Both layers of a differential render, every pixel the same samples.
+    Differential,
+    /// Both layers, sampled to a noise target.
+    AdaptiveDifferential,
 }
 
 impl SplitMap {
@@ -71,7 +84,14 @@ impl SplitMap {
         let (bx, by) = (width.div_ceil(TILE), height.div_ceil(TILE));
         let n = vec![n.clamp(1, 255) as u8; bx * by];
         let lights = vec![1; bx * by];
-        Self { blocks_x: bx, n_differential: n.clone(), n, lights_differential: lights.clone(), lights }
+        Self {
+            blocks_x: bx,
+            n_differential: n.clone(),
+            n_adaptive: n.clone(),
+            n,
+            lights_differential: lights.clone(),
+            lights,
+        }
     }
 
     /// The factors, one per 16×16 block, row by row.
@@ -96,10 +116,27 @@ impl SplitMap {
     /// `insert_bunny` the full scene's choice took 10–15 % longer for the same errors). Where
     /// the objects cover most of the pilot's samples, the composite shows the objects layer
     /// and the full scene's choice stands.
-    pub fn for_layers(mut self, differential: bool) -> Self {
-        if differential {
-            self.lights.clone_from(&self.lights_differential);
-            self.n.clone_from(&self.n_differential);
+    ///
+    /// Sampled to a noise target, a differential render traces one continuation where the
+    /// objects do not cover the block: there most pixels stop after the first pass (those no
+    /// path of which met an object, and most others), for which the continuations are cost
+    /// alone, and the pixels whose change is noisy take more samples, each with its own camera
+    /// ray. On `insert_bunny` at the default target: 0.79× the time (three alternating rounds),
+    /// errors all / non-object / shadow / object 0.00641 / 0.00391 / 0.0086 / 0.01933 against
+    /// 0.00617 / 0.00372 / 0.00771 / 0.01871, time × error² lower in every region; with a fixed
+    /// count (64 spp) the rule above took 0.79× as long for 1.18× the non-object and 1.16× the
+    /// shadow error², so it stands there. A scene's fixed `render.split` is kept for all three.
+    pub fn for_layers(mut self, layers: SplitUse) -> Self {
+        match layers {
+            SplitUse::Plain => {}
+            SplitUse::Differential => {
+                self.lights.clone_from(&self.lights_differential);
+                self.n.clone_from(&self.n_differential);
+            }
+            SplitUse::AdaptiveDifferential => {
+                self.lights.clone_from(&self.lights_differential);
+                self.n.clone_from(&self.n_adaptive);
+            }
         }
         self
     }
@@ -212,9 +249,11 @@ impl SplitMap {
                 if 2 * pooled.objects < pooled.samples {
                     map.n_differential[b] = pooled.differential_split(spp) as u8;
                     map.lights_differential[b] = 1;
+                    map.n_adaptive[b] = 1;
                 } else {
                     map.n_differential[b] = choice.paths as u8;
                     map.lights_differential[b] = choice.lights as u8;
+                    map.n_adaptive[b] = choice.paths as u8;
                 }
             }
         }

@@ -189,7 +189,10 @@ fn fingerprint(
     }
     if let Some(m) = splits {
         // What the differential render takes from the map.
-        let m = m.clone().for_layers(true);
+        let m = m.clone().for_layers(match r.adaptive() {
+            Some(_) => inlay_render::split::SplitUse::AdaptiveDifferential,
+            None => inlay_render::split::SplitUse::Differential,
+        });
         fp.bytes("the splitting factors", m.factors()).bytes("the light samples", m.light_factors());
     }
     Ok(fp)
