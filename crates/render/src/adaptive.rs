@@ -20,7 +20,12 @@
 //! 3×3 neighbourhood (a one-degree-of-freedom estimate alone is too noisy, and a pixel whose
 //! first samples all missed a rare contribution borrows its neighbours'), against the
 //! darkest brightness of that neighbourhood. Passes:
-//! 1. every pixel takes `min_spp` samples;
+//! 1. every pixel takes `min_spp` samples; in a differential render, a pixel where a sample
+//!    saw an object first takes at least [`MIN_OBJECT_SPP`] whatever its estimate: halves of
+//!    two samples each of a glossy surface's radiance are too few to stop on (on
+//!    `insert_bunny` the object pixels that stopped at 4 samples held 2.4× the error per pixel
+//!    of those that stopped at 16; taking them on lowered the object region's error from
+//!    0.01933 to 0.01876 at the same time);
 //! 2. … each pixel still at the last count whose estimate misses the target doubles its
 //!    samples (up to `spp`), continuing its own sample sequence (indices `n..2n`, so its Sobol
 //!    points stay a prefix of the full run's); its earlier samples become the first half.
@@ -46,6 +51,9 @@ use crate::split::{SplitMap, SplitUse};
 pub const DARK_FRACTION: f32 = 0.05;
 /// The dark floor (linear radiance) of a scene without an environment.
 pub const DARK_FLOOR: f32 = 1e-3;
+
+/// The fewest samples a differential render's pixel takes where a sample saw an object first.
+pub const MIN_OBJECT_SPP: u32 = 8;
 
 /// How an adaptive render spends its samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -262,6 +270,10 @@ fn adaptive_layers(
             .map(|k| {
                 if stats[k].n != level {
                     return false;
+                }
+                // The objects' own pixels take at least MIN_OBJECT_SPP (module docs).
+                if diff.is_some() && level < MIN_OBJECT_SPP && stats[k].full.mask > 0.0 {
+                    return true;
                 }
                 let (cx, cy) = (k % ow, k / ow);
                 let (mut e2, mut m, mut y) = (0.0f64, 0.0f64, f64::INFINITY);

@@ -35,7 +35,9 @@ pub mod sampler;
 pub mod sampling;
 pub mod split;
 
-pub use adaptive::{dark_luminance, render_adaptive, render_differential_adaptive, AdaptiveOptions};
+pub use adaptive::{
+    dark_luminance, render_adaptive, render_differential_adaptive, AdaptiveOptions, MIN_OBJECT_SPP,
+};
 pub use checkpoint::{Checkpoint, PixelState, UnitData, WorkUnit};
 pub use geometry::{DifferentialScene, RenderScene, Visibility};
 pub use integrator::FirstHit;

@@ -155,7 +155,8 @@ fn fused_differential_render_equals_the_two_separate_renders() {
 }
 
 /// Adaptive differential sampling: pixels whose paths never meet the object stop at the first
-/// pass, the object's pixels take every sample; a pixel that takes every sample equals the
+/// pass, the object's pixels take every sample (at a loose target, at least
+/// `MIN_OBJECT_SPP`); a pixel that takes every sample equals the
 /// fixed-count render bit for bit (its samples are the same sequence); the result is the same
 /// at 1 and 2 threads, and a region equals that region of the whole image.
 #[test]
@@ -191,6 +192,16 @@ fn adaptive_differential_sampling_spends_samples_where_the_change_is() {
             assert_eq!(full.beauty[i], local.beauty[i], "pixel {i}");
         }
     }
+    // At a loose target most pixels stop at the first pass, but not the object's own: they
+    // take at least MIN_OBJECT_SPP.
+    let loose = inlay_render::AdaptiveOptions { min_spp: 4, noise: 0.5 };
+    let (lf, _, ln) = inlay_render::render_differential_adaptive(&d, &opts, &loose).unwrap();
+    let object: Vec<usize> = (0..px).filter(|&i| lf.mask[i] > 0.0).collect();
+    assert!(object.len() > 100, "{} object pixels of {px}", object.len());
+    let short = object.iter().filter(|&&i| ln[i] < inlay_render::MIN_OBJECT_SPP).count();
+    assert_eq!(short, 0, "{short} object pixels stopped before {}", inlay_render::MIN_OBJECT_SPP);
+    let stopped = ln.iter().filter(|&&n| n == 4).count();
+    assert!(stopped > px / 4, "{stopped} of {px} pixels stopped at 4");
     let one = RenderOptions { threads: Some(1), ..RenderOptions { spp: 32, seed: 4, ..Default::default() } };
     let adaptive = inlay_render::AdaptiveOptions { min_spp: 4, noise: 0.02 };
     let (a, _, na) = inlay_render::render_differential_adaptive(&d, &one, &adaptive).unwrap();
