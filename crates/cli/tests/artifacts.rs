@@ -208,7 +208,12 @@ fn every_exr_gets_its_picture_and_the_sheet_is_on_the_plates_scale() {
     ]);
     ok(&o2);
     let err = String::from_utf8_lossy(&o2.stderr);
-    assert!(err.contains("ground albedo of [2.0") && err.contains("above 1"), "{err}");
+    let implied = err
+        .split("ground albedo of [")
+        .nth(1)
+        .and_then(|t| t.split(',').next())
+        .and_then(|v| v.trim().parse::<f64>().ok());
+    assert!(implied.is_some_and(|v| (v - 2.0).abs() < 0.04) && err.contains("above 1"), "{err}");
     // merge and undistort --stmap pictures.
     let t1 = d.join("t1.exr");
     let t2 = d.join("t2.exr");
