@@ -183,7 +183,7 @@ fn an_adaptive_insertion_killed_resumes_to_the_same_bytes() {
     std::fs::write(&sc, serde_json::to_string(&v).unwrap()).unwrap();
     let sc = s(&sc);
     let reference = d.join("reference.exr");
-    let common = ["--noise", "0.01", "--min-spp", "8"];
+    let common = ["--noise", "0.01", "--min-spp", "512", "--spp", "2048"];
     let run = |out: &Path, extra: &[&str]| -> Vec<String> {
         let mut a: Vec<String> = ["insert", &sc, "--out", &s(out)].iter().map(|x| x.to_string()).collect();
         a.extend(common.iter().chain(extra).map(|x| x.to_string()));
@@ -201,16 +201,16 @@ fn an_adaptive_insertion_killed_resumes_to_the_same_bytes() {
     kill_when(&args, &ckpt, 1);
     let e = ok(&inlay(&args));
     let kept = resumed_units(&e);
-    // Rows of the six passes (8, 16, …, 256 samples) over 192 rows (the margin is outside the
-    // image here), not all of them kept yet.
-    assert!(kept > 0 && kept < 6 * 192, "{kept} adaptive rows resumed: {e}");
+    // Rows of the three passes (512, 1024 and 2048 samples) over 192 rows (the margin is
+    // outside the image here), not all of them kept yet.
+    assert!(kept > 0 && kept < 3 * 192, "{kept} adaptive rows resumed: {e}");
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&reference).unwrap(), "resumed final differs");
     assert_eq!(
         std::fs::read(out.with_extension("png")).unwrap(),
         std::fs::read(reference.with_extension("png")).unwrap()
     );
     assert!(!ckpt.exists(), "the checkpoint is removed once the final is written");
-    eprintln!("resumed with {kept} of at most 1152 rows");
+    eprintln!("resumed with {kept} of at most 576 rows");
 }
 
 #[test]
