@@ -291,10 +291,17 @@ fn adaptive_layers(
             })
             .collect()
     };
+    // The splitting pilot chooses for the samples most pixels take. In a plain render that is
+    // the first pass's: most pixels stop there (three alternating rounds at the default
+    // target: sphere_sun 0.91×, bunny_sky 0.89× the time at the same or lower RMSE,
+    // teapot_mirror 1.02×). A differential render's covered blocks go on (MIN_OBJECT_SPP, the
+    // objects' own noise) and keep the choice for `spp`; its other blocks take one
+    // continuation (`SplitUse::AdaptiveDifferential`).
+    let pilot_spp = if diff.is_some() { opts.spp } else { min_spp };
     let splits = match opts.splits {
         Some(m) => m.clone(),
         None => in_pool(opts.threads, || {
-            SplitMap::for_scene(full_scene, opts.seed, opts.frame, opts.spp, outer, near.as_deref())
+            SplitMap::for_scene(full_scene, opts.seed, opts.frame, pilot_spp, outer, near.as_deref())
         })?,
     }
     .for_layers(match diff {
