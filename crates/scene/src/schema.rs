@@ -366,7 +366,7 @@ pub struct AdaptiveSpec {
 }
 
 /// The noise target when a scene or command sets none: 5 % estimated relative error, which
-/// measures 1.6–1.8 % mean relative error against the bench references (64 spp at most).
+/// measures 1.3–1.5 % mean relative error against the bench references (64 spp at most).
 pub const DEFAULT_NOISE: f64 = 0.05;
 
 fn default_noise() -> f64 {
